@@ -1,0 +1,55 @@
+"""The battery rule (DESIGN 2.3): integer state of charge in percent.
+
+``SOC`` lives in ``{0, ..., capacity}`` and starts at ``start_soc``. A sample is allowed only when
+``SOC >= min_soc``. Each step ``SOC <- min(capacity, SOC - sample_cost * a + recharge)`` with
+``a in {0, 1}``; with the defaults a sample nets -4 and an idle step +1, so at most about one step
+in five can be a sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Battery:
+    """Battery parameters, all in integer percent of a full charge."""
+
+    capacity: int = 100
+    sample_cost: int = 5
+    recharge: int = 1
+    min_soc: int = 5
+    start_soc: int = 100
+
+    def __post_init__(self) -> None:
+        if self.capacity < 1:
+            raise ValueError(f"battery capacity must be >= 1, got {self.capacity}")
+        if self.sample_cost < 0 or self.recharge < 0:
+            raise ValueError("sample_cost and recharge must be >= 0")
+        if self.min_soc < self.sample_cost - self.recharge:
+            raise ValueError(
+                f"min_soc ({self.min_soc}) must be >= sample_cost - recharge ({self.sample_cost - self.recharge}) "
+                "so that SOC never goes negative"
+            )
+        if not 0 <= self.start_soc <= self.capacity:
+            raise ValueError(f"start_soc must be in [0, {self.capacity}], got {self.start_soc}")
+
+    @property
+    def n_soc(self) -> int:
+        """Number of SOC levels (``capacity + 1``)."""
+        return self.capacity + 1
+
+    def can_sample(self, soc):
+        """Whether a sample is allowed at ``soc`` (scalar or array)."""
+        return soc >= self.min_soc
+
+    def step(self, soc, action):
+        """Next SOC after ``action`` (0 off, 1 sample); works on scalars, numpy arrays and torch tensors."""
+        nxt = soc - self.sample_cost * action + self.recharge
+        if hasattr(nxt, "clamp"):  # torch tensor
+            return nxt.clamp(max=self.capacity)
+        if isinstance(nxt, np.ndarray):
+            return np.minimum(nxt, self.capacity)
+        return min(self.capacity, int(nxt))
