@@ -1,0 +1,172 @@
+"""The default benchmark: synthetic days for both scenarios, split train / validation / test, cached.
+
+The paper uses 39 cloud days and 10 storm days, half for training and half for testing. dtlab keeps
+the half for test and carves a validation split out of the training half (model selection never
+looks at test days):
+
+=========  =====  =====  ====
+scenario   train  val    test
+=========  =====  =====  ====
+cloud      15     5      19
+storm      3      2      5
+=========  =====  =====  ====
+
+Days are generated once (deterministic in the spec) and cached as ``.npz`` scene files plus their
+per-step tables under ``$DTLAB_CACHE`` (default ``~/.cache/dtlab``), keyed by a hash of the spec,
+so a second run reads them back instead of regenerating.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass
+from dataclasses import field as dc_field
+from functools import cached_property
+from pathlib import Path
+
+from envs.geometry import Geometry
+from envs.scene import Scene, load_scene, save_scene
+from envs.synthetic import DAY_STEPS, SWATH_WIDTH, FieldSpec, generate_scene
+from envs.tables import SceneTables, compute_tables
+
+SPLITS = ("train", "val", "test")
+
+# Field statistics calibrated on training days (see docs/calibration.md and `dtlab calibrate`).
+DEFAULT_FIELDS: dict[str, FieldSpec] = {
+    "cloud": FieldSpec(scale_along=20.0, scale_cross=20.0, spectrum="gaussian"),
+    "storm": FieldSpec(scale_along=20.0, scale_cross=20.0, spectrum="gaussian"),
+}
+DEFAULT_SPLITS = {"cloud": (15, 5, 19), "storm": (3, 2, 5)}
+QUICK_SPLITS = {"cloud": (2, 1, 3), "storm": (2, 1, 3)}
+QUICK_STEPS = 12_000
+
+
+@dataclass(frozen=True)
+class BenchmarkSpec:
+    """What the benchmark of one scenario is made of.
+
+    Attributes:
+        scenario: ``cloud`` | ``storm``.
+        split: number of (train, val, test) days; days are numbered in this order.
+        T: steps per day.
+        W: swath width (pixels).
+        seed: base seed; day ``i`` uses seed ``seed + i``.
+        field: synthetic field statistics.
+        geometry: sensor radii used for the cached tables.
+    """
+
+    scenario: str
+    split: tuple[int, int, int]
+    T: int = DAY_STEPS
+    W: int = SWATH_WIDTH
+    seed: int = 0
+    field: FieldSpec = dc_field(default_factory=FieldSpec)
+    geometry: Geometry = dc_field(default_factory=Geometry)
+
+    def __post_init__(self) -> None:
+        if len(self.split) != 3 or min(self.split) < 0 or sum(self.split) < 1:
+            raise ValueError(f"split must be three non-negative day counts (train, val, test), got {self.split}")
+        if self.T < 1 or self.W < 1:
+            raise ValueError(f"T and W must be positive, got T={self.T}, W={self.W}")
+
+    @property
+    def n_days(self) -> int:
+        """Total number of days."""
+        return sum(self.split)
+
+    def key(self) -> str:
+        """Short hash identifying the generated data (cache folder name)."""
+        blob = json.dumps(asdict(self), sort_keys=True, default=str)
+        return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+    def split_of(self, day: int) -> str:
+        """Split name of day index ``day``."""
+        n_tr, n_va, _ = self.split
+        return "train" if day < n_tr else "val" if day < n_tr + n_va else "test"
+
+
+def default_spec(scenario: str, quick: bool = False, seed: int | None = None) -> BenchmarkSpec:
+    """The paper-sized benchmark of ``scenario`` (or the small ``quick`` one)."""
+    if scenario not in DEFAULT_SPLITS:
+        raise ValueError(f"unknown scenario {scenario!r}; expected one of {sorted(DEFAULT_SPLITS)}")
+    base = {"cloud": 1000, "storm": 2000}[scenario] if seed is None else seed
+    if quick:
+        return BenchmarkSpec(scenario, QUICK_SPLITS[scenario], T=QUICK_STEPS, seed=base, field=DEFAULT_FIELDS[scenario])
+    return BenchmarkSpec(scenario, DEFAULT_SPLITS[scenario], seed=base, field=DEFAULT_FIELDS[scenario])
+
+
+def cache_root() -> Path:
+    """Root of dtlab's on-disk cache (``$DTLAB_CACHE`` or ``~/.cache/dtlab``)."""
+    return Path(os.environ.get("DTLAB_CACHE", Path.home() / ".cache" / "dtlab"))
+
+
+@dataclass
+class Day:
+    """One benchmark day: its index, split, scene file and per-step tables (loaded lazily)."""
+
+    index: int
+    split: str
+    seed: int
+    scene_path: Path
+    tables_path: Path
+
+    @cached_property
+    def scene(self) -> Scene:
+        """The day's scene (read from the cache)."""
+        return load_scene(self.scene_path)
+
+    @cached_property
+    def tables(self) -> SceneTables:
+        """The day's per-step tables (read from the cache)."""
+        return SceneTables.load(self.tables_path)
+
+    @property
+    def name(self) -> str:
+        """Report label, e.g. ``cloud-d07``."""
+        return self.scene_path.stem
+
+
+class Benchmark:
+    """The days of one :class:`BenchmarkSpec`, generated on first use and cached on disk."""
+
+    def __init__(self, spec: BenchmarkSpec, cache_dir: str | Path | None = None, progress: bool = False):
+        self.spec = spec
+        self.folder = Path(cache_dir or cache_root()) / "benchmark" / f"{spec.scenario}-{spec.key()}"
+        self.days: list[Day] = []
+        self._materialise(progress)
+
+    def _materialise(self, progress: bool) -> None:
+        from tqdm.auto import tqdm
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        spec_file = self.folder / "spec.json"
+        if not spec_file.exists():
+            spec_file.write_text(json.dumps(asdict(self.spec), indent=2, default=str))
+        todo = []
+        for i in range(self.spec.n_days):
+            stem = f"{self.spec.scenario}-d{i:02d}"
+            day = Day(i, self.spec.split_of(i), self.spec.seed + i, self.folder / f"{stem}.npz", self.folder / f"{stem}.tables.npz")
+            self.days.append(day)
+            if not (day.scene_path.exists() and day.tables_path.exists()):
+                todo.append(day)
+        bar = tqdm(todo, desc=f"generating {self.spec.scenario} days", disable=not (progress and todo), leave=False)
+        for day in bar:
+            scene = generate_scene(self.spec.scenario, self.spec.T, self.spec.W, day.seed, self.spec.field, day.name)
+            tables = compute_tables(scene, self.spec.geometry)
+            tmp = day.tables_path.with_name(day.tables_path.name + ".tmp.npz")
+            tables.save(tmp)
+            save_scene(scene, day.scene_path)
+            os.replace(tmp, day.tables_path)
+
+    def split(self, name: str) -> list[Day]:
+        """Days of split ``name`` (``train`` | ``val`` | ``test``)."""
+        if name not in SPLITS:
+            raise ValueError(f"unknown split {name!r}; expected one of {SPLITS}")
+        return [d for d in self.days if d.split == name]
+
+
+def load_benchmark(scenario: str, quick: bool = False, cache_dir: str | Path | None = None, progress: bool = False) -> Benchmark:
+    """The default benchmark of ``scenario`` (generated and cached on first call)."""
+    return Benchmark(default_spec(scenario, quick), cache_dir, progress)
