@@ -35,8 +35,8 @@ SPLITS = ("train", "val", "test")
 
 # Field statistics calibrated on training days (see docs/calibration.md and `dtlab calibrate`).
 DEFAULT_FIELDS: dict[str, FieldSpec] = {
-    "cloud": FieldSpec(scale_along=20.0, scale_cross=20.0, spectrum="gaussian"),
-    "storm": FieldSpec(scale_along=20.0, scale_cross=20.0, spectrum="gaussian"),
+    "cloud": FieldSpec(scale_along=160.0, scale_cross=160.0, spectrum="powerlaw", beta=3.0),
+    "storm": FieldSpec(scale_along=80.0, scale_cross=80.0, spectrum="powerlaw", beta=3.0),
 }
 DEFAULT_SPLITS = {"cloud": (15, 5, 19), "storm": (3, 2, 5)}
 QUICK_SPLITS = {"cloud": (2, 1, 3), "storm": (2, 1, 3)}
