@@ -1,0 +1,344 @@
+"""The TensorDict-native batched torchrl environment of the single-satellite problem.
+
+Each of the ``B`` batch rows is an independent satellite pass over one day of a
+:class:`~envs.make.ScenePool`: its own day, start step, end step and state of charge. The world
+is the one of ``envs`` (DESIGN 2): per-step tables that do not depend on the agent are stacked
+once into padded tensors on the env's device, and a step is a few gathers plus the battery rule
+for all rows at once; no Python loop runs over rows or pixels.
+
+Semantics of one step of a row at step ``t`` with integer SOC ``s`` and action ``a`` (exactly
+those of :func:`algos.evaluate.replay`):
+
+* the sample is taken iff ``a == 1`` and ``s >= min_soc`` and something is reachable at ``t``
+  (``best_class[capability][t] >= 0``); otherwise the step counts as *off* and earns 0;
+* reward = the class reward of the best reachable pixel (1 / 10 / 100) when sampled;
+* ``s <- min(capacity, s - sample_cost * sampled + recharge)``; ``t <- t + 1``;
+* the row is done when ``t`` reaches its end: ``terminated`` when that is the end of the day
+  (eval mode, whole-day windows, or a window that ends with its day), ``truncated`` when a
+  train-mode window ends before its day does (the day goes on: bootstrap from it);
+* stepping a row that is already done (without a reset) changes nothing and earns 0.
+
+An action with ``a == 1`` at ``s < min_soc`` is legal and counts as off (``action_mask`` tells a
+policy when sampling is allowed).
+
+Modes: ``train`` (each reset draws a day uniformly, a start uniformly among the windows of
+``horizon`` steps that fit in it, and a start SOC from ``start_soc``) and ``eval`` (row ``i``
+plays day ``i`` from step 0 at the battery's start SOC; ``B`` equals the number of days; every
+eval episode lasts ``T_max`` steps, so a shorter day's tail is no data, earns 0 and all rows end
+together: ``env.rollout(env.max_steps, policy)`` covers every day exactly once).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, Composite
+from torchrl.envs import EnvBase
+
+from envs.battery import Battery
+from envs.make import (
+    DEFAULT_HORIZON,
+    DEFAULT_OBSERVATIONS,
+    MODES,
+    N_QBITS,
+    NO_DATA,
+    ScenePool,
+    check_horizon,
+    check_observations,
+    check_start_soc,
+)
+
+
+def _batch_int(batch_size, default: int) -> int:
+    """``B`` from an int, ``[B]``, ``(B,)``, ``torch.Size([B])`` or ``None`` (-> ``default``)."""
+    if batch_size is None:
+        return default
+    if isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool):
+        b = int(batch_size)
+    elif isinstance(batch_size, (Sequence, torch.Size)) and len(batch_size) == 1:
+        b = int(batch_size[0])
+    else:
+        raise ValueError(f"batch_size must be an int B or [B] (one batch dimension), got {batch_size!r}")
+    if b < 1:
+        raise ValueError(f"batch_size must be >= 1, got {b}")
+    return b
+
+
+class DynamicTargetingEnv(EnvBase):
+    """Batched dynamic-targeting env (torchrl ``EnvBase``, ``batch_size=[B]``; see module docstring).
+
+    Observations (all optional, chosen with ``observations``; shapes per env, batch dim first):
+
+    ============  ==========================  ==================================================
+    key           spec                        meaning
+    ============  ==========================  ==================================================
+    soc           Bounded float32 (B, 1)      SOC / capacity, in [0, 1]
+    soc_level     Bounded int64 (B,)          integer SOC in 0..capacity
+    features      Bounded float32 (B, 13)     [SOC/capacity, presence primary (3), presence
+                                              lookahead (3), fraction primary (3), fraction
+                                              lookahead (3)] (DESIGN 2.4)
+    qstate        Categorical int64 (B,)      SOC * 64 + qbits[t], in 0..(capacity+1)*64-1
+    lookahead     Bounded uint8 (B, R+1, 2R+1)  class image of the lookahead view (R = R_L);
+                                              row dt, column R + dj; 255 outside the view disk
+                                              or outside the scene
+    action_mask   Binary bool (B, 2)          [True, SOC >= min_soc]
+    day           Categorical int64 (B,)      index of the row's day in the pool
+    t             Bounded int64 (B,)          current step within the day, 0..T_max
+    ============  ==========================  ==================================================
+
+    Action: ``Categorical(2)`` ``(B,)`` int64 (0 off, 1 sample). Reward: ``(B, 1)`` float32.
+    ``done`` / ``terminated`` / ``truncated``: ``(B, 1)`` bool.
+
+    Args:
+        pool: the days (:func:`envs.make.build_pool`).
+        batch_size: ``B`` (int or ``[B]``); train default 1, eval must equal (default) ``D``.
+        device: torch device of tables, state and outputs.
+        mode: ``"train"`` | ``"eval"``.
+        horizon: train-mode window length in steps; ``None`` = whole days.
+        start_soc: train-mode start SOC: ``None`` (battery start), int, ``"random"`` or ``(lo, hi)``.
+        observations: keys to produce (see table).
+        battery: battery rule (default :class:`Battery()`).
+        seed: generator seed (default drawn from torch's global RNG).
+        check_actions: raise ``ValueError`` on actions outside {0, 1} (one reduction per step).
+        scenario: label only (``cloud`` | ``storm``), kept as ``env.scenario``.
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        pool: ScenePool,
+        *,
+        batch_size=None,
+        device="cpu",
+        mode: str = "train",
+        horizon: int | None = DEFAULT_HORIZON,
+        start_soc=None,
+        observations: Sequence[str] = DEFAULT_OBSERVATIONS,
+        battery: Battery | None = None,
+        seed: int | None = None,
+        check_actions: bool = True,
+        scenario: str | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+        battery = battery or Battery()
+        obs = check_observations(observations)
+        D = pool.n_days
+        B = _batch_int(batch_size, D if mode == "eval" else 1)
+        if mode == "eval" and B != D:
+            raise ValueError(f"eval mode plays each of the {D} days once: batch_size must be {D} (or None), got {B}")
+        horizon = check_horizon(pool, mode, horizon)
+        soc_range = check_start_soc(battery, mode, start_soc)
+        if "lookahead" in obs:
+            pool.image_rows()  # fail now (tables-only days) rather than at the first reset
+        super().__init__(device=torch.device(device), batch_size=torch.Size([B]))
+        self.horizon = horizon
+        self._soc_lo, self._soc_hi = soc_range
+        dev = self.device
+        self.pool, self.mode, self.battery, self.scenario = pool, mode, battery, scenario
+        self.observation_keys_produced = obs
+        self.check_actions = bool(check_actions)
+        self._want = {k: (k in obs) for k in ("soc", "soc_level", "features", "qstate", "lookahead", "action_mask", "day", "t")}
+        C = battery.capacity
+        self._cap, self._cost, self._recharge, self._min_soc = C, battery.sample_cost, battery.recharge, battery.min_soc
+        # longest episode in steps (eval: T_max; train: horizon, or T_max for whole days)
+        self.max_steps = pool.max_len if (mode == "eval" or self.horizon is None) else self.horizon
+
+        # ---- per-step tables on the device (flat, day d step t at d * stride + t) ----
+        self._stride = pool.stride
+        self._reward = torch.as_tensor(pool.reward, device=dev)
+        self._reachable = torch.as_tensor(pool.reachable, device=dev)
+        self._lengths = torch.as_tensor(pool.lengths, device=dev)
+        self._features = torch.as_tensor(pool.features, device=dev) if self._want["features"] else None
+        self._qbits = torch.as_tensor(pool.qbits, device=dev) if self._want["qstate"] else None
+        if self._want["lookahead"]:
+            self._img_rows = torch.as_tensor(pool.image_rows(), device=dev)
+            self._img_off = torch.arange(pool.image_shape[0], device=dev)
+            self._img_outside = torch.as_tensor(~pool.image_disk(), device=dev)
+        self._rng = torch.Generator(device=dev)
+        self._set_seed(seed)
+
+        # ---- specs, declared once ----
+        shape = self.batch_size
+        R1, W1 = pool.image_shape
+        all_specs = {
+            "soc": lambda: Bounded(0.0, 1.0, shape=(B, 1), dtype=torch.float32, device=dev),
+            "soc_level": lambda: Bounded(0, C, shape=(B,), dtype=torch.int64, device=dev),
+            "features": lambda: Bounded(0.0, 1.0, shape=(B, 13), dtype=torch.float32, device=dev),
+            "qstate": lambda: Categorical((C + 1) * N_QBITS, shape=(B,), dtype=torch.int64, device=dev),
+            "lookahead": lambda: Bounded(0, NO_DATA, shape=(B, R1, W1), dtype=torch.uint8, device=dev),
+            "action_mask": lambda: Binary(2, shape=(B, 2), dtype=torch.bool, device=dev),
+            "day": lambda: Categorical(D, shape=(B,), dtype=torch.int64, device=dev),
+            "t": lambda: Bounded(0, pool.max_len, shape=(B,), dtype=torch.int64, device=dev),
+        }
+        self.observation_spec = Composite({k: all_specs[k]() for k in obs}, shape=shape, device=dev)
+        self.action_spec = Categorical(2, shape=(B,), dtype=torch.int64, device=dev)
+        self.reward_spec = Bounded(0.0, max(pool.max_reward, 1.0), shape=(B, 1), dtype=torch.float32, device=dev)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
+            terminated=Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
+            truncated=Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
+            shape=shape,
+            device=dev,
+        )
+
+        # ---- row state (replaced, never modified in place, so returned tensors stay valid) ----
+        zeros = torch.zeros(B, dtype=torch.int64, device=dev)
+        self._day, self._base, self._t, self._end = zeros, zeros, zeros, zeros.clone()
+        self._soc = torch.full((B,), battery.start_soc, dtype=torch.int64, device=dev)
+        self._term = torch.ones(B, dtype=torch.bool, device=dev)
+        self._ones_col = torch.ones(B, 1, dtype=torch.bool, device=dev)
+        self._arange = torch.arange(B, device=dev)
+
+    # ------------------------------------------------------------------ torchrl API
+    def _set_seed(self, seed: int | None) -> None:
+        """Seed the env's generator (resets draw days, starts and start SOCs from it)."""
+        if seed is None:
+            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
+        self._rng.manual_seed(int(seed))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        """Start new passes on the rows flagged by ``tensordict["_reset"]`` (all rows without one)."""
+        B, dev = self.batch_size[0], self.device
+        mask = None
+        if tensordict is not None:
+            m = tensordict.get("_reset", None)
+            if m is not None:
+                mask = m.reshape(B).to(torch.bool)
+        if self.mode == "eval":
+            day = self._arange
+            start = torch.zeros(B, dtype=torch.int64, device=dev)
+            end = torch.full((B,), self.pool.max_len, dtype=torch.int64, device=dev)
+            soc = torch.full((B,), self.battery.start_soc, dtype=torch.int64, device=dev)
+        else:
+            g = self._rng
+            day = torch.randint(0, self.pool.n_days, (B,), generator=g, device=dev)
+            L = self._lengths[day]
+            if self.horizon is None:
+                start, end = torch.zeros_like(L), L
+            else:
+                u = torch.rand(B, generator=g, device=dev, dtype=torch.float64)
+                start = (u * (L - self.horizon + 1).to(torch.float64)).to(torch.int64)
+                end = start + self.horizon
+            if self._soc_lo == self._soc_hi:
+                soc = torch.full((B,), self._soc_lo, dtype=torch.int64, device=dev)
+            else:
+                soc = torch.randint(self._soc_lo, self._soc_hi + 1, (B,), generator=g, device=dev)
+        term = end >= self._lengths[day]
+        if mask is not None:
+            day = torch.where(mask, day, self._day)
+            start = torch.where(mask, start, self._t)
+            end = torch.where(mask, end, self._end)
+            soc = torch.where(mask, soc, self._soc)
+            term = torch.where(mask, term, self._term)
+        self._day, self._t, self._end, self._soc, self._term = day, start, end, soc, term
+        self._base = day * self._stride
+        out = self._observe(self._base + start, soc, start)
+        done = (start >= end).unsqueeze(-1)
+        out["done"] = done
+        out["terminated"] = done & term.unsqueeze(-1)
+        out["truncated"] = done & ~term.unsqueeze(-1)
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """One step of every row (module docstring): gathers plus the battery rule, all rows at once."""
+        a = self._action(tensordict.get("action"))
+        t, soc, end = self._t, self._soc, self._end
+        idx = self._base + t
+        active = t < end
+        partial = tensordict.get("_step", None)
+        if partial is not None:
+            active = active & partial.reshape(-1).to(torch.bool)
+        sampled = a & (soc >= self._min_soc) & active & self._reachable[idx]
+        reward = (self._reward[idx] * sampled).unsqueeze(-1)
+        new_soc = (soc + self._recharge - self._cost * sampled).clamp_max_(self._cap)
+        soc = torch.where(active, new_soc, soc)
+        t = t + active
+        self._t, self._soc = t, soc
+        out = self._observe(idx + active, soc, t)
+        done = (t >= end).unsqueeze(-1)
+        term = self._term.unsqueeze(-1)
+        out["reward"] = reward
+        out["done"] = done
+        out["terminated"] = done & term
+        out["truncated"] = done & ~term
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
+
+    # ------------------------------------------------------------------ helpers
+    def _action(self, a: torch.Tensor | None) -> torch.Tensor:
+        """Validate the action tensor and return it as ``(B,) bool``."""
+        B = self.batch_size[0]
+        if a is None:
+            raise ValueError("the step tensordict has no 'action' entry")
+        if a.numel() != B:
+            raise ValueError(f"action must have one entry per row: shape ({B},), got {tuple(a.shape)}")
+        if a.dtype == torch.bool:
+            return a.reshape(B)
+        if a.is_floating_point() or a.is_complex():
+            raise ValueError(f"action must be an integer (0 off, 1 sample) or bool tensor, got dtype {a.dtype}")
+        a = a.reshape(B)
+        if self.check_actions and bool((a & -2).any()):
+            bad = a[(a < 0) | (a > 1)][:3].tolist()
+            raise ValueError(f"action out of range: expected 0 (off) or 1 (sample), got {bad}")
+        return a.to(torch.bool)
+
+    def _observe(self, idx: torch.Tensor, soc: torch.Tensor, t: torch.Tensor) -> dict:
+        """Observation dict at flat table rows ``idx`` ``(B,)`` with SOC ``soc`` and step ``t``."""
+        w = self._want
+        out = {}
+        socf = None
+        if w["soc"] or w["features"]:
+            socf = soc.to(torch.float32) / self._cap
+        if w["soc"]:
+            out["soc"] = socf.unsqueeze(-1)
+        if w["soc_level"]:
+            out["soc_level"] = soc
+        if w["features"]:
+            f = self._features.index_select(0, idx)
+            f[:, 0] = socf
+            out["features"] = f
+        if w["qstate"]:
+            out["qstate"] = soc * N_QBITS + self._qbits[idx]
+        if w["lookahead"]:
+            rows = (self._day * self.pool.image_stride + t).unsqueeze(-1) + self._img_off
+            img = self._img_rows.index_select(0, rows.reshape(-1)).view(-1, *self.pool.image_shape)
+            out["lookahead"] = img.masked_fill_(self._img_outside, NO_DATA)
+        if w["action_mask"]:
+            out["action_mask"] = torch.cat([self._ones_col, (soc >= self._min_soc).unsqueeze(-1)], dim=-1)
+        if w["day"]:
+            out["day"] = self._day
+        if w["t"]:
+            out["t"] = t
+        return out
+
+    def to(self, device) -> "DynamicTargetingEnv":
+        """Move tables, state and specs to ``device`` (the generator is re-seeded from the old one)."""
+        device = torch.device(device)
+        if device == self.device:
+            return self
+        seed = int(torch.randint(0, 2**62, (), generator=self._rng, device=self._rng.device).item())
+        for name, value in list(vars(self).items()):
+            if isinstance(value, torch.Tensor):
+                setattr(self, name, value.to(device))
+        self._rng = torch.Generator(device=device)
+        self._rng.manual_seed(seed)
+        return super().to(device)
+
+    # ------------------------------------------------------------------ conveniences
+    @property
+    def day_names(self) -> list[str]:
+        """Report labels of the pool's days (index = the ``day`` observation)."""
+        return list(self.pool.names)
+
+    def pad_days(self, arrays: Sequence[np.ndarray], fill) -> torch.Tensor:
+        """Per-day arrays ``(L_d, ...)`` as one padded tensor ``(D, T_max + 1, ...)`` on the env's device.
+
+        Table-lookup policies index it with the ``day`` and ``t`` observations, e.g. a DP action
+        table: ``A = env.pad_days([sol.action for sol in sols], 0)``, then
+        ``action = A[td["day"], td["t"], td["soc_level"]]``.
+        """
+        return torch.as_tensor(self.pool.pad(arrays, fill), device=self.device)
