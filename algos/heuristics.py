@@ -149,7 +149,10 @@ class HeuristicRule:
         thr = np.maximum(np.asarray(self.thresholds, dtype=np.int64), battery.min_soc)
         need = np.where(cls >= 0, thr[np.maximum(cls, 0)], NEVER).astype(np.int64)
         if self.kind == "window":
-            d, k2 = _next_better(cls, self.visible_steps)
+            key = ("next_better", self.capability, self.visible_steps)
+            if key not in tables._cache:
+                tables._cache[key] = _next_better(cls, self.visible_steps)
+            d, k2 = tables._cache[key]
             ahead = d > 0
             # can afford both: min(C, s - cost + r) + (d - 1) r >= thr[k'] <=> s >= thr[k'] - d r + cost
             afford = thr[np.maximum(k2, 0)] - d * battery.recharge + battery.sample_cost
@@ -197,9 +200,11 @@ def tune_thresholds(
 ) -> tuple[HeuristicRule, float]:
     """Fit ``thresholds`` of a greedy/window rule on ``tables`` (training days) by grid search.
 
-    ``objective(totals) -> float`` defaults to the mean total reward. The high class keeps the
-    minimum threshold ``battery.min_soc`` (sampling it is never worse to defer); classes 0 and 1 are
-    searched jointly on ``grid`` with ``thresholds[0] >= thresholds[1]``. Returns (rule, best score).
+    ``objective(totals) -> float`` is maximised; it defaults to the mean total reward (the
+    ``tuned`` variants). The high class keeps the minimum threshold ``battery.min_soc``; classes 0
+    and 1 are searched jointly on ``grid`` with ``thresholds[0] >= thresholds[1]`` (a rule that
+    samples the low class more eagerly than the medium one is never sensible). Returns
+    ``(rule, best score)``; ties keep the first candidate in grid order.
     """
     if rule.kind == "random":
         raise ValueError("random has no thresholds to tune")

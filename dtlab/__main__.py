@@ -1,0 +1,7 @@
+"""``python -m dtlab``."""
+
+import sys
+
+from dtlab.cli import main
+
+sys.exit(main())

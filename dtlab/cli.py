@@ -1,0 +1,284 @@
+"""The ``dtlab`` command line: make scenes, solve a scene with any method, train, reproduce, bench.
+
+Every subcommand has ``--help``. Bad input (a malformed scene file, an unknown method, a broken
+config) ends with a one-line ``dtlab: error: ...`` on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {v}")
+    return v
+
+
+# ---------------------------------------------------------------- scenes
+def cmd_scenes_make(args) -> int:
+    from dtlab.config import load_reproduce
+    from envs.scene import save_scene
+    from envs.synthetic import FieldSpec, generate_scene
+    from tqdm.auto import tqdm
+
+    cfg = load_reproduce(args.config)
+    base = cfg.benchmarks[args.scenario].field if args.scenario in cfg.benchmarks else FieldSpec()
+    spec = FieldSpec(
+        args.scale_along if args.scale_along else base.scale_along,
+        args.scale_cross if args.scale_cross else base.scale_cross,
+        args.spectrum or base.spectrum,
+        base.beta,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in tqdm(range(args.days), desc="scenes", disable=args.days < 2):
+        seed = args.seed + i
+        scene = generate_scene(args.scenario, args.steps, args.width, seed, spec, f"{args.scenario}-s{seed}")
+        paths.append(str(save_scene(scene, out / f"{scene.name}.npz")))
+    print("\n".join(paths))
+    return 0
+
+
+def cmd_scenes_info(args) -> int:
+    import numpy as np
+
+    from envs.scene import load_scene
+
+    scene = load_scene(args.scene)
+    counts = np.bincount(scene.classes.ravel(), minlength=256)
+    names = scene.spec.class_names
+    info = {
+        "file": str(args.scene),
+        "scenario": scene.scenario,
+        "steps": scene.T,
+        "width": scene.W,
+        "shares": {names[k]: round(float(counts[k]) / scene.classes.size, 5) for k in range(3)},
+        "no_data": round(float(counts[255]) / scene.classes.size, 5),
+        "meta": {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in scene.meta.items()},
+    }
+    print(json.dumps(info, indent=2))
+    return 0
+
+
+# ---------------------------------------------------------------- solve
+def cmd_solve(args) -> int:
+    from algos.heuristics import HEURISTIC_NAMES
+    from algos.planners import HeuristicPlanner
+    from algos.registry import get_planner, method_names
+    from dtlab.config import load_reproduce
+    from dtlab.runner import evaluate_on_tables, rules_from_config
+    from envs.scene import load_scene
+    from envs.tables import compute_tables
+
+    cfg = load_reproduce(args.config)
+    scene = load_scene(args.scene)
+    base = args.method[: -len("_tuned")] if args.method.endswith("_tuned") else args.method
+    if base in HEURISTIC_NAMES and scene.scenario in cfg.scenarios:
+        rules = rules_from_config(cfg.heuristics, scene.scenario, tuned=args.method.endswith("_tuned"))
+        planner = HeuristicPlanner(rules[base])
+        planner.name = args.method
+    elif args.method.endswith("_tuned"):
+        raise ValueError(f"unknown method {args.method!r}; expected one of {method_names()} (or greedy_*_tuned)")
+    else:
+        planner = get_planner(args.method, args.model)
+    battery = cfg.battery
+    if args.start_soc is not None:
+        from dataclasses import replace
+
+        if not 0 <= args.start_soc <= battery.capacity:
+            raise ValueError(f"--start-soc must be in [0, {battery.capacity}], got {args.start_soc}")
+        battery = replace(battery, start_soc=args.start_soc)
+    tables = compute_tables(scene, cfg.geometry)
+    res = evaluate_on_tables(planner, tables, battery, args.seed, scene if planner.needs_scene else None, scene.name)
+    names = scene.spec.class_names
+    shares = res.mix_shares()
+    out = {
+        "method": args.method,
+        "scene": str(args.scene),
+        "scenario": scene.scenario,
+        "steps": res.steps,
+        "start_soc": battery.start_soc,
+        "total_reward": res.total_reward,
+        "dp_optimum": res.dp_optimum,
+        "percent_of_optimum": round(res.percent_of_optimum, 4),
+        "samples": int(res.mix[1:].sum()),
+        "mix": {"off": float(shares[0]), **{names[k]: float(shares[1 + k]) for k in range(3)}},
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"{args.method} on {args.scene} ({scene.scenario}, {res.steps} steps)")
+        print(f"  total reward      {res.total_reward}")
+        print(f"  DP optimum        {res.dp_optimum}")
+        print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
+        print("  mix               " + ", ".join(f"{k} {100 * v:.2f} %" for k, v in out["mix"].items()))
+    return 0
+
+
+# ---------------------------------------------------------------- reproduce / calibrate / bench
+def cmd_reproduce(args) -> int:
+    from dtlab.config import load_reproduce
+    from dtlab.reproduce import reproduce
+
+    cfg = load_reproduce(args.config)
+    if args.methods:
+        cfg.methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        cfg.tuned = cfg.tuned and not args.no_tuned
+    if args.no_tuned:
+        cfg.tuned = False
+    if args.no_ablations:
+        cfg.ablations = {}
+    reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress)
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from algos.heuristics import default_rules
+    from dtlab.calibrate import calibrate, write_heuristics_yaml
+    from dtlab.config import load_reproduce
+    from envs.benchmark import Benchmark
+
+    cfg = load_reproduce(args.config)
+    result = {}
+    for scen in cfg.scenarios:
+        bench = Benchmark(cfg.benchmark(scen, args.quick), progress=True)
+        result[scen] = calibrate(default_rules(), [d.tables for d in bench.split("train")], cfg.battery, scen)
+    path = write_heuristics_yaml(result, args.out, float(cfg.heuristics.get("random_p", 0.2)))
+    print(Path(path).read_text())
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from dtlab.bench import run_bench
+
+    run_bench(quick=args.quick, out=args.out)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from dtlab.config import DEFAULT_REPRODUCE
+
+    p = argparse.ArgumentParser(
+        prog="dtlab",
+        description="Dynamic targeting lab: scenes, the DP oracle, heuristics and learned planners "
+        "for Earth-observation satellites (reproduces Breitfeld et al.).",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sc = sub.add_parser("scenes", help="make or inspect scene files")
+    scs = sc.add_subparsers(dest="scenes_command", required=True, metavar="SUBCOMMAND")
+    mk = scs.add_parser("make", help="write synthetic scene files (.npz)", description="Write N synthetic days as scene files.")
+    mk.add_argument("--scenario", required=True, choices=["cloud", "storm"], help="class shares of the paper's scenario")
+    mk.add_argument("--days", type=_positive_int, default=1, help="number of scenes (default 1)")
+    mk.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the first scene; scene i uses seed+i")
+    mk.add_argument("--out", required=True, help="output folder")
+    mk.add_argument("--steps", type=_positive_int, default=86_400, help="steps (rows) per scene (default 86400 = one day)")
+    mk.add_argument("--width", type=_positive_int, default=201, help="cross-track pixels (default 201, max 255)")
+    mk.add_argument("--scale-along", type=_positive_float, default=None, help="along-track correlation length, px (default: benchmark's)")
+    mk.add_argument("--scale-cross", type=_positive_float, default=None, help="cross-track correlation length, px (default: benchmark's)")
+    mk.add_argument("--spectrum", choices=["gaussian", "powerlaw"], default=None, help="field spectrum (default: benchmark's)")
+    mk.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving the benchmark's field statistics")
+    mk.set_defaults(func=cmd_scenes_make)
+    info = scs.add_parser("info", help="validate a scene file and print its summary")
+    info.add_argument("scene", help="scene file (.npz)")
+    info.set_defaults(func=cmd_scenes_info)
+
+    so = sub.add_parser("solve", help="run one method on a scene file", description="Run a method on a scene file and report its reward against the DP optimum.")
+    so.add_argument("--scene", required=True, help="scene file (.npz with 'classes' and 'scenario')")
+    so.add_argument("--method", required=True, help="dp, random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, greedy_*_tuned, or a learned method with --model")
+    so.add_argument("--model", default=None, help="saved model of a learned method (from `dtlab train`)")
+    so.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    so.add_argument("--start-soc", type=int, default=None, help="start state of charge, percent (default 100)")
+    so.add_argument("--seed", type=_nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
+    so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
+    so.set_defaults(func=cmd_solve)
+
+    import importlib
+
+    try:
+        train_mod = importlib.import_module("dtlab.train")
+    except ModuleNotFoundError as exc:
+        if exc.name != "dtlab.train":
+            raise
+        train_mod = None
+    if train_mod is not None:
+        tr = sub.add_parser("train", help="train a learned method from a config", description="Train a learned method on the benchmark's training days (model selection on validation days).")
+        train_mod.add_arguments(tr)
+        tr.set_defaults(func=train_mod.run)
+
+    rp = sub.add_parser("reproduce", help="reproduce the paper's tables on the synthetic benchmark", description="Run every method on the benchmark of both scenarios; write tables, per-day CSV and plots into one run folder.")
+    rp.add_argument("--quick", action="store_true", help="a few short days (about a minute)")
+    rp.add_argument("--out", default=None, help="run folder (default runs/reproduce-<time>); must be new or empty")
+    rp.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (default configs/reproduce.yaml)")
+    rp.add_argument("--methods", default=None, help="comma-separated subset of methods to run")
+    rp.add_argument("--no-tuned", action="store_true", help="skip the *_tuned heuristic rows")
+    rp.add_argument("--no-ablations", action="store_true", help="skip the ablation figures")
+    rp.add_argument("--no-progress", action="store_true", help="no progress bars")
+    rp.set_defaults(func=cmd_reproduce)
+
+    ca = sub.add_parser("calibrate", help="fit the heuristics' default thresholds on training days", description="Fit heuristic thresholds on training days: defaults approach the paper's Table 3, tuned maximise reward.")
+    ca.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config")
+    ca.add_argument("--out", default=str(Path(DEFAULT_REPRODUCE).parent / "heuristics.yaml"), help="heuristics file to write")
+    ca.add_argument("--quick", action="store_true", help="calibrate on the quick benchmark")
+    ca.set_defaults(func=cmd_calibrate)
+
+    be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, reproduce)", description="Time the hot paths against plain baselines measured in the same run.")
+    be.add_argument("--quick", action="store_true", help="short runs only")
+    be.add_argument("--out", default=None, help="also write the Markdown table to this file")
+    be.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``dtlab`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from dtlab.config import ConfigError
+    from envs.scene import SceneError
+
+    try:
+        return int(args.func(args) or 0)
+    except (SceneError, ConfigError, ValueError, FileNotFoundError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        print(f"dtlab: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("dtlab: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

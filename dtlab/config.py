@@ -1,0 +1,180 @@
+"""Experiment specs from ``configs/``: strict YAML loading with one-line errors.
+
+``configs/reproduce.yaml`` describes a whole reproduction (battery, geometry, benchmark days,
+heuristic thresholds, the methods and the files of their hyperparameters). :func:`load_reproduce`
+reads and validates it and returns a :class:`ReproduceConfig` whose ``resolved()`` dict is written
+into every run folder.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from envs.battery import Battery
+from envs.benchmark import BenchmarkSpec
+from envs.geometry import Geometry
+from envs.scenarios import SCENARIOS
+from envs.synthetic import FieldSpec
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+DEFAULT_REPRODUCE = CONFIG_DIR / "reproduce.yaml"
+
+
+class ConfigError(ValueError):
+    """A config file that cannot be used (missing, malformed, wrong keys or types)."""
+
+
+def load_yaml(path: str | Path) -> dict:
+    """Read a YAML mapping; raise :class:`ConfigError` naming the file on any problem."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: no such config file")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level, got {type(doc).__name__}")
+    return doc
+
+
+def check_keys(d: Any, allowed: set[str], where: str, required: set[str] = frozenset()) -> dict:
+    """Raise :class:`ConfigError` unless ``d`` is a mapping with only ``allowed`` and all ``required`` keys."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(d).__name__}")
+    unknown = set(d) - allowed
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
+    missing = set(required) - set(d)
+    if missing:
+        raise ConfigError(f"{where}: missing key(s) {sorted(missing)}")
+    return d
+
+
+def _typed(value: Any, types, where: str):
+    if isinstance(value, bool) and bool not in (types if isinstance(types, tuple) else (types,)):
+        raise ConfigError(f"{where}: expected {types}, got bool")
+    if not isinstance(value, types):
+        raise ConfigError(f"{where}: expected {getattr(types, '__name__', types)}, got {type(value).__name__} ({value!r})")
+    return value
+
+
+def _build(cls, d: dict, where: str):
+    """Construct dataclass ``cls`` from ``d`` with key checks; its own validation errors become ConfigError."""
+    names = set(cls.__dataclass_fields__)
+    check_keys(d, names, where)
+    try:
+        return cls(**d)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+@dataclass
+class ReproduceConfig:
+    """A validated ``reproduce.yaml`` (see that file for the meaning of each key)."""
+
+    path: Path
+    raw: dict
+    seed: int
+    scenarios: list[str]
+    battery: Battery
+    geometry: Geometry
+    benchmarks: dict[str, BenchmarkSpec]
+    quick_benchmarks: dict[str, BenchmarkSpec]
+    heuristics: dict
+    tuned: bool
+    methods: list[str]
+    learned: dict[str, dict]
+    ablations: dict[str, dict] = field(default_factory=dict)
+
+    def benchmark(self, scenario: str, quick: bool) -> BenchmarkSpec:
+        """Benchmark spec of ``scenario`` (full or quick)."""
+        return (self.quick_benchmarks if quick else self.benchmarks)[scenario]
+
+    def resolved(self) -> dict:
+        """The config with every referenced file inlined (written to the run folder)."""
+        out = copy.deepcopy(self.raw)
+        out["heuristics"] = self.heuristics
+        out["learned"] = self.learned
+        out["ablations"] = self.ablations
+        out["config_file"] = str(self.path)
+        return out
+
+
+def _thresholds(doc: dict, where: str, scenarios: list[str]) -> dict:
+    check_keys(doc, {"random_p", "thresholds", "tuned_thresholds"}, where, {"thresholds"})
+    p = _typed(doc.get("random_p", 0.2), (int, float), f"{where}: random_p")
+    if not 0 <= p <= 1:
+        raise ConfigError(f"{where}: random_p must be in [0, 1], got {p}")
+    for key in ("thresholds", "tuned_thresholds"):
+        block = doc.get(key, {})
+        check_keys(block, set(SCENARIOS), f"{where}: {key}")
+        for scen, rules in block.items():
+            check_keys(rules, {"greedy_nadir", "greedy_lateral", "greedy_radar", "greedy_window"}, f"{where}: {key}.{scen}")
+            for name, thr in rules.items():
+                if not (isinstance(thr, list) and len(thr) == 3 and all(isinstance(x, int) and 0 <= x <= 1000 for x in thr)):
+                    raise ConfigError(f"{where}: {key}.{scen}.{name} must be three integer SOC thresholds, got {thr!r}")
+    for scen in scenarios:
+        if scen not in doc["thresholds"]:
+            raise ConfigError(f"{where}: thresholds has no entry for scenario {scen!r}")
+    return doc
+
+
+def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
+    """Load and validate a reproduce config (default ``configs/reproduce.yaml``)."""
+    path = Path(path).resolve()
+    doc = load_yaml(path)
+    top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned", "ablations"}
+    check_keys(doc, top, str(path), {"scenarios", "benchmark", "heuristics", "methods"})
+    seed = _typed(doc.get("seed", 0), int, f"{path}: seed")
+    scenarios = doc["scenarios"]
+    if not (isinstance(scenarios, list) and scenarios and all(s in SCENARIOS for s in scenarios)):
+        raise ConfigError(f"{path}: scenarios must be a non-empty list of {sorted(SCENARIOS)}, got {scenarios!r}")
+    battery = _build(Battery, doc.get("battery", {}), f"{path}: battery")
+    geometry = _build(Geometry, doc.get("geometry", {}), f"{path}: geometry")
+    bench_doc = check_keys(doc["benchmark"], set(SCENARIOS), f"{path}: benchmark")
+    quick = check_keys(doc.get("quick", {"steps": 12000, "split": {}}), {"steps", "split"}, f"{path}: quick")
+    benchmarks, quicks = {}, {}
+    for scen in scenarios:
+        if scen not in bench_doc:
+            raise ConfigError(f"{path}: benchmark has no entry for scenario {scen!r}")
+        b = check_keys(bench_doc[scen], {"split", "steps", "seed", "field", "width"}, f"{path}: benchmark.{scen}", {"split"})
+        split = b["split"]
+        if not (isinstance(split, list) and len(split) == 3 and all(isinstance(x, int) and x >= 0 for x in split) and split[2] > 0):
+            raise ConfigError(f"{path}: benchmark.{scen}.split must be [train, val, test] day counts with test > 0, got {split!r}")
+        fspec = _build(FieldSpec, b.get("field", {}), f"{path}: benchmark.{scen}.field")
+        steps = _typed(b.get("steps", 86400), int, f"{path}: benchmark.{scen}.steps")
+        width = _typed(b.get("width", 201), int, f"{path}: benchmark.{scen}.width")
+        bseed = _typed(b.get("seed", 0), int, f"{path}: benchmark.{scen}.seed")
+        try:
+            benchmarks[scen] = BenchmarkSpec(scen, tuple(split), steps, width, bseed, fspec, geometry)
+            qsplit = quick.get("split", {}).get(scen, [2, 1, 3])
+            qsteps = _typed(quick.get("steps", 12000), int, f"{path}: quick.steps")
+            quicks[scen] = BenchmarkSpec(scen, tuple(qsplit), qsteps, width, bseed, fspec, geometry)
+        except ValueError as exc:
+            raise ConfigError(f"{path}: benchmark.{scen}: {exc}") from None
+        if steps <= geometry.lookahead_radius:
+            raise ConfigError(f"{path}: benchmark.{scen}.steps ({steps}) must exceed the lookahead radius")
+    heur_ref = doc["heuristics"]
+    if isinstance(heur_ref, str):
+        heuristics = _thresholds(load_yaml(path.parent / heur_ref), str(path.parent / heur_ref), scenarios)
+    else:
+        heuristics = _thresholds(heur_ref, f"{path}: heuristics", scenarios)
+    tuned = _typed(doc.get("tuned", False), bool, f"{path}: tuned")
+    methods = doc["methods"]
+    if not (isinstance(methods, list) and methods and all(isinstance(m, str) for m in methods)):
+        raise ConfigError(f"{path}: methods must be a non-empty list of method names")
+    if len(set(methods)) != len(methods):
+        raise ConfigError(f"{path}: methods lists a method twice")
+    learned = {}
+    for name, ref in (doc.get("learned") or {}).items():
+        learned[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else check_keys(ref, set(ref), f"{path}: learned.{name}")
+    ablations = {}
+    for name, ref in (doc.get("ablations") or {}).items():
+        ablations[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else ref
+    return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods, learned, ablations)

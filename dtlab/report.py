@@ -1,0 +1,111 @@
+"""Tables (Markdown) and plots (PNG) of a reproduction, beside the paper's numbers."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from dtlab.paper import DISPLAY, TABLE2, TABLE3
+from envs.scenarios import get_scenario
+
+
+def display(name: str) -> str:
+    """Human name of a method (falls back to the method id)."""
+    if name in DISPLAY:
+        return DISPLAY[name]
+    if name.endswith("_tuned") and name[: -len("_tuned")] in DISPLAY:
+        return DISPLAY[name[: -len("_tuned")]] + " (tuned)"
+    return name
+
+
+def _fmt_delta(ours: float, paper: float | None) -> str:
+    return "" if paper is None else f"{ours - paper:+.2f}"
+
+
+def table3_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> str:
+    """Table 3: mean percent of the DP optimum on test days (± std over days), ours vs paper."""
+    scens = list(summary)
+    head = "| Method | " + " | ".join(f"{s}: ours (mean ± sd) | {s}: paper | {s}: Δ" for s in scens) + " |"
+    sep = "|---|" + "---:|" * (3 * len(scens))
+    lines = [head, sep]
+    for m in methods:
+        cells = []
+        for s in scens:
+            r = summary[s].get(m)
+            paper = TABLE3.get(m, {}).get(s)
+            if r is None:
+                cells += ["–", "–" if paper is None else f"{paper:.2f}", ""]
+                continue
+            cells += [
+                f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}",
+                "–" if paper is None else f"{paper:.2f}",
+                _fmt_delta(r["pct_mean"], paper),
+            ]
+        lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def table2_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> str:
+    """Table 2: percent of steps off / on each class (pooled over test days); cells are ``ours (paper, Δ)``."""
+    blocks = []
+    for s, rows in summary.items():
+        names = get_scenario(s).class_names
+        rewards = get_scenario(s).rewards
+        head = "| Method | Off (0) | " + " | ".join(f"{n.title()} ({r})" for n, r in zip(names, rewards)) + " |"
+        lines = [f"**{s}**", "", head, "|---|" + "---:|" * 4]
+        for m in methods:
+            r = rows.get(m)
+            if r is None:
+                continue
+            paper = TABLE2.get(s, {}).get(m)
+            cells = []
+            for i, v in enumerate(r["mix_pooled"]):
+                cells.append(f"{v:.2f}" if paper is None else f"{v:.2f} ({paper[i]:.2f}, {v - paper[i]:+.2f})")
+            lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks) + "\n"
+
+
+def write_csv(rows: list[dict], path: Path) -> Path:
+    """Write dict rows (same keys) to CSV."""
+    if not rows:
+        path.write_text("")
+        return path
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
+def bar_chart(summary: dict[str, dict[str, dict]], methods: list[str], path: Path, title: str) -> Path:
+    """Grouped bars of percent of optimum per method (error bars: sd over days), paper values as markers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scens = list(summary)
+    ms = [m for m in methods if any(m in summary[s] for s in scens)]
+    x = np.arange(len(ms))
+    width = 0.8 / max(1, len(scens))
+    fig, ax = plt.subplots(figsize=(max(8, 0.9 * len(ms) + 2), 4.8))
+    for i, s in enumerate(scens):
+        mean = [summary[s][m]["pct_mean"] if m in summary[s] else np.nan for m in ms]
+        sd = [summary[s][m]["pct_std"] if m in summary[s] else 0 for m in ms]
+        pos = x + (i - (len(scens) - 1) / 2) * width
+        ax.bar(pos, mean, width, yerr=sd, capsize=2, label=f"{s} (ours)")
+        paper = [TABLE3.get(m, {}).get(s, np.nan) for m in ms]
+        ax.scatter(pos, paper, marker="_", s=300, color="k", zorder=3, label="paper" if i == 0 else None)
+    ax.set_xticks(x, [display(m) for m in ms], rotation=30, ha="right")
+    ax.set_ylabel("percent of DP optimum (test days)")
+    ax.set_ylim(0, 105)
+    ax.set_title(title)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
