@@ -1,0 +1,27 @@
+# The two commands of the README's quick start:
+#   make reproduce   set up .venv and reproduce the paper's tables (ARGS="--quick" for the short run)
+#   make test        set up .venv and run the test suite (what .ci/run calls)
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+ARGS ?=
+
+$(VENV)/.installed: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch first, pinned: the CPU wheel on this machine's disk (an open range pulls a multi-GB CUDA build)
+	$(BIN)/pip install -q "torch==2.13.0"
+	$(BIN)/pip install -q -e ".[test]"
+	touch $@
+
+.PHONY: setup reproduce test bench
+setup: $(VENV)/.installed
+
+reproduce: $(VENV)/.installed
+	$(BIN)/dtlab reproduce $(ARGS)
+
+test: $(VENV)/.installed
+	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q $(ARGS)
+
+bench: $(VENV)/.installed
+	$(BIN)/dtlab bench $(ARGS)

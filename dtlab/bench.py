@@ -1,0 +1,88 @@
+"""``dtlab bench``: speed of the hot paths, as ratios against baselines measured in the same run.
+
+* DP oracle on one full day (86,400 x 101): numba tables and value-only kernels vs a plain
+  vectorised-numpy DP (Python loop over t, numpy over SOC).
+* Per-step tables of one full day (numba) vs a vectorised-numpy region count of the primary disk.
+* Synthetic generator for one full day.
+* All five heuristics on all days of a benchmark split at once (numba, vectorised over days).
+
+Timings are the best of several repeats after a warm-up (numba compiles outside timed regions).
+This machine is shared and noisy: read the ratios, not the absolute numbers.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def best_of(fn, repeat: int = 3) -> float:
+    """Minimum wall time of ``fn()`` over ``repeat`` runs, seconds."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def numpy_primary_counts(classes: np.ndarray, radius: int, track_col: int) -> np.ndarray:
+    """Class counts in the primary disk per step with numpy only (baseline for the numba kernel)."""
+    T, W = classes.shape
+    out = np.zeros((T, 3), dtype=np.int64)
+    onehot = np.stack([(classes == k) for k in range(3)], axis=-1).astype(np.int32)
+    cum = np.concatenate([np.zeros((T, 1, 3), np.int32), np.cumsum(onehot, axis=1)], axis=1)
+    for dt in range(-radius, radius + 1):
+        h = int(np.floor(np.sqrt(radius * radius - dt * dt)))
+        lo, hi = max(track_col - h, 0), min(track_col + h, W - 1)
+        rows = np.arange(T) + dt
+        ok = (rows >= 0) & (rows < T)
+        out[ok] += cum[rows[ok], hi + 1] - cum[rows[ok], lo]
+    return out
+
+
+def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
+    """Run the benchmarks, print and return a Markdown report."""
+    from algos.dp import dp_numpy, dp_optimum, solve_dp
+    from algos.heuristics import default_rules, run_rule
+    from envs.battery import Battery
+    from envs.synthetic import DAY_STEPS, generate_scene
+    from envs.tables import compute_tables
+
+    T = 20_000 if quick else DAY_STEPS
+    rep = 2 if quick else 3
+    battery = Battery()
+    lines = [f"# dtlab bench ({'quick, ' if quick else ''}T = {T} steps, W = 201)", "", "| what | time | baseline | ratio |", "|---|---:|---:|---:|"]
+
+    generate_scene("cloud", T=500, seed=0)
+    t_gen = best_of(lambda: generate_scene("cloud", T=T, seed=1), rep)
+    scene = generate_scene("cloud", T=T, seed=1)
+    compute_tables(scene.window(0, 300))  # compile
+    t_tab = best_of(lambda: compute_tables(scene), rep)
+    t_np_counts = best_of(lambda: numpy_primary_counts(scene.classes, 27, 100), 1)
+    lines.append(f"| synthetic day (generator) | {t_gen * 1e3:.0f} ms | | |")
+    lines.append(f"| per-step tables (all capabilities, both regions) | {t_tab * 1e3:.0f} ms | numpy primary-disk counts only: {t_np_counts * 1e3:.0f} ms | {t_np_counts / t_tab:.1f}x |")
+
+    tables = compute_tables(scene)
+    best = tables.best_reward("disk")
+    solve_dp(best[:100], battery)
+    dp_optimum(best[:100], battery)
+    t_dp = best_of(lambda: solve_dp(best, battery), rep)
+    t_dpv = best_of(lambda: dp_optimum(best, battery), rep)
+    t_np = best_of(lambda: dp_numpy(best, battery), 1 if not quick else 2)
+    lines.append(f"| DP oracle, value + action tables (T x 101) | {t_dp * 1e3:.1f} ms | numpy DP: {t_np * 1e3:.0f} ms | {t_np / t_dp:.0f}x |")
+    lines.append(f"| DP oracle, optimum only | {t_dpv * 1e3:.1f} ms | numpy DP: {t_np * 1e3:.0f} ms | {t_np / t_dpv:.0f}x |")
+
+    days = [tables] + [compute_tables(generate_scene("cloud", T=T, seed=s)) for s in range(2, 2 + (2 if quick else 9))]
+    rules = list(default_rules().values())
+    for r in rules:
+        run_rule(r, days[:1], battery)
+    t_h = best_of(lambda: [run_rule(r, days, battery) for r in rules], rep)
+    lines.append(f"| 5 heuristics x {len(days)} days | {t_h * 1e3:.0f} ms | | {len(rules) * len(days) * T / t_h / 1e6:.0f} M steps/s |")
+    report = "\n".join(lines) + "\n"
+    print(report)
+    if out:
+        Path(out).write_text(report)
+    return report

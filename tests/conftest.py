@@ -1,0 +1,28 @@
+"""Shared fixtures: tiny scenes and a small geometry, so tests check against brute force quickly."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from envs.scene import Scene  # noqa: E402
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+
+def random_scene(rng: np.random.Generator, T: int, W: int, scenario: str = "cloud", p_nodata: float = 0.05, p=(0.6, 0.25, 0.15)) -> Scene:
+    """A scene of i.i.d. classes (many ties) with some no-data pixels."""
+    classes = rng.choice(3, size=(T, W), p=p).astype(np.uint8)
+    classes[rng.random((T, W)) < p_nodata] = 255
+    return Scene(classes, scenario, name=f"rand{T}x{W}")
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
