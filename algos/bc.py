@@ -1,0 +1,322 @@
+"""Behavioural cloning of the DP expert (paper Algorithm 4, Table 1).
+
+Demonstrations
+--------------
+For every training day the DP oracle (:func:`algos.dp.solve_dp`) gives the expert action
+``A*[t, SOC]``. Each ``(t, SOC)`` is kept with probability ε (``fraction``; the paper's Figure 6 spans
+0.34 % - 2.41 % of the ``T * 101`` states), balanced across the three classes: states are grouped by
+the best class in the primary disk, and each group ``k`` is kept with probability
+``p_k = min(1, ε * T * n_soc / (3 * P_k))`` (``P_k`` states in group ``k``), so each class contributes
+about a third of the ``ε * T * n_soc`` expected demonstrations (a rare class contributes all it has).
+With ``balance: false`` every state is kept with the same probability (same expected size).
+States where the decision cannot matter are not demonstrations: ``SOC < min_soc`` (sampling not
+allowed) and steps where nothing is reachable. Keeping is a Bernoulli draw per state, drawn as a
+binomial count per group and a uniform choice without replacement (the same distribution, fast).
+
+Expert labels and ties. The label is ``argmax_a D(t, SOC, a)`` of Algorithm 1. With integer rewards
+both actions are very often exactly optimal (on the synthetic days ~77 % of cloud and ~85 % of storm
+states: the value of 5 % of charge equals the reward of the marginal sample it buys, and delaying a
+sample within a run of equal targets costs nothing). :func:`algos.dp.solve_dp` breaks ties to *off*,
+which labels ~95 % of demonstrations *off* and leaves a reactive policy almost nothing to learn.
+``ties`` chooses the label of a tied state: ``off`` (the DP table as it is), ``sample``, or ``soft``
+(0.5: either action is expert; the default, chosen on validation days). All three are optimal
+experts; they differ only in which optimal action is shown.
+
+Features (``features``): ``default`` = ``[SOC / capacity, *SceneTables.scene_features()[t]]``
+(13: SOC, presence of each class in the primary disk and in the lookahead view, fraction of each
+class in both; DESIGN §2.4); ``presence`` = ``SOC / capacity`` and the 6 presence bits (7).
+
+Network and training
+--------------------
+The MLP of Table 1: ``13-32-16-8-4-1``, ReLU hidden layers, sigmoid output ``p(s) = P(sample)``.
+Loss: binary cross-entropy between ``p(s)`` and the expert action ``a* in {0, 1}``, computed on the
+pre-sigmoid logit (``BCEWithLogitsLoss``, the numerically stable form of the same loss).
+Optimiser: Adam (``lr`` 1e-3, ``weight_decay`` 0 by default), minibatches of ``batch_size``,
+reshuffled every epoch from a seeded generator. One trainer batch = one minibatch.
+
+Acting
+------
+``stochastic: true`` (the paper): ``a ~ Bernoulli(p)``. The draw of step ``t`` is a uniform ``u[t]``
+from a generator keyed by ``(eval_seed, day_seed)``, shared by all SOC levels of that step (only one
+SOC is visited per step), so ``action_table[t, s] = u[t] < p(t, s)``, reproducible per day.
+``stochastic: false``: ``action_table[t, s] = p(t, s) >= 0.5``.
+:meth:`BCPlanner.action_table` evaluates the net on all ``T * n_soc`` states in chunks; the first
+layer is split into a per-step part and a per-SOC part, so a full day takes well under a second.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from algos.base import DayInput, Planner
+from algos.dp import solve_dp
+from algos.registry import register_learned
+from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
+from envs.battery import Battery
+
+FEATURE_SETS = {"default": 13, "presence": 7}
+TABLE1_HIDDEN = (32, 16, 8, 4)
+
+
+def make_mlp(n_in: int, hidden=TABLE1_HIDDEN) -> nn.Sequential:
+    """Table 1: Linear-ReLU blocks of widths ``hidden`` and a 1-unit output (logit; sigmoid applied by callers)."""
+    layers: list[nn.Module] = []
+    d = n_in
+    for h in hidden:
+        layers += [nn.Linear(d, int(h)), nn.ReLU()]
+        d = int(h)
+    layers.append(nn.Linear(d, 1))
+    return nn.Sequential(*layers)
+
+
+def step_features(tables, features: str) -> np.ndarray:
+    """``(T, F - 1) float32``: the SOC-free part of the feature vector at every step."""
+    if features == "default":
+        return tables.scene_features()
+    if features == "presence":
+        return np.concatenate([tables.primary_presence, tables.lookahead_presence], axis=1).astype(np.float32)
+    raise ValueError(f"unknown feature set {features!r}; expected one of {sorted(FEATURE_SETS)}")
+
+
+def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng: np.random.Generator,
+                   ties: str = "soft"):
+    """Algorithm 4's dataset for one day: ``(t (M,) int64, soc (M,) int64, label (M,) float32)``.
+
+    See the module docstring for the keep rule. ``label`` is the DP expert's action
+    ``argmax_a D(t, SOC, a)``; where both actions are optimal (``D`` tied) it is 0 (``ties: off``,
+    the tie rule of :func:`algos.dp.solve_dp`), 1 (``sample``) or 0.5 (``soft``).
+    """
+    sol = solve_dp(tables.best_reward("disk"), battery)
+    cls = tables.best_class["disk"]
+    T, n_soc = sol.action.shape
+    n_allowed = n_soc - battery.min_soc
+    groups = [np.flatnonzero(cls == k) for k in range(3)]
+    sizes = np.array([len(g) * n_allowed for g in groups], dtype=np.int64)
+    want = fraction * T * n_soc
+    if balance:
+        p = np.where(sizes > 0, np.minimum(1.0, want / 3.0 / np.maximum(sizes, 1)), 0.0)
+    else:
+        p = np.full(3, min(1.0, want / max(sizes.sum(), 1)))
+    ts, ss = [], []
+    for k in range(3):
+        if sizes[k] == 0 or p[k] <= 0:
+            continue
+        m = int(rng.binomial(sizes[k], p[k]))
+        idx = rng.choice(sizes[k], size=m, replace=False)
+        ts.append(groups[k][idx // n_allowed])
+        ss.append(battery.min_soc + idx % n_allowed)
+    t = (np.concatenate(ts) if ts else np.zeros(0, np.int64)).astype(np.int64)
+    s = (np.concatenate(ss) if ss else np.zeros(0, np.int64)).astype(np.int64)
+    V, b = sol.value, battery
+    d_off = V[t + 1, np.minimum(b.capacity, s + b.recharge)]
+    d_on = sol.best_reward[t] + V[t + 1, np.minimum(b.capacity, s - b.sample_cost + b.recharge)]
+    tie_value = {"off": 0.0, "sample": 1.0, "soft": 0.5}[ties]
+    label = np.where(d_on > d_off, 1.0, np.where(d_on == d_off, tie_value, 0.0)).astype(np.float32)
+    return t, s, label
+
+
+def _uniforms(eval_seed: int, day_seed: int, T: int) -> np.ndarray:
+    return np.random.default_rng([int(eval_seed) & 0xFFFFFFFF, int(day_seed) & 0xFFFFFFFF, 0xBC]).random(T)
+
+
+class BCPlanner(Planner):
+    """The cloned policy: MLP logits on every ``(t, SOC)``, acting stochastically or by ``p >= 0.5``."""
+
+    capability = "disk"
+    name = "bc"
+
+    def __init__(self, net: nn.Sequential, features: str = "default", stochastic: bool = True, eval_seed: int = 0,
+                 capacity: int = 100, chunk: int = 256, meta: dict | None = None):
+        self.net = net.eval()
+        self.features = features
+        self.stochastic = bool(stochastic)
+        self.eval_seed = int(eval_seed)
+        self.capacity = int(capacity)
+        self.chunk = int(chunk)
+        self.meta = dict(meta or {})
+        self._lin = [m for m in net if isinstance(m, nn.Linear)]
+
+    @torch.no_grad()
+    def logits(self, tables, n_soc: int) -> np.ndarray:
+        """``(T, n_soc) float32``: the net's logit at every ``(t, SOC)``."""
+        f = torch.from_numpy(np.ascontiguousarray(step_features(tables, self.features)))
+        lin = [(m.weight.detach().float().T.contiguous(), m.bias.detach().float()) for m in self._lin]
+        W1, b1 = lin[0]
+        A = torch.addmm(b1, f, W1[1:])  # (T, H1): per-step part of layer 1
+        soc = torch.arange(n_soc, dtype=torch.float32) / self.capacity
+        S = soc[:, None] * W1[0]  # (n_soc, H1): per-SOC part of layer 1
+        T, H1 = A.shape
+        out = torch.empty(T, n_soc)
+        for i in range(0, T, self.chunk):
+            h = (A[i : i + self.chunk, None, :] + S).clamp_(min=0).view(-1, H1)
+            for W, b in lin[1:-1]:
+                h = torch.addmm(b, h, W).clamp_(min=0)
+            W, b = lin[-1]
+            out[i : i + self.chunk] = torch.addmm(b, h, W).view(-1, n_soc)
+        return out.numpy()
+
+    def probabilities(self, tables, n_soc: int) -> np.ndarray:
+        """``(T, n_soc) float32``: ``p(sample)`` at every state."""
+        z = self.logits(tables, n_soc)
+        return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
+
+    def action_table(self, day: DayInput) -> np.ndarray:
+        if day.battery.capacity != self.capacity:
+            raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {day.battery.capacity}")
+        z = self.logits(day.tables, day.battery.n_soc)
+        if not self.stochastic:
+            return (z >= 0).astype(np.int8)
+        u = _uniforms(self.eval_seed, day.day_seed, z.shape[0])
+        with np.errstate(divide="ignore"):
+            thr = (np.log(u) - np.log1p(-u)).astype(np.float32)  # u < sigmoid(z)  <=>  logit(u) < z
+        return (z > thr[:, None]).astype(np.int8)
+
+    def save(self, path: str | Path) -> None:
+        """Write a torch file: weights, widths, features, acting mode, seed."""
+        hidden = [m.out_features for m in self._lin[:-1]]
+        blob = {"method": "bc", "state_dict": self.net.state_dict(), "n_in": self._lin[0].in_features, "hidden": hidden,
+                "features": self.features, "stochastic": self.stochastic, "eval_seed": self.eval_seed,
+                "capacity": self.capacity, "meta": self.meta}
+        buf = io.BytesIO()
+        torch.save(blob, buf)
+        Path(path).write_bytes(buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path, stochastic: bool | None = None) -> "BCPlanner":
+        """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
+        path = Path(path)
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+            if not isinstance(blob, dict) or blob.get("method") != "bc":
+                raise ValueError(f"method {blob.get('method') if isinstance(blob, dict) else None!r}")
+            net = make_mlp(int(blob["n_in"]), blob["hidden"])
+            net.load_state_dict(blob["state_dict"])
+        except Exception as exc:  # noqa: BLE001 - one clear line for any unreadable file
+            raise ValueError(f"{path}: not a BC model file ({type(exc).__name__}: {exc})") from None
+        st = blob["stochastic"] if stochastic is None else stochastic
+        return cls(net, blob["features"], st, blob["eval_seed"], blob["capacity"], meta=blob.get("meta"))
+
+
+@register_learned("bc")
+def _load_bc(path: Path) -> Planner:
+    return BCPlanner.load(path)
+
+
+BC_PARAMS: dict[str, Field] = {
+    "fraction": Field(float, 0.01, min=0.0, max=1.0, doc="ε: probability of keeping a (t, SOC) state"),
+    "balance": Field(bool, True, doc="balance demonstrations across the three classes"),
+    "ties": Field(str, "soft", choices=("off", "sample", "soft"), doc="expert label where both actions are optimal"),
+    "features": Field(str, "default", choices=tuple(FEATURE_SETS), doc="feature set"),
+    "hidden": Field(list, list(TABLE1_HIDDEN), doc="hidden widths (Table 1: 32, 16, 8, 4)"),
+    "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
+    "weight_decay": Field(float, 0.0, min=0.0, doc="Adam weight decay"),
+    "batch_size": Field(int, 512, min=1, doc="minibatch size"),
+    "epochs": Field(int, 10, min=1, doc="passes over the demonstrations"),
+    "stochastic": Field(bool, True, doc="act a ~ Bernoulli(p) (paper) or p >= 0.5"),
+    "eval_seed": Field(int, 0, doc="key of the per-step uniforms of stochastic acting"),
+}
+
+
+class BCLearner(Learner):
+    """Algorithm 4 under the trainer loop: the data source is the demonstration set, in minibatches."""
+
+    name = "bc"
+    model_suffix = ".pt"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        p = self.p = dict(params)
+        hidden = p["hidden"]
+        if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
+            raise ValueError(f"bc.params.hidden: expected a non-empty list of positive ints, got {hidden!r}")
+        self.battery = ctx.battery
+        self.ctx = ctx
+        t0 = time.perf_counter()
+        self.X, self.y, self.stats = self._dataset(ctx)
+        self.dataset_s = time.perf_counter() - t0
+        if self.X.shape[0] == 0:
+            raise ValueError("bc: the demonstration set is empty (fraction too small or no reachable targets)")
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(ctx.seed)
+            self.net = make_mlp(self.X.shape[1], hidden)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
+        self.loss_fn = nn.BCEWithLogitsLoss()
+        self.per_epoch = (self.X.shape[0] + p["batch_size"] - 1) // p["batch_size"]
+        self.total_batches = self.per_epoch * p["epochs"]
+        self.pos = 0
+
+    def _dataset(self, ctx: TrainContext):
+        p, b = self.p, ctx.battery
+        rng = np.random.default_rng([ctx.seed, 0xB0C])
+        Xs, ys = [], []
+        counts = np.zeros(3, dtype=np.int64)
+        total_states = 0
+        for i, d in enumerate(ctx.train_days):
+            tb = day_input(d, b, i).tables
+            t, s, a = demonstrations(tb, b, p["fraction"], p["balance"], rng, p["ties"])
+            f = step_features(tb, p["features"])[t]
+            Xs.append(np.concatenate([(s / b.capacity).astype(np.float32)[:, None], f], axis=1))
+            ys.append(a.astype(np.float32))
+            counts += np.bincount(tb.best_class["disk"][t], minlength=3)[:3]
+            total_states += tb.T * b.n_soc
+        X = torch.from_numpy(np.concatenate(Xs))
+        y = torch.from_numpy(np.concatenate(ys))
+        stats = {"demonstrations": int(X.shape[0]), "share_of_states": float(X.shape[0] / max(total_states, 1)),
+                 "per_class": counts.tolist(), "share_sample": float(y.mean()) if len(y) else 0.0}
+        return X, y, stats
+
+    def batches(self):
+        bs, M = self.p["batch_size"], self.X.shape[0]
+        k = self.pos
+        while k < self.total_batches:
+            epoch, j = divmod(k, self.per_epoch)
+            g = torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch)
+            perm = torch.randperm(M, generator=g)
+            for jj in range(j, self.per_epoch):
+                idx = perm[jj * bs : (jj + 1) * bs]
+                yield {"unit": k, "epoch": epoch, "idx": idx}
+                k += 1
+
+    def update(self, batch) -> dict:
+        idx = batch["idx"]
+        self.net.train()
+        logit = self.net(self.X[idx]).squeeze(-1)
+        loss = self.loss_fn(logit, self.y[idx])
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        self.pos = batch["unit"] + 1
+        with torch.no_grad():
+            acc = ((logit >= 0).float() == (self.y[idx] >= 0.5).float()).float().mean()
+        return {"epoch": batch["epoch"], "loss": float(loss.detach()), "accuracy": float(acc)}
+
+    def frames(self, batch) -> int:
+        return int(batch["idx"].numel())
+
+    def planner(self) -> BCPlanner:
+        net = copy.deepcopy(self.net).eval()
+        return BCPlanner(net, self.p["features"], self.p["stochastic"], self.p["eval_seed"], self.battery.capacity,
+                         meta={**self.p, "pos": self.pos, **self.stats})
+
+    def state_dict(self) -> dict:
+        return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.opt.load_state_dict(state["opt"])
+        self.pos = int(state["pos"])
+
+    def summary(self) -> dict:
+        return {**self.stats, "dataset_s": round(self.dataset_s, 3), "epochs": self.p["epochs"],
+                "minibatches_per_epoch": self.per_epoch}
+
+
+@register_learner("bc", params=BC_PARAMS)
+def _make_bc(params: dict, ctx: TrainContext) -> Learner:
+    return BCLearner(params, ctx)

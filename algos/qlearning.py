@@ -1,0 +1,523 @@
+"""Tabular Q-learning (paper Section 3.3): the DP-inspired backward sweep (Algorithm 3) and the
+ε-greedy forward variant (Algorithm 2).
+
+State and actions
+-----------------
+The state is ``i = SOC * 64 + qbits[t]`` (``SOC in 0..capacity``, ``qbits`` = presence of each class
+in the primary disk, bits 0-2, and in the lookahead view, bits 3-5): ``101 * 64 = 6464`` states.
+Actions are ``0`` off and ``1`` sample. The Q-table is ``(n_soc * 64, 2) float64``.
+
+Environment response (the same as :func:`algos.evaluate.replay`): a sample at step ``t`` is possible
+only when ``SOC >= min_soc``; it earns ``best_reward[t]`` (the best class in the primary disk) and
+``SOC' = min(C, SOC - cost + recharge)``. Where nothing is reachable (``best_class[t] = -1``) the
+sample action acts as *off* (reward 0, ``SOC' = min(C, SOC + recharge)``), as in the replay. After a
+day's last step (or step ``first_n - 1`` when training on the first ``N`` states) the episode ends:
+the target is the reward alone.
+
+Update rule (2): ``Q(s,a) <- Q(s,a) + α_n (r + γ max_a' Q(s',a') - Q(s,a))`` where the max runs over
+the actions allowed at ``s'``. Step size: ``constant`` (``α_n = α``, the paper's 0.4) or ``1/n``
+(``α_n = 1/n`` for the n-th update of ``(s,a)``: Q becomes the running mean of its targets; DESIGN
+§2.4.1 reports that the constant step makes the table a snapshot of the last steps swept).
+
+Algorithm 3 (:func:`sweep_day`): for ``t = T-1 .. 0``, for ``SOC = 0 .. C`` (ascending), for
+``a = off, sample`` (sample skipped where ``SOC < min_soc``): one update. Training days are swept one
+after the other (``pooled``), or one Q-table is trained per day and the best on validation kept
+(``per_day``: the paper trained one model per dataset and used the best).
+
+Algorithm 2 (:func:`egreedy_episode` on the tables, or through the batched torchrl env): forward in
+time from the start SOC, ``a`` random with probability ε else greedy, one update per step.
+
+States never visited in training
+--------------------------------
+A state counts as visited when every allowed action was updated at least once. The greedy policy
+at an unvisited state follows ``unvisited``:
+
+* ``nearest`` (default): the decision of the visited state with the same 6 bits at the nearest SOC
+  (ties to the lower SOC; only SOCs where sampling is allowed are used for SOCs where it is); when
+  the bit pattern was never visited at any SOC, sample iff the high class (bit 2) is in the primary
+  disk.
+* ``off``: never sample there (the paper's zero-initialised table: ties go to *off*).
+
+The backward sweep visits every SOC of every bit pattern it meets, so there only unseen bit
+patterns are unvisited; :meth:`QTablePlanner.coverage` counts them on any day (reported in
+``summary.json`` for the validation days).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+
+from algos.base import DayInput, Planner
+from algos.registry import register_learned
+from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
+from envs.battery import Battery
+
+N_BITS = 64
+STEP_SIZES = ("constant", "1/n")
+UNVISITED = ("nearest", "off")
+
+
+# ----------------------------------------------------------------------------------------------
+# kernels
+# ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def sweep_day(Q, N, qbits, cls, rewards, T, capacity, cost, recharge, min_soc, alpha, gamma, harmonic):
+    """Algorithm 3 over steps ``T-1 .. 0`` of one day, in place on ``Q`` and ``N``.
+
+    Args:
+        Q: ``(n_soc * 64, 2) float64`` Q-table.
+        N: ``(n_soc * 64, 2) int64`` update counts.
+        qbits: ``(>= T,) int64`` state bits per step.
+        cls: ``(>= T,) int8`` class a sample takes (``-1``: nothing reachable).
+        rewards: ``(3,) int64`` class rewards.
+        T: steps swept (the episode ends after step ``T - 1``).
+        alpha, gamma: step size (when not ``harmonic``) and discount.
+        harmonic: use ``1/n`` step sizes.
+    Returns:
+        ``(updates, mean |TD error|)``.
+    """
+    S = capacity + 1
+    updates = 0
+    td_sum = 0.0
+    for t in range(T - 1, -1, -1):
+        b = qbits[t]
+        last = t == T - 1
+        bn = 0 if last else qbits[t + 1]
+        k = cls[t]
+        for s in range(S):
+            i = s * N_BITS + b
+            for a in range(2):
+                if a == 1 and s < min_soc:
+                    continue
+                if a == 1 and k >= 0:
+                    r = rewards[k]
+                    s2 = min(capacity, s - cost + recharge)
+                else:
+                    r = 0
+                    s2 = min(capacity, s + recharge)
+                if last:
+                    target = float(r)
+                else:
+                    j = s2 * N_BITS + bn
+                    q = Q[j, 0]
+                    if s2 >= min_soc and Q[j, 1] > q:
+                        q = Q[j, 1]
+                    target = r + gamma * q
+                n = N[i, a] + 1
+                N[i, a] = n
+                step = 1.0 / n if harmonic else alpha
+                d = target - Q[i, a]
+                Q[i, a] += step * d
+                td_sum += abs(d)
+                updates += 1
+    return updates, td_sum / max(updates, 1)
+
+
+@nb.njit(cache=True)
+def egreedy_episode(Q, N, qbits, cls, rewards, T, start_soc, capacity, cost, recharge, min_soc, alpha, gamma,
+                    harmonic, epsilon, u_explore, u_action):
+    """Algorithm 2 over one day, forward from ``start_soc``, in place on ``Q`` and ``N``.
+
+    ``u_explore`` and ``u_action`` are ``(T,)`` uniforms: explore at ``t`` iff ``u_explore[t] < ε``,
+    then sample iff ``u_action[t] < 0.5`` (where sampling is allowed). Greedy ties go to *off*.
+    Returns ``(total reward collected, mean |TD error|)``.
+    """
+    soc = start_soc
+    total = 0
+    td_sum = 0.0
+    for t in range(T):
+        i = soc * N_BITS + qbits[t]
+        allowed = soc >= min_soc
+        if u_explore[t] < epsilon:
+            a = 1 if (allowed and u_action[t] < 0.5) else 0
+        else:
+            a = 1 if (allowed and Q[i, 1] > Q[i, 0]) else 0
+        k = cls[t]
+        if a == 1 and k >= 0:
+            r = rewards[k]
+            s2 = min(capacity, soc - cost + recharge)
+        else:
+            r = 0
+            s2 = min(capacity, soc + recharge)
+        if t == T - 1:
+            target = float(r)
+        else:
+            j = s2 * N_BITS + qbits[t + 1]
+            q = Q[j, 0]
+            if s2 >= min_soc and Q[j, 1] > q:
+                q = Q[j, 1]
+            target = r + gamma * q
+        n = N[i, a] + 1
+        N[i, a] = n
+        step = 1.0 / n if harmonic else alpha
+        d = target - Q[i, a]
+        Q[i, a] += step * d
+        td_sum += abs(d)
+        total += r
+        soc = s2
+    return total, td_sum / max(T, 1)
+
+
+@nb.njit(cache=True)
+def apply_transitions(Q, N, state, action, reward, next_state, next_allowed, done, alpha, gamma, harmonic):
+    """Update rule (2) for a list of transitions, in the given order (ε-greedy through the env).
+
+    ``state``/``next_state`` ``(M,) int64`` state indices, ``action`` ``(M,) int64``, ``reward``
+    ``(M,) float64``, ``next_allowed``/``done`` ``(M,) bool``. Returns mean |TD error|.
+    """
+    M = state.shape[0]
+    td_sum = 0.0
+    for m in range(M):
+        i = state[m]
+        a = action[m]
+        if done[m]:
+            target = reward[m]
+        else:
+            j = next_state[m]
+            q = Q[j, 0]
+            if next_allowed[m] and Q[j, 1] > q:
+                q = Q[j, 1]
+            target = reward[m] + gamma * q
+        n = N[i, a] + 1
+        N[i, a] = n
+        step = 1.0 / n if harmonic else alpha
+        d = target - Q[i, a]
+        Q[i, a] += step * d
+        td_sum += abs(d)
+    return td_sum / max(M, 1)
+
+
+@nb.njit(cache=True)
+def greedy_policy(Q, N, n_soc, min_soc, nearest):
+    """Per-state decision ``(n_soc * 64,) int8`` and visited mask ``(n_soc * 64,) bool``.
+
+    Visited: every allowed action updated at least once. Unvisited states follow the ``nearest``
+    rule of the module docstring (or *off* when ``nearest`` is false).
+    """
+    n_states = n_soc * N_BITS
+    pol = np.zeros(n_states, dtype=np.int8)
+    vis = np.zeros(n_states, dtype=np.bool_)
+    for s in range(n_soc):
+        for b in range(N_BITS):
+            i = s * N_BITS + b
+            v = N[i, 0] > 0 and (s < min_soc or N[i, 1] > 0)
+            vis[i] = v
+            if v and s >= min_soc and Q[i, 1] > Q[i, 0]:
+                pol[i] = 1
+    if nearest:
+        for b in range(N_BITS):
+            for s in range(min_soc, n_soc):
+                i = s * N_BITS + b
+                if vis[i]:
+                    continue
+                best = -1
+                for d in range(1, n_soc):
+                    lo = s - d
+                    hi = s + d
+                    if lo >= min_soc and vis[lo * N_BITS + b]:
+                        best = lo
+                        break
+                    if hi < n_soc and vis[hi * N_BITS + b]:
+                        best = hi
+                        break
+                if best >= 0:
+                    pol[i] = pol[best * N_BITS + b]
+                else:
+                    pol[i] = 1 if (b & 4) else 0
+    return pol, vis
+
+
+# ----------------------------------------------------------------------------------------------
+# planner
+# ----------------------------------------------------------------------------------------------
+class QTablePlanner(Planner):
+    """Greedy policy of a Q-table: ``action_table[t, s] = policy[s * 64 + qbits[t]]``."""
+
+    capability = "disk"
+
+    def __init__(self, Q: np.ndarray, N: np.ndarray, battery: Battery, unvisited: str = "nearest",
+                 name: str = "qlearning", meta: dict | None = None):
+        if unvisited not in UNVISITED:
+            raise ValueError(f"unvisited must be one of {UNVISITED}, got {unvisited!r}")
+        if Q.shape != (battery.n_soc * N_BITS, 2) or N.shape != Q.shape:
+            raise ValueError(f"Q-table must have shape ({battery.n_soc * N_BITS}, 2), got {Q.shape} / {N.shape}")
+        self.Q = np.array(Q, dtype=np.float64)
+        self.N = np.array(N, dtype=np.int64)
+        self.battery = battery
+        self.unvisited = unvisited
+        self.name = name
+        self.meta = dict(meta or {})
+        self.policy, self.visited = greedy_policy(self.Q, self.N, battery.n_soc, battery.min_soc, unvisited == "nearest")
+
+    def _check_battery(self, battery: Battery) -> None:
+        if battery.n_soc != self.battery.n_soc or battery.min_soc != self.battery.min_soc:
+            raise ValueError(f"this Q-table was trained for {self.battery.n_soc} SOC levels and min_soc "
+                             f"{self.battery.min_soc}; the day's battery has {battery.n_soc} / {battery.min_soc}")
+
+    def action_table(self, day: DayInput) -> np.ndarray:
+        self._check_battery(day.battery)
+        soc = np.arange(day.battery.n_soc, dtype=np.int64) * N_BITS
+        return self.policy[soc[None, :] + day.tables.qbits()[:, None]]
+
+    def coverage(self, tables) -> dict:
+        """Visited states of the table, and the share of a day's ``(t, SOC)`` grid that is unvisited."""
+        n_soc = self.battery.n_soc
+        vis = self.visited.reshape(n_soc, N_BITS)
+        bits = tables.qbits()
+        seen_bits = vis.any(axis=0)
+        grid_unvisited = 1.0 - vis[:, bits].mean()
+        return {
+            "visited_states": int(self.visited.sum()),
+            "states": int(self.visited.size),
+            "visited_patterns": int(seen_bits.sum()),
+            "steps_unseen_pattern": float((~seen_bits[bits]).mean()),
+            "grid_unvisited_share": float(grid_unvisited),
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write ``.npz``: Q, N, battery, unvisited rule, training metadata."""
+        b = self.battery
+        buf = io.BytesIO()
+        np.savez(buf, method=np.asarray(self.name), Q=self.Q, N=self.N, unvisited=np.asarray(self.unvisited),
+                 battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
+                 meta=np.asarray(json.dumps(self.meta)))
+        Path(path).write_bytes(buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path, expect: tuple[str, ...] = ("qlearning", "qlearning_egreedy")) -> "QTablePlanner":
+        """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                name = str(z["method"])
+                Q, N, unv, bat, meta = z["Q"], z["N"], str(z["unvisited"]), z["battery"], json.loads(str(z["meta"]))
+        except Exception as exc:  # noqa: BLE001 - any unreadable file gets one clear line
+            raise ValueError(f"{path}: not a Q-learning model file ({type(exc).__name__}: {exc})") from None
+        if name not in expect:
+            raise ValueError(f"{path}: model file is for method {name!r}, expected one of {list(expect)}")
+        battery = Battery(*(int(x) for x in bat))
+        return cls(Q, N, battery, unv, name, meta)
+
+
+@register_learned("qlearning")
+def _load_qlearning(path: Path) -> Planner:
+    return QTablePlanner.load(path)
+
+
+@register_learned("qlearning_egreedy")
+def _load_qlearning_egreedy(path: Path) -> Planner:
+    return QTablePlanner.load(path)
+
+
+# ----------------------------------------------------------------------------------------------
+# learners
+# ----------------------------------------------------------------------------------------------
+SWEEP_PARAMS: dict[str, Field] = {
+    "alpha": Field(float, 0.4, min=0.0, max=1.0, doc="constant step size (paper 0.4)"),
+    "gamma": Field(float, 0.99, min=0.0, max=1.0, doc="discount (paper 0.99)"),
+    "step_size": Field(str, "constant", choices=STEP_SIZES, doc="constant (paper) or 1/n (running mean)"),
+    "sweeps": Field(int, 1, min=1, doc="backward sweeps over the training days"),
+    "first_n": Field(int, None, nullable=True, min=1, doc="train on the first N steps of each day (Figure 5)"),
+    "mode": Field(str, "pooled", choices=("pooled", "per_day"), doc="one table over all days, or one per day (best on val)"),
+    "day_order": Field(str, "given", choices=("given", "shuffled"), doc="order of the days within a sweep"),
+    "unvisited": Field(str, "nearest", choices=UNVISITED, doc="policy at states never visited"),
+    "alpha_grid": Field(list, None, nullable=True, doc="constant step sizes to search (best on validation)"),
+}
+
+
+class _QBase(Learner):
+    """Shared state of both Q-learners: table, counts, days and position."""
+
+    model_suffix = ".npz"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        self.p = dict(params)
+        self.ctx = ctx
+        self.battery = ctx.battery
+        self.days = [day_input(d, ctx.battery, i) for i, d in enumerate(ctx.train_days)]
+        if not self.days:
+            raise ValueError(f"{self.name}: no training days")
+        self.harmonic = self.p["step_size"] == "1/n"
+        self.Q = np.zeros((self.battery.n_soc * N_BITS, 2))
+        self.N = np.zeros(self.Q.shape, dtype=np.int64)
+        self.pos = 0  # batches consumed
+
+    def planner(self) -> QTablePlanner:
+        return QTablePlanner(self.Q, self.N, self.battery, self.p["unvisited"], self.name,
+                             meta={k: v for k, v in self.p.items()})
+
+    def state_dict(self) -> dict:
+        return {"Q": self.Q.copy(), "N": self.N.copy(), "pos": self.pos, "params": dict(self.p)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.Q = np.array(state["Q"], dtype=np.float64)
+        self.N = np.array(state["N"], dtype=np.int64)
+        self.pos = int(state["pos"])
+
+    def summary(self) -> dict:
+        pl = self.planner()
+        out = {"visited_states": int(pl.visited.sum()), "states": int(pl.visited.size)}
+        if self.ctx.val_days:
+            cov = [pl.coverage(day_input(d, self.battery, i).tables) for i, d in enumerate(self.ctx.val_days)]
+            out["val_steps_unseen_pattern"] = float(np.mean([c["steps_unseen_pattern"] for c in cov]))
+            out["val_grid_unvisited_share"] = float(np.mean([c["grid_unvisited_share"] for c in cov]))
+        return out
+
+    def _day_arrays(self, d: int):
+        tb = self.days[d].tables
+        return tb.qbits(), np.ascontiguousarray(tb.best_class["disk"]), np.asarray(tb.rewards, dtype=np.int64), tb.T
+
+
+class SweepQLearner(_QBase):
+    """Algorithm 3.
+
+    One batch is one day swept once (``pooled``) or one day's whole model (``per_day``: the table is
+    reset and that day swept ``sweeps`` times). With ``alpha_grid`` the whole schedule runs once per
+    step size of the grid (the table reset between them), so the trainer's best-on-validation rule
+    performs the paper's parameter search on the validation days.
+    """
+
+    name = "qlearning"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        super().__init__(params, ctx)
+        grid = self.p["alpha_grid"]
+        if grid is not None:
+            if not grid or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and 0 < a <= 1 for a in grid):
+                raise ValueError(f"qlearning.params.alpha_grid: expected a non-empty list of numbers in (0, 1], got {grid!r}")
+            if self.harmonic:
+                raise ValueError("qlearning.params.alpha_grid applies to step_size 'constant', not '1/n'")
+        self.alphas = [float(a) for a in grid] if grid is not None else [self.p["alpha"]]
+        n = len(self.days)
+        self.per_candidate = n * self.p["sweeps"] if self.p["mode"] == "pooled" else n
+        self.total_batches = self.per_candidate * len(self.alphas)
+        self.alpha = self.alphas[0]
+
+    def _order(self, sweep: int) -> np.ndarray:
+        n = len(self.days)
+        if self.p["day_order"] == "shuffled":
+            return np.random.default_rng([self.ctx.seed, sweep]).permutation(n)
+        return np.arange(n)
+
+    def batches(self):
+        n = len(self.days)
+        for k in range(self.pos, self.total_batches):
+            c, j = divmod(k, self.per_candidate)
+            if self.p["mode"] == "pooled":
+                yield {"unit": k, "candidate": c, "sweep": j // n, "day": int(self._order(j // n)[j % n]), "reset": j == 0}
+            else:
+                yield {"unit": k, "candidate": c, "sweep": 0, "day": j, "reset": True}
+
+    def _sweep(self, d: int) -> tuple[int, float]:
+        qbits, cls, rewards, T = self._day_arrays(d)
+        if self.p["first_n"] is not None:
+            T = min(T, self.p["first_n"])
+        b = self.battery
+        return sweep_day(self.Q, self.N, qbits, cls, rewards, T, b.capacity, b.sample_cost, b.recharge, b.min_soc,
+                         self.alpha, self.p["gamma"], self.harmonic)
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        d = batch["day"]
+        self.alpha = self.alphas[batch["candidate"]]
+        if batch["reset"]:
+            self.Q[:] = 0.0
+            self.N[:] = 0
+        repeats = self.p["sweeps"] if self.p["mode"] == "per_day" else 1
+        upd, td = 0, 0.0
+        for _ in range(repeats):
+            u, td = self._sweep(d)
+            upd += u
+        batch["frames"] = int(upd)
+        self.pos = batch["unit"] + 1
+        return {"day": d, "sweep": batch["sweep"], "alpha": self.alpha, "updates": upd, "mean_abs_td": td,
+                "visited_states": int((self.N[:, 0] > 0).sum()), "update_s": time.perf_counter() - t0}
+
+    def planner(self) -> QTablePlanner:
+        meta = {**self.p, "alpha": self.alpha, "pos": self.pos}
+        return QTablePlanner(self.Q, self.N, self.battery, self.p["unvisited"], self.name, meta=meta)
+
+    def state_dict(self) -> dict:
+        return {**super().state_dict(), "alpha": self.alpha}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.alpha = float(state.get("alpha", self.alphas[0]))
+
+    def frames(self, batch) -> int:
+        return int(batch.get("frames", 0))
+
+
+@register_learner("qlearning", params=SWEEP_PARAMS)
+def _make_sweep(params: dict, ctx: TrainContext) -> Learner:
+    return SweepQLearner(params, ctx)
+
+
+EGREEDY_PARAMS: dict[str, Field] = {
+    "alpha": Field(float, 0.4, min=0.0, max=1.0, doc="constant step size (paper 0.4)"),
+    "gamma": Field(float, 0.99, min=0.0, max=1.0),
+    "step_size": Field(str, "constant", choices=STEP_SIZES),
+    "epsilon": Field(float, 0.1, min=0.0, max=1.0, doc="exploration probability"),
+    "episodes": Field(int, 4, min=1, doc="passes over the training days (each day is one episode)"),
+    "driver": Field(str, "env", choices=("env", "tables"),
+                    doc="env: the batched torchrl env (falls back to tables when it is unavailable); tables: numba"),
+    "num_envs": Field(int, 8, min=1, doc="env driver: batch size B of the torchrl env"),
+    "steps_per_batch": Field(int, 250, min=1, doc="env driver: env steps per collected batch (B * this frames)"),
+    "horizon": Field(int, 5000, nullable=True, min=1, doc="env driver: window length of an env episode (null: whole days)"),
+    "start_soc": Field(str, "random", choices=("random", "full"), doc="env driver: start SOC of an env episode"),
+    "unvisited": Field(str, "nearest", choices=UNVISITED),
+}
+
+
+class EGreedyQLearner(_QBase):
+    """Algorithm 2 (ε-greedy, forward). ``tables`` driver: one batch = one whole day as an episode,
+    run by :func:`egreedy_episode`. ``env`` driver: see :class:`EnvEGreedyQLearner`."""
+
+    name = "qlearning_egreedy"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        super().__init__(params, ctx)
+        self.total_batches = len(self.days) * self.p["episodes"]
+
+    def batches(self):
+        n = len(self.days)
+        for k in range(self.pos, self.total_batches):
+            ep = k // n
+            order = np.random.default_rng([self.ctx.seed, ep, 7]).permutation(n)
+            yield {"unit": k, "episode": ep, "day": int(order[k % n])}
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        d = batch["day"]
+        qbits, cls, rewards, T = self._day_arrays(d)
+        rng = np.random.default_rng([self.ctx.seed, batch["unit"], 11])
+        u1, u2 = rng.random(T), rng.random(T)
+        b = self.battery
+        total, td = egreedy_episode(self.Q, self.N, qbits, cls, rewards, T, b.start_soc, b.capacity, b.sample_cost,
+                                    b.recharge, b.min_soc, self.p["alpha"], self.p["gamma"], self.harmonic,
+                                    self.p["epsilon"], u1, u2)
+        batch["frames"] = int(T)
+        self.pos = batch["unit"] + 1
+        return {"day": d, "episode": batch["episode"], "episode_reward": total, "mean_abs_td": td,
+                "visited_states": int((self.N[:, 0] > 0).sum()), "update_s": time.perf_counter() - t0}
+
+    def frames(self, batch) -> int:
+        return int(batch.get("frames", 0))
+
+
+@register_learner("qlearning_egreedy", params=EGREEDY_PARAMS)
+def _make_egreedy(params: dict, ctx: TrainContext) -> Learner:
+    if params["driver"] == "env":
+        try:
+            import envs.targeting_env  # noqa: F401  (the batched torchrl env)
+        except ModuleNotFoundError:
+            params = {**params, "driver": "tables"}
+        else:
+            return EnvEGreedyQLearner(params, ctx)
+    return EGreedyQLearner(params, ctx)

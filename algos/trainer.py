@@ -1,0 +1,768 @@
+"""The one trainer loop behind every learned method (DP oracle, Q-learning, BC, DQN, PPO).
+
+Every method is trained, checkpointed, resumed, evaluated, selected and saved by the same loop,
+:class:`Trainer`; a method plugs in as a :class:`Learner`. The loop is, in full::
+
+    for batch in learner.batches():              # the method's data source
+        if budget reached: break                 # iterations / frames / seconds
+        metrics = learner.update(batch)          # one optimisation step
+        iterations += 1; frames += learner.frames(batch)
+        log(metrics)                             # metrics.csv (+ TensorBoard when installed)
+        if evaluation due:                       # every N iterations / frames / seconds
+            score = mean % of DP optimum of learner.planner() on the validation days
+            if score > best: save the planner as the model file (best on validation)
+        if checkpoint due: save checkpoint.pt    # learner.state_dict() + loop counters
+
+The Learner interface
+---------------------
+A learner is built by a factory registered under its method name with :func:`register_learner`::
+
+    @register_learner("dqn_features", params=DQN_PARAMS)   # schema of the config's ``params``
+    def make(params: dict, ctx: TrainContext) -> Learner: ...
+
+``params`` has been checked against the schema (unknown keys and wrong types are rejected) and
+filled with defaults; ``ctx`` holds the training and validation days, the battery, the seed, the
+run folder and the device. The learner implements
+
+* ``batches() -> Iterator``: its data source, **starting from its current position** (after
+  :meth:`Learner.load_state_dict` on resume). A backward sweep yields one unit of work per day, a
+  demonstration dataset yields minibatches, DQN/PPO yield the TensorDicts of a torchrl
+  ``Collector``. It may be finite (the loop then ends when it is exhausted) or infinite (then a
+  budget is required).
+* ``update(batch) -> dict[str, float]``: consume the batch (one optimisation step, or several
+  epochs over it for PPO); returns scalar metrics to log. After ``update`` returns, ``state_dict``
+  must describe a state from which ``batches()`` resumes with the *next* batch.
+* ``frames(batch) -> int``: environment transitions the batch holds (``batch.numel()`` for a
+  collector batch); the frame budget and frame-based schedules count these.
+* ``planner() -> Planner``: the current policy as an independent snapshot (later updates must not
+  change it); :meth:`Planner.save` writes it as the model file.
+* ``state_dict() / load_state_dict(state)``: everything needed to resume (parameters, optimiser,
+  replay buffer or its position, RNG states, position in the data source); saved with
+  ``torch.save``.
+* optional: ``total_batches`` (length of a finite source, for the progress bar), ``model_suffix``
+  (model file extension), ``planner_name`` (the :mod:`algos.registry` loader that reads the model
+  file back), ``summary()`` (extra facts for ``summary.json``), ``close()`` (release collectors).
+
+DQN and PPO therefore plug in unchanged: ``batches()`` iterates a ``torchrl.collectors.Collector``
+over the batched env of the training days, ``update`` runs the torchrl loss on the batch (via a
+replay buffer for DQN), ``frames`` is ``batch.numel()``, and ``planner()`` wraps the greedy network.
+
+Runs and files
+--------------
+A run folder holds ``config.json`` (resolved config), ``metrics.csv`` (one row per logged
+iteration and one per evaluation, column ``kind`` = ``train`` | ``val``), ``checkpoint.pt``, the
+model file ``model<suffix>`` (the best planner on validation, or the last one with
+``select: last``) and ``summary.json``. :func:`fit` is the single entry the CLI and the reproduce
+runner call for every method.
+
+Trainer options (the ``trainer:`` section of a method config, see :data:`TRAINER_FIELDS`):
+``max_iterations``, ``max_frames``, ``max_seconds`` (budget; the first reached stops the run),
+``eval_every``, ``eval_every_frames``, ``eval_every_seconds`` (evaluation schedule; the loop also
+evaluates once at the end), ``checkpoint_every`` (iterations; default: at every evaluation),
+``log_every``, ``select`` (``best_val`` | ``last``), ``tensorboard``.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import importlib
+import json
+import math
+import os
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Sequence
+
+import numpy as np
+
+from algos.base import DayInput, Planner
+from algos.dp import dp_optimum
+from algos.evaluate import DayResult, replay
+from envs.battery import Battery
+
+
+class ConfigError(ValueError):
+    """A config that breaks its schema (message: one line naming the key and the problem)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# config schemas
+# ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Field:
+    """One config key: its type(s), default, and optional choices / bounds.
+
+    ``kind`` is ``int``, ``float``, ``bool``, ``str``, ``list`` or ``dict``; ``float`` accepts ints;
+    ``int`` rejects bools. ``nullable`` admits ``None`` (YAML ``null``).
+    """
+
+    kind: type
+    default: Any = None
+    nullable: bool = False
+    choices: tuple | None = None
+    min: float | None = None
+    max: float | None = None
+    doc: str = ""
+
+
+def _type_ok(value: Any, kind: type) -> bool:
+    if kind is int:
+        return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if kind is float:
+        return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def check_section(given: dict | None, schema: dict[str, Field], where: str) -> dict:
+    """Validate ``given`` against ``schema`` and fill defaults; raises :class:`ConfigError` (one line)."""
+    given = {} if given is None else given
+    if not isinstance(given, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(given).__name__}")
+    unknown = sorted(set(given) - set(schema))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; expected one of {sorted(schema)}")
+    out = {}
+    for key, f in schema.items():
+        v = given.get(key, copy.deepcopy(f.default))
+        if v is None:
+            if key in given and not f.nullable:
+                raise ConfigError(f"{where}.{key}: must not be null")
+            out[key] = None
+            continue
+        if not _type_ok(v, f.kind):
+            raise ConfigError(f"{where}.{key}: expected {f.kind.__name__}, got {type(v).__name__} ({v!r})")
+        if f.kind is float:
+            v = float(v)
+        elif f.kind is int:
+            v = int(v)
+        if f.choices is not None and v not in f.choices:
+            raise ConfigError(f"{where}.{key}: {v!r} is not one of {list(f.choices)}")
+        if f.min is not None and v < f.min:
+            raise ConfigError(f"{where}.{key}: must be >= {f.min}, got {v}")
+        if f.max is not None and v > f.max:
+            raise ConfigError(f"{where}.{key}: must be <= {f.max}, got {v}")
+        out[key] = v
+    return out
+
+
+#: schema of the ``trainer:`` section of a method config
+TRAINER_FIELDS: dict[str, Field] = {
+    "max_iterations": Field(int, None, nullable=True, min=0, doc="stop after this many batches"),
+    "max_frames": Field(int, None, nullable=True, min=0, doc="stop after this many env frames"),
+    "max_seconds": Field(float, None, nullable=True, min=0, doc="stop after this much wall time (all sessions)"),
+    "eval_every": Field(int, 1, nullable=True, min=1, doc="evaluate on validation every N iterations"),
+    "eval_every_frames": Field(int, None, nullable=True, min=1, doc="... or every N frames"),
+    "eval_every_seconds": Field(float, None, nullable=True, min=0, doc="... or every S seconds"),
+    "checkpoint_every": Field(int, None, nullable=True, min=1, doc="checkpoint every N iterations (default: at each evaluation)"),
+    "log_every": Field(int, 1, min=1, doc="write a train row every N iterations"),
+    "select": Field(str, "best_val", choices=("best_val", "last"), doc="which planner becomes the model file"),
+    "tensorboard": Field(bool, True, doc="also log to TensorBoard when it is installed"),
+}
+
+#: top-level keys of a method config file
+METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description")
+
+
+# ----------------------------------------------------------------------------------------------
+# days
+# ----------------------------------------------------------------------------------------------
+def day_seed_of(day: Any, index: int = 0) -> int:
+    """The evaluation seed of a day: ``DayInput.day_seed``, a benchmark ``Day.seed``, else ``index``."""
+    for attr in ("day_seed", "seed"):
+        v = getattr(day, attr, None)
+        if isinstance(v, (int, np.integer)):
+            return int(v)
+    return int(index)
+
+
+def day_input(day: Any, battery: Battery, index: int = 0, with_scene: bool = False) -> DayInput:
+    """A :class:`DayInput` from a benchmark ``Day``, a ``DayInput`` or bare ``SceneTables``.
+
+    The scene (large) is attached only when ``with_scene`` (image-input planners).
+    """
+    if isinstance(day, DayInput):
+        if day.battery == battery and (day.scene is not None or not with_scene):
+            return day
+        scene = day.scene
+        return DayInput(day.tables, battery, day.day_seed, scene, day.name)
+    tables = getattr(day, "tables", day)
+    scene = getattr(day, "scene", None) if with_scene else None
+    name = getattr(day, "name", f"day{index}")
+    return DayInput(tables, battery, day_seed_of(day, index), scene, name)
+
+
+def day_optimum(tables, battery: Battery) -> int:
+    """DP optimum of a day from the battery's start SOC (cached in the tables' cache)."""
+    key = ("dp_optimum", battery)
+    cache = getattr(tables, "_cache", None)
+    if cache is not None and key in cache:
+        return cache[key]
+    v = int(dp_optimum(tables.best_reward("disk"), battery)[battery.start_soc])
+    if cache is not None:
+        cache[key] = v
+    return v
+
+
+def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split: str = "val") -> list[DayResult]:
+    """Replay ``planner`` on each day (the shared evaluation, :func:`algos.evaluate.replay`)."""
+    out = []
+    for i, d in enumerate(days):
+        di = day_input(d, battery, i, with_scene=planner.needs_scene)
+        action = planner.action_table(di)
+        cls = di.tables.best_class[planner.capability]
+        total, mix = replay(action, cls, di.tables.rewards, battery)
+        out.append(DayResult(planner.name, di.name, getattr(d, "split", split), total, day_optimum(di.tables, battery), mix))
+    return out
+
+
+def mean_percent(results: Sequence[DayResult]) -> float:
+    """Mean percent of the DP optimum over days (NaN for no days)."""
+    return float(np.mean([r.percent_of_optimum for r in results])) if results else float("nan")
+
+
+# ----------------------------------------------------------------------------------------------
+# learners
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class TrainContext:
+    """What a learner factory gets besides its params.
+
+    Attributes:
+        train_days / val_days: day objects (benchmark ``Day``, ``DayInput`` or ``SceneTables``);
+            use :func:`day_input` to read them uniformly. Never test days.
+        battery: the battery rule.
+        seed: the run's seed (learners derive every RNG from it).
+        run_dir: the run folder (learners may write scratch files there).
+        device: torch device string for learners that use one.
+        progress: whether progress bars are wanted.
+    """
+
+    train_days: list
+    val_days: list
+    battery: Battery
+    seed: int = 0
+    run_dir: Path | None = None
+    device: str = "cpu"
+    progress: bool = False
+
+
+class Learner(ABC):
+    """A trainable method (see the module docstring for the contract)."""
+
+    #: method name (the config's ``method``)
+    name: str = "learner"
+    #: extension of the model file the planner is saved to
+    model_suffix: str = ".pt"
+    #: length of a finite data source in batches, when known (else ``None``)
+    total_batches: int | None = None
+
+    @property
+    def planner_name(self) -> str:
+        """The :mod:`algos.registry` method that loads the model file (default: :attr:`name`)."""
+        return self.name
+
+    @abstractmethod
+    def batches(self) -> Iterator[Any]:
+        """The data source, from the learner's current position."""
+
+    @abstractmethod
+    def update(self, batch: Any) -> dict[str, float]:
+        """Consume one batch; returns scalar metrics."""
+
+    def frames(self, batch: Any) -> int:
+        """Environment transitions in ``batch`` (0 when the notion does not apply)."""
+        n = getattr(batch, "numel", None)
+        return int(n()) if callable(n) else 0
+
+    @abstractmethod
+    def planner(self) -> Planner:
+        """The current policy as an independent :class:`Planner` snapshot."""
+
+    @abstractmethod
+    def state_dict(self) -> dict:
+        """Everything needed to resume."""
+
+    @abstractmethod
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+
+    def load_planner(self, path: Path) -> Planner:
+        """Read a model file written by ``planner().save`` (via the registry loader)."""
+        from algos.registry import get_planner
+
+        return get_planner(self.planner_name, path)
+
+    def summary(self) -> dict:
+        """Extra facts for ``summary.json`` (e.g. state coverage)."""
+        return {}
+
+    def close(self) -> None:
+        """Release resources (collectors, worker processes)."""
+
+
+@dataclass
+class _Factory:
+    fn: Callable[[dict, TrainContext], Learner]
+    params: dict[str, Field] | None
+
+
+#: learner factories: method name -> factory
+LEARNERS: dict[str, _Factory] = {}
+_LEARNER_MODULES = ("algos.qlearning", "algos.bc", "algos.deep")
+
+
+def register_learner(name: str, params: dict[str, Field] | None = None):
+    """Decorator: register ``f(params, ctx) -> Learner`` as the learner of method ``name``.
+
+    ``params`` is the schema of the config's ``params:`` section; when given, the trainer validates
+    and fills it before calling ``f``. When ``None``, ``f`` receives the raw dict and must validate.
+    """
+
+    def deco(fn):
+        LEARNERS[name] = _Factory(fn, params)
+        return fn
+
+    return deco
+
+
+def _import_learners() -> None:
+    for mod in _LEARNER_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+
+
+def learner_names() -> list[str]:
+    """Every method :func:`fit` can train."""
+    _import_learners()
+    return sorted(LEARNERS)
+
+
+def learner_params(name: str) -> dict[str, Field] | None:
+    """The params schema of method ``name``."""
+    _import_learners()
+    if name not in LEARNERS:
+        raise ConfigError(f"unknown method {name!r}; trainable methods: {sorted(LEARNERS)}")
+    return LEARNERS[name].params
+
+
+def make_learner(name: str, params: dict | None, ctx: TrainContext) -> Learner:
+    """Build the learner of method ``name`` from (unvalidated) ``params``."""
+    schema = learner_params(name)
+    p = check_section(params, schema, f"{name}.params") if schema is not None else dict(params or {})
+    return LEARNERS[name].fn(p, ctx)
+
+
+def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
+    """Validate a method config ``{method?, params?, trainer?, description?}``: ``(params, trainer)``."""
+    config = {} if config is None else config
+    if not isinstance(config, dict):
+        raise ConfigError(f"config for {method!r}: expected a mapping, got {type(config).__name__}")
+    unknown = sorted(set(config) - set(METHOD_CONFIG_KEYS))
+    if unknown:
+        raise ConfigError(f"config for {method!r}: unknown key {unknown[0]!r}; expected one of {list(METHOD_CONFIG_KEYS)}")
+    if "method" in config and config["method"] != method:
+        raise ConfigError(f"config is for method {config['method']!r}, not {method!r}")
+    schema = learner_params(method)
+    params = check_section(config.get("params"), schema, f"{method}.params") if schema is not None else dict(config.get("params") or {})
+    trainer = check_section(config.get("trainer"), TRAINER_FIELDS, f"{method}.trainer")
+    return params, trainer
+
+
+# ----------------------------------------------------------------------------------------------
+# static methods: the DP oracle and the heuristics go through the same entry point
+# ----------------------------------------------------------------------------------------------
+class StaticLearner(Learner):
+    """A method without parameters (DP oracle, heuristics): "training" is nothing, or the solve.
+
+    Its data source is empty, so the loop ends at once, evaluates on validation and writes a model
+    file ``model.json`` (``{"method": name}``) that :func:`algos.registry.get_planner` accepts.
+    """
+
+    model_suffix = ".json"
+    total_batches = 0
+
+    def __init__(self, method: str):
+        self.name = method
+
+    def batches(self):
+        return iter(())
+
+    def update(self, batch):  # pragma: no cover - never called: no batches
+        return {}
+
+    def planner(self) -> Planner:
+        from algos.registry import get_planner
+
+        p = get_planner(self.name)
+        method = self.name
+
+        def save(path, _m=method):
+            Path(path).write_text(json.dumps({"method": _m}) + "\n")
+
+        p.save = save  # parameter-free: the model file names the method
+        return p
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+    def load_planner(self, path: Path) -> Planner:
+        return self.planner()
+
+
+def _static_factory(method: str):
+    def make(params: dict, ctx: TrainContext) -> Learner:
+        return StaticLearner(method)
+
+    return make
+
+
+def _register_static() -> None:
+    from algos.heuristics import HEURISTIC_NAMES
+
+    for m in ("dp", *HEURISTIC_NAMES):
+        LEARNERS.setdefault(m, _Factory(_static_factory(m), {}))
+
+
+_register_static()
+
+
+# ----------------------------------------------------------------------------------------------
+# logging
+# ----------------------------------------------------------------------------------------------
+class MetricsLog:
+    """Rows of metrics to ``metrics.csv`` (header grows when new keys appear) and TensorBoard."""
+
+    FIXED = ("kind", "iteration", "frames", "seconds")
+
+    def __init__(self, path: Path, tensorboard: bool = True, resume: bool = False):
+        self.path = path
+        self.rows: list[dict] = []
+        self.columns: list[str] = list(self.FIXED)
+        if resume and path.exists():
+            with path.open(newline="") as f:
+                r = csv.DictReader(f)
+                self.columns = list(r.fieldnames or self.FIXED)
+                self.rows = list(r)
+        elif path.exists():
+            path.unlink()
+        self.tb = None
+        if tensorboard:
+            try:
+                from torch.utils.tensorboard import SummaryWriter  # needs the tensorboard package
+
+                self.tb = SummaryWriter(str(path.parent / "tb"))
+            except ImportError:
+                self.tb = None
+
+    def truncate(self, iteration: int) -> None:
+        """Drop rows logged after ``iteration`` (a resumed run repeats them)."""
+        keep = [r for r in self.rows if int(float(r["iteration"])) <= iteration]
+        if len(keep) != len(self.rows):
+            self.rows = keep
+            self._rewrite()
+
+    def _rewrite(self) -> None:
+        tmp = self.path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, self.columns, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(self.rows)
+        os.replace(tmp, self.path)
+
+    def log(self, kind: str, iteration: int, frames: int, seconds: float, metrics: dict) -> None:
+        row = {"kind": kind, "iteration": iteration, "frames": frames, "seconds": round(seconds, 4)}
+        for k, v in metrics.items():
+            row[k] = float(v) if isinstance(v, (int, float, np.integer, np.floating)) else v
+        new = [k for k in row if k not in self.columns]
+        self.rows.append(row)
+        if new or not self.path.exists():
+            self.columns += new
+            self._rewrite()
+        else:
+            with self.path.open("a", newline="") as f:
+                csv.DictWriter(f, self.columns, extrasaction="ignore").writerow(row)
+        if self.tb is not None:
+            for k, v in metrics.items():
+                if isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(float(v)):
+                    self.tb.add_scalar(f"{kind}/{k}", float(v), iteration)
+
+    def close(self) -> None:
+        if self.tb is not None:
+            self.tb.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# the loop
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class LoopState:
+    """Counters of the loop (saved in the checkpoint)."""
+
+    iterations: int = 0
+    frames: int = 0
+    seconds: float = 0.0
+    best_score: float = -math.inf
+    best_iteration: int = -1
+    last_eval_iteration: int = -1
+    last_eval_frames: int = 0
+    last_eval_seconds: float = 0.0
+    last_ckpt_iteration: int = 0
+    evaluations: int = 0
+    stopped_by: str = ""
+    history: list = field(default_factory=list)  # (iteration, frames, val score)
+
+
+class Trainer:
+    """Runs one :class:`Learner` under a trainer config (see :data:`TRAINER_FIELDS`)."""
+
+    def __init__(self, learner: Learner, val_days: Sequence[Any], battery: Battery, run_dir: str | Path,
+                 trainer_config: dict | None = None, progress: bool = False, resume: bool = False,
+                 meta: dict | None = None):
+        self.learner = learner
+        self.val_days = list(val_days)
+        self.battery = battery
+        self.run_dir = Path(run_dir)
+        self.cfg = check_section(trainer_config, TRAINER_FIELDS, "trainer")
+        self.progress = progress
+        self.resume = resume
+        self.meta = meta or {}
+        self.state = LoopState()
+        self.model_path = self.run_dir / f"model{learner.model_suffix}"
+        self.checkpoint_path = self.run_dir / "checkpoint.pt"
+
+    # -- persistence --
+    def save_checkpoint(self) -> None:
+        import torch
+
+        blob = {"trainer": self.state.__dict__, "learner": self.learner.state_dict(), "method": self.learner.name,
+                "meta": self.meta}
+        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
+        torch.save(blob, tmp)
+        os.replace(tmp, self.checkpoint_path)
+        self.state.last_ckpt_iteration = self.state.iterations
+
+    def load_checkpoint(self) -> bool:
+        """Restore from ``checkpoint.pt`` when it exists; returns whether it did."""
+        import torch
+
+        if not self.checkpoint_path.exists():
+            return False
+        blob = torch.load(self.checkpoint_path, map_location="cpu", weights_only=False)
+        if blob.get("method") != self.learner.name:
+            raise ConfigError(f"checkpoint {self.checkpoint_path} is for method {blob.get('method')!r}, not {self.learner.name!r}")
+        self.learner.load_state_dict(blob["learner"])
+        self.state = LoopState(**blob["trainer"])
+        return True
+
+    def _save_model(self, planner: Planner) -> None:
+        tmp = self.model_path.with_name(self.model_path.stem + ".tmp" + self.model_path.suffix)
+        planner.save(tmp)
+        os.replace(tmp, self.model_path)
+
+    # -- schedule --
+    def _budget_hit(self) -> str:
+        c, s = self.cfg, self.state
+        if c["max_iterations"] is not None and s.iterations >= c["max_iterations"]:
+            return "iterations"
+        if c["max_frames"] is not None and s.frames >= c["max_frames"]:
+            return "frames"
+        if c["max_seconds"] is not None and s.seconds >= c["max_seconds"]:
+            return "seconds"
+        return ""
+
+    def _eval_due(self) -> bool:
+        c, s = self.cfg, self.state
+        if c["eval_every"] is not None and s.iterations - max(s.last_eval_iteration, 0) >= c["eval_every"]:
+            return True
+        if c["eval_every_frames"] is not None and s.frames - s.last_eval_frames >= c["eval_every_frames"]:
+            return True
+        if c["eval_every_seconds"] is not None and s.seconds - s.last_eval_seconds >= c["eval_every_seconds"]:
+            return True
+        return False
+
+    def _ckpt_due(self, evaluated: bool) -> bool:
+        every = self.cfg["checkpoint_every"]
+        if every is None:
+            return evaluated
+        return self.state.iterations - self.state.last_ckpt_iteration >= every
+
+    # -- evaluation --
+    def evaluate(self) -> float:
+        """Mean percent of the DP optimum on the validation days; keeps the best planner."""
+        s = self.state
+        planner = self.learner.planner()
+        t0 = time.perf_counter()
+        results = evaluate_days(planner, self.val_days, self.battery, "val")
+        score = mean_percent(results)
+        dt = time.perf_counter() - t0
+        s.last_eval_iteration, s.last_eval_frames, s.last_eval_seconds = s.iterations, s.frames, s.seconds
+        s.evaluations += 1
+        s.history.append((s.iterations, s.frames, score))
+        metrics = {"val_percent": score, "eval_s": dt}
+        if results:
+            metrics["val_min_percent"] = float(min(r.percent_of_optimum for r in results))
+        select_last = self.cfg["select"] == "last" or not self.val_days
+        if select_last or score > s.best_score:
+            s.best_score, s.best_iteration = (score if results else s.best_score), s.iterations
+            self._save_model(planner)
+        metrics["best_val_percent"] = s.best_score
+        self.log.log("val", s.iterations, s.frames, s.seconds, metrics)
+        return score
+
+    # -- run --
+    def run(self) -> Path:
+        """Train until the budget or the data source ends; returns the model file path."""
+        from tqdm.auto import tqdm
+
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        resumed = self.load_checkpoint() if self.resume else False
+        if not resumed and self.checkpoint_path.exists():
+            self.checkpoint_path.unlink()
+        self.log = MetricsLog(self.run_dir / "metrics.csv", self.cfg["tensorboard"], resume=resumed)
+        if resumed:
+            self.log.truncate(self.state.iterations)
+        c, s, L = self.cfg, self.state, self.learner
+        finite = L.total_batches is not None
+        if not finite and all(c[k] is None for k in ("max_iterations", "max_frames", "max_seconds")):
+            raise ConfigError(f"{L.name}: its data source is unbounded; set trainer.max_iterations, max_frames or max_seconds")
+        unit, total = self._progress_unit()
+        bar = tqdm(total=total, initial=self._progress_value(unit), desc=f"train {L.name}", unit=unit,
+                   disable=not self.progress, leave=False, dynamic_ncols=True)
+        s.stopped_by = ""
+        t_start = time.perf_counter() - s.seconds
+        try:
+            it = iter(L.batches())
+            while True:
+                s.seconds = time.perf_counter() - t_start
+                hit = self._budget_hit()
+                if hit:
+                    s.stopped_by = hit
+                    break
+                try:
+                    batch = next(it)
+                except StopIteration:
+                    s.stopped_by = "data"
+                    break
+                before = self._progress_value(unit)
+                metrics = L.update(batch)
+                s.iterations += 1
+                s.frames += int(L.frames(batch))
+                s.seconds = time.perf_counter() - t_start
+                if s.iterations % c["log_every"] == 0:
+                    self.log.log("train", s.iterations, s.frames, s.seconds, metrics or {})
+                evaluated = False
+                if self._eval_due():
+                    self.evaluate()
+                    evaluated = True
+                    bar.set_postfix(val=f"{s.history[-1][2]:.2f}%", best=f"{s.best_score:.2f}%")
+                if self._ckpt_due(evaluated):
+                    self.save_checkpoint()
+                bar.update(self._progress_value(unit) - before)
+            s.seconds = time.perf_counter() - t_start
+            if s.last_eval_iteration != s.iterations or not self.model_path.exists():
+                self.evaluate()
+            self.save_checkpoint()
+        except KeyboardInterrupt:
+            s.seconds = time.perf_counter() - t_start
+            s.stopped_by = "interrupted"
+            self.save_checkpoint()
+            raise
+        finally:
+            bar.close()
+            self.log.close()
+            L.close()
+        self._write_summary()
+        return self.model_path
+
+    def _progress_unit(self) -> tuple[str, float | None]:
+        c, L = self.cfg, self.learner
+        if c["max_iterations"] is not None or (L.total_batches is not None and c["max_frames"] is None and c["max_seconds"] is None):
+            n = [x for x in (c["max_iterations"], L.total_batches) if x is not None]
+            return "it", min(n) if n else None
+        if c["max_frames"] is not None:
+            return "frames", c["max_frames"]
+        if c["max_seconds"] is not None:
+            return "s", c["max_seconds"]
+        return "it", L.total_batches
+
+    def _progress_value(self, unit: str) -> float:
+        s = self.state
+        return {"it": s.iterations, "frames": s.frames, "s": round(s.seconds, 1)}[unit]
+
+    def _write_summary(self) -> None:
+        s = self.state
+        summ = {
+            "method": self.learner.name,
+            **self.meta,
+            "iterations": s.iterations,
+            "frames": s.frames,
+            "seconds": round(s.seconds, 3),
+            "stopped_by": s.stopped_by,
+            "evaluations": s.evaluations,
+            "best_val_percent": None if not math.isfinite(s.best_score) else s.best_score,
+            "best_iteration": s.best_iteration,
+            "select": "last" if not self.val_days else self.cfg["select"],
+            "model_path": str(self.model_path),
+            **{f"learner_{k}": v for k, v in self.learner.summary().items()},
+        }
+        (self.run_dir / "summary.json").write_text(json.dumps(summ, indent=2, default=_jsonable) + "\n")
+
+
+def _jsonable(x):
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)
+
+
+# ----------------------------------------------------------------------------------------------
+# the single entry
+# ----------------------------------------------------------------------------------------------
+def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_days: Sequence[Any], run_dir: str | Path,
+        battery: Battery | None = None, seed: int = 0, progress: bool = False, resume: bool = False,
+        device: str = "cpu") -> tuple[Planner, Path]:
+    """Train ``method_name`` with ``config`` on ``train_days``, selecting on ``val_days``.
+
+    Args:
+        method_name: a name of :func:`learner_names` (``qlearning``, ``qlearning_egreedy``, ``bc``,
+            ``dqn_features`` ..., and the parameter-free ``dp`` and heuristics).
+        config: the method config ``{method?, params?, trainer?, description?}`` (e.g. a parsed
+            ``configs/methods/*.yaml``); validated, unknown keys and wrong types raise
+            :class:`ConfigError`.
+        train_days / val_days: benchmark ``Day`` objects (or ``DayInput`` / ``SceneTables``).
+        run_dir: run folder (created); holds the config, metrics, checkpoint, model and summary.
+        battery: battery rule (default :class:`Battery()`).
+        seed: seed of every random choice of the learner.
+        progress: show a tqdm progress bar.
+        resume: continue from ``run_dir/checkpoint.pt`` when it exists.
+        device: torch device for learners that use one.
+
+    Returns:
+        ``(planner, model_path)``: the selected planner (best on validation, read back from the
+        model file, so it is exactly what ``dtlab solve --model model_path`` uses) and its file.
+    """
+    battery = battery or Battery()
+    params, tcfg = split_config(method_name, config)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress)
+    resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed),
+                "battery": battery.__dict__, "train_days": [day_input(d, battery, i).name for i, d in enumerate(train_days)],
+                "val_days": [day_input(d, battery, i).name for i, d in enumerate(val_days)]}
+    (run_dir / "config.json").write_text(json.dumps(resolved, indent=2, default=_jsonable) + "\n")
+    learner = LEARNERS[method_name].fn(params, ctx)
+    trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)})
+    model_path = trainer.run()
+    return learner.load_planner(model_path), model_path
