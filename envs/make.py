@@ -267,9 +267,15 @@ def check_observations(observations) -> tuple[str, ...]:
 
 
 def check_horizon(pool: ScenePool, mode: str, horizon) -> int | None:
-    """Validate the train-mode window length (``None`` = whole days); ValueError if longer than a day."""
+    """Validate the train-mode window length; ValueError if longer than a day.
+
+    ``None`` = whole days; ``"auto"`` = ``DEFAULT_HORIZON`` (1000) steps or the shortest day if
+    that is shorter; an int = exactly that many steps (it must fit in every day).
+    """
     if mode == "eval" or horizon is None:
         return None
+    if horizon == "auto":
+        return int(min(DEFAULT_HORIZON, pool.lengths.min()))
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
         raise ValueError(f"horizon must be a positive integer number of steps or None, got {horizon!r}")
     shortest = int(pool.lengths.min())
@@ -309,7 +315,7 @@ def make_env(
     split: str | None = None,
     quick: bool = False,
     days: Sequence | None = None,
-    horizon: int | None = DEFAULT_HORIZON,
+    horizon: int | str | None = "auto",
     start_soc=None,
     observations: Sequence[str] = DEFAULT_OBSERVATIONS,
     capability: str = "disk",
@@ -333,7 +339,8 @@ def make_env(
         quick: use the small quick benchmark (fast; for tests and smoke runs).
         days: explicit pool instead of the benchmark: Scenes, SceneTables, (Scene, SceneTables)
             pairs or benchmark Days.
-        horizon: train-mode window length in steps (default 1000); ``None`` = whole days.
+        horizon: train-mode window length in steps; ``"auto"`` (default) = 1000 or the shortest
+            day if shorter; ``None`` = whole days; an explicit int longer than a day is an error.
         start_soc: train-mode start SOC: ``None`` (battery start, 100), an int, ``"random"``
             (uniform 0..capacity) or an inclusive ``(lo, hi)`` range.
         observations: which observation keys to produce (subset of ``OBSERVATION_KEYS``).

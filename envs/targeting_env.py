@@ -40,7 +40,6 @@ from torchrl.envs import EnvBase
 
 from envs.battery import Battery
 from envs.make import (
-    DEFAULT_HORIZON,
     DEFAULT_OBSERVATIONS,
     MODES,
     N_QBITS,
@@ -97,7 +96,7 @@ class DynamicTargetingEnv(EnvBase):
         batch_size: ``B`` (int or ``[B]``); train default 1, eval must equal (default) ``D``.
         device: torch device of tables, state and outputs.
         mode: ``"train"`` | ``"eval"``.
-        horizon: train-mode window length in steps; ``None`` = whole days.
+        horizon: train-mode window length in steps; ``"auto"`` = min(1000, shortest day); ``None`` = whole days.
         start_soc: train-mode start SOC: ``None`` (battery start), int, ``"random"`` or ``(lo, hi)``.
         observations: keys to produce (see table).
         battery: battery rule (default :class:`Battery()`).
@@ -115,7 +114,7 @@ class DynamicTargetingEnv(EnvBase):
         batch_size=None,
         device="cpu",
         mode: str = "train",
-        horizon: int | None = DEFAULT_HORIZON,
+        horizon: int | str | None = "auto",
         start_soc=None,
         observations: Sequence[str] = DEFAULT_OBSERVATIONS,
         battery: Battery | None = None,
