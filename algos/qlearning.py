@@ -467,10 +467,10 @@ EGREEDY_PARAMS: dict[str, Field] = {
     "episodes": Field(int, 4, min=1, doc="passes over the training days (each day is one episode)"),
     "driver": Field(str, "env", choices=("env", "tables"),
                     doc="env: the batched torchrl env (falls back to tables when it is unavailable); tables: numba"),
-    "num_envs": Field(int, 8, min=1, doc="env driver: batch size B of the torchrl env"),
+    "num_envs": Field(int, 32, min=1, doc="env driver: batch size B of the torchrl env"),
     "steps_per_batch": Field(int, 250, min=1, doc="env driver: env steps per collected batch (B * this frames)"),
     "horizon": Field(int, 5000, nullable=True, min=1, doc="env driver: window length of an env episode (null: whole days)"),
-    "start_soc": Field(str, "random", choices=("random", "full"), doc="env driver: start SOC of an env episode"),
+    "start_soc": Field(str, "full", choices=("random", "full"), doc="env driver: start SOC of an env episode (full = S0)"),
     "unvisited": Field(str, "nearest", choices=UNVISITED),
 }
 
@@ -509,6 +509,126 @@ class EGreedyQLearner(_QBase):
 
     def frames(self, batch) -> int:
         return int(batch.get("frames", 0))
+
+
+class EnvEGreedyQLearner(_QBase):
+    """Algorithm 2 through the batched torchrl env (:func:`envs.make.make_env`).
+
+    A ``torchrl.collectors.Collector`` runs an ε-greedy policy over the Q-table (a torch view of
+    the same memory) on ``num_envs`` rows of the env over the training days; each collected batch
+    ``[num_envs, steps_per_batch]`` is one trainer batch, and :func:`apply_transitions` applies
+    rule (2) to its transitions in time order (step by step, rows in order within a step). The
+    table therefore lags the policy by at most one batch. ``terminated`` transitions (a day's last
+    step) use the reward as target; ``truncated`` ones (a window that ends inside its day)
+    bootstrap from the next state. The frame budget is ``episodes`` times the training days' steps.
+    Resume restores the table, counts, position and the ε generator; the env's own day/window
+    draws restart from a seed derived from ``(seed, position)``.
+    """
+
+    name = "qlearning_egreedy"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        super().__init__(params, ctx)
+        p = self.p
+        self.B, self.steps = p["num_envs"], p["steps_per_batch"]
+        self.frames_per_batch = self.B * self.steps
+        total = p["episodes"] * sum(d.tables.T for d in self.days)
+        self.total_batches = max(1, -(-total // self.frames_per_batch))
+        self.gen = None
+        self.collector = None
+
+    def _policy(self):
+        import torch
+        from tensordict.nn import TensorDictModule
+
+        Qt = torch.from_numpy(self.Q)  # shares memory with self.Q (updated in place by numba)
+        eps = self.p["epsilon"]
+        gen = self.gen
+
+        def act(qstate, mask):
+            allowed = mask[..., 1]
+            greedy = Qt[qstate, 1] > Qt[qstate, 0]
+            u = torch.rand(qstate.shape, generator=gen, dtype=torch.float64)
+            coin = torch.rand(qstate.shape, generator=gen, dtype=torch.float64) < 0.5
+            a = torch.where(u < eps, coin, greedy) & allowed
+            return a.to(torch.int64)
+
+        return TensorDictModule(act, in_keys=["qstate", "action_mask"], out_keys=["action"])
+
+    def batches(self):
+        import torch
+        from torchrl.collectors import Collector
+
+        from envs.make import make_env
+
+        if self.gen is None:
+            self.gen = torch.Generator().manual_seed(int(self.ctx.seed) * 7919 + 17)
+        p = self.p
+        env = make_env(
+            self.ctx.scenario or "cloud", batch_size=self.B, device="cpu", mode="train", days=[d.tables for d in self.days],
+            horizon=p["horizon"], start_soc="random" if p["start_soc"] == "random" else None,
+            observations=("qstate", "action_mask"), battery=self.battery,
+            seed=int(self.ctx.seed) * 1_000_003 + self.pos, check_actions=False,
+        )
+        remaining = (self.total_batches - self.pos) * self.frames_per_batch
+        if remaining <= 0:
+            return
+        self.collector = Collector(env, self._policy(), frames_per_batch=self.frames_per_batch, total_frames=remaining,
+                                   auto_register_policy_transforms=False)
+        k = self.pos
+        for td in self.collector:
+            yield {"unit": k, "td": td}
+            k += 1
+            if k >= self.total_batches:
+                break
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        td = batch["td"]
+        if td.ndim == 2:  # [B, steps] -> time-major [steps, B]
+            td = td.transpose(0, 1)
+        td = td.reshape(-1)
+        nxt = td["next"]
+        state = td["qstate"].numpy().astype(np.int64)
+        action = td["action"].numpy().astype(np.int64)
+        reward = nxt["reward"].reshape(-1).numpy().astype(np.float64)
+        next_state = nxt["qstate"].numpy().astype(np.int64)
+        next_allowed = nxt["action_mask"][..., 1].numpy().astype(np.bool_)
+        done = nxt["terminated"].reshape(-1).numpy().astype(np.bool_)
+        # a row stepped after its pass ended (not before the collector resets it) is no transition
+        valid = ~td["done"].reshape(-1).numpy().astype(np.bool_) if "done" in td.keys() else np.ones_like(done)
+        td_err = apply_transitions(self.Q, self.N, state[valid], action[valid], reward[valid], next_state[valid],
+                                   next_allowed[valid], done[valid], self.alpha, self.p["gamma"], self.harmonic)
+        batch["frames"] = int(state.shape[0])
+        self.pos = batch["unit"] + 1
+        return {"mean_reward": float(reward.mean()), "share_sample_action": float(action.mean()),
+                "mean_abs_td": td_err, "visited_states": int((self.N[:, 0] > 0).sum()), "update_s": time.perf_counter() - t0}
+
+    @property
+    def alpha(self) -> float:
+        return self.p["alpha"]
+
+    def frames(self, batch) -> int:
+        return int(batch.get("frames", 0))
+
+    def state_dict(self) -> dict:
+        st = super().state_dict()
+        if self.gen is not None:
+            st["gen"] = self.gen.get_state()
+        return st
+
+    def load_state_dict(self, state: dict) -> None:
+        import torch
+
+        super().load_state_dict(state)
+        if "gen" in state:
+            self.gen = torch.Generator()
+            self.gen.set_state(state["gen"])
+
+    def close(self) -> None:
+        if self.collector is not None:
+            self.collector.shutdown()
+            self.collector = None
 
 
 @register_learner("qlearning_egreedy", params=EGREEDY_PARAMS)

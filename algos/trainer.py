@@ -163,15 +163,16 @@ TRAINER_FIELDS: dict[str, Field] = {
 }
 
 #: top-level keys of a method config file
-METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description")
+METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description", "quick")
 
 
 # ----------------------------------------------------------------------------------------------
 # days
 # ----------------------------------------------------------------------------------------------
 def day_seed_of(day: Any, index: int = 0) -> int:
-    """The evaluation seed of a day: ``DayInput.day_seed``, a benchmark ``Day.seed``, else ``index``."""
-    for attr in ("day_seed", "seed"):
+    """The evaluation seed of a day: ``DayInput.day_seed``, a benchmark ``Day.index`` (as
+    :func:`dtlab.runner.evaluate_planner` uses), else the position ``index``."""
+    for attr in ("day_seed", "index"):
         v = getattr(day, attr, None)
         if isinstance(v, (int, np.integer)):
             return int(v)
@@ -238,6 +239,7 @@ class TrainContext:
         run_dir: the run folder (learners may write scratch files there).
         device: torch device string for learners that use one.
         progress: whether progress bars are wanted.
+        scenario: ``cloud`` | ``storm`` when known (label for envs built over the days).
     """
 
     train_days: list
@@ -247,6 +249,22 @@ class TrainContext:
     run_dir: Path | None = None
     device: str = "cpu"
     progress: bool = False
+    scenario: str | None = None
+
+
+def infer_scenario(days: Sequence[Any]) -> str | None:
+    """``cloud`` | ``storm`` from the days' scenes or names (benchmark days are ``cloud-d07`` ...)."""
+    from envs.scenarios import SCENARIOS
+
+    for d in days:
+        sc = getattr(getattr(d, "scene", None), "scenario", None) if isinstance(d, DayInput) else None
+        if sc in SCENARIOS:
+            return sc
+        name = str(getattr(d, "name", ""))
+        head = name.split("-")[0]
+        if head in SCENARIOS:
+            return head
+    return None
 
 
 class Learner(ABC):
@@ -358,8 +376,25 @@ def make_learner(name: str, params: dict | None, ctx: TrainContext) -> Learner:
     return LEARNERS[name].fn(p, ctx)
 
 
+def apply_quick(method: str, config: dict | None) -> dict:
+    """The config with its ``quick: {params?, trainer?}`` overrides merged in (and removed)."""
+    config = dict(config or {})
+    q = config.pop("quick", None) or {}
+    if not isinstance(q, dict) or set(q) - {"params", "trainer"}:
+        raise ConfigError(f"config for {method!r}: quick must be a mapping with keys params and/or trainer, got {q!r}")
+    for sec in ("params", "trainer"):
+        if q.get(sec):
+            if not isinstance(q[sec], dict):
+                raise ConfigError(f"config for {method!r}: quick.{sec} must be a mapping")
+            config[sec] = {**(config.get(sec) or {}), **q[sec]}
+    return config
+
+
 def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
-    """Validate a method config ``{method?, params?, trainer?, description?}``: ``(params, trainer)``."""
+    """Validate a method config ``{method?, params?, trainer?, description?, quick?}``: ``(params, trainer)``.
+
+    The ``quick`` section is validated too (by merging it into a copy) so a typo there fails early.
+    """
     config = {} if config is None else config
     if not isinstance(config, dict):
         raise ConfigError(f"config for {method!r}: expected a mapping, got {type(config).__name__}")
@@ -368,6 +403,9 @@ def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
         raise ConfigError(f"config for {method!r}: unknown key {unknown[0]!r}; expected one of {list(METHOD_CONFIG_KEYS)}")
     if "method" in config and config["method"] != method:
         raise ConfigError(f"config is for method {config['method']!r}, not {method!r}")
+    if config.get("quick") is not None:
+        split_config(method, apply_quick(method, config))
+        config = {k: v for k, v in config.items() if k != "quick"}
     schema = learner_params(method)
     params = check_section(config.get("params"), schema, f"{method}.params") if schema is not None else dict(config.get("params") or {})
     trainer = check_section(config.get("trainer"), TRAINER_FIELDS, f"{method}.trainer")
@@ -732,7 +770,7 @@ def _jsonable(x):
 # ----------------------------------------------------------------------------------------------
 def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_days: Sequence[Any], run_dir: str | Path,
         battery: Battery | None = None, seed: int = 0, progress: bool = False, resume: bool = False,
-        device: str = "cpu") -> tuple[Planner, Path]:
+        device: str = "cpu", quick: bool = False, scenario: str | None = None) -> tuple[Planner, Path]:
     """Train ``method_name`` with ``config`` on ``train_days``, selecting on ``val_days``.
 
     Args:
@@ -748,17 +786,21 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         progress: show a tqdm progress bar.
         resume: continue from ``run_dir/checkpoint.pt`` when it exists.
         device: torch device for learners that use one.
+        quick: apply the config's ``quick:`` overrides (smaller budgets for smoke runs).
+        scenario: ``cloud`` | ``storm`` (default: inferred from the days' names or scenes).
 
     Returns:
         ``(planner, model_path)``: the selected planner (best on validation, read back from the
         model file, so it is exactly what ``dtlab solve --model model_path`` uses) and its file.
     """
     battery = battery or Battery()
-    params, tcfg = split_config(method_name, config)
+    params, tcfg = split_config(method_name, apply_quick(method_name, config) if quick else config)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress)
-    resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed),
+    scenario = scenario or infer_scenario(list(train_days) + list(val_days))
+    ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress, scenario)
+    resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
+                "scenario": scenario,
                 "battery": battery.__dict__, "train_days": [day_input(d, battery, i).name for i, d in enumerate(train_days)],
                 "val_days": [day_input(d, battery, i).name for i, d in enumerate(val_days)]}
     (run_dir / "config.json").write_text(json.dumps(resolved, indent=2, default=_jsonable) + "\n")
