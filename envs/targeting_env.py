@@ -190,7 +190,10 @@ class DynamicTargetingEnv(EnvBase):
         self._day, self._base, self._t, self._end = zeros, zeros, zeros, zeros.clone()
         self._soc = torch.full((B,), battery.start_soc, dtype=torch.int64, device=dev)
         self._term = torch.ones(B, dtype=torch.bool, device=dev)
-        self._ones_col = torch.ones(B, 1, dtype=torch.bool, device=dev)
+        self._term_col, self._trunc_col = self._term.unsqueeze(-1), ~self._term.unsqueeze(-1)
+        self._can = self._soc >= battery.min_soc
+        self._ones = torch.ones(B, dtype=torch.bool, device=dev)
+        self._soc_frac = torch.arange(C + 1, dtype=torch.float32, device=dev) / C  # SOC / capacity lookup
         self._arange = torch.arange(B, device=dev)
 
     # ------------------------------------------------------------------ torchrl API
@@ -235,36 +238,44 @@ class DynamicTargetingEnv(EnvBase):
             soc = torch.where(mask, soc, self._soc)
             term = torch.where(mask, term, self._term)
         self._day, self._t, self._end, self._soc, self._term = day, start, end, soc, term
+        self._term_col, self._trunc_col = term.unsqueeze(-1), ~term.unsqueeze(-1)
         self._base = day * self._stride
+        self._can = soc >= self._min_soc
         out = self._observe(self._base + start, soc, start)
         done = (start >= end).unsqueeze(-1)
         out["done"] = done
-        out["terminated"] = done & term.unsqueeze(-1)
-        out["truncated"] = done & ~term.unsqueeze(-1)
+        out["terminated"] = done & self._term_col
+        out["truncated"] = done & self._trunc_col
         return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """One step of every row (module docstring): gathers plus the battery rule, all rows at once."""
-        a = self._action(tensordict.get("action"))
+        """One step of every row (module docstring): gathers plus the battery rule, all rows at once.
+
+        Written for few kernels (about 20 elementwise ops over ``B``): ``index_select`` gathers,
+        no ``where`` (a frozen, done row has ``active = 0``: no sample, no recharge, no move).
+        """
+        on = self._action(tensordict.get("action"))
         t, soc, end = self._t, self._soc, self._end
         idx = self._base + t
         active = t < end
         partial = tensordict.get("_step", None)
         if partial is not None:
             active = active & partial.reshape(-1).to(torch.bool)
-        sampled = a & (soc >= self._min_soc) & active & self._reachable[idx]
-        reward = (self._reward[idx] * sampled).unsqueeze(-1)
-        new_soc = (soc + self._recharge - self._cost * sampled).clamp_max_(self._cap)
-        soc = torch.where(active, new_soc, soc)
+        on = on & active
+        on &= self._can
+        on &= self._reachable.index_select(0, idx)
+        reward = (self._reward.index_select(0, idx) * on).unsqueeze(-1)
+        soc = soc + active if self._recharge == 1 else soc + active * self._recharge
+        soc = soc.sub_(on * self._cost).clamp_max_(self._cap)
         t = t + active
         self._t, self._soc = t, soc
-        out = self._observe(idx + active, soc, t)
+        self._can = soc >= self._min_soc
+        out = self._observe(idx.add_(active), soc, t)
         done = (t >= end).unsqueeze(-1)
-        term = self._term.unsqueeze(-1)
         out["reward"] = reward
         out["done"] = done
-        out["terminated"] = done & term
-        out["truncated"] = done & ~term
+        out["terminated"] = done & self._term_col
+        out["truncated"] = done & self._trunc_col
         return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     # ------------------------------------------------------------------ helpers
@@ -280,18 +291,23 @@ class DynamicTargetingEnv(EnvBase):
         if a.is_floating_point() or a.is_complex():
             raise ValueError(f"action must be an integer (0 off, 1 sample) or bool tensor, got dtype {a.dtype}")
         a = a.reshape(B)
-        if self.check_actions and bool((a & -2).any()):
-            bad = a[(a < 0) | (a > 1)][:3].tolist()
-            raise ValueError(f"action out of range: expected 0 (off) or 1 (sample), got {bad}")
+        if self.check_actions:
+            lo, hi = torch.aminmax(a)
+            if lo.item() < 0 or hi.item() > 1:
+                bad = a[(a < 0) | (a > 1)][:3].tolist()
+                raise ValueError(f"action out of range: expected 0 (off) or 1 (sample), got {bad}")
         return a.to(torch.bool)
 
     def _observe(self, idx: torch.Tensor, soc: torch.Tensor, t: torch.Tensor) -> dict:
-        """Observation dict at flat table rows ``idx`` ``(B,)`` with SOC ``soc`` and step ``t``."""
+        """Observation dict at flat table rows ``idx`` ``(B,)`` with SOC ``soc`` and step ``t``.
+
+        Needs ``self._can`` (``soc >= min_soc``) and ``self._day`` to be current.
+        """
         w = self._want
         out = {}
         socf = None
         if w["soc"] or w["features"]:
-            socf = soc.to(torch.float32) / self._cap
+            socf = self._soc_frac.index_select(0, soc)
         if w["soc"]:
             out["soc"] = socf.unsqueeze(-1)
         if w["soc_level"]:
@@ -301,13 +317,13 @@ class DynamicTargetingEnv(EnvBase):
             f[:, 0] = socf
             out["features"] = f
         if w["qstate"]:
-            out["qstate"] = soc * N_QBITS + self._qbits[idx]
+            out["qstate"] = torch.add(self._qbits.index_select(0, idx), soc, alpha=N_QBITS)
         if w["lookahead"]:
             rows = (self._day * self.pool.image_stride + t).unsqueeze(-1) + self._img_off
             img = self._img_rows.index_select(0, rows.reshape(-1)).view(-1, *self.pool.image_shape)
             out["lookahead"] = img.masked_fill_(self._img_outside, NO_DATA)
         if w["action_mask"]:
-            out["action_mask"] = torch.cat([self._ones_col, (soc >= self._min_soc).unsqueeze(-1)], dim=-1)
+            out["action_mask"] = torch.stack([self._ones, self._can], dim=-1)
         if w["day"]:
             out["day"] = self._day
         if w["t"]:

@@ -1,0 +1,158 @@
+"""Env-steps per second of the batched torchrl env next to a plain per-row Python loop.
+
+Both play the same world (the same scene pool tables, the same battery rule, the same
+observations: ``soc``, ``features``, ``qstate``, ``action_mask``, ``day``, ``t`` by default) with
+random actions, resetting finished passes to new random training windows. The env is driven the
+way a torchrl collector drives it (``env.step_and_maybe_reset``); a step of ``B`` rows counts
+``B`` env-steps. Prints a Markdown table.
+
+    python benchmarks/bench_env.py                       # full cloud training days
+    python benchmarks/bench_env.py --quick --steps 100   # quick benchmark, fewer steps
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import sys
+import time
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import numpy as np
+import torch
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from envs.battery import Battery  # noqa: E402
+from envs.make import DEFAULT_OBSERVATIONS, N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
+
+
+class LoopEnv:
+    """The same world stepped one row at a time in plain Python (the baseline).
+
+    Each row-step reads the same flat tables as the torchrl env (``pool``), applies the battery
+    rule with Python scalars and builds the same observations (13-feature vector, qstate,
+    action mask, day, t) for that row.
+    """
+
+    def __init__(self, pool: ScenePool, B: int, horizon: int, battery: Battery, seed: int = 0):
+        self.pool, self.B, self.H, self.b = pool, B, horizon, battery
+        self.rng = random.Random(seed)
+        self.day = [0] * B
+        self.t = [0] * B
+        self.end = [0] * B
+        self.soc = [battery.start_soc] * B
+        for i in range(B):
+            self._reset_row(i)
+
+    def _reset_row(self, i: int) -> None:
+        d = self.rng.randrange(self.pool.n_days)
+        start = self.rng.randrange(int(self.pool.lengths[d]) - self.H + 1)
+        self.day[i], self.t[i], self.end[i], self.soc[i] = d, start, start + self.H, self.b.start_soc
+
+    def step(self, actions) -> list:
+        """Step every row with ``actions[i]``; returns per-row ``(obs, reward, done)``."""
+        p, b = self.pool, self.b
+        out = []
+        for i in range(self.B):
+            idx = self.day[i] * p.stride + self.t[i]
+            s = self.soc[i]
+            sampled = actions[i] == 1 and s >= b.min_soc and p.reachable[idx]
+            reward = float(p.reward[idx]) if sampled else 0.0
+            s = min(b.capacity, s - b.sample_cost * sampled + b.recharge)
+            self.soc[i] = s
+            self.t[i] += 1
+            done = self.t[i] >= self.end[i]
+            if done:
+                self._reset_row(i)
+                s = self.soc[i]
+            j = self.day[i] * p.stride + self.t[i]
+            feats = p.features[j].copy()
+            feats[0] = s / b.capacity
+            obs = {
+                "soc": s / b.capacity,
+                "features": feats,
+                "qstate": s * N_QBITS + int(p.qbits[j]),
+                "action_mask": (True, s >= b.min_soc),
+                "day": self.day[i],
+                "t": self.t[i],
+            }
+            out.append((obs, reward, done))
+        return out
+
+
+def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations) -> float:
+    """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
+    from envs.targeting_env import DynamicTargetingEnv
+
+    env = DynamicTargetingEnv(pool, batch_size=B, horizon=horizon, observations=observations, seed=0)
+    g = torch.Generator().manual_seed(0)
+    bank = [torch.randint(0, 2, (B,), generator=g) for _ in range(8)]
+    td = env.reset()
+    for k in range(10):
+        td["action"] = bank[k % 8]
+        _, td = env.step_and_maybe_reset(td)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        td["action"] = bank[k % 8]
+        _, td = env.step_and_maybe_reset(td)
+    return B * steps / (time.perf_counter() - t0)
+
+
+def bench_loop(pool: ScenePool, B: int, steps: int, horizon: int, budget: int) -> float:
+    """Row-steps/s of :class:`LoopEnv` (at most ``budget`` row-steps, at least one full step)."""
+    env = LoopEnv(pool, B, horizon, Battery())
+    n = max(1, min(steps, budget // B))
+    rng = np.random.default_rng(0)
+    acts = rng.integers(0, 2, size=(n, B)).tolist()
+    t0 = time.perf_counter()
+    for k in range(n):
+        env.step(acts[k])
+    return B * n / (time.perf_counter() - t0)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batch-sizes", default="1,64,4096,65536", help="comma-separated B values (default 1,64,4096,65536)")
+    ap.add_argument("--steps", type=int, default=300, help="timed env steps per batch size (default 300)")
+    ap.add_argument("--loop-budget", type=int, default=60_000, help="row-steps the Python loop runs per B (default 60000)")
+    ap.add_argument("--scenario", default="cloud", choices=("cloud", "storm"))
+    ap.add_argument("--quick", action="store_true", help="use the quick benchmark days instead of the full ones")
+    ap.add_argument("--horizon", type=int, default=1000, help="train window length in steps (default 1000)")
+    ap.add_argument("--observations", default=",".join(DEFAULT_OBSERVATIONS), help="comma-separated observation keys")
+    ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's choice); "
+                    "on a shared 2-core machine 1 thread is faster and steadier than 2")
+    args = ap.parse_args(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            print("bench_env: --threads must be >= 1", file=sys.stderr)
+            return 2
+        torch.set_num_threads(args.threads)
+    try:
+        sizes = [int(x) for x in args.batch_sizes.split(",") if x]
+        if not sizes or min(sizes) < 1 or args.steps < 1:
+            raise ValueError("batch sizes and --steps must be positive")
+        observations = tuple(k for k in args.observations.split(",") if k)
+        days, geometry = resolve_days(args.scenario, split="train", mode="train", quick=args.quick)
+        pool = build_pool(days, "disk", geometry)
+    except ValueError as exc:
+        print(f"bench_env: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"# env-steps/s, {args.scenario} training days ({pool.n_days} x {pool.max_len} steps{', quick' if args.quick else ''}), "
+        f"horizon {args.horizon}, observations {','.join(observations)}, torch {torch.__version__}, "
+        f"{torch.get_num_threads()} threads\n"
+    )
+    print("| B | torchrl env (steps/s) | Python loop (steps/s) | ratio |")
+    print("|---:|---:|---:|---:|")
+    for B in sizes:
+        e = bench_env(pool, B, args.steps, args.horizon, observations)
+        lp = bench_loop(pool, B, args.steps, args.horizon, args.loop_budget)
+        print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {e / lp:,.1f}x |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
