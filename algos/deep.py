@@ -1,0 +1,658 @@
+"""DQN and PPO on the batched torchrl env (the paper's future work), feature or image input.
+
+Four methods, all trained by the one trainer loop (:mod:`algos.trainer`) and evaluated by the
+shared replay (:mod:`algos.evaluate`):
+
+==================  ======================================================================
+method              what it is
+==================  ======================================================================
+``dqn_features``    double DQN, input = the 13-dim BC feature vector (env key ``features``)
+``dqn_image``       double DQN, input = SOC + the lookahead class image through a small CNN
+``ppo_features``    PPO (clipped objective, GAE), feature input
+``ppo_image``       PPO, SOC + lookahead image
+==================  ======================================================================
+
+Data source (both)
+------------------
+A ``torchrl.collectors.Collector`` over the batched env of the training days
+(:func:`envs.make_env` with ``days=`` the training days, ``mode="train"``): ``num_envs`` rows,
+windows of ``horizon`` steps from random days and random start steps, start SOC uniform in
+``0..capacity`` (``start_soc: random``, so every battery level is visited) or full. A window that
+ends before its day is *truncated* (the value bootstraps from the next state); the end of a day is
+*terminated*. One trainer batch = one collector batch of ``num_envs * steps_per_batch`` frames,
+shape ``[num_envs, steps_per_batch]``. Rewards (1 / 10 / 100 per sample) are multiplied by
+``reward_scale`` (default 0.01) before the losses; logged rewards are unscaled.
+
+Action mask
+-----------
+The env's ``action_mask`` ``(B, 2) bool`` is ``[True, SOC >= min_soc]``. DQN: the
+``QValueModule`` sets the Q-value of masked actions to the dtype's minimum before the argmax, and
+``EGreedyModule`` draws its random actions from the mask, so a masked action is never taken; the
+double-DQN target picks its next action with the same masked argmax (online network) and values it
+with the target network. PPO: the actor is a ``ProbabilisticActor`` with a ``MaskedCategorical``
+distribution (``mask = action_mask``), so masked actions have probability 0. Every batch logs
+``masked_taken`` (count of ``action == 1`` where ``action_mask[1]`` is False); it is always 0.
+
+DQN (torchrl ``DQNLoss(double_dqn=True, delay_value=True)``)
+------------------------------------------------------------
+TD(0) targets ``r + γ Q_target(s', argmax_a' Q(s', a'))`` (``make_value_estimator(TD0, gamma)``),
+uniform ``TensorDictReplayBuffer`` on a ``LazyTensorStorage`` of ``buffer_size`` transitions
+(prioritised replay is unavailable here, DESIGN 7), ``updates_per_batch`` Adam steps of
+``batch_size`` transitions per collected batch (after ``learning_starts`` frames), target network
+by ``SoftUpdate(tau)`` after every step or ``HardUpdate`` every ``hard_update_every`` steps.
+Exploration: ``EGreedyModule`` with ε annealed linearly from ``eps_init`` to ``eps_end`` over
+``eps_frames`` frames. Loss: smooth L1 (Huber) or L2.
+
+PPO (torchrl ``ClipPPOLoss`` + ``GAE``)
+---------------------------------------
+Per batch: GAE(``gamma``, ``lmbda``) advantages with the critic, then ``epochs`` passes over the
+batch in shuffled minibatches of ``minibatch_size``: clipped surrogate (``clip_epsilon``), critic
+loss (smooth L1, ``critic_coeff``), entropy bonus (``entropy_coeff``), gradient norm clipped to
+``max_grad_norm``. Actor and critic are separate networks of the same architecture.
+
+Networks (:mod:`algos.deep_nets`)
+---------------------------------
+``features``: MLP on ``[SOC / capacity, 12 scene features]`` with widths ``hidden``.
+``image``: the lookahead image ``(101, 201) uint8`` is pooled into per-class pixel counts on blocks
+of ``block`` pixels (:func:`algos.deep_nets.pool_lookahead`, applied as the torchrl transform
+:class:`LookaheadPooling` on the env so the replay buffer stores ``(3, 13, 26) uint8`` instead of
+20 kB per frame), a CNN (``channels``, stride 2) embeds it into ``embed`` units, and an MLP of
+widths ``hidden`` reads ``[SOC / capacity, embedding]``.
+
+Planners (evaluation)
+---------------------
+:class:`DeepPlanner` is the greedy policy of the Q-network (DQN) or of the actor's logits (PPO):
+``action_table[t, s] = 1`` iff ``s >= min_soc`` and ``out(t, s)[1] > out(t, s)[0]`` (ties: off).
+It evaluates the network on all ``T * n_soc`` states of a day: the step part (features, or the CNN
+embedding of the image of step ``t``, computed once per step in chunks) is combined with all 101
+SOC levels in the split first layer (:class:`algos.deep_nets.SplitHead`), so no state is
+evaluated twice. Image planners rebuild the exact env image of every step from the scene
+(``needs_scene = True``).
+
+Seeds
+-----
+``seed`` (the trainer's) seeds the network initialisation (``torch.manual_seed`` inside a forked
+RNG), the env generator (``seed * 7919 + pos`` at each start of :meth:`batches`) and the torch RNG
+of exploration / minibatch shuffling. On CPU the same config and seed give the same model.
+Resume restores networks, optimiser, target network, replay buffer, ε schedule and position; the
+collector restarts with envs seeded from the position (so a resumed run is deterministic too, but
+its env draws differ from those of an uninterrupted run).
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from algos.base import DayInput, Planner
+from algos.deep_nets import build_net, pool_lookahead, pooled_shape
+from algos.registry import register_learned
+from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
+from envs.battery import Battery
+
+METHODS = ("dqn_features", "dqn_image", "ppo_features", "ppo_image")
+INPUTS = ("features", "image")
+IMAGE_SHAPE = (101, 201)  # (R_L + 1, 2 R_L + 1) with the default geometry
+POOLED_KEY = "lookahead_pooled"
+
+
+# ----------------------------------------------------------------------------------------------
+# observation plumbing
+# ----------------------------------------------------------------------------------------------
+def _lookahead_pooling_transform(block):
+    """The torchrl transform ``lookahead (B, 101, 201) uint8 -> lookahead_pooled (B, 3, gh, gw) uint8``."""
+    from torchrl.data import Bounded
+    from torchrl.envs.transforms import Transform
+
+    class LookaheadPooling(Transform):
+        """Pool the lookahead class image into per-class counts (:func:`pool_lookahead`)."""
+
+        def __init__(self, block):
+            super().__init__(in_keys=["lookahead"], out_keys=[POOLED_KEY])
+            self.block = tuple(int(b) for b in block)
+
+        def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
+            return pool_lookahead(obs, self.block)
+
+        def _reset(self, tensordict, tensordict_reset):
+            return self._call(tensordict_reset)
+
+        def transform_observation_spec(self, observation_spec):
+            spec = observation_spec["lookahead"]
+            lead = spec.shape[:-2]
+            shp = pooled_shape(spec.shape[-2:], self.block)
+            observation_spec[POOLED_KEY] = Bounded(0, self.block[0] * self.block[1], shape=(*lead, *shp),
+                                                   dtype=torch.uint8, device=spec.device)
+            return observation_spec
+
+    return LookaheadPooling(block)
+
+
+def _scenario_of(days) -> str:
+    from envs.scene import Scene
+
+    for d in days:
+        sc = d if isinstance(d, Scene) else d[0] if isinstance(d, tuple) else None
+        if isinstance(sc, Scene):
+            return sc.scenario
+        name = str(getattr(d, "name", ""))
+        if name.startswith("storm"):
+            return "storm"
+    return "cloud"
+
+
+def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: Battery, seed: int, block=(8, 8)):
+    """The batched training env of ``days`` for input ``inp`` (``features`` | ``image``).
+
+    Observations: ``features`` + ``action_mask`` (feature input) or ``soc`` + ``lookahead_pooled``
+    + ``action_mask`` (image input; the raw image is pooled by :class:`LookaheadPooling` and
+    dropped). ``horizon`` longer than the shortest day is cut to it.
+    """
+    from envs import make_env
+
+    obs = ("features", "action_mask") if inp == "features" else ("soc", "lookahead", "action_mask")
+    shortest = min(day_input(d, battery, i).tables.T for i, d in enumerate(days))
+    h = None if horizon is None else min(int(horizon), shortest)
+    env = make_env(_scenario_of(days), batch_size=num_envs, days=list(days), mode="train", horizon=h,
+                   start_soc=start_soc, observations=obs, battery=battery, seed=int(seed), check_actions=False)
+    if inp == "image":
+        from torchrl.envs import Compose, ExcludeTransform, TransformedEnv
+
+        env = TransformedEnv(env, Compose(_lookahead_pooling_transform(block), ExcludeTransform("lookahead")))
+    return env
+
+
+def in_keys_of(inp: str) -> list[str]:
+    """Tensordict keys the network reads."""
+    return ["features"] if inp == "features" else ["soc", POOLED_KEY]
+
+
+def day_pooled_images(day: DayInput, block, chunk: int = 1024) -> torch.Tensor:
+    """``(T, 3, gh, gw) uint8``: the pooled lookahead image of every step of a day.
+
+    Each image is exactly the env's ``lookahead`` observation at that step (rebuilt from the scene
+    by :meth:`envs.make.ScenePool.image_rows`, disk mask applied), pooled by :func:`pool_lookahead`.
+    """
+    from envs.make import build_pool
+
+    if day.scene is None:
+        raise ValueError(f"day {day.name!r}: image-input planners need the scene pixels (DayInput.scene)")
+    pool = build_pool([(day.scene, day.tables)], "disk")
+    rows = torch.from_numpy(pool.image_rows())
+    outside = torch.from_numpy(~pool.image_disk())
+    R1 = pool.image_shape[0]
+    off = torch.arange(R1)
+    T = day.tables.T
+    out = torch.empty((T, *pooled_shape(pool.image_shape, block)), dtype=torch.uint8)
+    for i in range(0, T, chunk):
+        t = torch.arange(i, min(T, i + chunk))
+        img = rows.index_select(0, (t[:, None] + off).reshape(-1)).view(-1, *pool.image_shape)
+        out[i : i + len(t)] = pool_lookahead(img.masked_fill_(outside, 255), block)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# planner
+# ----------------------------------------------------------------------------------------------
+class DeepPlanner(Planner):
+    """Greedy masked policy of a DQN Q-network or a PPO actor (see the module docstring).
+
+    Args:
+        arch: the network description (:func:`algos.deep_nets.build_net`), with ``block`` for images.
+        state_dict: the network's parameters.
+        name: method name (one of :data:`METHODS`).
+        capacity, min_soc: the battery it was trained for.
+        meta: training facts stored in the model file.
+    """
+
+    capability = "disk"
+
+    def __init__(self, arch: dict, state_dict: dict, name: str, capacity: int = 100, min_soc: int = 5,
+                 meta: dict | None = None, chunk: int = 64):
+        self.arch = dict(arch)
+        self.net = build_net(self.arch)
+        self.net.load_state_dict(state_dict)
+        self.net.eval()
+        self.name = name
+        self.capacity, self.min_soc = int(capacity), int(min_soc)
+        self.meta = dict(meta or {})
+        self.chunk = int(chunk)
+        self.needs_scene = self.arch["input"] == "image"
+
+    @torch.no_grad()
+    def step_embeddings(self, day: DayInput) -> torch.Tensor:
+        """``(T, E) float32``: the SOC-free part of the input of every step."""
+        if self.arch["input"] == "features":
+            return torch.from_numpy(np.ascontiguousarray(day.tables.scene_features(), dtype=np.float32))
+        pooled = day_pooled_images(day, self.arch["block"])
+        return torch.cat([self.net.embed(pooled[i : i + 1024]) for i in range(0, pooled.shape[0], 1024)])
+
+    @torch.no_grad()
+    def outputs(self, day: DayInput) -> torch.Tensor:
+        """``(T, n_soc, 2) float32``: Q-values (DQN) or logits (PPO) at every ``(t, SOC)``."""
+        soc = torch.arange(day.battery.n_soc, dtype=torch.float32) / self.capacity
+        return self.net.head.table(self.step_embeddings(day), soc, self.chunk)
+
+    def action_table(self, day: DayInput) -> np.ndarray:
+        b = day.battery
+        if b.capacity != self.capacity or b.min_soc != self.min_soc:
+            raise ValueError(f"this {self.name} model was trained for capacity {self.capacity} / min_soc {self.min_soc}; "
+                             f"the day's battery has {b.capacity} / {b.min_soc}")
+        out = self.outputs(day)
+        act = out[..., 1] > out[..., 0]
+        act[:, : b.min_soc] = False  # the mask: sampling needs SOC >= min_soc
+        return act.numpy().astype(np.int8)
+
+    def save(self, path: str | Path) -> None:
+        """Write a torch file: method, architecture, weights, battery, training metadata."""
+        blob = {"method": self.name, "arch": self.arch, "state_dict": self.net.state_dict(), "capacity": self.capacity,
+                "min_soc": self.min_soc, "meta": self.meta}
+        buf = io.BytesIO()
+        torch.save(blob, buf)
+        Path(path).write_bytes(buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path, expect: str | None = None) -> "DeepPlanner":
+        """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
+        path = Path(path)
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+            if not isinstance(blob, dict) or blob.get("method") not in METHODS:
+                raise ValueError(f"method {blob.get('method') if isinstance(blob, dict) else None!r}")
+            planner = cls(blob["arch"], blob["state_dict"], blob["method"], blob["capacity"], blob["min_soc"], blob["meta"])
+        except Exception as exc:  # noqa: BLE001 - one clear line for any unreadable file
+            raise ValueError(f"{path}: not a DQN/PPO model file ({type(exc).__name__}: {exc})") from None
+        if expect is not None and planner.name != expect:
+            raise ValueError(f"{path}: model file is for method {planner.name!r}, not {expect!r}")
+        return planner
+
+
+def _loader(method: str):
+    def load(path: Path) -> Planner:
+        return DeepPlanner.load(path, expect=method)
+
+    return load
+
+
+for _m in METHODS:
+    register_learned(_m)(_loader(_m))
+
+
+# ----------------------------------------------------------------------------------------------
+# learners
+# ----------------------------------------------------------------------------------------------
+COMMON_PARAMS: dict[str, Field] = {
+    "hidden": Field(list, [32, 32], doc="hidden widths of the MLP head"),
+    "channels": Field(list, [16, 32], doc="image input: CNN channels (3x3, stride 2)"),
+    "embed": Field(int, 64, min=1, doc="image input: CNN embedding width"),
+    "block": Field(list, [8, 8], doc="image input: pooling block (rows, columns) in pixels"),
+    "num_envs": Field(int, 32, min=1, doc="env rows B stepped together"),
+    "steps_per_batch": Field(int, 64, min=1, doc="env steps per collected batch (B * this frames)"),
+    "horizon": Field(int, 2000, nullable=True, min=1, doc="window length of a training episode (null: whole days)"),
+    "start_soc": Field(str, "random", choices=("random", "full"), doc="start SOC of a training episode"),
+    "gamma": Field(float, 0.995, min=0.0, max=1.0, doc="discount per step"),
+    "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
+    "reward_scale": Field(float, 0.01, min=0.0, doc="rewards are multiplied by this before the loss"),
+    "max_grad_norm": Field(float, 10.0, min=0.0, doc="gradient norm clip"),
+    "threads": Field(int, 1, nullable=True, min=1, doc="torch CPU threads while training (null: leave torch's setting)"),
+}
+
+DQN_PARAMS: dict[str, Field] = {
+    **COMMON_PARAMS,
+    "batch_size": Field(int, 256, min=1, doc="replay minibatch size"),
+    "updates_per_batch": Field(int, 8, min=1, doc="gradient steps per collected batch"),
+    "buffer_size": Field(int, 100_000, min=1, doc="replay capacity in transitions"),
+    "learning_starts": Field(int, 4096, min=0, doc="frames collected before the first update"),
+    "eps_init": Field(float, 1.0, min=0.0, max=1.0, doc="ε at the start"),
+    "eps_end": Field(float, 0.05, min=0.0, max=1.0, doc="ε after eps_frames"),
+    "eps_frames": Field(int, 100_000, min=1, doc="frames of the linear ε annealing"),
+    "target_update": Field(str, "soft", choices=("soft", "hard"), doc="SoftUpdate (tau) or HardUpdate"),
+    "tau": Field(float, 0.005, min=0.0, max=1.0, doc="soft update rate (1 - torchrl's eps)"),
+    "hard_update_every": Field(int, 500, min=1, doc="gradient steps between hard target updates"),
+    "loss": Field(str, "smooth_l1", choices=("smooth_l1", "l2"), doc="TD loss"),
+}
+
+PPO_PARAMS: dict[str, Field] = {
+    **COMMON_PARAMS,
+    "lmbda": Field(float, 0.95, min=0.0, max=1.0, doc="GAE λ"),
+    "clip_epsilon": Field(float, 0.2, min=0.0, doc="PPO clip range"),
+    "entropy_coeff": Field(float, 0.01, min=0.0, doc="entropy bonus weight"),
+    "critic_coeff": Field(float, 0.5, min=0.0, doc="critic loss weight"),
+    "epochs": Field(int, 4, min=1, doc="passes over each collected batch"),
+    "minibatch_size": Field(int, 1024, min=1, doc="PPO minibatch size"),
+    "normalize_advantage": Field(bool, True, doc="normalise advantages per minibatch"),
+}
+
+
+def _int_list(p: dict, key: str, method: str, n: int | None = None) -> list[int]:
+    v = p[key]
+    if not isinstance(v, list) or not v or not all(isinstance(x, int) and not isinstance(x, bool) and x > 0 for x in v) \
+            or (n is not None and len(v) != n):
+        want = f"{n} " if n else "a non-empty list of "
+        raise ValueError(f"{method}.params.{key}: expected {want}positive ints, got {v!r}")
+    return [int(x) for x in v]
+
+
+class _DeepLearner(Learner):
+    """Shared plumbing: architecture, collector data source, seeds, planner snapshots."""
+
+    model_suffix = ".pt"
+    algo = ""
+
+    def __init__(self, name: str, params: dict, ctx: TrainContext):
+        self.name = name
+        self.inp = name.split("_", 1)[1]
+        self.p = p = dict(params)
+        self.ctx, self.battery = ctx, ctx.battery
+        if not ctx.train_days:
+            raise ValueError(f"{name}: no training days")
+        hidden = _int_list(p, "hidden", name)
+        self.arch: dict = {"input": self.inp, "hidden": hidden, "n_out": 2}
+        if self.inp == "image":
+            block = _int_list(p, "block", name, 2)
+            self.arch.update(block=block, block_area=block[0] * block[1], pooled=list(pooled_shape(IMAGE_SHAPE, block)),
+                             channels=_int_list(p, "channels", name), embed=int(p["embed"]))
+        else:
+            self.arch["n_features"] = 13
+        self.pos = 0  # collector batches consumed
+        self.frames_seen = 0
+        self._collector = None
+        self._threads_before: int | None = None
+        self._build()
+
+    # -- to implement --
+    def _build(self) -> None:
+        raise NotImplementedError
+
+    def _policy(self):
+        raise NotImplementedError
+
+    def _greedy_net(self) -> nn.Module:
+        raise NotImplementedError
+
+    # -- data source --
+    def batches(self):
+        from torchrl.collectors import Collector
+
+        self.close()
+        if self.p["threads"] is not None:
+            self._threads_before = torch.get_num_threads()
+            torch.set_num_threads(self.p["threads"])
+        seed = int(self.ctx.seed) * 7919 + self.pos
+        torch.manual_seed(seed)
+        env = make_train_env(self.ctx.train_days, self.inp, self.p["num_envs"], self.p["horizon"],
+                             "random" if self.p["start_soc"] == "random" else None, self.battery, seed,
+                             self.arch.get("block", (8, 8)))
+        fpb = self.p["num_envs"] * self.p["steps_per_batch"]
+        self._collector = Collector(env, self._policy(), frames_per_batch=fpb, total_frames=-1, device="cpu")
+        for batch in self._collector:
+            yield batch
+
+    def close(self) -> None:
+        if self._collector is not None:
+            try:
+                self._collector.shutdown()
+            finally:
+                self._collector = None
+        if self._threads_before is not None:
+            torch.set_num_threads(self._threads_before)
+            self._threads_before = None
+
+    def frames(self, batch) -> int:
+        return int(batch.numel())
+
+    def _batch_stats(self, batch) -> dict:
+        a = batch["action"].reshape(-1)
+        mask = batch["action_mask"].reshape(-1, 2)
+        r = batch["next", "reward"].reshape(-1)
+        return {"reward_per_step": float(r.mean()), "sample_share": float(a.float().mean()),
+                "masked_taken": int(((a == 1) & ~mask[:, 1]).sum())}
+
+    # -- planner / persistence --
+    def planner(self) -> DeepPlanner:
+        sd = copy.deepcopy(self._greedy_net().state_dict())
+        meta = {**self.p, "seed": int(self.ctx.seed), "batches": self.pos, "frames": self.frames_seen}
+        return DeepPlanner(self.arch, sd, self.name, self.battery.capacity, self.battery.min_soc, meta)
+
+    def summary(self) -> dict:
+        return {"frames_collected": self.frames_seen, "batches": self.pos, "algo": self.algo, "input": self.inp}
+
+    def _net(self, n_out: int) -> nn.Module:
+        return build_net({**self.arch, "n_out": n_out})
+
+    def _module(self, n_out: int, out_key: str):
+        from tensordict.nn import TensorDictModule
+
+        return TensorDictModule(self._net(n_out), in_keys=in_keys_of(self.inp), out_keys=[out_key])
+
+
+class DQNLearner(_DeepLearner):
+    """Double DQN (see the module docstring)."""
+
+    algo = "dqn"
+
+    def _build(self) -> None:
+        from torchrl.data import Categorical, LazyTensorStorage, TensorDictReplayBuffer
+        from torchrl.data.replay_buffers import RandomSampler
+        from torchrl.modules import EGreedyModule, QValueActor
+        from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
+        from tensordict.nn import TensorDictSequential
+
+        p = self.p
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.ctx.seed)
+            net = self._net(2)
+        self.qnet = net
+        self.actor = QValueActor(net, in_keys=in_keys_of(self.inp), spec=Categorical(2), action_space="categorical",
+                                 action_mask_key="action_mask")
+        self.egreedy = EGreedyModule(Categorical(2), eps_init=p["eps_init"], eps_end=p["eps_end"],
+                                     annealing_num_steps=p["eps_frames"], action_mask_key="action_mask")
+        self.explore = TensorDictSequential(self.actor, self.egreedy)
+        self.loss = DQNLoss(self.actor, loss_function=p["loss"], delay_value=True, double_dqn=True,
+                            action_space=Categorical(2))
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=p["gamma"])
+        if p["target_update"] == "soft":
+            self.target = SoftUpdate(self.loss, eps=1.0 - p["tau"])
+        else:
+            self.target = HardUpdate(self.loss, value_network_update_interval=p["hard_update_every"])
+        self.opt = torch.optim.Adam(self.loss.parameters(), lr=p["lr"])
+        self.rb = TensorDictReplayBuffer(storage=LazyTensorStorage(p["buffer_size"]), sampler=RandomSampler(),
+                                         batch_size=p["batch_size"])
+        self.grad_steps = 0
+
+    def _policy(self):
+        return self.explore
+
+    def _greedy_net(self) -> nn.Module:
+        return self.qnet
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        p = self.p
+        stats = self._batch_stats(batch)
+        batch = batch.exclude("collector").reshape(-1)
+        batch["next", "reward"] = batch["next", "reward"] * p["reward_scale"]
+        self.rb.extend(batch)
+        n = batch.numel()
+        self.frames_seen += n
+        self.egreedy.step(n)
+        losses, qs = [], []
+        if self.frames_seen >= p["learning_starts"]:
+            for _ in range(p["updates_per_batch"]):
+                sample = self.rb.sample()
+                loss = self.loss(sample)["loss"]
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.loss.parameters(), p["max_grad_norm"])
+                self.opt.step()
+                self.target.step()
+                self.grad_steps += 1
+                losses.append(float(loss.detach()))
+                qs.append(float(sample["chosen_action_value"].mean())) if "chosen_action_value" in sample.keys() else None
+        self.pos += 1
+        out = {**stats, "epsilon": float(self.egreedy.eps), "grad_steps": self.grad_steps,
+               "update_s": time.perf_counter() - t0}
+        if losses:
+            out["loss"] = float(np.mean(losses))
+        return out
+
+    def state_dict(self) -> dict:
+        return {"loss": copy.deepcopy(self.loss.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()),
+                "egreedy": copy.deepcopy(self.egreedy.state_dict()), "rb": self.rb.state_dict(),
+                "pos": self.pos, "frames": self.frames_seen, "grad_steps": self.grad_steps,
+                "target_counter": getattr(self.target, "counter", 0)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.opt.load_state_dict(state["opt"])
+        self.egreedy.load_state_dict(state["egreedy"])
+        self.rb.load_state_dict(state["rb"])
+        self.pos, self.frames_seen, self.grad_steps = int(state["pos"]), int(state["frames"]), int(state["grad_steps"])
+        if hasattr(self.target, "counter"):
+            self.target.counter = int(state.get("target_counter", 0))
+
+
+class PPOLearner(_DeepLearner):
+    """PPO with the clipped objective and GAE (see the module docstring)."""
+
+    algo = "ppo"
+
+    def _build(self) -> None:
+        from tensordict.nn import TensorDictModule
+        from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
+        from torchrl.objectives import ClipPPOLoss
+        from torchrl.objectives.value import GAE
+
+        p = self.p
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.ctx.seed)
+            self.actor_net = self._net(2)
+            self.critic_net = self._net(1)
+        self.actor = ProbabilisticActor(
+            TensorDictModule(self.actor_net, in_keys=in_keys_of(self.inp), out_keys=["logits"]),
+            in_keys={"logits": "logits", "mask": "action_mask"}, out_keys=["action"],
+            distribution_class=MaskedCategorical, return_log_prob=True)
+        self.critic = ValueOperator(self.critic_net, in_keys=in_keys_of(self.inp))
+        self.gae = GAE(gamma=p["gamma"], lmbda=p["lmbda"], value_network=self.critic, average_gae=False)
+        self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=p["clip_epsilon"], entropy_bonus=True,
+                                entropy_coeff=p["entropy_coeff"], critic_coeff=p["critic_coeff"],
+                                loss_critic_type="smooth_l1", normalize_advantage=p["normalize_advantage"])
+        self.opt = torch.optim.Adam(self.loss.parameters(), lr=p["lr"])
+
+    def _policy(self):
+        return self.actor
+
+    def _greedy_net(self) -> nn.Module:
+        return self.actor_net
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        p = self.p
+        stats = self._batch_stats(batch)
+        batch = batch.exclude("collector")
+        batch["next", "reward"] = batch["next", "reward"] * p["reward_scale"]
+        with torch.no_grad():
+            self.gae(batch)
+        flat = batch.reshape(-1)
+        n = flat.numel()
+        self.frames_seen += n
+        mb = min(p["minibatch_size"], n)
+        acc = {"loss_objective": [], "loss_critic": [], "loss_entropy": [], "entropy": []}
+        for _ in range(p["epochs"]):
+            perm = torch.randperm(n)
+            for i in range(0, n - mb + 1, mb):
+                sub = flat[perm[i : i + mb]]
+                ltd = self.loss(sub)
+                loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.loss.parameters(), p["max_grad_norm"])
+                self.opt.step()
+                for k in acc:
+                    if k in ltd.keys():
+                        acc[k].append(float(ltd[k].detach()))
+        self.pos += 1
+        out = {**stats, "update_s": time.perf_counter() - t0,
+               "advantage_abs": float(batch["advantage"].abs().mean())}
+        out.update({k: float(np.mean(v)) for k, v in acc.items() if v})
+        out["loss"] = out.get("loss_objective", 0.0) + out.get("loss_critic", 0.0) + out.get("loss_entropy", 0.0)
+        return out
+
+    def state_dict(self) -> dict:
+        return {"loss": copy.deepcopy(self.loss.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()),
+                "pos": self.pos, "frames": self.frames_seen}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.opt.load_state_dict(state["opt"])
+        self.pos, self.frames_seen = int(state["pos"]), int(state["frames"])
+
+
+def _factory(method: str, cls):
+    def make(params: dict, ctx: TrainContext) -> Learner:
+        return cls(method, params, ctx)
+
+    return make
+
+
+for _m in METHODS:
+    register_learner(_m, params=DQN_PARAMS if _m.startswith("dqn") else PPO_PARAMS)(
+        _factory(_m, DQNLearner if _m.startswith("dqn") else PPOLearner))
+
+
+# ----------------------------------------------------------------------------------------------
+# training curves
+# ----------------------------------------------------------------------------------------------
+def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Training curves of a run folder (its ``metrics.csv``) as a PNG; returns the PNG path.
+
+    Panels: validation percent of the DP optimum vs frames; training loss vs frames; reward per
+    step of the collected data (and ε for DQN). Default output: ``run_dir/curves.png``.
+    """
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    with (run_dir / "metrics.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+
+    def series(kind: str, key: str):
+        xs, ys = [], []
+        for r in rows:
+            if r.get("kind") == kind and r.get(key) not in (None, ""):
+                xs.append(float(r["frames"]))
+                ys.append(float(r[key]))
+        return xs, ys
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    x, y = series("val", "val_percent")
+    axes[0].plot(x, y, "o-")
+    axes[0].set(title="validation", xlabel="frames", ylabel="% of DP optimum")
+    x, y = series("train", "loss")
+    axes[1].plot(x, y)
+    axes[1].set(title="training loss", xlabel="frames", yscale="log" if y and min(y) > 0 else "linear")
+    x, y = series("train", "reward_per_step")
+    axes[2].plot(x, y, label="reward / step")
+    xe, ye = series("train", "epsilon")
+    if ye:
+        ax2 = axes[2].twinx()
+        ax2.plot(xe, ye, "r--", label="ε")
+        ax2.set_ylabel("ε")
+    axes[2].set(title="collected data", xlabel="frames")
+    fig.suptitle(run_dir.name)
+    fig.tight_layout()
+    out = Path(out) if out is not None else run_dir / "curves.png"
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
