@@ -1,0 +1,49 @@
+"""`dtlab reproduce --quick` end to end: run folder contents agree with each other and with the DP."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from dtlab.cli import main
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "quick"
+    rc = main(["reproduce", "--quick", "--out", str(out), "--no-progress", "--no-ablations",
+               "--methods", "random,greedy_nadir,greedy_lateral,greedy_radar,greedy_window,dp"])
+    assert rc == 0
+    return out
+
+
+def test_run_folder_contents(quick_run):
+    for name in ("config.yaml", "results.csv", "table2.md", "table3.md", "percent_of_optimum.png", "summary.json"):
+        assert (quick_run / name).stat().st_size > 0, name
+    t3 = (quick_run / "table3.md").read_text()
+    for label in ("Random", "Greedy Nadir", "Greedy Lateral", "Greedy Radar", "Greedy Window", "Oracle (DP)", "(tuned)"):
+        assert label in t3
+
+
+def test_tables_match_per_day_results(quick_run):
+    rows = list(csv.DictReader(open(quick_run / "results.csv")))
+    summary = json.loads((quick_run / "summary.json").read_text())["summary"]
+    assert {r["split"] for r in rows} == {"test"}
+    for scen in ("cloud", "storm"):
+        for method, s in summary[scen].items():
+            pct = [float(r["percent_of_optimum"]) for r in rows if r["scenario"] == scen and r["method"] == method]
+            assert len(pct) == s["days"] == 3
+            assert np.mean(pct) == pytest.approx(s["pct_mean"], abs=1e-3)
+        dp = [r for r in rows if r["scenario"] == scen and r["method"] == "dp"]
+        assert all(r["total_reward"] == r["dp_optimum"] for r in dp)
+        for r in rows:
+            assert int(r["total_reward"]) <= int(r["dp_optimum"])
+            assert float(r["share_off"]) >= 0.79  # the battery rule caps sampling near 20 %
+
+
+def test_existing_out_folder_refused(quick_run, capsys):
+    assert main(["reproduce", "--quick", "--out", str(quick_run), "--methods", "dp"]) == 2
+    assert "not empty" in capsys.readouterr().err
