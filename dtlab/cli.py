@@ -94,25 +94,14 @@ def cmd_scenes_info(args) -> int:
 
 # ---------------------------------------------------------------- solve
 def cmd_solve(args) -> int:
-    from algos.heuristics import HEURISTIC_NAMES
-    from algos.planners import HeuristicPlanner
-    from algos.registry import get_planner, method_names
     from dtlab.config import load_reproduce
-    from dtlab.runner import evaluate_on_tables, rules_from_config
+    from dtlab.runner import evaluate_on_tables
     from envs.scene import load_scene
     from envs.tables import compute_tables
 
     cfg = load_reproduce(args.config)
     scene = load_scene(args.scene)
-    base = args.method[: -len("_tuned")] if args.method.endswith("_tuned") else args.method
-    if base in HEURISTIC_NAMES and scene.scenario in cfg.scenarios:
-        rules = rules_from_config(cfg.heuristics, scene.scenario, tuned=args.method.endswith("_tuned"))
-        planner = HeuristicPlanner(rules[base])
-        planner.name = args.method
-    elif args.method.endswith("_tuned"):
-        raise ValueError(f"unknown method {args.method!r}; expected one of {method_names()} (or greedy_*_tuned)")
-    else:
-        planner = get_planner(args.method, args.model)
+    planner = _planner_for(args.method, args.model, cfg, scene.scenario)
     battery = cfg.battery
     if args.start_soc is not None:
         from dataclasses import replace
@@ -144,6 +133,47 @@ def cmd_solve(args) -> int:
         print(f"  DP optimum        {res.dp_optimum}")
         print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
         print("  mix               " + ", ".join(f"{k} {100 * v:.2f} %" for k, v in out["mix"].items()))
+    return 0
+
+
+def _planner_for(method: str, model, cfg, scenario: str):
+    """A planner by name; heuristics (and ``*_tuned``) take the config's thresholds for ``scenario``."""
+    from algos.heuristics import HEURISTIC_NAMES
+    from algos.planners import HeuristicPlanner
+    from algos.registry import get_planner, method_names
+    from dtlab.runner import rules_from_config
+
+    tuned = method.endswith("_tuned")
+    base = method[: -len("_tuned")] if tuned else method
+    if base in HEURISTIC_NAMES and scenario in cfg.scenarios:
+        planner = HeuristicPlanner(rules_from_config(cfg.heuristics, scenario, tuned=tuned)[base])
+        planner.name = method
+        return planner
+    if tuned:
+        raise ValueError(f"unknown method {method!r}; expected one of {method_names()} (or greedy_*_tuned)")
+    return get_planner(method, model)
+
+
+def cmd_evaluate(args) -> int:
+    from dtlab.config import load_reproduce
+    from dtlab.runner import evaluate_planner, summarise
+    from envs.benchmark import Benchmark
+
+    cfg = load_reproduce(args.config)
+    if args.scenario not in cfg.scenarios:
+        raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
+    planner = _planner_for(args.method, args.model, cfg, args.scenario)
+    bench = Benchmark(cfg.benchmark(args.scenario, args.quick), progress=True)
+    results = evaluate_planner(planner, bench.split(args.split), cfg.battery)
+    summ = summarise(results)
+    if args.json:
+        print(json.dumps({"method": args.method, "scenario": args.scenario, "split": args.split, "summary": summ, "days": [r.as_row() for r in results]}))
+        return 0
+    print(f"{args.method} on {args.scenario} {args.split} days ({'quick' if args.quick else 'full'} benchmark)")
+    print("| day | total reward | DP optimum | % of optimum |\n|---|---:|---:|---:|")
+    for r in results:
+        print(f"| {r.day} | {r.total_reward} | {r.dp_optimum} | {r.percent_of_optimum:.2f} |")
+    print(f"mean {summ['pct_mean']:.2f} % ± {summ['pct_std']:.2f} (min {summ['pct_min']:.2f}, max {summ['pct_max']:.2f}) over {summ['days']} days")
     return 0
 
 
@@ -238,6 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
         tr = sub.add_parser("train", help="train a learned method from a config", description="Train a learned method on the benchmark's training days (model selection on validation days).")
         train_mod.add_arguments(tr)
         tr.set_defaults(func=train_mod.run)
+
+    ev = sub.add_parser("evaluate", help="evaluate a method on benchmark days", description="Evaluate a method on the days of one benchmark split; per-day table against the DP optimum.")
+    ev.add_argument("--method", required=True, help="method name (as for solve)")
+    ev.add_argument("--model", default=None, help="saved model of a learned method")
+    ev.add_argument("--scenario", required=True, choices=["cloud", "storm"], help="benchmark scenario")
+    ev.add_argument("--split", default="test", choices=["train", "val", "test"], help="which days (default test)")
+    ev.add_argument("--quick", action="store_true", help="the quick benchmark's days")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (battery, benchmark, thresholds)")
+    ev.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser("reproduce", help="reproduce the paper's tables on the synthetic benchmark", description="Run every method on the benchmark of both scenarios; write tables, per-day CSV and plots into one run folder.")
     rp.add_argument("--quick", action="store_true", help="a few short days (about a minute)")

@@ -11,10 +11,22 @@ from dtlab.paper import DISPLAY, TABLE2, TABLE3
 from envs.scenarios import get_scenario
 
 
+#: Methods beyond the paper (marked with a dagger in the tables).
+EXTRA_DISPLAY = {
+    "qlearning_egreedy": "Q-Learning (ε-greedy, Alg. 2)",
+    "dqn_features": "DQN (features) †",
+    "dqn_image": "DQN (image) †",
+    "ppo_features": "PPO (features) †",
+    "ppo_image": "PPO (image) †",
+}
+
+
 def display(name: str) -> str:
     """Human name of a method (falls back to the method id)."""
     if name in DISPLAY:
         return DISPLAY[name]
+    if name in EXTRA_DISPLAY:
+        return EXTRA_DISPLAY[name]
     if name.endswith("_tuned") and name[: -len("_tuned")] in DISPLAY:
         return DISPLAY[name[: -len("_tuned")]] + " (tuned)"
     return name
@@ -44,6 +56,7 @@ def table3_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> 
                 _fmt_delta(r["pct_mean"], paper),
             ]
         lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+    lines += ["", "Mean ± sample standard deviation over test days. (tuned): thresholds fitted on training days to maximise reward. † beyond the paper (its future work)."]
     return "\n".join(lines) + "\n"
 
 
