@@ -139,13 +139,28 @@ def _scenario_of(days) -> str:
     from envs.scene import Scene
 
     for d in days:
-        sc = d if isinstance(d, Scene) else d[0] if isinstance(d, tuple) else None
+        sc = d if isinstance(d, Scene) else d[0] if isinstance(d, tuple) else getattr(d, "scene", None) if isinstance(d, DayInput) else None
         if isinstance(sc, Scene):
             return sc.scenario
         name = str(getattr(d, "name", ""))
         if name.startswith("storm"):
             return "storm"
     return "cloud"
+
+
+def _env_days(days, need_scene: bool) -> list:
+    """Days in a form :func:`envs.make_env` accepts: benchmark ``Day`` / ``Scene`` / ``SceneTables`` /
+    ``(Scene, SceneTables)`` pass unchanged; a :class:`DayInput` becomes ``(scene, tables)`` (or its
+    tables when it has no scene and the input needs none)."""
+    out = []
+    for d in days:
+        if isinstance(d, DayInput):
+            if d.scene is None and need_scene:
+                raise ValueError(f"day {d.name!r}: image input needs the scene pixels (DayInput.scene is None)")
+            out.append((d.scene, d.tables) if d.scene is not None else d.tables)
+        else:
+            out.append(d)
+    return out
 
 
 def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: Battery, seed: int, block=(8, 8)):
@@ -160,7 +175,7 @@ def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: B
     obs = ("features", "action_mask") if inp == "features" else ("soc", "lookahead", "action_mask")
     shortest = min(day_input(d, battery, i).tables.T for i, d in enumerate(days))
     h = None if horizon is None else min(int(horizon), shortest)
-    env = make_env(_scenario_of(days), batch_size=num_envs, days=list(days), mode="train", horizon=h,
+    env = make_env(_scenario_of(days), batch_size=num_envs, days=_env_days(days, inp == "image"), mode="train", horizon=h,
                    start_soc=start_soc, observations=obs, battery=battery, seed=int(seed), check_actions=False)
     if inp == "image":
         from torchrl.envs import Compose, ExcludeTransform, TransformedEnv

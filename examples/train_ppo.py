@@ -1,0 +1,137 @@
+"""Train PPO on the dynamic-targeting env with plain torchrl, then evaluate it against the DP optimum.
+
+A stand-alone torchrl client: it uses only the public env factory ``envs.make_env`` and torchrl's
+own pieces (``Collector``, ``ProbabilisticActor`` with a ``MaskedCategorical`` policy,
+``ValueOperator``, ``GAE``, ``ClipPPOLoss``). Nothing from dtlab's ``algos`` package is used.
+
+    python examples/train_ppo.py --frames 2000000 --scenario cloud --seed 0
+    python examples/train_ppo.py --frames 4096 --quick          # smoke test (CI)
+
+Observation: the 13-dim ``features`` vector ([SOC/100, class presence and fractions in the primary
+disk and in the lookahead view]); the ``action_mask`` ([True, SOC >= 5]) masks the *sample*
+action. Training: random windows of ``--horizon`` steps of the training days from random start
+SOCs. Evaluation: the greedy (mode) policy plays every evaluation day whole from SOC 100 in the
+env's eval mode; its total reward per day is divided by that day's DP optimum (Algorithm 1 of the
+paper, computed here from the env's per-step reward table). The last line printed is
+``percent_of_dp_optimum: XX.XX`` (mean over the evaluation days).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from tensordict.nn import TensorDictModule  # noqa: E402
+from torch import nn  # noqa: E402
+from torchrl.collectors import Collector  # noqa: E402
+from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
+from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator  # noqa: E402
+from torchrl.objectives import ClipPPOLoss  # noqa: E402
+from torchrl.objectives.value import GAE  # noqa: E402
+
+from envs import make_env  # noqa: E402
+
+
+def mlp(n_in: int, n_out: int, width: int = 64) -> nn.Module:
+    return nn.Sequential(nn.Linear(n_in, width), nn.Tanh(), nn.Linear(width, width), nn.Tanh(), nn.Linear(width, n_out))
+
+
+def dp_optimum(reward: np.ndarray, capacity: int = 100, cost: int = 5, recharge: int = 1, min_soc: int = 5,
+               start: int = 100) -> float:
+    """Best total reward of one day (paper Algorithm 1): ``reward`` = best reward a sample earns per step."""
+    soc = np.arange(capacity + 1)
+    up = np.minimum(capacity, soc + recharge)
+    down = np.minimum(capacity, np.maximum(soc - cost + recharge, 0))
+    can = soc >= min_soc
+    V = np.zeros(capacity + 1)
+    for r in reward[::-1]:
+        V = np.maximum(V[up], np.where(can, r + V[down], -np.inf))
+    return float(V[start])
+
+
+@torch.no_grad()
+def evaluate(actor, scenario: str, quick: bool, split: str, seed: int) -> list[tuple[str, float, float]]:
+    """``(day, total reward, DP optimum)`` of the greedy policy on every day of ``split``."""
+    env = make_env(scenario, mode="eval", split=split, quick=quick, observations=("features", "action_mask"), seed=seed)
+    pool = env.pool
+    totals = torch.zeros(env.batch_size[0])
+    td = env.reset()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(env.max_steps):
+            td = env.step(actor(td))
+            totals += td["next", "reward"].squeeze(-1)
+            td = td["next"]
+    reward = pool.reward.reshape(pool.n_days, pool.stride)
+    return [(pool.names[d], float(totals[d]), dp_optimum(reward[d, : pool.lengths[d]])) for d in range(pool.n_days)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=2_000_000, help="training budget in env frames")
+    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="use the small quick benchmark (short days)")
+    ap.add_argument("--eval-split", default="test", choices=("val", "test"), help="days to evaluate on")
+    ap.add_argument("--num-envs", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=64, help="env steps per collected batch")
+    ap.add_argument("--horizon", type=int, default=2000, help="training window in steps")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    args = ap.parse_args()
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    env = make_env(args.scenario, batch_size=args.num_envs, mode="train", split="train", quick=args.quick,
+                   horizon=min(args.horizon, 12_000 if args.quick else 86_400), start_soc="random",
+                   observations=("features", "action_mask"), seed=args.seed, check_actions=False)
+    n_obs = env.observation_spec["features"].shape[-1]
+
+    actor = ProbabilisticActor(
+        TensorDictModule(mlp(n_obs, 2), in_keys=["features"], out_keys=["logits"]),
+        in_keys={"logits": "logits", "mask": "action_mask"}, out_keys=["action"],
+        distribution_class=MaskedCategorical, return_log_prob=True)
+    critic = ValueOperator(mlp(n_obs, 1), in_keys=["features"])
+    advantage = GAE(gamma=0.995, lmbda=0.95, value_network=critic)
+    loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=0.2, entropy_coeff=0.01, critic_coeff=0.5,
+                          loss_critic_type="smooth_l1", normalize_advantage=True)
+    opt = torch.optim.Adam(loss_fn.parameters(), lr=args.lr)
+
+    fpb = args.num_envs * args.steps
+    collector = Collector(env, actor, frames_per_batch=fpb, total_frames=max(args.frames, fpb))
+    t0, frames = time.perf_counter(), 0
+    for i, batch in enumerate(collector):
+        batch = batch.exclude("collector")
+        batch["next", "reward"] = batch["next", "reward"] / 100.0  # rewards 1/10/100 -> 0.01/0.1/1
+        with torch.no_grad():
+            advantage(batch)
+        flat = batch.reshape(-1)
+        for _ in range(4):
+            for idx in torch.randperm(flat.numel()).split(1024):
+                ltd = loss_fn(flat[idx])
+                loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
+                opt.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(loss_fn.parameters(), 1.0)
+                opt.step()
+        frames += batch.numel()
+        if i % 20 == 0:
+            print(f"frames {frames:>9d}  reward/step {100 * float(batch['next', 'reward'].mean()):6.2f}  "
+                  f"sample share {float(batch['action'].float().mean()):.3f}  {time.perf_counter() - t0:6.1f}s", flush=True)
+    collector.shutdown()
+    train_s = time.perf_counter() - t0
+
+    results = evaluate(actor, args.scenario, args.quick, args.eval_split, args.seed)
+    for name, total, opt_v in results:
+        print(f"{name}: reward {total:.0f} / DP optimum {opt_v:.0f} = {100 * total / max(opt_v, 1):.2f} %")
+    pct = float(np.mean([100 * t / o if o > 0 else 100.0 for _, t, o in results]))
+    print(f"trained {frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
+    print(f"percent_of_dp_optimum: {pct:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,186 @@
+"""DQN / PPO (algos.deep): learning on a tiny scene, the action mask, save/load, seeding, image
+input consistency, and the stand-alone torchrl example script."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+from algos.base import DayInput  # noqa: E402
+from algos.deep import DeepPlanner, METHODS, day_pooled_images, make_train_env  # noqa: E402
+from algos.registry import get_planner, method_names  # noqa: E402
+from algos.trainer import TrainContext, evaluate_days, fit, make_learner, mean_percent  # noqa: E402
+from envs.battery import Battery  # noqa: E402
+from envs.synthetic import generate_scene  # noqa: E402
+from envs.tables import compute_tables  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+B = Battery()
+
+
+def _day(seed: int, T: int = 2000, scenario: str = "cloud") -> DayInput:
+    sc = generate_scene(scenario, T=T, seed=seed, name=f"{scenario}-tiny{seed}")
+    return DayInput(compute_tables(sc), B, seed, sc, sc.name)
+
+
+@pytest.fixture(scope="module")
+def days():
+    return [_day(1), _day(2)]
+
+
+def _cfg(frames: int, **params):
+    return {"params": params, "trainer": {"max_frames": frames, "eval_every": None, "eval_every_frames": frames // 2,
+                                          "tensorboard": False}}
+
+
+def _metrics(run_dir: Path):
+    import csv
+
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_methods_registered():
+    names = method_names()
+    for m in METHODS:
+        assert m in names
+
+
+@pytest.mark.parametrize("method,frames,params", [
+    ("dqn_features", 40_000, dict(num_envs=32, steps_per_batch=32, updates_per_batch=16, batch_size=512,
+                                  eps_frames=15_000, learning_starts=2048, horizon=1000)),
+    ("ppo_features", 120_000, dict(num_envs=32, steps_per_batch=64, horizon=1000)),
+])
+def test_learns_on_tiny_scene(tmp_path, days, method, frames, params):
+    """Loss goes down and the greedy policy's share of the DP optimum goes up on a 2000-step scene."""
+    train, val = [days[0]], [days[1]]
+    init = make_learner(method, params, TrainContext(train, val, B, seed=0)).planner()
+    before = mean_percent(evaluate_days(init, val, B))
+    planner, model = fit(method, _cfg(frames, **params), train, val, tmp_path / "run", B, seed=0)
+    after = mean_percent(evaluate_days(planner, val, B))
+    rows = [r for r in _metrics(tmp_path / "run") if r["kind"] == "train" and r.get("loss")]
+    losses = [float(r["loss"]) for r in rows]
+    k = max(1, len(losses) // 4)
+    assert np.mean(losses[-k:]) < np.mean(losses[:k])
+    assert after > before + 2.0, (before, after)
+    assert all(float(r["masked_taken"]) == 0 for r in rows)
+
+
+@pytest.mark.parametrize("method", ["dqn_features", "ppo_features", "dqn_image"])
+def test_masked_actions_never_taken(days, method):
+    """Collected data: action == 1 never where action_mask[1] is False (random start SOCs hit SOC < 5)."""
+    params = {"num_envs": 16, "steps_per_batch": 64, "horizon": 500}
+    if method.startswith("dqn"):
+        params.update(eps_init=1.0, eps_end=1.0, learning_starts=10**9)  # fully random exploration
+    L = make_learner(method, params, TrainContext([days[0]], [], B, seed=3))
+    it = iter(L.batches())
+    low = 0
+    for _ in range(3):
+        b = next(it)
+        mask = b["action_mask"][..., 1]
+        a = b["action"]
+        low += int((~mask).sum())
+        assert int(((a == 1) & ~mask).sum()) == 0
+        L.update(b)
+    L.close()
+    assert low > 0  # the mask was exercised
+
+
+def test_save_load_and_solve_reproduce_evaluation(tmp_path, days):
+    planner, model = fit("ppo_features", _cfg(8192, num_envs=16, steps_per_batch=64), [days[0]], [days[1]],
+                         tmp_path / "run", B, seed=0)
+    again = get_planner("ppo_features", model)
+    assert isinstance(again, DeepPlanner)
+    np.testing.assert_array_equal(planner.action_table(days[1]), again.action_table(days[1]))
+    r1, r2 = evaluate_days(planner, days, B), evaluate_days(again, days, B)
+    assert [r.total_reward for r in r1] == [r.total_reward for r in r2]
+    with pytest.raises(ValueError):
+        get_planner("dqn_features", model)  # a PPO model file is not a DQN one
+
+
+def test_action_table_masked_and_shaped(days):
+    L = make_learner("dqn_features", {}, TrainContext([days[0]], [], B, seed=0))
+    tab = L.planner().action_table(days[0])
+    assert tab.shape == (days[0].tables.T, B.n_soc) and tab.dtype == np.int8
+    assert not tab[:, : B.min_soc].any()
+
+
+def test_same_seed_same_model(tmp_path, days):
+    cfg = _cfg(6144, num_envs=16, steps_per_batch=64, updates_per_batch=4, batch_size=128, learning_starts=1024)
+    outs = []
+    for k in range(2):
+        torch.manual_seed(1000 + k)  # the global RNG state must not matter
+        p, _ = fit("dqn_features", cfg, [days[0]], [], tmp_path / f"r{k}", B, seed=5)
+        outs.append(p)
+    sd0, sd1 = outs[0].net.state_dict(), outs[1].net.state_dict()
+    assert all(torch.equal(sd0[k], sd1[k]) for k in sd0)
+    p2, _ = fit("dqn_features", cfg, [days[0]], [], tmp_path / "other", B, seed=6)
+    assert not all(torch.equal(sd0[k], p2.net.state_dict()[k]) for k in sd0)
+
+
+def test_resume_continues(tmp_path, days):
+    cfg = _cfg(4096, num_envs=16, steps_per_batch=64)
+    fit("ppo_features", cfg, [days[0]], [days[1]], tmp_path / "run", B, seed=0)
+    cfg2 = _cfg(8192, num_envs=16, steps_per_batch=64)
+    fit("ppo_features", cfg2, [days[0]], [days[1]], tmp_path / "run", B, seed=0, resume=True)
+    import json
+
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["frames"] == 8192 and s["learner_batches"] == 8
+
+
+def test_image_planner_sees_the_env_image(days):
+    """The planner's pooled image of step t is exactly the env observation at step t."""
+    from algos.deep_nets import pool_lookahead
+    from envs import make_env
+
+    d = days[0]
+    env = make_env("cloud", days=[(d.scene, d.tables)], mode="eval", observations=("lookahead", "t"))
+    td = env.reset()
+    pooled = day_pooled_images(d, (8, 8))
+    for _ in range(40):
+        t = int(td["t"][0])
+        assert torch.equal(pool_lookahead(td["lookahead"][0], (8, 8)), pooled[t])
+        td = env.step(td.set("action", torch.zeros(1, dtype=torch.int64)))["next"]
+        for _ in range(int(np.random.default_rng(t).integers(0, 60))):
+            td = env.step(td.set("action", torch.zeros(1, dtype=torch.int64)))["next"]
+    e = make_train_env([d], "image", 4, 200, "random", B, seed=0)
+    obs = e.reset()
+    assert "lookahead" not in obs.keys() and obs["lookahead_pooled"].shape == (4, 3, 13, 26)
+
+
+def test_image_methods_train_and_plan(tmp_path, days):
+    for m in ("dqn_image", "ppo_image"):
+        p, model = fit(m, _cfg(2048, num_envs=8, steps_per_batch=128, learning_starts=512, batch_size=64,
+                               updates_per_batch=2) if m.startswith("dqn") else _cfg(2048, num_envs=8, steps_per_batch=128,
+                                                                                   minibatch_size=256, epochs=1),
+                       [days[0]], [days[1]], tmp_path / m, B, seed=0)
+        assert p.needs_scene
+        tab = get_planner(m, model).action_table(days[1])
+        assert tab.shape == (days[1].tables.T, B.n_soc)
+
+
+def test_plot_curves(tmp_path, days):
+    from algos.deep import plot_curves
+
+    fit("ppo_features", _cfg(4096, num_envs=16, steps_per_batch=64), [days[0]], [days[1]], tmp_path / "run", B, seed=0)
+    png = plot_curves(tmp_path / "run")
+    assert png.exists() and png.stat().st_size > 1000
+
+
+def test_example_script_runs(tmp_path):
+    env = {**os.environ, "RL_LOGGING_LEVEL": "WARNING"}
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / "train_ppo.py"), "--frames", "4096", "--scenario", "cloud",
+                        "--seed", "0", "--quick"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    last = r.stdout.strip().splitlines()[-1]
+    key, val = last.split(":")
+    assert key == "percent_of_dp_optimum" and 0.0 <= float(val) <= 100.0
