@@ -46,6 +46,7 @@ layer is split into a per-step part and a per-SOC part, so a full day takes well
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import io
 import time
@@ -63,6 +64,24 @@ from envs.battery import Battery
 
 FEATURE_SETS = {"default": 13, "presence": 7}
 TABLE1_HIDDEN = (32, 16, 8, 4)
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None):
+    """Run the block with ``torch.set_num_threads(n)`` (restored after); ``None`` leaves it alone.
+
+    Tiny MLPs gain nothing from intra-op threads, and on a shared 2-core machine two threads are
+    10-20x slower than one (oversubscription), so BC trains and infers on one thread by default.
+    """
+    if n is None:
+        yield
+        return
+    old = torch.get_num_threads()
+    torch.set_num_threads(int(n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 def make_mlp(n_in: int, hidden=TABLE1_HIDDEN) -> nn.Sequential:
@@ -133,7 +152,7 @@ class BCPlanner(Planner):
     name = "bc"
 
     def __init__(self, net: nn.Sequential, features: str = "default", stochastic: bool = True, eval_seed: int = 0,
-                 capacity: int = 100, chunk: int = 256, meta: dict | None = None):
+                 capacity: int = 100, chunk: int = 256, meta: dict | None = None, threads: int | None = 1):
         self.net = net.eval()
         self.features = features
         self.stochastic = bool(stochastic)
@@ -141,11 +160,16 @@ class BCPlanner(Planner):
         self.capacity = int(capacity)
         self.chunk = int(chunk)
         self.meta = dict(meta or {})
+        self.threads = threads
         self._lin = [m for m in net if isinstance(m, nn.Linear)]
 
     @torch.no_grad()
     def logits(self, tables, n_soc: int) -> np.ndarray:
         """``(T, n_soc) float32``: the net's logit at every ``(t, SOC)``."""
+        with torch_threads(self.threads):
+            return self._logits(tables, n_soc)
+
+    def _logits(self, tables, n_soc: int) -> np.ndarray:
         f = torch.from_numpy(np.ascontiguousarray(step_features(tables, self.features)))
         lin = [(m.weight.detach().float().T.contiguous(), m.bias.detach().float()) for m in self._lin]
         W1, b1 = lin[0]
@@ -221,6 +245,7 @@ BC_PARAMS: dict[str, Field] = {
     "epochs": Field(int, 10, min=1, doc="passes over the demonstrations"),
     "stochastic": Field(bool, True, doc="act a ~ Bernoulli(p) (paper) or p >= 0.5"),
     "eval_seed": Field(int, 0, doc="key of the per-step uniforms of stochastic acting"),
+    "threads": Field(int, 1, nullable=True, min=1, doc="torch threads for training and inference (null: torch's default)"),
 }
 
 
@@ -286,11 +311,12 @@ class BCLearner(Learner):
     def update(self, batch) -> dict:
         idx = batch["idx"]
         self.net.train()
-        logit = self.net(self.X[idx]).squeeze(-1)
-        loss = self.loss_fn(logit, self.y[idx])
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
+        with torch_threads(self.p["threads"]):
+            logit = self.net(self.X[idx]).squeeze(-1)
+            loss = self.loss_fn(logit, self.y[idx])
+            self.opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.opt.step()
         self.pos = batch["unit"] + 1
         with torch.no_grad():
             acc = ((logit >= 0).float() == (self.y[idx] >= 0.5).float()).float().mean()
@@ -302,7 +328,7 @@ class BCLearner(Learner):
     def planner(self) -> BCPlanner:
         net = copy.deepcopy(self.net).eval()
         return BCPlanner(net, self.p["features"], self.p["stochastic"], self.p["eval_seed"], self.battery.capacity,
-                         meta={**self.p, "pos": self.pos, **self.stats})
+                         meta={**self.p, "pos": self.pos, **self.stats}, threads=self.p["threads"])
 
     def state_dict(self) -> dict:
         return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}

@@ -576,11 +576,16 @@ class EnvEGreedyQLearner(_QBase):
         self.collector = Collector(env, self._policy(), frames_per_batch=self.frames_per_batch, total_frames=remaining,
                                    auto_register_policy_transforms=False)
         k = self.pos
-        for td in self.collector:
-            yield {"unit": k, "td": td}
-            k += 1
-            if k >= self.total_batches:
-                break
+        old = torch.get_num_threads()
+        torch.set_num_threads(1)  # small batched gathers: one thread avoids oversubscribing a shared CPU
+        try:
+            for td in self.collector:
+                yield {"unit": k, "td": td}
+                k += 1
+                if k >= self.total_batches:
+                    break
+        finally:
+            torch.set_num_threads(old)
 
     def update(self, batch) -> dict:
         t0 = time.perf_counter()

@@ -12,14 +12,14 @@ params:
   ties: soft               # off (DP table as is) | sample | soft
   features: default        # default (13) | presence (7)
   hidden: [32, 16, 8, 4]
-  lr: 0.001
+  lr: 0.002
   weight_decay: 0.0
-  batch_size: 1024
-  epochs: 8
+  batch_size: 2048
+  epochs: 30               # upper bound; max_seconds usually stops the full cloud run first
   stochastic: false        # true = the paper's a ~ Bernoulli(p)
   eval_seed: 0
 trainer:
-  eval_every: 1000         # minibatches between validation evaluations
+  eval_every: 2500         # minibatches between validation evaluations
   log_every: 100
   select: best_val
   max_seconds: 60

@@ -8,7 +8,7 @@ description: >-
   validation days. configs/ablations/qlearning_stepsize.yaml shows the paper's alpha alone and 1/n.
 params:
   alpha: 0.4               # used when alpha_grid is null
-  alpha_grid: [0.4, 0.2, 0.1, 0.05, 0.02, 0.01]
+  alpha_grid: [0.4, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005]
   gamma: 0.99
   step_size: constant      # constant | 1/n
   sweeps: 1
