@@ -46,6 +46,10 @@ class ScenePool:
         reachable: ``(D * S,) bool`` something can be sampled (``best_class[capability] >= 0``).
         features: ``(D * S, 13) float32`` BC feature rows with column 0 (``SOC / capacity``) left 0.
         qbits: ``(D * S,) int64`` Q-learning presence bits in ``0..63``.
+        counts: ``(D * S, 6) int16`` pixels of class 0, 1, 2 in the primary disk, then in the
+            lookahead view (the features' presence is ``counts > 0``, their fractions
+            ``counts / region_sizes``).
+        region_sizes: ``(primary disk, lookahead view)`` pixel counts.
         cls: ``(D * S,) int8`` class a sample takes (``-1`` = nothing reachable).
         capability: which ``best_class`` table decides what a sample earns.
         geometry: sensor radii (the lookahead image is ``(R_L + 1, 2 R_L + 1)``).
@@ -60,6 +64,8 @@ class ScenePool:
     reachable: np.ndarray
     features: np.ndarray
     qbits: np.ndarray
+    counts: np.ndarray
+    region_sizes: tuple[int, int]
     cls: np.ndarray
     capability: str
     geometry: Geometry
@@ -200,12 +206,18 @@ def build_pool(days: Sequence, capability: str = "disk", geometry: Geometry | No
     cls = np.full((D, S), -1, dtype=np.int8)
     features = np.zeros((D, S, 13), dtype=np.float32)
     qbits = np.zeros((D, S), dtype=np.int64)
+    counts = np.zeros((D, S, 6), dtype=np.int16)
+    sizes = {(tb.primary_size, tb.lookahead_size) for tb in tables}
+    if len(sizes) != 1:
+        raise ValueError(f"all days must share one geometry (primary and lookahead sizes), got {sorted(sizes)}")
     for d, tb in enumerate(tables):
         L = tb.T
         reward[d, :L] = tb.best_reward(capability)
         cls[d, :L] = tb.best_class[capability]
         features[d, :L, 1:] = tb.scene_features()
         qbits[d, :L] = tb.qbits()
+        counts[d, :L, :3] = tb.primary_counts
+        counts[d, :L, 3:] = tb.lookahead_counts
     return ScenePool(
         names=names,
         lengths=lengths,
@@ -214,6 +226,8 @@ def build_pool(days: Sequence, capability: str = "disk", geometry: Geometry | No
         reachable=(cls >= 0).reshape(-1),
         features=features.reshape(D * S, 13),
         qbits=qbits.reshape(-1),
+        counts=counts.reshape(D * S, 6),
+        region_sizes=sizes.pop(),
         cls=cls.reshape(-1),
         capability=capability,
         geometry=geometry,

@@ -149,11 +149,9 @@ class DynamicTargetingEnv(EnvBase):
 
         # ---- per-step tables on the device (flat, day d step t at d * stride + t) ----
         self._stride = pool.stride
-        self._reward = torch.as_tensor(pool.reward, device=dev)
-        self._reachable = torch.as_tensor(pool.reachable, device=dev)
         self._lengths = torch.as_tensor(pool.lengths, device=dev)
-        self._features = torch.as_tensor(pool.features, device=dev) if self._want["features"] else None
-        self._qbits = torch.as_tensor(pool.qbits, device=dev) if self._want["qstate"] else None
+        self._table = self._step_table(pool)
+        self._sizes = torch.tensor([pool.region_sizes[0]] * 3 + [pool.region_sizes[1]] * 3, dtype=torch.float32, device=dev)
         if self._want["lookahead"]:
             self._img_rows = torch.as_tensor(pool.image_rows(), device=dev)
             self._img_off = torch.arange(pool.image_shape[0], device=dev)
@@ -241,7 +239,7 @@ class DynamicTargetingEnv(EnvBase):
         self._term_col, self._trunc_col = term.unsqueeze(-1), ~term.unsqueeze(-1)
         self._base = day * self._stride
         self._can = soc >= self._min_soc
-        out = self._observe(self._base + start, soc, start)
+        out = self._observe(self._gather(self._base + start), soc, start)
         done = (start >= end).unsqueeze(-1)
         out["done"] = done
         out["terminated"] = done & self._term_col
@@ -263,14 +261,16 @@ class DynamicTargetingEnv(EnvBase):
             active = active & partial.reshape(-1).to(torch.bool)
         on = on & active
         on &= self._can
-        on &= self._reachable.index_select(0, idx)
-        reward = (self._reward.index_select(0, idx) * on).unsqueeze(-1)
+        g = self._gather(idx.add_(active))  # one 16-byte record per row: step t and observation t + 1
+        r = g[:, 0]
+        on &= r >= 0
+        reward = (r * on).to(torch.float32).unsqueeze(-1)
         soc = soc + active if self._recharge == 1 else soc + active * self._recharge
         soc = soc.sub_(on * self._cost).clamp_max_(self._cap)
         t = t + active
         self._t, self._soc = t, soc
         self._can = soc >= self._min_soc
-        out = self._observe(idx.add_(active), soc, t)
+        out = self._observe(g, soc, t)
         done = (t >= end).unsqueeze(-1)
         out["reward"] = reward
         out["done"] = done
@@ -298,8 +298,33 @@ class DynamicTargetingEnv(EnvBase):
                 raise ValueError(f"action out of range: expected 0 (off) or 1 (sample), got {bad}")
         return a.to(torch.bool)
 
-    def _observe(self, idx: torch.Tensor, soc: torch.Tensor, t: torch.Tensor) -> dict:
-        """Observation dict at flat table rows ``idx`` ``(B,)`` with SOC ``soc`` and step ``t``.
+    def _step_table(self, pool: ScenePool) -> torch.Tensor:
+        """The packed per-step records the env gathers from: ``(D * S,) complex128`` on the device.
+
+        Each record is 16 bytes, eight ``int16`` fields viewed as one ``complex128`` so that one
+        1-D ``index_select`` fetches it (a quarter of a cache line: rows stepping through time
+        reuse lines, which matters once the pool outgrows the caches). Record ``d * S + j`` holds
+        what a step *into* step ``j`` needs: field 0 the reward of step ``j - 1`` (``-1`` where
+        nothing was reachable, 0 for ``j = 0``), field 1 the Q-bits of step ``j``, fields 2..7 the
+        class counts of step ``j`` (primary disk 0, 1, 2, lookahead 0, 1, 2). A step of a row at
+        ``t`` gathers record ``t + 1``; a reset gathers record ``start`` (reward field unused).
+        """
+        D, S = pool.n_days, pool.stride
+        if pool.max_reward > np.iinfo(np.int16).max:
+            raise ValueError(f"class rewards up to {np.iinfo(np.int16).max} are supported, got {pool.max_reward:g}")
+        rec = np.zeros((D, S, 8), dtype=np.int16)
+        prev = np.where(pool.reachable, pool.reward, -1).reshape(D, S)
+        rec[:, 1:, 0] = prev[:, :-1]
+        rec[:, :, 1] = pool.qbits.reshape(D, S)
+        rec[:, :, 2:] = pool.counts.reshape(D, S, 6)
+        return torch.from_numpy(rec.reshape(D * S, 8)).view(torch.complex128).reshape(D * S).to(self.device)
+
+    def _gather(self, rows: torch.Tensor) -> torch.Tensor:
+        """Records at flat rows ``rows`` ``(B,)`` as ``(B, 8) int16`` (see :meth:`_step_table`)."""
+        return self._table.index_select(0, rows).view(torch.int16).view(-1, 8)
+
+    def _observe(self, g: torch.Tensor, soc: torch.Tensor, t: torch.Tensor) -> dict:
+        """Observation dict from gathered records ``g`` ``(B, 8) int16``, SOC ``soc`` and step ``t``.
 
         Needs ``self._can`` (``soc >= min_soc``) and ``self._day`` to be current.
         """
@@ -313,11 +338,14 @@ class DynamicTargetingEnv(EnvBase):
         if w["soc_level"]:
             out["soc_level"] = soc
         if w["features"]:
-            f = self._features.index_select(0, idx)
+            counts = g[:, 2:]
+            f = torch.empty(g.shape[0], 13, dtype=torch.float32, device=g.device)
             f[:, 0] = socf
+            f[:, 1:7] = counts > 0  # presence: primary disk 0..2, lookahead 0..2
+            torch.div(counts, self._sizes, out=f[:, 7:])  # fractions, float32 like SceneTables
             out["features"] = f
         if w["qstate"]:
-            out["qstate"] = torch.add(self._qbits.index_select(0, idx), soc, alpha=N_QBITS)
+            out["qstate"] = torch.add(g[:, 1], soc, alpha=N_QBITS)
         if w["lookahead"]:
             rows = (self._day * self.pool.image_stride + t).unsqueeze(-1) + self._img_off
             img = self._img_rows.index_select(0, rows.reshape(-1)).view(-1, *self.pool.image_shape)
