@@ -1,0 +1,214 @@
+"""The one trainer loop: budgets, evaluation schedule, best-on-validation, resume, configs, DP."""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from algos.base import DayInput, Planner
+from algos.registry import get_planner
+from algos.trainer import (
+    ConfigError,
+    Learner,
+    TrainContext,
+    Trainer,
+    evaluate_days,
+    fit,
+    learner_names,
+    register_learner,
+    split_config,
+)
+from envs.battery import Battery
+from envs.synthetic import generate_scene
+from envs.tables import compute_tables
+
+
+@pytest.fixture(scope="module")
+def days():
+    return [compute_tables(generate_scene("cloud", T=2000, seed=s)) for s in (21, 22, 23, 24)]
+
+
+class ThresholdPlanner(Planner):
+    """Sample iff SOC >= threshold (a stand-in policy whose quality depends on the threshold)."""
+
+    name = "toy"
+
+    def __init__(self, threshold: int):
+        self.threshold = int(threshold)
+
+    def action_table(self, day: DayInput) -> np.ndarray:
+        soc = np.arange(day.battery.n_soc)
+        return np.repeat((soc >= self.threshold)[None, :], day.tables.T, 0).astype(np.int8)
+
+    def save(self, path) -> None:
+        Path(path).write_text(json.dumps({"threshold": self.threshold}))
+
+
+class ToyLearner(Learner):
+    """Batch k sets the threshold to ``schedule[k % len]``; ``frames`` = 10 per batch."""
+
+    name = "toy"
+    model_suffix = ".json"
+
+    def __init__(self, schedule, n_batches=None, sleep=0.0):
+        self.schedule, self.n, self.sleep = list(schedule), n_batches, sleep
+        self.total_batches = n_batches
+        self.pos, self.threshold, self.updates = 0, 100, []
+
+    def batches(self):
+        k = self.pos
+        while self.n is None or k < self.n:
+            yield k
+            k += 1
+
+    def update(self, batch):
+        if self.sleep:
+            time.sleep(self.sleep)
+        self.threshold = self.schedule[batch % len(self.schedule)]
+        self.updates.append(batch)
+        self.pos = batch + 1
+        return {"threshold": self.threshold}
+
+    def frames(self, batch):
+        return 10
+
+    def planner(self):
+        return ThresholdPlanner(self.threshold)
+
+    def state_dict(self):
+        return {"pos": self.pos, "threshold": self.threshold}
+
+    def load_state_dict(self, state):
+        self.pos, self.threshold = state["pos"], state["threshold"]
+
+    def load_planner(self, path):
+        return ThresholdPlanner(json.loads(Path(path).read_text())["threshold"])
+
+
+def rows(run: Path, kind: str) -> list[dict]:
+    with (run / "metrics.csv").open() as f:
+        return [r for r in csv.DictReader(f) if r["kind"] == kind]
+
+
+def test_iteration_budget_and_eval_schedule(days, tmp_path):
+    L = ToyLearner([100, 5, 50])
+    Trainer(L, days[:1], Battery(), tmp_path, {"max_iterations": 10, "eval_every": 3}).run()
+    assert L.updates == list(range(10))
+    assert [int(r["iteration"]) for r in rows(tmp_path, "val")] == [3, 6, 9, 10]  # and once at the end
+    assert len(rows(tmp_path, "train")) == 10
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["iterations"] == 10 and s["stopped_by"] == "iterations" and s["frames"] == 100
+
+
+def test_frame_budget_and_frame_schedule(days, tmp_path):
+    L = ToyLearner([5])
+    Trainer(L, days[:1], Battery(), tmp_path, {"max_frames": 45, "eval_every": None, "eval_every_frames": 20}).run()
+    assert len(L.updates) == 5  # 10 frames per batch: stops at the first batch reaching 45
+    assert [int(r["frames"]) for r in rows(tmp_path, "val")] == [20, 40, 50]
+
+
+def test_seconds_budget(days, tmp_path):
+    L = ToyLearner([5], sleep=0.05)
+    t0 = time.perf_counter()
+    Trainer(L, days[:1], Battery(), tmp_path, {"max_seconds": 0.3, "eval_every": None}).run()
+    assert 3 <= len(L.updates) <= 8 and time.perf_counter() - t0 < 5
+
+
+def test_data_source_end_and_unbounded_source(days, tmp_path):
+    L = ToyLearner([5], n_batches=4)
+    Trainer(L, days[:1], Battery(), tmp_path / "a", {"eval_every": 100}).run()
+    assert len(L.updates) == 4
+    with pytest.raises(ConfigError, match="unbounded"):
+        Trainer(ToyLearner([5]), days[:1], Battery(), tmp_path / "b", {}).run()
+
+
+def test_keeps_best_on_validation(days, tmp_path):
+    # thresholds: never sample (0 %), sample whenever allowed (good), never again
+    L = ToyLearner([101, 5, 101, 101])
+    tr = Trainer(L, days[:2], Battery(), tmp_path, {"max_iterations": 4, "eval_every": 1})
+    path = tr.run()
+    assert json.loads(path.read_text())["threshold"] == 5
+    assert tr.state.best_iteration == 2
+    last = Trainer(ToyLearner([101, 5, 101, 101]), days[:2], Battery(), tmp_path / "last",
+                   {"max_iterations": 4, "select": "last"}).run()
+    assert json.loads(last.read_text())["threshold"] == 101
+
+
+def test_resume_continues_where_it_stopped(days, tmp_path):
+    """Q-learning over 4 days: 2 iterations, then resume to 4, equals 4 in one go."""
+    cfg = {"params": {"alpha": 0.1}, "trainer": {"max_iterations": 2}}
+    fit("qlearning", cfg, days, days[:1], tmp_path / "r", Battery())
+    cfg2 = {"params": {"alpha": 0.1}, "trainer": {"max_iterations": 4, "select": "last"}}
+    resumed, _ = fit("qlearning", cfg2, days, days[:1], tmp_path / "r", Battery(), resume=True)
+    straight, _ = fit("qlearning", cfg2, days, days[:1], tmp_path / "s", Battery())
+    np.testing.assert_array_equal(resumed.Q, straight.Q)
+    np.testing.assert_array_equal(resumed.N, straight.N)
+    it = [int(r["iteration"]) for r in rows(tmp_path / "r", "train")]
+    assert it == [1, 2, 3, 4]  # the resumed run continued at batch 3
+    assert [int(r["day"].split(".")[0]) for r in rows(tmp_path / "r", "train")] == [0, 1, 2, 3]
+
+
+def test_resume_bc_matches_uninterrupted(days, tmp_path):
+    p = {"fraction": 0.01, "epochs": 2, "batch_size": 256, "stochastic": False}
+    fit("bc", {"params": p, "trainer": {"max_iterations": 5}}, days[:1], [], tmp_path / "r", Battery(), seed=3)
+    full = {"params": p, "trainer": {"max_iterations": 12, "select": "last"}}
+    a, _ = fit("bc", full, days[:1], [], tmp_path / "r", Battery(), seed=3, resume=True)
+    b, _ = fit("bc", full, days[:1], [], tmp_path / "s", Battery(), seed=3)
+    import torch
+
+    sa, sb = a.net.state_dict(), b.net.state_dict()
+    assert all(torch.allclose(sa[k], sb[k]) for k in sa)
+
+
+def test_config_validation():
+    assert "qlearning" in learner_names() and "bc" in learner_names() and "dp" in learner_names()
+    with pytest.raises(ConfigError, match="unknown key 'alpah'"):
+        split_config("qlearning", {"params": {"alpah": 0.1}})
+    with pytest.raises(ConfigError, match=r"qlearning.params.sweeps: expected int"):
+        split_config("qlearning", {"params": {"sweeps": "two"}})
+    with pytest.raises(ConfigError, match="is not one of"):
+        split_config("qlearning", {"params": {"step_size": "adam"}})
+    with pytest.raises(ConfigError, match="trainer: unknown key"):
+        split_config("bc", {"trainer": {"max_epochs": 3}})
+    with pytest.raises(ConfigError, match="for method 'bc'"):
+        split_config("qlearning", {"method": "bc"})
+    with pytest.raises(ConfigError, match="unknown key 'epochz'"):
+        split_config("bc", {"quick": {"params": {"epochz": 1}}})
+    with pytest.raises(ConfigError, match="unknown method"):
+        split_config("nope", {})
+    params, trainer = split_config("qlearning", {"params": {"alpha": 1}})
+    assert params["alpha"] == 1.0 and params["gamma"] == 0.99 and trainer["select"] == "best_val"
+
+
+def test_shipped_configs_are_valid():
+    import yaml
+
+    root = Path(__file__).resolve().parents[1] / "configs" / "methods"
+    for name in ("qlearning", "qlearning_egreedy", "bc"):
+        cfg = yaml.safe_load((root / f"{name}.yaml").read_text())
+        split_config(name, cfg)
+
+
+def test_dp_goes_through_the_same_entry(days, tmp_path):
+    planner, path = fit("dp", {}, days[:1], days[1:2], tmp_path, Battery())
+    assert json.loads(path.read_text()) == {"method": "dp"}
+    assert evaluate_days(planner, days[1:2], Battery())[0].percent_of_optimum == 100.0
+    assert json.loads((tmp_path / "summary.json").read_text())["best_val_percent"] == 100.0
+    assert get_planner("dp", path).name == "dp"
+
+
+def test_registered_learner_plugs_in(days, tmp_path):
+    """A new method (as algos/deep.py registers DQN/PPO) runs under fit without touching the loop."""
+
+    @register_learner("toy_for_test", params={})
+    def make(params, ctx: TrainContext):
+        assert ctx.train_days and ctx.battery == Battery()
+        return ToyLearner([101, 5], n_batches=3)
+
+    planner, path = fit("toy_for_test", {"trainer": {"eval_every": 1}}, days[:1], days[1:2], tmp_path, Battery())
+    assert planner.threshold == 5 and path.name == "model.json"
