@@ -406,7 +406,8 @@ class _DeepLearner(Learner):
                              "random" if self.p["start_soc"] == "random" else None, self.battery, seed,
                              self.arch.get("block", (8, 8)))
         fpb = self.p["num_envs"] * self.p["steps_per_batch"]
-        self._collector = Collector(env, self._policy(), frames_per_batch=fpb, total_frames=-1, device="cpu")
+        self._collector = Collector(env, self._policy(), frames_per_batch=fpb, total_frames=-1, device="cpu",
+                                    auto_register_policy_transforms=False)
         for batch in self._collector:
             yield batch
 
@@ -510,12 +511,16 @@ class DQNLearner(_DeepLearner):
                 self.target.step()
                 self.grad_steps += 1
                 losses.append(float(loss.detach()))
-                qs.append(float(sample["chosen_action_value"].mean())) if "chosen_action_value" in sample.keys() else None
+            with torch.no_grad():
+                qs.append(float(self.actor(sample.clone(False))["chosen_action_value"].abs().mean()))
         self.pos += 1
         out = {**stats, "epsilon": float(self.egreedy.eps), "grad_steps": self.grad_steps,
                "update_s": time.perf_counter() - t0}
         if losses:
             out["loss"] = float(np.mean(losses))
+            out["q_abs_mean"] = qs[-1]
+            # RMS TD error relative to the Q scale (smooth L1 = 0.5 d^2 for |d| < 1)
+            out["td_rel"] = math.sqrt(2.0 * out["loss"]) / max(qs[-1], 1e-8)
         return out
 
     def state_dict(self) -> dict:

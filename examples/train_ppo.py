@@ -102,7 +102,8 @@ def main() -> None:
     opt = torch.optim.Adam(loss_fn.parameters(), lr=args.lr)
 
     fpb = args.num_envs * args.steps
-    collector = Collector(env, actor, frames_per_batch=fpb, total_frames=max(args.frames, fpb))
+    collector = Collector(env, actor, frames_per_batch=fpb, total_frames=max(args.frames, fpb),
+                          auto_register_policy_transforms=False)
     t0, frames = time.perf_counter(), 0
     for i, batch in enumerate(collector):
         batch = batch.exclude("collector")

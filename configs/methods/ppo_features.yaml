@@ -1,0 +1,35 @@
+# PPO on the 13-dim BC feature vector (beyond the paper: its future work). algos/deep.py.
+method: ppo_features
+description: >-
+  torchrl ClipPPOLoss (clip 0.2, entropy bonus 0.01, smooth-L1 critic) with GAE (gamma 0.995,
+  lambda 0.95), 4 epochs of 1024-frame minibatches per 4096-frame Collector batch over 64 rows of
+  the training days (2000-step windows, random start SOC). The actor is a ProbabilisticActor with
+  a MaskedCategorical (the env's action mask); greedy (argmax) at evaluation. Actor and critic:
+  MLP 13-32-32.
+params:
+  hidden: [32, 32]
+  num_envs: 64
+  steps_per_batch: 64
+  horizon: 2000
+  start_soc: random
+  gamma: 0.995
+  lmbda: 0.95
+  lr: 0.001
+  reward_scale: 0.01
+  clip_epsilon: 0.2
+  entropy_coeff: 0.01
+  critic_coeff: 0.5
+  epochs: 4
+  minibatch_size: 1024
+  normalize_advantage: true
+  max_grad_norm: 10.0
+  threads: 1
+trainer:
+  max_frames: 1500000          # about 2 min on this 2-core CPU (shared)
+  max_seconds: 170
+  eval_every: null
+  eval_every_frames: 375000
+  log_every: 5
+  select: best_val
+quick:
+  trainer: {max_frames: 98304, eval_every_frames: 49152, max_seconds: 10}
