@@ -194,10 +194,13 @@ class BCPlanner(Planner):
     def action_table(self, day: DayInput) -> np.ndarray:
         if day.battery.capacity != self.capacity:
             raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {day.battery.capacity}")
-        z = self.logits(day.tables, day.battery.n_soc)
-        if not self.stochastic:
+        return self.act(self.logits(day.tables, day.battery.n_soc), day.day_seed, self.stochastic)
+
+    def act(self, z: np.ndarray, day_seed: int, stochastic: bool) -> np.ndarray:
+        """Action table ``(T, n_soc) int8`` from logits ``z``: ``u[t] < p`` or ``p >= 0.5``."""
+        if not stochastic:
             return (z >= 0).astype(np.int8)
-        u = _uniforms(self.eval_seed, day.day_seed, z.shape[0])
+        u = _uniforms(self.eval_seed, day_seed, z.shape[0])
         with np.errstate(divide="ignore"):
             thr = (np.log(u) - np.log1p(-u)).astype(np.float32)  # u < sigmoid(z)  <=>  logit(u) < z
         return (z > thr[:, None]).astype(np.int8)

@@ -262,8 +262,8 @@ class QTablePlanner(Planner):
 
     def action_table(self, day: DayInput) -> np.ndarray:
         self._check_battery(day.battery)
-        soc = np.arange(day.battery.n_soc, dtype=np.int64) * N_BITS
-        return self.policy[soc[None, :] + day.tables.qbits()[:, None]]
+        by_bits = np.ascontiguousarray(self.policy.reshape(self.battery.n_soc, N_BITS).T)  # (64, n_soc)
+        return by_bits[day.tables.qbits()]  # row gather: (T, n_soc) int8
 
     def coverage(self, tables) -> dict:
         """Visited states of the table, and the share of a day's ``(t, SOC)`` grid that is unvisited."""

@@ -564,7 +564,7 @@ class Trainer:
 
     def __init__(self, learner: Learner, val_days: Sequence[Any], battery: Battery, run_dir: str | Path,
                  trainer_config: dict | None = None, progress: bool = False, resume: bool = False,
-                 meta: dict | None = None):
+                 meta: dict | None = None, on_eval: Callable[["Trainer", Planner, float], None] | None = None):
         self.learner = learner
         self.val_days = list(val_days)
         self.battery = battery
@@ -573,6 +573,7 @@ class Trainer:
         self.progress = progress
         self.resume = resume
         self.meta = meta or {}
+        self.on_eval = on_eval
         self.state = LoopState()
         self.model_path = self.run_dir / f"model{learner.model_suffix}"
         self.checkpoint_path = self.run_dir / "checkpoint.pt"
@@ -654,6 +655,8 @@ class Trainer:
             self._save_model(planner)
         metrics["best_val_percent"] = s.best_score
         self.log.log("val", s.iterations, s.frames, s.seconds, metrics)
+        if self.on_eval is not None:
+            self.on_eval(self, planner, score)
         return score
 
     # -- run --
@@ -770,7 +773,8 @@ def _jsonable(x):
 # ----------------------------------------------------------------------------------------------
 def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_days: Sequence[Any], run_dir: str | Path,
         battery: Battery | None = None, seed: int = 0, progress: bool = False, resume: bool = False,
-        device: str = "cpu", quick: bool = False, scenario: str | None = None) -> tuple[Planner, Path]:
+        device: str = "cpu", quick: bool = False, scenario: str | None = None,
+        on_eval: Callable[[Trainer, Planner, float], None] | None = None) -> tuple[Planner, Path]:
     """Train ``method_name`` with ``config`` on ``train_days``, selecting on ``val_days``.
 
     Args:
@@ -788,6 +792,8 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         device: torch device for learners that use one.
         quick: apply the config's ``quick:`` overrides (smaller budgets for smoke runs).
         scenario: ``cloud`` | ``storm`` (default: inferred from the days' names or scenes).
+        on_eval: called as ``on_eval(trainer, planner, val_score)`` after every validation
+            evaluation (ablations record each candidate model; it must not influence selection).
 
     Returns:
         ``(planner, model_path)``: the selected planner (best on validation, read back from the
@@ -805,6 +811,6 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
                 "val_days": [day_input(d, battery, i).name for i, d in enumerate(val_days)]}
     (run_dir / "config.json").write_text(json.dumps(resolved, indent=2, default=_jsonable) + "\n")
     learner = LEARNERS[method_name].fn(params, ctx)
-    trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)})
+    trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)}, on_eval=on_eval)
     model_path = trainer.run()
     return learner.load_planner(model_path), model_path

@@ -15,13 +15,15 @@ params:
   lr: 0.002
   weight_decay: 0.0
   batch_size: 2048
-  epochs: 30               # upper bound; max_seconds usually stops the full cloud run first
+  epochs: 30               # upper bound; trainer.max_iterations stops the full cloud run first
   stochastic: false        # true = the paper's a ~ Bernoulli(p)
   eval_seed: 0
 trainer:
+  max_iterations: 5000     # minibatches (a count, not seconds, so a run is reproducible)
+  max_seconds: 120         # safety cap only
   eval_every: 2500         # minibatches between validation evaluations
   log_every: 100
   select: best_val
-  max_seconds: 60
 quick:
   params: {fraction: 0.02}
+  trainer: {max_iterations: 1500, eval_every: 750}
