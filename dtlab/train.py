@@ -1,0 +1,111 @@
+"""``dtlab train``: train one learned method from its config, select on validation days, save it.
+
+::
+
+    dtlab train --config configs/methods/qlearning.yaml [--scenario cloud|storm] [--out DIR]
+                [--quick] [--budget-seconds S] [--resume] [--seed N]
+                [--train-scenes A.npz B.npz ... [--val-scenes C.npz ...]]
+
+By default the training and validation days are the benchmark's (``configs/reproduce.yaml``
+describes them, with the battery); test days are never read. ``--train-scenes`` trains on scene
+files instead (any file of the scene contract). The run folder gets the resolved config, the
+metrics, a checkpoint and the model file; the last line printed is the model path, ready for
+``dtlab solve --method NAME --model PATH``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add ``dtlab train``'s options to ``parser``."""
+    from dtlab.config import DEFAULT_REPRODUCE
+
+    parser.add_argument("--config", required=True, help="method config (configs/methods/*.yaml): method, params, trainer")
+    parser.add_argument("--scenario", choices=["cloud", "storm"], default="cloud", help="benchmark scenario (default cloud)")
+    parser.add_argument("--out", default=None, help="run folder (default runs/train-<method>-<scenario>-<time>); must be new unless --resume")
+    parser.add_argument("--quick", action="store_true", help="the quick benchmark and the config's quick overrides")
+    parser.add_argument("--budget-seconds", type=float, default=None, help="wall-clock budget (overrides trainer.max_seconds)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--seed", type=int, default=None, help="seed (default: the reproduce config's)")
+    parser.add_argument("--train-scenes", nargs="+", default=None, metavar="FILE", help="train on these scene files instead of the benchmark")
+    parser.add_argument("--val-scenes", nargs="+", default=None, metavar="FILE", help="validation scene files (with --train-scenes; none: keep the last model)")
+    parser.add_argument("--reproduce-config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving battery, geometry and benchmark days")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _scene_days(paths: list[str], geometry) -> list:
+    from algos.base import DayInput
+    from envs.battery import Battery
+    from envs.scene import load_scene
+    from envs.tables import compute_tables
+
+    days = []
+    for p in paths:
+        scene = load_scene(p)
+        days.append(DayInput(compute_tables(scene, geometry), Battery(), 0, None, scene.name))
+    return days
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``dtlab train``; returns the exit status (errors raise ``ValueError`` with one line)."""
+    from algos.trainer import ConfigError, evaluate_days, fit, learner_names, mean_percent, split_config
+    from dtlab.config import load_reproduce, load_yaml
+    from envs.benchmark import Benchmark
+
+    mcfg = load_yaml(args.config)
+    method = mcfg.get("method")
+    if not isinstance(method, str):
+        raise ConfigError(f"{args.config}: missing 'method' (one of {learner_names()})")
+    if method not in learner_names():
+        raise ConfigError(f"{args.config}: unknown method {method!r}; trainable methods: {learner_names()}")
+    try:
+        split_config(method, mcfg)
+    except ConfigError as exc:
+        raise ConfigError(f"{args.config}: {exc}") from None
+    if args.budget_seconds is not None:
+        if not args.budget_seconds > 0:
+            raise ConfigError(f"--budget-seconds must be > 0, got {args.budget_seconds}")
+        mcfg = {**mcfg, "trainer": {**(mcfg.get("trainer") or {}), "max_seconds": float(args.budget_seconds)}}
+        if mcfg.get("quick") and (mcfg["quick"].get("trainer") or {}).get("max_seconds") is not None:
+            mcfg["quick"] = {**mcfg["quick"], "trainer": {**mcfg["quick"]["trainer"], "max_seconds": float(args.budget_seconds)}}
+    rcfg = load_reproduce(args.reproduce_config)
+    seed = rcfg.seed if args.seed is None else int(args.seed)
+    if args.val_scenes and not args.train_scenes:
+        raise ConfigError("--val-scenes needs --train-scenes")
+    if args.train_scenes:
+        train, val = _scene_days(args.train_scenes, rcfg.geometry), _scene_days(args.val_scenes or [], rcfg.geometry)
+        source = "scene files"
+    else:
+        if args.scenario not in rcfg.scenarios:
+            raise ConfigError(f"scenario {args.scenario!r} is not in {rcfg.path}")
+        bench = Benchmark(rcfg.benchmark(args.scenario, args.quick), progress=not args.no_progress)
+        train, val = bench.split("train"), bench.split("val")
+        source = f"{args.scenario} benchmark{' (quick)' if args.quick else ''}"
+    if not train:
+        raise ConfigError("no training days")
+    if args.out is None:
+        if args.resume:
+            raise ConfigError("--resume needs --out (the run folder to continue)")
+        out = Path("runs") / f"train-{method}-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
+    else:
+        out = Path(args.out)
+        if out.exists() and any(out.iterdir()) and not args.resume:
+            raise ConfigError(f"output folder {out} is not empty; pass a new --out or --resume")
+        if args.resume and not (out / "checkpoint.pt").exists():
+            raise ConfigError(f"--resume: {out} has no checkpoint.pt")
+    print(f"training {method} on {len(train)} days of the {source}, selecting on {len(val)} validation days -> {out}")
+    planner, model_path = fit(method, mcfg, train, val, out, rcfg.battery, seed=seed, progress=not args.no_progress,
+                              resume=args.resume, quick=args.quick, scenario=args.scenario if not args.train_scenes else None)
+    summ = json.loads((out / "summary.json").read_text())
+    line = f"{summ['iterations']} iterations, {summ['frames']} frames, {summ['seconds']:.1f} s (stopped by {summ['stopped_by']})"
+    print(line)
+    if val:
+        print(f"validation: {mean_percent(evaluate_days(planner, val, rcfg.battery)):.2f} % of the DP optimum "
+              f"(best at iteration {summ['best_iteration']})")
+    print(f"model: {model_path}")
+    return 0
