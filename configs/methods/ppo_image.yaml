@@ -31,4 +31,4 @@ trainer:
   log_every: 5
   select: best_val
 quick:
-  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 10}
+  trainer: {max_frames: 4096, eval_every_frames: 4096, max_seconds: 8}
