@@ -157,7 +157,7 @@ def fig5_rows(acfg: dict | None, cfg: Any, quick: bool = False, progress: bool =
         for k, (scen, st, n) in enumerate(bar):
             b = benches[scen]
             train, val, test = b.split("train"), b.split("val"), b.split("test")
-            n_eff = min(n, min(d.tables.T for d in train))
+            n_eff = min(n, min(getattr(d, "tables", d).T for d in train))
             per_day: list[float] = []
 
             def record(trainer, planner, score, _acc=per_day):

@@ -212,3 +212,60 @@ def test_registered_learner_plugs_in(days, tmp_path):
 
     planner, path = fit("toy_for_test", {"trainer": {"eval_every": 1}}, days[:1], days[1:2], tmp_path, Battery())
     assert planner.threshold == 5 and path.name == "model.json"
+
+
+class TinyBench:
+    """A stand-in benchmark: ``split(name)`` returns lists of small days."""
+
+    def __init__(self, scenario: str, seeds=(31, 32, 33, 34)):
+        d = [compute_tables(generate_scene(scenario, T=1500, seed=s)) for s in seeds]
+        self.splits = {"train": d[:2], "val": d[2:3], "test": d[3:]}
+
+    def split(self, name):
+        return self.splits[name]
+
+
+def test_ablations_write_rows_and_figures(tmp_path):
+    from dtlab import ablations
+
+    benches = {"cloud": TinyBench("cloud")}
+    figs = ablations.run_stepsize({"settings": [{"label": "paper", "params": {"alpha": 0.4}},
+                                                {"label": "1/n", "params": {"step_size": "1/n"}}]},
+                                  benches, tmp_path)
+    figs += ablations.run_fig5({"n_values": [300, 1500], "settings": [{"label": "a", "params": {"alpha": 0.1}}]},
+                               benches, tmp_path)
+    figs += ablations.run_fig6({"fractions": [0.01, 0.03], "trainer": {"max_iterations": 30, "eval_every": None}},
+                               benches, tmp_path)
+    assert [f.name for f in figs] == ["qlearning_stepsize.png", "fig5_qlearning_n.png", "fig6_bc_fraction.png"]
+    assert all(f.exists() and f.stat().st_size > 1000 for f in figs)
+    fig5 = json.loads((tmp_path / "ablations" / "fig5_qlearning_n.json").read_text())
+    assert [r["n"] for r in fig5] == [300, 1500] and all(r["models"] == 2 for r in fig5)
+    assert all(r["per_day_min"] <= r["selected_test"] <= r["per_day_max"] for r in fig5)
+    fig6 = json.loads((tmp_path / "ablations" / "fig6_bc_fraction.json").read_text())
+    assert fig6[1]["demonstrations"] > fig6[0]["demonstrations"]
+    with pytest.raises(ConfigError, match="unknown key"):
+        ablations.run_fig5({"n_valuez": [1]}, benches, tmp_path)
+
+
+def test_cli_train_on_scene_files_then_solve(tmp_path, capsys):
+    from dtlab.cli import main
+    from envs.scene import save_scene
+
+    files = []
+    for s in (41, 42):
+        p = tmp_path / f"s{s}.npz"
+        save_scene(generate_scene("cloud", T=1500, seed=s), p)
+        files.append(str(p))
+    cfg = tmp_path / "q.yaml"
+    cfg.write_text("method: qlearning\nparams: {alpha: 0.1}\n")
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(cfg), "--train-scenes", files[0], "--val-scenes", files[1],
+                 "--out", str(out), "--no-progress"]) == 0
+    model = capsys.readouterr().out.strip().splitlines()[-1].split("model: ")[1]
+    assert main(["solve", "--scene", files[1], "--method", "qlearning", "--model", model, "--json"]) == 0
+    solved = json.loads(capsys.readouterr().out)
+    val = json.loads((out / "summary.json").read_text())["best_val_percent"]
+    assert solved["percent_of_optimum"] == pytest.approx(val, abs=1e-3)
+    cfg.write_text("method: qlearning\nparams: {alpha: fast}\n")
+    assert main(["train", "--config", str(cfg), "--train-scenes", files[0], "--out", str(tmp_path / "r2")]) == 2
+    assert "expected float" in capsys.readouterr().err
