@@ -336,6 +336,7 @@ def make_env(
     battery: Battery | None = None,
     seed: int | None = None,
     check_actions: bool = True,
+    backend: str = "auto",
     cache_dir=None,
 ):
     """Build a :class:`~envs.targeting_env.DynamicTargetingEnv` (torchrl ``EnvBase``, ``batch_size=[B]``).
@@ -362,6 +363,8 @@ def make_env(
         battery: battery rule (default :class:`Battery()`).
         seed: seed of the env's generator (default: drawn from torch's global RNG).
         check_actions: validate actions at every step (one reduction; disable for the last %).
+        backend: ``"auto"`` (numba kernel on CPU, tensor ops elsewhere), ``"torch"`` or ``"numba"``;
+            identical results.
         cache_dir: benchmark cache folder (default ``$DTLAB_CACHE`` or ``~/.cache/dtlab``).
     """
     from envs.targeting_env import DynamicTargetingEnv
@@ -380,4 +383,5 @@ def make_env(
         seed=seed,
         check_actions=check_actions,
         scenario=scenario,
+        backend=backend,
     )

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numba as nb
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -49,6 +50,76 @@ from envs.make import (
     check_observations,
     check_start_soc,
 )
+
+
+BACKENDS = ("auto", "torch", "numba")
+
+
+@nb.njit(cache=True, nogil=True)
+def _gather_kernel(rec64, base, t, end, loc):
+    """Copy the record of each row's next step into ``loc`` ``(B, 2) int64`` (16 bytes per row).
+
+    A tight loop of independent loads, so that the CPU keeps many cache misses in flight; the
+    arithmetic then runs on ``loc`` in :func:`_step_kernel` (about 2.5x faster than one loop
+    doing both once the pool outgrows the caches).
+    """
+    for i in range(t.shape[0]):
+        ti = t[i]
+        row = base[i] + ti + (1 if ti < end[i] else 0)  # record of step t + 1 (stays at t when frozen)
+        loc[i, 0] = rec64[row, 0]
+        loc[i, 1] = rec64[row, 1]
+
+
+@nb.njit(cache=True, nogil=True)
+def _step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc, sizes,
+                 t_out, soc_out, reward, done, terminated, truncated, socf, feats, qstate, mask,
+                 want_soc, want_f, want_q, want_m):  # fmt: skip
+    """One step of every row in one pass (the CPU backend; same rule as the torch ``_step``).
+
+    ``rec`` holds each row's record ``(B, 8) int16`` (from :func:`_gather_kernel`, fields of
+    :meth:`DynamicTargetingEnv._step_table`); ``t, end, soc`` ``(B,) int64`` and ``term``
+    ``(B,) bool`` the row state; ``act`` ``(B,)`` integer actions (non-zero = sample). Writes the next ``t``/``soc``, the reward and done flags,
+    and the wanted observations into the ``*_out``/output arrays. Returns the number of actions
+    outside ``{0, 1}``.
+    """
+    B = t.shape[0]
+    bad = 0
+    for i in range(B):
+        a = act[i]
+        if a < 0 or a > 1:
+            bad += 1
+        ti = t[i]
+        s = soc[i]
+        active = ti < end[i]
+        r = rec[i, 0]
+        on = active and a != 0 and s >= min_soc and r >= 0
+        if active:
+            s = s + recharge - (cost if on else 0)
+            if s > cap:
+                s = cap
+            ti += 1
+        reward[i] = np.float32(r) if on else np.float32(0.0)
+        t_out[i] = ti
+        soc_out[i] = s
+        d = ti >= end[i]
+        done[i] = d
+        terminated[i] = d and term[i]
+        truncated[i] = d and not term[i]
+        sf = np.float32(s) / np.float32(cap)
+        if want_soc:
+            socf[i] = sf
+        if want_f:
+            feats[i, 0] = sf
+            for k in range(6):
+                c = rec[i, 2 + k]
+                feats[i, 1 + k] = np.float32(1.0) if c > 0 else np.float32(0.0)
+                feats[i, 7 + k] = np.float32(c) / sizes[k]
+        if want_q:
+            qstate[i] = s * 64 + rec[i, 1]
+        if want_m:
+            mask[i, 0] = True
+            mask[i, 1] = s >= min_soc
+    return bad
 
 
 def _batch_int(batch_size, default: int) -> int:
@@ -101,7 +172,11 @@ class DynamicTargetingEnv(EnvBase):
         observations: keys to produce (see table).
         battery: battery rule (default :class:`Battery()`).
         seed: generator seed (default drawn from torch's global RNG).
-        check_actions: raise ``ValueError`` on actions outside {0, 1} (one reduction per step).
+        check_actions: raise ``ValueError`` on actions outside {0, 1} (one reduction per step);
+            with ``False`` any non-zero action samples.
+        backend: how a step is computed: ``"torch"`` (tensor ops, any device), ``"numba"`` (one
+            compiled pass over the rows, CPU only, about 1.5-2x faster there) or ``"auto"``
+            (numba on CPU, torch elsewhere). Both give identical results.
         scenario: label only (``cloud`` | ``storm``), kept as ``env.scenario``.
     """
 
@@ -121,6 +196,7 @@ class DynamicTargetingEnv(EnvBase):
         seed: int | None = None,
         check_actions: bool = True,
         scenario: str | None = None,
+        backend: str = "auto",
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
@@ -130,6 +206,10 @@ class DynamicTargetingEnv(EnvBase):
         B = _batch_int(batch_size, D if mode == "eval" else 1)
         if mode == "eval" and B != D:
             raise ValueError(f"eval mode plays each of the {D} days once: batch_size must be {D} (or None), got {B}")
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+        if backend == "numba" and torch.device(device).type != "cpu":
+            raise ValueError(f"the numba backend runs on the CPU only, not on {device}; use backend='torch' or 'auto'")
         horizon = check_horizon(pool, mode, horizon)
         soc_range = check_start_soc(battery, mode, start_soc)
         if "lookahead" in obs:
@@ -151,6 +231,9 @@ class DynamicTargetingEnv(EnvBase):
         self._stride = pool.stride
         self._lengths = torch.as_tensor(pool.lengths, device=dev)
         self._table = self._step_table(pool)
+        self._backend_request = backend
+        self._set_backend()
+        self._sizes_np = np.array([pool.region_sizes[0]] * 3 + [pool.region_sizes[1]] * 3, dtype=np.float32)
         self._sizes = torch.tensor([pool.region_sizes[0]] * 3 + [pool.region_sizes[1]] * 3, dtype=torch.float32, device=dev)
         if self._want["lookahead"]:
             self._img_rows = torch.as_tensor(pool.image_rows(), device=dev)
@@ -247,7 +330,68 @@ class DynamicTargetingEnv(EnvBase):
         return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """One step of every row (module docstring): gathers plus the battery rule, all rows at once.
+        """One step of every row (module docstring), with the env's backend."""
+        if self.backend == "numba" and "_step" not in tensordict.keys():
+            return self._step_numba(tensordict)
+        return self._step_torch(tensordict)
+
+    def _step_numba(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The CPU backend: :func:`_step_kernel` writes every output in one pass over the rows."""
+        B = self.batch_size[0]
+        a = tensordict.get("action", None)
+        if a is None:
+            raise ValueError("the step tensordict has no 'action' entry")
+        if a.numel() != B:
+            raise ValueError(f"action must have one entry per row: shape ({B},), got {tuple(a.shape)}")
+        if a.is_floating_point() or a.is_complex():
+            raise ValueError(f"action must be an integer (0 off, 1 sample) or bool tensor, got dtype {a.dtype}")
+        a = a.reshape(B)
+        a = (a.view(torch.uint8) if a.dtype == torch.bool else a).contiguous()
+        w = self._want
+        empty_f = torch.empty(0, dtype=torch.float32)
+        t_out = torch.empty(B, dtype=torch.int64)
+        soc_out = torch.empty(B, dtype=torch.int64)
+        reward = torch.empty(B, 1, dtype=torch.float32)
+        done = torch.empty(B, 1, dtype=torch.bool)
+        terminated = torch.empty(B, 1, dtype=torch.bool)
+        truncated = torch.empty(B, 1, dtype=torch.bool)
+        socf = torch.empty(B, 1, dtype=torch.float32) if w["soc"] else empty_f.view(0, 1)
+        feats = torch.empty(B, 13, dtype=torch.float32) if w["features"] else empty_f.view(0, 13)
+        qstate = torch.empty(B, dtype=torch.int64) if w["qstate"] else torch.empty(0, dtype=torch.int64)
+        mask = torch.empty(B, 2, dtype=torch.bool) if w["action_mask"] else torch.empty(0, 2, dtype=torch.bool)
+        t_np, end_np = self._t.numpy(), self._end.numpy()
+        _gather_kernel(self._rec_np, self._base.numpy(), t_np, end_np, self._loc)
+        bad = _step_kernel(
+            self._loc_i16, t_np, end_np, self._soc.numpy(), self._term.numpy(), a.numpy(), self._cap, self._cost, self._recharge, self._min_soc, self._sizes_np,
+            t_out.numpy(), soc_out.numpy(), reward.numpy()[:, 0], done.numpy()[:, 0], terminated.numpy()[:, 0],
+            truncated.numpy()[:, 0], socf.numpy()[:, 0], feats.numpy(), qstate.numpy(), mask.numpy(),
+            w["soc"], w["features"], w["qstate"], w["action_mask"],
+        )  # fmt: skip
+        if bad and self.check_actions:  # nothing was committed yet: the state is unchanged
+            vals = a[(a < 0) | (a > 1)][:3].tolist()
+            raise ValueError(f"action out of range: expected 0 (off) or 1 (sample), got {vals}")
+        self._t, self._soc = t_out, soc_out
+        out = {"reward": reward, "done": done, "terminated": terminated, "truncated": truncated}
+        if w["soc"]:
+            out["soc"] = socf
+        if w["soc_level"]:
+            out["soc_level"] = soc_out
+        if w["features"]:
+            out["features"] = feats
+        if w["qstate"]:
+            out["qstate"] = qstate
+        if w["lookahead"]:
+            out["lookahead"] = self._lookahead(t_out)
+        if w["action_mask"]:
+            out["action_mask"] = mask
+        if w["day"]:
+            out["day"] = self._day
+        if w["t"]:
+            out["t"] = t_out
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
+
+    def _step_torch(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The torch backend (any device): gathers plus the battery rule, all rows at once.
 
         Written for few kernels (about 20 elementwise ops over ``B``): ``index_select`` gathers,
         no ``where`` (a frozen, done row has ``active = 0``: no sample, no recharge, no move).
@@ -347,9 +491,7 @@ class DynamicTargetingEnv(EnvBase):
         if w["qstate"]:
             out["qstate"] = torch.add(g[:, 1], soc, alpha=N_QBITS)
         if w["lookahead"]:
-            rows = (self._day * self.pool.image_stride + t).unsqueeze(-1) + self._img_off
-            img = self._img_rows.index_select(0, rows.reshape(-1)).view(-1, *self.pool.image_shape)
-            out["lookahead"] = img.masked_fill_(self._img_outside, NO_DATA)
+            out["lookahead"] = self._lookahead(t)
         if w["action_mask"]:
             out["action_mask"] = torch.stack([self._ones, self._can], dim=-1)
         if w["day"]:
@@ -357,6 +499,21 @@ class DynamicTargetingEnv(EnvBase):
         if w["t"]:
             out["t"] = t
         return out
+
+    def _set_backend(self) -> None:
+        """Resolve ``backend`` for the current device and expose the record table to numba on CPU."""
+        req, cpu = self._backend_request, self.device.type == "cpu"
+        self.backend = ("numba" if cpu else "torch") if req == "auto" else req
+        self._rec_np = self._table.view(torch.int64).view(-1, 2).numpy() if self.backend == "numba" else None
+        if self.backend == "numba":  # scratch for the gathered records (never returned)
+            self._loc = np.empty((self.batch_size[0], 2), dtype=np.int64)
+            self._loc_i16 = self._loc.view(np.int16)
+
+    def _lookahead(self, t: torch.Tensor) -> torch.Tensor:
+        """Lookahead images ``(B, R_L + 1, 2 R_L + 1) uint8`` of every row at step ``t``."""
+        rows = (self._day * self.pool.image_stride + t).unsqueeze(-1) + self._img_off
+        img = self._img_rows.index_select(0, rows.reshape(-1)).view(-1, *self.pool.image_shape)
+        return img.masked_fill_(self._img_outside, NO_DATA)
 
     def to(self, device) -> "DynamicTargetingEnv":
         """Move tables, state and specs to ``device`` (the generator is re-seeded from the old one)."""
@@ -369,7 +526,11 @@ class DynamicTargetingEnv(EnvBase):
                 setattr(self, name, value.to(device))
         self._rng = torch.Generator(device=device)
         self._rng.manual_seed(seed)
-        return super().to(device)
+        out = super().to(device)
+        if self._backend_request == "numba" and device.type != "cpu":
+            self._backend_request = "auto"
+        self._set_backend()
+        return out
 
     # ------------------------------------------------------------------ conveniences
     @property

@@ -120,9 +120,11 @@ def test_rollout_values_lie_in_their_specs(tiny):
 
 
 # ---------------------------------------------------------------- exact agreement with the world model
-def test_observations_rewards_and_battery_match_plain_reference(tiny):
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_observations_rewards_and_battery_match_plain_reference(tiny, backend):
     B, H = 6, 60
-    env = make_env("cloud", batch_size=B, days=tiny, observations=OBSERVATION_KEYS, start_soc=(0, 12), horizon=H, seed=3)
+    env = make_env("cloud", batch_size=B, days=tiny, observations=OBSERVATION_KEYS, start_soc=(0, 12), horizon=H, seed=3,
+                   backend=backend)
     g = torch.Generator().manual_seed(0)
     td = env.reset()
     cases = set()  # which branches of the battery rule the random walk exercised
@@ -161,8 +163,9 @@ def _table_policy(table):
     return policy
 
 
-def test_dp_replay_equals_dp_optimum_on_every_day(days):
-    env = make_env("cloud", mode="eval", days=days, observations=("day", "t", "soc_level"))
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_dp_replay_equals_dp_optimum_on_every_day(days, backend):
+    env = make_env("cloud", mode="eval", days=days, observations=("day", "t", "soc_level"), backend=backend)
     sols = [solve_dp(tb.best_reward()) for _, tb in days]
     td = env.rollout(env.max_steps, _table_policy(env.pad_days([s.action for s in sols], 0)))
     assert td.shape == (3, max(tb.T for _, tb in days))
@@ -214,9 +217,23 @@ def test_eval_mode_covers_every_day_once_from_full_charge(days):
         make_env("cloud", mode="eval", days=days, batch_size=4)
 
 
+def test_torch_and_numba_backends_give_identical_rollouts(tiny):
+    kw = dict(batch_size=16, days=tiny, horizon=100, start_soc="random", seed=3, observations=OBSERVATION_KEYS)
+    out = {}
+    for backend in ("torch", "numba"):
+        env = make_env("cloud", backend=backend, **kw)
+        assert env.backend == backend
+        torch.manual_seed(0)  # the random policy draws from torch's global RNG
+        out[backend] = env.rollout(250, break_when_any_done=False)  # crosses two auto-resets per row
+    assert set(out["torch"].keys(True, True)) == set(out["numba"].keys(True, True))
+    assert (out["torch"] == out["numba"]).all()
+    assert make_env("cloud", days=tiny).backend == "numba"  # auto on CPU
+
+
 # ---------------------------------------------------------------- resets and seeding
-def test_partial_reset_only_resets_flagged_rows(tiny):
-    env = make_env("cloud", batch_size=8, days=tiny, horizon=20, observations=("day", "t", "soc_level"), seed=5)
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_partial_reset_only_resets_flagged_rows(tiny, backend):
+    env = make_env("cloud", batch_size=8, days=tiny, horizon=20, observations=("day", "t", "soc_level"), seed=5, backend=backend)
     td = env.reset()
     for _ in range(5):
         td["action"] = torch.ones(8, dtype=torch.long)
@@ -354,13 +371,18 @@ def test_bad_construction_gives_one_line_value_error(tiny, kw, msg):
     assert "\n" not in str(err.value)
 
 
-def test_bad_input_other_cases(tiny):
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_bad_input_other_cases(tiny, backend):
     tables = [compute_tables(s) for s in tiny]
     with pytest.raises(ValueError, match="needs scenes"):
         make_env("cloud", days=tables, observations=("lookahead",))
     with pytest.raises(ValueError, match="unknown split"):
         make_env("cloud", split="holdout", quick=True)
-    env = make_env("cloud", batch_size=3, days=tables)
+    with pytest.raises(ValueError, match="unknown backend"):
+        make_env("cloud", days=tables, backend="jax")
+    with pytest.raises(ValueError, match="CPU only"):
+        make_env("cloud", days=tables, backend="numba", device="meta")
+    env = make_env("cloud", batch_size=3, days=tables, backend=backend)
     td = env.reset()
     for bad, msg in [(torch.tensor([0, 2, 1]), "out of range"), (torch.tensor([0, -1, 1]), "out of range"),
                      (torch.tensor([0.0, 1.0, 1.0]), "integer"), (torch.zeros(3, 2, dtype=torch.long), "one entry per row")]:
@@ -368,3 +390,5 @@ def test_bad_input_other_cases(tiny):
         with pytest.raises(ValueError, match=msg) as err:
             env.step(td)
         assert "\n" not in str(err.value)
+    td["action"] = torch.tensor([1, 1, 1])  # a refused step changed nothing
+    assert (env.step(td)["next", "t"] == td["t"] + 1).all()
