@@ -3,8 +3,9 @@
 Both play the same world (the same scene pool tables, the same battery rule, the same
 observations: ``soc``, ``features``, ``qstate``, ``action_mask``, ``day``, ``t`` by default) with
 random actions, resetting finished passes to new random training windows. The env is driven the
-way a torchrl collector drives it (``env.step_and_maybe_reset``); a step of ``B`` rows counts
-``B`` env-steps. Prints a Markdown table.
+way a torchrl collector drives it (``env.step_and_maybe_reset``, default backend: the numba
+kernels on CPU; ``--backend torch`` for the tensor-op path); a step of ``B`` rows counts ``B``
+env-steps. Prints a Markdown table.
 
     python benchmarks/bench_env.py                       # full cloud training days
     python benchmarks/bench_env.py --quick --steps 100   # quick benchmark, fewer steps
@@ -83,11 +84,11 @@ class LoopEnv:
         return out
 
 
-def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations) -> float:
+def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, backend: str = "auto") -> float:
     """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
     from envs.targeting_env import DynamicTargetingEnv
 
-    env = DynamicTargetingEnv(pool, batch_size=B, horizon=horizon, observations=observations, seed=0)
+    env = DynamicTargetingEnv(pool, batch_size=B, horizon=horizon, observations=observations, seed=0, backend=backend)
     g = torch.Generator().manual_seed(0)
     bank = [torch.randint(0, 2, (B,), generator=g) for _ in range(8)]
     td = env.reset()
@@ -122,6 +123,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="use the quick benchmark days instead of the full ones")
     ap.add_argument("--horizon", type=int, default=1000, help="train window length in steps (default 1000)")
     ap.add_argument("--observations", default=",".join(DEFAULT_OBSERVATIONS), help="comma-separated observation keys")
+    ap.add_argument("--backend", default="auto", choices=("auto", "torch", "numba"), help="env backend (default auto)")
     ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's choice); "
                     "on a shared 2-core machine 1 thread is faster and steadier than 2")
     args = ap.parse_args(argv)
@@ -142,15 +144,16 @@ def main(argv=None) -> int:
         return 2
     print(
         f"# env-steps/s, {args.scenario} training days ({pool.n_days} x {pool.max_len} steps{', quick' if args.quick else ''}), "
-        f"horizon {args.horizon}, observations {','.join(observations)}, torch {torch.__version__}, "
+        f"horizon {args.horizon}, observations {','.join(observations)}, backend {args.backend}, torch {torch.__version__}, "
         f"{torch.get_num_threads()} threads\n"
     )
     print("| B | torchrl env (steps/s) | Python loop (steps/s) | ratio |")
     print("|---:|---:|---:|---:|")
     for B in sizes:
-        e = bench_env(pool, B, args.steps, args.horizon, observations)
+        e = bench_env(pool, B, args.steps, args.horizon, observations, args.backend)
         lp = bench_loop(pool, B, args.steps, args.horizon, args.loop_budget)
-        print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {e / lp:,.1f}x |", flush=True)
+        ratio = e / lp
+        print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {ratio:,.{1 if ratio >= 1 else 3}f}x |", flush=True)
     return 0
 
 
