@@ -54,7 +54,9 @@ class ScenePool:
         capability: which ``best_class`` table decides what a sample earns.
         geometry: sensor radii (the lookahead image is ``(R_L + 1, 2 R_L + 1)``).
         track_cols: ``(D,)`` ground-track column of each day.
-        scenes: the scenes (``None`` where only tables were given; the image needs scenes).
+        scenes: the scenes, or the benchmark Days holding them (``None`` where only tables
+            were given; the lookahead image needs scenes).
+        tables: the :class:`SceneTables` of each day (for table-lookup policies: DP, heuristics).
     """
 
     names: list[str]
@@ -71,6 +73,7 @@ class ScenePool:
     geometry: Geometry
     track_cols: np.ndarray
     scenes: list[Any]
+    tables: list[SceneTables]
     _image_rows: np.ndarray | None = field(default=None, repr=False)
 
     @property
@@ -233,6 +236,7 @@ def build_pool(days: Sequence, capability: str = "disk", geometry: Geometry | No
         geometry=geometry,
         track_cols=np.array([tb.track_col for tb in tables], dtype=np.int64),
         scenes=[e[2] for e in entries],
+        tables=tables,
     )
 
 
