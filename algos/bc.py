@@ -105,7 +105,7 @@ def step_features(tables, features: str) -> np.ndarray:
 
 
 def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng: np.random.Generator,
-                   ties: str = "soft"):
+                   ties: str = "soft", return_regret: bool = False):
     """Algorithm 4's dataset for one day: ``(t (M,) int64, soc (M,) int64, label (M,) float32)``.
 
     See the module docstring for the keep rule. ``label`` is the DP expert's action
@@ -136,8 +136,15 @@ def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng
     V, b = sol.value, battery
     d_off = V[t + 1, np.minimum(b.capacity, s + b.recharge)]
     d_on = sol.best_reward[t] + V[t + 1, np.minimum(b.capacity, s - b.sample_cost + b.recharge)]
-    tie_value = {"off": 0.0, "sample": 1.0, "soft": 0.5}[ties]
+    if ties == "drop":
+        keep = d_on != d_off
+        t, s, d_on, d_off = t[keep], s[keep], d_on[keep], d_off[keep]
+        tie_value = 0.0
+    else:
+        tie_value = {"off": 0.0, "sample": 1.0, "soft": 0.5}[ties]
     label = np.where(d_on > d_off, 1.0, np.where(d_on == d_off, tie_value, 0.0)).astype(np.float32)
+    if return_regret:
+        return t, s, label, np.abs(d_on - d_off).astype(np.float32)
     return t, s, label
 
 
@@ -239,7 +246,8 @@ def _load_bc(path: Path) -> Planner:
 BC_PARAMS: dict[str, Field] = {
     "fraction": Field(float, 0.01, min=0.0, max=1.0, doc="ε: probability of keeping a (t, SOC) state"),
     "balance": Field(bool, True, doc="balance demonstrations across the three classes"),
-    "ties": Field(str, "soft", choices=("off", "sample", "soft"), doc="expert label where both actions are optimal"),
+    "ties": Field(str, "soft", choices=("off", "sample", "soft", "drop"), doc="expert label where both actions are optimal"),
+    "weighting": Field(str, "none", choices=("none", "regret"), doc="loss weight per demonstration: 1, or |D(t,s,1) - D(t,s,0)|"),
     "features": Field(str, "default", choices=tuple(FEATURE_SETS), doc="feature set"),
     "hidden": Field(list, list(TABLE1_HIDDEN), doc="hidden widths (Table 1: 32, 16, 8, 4)"),
     "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
@@ -282,19 +290,22 @@ class BCLearner(Learner):
     def _dataset(self, ctx: TrainContext):
         p, b = self.p, ctx.battery
         rng = np.random.default_rng([ctx.seed, 0xB0C])
-        Xs, ys = [], []
+        Xs, ys, ws = [], [], []
         counts = np.zeros(3, dtype=np.int64)
         total_states = 0
         for i, d in enumerate(ctx.train_days):
             tb = day_input(d, b, i).tables
-            t, s, a = demonstrations(tb, b, p["fraction"], p["balance"], rng, p["ties"])
+            t, s, a, reg = demonstrations(tb, b, p["fraction"], p["balance"], rng, p["ties"], return_regret=True)
             f = step_features(tb, p["features"])[t]
             Xs.append(np.concatenate([(s / b.capacity).astype(np.float32)[:, None], f], axis=1))
             ys.append(a.astype(np.float32))
+            ws.append(reg)
             counts += np.bincount(tb.best_class["disk"][t], minlength=3)[:3]
             total_states += tb.T * b.n_soc
         X = torch.from_numpy(np.concatenate(Xs))
         y = torch.from_numpy(np.concatenate(ys))
+        w = np.concatenate(ws)
+        self.w = torch.from_numpy(w / max(float(w.mean()), 1e-12)) if p["weighting"] == "regret" else None
         stats = {"demonstrations": int(X.shape[0]), "share_of_states": float(X.shape[0] / max(total_states, 1)),
                  "per_class": counts.tolist(), "share_sample": float(y.mean()) if len(y) else 0.0}
         return X, y, stats
@@ -316,7 +327,10 @@ class BCLearner(Learner):
         self.net.train()
         with torch_threads(self.p["threads"]):
             logit = self.net(self.X[idx]).squeeze(-1)
-            loss = self.loss_fn(logit, self.y[idx])
+            if self.w is None:
+                loss = self.loss_fn(logit, self.y[idx])
+            else:
+                loss = nn.functional.binary_cross_entropy_with_logits(logit, self.y[idx], weight=self.w[idx])
             self.opt.zero_grad(set_to_none=True)
             loss.backward()
             self.opt.step()

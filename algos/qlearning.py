@@ -467,7 +467,7 @@ EGREEDY_PARAMS: dict[str, Field] = {
     "episodes": Field(int, 4, min=1, doc="passes over the training days (each day is one episode)"),
     "driver": Field(str, "env", choices=("env", "tables"),
                     doc="env: the batched torchrl env (falls back to tables when it is unavailable); tables: numba"),
-    "num_envs": Field(int, 32, min=1, doc="env driver: batch size B of the torchrl env"),
+    "num_envs": Field(int, 128, min=1, doc="env driver: batch size B of the torchrl env"),
     "steps_per_batch": Field(int, 250, min=1, doc="env driver: env steps per collected batch (B * this frames)"),
     "horizon": Field(int, 5000, nullable=True, min=1, doc="env driver: window length of an env episode (null: whole days)"),
     "start_soc": Field(str, "full", choices=("random", "full"), doc="env driver: start SOC of an env episode (full = S0)"),

@@ -19,9 +19,10 @@ params:
   stochastic: false        # true = the paper's a ~ Bernoulli(p)
   eval_seed: 0
 trainer:
-  max_iterations: 5000     # minibatches (a count, not seconds, so a run is reproducible)
+  max_iterations: 4000     # minibatches (a count, not seconds, so a run is reproducible)
   max_seconds: 120         # safety cap only
-  eval_every: 2500         # minibatches between validation evaluations
+  eval_every: 1000         # minibatches between validation evaluations (the net at tie states is
+                           # noisy from one checkpoint to the next: validation picks among them)
   log_every: 100
   select: best_val
 quick:

@@ -13,13 +13,13 @@ params:
   epsilon: 0.1
   episodes: 1
   driver: env              # env (torchrl) | tables (numba, whole days)
-  num_envs: 32
+  num_envs: 128            # rows stepped together (116k frames/s on this CPU; 32 rows: 23k)
   steps_per_batch: 250
   horizon: 5000
   start_soc: full          # full (S0 of the paper) | random
   unvisited: nearest
 trainer:
-  eval_every: 10
+  eval_every: 4
   select: best_val
   max_seconds: 300
 quick:
