@@ -266,7 +266,7 @@ class DynamicTargetingEnv(EnvBase):
             device=dev,
         )
 
-        # ---- row state (replaced, never modified in place, so returned tensors stay valid) ----
+        # ---- row state (replaced, never modified in place; outputs are copies of it) ----
         zeros = torch.zeros(B, dtype=torch.int64, device=dev)
         self._day, self._base, self._t, self._end = zeros, zeros, zeros, zeros.clone()
         self._soc = torch.full((B,), battery.start_soc, dtype=torch.int64, device=dev)
@@ -375,7 +375,7 @@ class DynamicTargetingEnv(EnvBase):
         if w["soc"]:
             out["soc"] = socf
         if w["soc_level"]:
-            out["soc_level"] = soc_out
+            out["soc_level"] = soc_out.clone()  # copies: the env state never escapes
         if w["features"]:
             out["features"] = feats
         if w["qstate"]:
@@ -385,9 +385,9 @@ class DynamicTargetingEnv(EnvBase):
         if w["action_mask"]:
             out["action_mask"] = mask
         if w["day"]:
-            out["day"] = self._day
+            out["day"] = self._day.clone()
         if w["t"]:
-            out["t"] = t_out
+            out["t"] = t_out.clone()
         return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     def _step_torch(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -480,7 +480,7 @@ class DynamicTargetingEnv(EnvBase):
         if w["soc"]:
             out["soc"] = socf.unsqueeze(-1)
         if w["soc_level"]:
-            out["soc_level"] = soc
+            out["soc_level"] = soc.clone()  # copies: the env state never escapes
         if w["features"]:
             counts = g[:, 2:]
             f = torch.empty(g.shape[0], 13, dtype=torch.float32, device=g.device)
@@ -495,9 +495,9 @@ class DynamicTargetingEnv(EnvBase):
         if w["action_mask"]:
             out["action_mask"] = torch.stack([self._ones, self._can], dim=-1)
         if w["day"]:
-            out["day"] = self._day
+            out["day"] = self._day.clone()
         if w["t"]:
-            out["t"] = t
+            out["t"] = t.clone()
         return out
 
     def _set_backend(self) -> None:

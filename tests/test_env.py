@@ -391,4 +391,10 @@ def test_bad_input_other_cases(tiny, backend):
             env.step(td)
         assert "\n" not in str(err.value)
     td["action"] = torch.tensor([1, 1, 1])  # a refused step changed nothing
-    assert (env.step(td)["next", "t"] == td["t"] + 1).all()
+    nxt = env.step(td)["next"]
+    assert (nxt["t"] == td["t"] + 1).all()
+    nxt["t"] += 7  # writing into an observation does not touch the env's state
+    nxt["qstate"].zero_()
+    nxt["action"] = torch.zeros(3, dtype=torch.long)
+    after = env.step(nxt.exclude("t", "qstate"))["next"]
+    assert (after["t"] == td["t"] + 2).all() and (after["qstate"] // 64 >= 90).all()
