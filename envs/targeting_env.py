@@ -71,16 +71,16 @@ def _gather_kernel(rec64, base, t, end, loc):
 
 
 @nb.njit(cache=True, nogil=True)
-def _step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc, sizes,
-                 t_out, soc_out, reward, done, terminated, truncated, socf, feats, qstate, mask,
-                 want_soc, want_f, want_q, want_m):  # fmt: skip
+def _step_kernel(rec, t, end, soc, term, day, act, cap, cost, recharge, min_soc, sizes,
+                 t_out, soc_out, reward, done, terminated, truncated, socf, feats, qstate, mask, t_obs, soc_obs, day_obs,
+                 want_soc, want_f, want_q, want_m, want_t, want_lvl, want_day):  # fmt: skip
     """One step of every row in one pass (the CPU backend; same rule as the torch ``_step``).
 
     ``rec`` holds each row's record ``(B, 8) int16`` (from :func:`_gather_kernel`, fields of
     :meth:`DynamicTargetingEnv._step_table`); ``t, end, soc`` ``(B,) int64`` and ``term``
     ``(B,) bool`` the row state; ``act`` ``(B,)`` integer actions (non-zero = sample). Writes the next ``t``/``soc``, the reward and done flags,
-    and the wanted observations into the ``*_out``/output arrays. Returns the number of actions
-    outside ``{0, 1}``.
+    and the wanted observations into the output arrays (``t_obs``, ``soc_obs``, ``day_obs`` are
+    copies of the state for the observations). Returns the number of actions outside ``{0, 1}``.
     """
     B = t.shape[0]
     bad = 0
@@ -119,6 +119,12 @@ def _step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc, size
         if want_m:
             mask[i, 0] = True
             mask[i, 1] = s >= min_soc
+        if want_t:
+            t_obs[i] = ti
+        if want_lvl:
+            soc_obs[i] = s
+        if want_day:
+            day_obs[i] = day[i]
     return bad
 
 
@@ -359,13 +365,15 @@ class DynamicTargetingEnv(EnvBase):
         feats = torch.empty(B, 13, dtype=torch.float32) if w["features"] else empty_f.view(0, 13)
         qstate = torch.empty(B, dtype=torch.int64) if w["qstate"] else torch.empty(0, dtype=torch.int64)
         mask = torch.empty(B, 2, dtype=torch.bool) if w["action_mask"] else torch.empty(0, 2, dtype=torch.bool)
+        t_obs, soc_obs, day_obs = (torch.empty(B if w[k] else 0, dtype=torch.int64) for k in ("t", "soc_level", "day"))
         t_np, end_np = self._t.numpy(), self._end.numpy()
         _gather_kernel(self._rec_np, self._base.numpy(), t_np, end_np, self._loc)
         bad = _step_kernel(
-            self._loc_i16, t_np, end_np, self._soc.numpy(), self._term.numpy(), a.numpy(), self._cap, self._cost, self._recharge, self._min_soc, self._sizes_np,
+            self._loc_i16, t_np, end_np, self._soc.numpy(), self._term.numpy(), self._day.numpy(), a.numpy(), self._cap, self._cost, self._recharge, self._min_soc, self._sizes_np,
             t_out.numpy(), soc_out.numpy(), reward.numpy()[:, 0], done.numpy()[:, 0], terminated.numpy()[:, 0],
             truncated.numpy()[:, 0], socf.numpy()[:, 0], feats.numpy(), qstate.numpy(), mask.numpy(),
-            w["soc"], w["features"], w["qstate"], w["action_mask"],
+            t_obs.numpy(), soc_obs.numpy(), day_obs.numpy(),
+            w["soc"], w["features"], w["qstate"], w["action_mask"], w["t"], w["soc_level"], w["day"],
         )  # fmt: skip
         if bad and self.check_actions:  # nothing was committed yet: the state is unchanged
             vals = a[(a < 0) | (a > 1)][:3].tolist()
@@ -375,7 +383,7 @@ class DynamicTargetingEnv(EnvBase):
         if w["soc"]:
             out["soc"] = socf
         if w["soc_level"]:
-            out["soc_level"] = soc_out.clone()  # copies: the env state never escapes
+            out["soc_level"] = soc_obs
         if w["features"]:
             out["features"] = feats
         if w["qstate"]:
@@ -385,9 +393,9 @@ class DynamicTargetingEnv(EnvBase):
         if w["action_mask"]:
             out["action_mask"] = mask
         if w["day"]:
-            out["day"] = self._day.clone()
+            out["day"] = day_obs
         if w["t"]:
-            out["t"] = t_out.clone()
+            out["t"] = t_obs
         return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self.device)
 
     def _step_torch(self, tensordict: TensorDictBase) -> TensorDictBase:
