@@ -22,5 +22,5 @@ trainer:
   eval_every: 4
   select: best_val
   max_seconds: 300
-quick:
-  params: {episodes: 4}
+quick:                     # 2 short days: fewer rows so that each row plays a long stretch of a day
+  params: {episodes: 4, num_envs: 16}
