@@ -3,8 +3,9 @@
 Each of the ``B`` batch rows is an independent satellite pass over one day of a
 :class:`~envs.make.ScenePool`: its own day, start step, end step and state of charge. The world
 is the one of ``envs`` (DESIGN 2): per-step tables that do not depend on the agent are stacked
-once into padded tensors on the env's device, and a step is a few gathers plus the battery rule
-for all rows at once; no Python loop runs over rows or pixels.
+once into padded tensors on the env's device, and a step is a gather plus the battery rule for
+all rows at once (two compiled numba kernels on CPU, about twenty tensor ops on other devices;
+identical results); no Python loop runs over rows or pixels.
 
 Semantics of one step of a row at step ``t`` with integer SOC ``s`` and action ``a`` (exactly
 those of :func:`algos.evaluate.replay`):
@@ -181,7 +182,7 @@ class DynamicTargetingEnv(EnvBase):
         check_actions: raise ``ValueError`` on actions outside {0, 1} (one reduction per step);
             with ``False`` any non-zero action samples.
         backend: how a step is computed: ``"torch"`` (tensor ops, any device), ``"numba"`` (one
-            compiled pass over the rows, CPU only, about 1.5-2x faster there) or ``"auto"``
+            compiled gather and one pass over the rows, CPU only, 1.5-2.5x faster there) or ``"auto"``
             (numba on CPU, torch elsewhere). Both give identical results.
         scenario: label only (``cloud`` | ``storm``), kept as ``env.scenario``.
     """
