@@ -31,8 +31,20 @@ tuned: true                      # also report *_tuned heuristics (thresholds fi
 
 # Methods in report order. Learned methods are trained on the training days, selected on the
 # validation days and evaluated on the test days; each reads its hyperparameters from its file.
-methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, qlearning_egreedy, dp]
+# dqn_* and ppo_* are beyond the paper (its future work), marked with a dagger in the tables.
+methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, qlearning_egreedy,
+          dqn_features, dqn_image, ppo_features, ppo_image, dp]
 learned:
   qlearning: methods/qlearning.yaml
   qlearning_egreedy: methods/qlearning_egreedy.yaml
   bc: methods/bc.yaml
+  dqn_features: methods/dqn_features.yaml
+  dqn_image: methods/dqn_image.yaml
+  ppo_features: methods/ppo_features.yaml
+  ppo_image: methods/ppo_image.yaml
+
+# Figures 5 and 6 of the paper, and the Q-learning step-size ablation (DESIGN 2.4.1).
+ablations:
+  fig5: ablations/fig5_qlearning_n.yaml
+  fig6: ablations/fig6_bc_fraction.yaml
+  stepsize: ablations/qlearning_stepsize.yaml
