@@ -333,7 +333,7 @@ def plot_stepsize(rows: list[dict], path: Path, title: str = "") -> Path:
     plt = _plt()
     scens = list(dict.fromkeys(r["scenario"] for r in rows))
     labels = list(dict.fromkeys(r["setting"] for r in rows))
-    fig, ax = plt.subplots(figsize=(1.6 + 1.5 * len(labels) * len(scens), 4))
+    fig, ax = plt.subplots(figsize=(2.0 + 1.3 * len(labels), 4.2))
     w = 0.8 / max(1, len(scens))
     for j, scen in enumerate(scens):
         vals = [next((r for r in rows if r["scenario"] == scen and r["setting"] == lab), None) for lab in labels]

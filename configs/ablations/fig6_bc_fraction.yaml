@@ -13,9 +13,9 @@ params:                    # on top of the BC code defaults (see configs/methods
   batch_size: 2048
   epochs: 30
   stochastic: false
-trainer:                   # per fraction: a fixed number of minibatches, one validation evaluation at the end
+trainer:                   # per fraction: a fixed number of minibatches, validation at 1000 and 2000
   max_iterations: 2000
-  eval_every: null
+  eval_every: 1000
   log_every: 100
 quick_trainer:
   max_iterations: 600
