@@ -47,3 +47,15 @@ def test_tables_match_per_day_results(quick_run):
 def test_existing_out_folder_refused(quick_run, capsys):
     assert main(["reproduce", "--quick", "--out", str(quick_run), "--methods", "dp"]) == 2
     assert "not empty" in capsys.readouterr().err
+
+
+def test_config_benchmark_is_the_env_default():
+    """configs/reproduce.yaml and envs.benchmark.default_spec describe the same days (same cache key),
+    so `make_env()`'s default days are the days the tables are reproduced on."""
+    from dtlab.config import load_reproduce
+    from envs.benchmark import default_spec
+
+    cfg = load_reproduce()
+    for scen in cfg.scenarios:
+        assert cfg.benchmark(scen, quick=False).key() == default_spec(scen).key()
+        assert cfg.benchmark(scen, quick=True).key() == default_spec(scen, quick=True).key()
