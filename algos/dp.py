@@ -19,10 +19,10 @@ from envs.battery import Battery
 
 
 @nb.njit(cache=True)
-def _dp_tables(best, capacity, cost, recharge, min_soc):
+def _dp_tables(best, capacity, cost, recharge, min_soc, V):
+    """Fill ``V`` (``(T + 1, S)``, zeros, int32 or int64) backwards; returns the action table."""
     T = best.shape[0]
     S = capacity + 1
-    V = np.zeros((T + 1, S), dtype=np.int64)
     A = np.zeros((T, S), dtype=np.int8)
     for t in range(T - 1, -1, -1):
         b = best[t]
@@ -39,7 +39,7 @@ def _dp_tables(best, capacity, cost, recharge, min_soc):
                     v = von
                     act[s] = 1
             cur[s] = v
-    return V, A
+    return A
 
 
 @nb.njit(cache=True)
@@ -85,7 +85,7 @@ class DPSolution:
     """Result of :func:`solve_dp`.
 
     Attributes:
-        value: ``(T + 1, capacity + 1) int64``; ``value[t, s]`` is the best total reward from step ``t`` at SOC ``s``.
+        value: ``(T + 1, capacity + 1)`` int32 (int64 if totals could overflow int32); ``value[t, s]`` is the best total reward from step ``t`` at SOC ``s``.
         action: ``(T, capacity + 1) int8``; the optimal action (1 = sample) at ``(t, s)``.
         best_reward: ``(T,) int64`` the per-step reward a sample earns (primary disk).
         battery: the battery rule used.
@@ -120,7 +120,10 @@ def solve_dp(best_reward: np.ndarray, battery: Battery | None = None) -> DPSolut
     """Exact DP over ``(t, SOC)``: value and action tables. ``best_reward`` is ``(T,)`` integer rewards."""
     battery = battery or Battery()
     best = _check(best_reward)
-    V, A = _dp_tables(best, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc)
+    # int32 values halve the memory traffic; int64 when the total could overflow int32
+    bound = int(np.abs(best).sum()) if best.size else 0
+    V = np.zeros((best.shape[0] + 1, battery.n_soc), dtype=np.int32 if bound < 2**31 - 1 else np.int64)
+    A = _dp_tables(best, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc, V)
     return DPSolution(V, A, best, battery)
 
 
