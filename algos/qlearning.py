@@ -66,6 +66,28 @@ UNVISITED = ("nearest", "off")
 # ----------------------------------------------------------------------------------------------
 # kernels
 # ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _td_update(Q, N, i, a, r, j, s2, last, min_soc, alpha, gamma, harmonic):
+    """Update rule (2) on ``Q[i, a]`` towards ``r + gamma * max_a' Q[j, a']`` (``r`` alone when ``last``).
+
+    ``a' = 1`` counts only where sampling is allowed at the next SOC ``s2``. The step size is
+    ``alpha``, or ``1 / n`` with ``n`` the visit count when ``harmonic``. Returns the TD error.
+    """
+    if last:
+        target = float(r)
+    else:
+        q = Q[j, 0]
+        if s2 >= min_soc and Q[j, 1] > q:
+            q = Q[j, 1]
+        target = r + gamma * q
+    n = N[i, a] + 1
+    N[i, a] = n
+    step = 1.0 / n if harmonic else alpha
+    d = target - Q[i, a]
+    Q[i, a] += step * d
+    return d
+
+
 @nb.njit(cache=True)
 def sweep_day(Q, N, qbits, cls, rewards, T, capacity, cost, recharge, min_soc, alpha, gamma, harmonic):
     """Algorithm 3 over steps ``T-1 .. 0`` of one day, in place on ``Q`` and ``N``.
@@ -101,19 +123,7 @@ def sweep_day(Q, N, qbits, cls, rewards, T, capacity, cost, recharge, min_soc, a
                 else:
                     r = 0
                     s2 = min(capacity, s + recharge)
-                if last:
-                    target = float(r)
-                else:
-                    j = s2 * N_BITS + bn
-                    q = Q[j, 0]
-                    if s2 >= min_soc and Q[j, 1] > q:
-                        q = Q[j, 1]
-                    target = r + gamma * q
-                n = N[i, a] + 1
-                N[i, a] = n
-                step = 1.0 / n if harmonic else alpha
-                d = target - Q[i, a]
-                Q[i, a] += step * d
+                d = _td_update(Q, N, i, a, r, s2 * N_BITS + bn, s2, last, min_soc, alpha, gamma, harmonic)
                 td_sum += abs(d)
                 updates += 1
     return updates, td_sum / max(updates, 1)
@@ -145,19 +155,9 @@ def egreedy_episode(Q, N, qbits, cls, rewards, T, start_soc, capacity, cost, rec
         else:
             r = 0
             s2 = min(capacity, soc + recharge)
-        if t == T - 1:
-            target = float(r)
-        else:
-            j = s2 * N_BITS + qbits[t + 1]
-            q = Q[j, 0]
-            if s2 >= min_soc and Q[j, 1] > q:
-                q = Q[j, 1]
-            target = r + gamma * q
-        n = N[i, a] + 1
-        N[i, a] = n
-        step = 1.0 / n if harmonic else alpha
-        d = target - Q[i, a]
-        Q[i, a] += step * d
+        last = t == T - 1
+        j = s2 * N_BITS + (0 if last else qbits[t + 1])
+        d = _td_update(Q, N, i, a, r, j, s2, last, min_soc, alpha, gamma, harmonic)
         td_sum += abs(d)
         total += r
         soc = s2
