@@ -16,6 +16,9 @@ from algos.planners import DPPlanner, HeuristicPlanner
 #: loaders of learned planners: name -> f(model_path) -> Planner
 LEARNED: dict[str, Callable[[Path], Planner]] = {}
 
+#: short names that stand for whichever variant the model file holds (``--method dqn --model F``)
+ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
+
 
 def register_learned(name: str):
     """Decorator: register ``f(path) -> Planner`` as the loader of learned method ``name``."""
@@ -42,7 +45,7 @@ def _import_learned() -> None:
 def method_names() -> list[str]:
     """All method names the CLI accepts."""
     _import_learned()
-    return ["dp", *HEURISTIC_NAMES, *LEARNED]
+    return ["dp", *HEURISTIC_NAMES, *LEARNED, *(a for a, c in ALIASES.items() if all(m in LEARNED for m in c))]
 
 
 def get_planner(name: str, model: str | Path | None = None, rules: dict[str, HeuristicRule] | None = None) -> Planner:
@@ -53,6 +56,18 @@ def get_planner(name: str, model: str | Path | None = None, rules: dict[str, Heu
         rules = rules or default_rules()
         return HeuristicPlanner(rules[name])
     _import_learned()
+    if name in ALIASES and all(m in LEARNED for m in ALIASES[name]):
+        if model is None:
+            raise ValueError(f"method {name!r} is learned: pass --model PATH (train one with `dtlab train`)")
+        path = Path(model)
+        if not path.exists():
+            raise ValueError(f"model file {path} does not exist")
+        for cand in ALIASES[name]:
+            try:
+                return LEARNED[cand](path)
+            except ValueError:
+                continue
+        raise ValueError(f"{path} is not a model of any of {list(ALIASES[name])}")
     if name in LEARNED:
         if model is None:
             raise ValueError(f"method {name!r} is learned: pass --model PATH (train one with `dtlab train`)")
