@@ -95,13 +95,13 @@ def cmd_scenes_info(args) -> int:
 # ---------------------------------------------------------------- solve
 def cmd_solve(args) -> int:
     from dtlab.config import load_reproduce
-    from dtlab.runner import evaluate_on_tables
+    from dtlab.runner import evaluate_on_tables, make_planner
     from envs.scene import load_scene
     from envs.tables import compute_tables
 
     cfg = load_reproduce(args.config)
     scene = load_scene(args.scene)
-    planner = _planner_for(args.method, args.model, cfg, scene.scenario)
+    planner = make_planner(args.method, scene.scenario, args.model, cfg)
     battery = cfg.battery
     if args.start_soc is not None:
         from dataclasses import replace
@@ -136,33 +136,15 @@ def cmd_solve(args) -> int:
     return 0
 
 
-def _planner_for(method: str, model, cfg, scenario: str):
-    """A planner by name; heuristics (and ``*_tuned``) take the config's thresholds for ``scenario``."""
-    from algos.heuristics import HEURISTIC_NAMES
-    from algos.planners import HeuristicPlanner
-    from algos.registry import get_planner, method_names
-    from dtlab.runner import rules_from_config
-
-    tuned = method.endswith("_tuned")
-    base = method[: -len("_tuned")] if tuned else method
-    if base in HEURISTIC_NAMES and scenario in cfg.scenarios:
-        planner = HeuristicPlanner(rules_from_config(cfg.heuristics, scenario, tuned=tuned)[base])
-        planner.name = method
-        return planner
-    if tuned:
-        raise ValueError(f"unknown method {method!r}; expected one of {method_names()} (or greedy_*_tuned)")
-    return get_planner(method, model)
-
-
 def cmd_evaluate(args) -> int:
     from dtlab.config import load_reproduce
-    from dtlab.runner import evaluate_planner, summarise
+    from dtlab.runner import evaluate_planner, make_planner, summarise
     from envs.benchmark import Benchmark
 
     cfg = load_reproduce(args.config)
     if args.scenario not in cfg.scenarios:
         raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
-    planner = _planner_for(args.method, args.model, cfg, args.scenario)
+    planner = make_planner(args.method, args.scenario, args.model, cfg)
     bench = Benchmark(cfg.benchmark(args.scenario, args.quick), progress=True)
     results = evaluate_planner(planner, bench.split(args.split), cfg.battery)
     summ = summarise(results)

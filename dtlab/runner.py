@@ -12,7 +12,7 @@ import numpy as np
 from algos.base import DayInput, Planner
 from algos.dp import dp_optimum
 from algos.evaluate import DayResult, replay
-from algos.heuristics import HeuristicRule, default_rules
+from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
 from envs.battery import Battery
 from envs.tables import SceneTables
 
@@ -52,6 +52,30 @@ def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False) -> d
     for name, thr in block.items():
         rules[name] = rules[name].with_thresholds(thr)
     return rules
+
+
+def make_planner(method: str, scenario: str, model=None, cfg=None) -> Planner:
+    """A planner by name with the thresholds of ``cfg`` (default ``configs/reproduce.yaml``) for ``scenario``.
+
+    Heuristics (and ``greedy_*_tuned``) take the calibrated thresholds of the scenario; learned
+    methods need ``model`` (a saved model file); ``dp`` needs nothing.
+    """
+    from algos.planners import HeuristicPlanner
+    from algos.registry import get_planner, method_names
+
+    if cfg is None:
+        from dtlab.config import load_reproduce
+
+        cfg = load_reproduce()
+    tuned = method.endswith("_tuned")
+    base = method[: -len("_tuned")] if tuned else method
+    if base in HEURISTIC_NAMES and scenario in cfg.scenarios:
+        planner = HeuristicPlanner(rules_from_config(cfg.heuristics, scenario, tuned=tuned)[base])
+        planner.name = method
+        return planner
+    if tuned:
+        raise ValueError(f"unknown method {method!r}; expected one of {method_names()} (or greedy_*_tuned)")
+    return get_planner(method, model)
 
 
 def summarise(results: list[DayResult]) -> dict:
