@@ -17,11 +17,10 @@ import yaml
 from tqdm.auto import tqdm
 
 from algos.heuristics import HEURISTIC_NAMES
-from algos.planners import HeuristicPlanner
-from algos.registry import get_planner, method_names
+from algos.registry import method_names
 from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.report import bar_chart, table2_markdown, table3_markdown, write_csv
-from dtlab.runner import evaluate_planner, rules_from_config, summarise
+from dtlab.runner import evaluate_planner, make_planner, summarise
 from envs.benchmark import Benchmark
 
 
@@ -79,18 +78,11 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
         bench = Benchmark(cfg.benchmark(scen, quick), progress=progress)
         test = bench.split("test")
         summary[scen] = {}
-        rules = rules_from_config(cfg.heuristics, scen)
-        tuned_rules = rules_from_config(cfg.heuristics, scen, tuned=True)
         for m in methods:
             bar.set_postfix_str(f"{scen}:{m}")
             t0 = time.perf_counter()
-            if m.endswith("_tuned"):
-                planner = HeuristicPlanner(tuned_rules[m[: -len("_tuned")]])
-                planner.name = m
-            elif m in HEURISTIC_NAMES:
-                planner = HeuristicPlanner(rules[m])
-            elif m == "dp":
-                planner = get_planner("dp")
+            if m == "dp" or m in HEURISTIC_NAMES or m.endswith("_tuned"):
+                planner = make_planner(m, scen, cfg=cfg)
             else:
                 planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress)
             results = evaluate_planner(planner, test, cfg.battery)
