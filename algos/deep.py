@@ -92,6 +92,7 @@ import torch
 from torch import nn
 
 from algos.base import DayInput, Planner
+from algos.deep_features import FEATURE_SETS, N_RICH, n_features, pool_rich_table, pool_steps, step_features
 from algos.deep_nets import build_net, pool_lookahead, pooled_shape
 from algos.registry import register_learned
 from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
@@ -106,33 +107,74 @@ POOLED_KEY = "lookahead_pooled"
 # ----------------------------------------------------------------------------------------------
 # observation plumbing
 # ----------------------------------------------------------------------------------------------
-def _lookahead_pooling_transform(block):
-    """The torchrl transform ``lookahead (B, 101, 201) uint8 -> lookahead_pooled (B, 3, gh, gw) uint8``."""
-    from torchrl.data import Bounded
+def _gather_transforms(pool, inp: str, feature_set: str, block):
+    """torchrl transforms that add the per-day observation tables gathered by ``(day, t)``.
+
+    ``image``: ``PooledLookahead`` writes ``lookahead_pooled (B, 3, gh, gw) uint8`` (exactly
+    ``pool_lookahead`` of the env's ``lookahead`` image, computed from the pool's class rows by
+    :func:`algos.deep_features.pool_steps`, so the env never builds the 20 kB image).
+    ``features: rich``: ``RichFeatures`` appends the 5 rich columns to ``features`` (13 -> 18).
+    """
+    from torchrl.data import Bounded, Unbounded
     from torchrl.envs.transforms import Transform
 
-    class LookaheadPooling(Transform):
-        """Pool the lookahead class image into per-class counts (:func:`pool_lookahead`)."""
+    class PooledLookahead(Transform):
+        """``(day, t) -> lookahead_pooled``: the pooled lookahead image of the step."""
 
-        def __init__(self, block):
-            super().__init__(in_keys=["lookahead"], out_keys=[POOLED_KEY])
+        def __init__(self):
+            super().__init__(in_keys=["day", "t"], out_keys=[POOLED_KEY])
+            self.rows = pool.image_rows()
+            self.stride = int(pool.image_stride)
+            self.radius = int(pool.geometry.lookahead_radius)
             self.block = tuple(int(b) for b in block)
 
-        def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
-            return pool_lookahead(obs, self.block)
+        def _call(self, td):
+            base = (td["day"] * self.stride + td["t"]).reshape(-1).numpy()
+            out = pool_steps(self.rows, base, self.radius, self.block)
+            td.set(POOLED_KEY, torch.from_numpy(out).view(*td["t"].shape, *out.shape[1:]))
+            return td
 
         def _reset(self, tensordict, tensordict_reset):
             return self._call(tensordict_reset)
 
         def transform_observation_spec(self, observation_spec):
-            spec = observation_spec["lookahead"]
-            lead = spec.shape[:-2]
-            shp = pooled_shape(spec.shape[-2:], self.block)
-            observation_spec[POOLED_KEY] = Bounded(0, self.block[0] * self.block[1], shape=(*lead, *shp),
+            spec = observation_spec["t"]
+            shp = pooled_shape(pool.image_shape, self.block)
+            observation_spec[POOLED_KEY] = Bounded(0, self.block[0] * self.block[1], shape=(*spec.shape, *shp),
                                                    dtype=torch.uint8, device=spec.device)
             return observation_spec
 
-    return LookaheadPooling(block)
+    class RichFeatures(Transform):
+        """``(features, day, t) -> features``: the 13 BC features + the 5 rich columns of the step."""
+
+        def __init__(self):
+            super().__init__(in_keys=["features", "day", "t"], out_keys=["features"])
+            self.table = torch.from_numpy(pool_rich_table(pool))
+            self.stride = int(pool.stride)
+
+        def _call(self, td):
+            f = td["features"]
+            if f.shape[-1] == 13:
+                idx = (td["day"] * self.stride + td["t"]).reshape(-1)
+                extra = self.table.index_select(0, idx).view(*f.shape[:-1], N_RICH)
+                td.set("features", torch.cat([f, extra], dim=-1))
+            return td
+
+        def _reset(self, tensordict, tensordict_reset):
+            return self._call(tensordict_reset)
+
+        def transform_observation_spec(self, observation_spec):
+            spec = observation_spec["features"]
+            observation_spec["features"] = Unbounded(shape=(*spec.shape[:-1], 13 + N_RICH), dtype=spec.dtype,
+                                                     device=spec.device)
+            return observation_spec
+
+    out = []
+    if inp == "image":
+        out.append(PooledLookahead())
+    elif feature_set == "rich":
+        out.append(RichFeatures())
+    return out
 
 
 def _scenario_of(days) -> str:
@@ -163,24 +205,27 @@ def _env_days(days, need_scene: bool) -> list:
     return out
 
 
-def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: Battery, seed: int, block=(8, 8)):
+def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: Battery, seed: int, block=(8, 8),
+                   feature_set: str = "default"):
     """The batched training env of ``days`` for input ``inp`` (``features`` | ``image``).
 
-    Observations: ``features`` + ``action_mask`` (feature input) or ``soc`` + ``lookahead_pooled``
-    + ``action_mask`` (image input; the raw image is pooled by :class:`LookaheadPooling` and
-    dropped). ``horizon`` longer than the shortest day is cut to it.
+    Observations: ``features`` (13, or 18 with ``feature_set="rich"``) + ``action_mask`` (feature
+    input) or ``soc`` + ``lookahead_pooled`` + ``action_mask`` (image input), plus the env's
+    ``day`` and ``t`` (the transforms of :func:`_gather_transforms` read them). ``horizon``
+    longer than the shortest day is cut to it.
     """
     from envs import make_env
 
-    obs = ("features", "action_mask") if inp == "features" else ("soc", "lookahead", "action_mask")
+    obs = ("features", "action_mask", "day", "t") if inp == "features" else ("soc", "action_mask", "day", "t")
     shortest = min(day_input(d, battery, i).tables.T for i, d in enumerate(days))
     h = None if horizon is None else min(int(horizon), shortest)
     env = make_env(_scenario_of(days), batch_size=num_envs, days=_env_days(days, inp == "image"), mode="train", horizon=h,
                    start_soc=start_soc, observations=obs, battery=battery, seed=int(seed), check_actions=False)
-    if inp == "image":
-        from torchrl.envs import Compose, ExcludeTransform, TransformedEnv
+    tfs = _gather_transforms(env.pool, inp, feature_set, block)
+    if tfs:
+        from torchrl.envs import Compose, TransformedEnv
 
-        env = TransformedEnv(env, Compose(_lookahead_pooling_transform(block), ExcludeTransform("lookahead")))
+        env = TransformedEnv(env, Compose(*tfs))
     return env
 
 
@@ -189,28 +234,20 @@ def in_keys_of(inp: str) -> list[str]:
     return ["features"] if inp == "features" else ["soc", POOLED_KEY]
 
 
-def day_pooled_images(day: DayInput, block, chunk: int = 1024) -> torch.Tensor:
+def day_pooled_images(day: DayInput, block, chunk: int = 4096) -> torch.Tensor:
     """``(T, 3, gh, gw) uint8``: the pooled lookahead image of every step of a day.
 
-    Each image is exactly the env's ``lookahead`` observation at that step (rebuilt from the scene
-    by :meth:`envs.make.ScenePool.image_rows`, disk mask applied), pooled by :func:`pool_lookahead`.
+    Each image is exactly ``pool_lookahead`` of the env's ``lookahead`` observation at that step
+    (rebuilt from the scene's class rows, :meth:`envs.make.ScenePool.image_rows`, disk mask
+    applied) computed without building the image (:func:`algos.deep_features.pool_steps`).
     """
     from envs.make import build_pool
 
     if day.scene is None:
         raise ValueError(f"day {day.name!r}: image-input planners need the scene pixels (DayInput.scene)")
     pool = build_pool([(day.scene, day.tables)], "disk")
-    rows = torch.from_numpy(pool.image_rows())
-    outside = torch.from_numpy(~pool.image_disk())
-    R1 = pool.image_shape[0]
-    off = torch.arange(R1)
-    T = day.tables.T
-    out = torch.empty((T, *pooled_shape(pool.image_shape, block)), dtype=torch.uint8)
-    for i in range(0, T, chunk):
-        t = torch.arange(i, min(T, i + chunk))
-        img = rows.index_select(0, (t[:, None] + off).reshape(-1)).view(-1, *pool.image_shape)
-        out[i : i + len(t)] = pool_lookahead(img.masked_fill_(outside, 255), block)
-    return out
+    rows = pool.image_rows()
+    return torch.from_numpy(pool_steps(rows, np.arange(day.tables.T), pool.geometry.lookahead_radius, block))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -245,7 +282,7 @@ class DeepPlanner(Planner):
     def step_embeddings(self, day: DayInput) -> torch.Tensor:
         """``(T, E) float32``: the SOC-free part of the input of every step."""
         if self.arch["input"] == "features":
-            return torch.from_numpy(np.ascontiguousarray(day.tables.scene_features(), dtype=np.float32))
+            return torch.from_numpy(step_features(day.tables, self.arch.get("features", "default")))
         pooled = day_pooled_images(day, self.arch["block"])
         return torch.cat([self.net.embed(pooled[i : i + 1024]) for i in range(0, pooled.shape[0], 1024)])
 
@@ -305,6 +342,8 @@ for _m in METHODS:
 # ----------------------------------------------------------------------------------------------
 COMMON_PARAMS: dict[str, Field] = {
     "hidden": Field(list, [32, 32], doc="hidden widths of the MLP head"),
+    "features": Field(str, "default", choices=FEATURE_SETS,
+                      doc="feature input: 'default' (13 BC features) or 'rich' (+5, algos.deep_features)"),
     "channels": Field(list, [16, 32], doc="image input: CNN channels (3x3, stride 2)"),
     "embed": Field(int, 64, min=1, doc="image input: CNN embedding width"),
     "block": Field(list, [8, 8], doc="image input: pooling block (rows, columns) in pixels"),
@@ -332,6 +371,7 @@ DQN_PARAMS: dict[str, Field] = {
     "tau": Field(float, 0.005, min=0.0, max=1.0, doc="soft update rate (1 - torchrl's eps)"),
     "hard_update_every": Field(int, 500, min=1, doc="gradient steps between hard target updates"),
     "loss": Field(str, "smooth_l1", choices=("smooth_l1", "l2"), doc="TD loss"),
+    "n_steps": Field(int, 1, min=1, doc="n-step returns (1 = TD(0)); windows stop at done and at the batch end"),
 }
 
 PPO_PARAMS: dict[str, Field] = {
@@ -343,6 +383,8 @@ PPO_PARAMS: dict[str, Field] = {
     "epochs": Field(int, 4, min=1, doc="passes over each collected batch"),
     "minibatch_size": Field(int, 1024, min=1, doc="PPO minibatch size"),
     "normalize_advantage": Field(bool, True, doc="normalise advantages per minibatch"),
+    "init_sample_prob": Field(float, None, nullable=True, min=1e-4, max=1 - 1e-4,
+                              doc="initial policy: P(sample) everywhere (small last layer); null: default init"),
 }
 
 
@@ -375,7 +417,7 @@ class _DeepLearner(Learner):
             self.arch.update(block=block, block_area=block[0] * block[1], pooled=list(pooled_shape(IMAGE_SHAPE, block)),
                              channels=_int_list(p, "channels", name), embed=int(p["embed"]))
         else:
-            self.arch["n_features"] = 13
+            self.arch.update(features=p["features"], n_features=n_features(p["features"]))
         self.pos = 0  # collector batches consumed
         self.frames_seen = 0
         self._collector = None
@@ -404,7 +446,7 @@ class _DeepLearner(Learner):
         torch.manual_seed(seed)
         env = make_train_env(self.ctx.train_days, self.inp, self.p["num_envs"], self.p["horizon"],
                              "random" if self.p["start_soc"] == "random" else None, self.battery, seed,
-                             self.arch.get("block", (8, 8)))
+                             self.arch.get("block", (8, 8)), self.p["features"])
         fpb = self.p["num_envs"] * self.p["steps_per_batch"]
         self._collector = Collector(env, self._policy(), frames_per_batch=fpb, total_frames=-1, device="cpu",
                                     auto_register_policy_transforms=False)
@@ -447,6 +489,40 @@ class _DeepLearner(Learner):
         from tensordict.nn import TensorDictModule
 
         return TensorDictModule(self._net(n_out), in_keys=in_keys_of(self.inp), out_keys=[out_key])
+
+
+def n_step_returns(batch, gamma: float, n: int):
+    """``n``-step transitions of a collector batch ``[B, T]`` (in place of torchrl's ``MultiStep``
+    postproc, which does not carry a *terminated* flag back to the earlier steps of a window).
+
+    For each ``(b, t)``: ``k`` = the steps ``t .. t + k - 1`` up to ``n``, the first done or the
+    end of the batch; ``("next", "reward")`` becomes ``sum_i gamma**i r_{t+i}``, ``("next", ...)``
+    the next observation (and done / terminated flags) of step ``t + k - 1`` and
+    ``steps_to_next_obs = k`` (torchrl's TD(0) estimator then discounts the bootstrap by
+    ``gamma**k``). ``n = 1`` returns the batch unchanged.
+    """
+    if n <= 1:
+        return batch
+    B, T = batch.shape
+    r = batch["next", "reward"].reshape(B, T)
+    done = batch["next", "done"].reshape(B, T)
+    ret = torch.zeros(B, T)
+    last = torch.zeros(B, T, dtype=torch.int64)  # offset of the transition whose next obs we bootstrap from
+    alive = torch.ones(B, T, dtype=torch.bool)
+    ar = torch.arange(T)
+    for k in range(n):
+        idx = ar + k
+        ok = alive & (idx < T)[None, :]
+        idc = idx.clamp(max=T - 1)
+        ret += torch.where(ok, (gamma ** k) * r[:, idc], torch.zeros(()))
+        last = torch.where(ok, torch.full_like(last, k), last)
+        alive = ok & ~done[:, idc]
+    src = (torch.arange(B)[:, None] * T + ar[None, :] + last).reshape(-1)
+    nxt = batch["next"].reshape(-1)[src].reshape(B, T)
+    nxt["reward"] = ret.view(B, T, 1)
+    batch["next"] = nxt
+    batch["steps_to_next_obs"] = (last + 1).view(B, T, 1)
+    return batch
 
 
 class DQNLearner(_DeepLearner):
@@ -493,12 +569,15 @@ class DQNLearner(_DeepLearner):
         t0 = time.perf_counter()
         p = self.p
         stats = self._batch_stats(batch)
-        batch = batch.exclude("collector").reshape(-1)
+        batch = batch.exclude("collector")
         batch["next", "reward"] = batch["next", "reward"] * p["reward_scale"]
+        batch = n_step_returns(batch, p["gamma"], p["n_steps"]).reshape(-1)
         self.rb.extend(batch)
         n = batch.numel()
         self.frames_seen += n
-        self.egreedy.step(n)
+        # linear ε schedule in closed form (EGreedyModule.step(n) loops n times in Python: ~60 ms a batch)
+        p_eps = min(1.0, self.frames_seen / max(1, p["eps_frames"]))
+        self.egreedy.eps.data.fill_(p["eps_init"] + (p["eps_end"] - p["eps_init"]) * p_eps)
         losses, qs = [], []
         if self.frames_seen >= p["learning_starts"]:
             for _ in range(p["updates_per_batch"]):
@@ -555,6 +634,13 @@ class PPOLearner(_DeepLearner):
             torch.manual_seed(self.ctx.seed)
             self.actor_net = self._net(2)
             self.critic_net = self._net(1)
+        if p["init_sample_prob"] is not None:
+            # start from a policy that samples with probability init_sample_prob everywhere (small last
+            # layer): a 50/50 policy keeps the battery empty, so the value of charge is never seen
+            last = self.actor_net.head.rest[-1]
+            with torch.no_grad():
+                last.weight.mul_(0.01)
+                last.bias.copy_(torch.tensor([0.0, math.log(p["init_sample_prob"] / (1.0 - p["init_sample_prob"]))]))
         self.actor = ProbabilisticActor(
             TensorDictModule(self.actor_net, in_keys=in_keys_of(self.inp), out_keys=["logits"]),
             in_keys={"logits": "logits", "mask": "action_mask"}, out_keys=["action"],

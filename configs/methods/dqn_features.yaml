@@ -1,13 +1,14 @@
-# Double DQN on the 13-dim BC feature vector (beyond the paper: its future work). algos/deep.py.
+# Double DQN with 16-step returns on the rich 18-dim feature vector (beyond the paper: its future work). algos/deep.py.
 method: dqn_features
 description: >-
-  torchrl DQNLoss (double DQN, TD(0), smooth L1) with a SoftUpdate target network, a uniform
+  torchrl DQNLoss (double DQN, 16-step returns, smooth L1) with a SoftUpdate target network, a uniform
   TensorDictReplayBuffer, epsilon-greedy exploration (EGreedyModule, linear annealing) and the
   env's action mask (masked Q argmax). Data: a torchrl Collector over 64 rows of the training
   days (2000-step windows, random start SOC). MLP 13-32-32-2 with the first layer split so a
   full day's (T x 101) action table takes about a second.
 params:
   hidden: [32, 32]
+  features: rich               # 13 BC features + 5 look-ahead distances/shares (algos/deep_features.py)
   num_envs: 64
   steps_per_batch: 32          # 2048 frames per collected batch
   horizon: 2000
@@ -25,13 +26,15 @@ params:
   target_update: soft
   tau: 0.005
   loss: smooth_l1
+  n_steps: 16                  # TD(0) learns the cost of a sample far too slowly
   threads: 1
 trainer:
-  max_frames: 400000           # about 2.5 min on this 2-core CPU (shared)
+  max_frames: 200000           # about 1.5-2 min on this 2-core CPU (shared)
   max_seconds: 170             # safety cap (the frame budget is what makes runs reproducible)
   eval_every: null
-  eval_every_frames: 100000
+  eval_every_frames: 50000
   log_every: 1
   select: best_val
 quick:
-  trainer: {max_frames: 24576, eval_every_frames: 12288, max_seconds: 10}
+  params: {learning_starts: 2048, updates_per_batch: 8}
+  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 6}

@@ -27,6 +27,7 @@ params:
   target_update: soft
   tau: 0.005
   loss: smooth_l1
+  n_steps: 16
   threads: 1
 trainer:
   max_frames: 150000
@@ -36,4 +37,5 @@ trainer:
   log_every: 1
   select: best_val
 quick:
-  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 10}
+  params: {learning_starts: 1024, updates_per_batch: 2}
+  trainer: {max_frames: 3072, eval_every_frames: 3072, max_seconds: 5}

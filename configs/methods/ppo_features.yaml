@@ -8,6 +8,7 @@ description: >-
   MLP 13-32-32.
 params:
   hidden: [32, 32]
+  features: rich               # 13 BC features + 5 look-ahead distances/shares (algos/deep_features.py)
   num_envs: 64
   steps_per_batch: 64
   horizon: 2000
@@ -32,4 +33,4 @@ trainer:
   log_every: 5
   select: best_val
 quick:
-  trainer: {max_frames: 98304, eval_every_frames: 49152, max_seconds: 10}
+  trainer: {max_frames: 32768, eval_every_frames: 32768, max_seconds: 5}

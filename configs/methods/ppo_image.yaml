@@ -31,4 +31,5 @@ trainer:
   log_every: 5
   select: best_val
 quick:
-  trainer: {max_frames: 4096, eval_every_frames: 4096, max_seconds: 8}
+  params: {epochs: 1}
+  trainer: {max_frames: 2048, eval_every_frames: 2048, max_seconds: 5}
