@@ -212,3 +212,64 @@ def test_example_script_runs(tmp_path):
     last = r.stdout.strip().splitlines()[-1]
     key, val = last.split(":")
     assert key == "percent_of_dp_optimum" and 0.0 <= float(val) <= 100.0
+
+
+def test_pool_steps_matches_pool_lookahead(days):
+    """The numba pooled image (direct and box paths) equals pool_lookahead of the env image, any block."""
+    from algos.deep_features import pool_steps
+    from algos.deep_nets import pool_lookahead
+    from envs.make import build_pool
+
+    d = days[0]
+    pool = build_pool([(d.scene, d.tables)], "disk")
+    rows, T = pool.image_rows(), d.tables.T
+    ts = np.array([0, 1, 37, 500, T - 101, T - 1])
+    for blk in [(8, 8), (4, 8), (5, 7)]:
+        direct = pool_steps(rows, ts, pool.geometry.lookahead_radius, blk, box=False)
+        for k, t in enumerate(ts):
+            ref = pool_lookahead(torch.from_numpy(pool.lookahead_image(0, int(t))), blk).numpy()
+            assert np.array_equal(ref, direct[k])
+        full = pool_steps(rows, np.arange(T), pool.geometry.lookahead_radius, blk, box=True)
+        assert np.array_equal(full[ts], direct)
+
+
+def test_rich_features_definition_and_env_transform(days):
+    """Rich columns follow their definition, and the training env's features carry them at (day, t)."""
+    from algos.deep_features import rich_features
+
+    d = days[0]
+    rf = rich_features(d.tables)
+    best = d.tables.best_class["disk"]
+    H = 73
+    for t in [0, 5, 900, d.tables.T - 30, d.tables.T - 1]:
+        w = best[t + 1 : t + 1 + H]
+        exp = [(np.argmax(w >= k) + 1) / H if (w >= k).any() else 1.0 for k in range(3)]
+        exp += [(w == 2).sum() / H, (w >= 1).sum() / H]
+        np.testing.assert_allclose(rf[t], exp, rtol=1e-6)
+    env = make_train_env([d], "features", 4, 300, "random", B, seed=0, feature_set="rich")
+    td = env.reset()
+    for _ in range(3):
+        f, t = td["features"], td["t"]
+        assert f.shape == (4, 18)
+        np.testing.assert_allclose(f[:, 1:13].numpy(), d.tables.scene_features()[t.numpy()], rtol=1e-6)
+        np.testing.assert_allclose(f[:, 13:].numpy(), rf[t.numpy()], rtol=1e-6)
+        td = env.rand_step(td)["next"]
+
+
+def test_n_step_returns():
+    from tensordict import TensorDict
+
+    from algos.deep import n_step_returns
+
+    Bn, T = 2, 6
+    nxt = TensorDict({"obs": torch.arange(Bn * T).view(Bn, T, 1).float() + 1, "reward": torch.ones(Bn, T, 1),
+                      "done": torch.zeros(Bn, T, 1, dtype=torch.bool), "terminated": torch.zeros(Bn, T, 1, dtype=torch.bool)},
+                     [Bn, T])
+    td = TensorDict({"obs": torch.arange(Bn * T).view(Bn, T, 1).float(), "next": nxt}, [Bn, T])
+    td["next", "done"][0, 2] = True
+    td["next", "terminated"][0, 2] = True
+    out = n_step_returns(td, 0.5, 3)
+    assert out["steps_to_next_obs"].squeeze(-1).tolist() == [[3, 2, 1, 3, 2, 1], [3, 3, 3, 3, 2, 1]]
+    assert out["next", "obs"].squeeze(-1).tolist() == [[3, 3, 3, 6, 6, 6], [9, 10, 11, 12, 12, 12]]
+    assert out["next", "terminated"].squeeze(-1).tolist()[0] == [True, True, True, False, False, False]
+    np.testing.assert_allclose(out["next", "reward"].squeeze(-1)[1].numpy(), [1.75, 1.75, 1.75, 1.75, 1.5, 1.0])

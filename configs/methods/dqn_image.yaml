@@ -30,12 +30,12 @@ params:
   n_steps: 16
   threads: 1
 trainer:
-  max_frames: 150000
+  max_frames: 100000           # about 2 min on this 2-core CPU (shared); stays at always-sample (docs/deep.md)
   max_seconds: 170
   eval_every: null
   eval_every_frames: 50000
   log_every: 1
   select: best_val
 quick:
-  params: {learning_starts: 1024, updates_per_batch: 2}
-  trainer: {max_frames: 3072, eval_every_frames: 3072, max_seconds: 5}
+  params: {learning_starts: 1024, updates_per_batch: 4, n_steps: 4}
+  trainer: {max_frames: 2048, eval_every_frames: 2048, max_seconds: 5}
