@@ -24,10 +24,10 @@ params:
   max_grad_norm: 10.0
   threads: 1
 trainer:
-  max_frames: 400000
+  max_frames: 100000           # about 2 min on this 2-core CPU (shared); stays at always-sample (docs/deep.md)
   max_seconds: 170
   eval_every: null
-  eval_every_frames: 100000
+  eval_every_frames: 50000
   log_every: 5
   select: best_val
 quick:
