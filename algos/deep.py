@@ -35,7 +35,9 @@ distribution (``mask = action_mask``), so masked actions have probability 0. Eve
 
 DQN (torchrl ``DQNLoss(double_dqn=True, delay_value=True)``)
 ------------------------------------------------------------
-TD(0) targets ``r + γ Q_target(s', argmax_a' Q(s', a'))`` (``make_value_estimator(TD0, gamma)``),
+``n_steps``-step targets ``sum_i γ^i r_{t+i} + γ^k Q_target(s_{t+k}, argmax_a' Q(s_{t+k}, a'))``
+(:func:`n_step_returns` on each collector batch, then ``make_value_estimator(TD0, gamma)``, which
+reads ``steps_to_next_obs``; ``n_steps: 1`` is TD(0)),
 uniform ``TensorDictReplayBuffer`` on a ``LazyTensorStorage`` of ``buffer_size`` transitions
 (prioritised replay is unavailable here, DESIGN 7), ``updates_per_batch`` Adam steps of
 ``batch_size`` transitions per collected batch (after ``learning_starts`` frames), target network
@@ -52,11 +54,13 @@ loss (smooth L1, ``critic_coeff``), entropy bonus (``entropy_coeff``), gradient 
 
 Networks (:mod:`algos.deep_nets`)
 ---------------------------------
-``features``: MLP on ``[SOC / capacity, 12 scene features]`` with widths ``hidden``.
+``features``: MLP on ``[SOC / capacity, 12 scene features]`` (``features: default``) or on those
+plus the 5 rich look-ahead columns of :mod:`algos.deep_features` (``features: rich``, appended by
+the ``RichFeatures`` env transform from ``(day, t)``) with widths ``hidden``.
 ``image``: the lookahead image ``(101, 201) uint8`` is pooled into per-class pixel counts on blocks
-of ``block`` pixels (:func:`algos.deep_nets.pool_lookahead`, applied as the torchrl transform
-:class:`LookaheadPooling` on the env so the replay buffer stores ``(3, 13, 26) uint8`` instead of
-20 kB per frame), a CNN (``channels``, stride 2) embeds it into ``embed`` units, and an MLP of
+of ``block`` pixels (:func:`algos.deep_nets.pool_lookahead`, computed from ``(day, t)`` by the
+torchrl transform ``PooledLookahead`` with :func:`algos.deep_features.pool_steps`, so the env never
+builds the 20 kB image and the replay buffer stores ``(3, 13, 26) uint8``), a CNN (``channels``, stride 2) embeds it into ``embed`` units, and an MLP of
 widths ``hidden`` reads ``[SOC / capacity, embedding]``.
 
 Planners (evaluation)
