@@ -85,6 +85,8 @@ its env draws differ from those of an uninterrupted run).
 
 from __future__ import annotations
 
+from abc import abstractmethod
+
 import copy
 import io
 import math
@@ -428,15 +430,18 @@ class _DeepLearner(Learner):
         self._threads_before: int | None = None
         self._build()
 
-    # -- to implement --
+    # -- implemented by DQNLearner / PPOLearner --
+    @abstractmethod
     def _build(self) -> None:
-        raise NotImplementedError
+        """Create the networks, loss, optimiser (and replay buffer) from ``self.p`` / ``self.arch``."""
 
+    @abstractmethod
     def _policy(self):
-        raise NotImplementedError
+        """The exploration policy the collector runs (a TensorDictModule writing ``action``)."""
 
+    @abstractmethod
     def _greedy_net(self) -> nn.Module:
-        raise NotImplementedError
+        """The network whose two outputs rank off / sample for the greedy planner."""
 
     # -- data source --
     def batches(self):
