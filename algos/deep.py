@@ -85,12 +85,11 @@ its env draws differ from those of an uninterrupted run).
 
 from __future__ import annotations
 
-from abc import abstractmethod
-
 import copy
 import io
 import math
 import time
+from abc import abstractmethod
 from pathlib import Path
 
 import numpy as np
