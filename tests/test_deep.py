@@ -132,6 +132,10 @@ def test_save_load_and_solve_reproduce_evaluation(tmp_path, days):
     assert [r.total_reward for r in r1] == [r.total_reward for r in r2]
     with pytest.raises(ValueError):
         get_planner("dqn_features", model)  # a PPO model file is not a DQN one
+    # the short CLI names resolve to the variant the file holds
+    np.testing.assert_array_equal(get_planner("ppo", model).action_table(days[1]), again.action_table(days[1]))
+    with pytest.raises(ValueError, match="not a model of any"):
+        get_planner("dqn", model)
 
 
 def test_action_table_masked_and_shaped(days):
