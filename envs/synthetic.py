@@ -13,7 +13,7 @@ A full ``86_400 x 201`` day takes about a second; the result is a pure function 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft as sfft
@@ -120,7 +120,3 @@ def generate_scene(
     meta = {"pixel_km": 7.0, "source": f"synthetic:{spec.spectrum}:{spec.scale_along}x{spec.scale_cross}", "seed": int(seed)}
     return Scene(classes, scenario, meta, name or f"{scenario}-s{seed}")
 
-
-def spec_dict(spec: FieldSpec) -> dict:
-    """``spec`` as a plain dict (for resolved configs)."""
-    return asdict(spec)
