@@ -81,6 +81,43 @@ def table2_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> 
     return "\n\n".join(blocks) + "\n"
 
 
+#: Why a row can differ from the paper's (from analysis of the model and data, not from test days).
+WHY = {
+    "random": "not fitted (p = 0.2 gives the paper's 80 % off and its Table 2 mix); a gap here means our DP optimum is "
+    "relatively higher than the paper's, i.e. our fields put the high class within the disk's reach more often "
+    "(compare the DP rows of Table 2)",
+    "greedy_nadir": "thresholds fitted on training days to the paper's row; where the tuned and default rows coincide, "
+    "no threshold can reach it (nadir sees the high class too rarely in our fields)",
+    "greedy_lateral": "thresholds fitted on training days to the paper's row",
+    "greedy_radar": "thresholds fitted on training days to the paper's row",
+    "greedy_window": "thresholds fitted on training days to the paper's row (the rule itself is dtlab's: the paper "
+    "does not publish it)",
+    "bc": "out of sample. Two choices the paper leaves open decide it: DP actions that tie (most states) are "
+    "labelled 0.5 instead of 'off', and the action is p >= 0.5 instead of a ~ Bernoulli(p), chosen on validation "
+    "days; the paper's stochastic acting is measured beside it in the Figure 6 ablation",
+    "qlearning": "out of sample. The constant step size is searched on validation days over a grid that includes the "
+    "paper's 0.4; the step-size ablation shows the paper's 0.4 alone and 1/n",
+}
+
+
+def comparison_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> str:
+    """Where our Table 3 differs from the paper's, by how much, and why (see :data:`WHY`)."""
+    lines = []
+    for m in methods:
+        deltas = []
+        for s in summary:
+            paper = TABLE3.get(m, {}).get(s)
+            if paper is not None and m in summary[s]:
+                deltas.append(f"{s} {summary[s][m]['pct_mean'] - paper:+.2f}")
+        if deltas and m != "dp":
+            lines.append(f"- **{display(m)}** ({', '.join(deltas)} points): {WHY.get(m, 'no analysis recorded')}.")
+    lines.append(
+        "- Methods without a paper value (ε-greedy Q-learning, the tuned heuristics, DQN, PPO) have nothing to compare "
+        "to; the tuned heuristics show how strong a simple threshold rule is on these data."
+    )
+    return "\n".join(lines) + "\n"
+
+
 def write_csv(rows: list[dict], path: Path) -> Path:
     """Write dict rows (same keys) to CSV."""
     if not rows:

@@ -19,7 +19,7 @@ from tqdm.auto import tqdm
 from algos.heuristics import HEURISTIC_NAMES
 from algos.registry import method_names
 from dtlab.config import ConfigError, ReproduceConfig
-from dtlab.report import bar_chart, table2_markdown, table3_markdown, write_csv
+from dtlab.report import bar_chart, comparison_markdown, table2_markdown, table3_markdown, write_csv
 from dtlab.runner import evaluate_planner, make_planner, summarise
 from envs.benchmark import Benchmark
 
@@ -99,6 +99,12 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     (run_dir / "table3.md").write_text("# Table 3: percent of the DP optimum (test days)\n\n" + t3)
     (run_dir / "table2.md").write_text("# Table 2: percent of steps off / on each class (test days, pooled)\n\n" + t2)
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png", "Percent of DP optimum" + (" (quick)" if quick else ""))
+    (run_dir / "report.md").write_text(
+        f"# dtlab reproduce{' (quick)' if quick else ''}\n\n## Table 3: percent of the DP optimum on test days\n\n{t3}\n"
+        f"## Where and why we differ from the paper\n\n{comparison_markdown(summary, methods)}\n"
+        f"## Table 2: percent of steps off / on each class (test days, pooled): ours (paper, difference)\n\n{t2}\n"
+        "![percent of optimum](percent_of_optimum.png)\n"
+    )
     (run_dir / "summary.json").write_text(json.dumps({"summary": summary, "seconds": timings}, indent=2))
     figs = run_ablations(cfg, run_dir, quick, progress)
     echo("\nTable 3 - percent of the DP optimum on test days (ours vs paper)\n")
