@@ -50,17 +50,23 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
     from algos.trainer import fit
 
     mcfg = dict(cfg.learned[name])
-    return fit(
+    model_dir = run_dir / "models" / f"{bench.spec.scenario}-{name}"
+    out = fit(
         name,
         mcfg,
         bench.split("train"),
         bench.split("val"),
-        run_dir / "models" / f"{bench.spec.scenario}-{name}",
+        model_dir,
         cfg.battery,
         seed=cfg.seed,
         progress=progress,
         quick=quick,
     )
+    if name.startswith(("dqn", "ppo")):  # training curves of the collector-driven methods
+        from algos.deep import plot_curves
+
+        plot_curves(model_dir)
+    return out
 
 
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print) -> Path:
