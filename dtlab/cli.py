@@ -267,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--quick", action="store_true", help="calibrate on the quick benchmark")
     ca.set_defaults(func=cmd_calibrate)
 
-    be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, reproduce)", description="Time the hot paths against plain baselines measured in the same run.")
+    be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, heuristics)", description="Time the hot paths against plain baselines measured in the same run.")
     be.add_argument("--quick", action="store_true", help="short runs only")
     be.add_argument("--out", default=None, help="also write the Markdown table to this file")
     be.set_defaults(func=cmd_bench)
