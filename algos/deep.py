@@ -351,6 +351,10 @@ COMMON_PARAMS: dict[str, Field] = {
                       doc="feature input: 'default' (13 BC features) or 'rich' (+5, algos.deep_features)"),
     "channels": Field(list, [16, 32], doc="image input: CNN channels (3x3, stride 2)"),
     "embed": Field(int, 64, min=1, doc="image input: CNN embedding width"),
+    "encoder": Field(str, "conv", choices=("conv", "linear"),
+                     doc="image input: 'conv' (channels, stride 2) or 'linear' (flattened fractions -> embed)"),
+    "pixels": Field(str, "fraction", choices=("fraction", "presence", "both"),
+                    doc="image input per block: class fraction, class presence (count > 0) or both"),
     "block": Field(list, [8, 8], doc="image input: pooling block (rows, columns) in pixels"),
     "num_envs": Field(int, 32, min=1, doc="env rows B stepped together"),
     "steps_per_batch": Field(int, 64, min=1, doc="env steps per collected batch (B * this frames)"),
@@ -420,7 +424,8 @@ class _DeepLearner(Learner):
         if self.inp == "image":
             block = _int_list(p, "block", name, 2)
             self.arch.update(block=block, block_area=block[0] * block[1], pooled=list(pooled_shape(IMAGE_SHAPE, block)),
-                             channels=_int_list(p, "channels", name), embed=int(p["embed"]))
+                             channels=_int_list(p, "channels", name), embed=int(p["embed"]), encoder=p["encoder"],
+                             pixels=p["pixels"])
         else:
             self.arch.update(features=p["features"], n_features=n_features(p["features"]))
         self.pos = 0  # collector batches consumed

@@ -139,18 +139,30 @@ class ImageNet(nn.Module):
     """``(soc (N, 1), pooled (N, 3, gh, gw) uint8) -> (N, n_out)``: a small CNN embeds the image.
 
     Encoder: ``len(channels)`` blocks of ``Conv2d(3x3, stride 2, padding 1) + ReLU`` on the class
-    fractions (counts / block area), flattened, then ``Linear -> embed`` + ReLU. The head is a
+    fractions (counts / block area), flattened, then ``Linear -> embed`` + ReLU (``encoder="linear"``:
+    no conv blocks, the flattened fractions go straight into that linear layer). ``pixels``: the
+    input per block is the class fraction (``fraction``), whether the class occurs at all
+    (``presence``: a single class-2 pixel decides the reward of a sample but is 1/64 of a block's
+    fraction), or both stacked (``both``, 6 channels). The head is a
     :class:`SplitHead` on ``[soc, embedding]``.
     """
 
     def __init__(self, pooled: Sequence[int], block_area: int, channels: Sequence[int] = (16, 32), embed: int = 64,
-                 hidden: Sequence[int] = (64,), n_out: int = 2):
+                 hidden: Sequence[int] = (64,), n_out: int = 2, encoder: str = "conv",
+                 pixels: str = "fraction"):
         super().__init__()
         c, gh, gw = (int(x) for x in pooled)
         self.pooled = (c, gh, gw)
         self.block_area = float(block_area)
+        if encoder not in ("conv", "linear"):
+            raise ValueError(f"unknown image encoder {encoder!r}; expected 'conv' or 'linear'")
+        if pixels not in ("fraction", "presence", "both"):
+            raise ValueError(f"unknown image pixels {pixels!r}; expected 'fraction', 'presence' or 'both'")
+        self.pixels = pixels
+        if pixels == "both":
+            c = 2 * c
         layers: list[nn.Module] = []
-        for ch in channels:
+        for ch in (channels if encoder == "conv" else ()):
             layers += [nn.Conv2d(c, int(ch), 3, stride=2, padding=1), nn.ReLU()]
             c = int(ch)
             gh, gw = (gh + 1) // 2, (gw + 1) // 2
@@ -160,7 +172,14 @@ class ImageNet(nn.Module):
 
     def embed(self, pooled: torch.Tensor) -> torch.Tensor:
         """``(N, 3, gh, gw) uint8 -> (N, embed)``."""
-        return self.encoder(pooled.reshape(-1, *self.pooled).to(torch.float32) / self.block_area)
+        x = pooled.reshape(-1, *self.pooled).to(torch.float32)
+        if self.pixels == "fraction":
+            x = x / self.block_area
+        elif self.pixels == "presence":
+            x = (x > 0).to(torch.float32)
+        else:
+            x = torch.cat([x / self.block_area, (x > 0).to(torch.float32)], dim=1)
+        return self.encoder(x)
 
     def forward(self, soc: torch.Tensor, pooled: torch.Tensor) -> torch.Tensor:
         lead = soc.shape[:-1]
@@ -174,5 +193,6 @@ def build_net(arch: dict) -> nn.Module:
     if kind == "features":
         return FeatureNet(arch.get("n_features", 13), arch["hidden"], arch["n_out"])
     if kind == "image":
-        return ImageNet(arch["pooled"], arch["block_area"], arch["channels"], arch["embed"], arch["hidden"], arch["n_out"])
+        return ImageNet(arch["pooled"], arch["block_area"], arch["channels"], arch["embed"], arch["hidden"], arch["n_out"],
+                        arch.get("encoder", "conv"), arch.get("pixels", "fraction"))
     raise ValueError(f"unknown network input {kind!r}; expected 'features' or 'image'")
