@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import io
 import time
 from pathlib import Path
 
@@ -58,6 +57,7 @@ from torch import nn
 
 from algos.base import DayInput, Planner
 from algos.dp import solve_dp
+from algos.model_file import read_model, write_model
 from algos.registry import register_learned
 from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
 from envs.battery import Battery
@@ -218,24 +218,19 @@ class BCPlanner(Planner):
         blob = {"method": "bc", "state_dict": self.net.state_dict(), "n_in": self._lin[0].in_features, "hidden": hidden,
                 "features": self.features, "stochastic": self.stochastic, "eval_seed": self.eval_seed,
                 "capacity": self.capacity, "meta": self.meta}
-        buf = io.BytesIO()
-        torch.save(blob, buf)
-        Path(path).write_bytes(buf.getvalue())
+        write_model(blob, path)
 
     @classmethod
     def load(cls, path: str | Path, stochastic: bool | None = None) -> "BCPlanner":
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
-        path = Path(path)
-        try:
-            blob = torch.load(path, map_location="cpu", weights_only=True)
-            if not isinstance(blob, dict) or blob.get("method") != "bc":
-                raise ValueError(f"method {blob.get('method') if isinstance(blob, dict) else None!r}")
+
+        def build(blob: dict) -> "BCPlanner":
             net = make_mlp(int(blob["n_in"]), blob["hidden"])
             net.load_state_dict(blob["state_dict"])
-        except Exception as exc:  # noqa: BLE001 - one clear line for any unreadable file
-            raise ValueError(f"{path}: not a BC model file ({type(exc).__name__}: {exc})") from None
-        st = blob["stochastic"] if stochastic is None else stochastic
-        return cls(net, blob["features"], st, blob["eval_seed"], blob["capacity"], meta=blob.get("meta"))
+            st = blob["stochastic"] if stochastic is None else stochastic
+            return cls(net, blob["features"], st, blob["eval_seed"], blob["capacity"], meta=blob.get("meta"))
+
+        return read_model(path, ("bc",), "BC", build)
 
 
 @register_learned("bc")

@@ -86,7 +86,6 @@ its env draws differ from those of an uninterrupted run).
 from __future__ import annotations
 
 import copy
-import io
 import math
 import time
 from abc import abstractmethod
@@ -98,7 +97,8 @@ from torch import nn
 
 from algos.base import DayInput, Planner
 from algos.deep_features import FEATURE_SETS, N_RICH, n_features, pool_rich_table, pool_steps, step_features
-from algos.deep_nets import build_net, pool_lookahead, pooled_shape
+from algos.deep_nets import build_net, pooled_shape
+from algos.model_file import read_model, write_model
 from algos.registry import register_learned
 from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
 from envs.battery import Battery
@@ -311,21 +311,15 @@ class DeepPlanner(Planner):
         """Write a torch file: method, architecture, weights, battery, training metadata."""
         blob = {"method": self.name, "arch": self.arch, "state_dict": self.net.state_dict(), "capacity": self.capacity,
                 "min_soc": self.min_soc, "meta": self.meta}
-        buf = io.BytesIO()
-        torch.save(blob, buf)
-        Path(path).write_bytes(buf.getvalue())
+        write_model(blob, path)
 
     @classmethod
     def load(cls, path: str | Path, expect: str | None = None) -> "DeepPlanner":
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
-        path = Path(path)
-        try:
-            blob = torch.load(path, map_location="cpu", weights_only=True)
-            if not isinstance(blob, dict) or blob.get("method") not in METHODS:
-                raise ValueError(f"method {blob.get('method') if isinstance(blob, dict) else None!r}")
-            planner = cls(blob["arch"], blob["state_dict"], blob["method"], blob["capacity"], blob["min_soc"], blob["meta"])
-        except Exception as exc:  # noqa: BLE001 - one clear line for any unreadable file
-            raise ValueError(f"{path}: not a DQN/PPO model file ({type(exc).__name__}: {exc})") from None
+        planner = read_model(
+            path, METHODS, "DQN/PPO",
+            lambda b: cls(b["arch"], b["state_dict"], b["method"], b["capacity"], b["min_soc"], b["meta"]),
+        )
         if expect is not None and planner.name != expect:
             raise ValueError(f"{path}: model file is for method {planner.name!r}, not {expect!r}")
         return planner

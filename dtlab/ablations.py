@@ -116,6 +116,26 @@ def _test_pct(planner, days, battery) -> list[float]:
     return [r.percent_of_optimum for r in evaluate_days(planner, days, battery, "test")]
 
 
+def _save(fig, path: Path, suptitle: str | None = None) -> Path:
+    """Title, lay out, write and close ``fig``; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _run(rows_fn, plot_fn, name: str, acfg, cfg, run_dir, quick: bool, progress: bool) -> list[Path]:
+    """Rows of one ablation into ``run_dir/ablations/<name>.csv|json`` and its PNG; returns ``[png]``."""
+    rows = rows_fn(acfg, cfg, quick, progress)
+    out = Path(run_dir) / "ablations"
+    _write(rows, out, name)
+    return [plot_fn(rows, out / f"{name}.png", " (quick)" if quick else "")]
+
+
 def _write(rows: list[dict], out: Path, name: str) -> None:
     import csv
 
@@ -201,19 +221,12 @@ def plot_fig5(rows: list[dict], path: Path, title: str = "") -> Path:
         ax.set_title(f"{scen}{title}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Figure 5: Q-learning (backward sweep) vs training states")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, "Figure 5: Q-learning (backward sweep) vs training states")
 
 
 def run_fig5(acfg: dict | None, cfg: Any, run_dir: str | Path, quick: bool = False, progress: bool = False) -> list[Path]:
     """Figure 5 into ``run_dir/ablations`` (rows as CSV/JSON, the PNG); returns ``[png]``."""
-    rows = fig5_rows(acfg, cfg, quick, progress)
-    out = Path(run_dir) / "ablations"
-    _write(rows, out, "fig5_qlearning_n")
-    return [plot_fig5(rows, out / "fig5_qlearning_n.png", " (quick)" if quick else "")]
+    return _run(fig5_rows, plot_fig5, "fig5_qlearning_n", acfg, cfg, run_dir, quick, progress)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -281,19 +294,12 @@ def plot_fig6(rows: list[dict], path: Path, title: str = "") -> Path:
         ax.set_title(f"{scen}{title}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle("Figure 6: behavioural cloning vs amount of demonstrations")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, "Figure 6: behavioural cloning vs amount of demonstrations")
 
 
 def run_fig6(acfg: dict | None, cfg: Any, run_dir: str | Path, quick: bool = False, progress: bool = False) -> list[Path]:
     """Figure 6 into ``run_dir/ablations``; returns ``[png]``."""
-    rows = fig6_rows(acfg, cfg, quick, progress)
-    out = Path(run_dir) / "ablations"
-    _write(rows, out, "fig6_bc_fraction")
-    return [plot_fig6(rows, out / "fig6_bc_fraction.png", " (quick)" if quick else "")]
+    return _run(fig6_rows, plot_fig6, "fig6_bc_fraction", acfg, cfg, run_dir, quick, progress)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -352,18 +358,12 @@ def plot_stepsize(rows: list[dict], path: Path, title: str = "") -> Path:
     ax.set_title(f"Q-learning step size: paper setting vs alternatives{title}")
     ax.grid(axis="y", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def run_stepsize(acfg: dict | None, cfg: Any, run_dir: str | Path, quick: bool = False, progress: bool = False) -> list[Path]:
     """Step-size ablation into ``run_dir/ablations``; returns ``[png]``."""
-    rows = stepsize_rows(acfg, cfg, quick, progress)
-    out = Path(run_dir) / "ablations"
-    _write(rows, out, "qlearning_stepsize")
-    return [plot_stepsize(rows, out / "qlearning_stepsize.png", " (quick)" if quick else "")]
+    return _run(stepsize_rows, plot_stepsize, "qlearning_stepsize", acfg, cfg, run_dir, quick, progress)
 
 
 # names the reproduce config may use under ``ablations:`` (``run_<name>``)
