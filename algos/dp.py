@@ -1,11 +1,18 @@
-"""The DP oracle (paper Algorithm 1): exact, integer, full knowledge of the scene.
+"""The DP oracles (paper Algorithm 1 and its slew-cost form): exact, integer, full knowledge.
 
-``V[T, s] = 0`` and, backwards in time,
-``V[t, s] = max(V[t+1, min(C, s + r)], best[t] + V[t+1, min(C, s - c + r)] if s >= m)``
-with ``best[t]`` the highest reward in the primary disk, ``C`` the capacity, ``c`` the sample cost,
-``r`` the recharge and ``m`` the minimum SOC to sample. ``D(t, s, a)`` of the paper is the bracket
-for each action; the action table ``argmax_a D`` is the behavioural-cloning expert (ties go to
-*off*: the oracle never spends charge for nothing).
+Base problem: ``V[T, s] = 0`` and, backwards in time,
+``V[t, s] = max(V[t+1, charge(s, 0)], best[t] + V[t+1, charge(s, c)] if s >= m)`` with ``best[t]``
+the highest reward in the primary disk, ``charge`` the battery rule of :mod:`envs.rules`
+(``min(C, s - spend + r)``), ``c`` the sample cost and ``m`` the minimum SOC to sample. ``D(t, s, a)``
+of the paper is the bracket for each action; the action table ``argmax_a D`` is the behavioural
+cloning expert (ties go to *off*: the oracle never spends charge for nothing).
+
+Slew variant (docs/slew.md): state ``(t, s, p)`` with ``p`` the pointing cell;
+``V[t, s, p] = max over moves to q (d = |q - p|_inf <= rate, s - kappa d >= 0) and a of
+R[t, q, a] + V[t+1, s', q]``. The kernels loop over arrival SOC ``e = s - kappa d`` so that the
+inner loops are contiguous in SOC. Ties go to *hold*, then shorter moves, then *off*.
+
+Both kernels keep two rolling value rows and store the action table as int8 only.
 """
 
 from __future__ import annotations
@@ -16,68 +23,125 @@ import numba as nb
 import numpy as np
 
 from envs.battery import Battery
+from envs.rules import charge
+
+
+# ----------------------------------------------------------------------------------------------
+# base problem
+# ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _interior(capacity, cost, recharge, min_soc):
+    """``(lo, n, tail)``: states ``lo .. lo + n - 1`` have both successors of the battery rule
+    uncapped (``s - c + r >= 0``, ``s + r <= C``); ``tail .. C`` are the capped ones."""
+    S = capacity + 1
+    lo = min(max(min_soc, cost - recharge), S)
+    hi = min(capacity - recharge, capacity + cost - recharge, capacity)
+    n = max(hi + 1 - lo, 0)
+    return lo, n, lo + n
+
+
+@nb.njit(cache=True, inline="always")
+def _boundary(nxt, b, s, capacity, cost, recharge, min_soc):
+    """``(value, action)`` of one boundary state by the plain rule (:func:`envs.rules.charge`)."""
+    v = nxt[charge(s, 0, capacity, recharge)]
+    a = 0
+    if s >= min_soc:
+        von = b + nxt[charge(s, cost, capacity, recharge)]
+        if von > v:
+            v = von
+            a = 1
+    return v, a
 
 
 @nb.njit(cache=True)
-def _dp_tables(best, capacity, cost, recharge, min_soc, V):
-    """Fill ``V`` (``(T + 1, S)``, zeros, int32 or int64) backwards; returns the action table."""
+def _dp_optimum_kernel(best, capacity, cost, recharge, min_soc):
+    """Backward DP over ``(t, s)`` with two rolling value rows; returns ``V[0, :]`` in the dtype
+    of ``best`` (int32 when every total fits: half the memory traffic, twice the SIMD lanes).
+
+    The SOC range is split where the battery rule's successors change form (the head below
+    ``min_soc``: off only; the capped tail), so that the inner loop over the interior is a
+    branch-free max over two shifted rows that the compiler vectorises.
+    """
     T = best.shape[0]
     S = capacity + 1
-    A = np.zeros((T, S), dtype=np.int8)
+    nxt = np.zeros(S, dtype=best.dtype)
+    cur = np.zeros(S, dtype=best.dtype)
+    lo, n, tail = _interior(capacity, cost, recharge, min_soc)
+    head_shift = lo - 1 + recharge <= capacity and lo <= min_soc  # head states: off only, uncapped
     for t in range(T - 1, -1, -1):
         b = best[t]
-        nxt = V[t + 1]
-        cur = V[t]
-        act = A[t]
-        for s in range(S):
-            s_off = min(capacity, s + recharge)
-            v = nxt[s_off]
-            if s >= min_soc:
-                s_on = min(capacity, s - cost + recharge)
-                von = b + nxt[s_on]
-                if von > v:
-                    v = von
-                    act[s] = 1
-            cur[s] = v
-    return A
-
-
-@nb.njit(cache=True)
-def _dp_values(best, capacity, cost, recharge, min_soc):
-    """Value row ``V[0, :]`` only (two rolling rows, no tables)."""
-    T = best.shape[0]
-    S = capacity + 1
-    nxt = np.zeros(S, dtype=np.int64)
-    cur = np.zeros(S, dtype=np.int64)
-    for t in range(T - 1, -1, -1):
-        b = best[t]
-        for s in range(S):
-            v = nxt[min(capacity, s + recharge)]
-            if s >= min_soc:
-                von = b + nxt[min(capacity, s - cost + recharge)]
-                if von > v:
-                    v = von
-            cur[s] = v
+        if head_shift:
+            src = nxt[recharge : recharge + lo]
+            for s in range(lo):
+                cur[s] = src[s]
+        else:
+            for s in range(lo):
+                cur[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)[0]
+        for s in range(tail, S):
+            cur[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)[0]
+        src_off = nxt[lo + recharge : lo + recharge + n]
+        src_on = nxt[lo - cost + recharge : lo - cost + recharge + n]
+        dst = cur[lo : lo + n]
+        for i in range(n):
+            x = src_off[i]
+            y = b + src_on[i]
+            dst[i] = x if x >= y else y
         nxt, cur = cur, nxt
     return nxt.copy()
 
 
 @nb.njit(cache=True)
-def _replay(A, best, start_soc, capacity, cost, recharge):
-    """Follow action table ``A`` from ``start_soc``; returns (total reward, actions (T,) int8, soc (T,) int16)."""
-    T = A.shape[0]
-    soc = start_soc
-    total = 0
-    acts = np.zeros(T, dtype=np.int8)
-    socs = np.zeros(T, dtype=np.int16)
-    for t in range(T):
-        socs[t] = soc
-        a = A[t, soc]
-        acts[t] = a
-        if a:
-            total += best[t]
-        soc = min(capacity, soc - cost * a + recharge)
-    return total, acts, socs
+def _dp_action_kernel(best, capacity, cost, recharge, min_soc, A, V_all, want_values):
+    """:func:`_dp_optimum_kernel` that also writes the action table ``A`` ``(T, S) int8`` (ties:
+    off) and, when ``want_values``, every value row into ``V_all`` ``(T + 1, S)``."""
+    T = best.shape[0]
+    S = capacity + 1
+    nxt = np.zeros(S, dtype=best.dtype)
+    cur = np.zeros(S, dtype=best.dtype)
+    lo, n, tail = _interior(capacity, cost, recharge, min_soc)
+    head_shift = lo - 1 + recharge <= capacity and lo <= min_soc
+    for t in range(T - 1, -1, -1):
+        b = best[t]
+        At = A[t]
+        if head_shift:
+            src = nxt[recharge : recharge + lo]
+            for s in range(lo):
+                cur[s] = src[s]
+                At[s] = 0
+        else:
+            for s in range(lo):
+                v = nxt[charge(s, 0, capacity, recharge)]
+                a = 0
+                if s >= min_soc:
+                    von = b + nxt[charge(s, cost, capacity, recharge)]
+                    if von > v:
+                        v = von
+                        a = 1
+                cur[s] = v
+                At[s] = a
+        for s in range(tail, S):
+            v = nxt[charge(s, 0, capacity, recharge)]
+            a = 0
+            if s >= min_soc:
+                von = b + nxt[charge(s, cost, capacity, recharge)]
+                if von > v:
+                    v = von
+                    a = 1
+            cur[s] = v
+            At[s] = a
+        src_off = nxt[lo + recharge : lo + recharge + n]
+        src_on = nxt[lo - cost + recharge : lo - cost + recharge + n]
+        dst = cur[lo : lo + n]
+        act = At[lo : lo + n]
+        for i in range(n):
+            x = src_off[i]
+            y = b + src_on[i]
+            dst[i] = x if x >= y else y
+            act[i] = np.int8(1) if y > x else np.int8(0)
+        if want_values:
+            V_all[t, :] = cur
+        nxt, cur = cur, nxt
+    return nxt.copy()
 
 
 @dataclass
@@ -85,27 +149,36 @@ class DPSolution:
     """Result of :func:`solve_dp`.
 
     Attributes:
-        value: ``(T + 1, capacity + 1)`` int32 (int64 if totals could overflow int32); ``value[t, s]`` is the best total reward from step ``t`` at SOC ``s``.
         action: ``(T, capacity + 1) int8``; the optimal action (1 = sample) at ``(t, s)``.
         best_reward: ``(T,) int64`` the per-step reward a sample earns (primary disk).
         battery: the battery rule used.
+        start_values: ``(capacity + 1,) int64`` optimal totals from every start SOC.
+        value: ``(T + 1, capacity + 1)`` int32 (int64 if totals could overflow int32) value table;
+            only with ``solve_dp(..., values=True)`` (else ``None``).
     """
 
-    value: np.ndarray
     action: np.ndarray
     best_reward: np.ndarray
     battery: Battery
+    start_values: np.ndarray
+    value: np.ndarray | None = None
 
     def optimum(self, start_soc: int | None = None) -> int:
         """The optimal total reward from ``start_soc`` (default the battery's start SOC)."""
         s = self.battery.start_soc if start_soc is None else int(start_soc)
-        return int(self.value[0, s])
+        return int(self.start_values[s])
 
     def replay(self, start_soc: int | None = None) -> tuple[int, np.ndarray, np.ndarray]:
-        """Follow the action table: ``(total, actions (T,), soc (T,))``; ``total == optimum``."""
+        """Follow the action table through the step rule: ``(total, sampled (T,) int8, soc (T,) int16)``.
+
+        Steps with ``best_reward == 0`` count as nothing reachable (the oracle never samples them).
+        """
+        from envs.world import play_rewards_trace
+
         b = self.battery
         s = b.start_soc if start_soc is None else int(start_soc)
-        total, acts, socs = _replay(self.action, self.best_reward, s, b.capacity, b.sample_cost, b.recharge)
+        reward = np.where(self.best_reward > 0, self.best_reward, -1)
+        total, acts, socs = play_rewards_trace(self.action, reward, s, b.capacity, b.sample_cost, b.recharge, b.min_soc)
         return int(total), acts, socs
 
 
@@ -116,22 +189,35 @@ def _check(best_reward: np.ndarray) -> np.ndarray:
     return best
 
 
-def solve_dp(best_reward: np.ndarray, battery: Battery | None = None) -> DPSolution:
-    """Exact DP over ``(t, SOC)``: value and action tables. ``best_reward`` is ``(T,)`` integer rewards."""
+def solve_dp(best_reward: np.ndarray, battery: Battery | None = None, values: bool = False) -> DPSolution:
+    """Exact DP over ``(t, SOC)``: the action table (and with ``values`` the value table).
+
+    ``best_reward`` is ``(T,)`` integer rewards (0 where nothing can be sampled).
+    """
     battery = battery or Battery()
     best = _check(best_reward)
-    # int32 values halve the memory traffic; int64 when the total could overflow int32
+    T, S = best.shape[0], battery.n_soc
+    A = np.empty((T, S), dtype=np.int8)
+    dt = _value_dtype(best)
+    V = np.zeros((T + 1, S) if values else (0, S), dtype=dt)
+    v0 = _dp_action_kernel(best.astype(dt), battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc,
+                           A, V, values)
+    return DPSolution(A, best, battery, v0.astype(np.int64), V if values else None)
+
+
+def _value_dtype(best: np.ndarray):
+    """int32 value rows when every total fits (half the memory traffic), else int64."""
     bound = int(np.abs(best).sum()) if best.size else 0
-    V = np.zeros((best.shape[0] + 1, battery.n_soc), dtype=np.int32 if bound < 2**31 - 1 else np.int64)
-    A = _dp_tables(best, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc, V)
-    return DPSolution(V, A, best, battery)
+    return np.int32 if bound < 2**31 - 1 else np.int64
 
 
 def dp_optimum(best_reward: np.ndarray, battery: Battery | None = None) -> np.ndarray:
     """Optimal totals from every start SOC, ``(capacity + 1,) int64``, without building the tables."""
     battery = battery or Battery()
     best = _check(best_reward)
-    return _dp_values(best, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc)
+    dt = _value_dtype(best)
+    v0 = _dp_optimum_kernel(best.astype(dt), battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc)
+    return v0.astype(np.int64)
 
 
 def dp_numpy(best_reward: np.ndarray, battery: Battery | None = None) -> np.ndarray:
@@ -148,4 +234,226 @@ def dp_numpy(best_reward: np.ndarray, battery: Battery | None = None) -> np.ndar
     V = np.zeros(battery.n_soc, dtype=np.int64)
     for t in range(best.shape[0] - 1, -1, -1):
         V = np.maximum(V[s_off], np.where(allowed, best[t] + V[s_on], -1))
+    return V
+
+
+# ----------------------------------------------------------------------------------------------
+# slew variant
+# ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def _slew_dp_kernel(R, gidx, G, W, PAD, deltas, codes, capacity, cost, recharge, min_soc, A, want_actions, keep_t,
+                    V_keep):  # fmt: skip
+    """Backward DP over ``(t, s, p)`` of the slew variant; returns ``V[0]`` ``(P, S)`` (dtype of ``R``).
+
+    Layout: the values of every cell live in one flat row of a padded rectangular grid of ``G``
+    cell positions, ``W = S + PAD`` entries each (``PAD`` leading entries of ``-1`` absorb the
+    SOC shift of a move; grid positions without a cell stay ``-1``). A move ``m`` is then one
+    constant offset ``deltas[k]`` in that row, so ``V[p, s] = max over moves of U[q, s - kappa d]``
+    is ``len(deltas)`` long contiguous max passes that the compiler vectorises.
+
+    Args:
+        R: ``(T, P)`` reward of a sample at cell ``p`` and step ``t`` (``-1``: only no data);
+            int32 when every total fits, else int64.
+        gidx: ``(P,)`` grid position of each cell; ``deltas``/``codes``: per move in tie order
+            (hold, then by length), its offset in the flat row and its action code ``m * 2``.
+        A: ``(T, S, P) int8`` action codes ``move * 2 + a`` (written when ``want_actions``).
+        keep_t: ``(T,) bool``; where true, ``V[t + 1]`` is copied into ``V_keep[j]`` (``j``-th kept
+            step in decreasing ``t``, ``(n_keep, P, S)``): the values behavioural cloning needs.
+
+    ``U[q, e]`` is the best value on arriving at cell ``q`` with SOC ``e`` after paying the move:
+    off, or a sample when ``e >= cost`` (and ``s >= min_soc``) and the footprint holds data.
+    """
+    T, P = R.shape
+    S = capacity + 1
+    dt = R.dtype
+    neg = dt.type(-1)
+    n_all = G * W
+    Vn = np.full(n_all, neg, dtype=dt)
+    Vc = np.full(n_all, neg, dtype=dt)
+    U = np.full(n_all, neg, dtype=dt)  # best value on arrival (after the move), per cell and SOC e
+    Uoff = np.full(n_all, neg, dtype=dt)
+    UA = np.zeros(n_all, dtype=dt)  # whether that best arrival samples (0 / 1)
+    Ac = np.zeros(n_all, dtype=dt)
+    for p in range(P):
+        base = gidx[p] * W + PAD
+        for s in range(S):
+            Vn[base + s] = 0
+    K = deltas.shape[0]
+    lo = max(0, -int(deltas.min()))
+    hi = n_all - max(0, int(deltas.max()))
+    n = hi - lo
+    general = min_soc > cost  # then a sample needs s >= min_soc beyond e >= cost
+    j = 0
+    for t in range(T - 1, -1, -1):
+        if keep_t[t]:
+            for p in range(P):
+                base = gidx[p] * W + PAD
+                for s in range(S):
+                    V_keep[j, p, s] = Vn[base + s]
+            j += 1
+        for p in range(P):
+            base = gidx[p] * W + PAD
+            rr = R[t, p]
+            for e in range(S):
+                off = Vn[base + charge(e, 0, capacity, recharge)]
+                von = rr + Vn[base + charge(e, cost, capacity, recharge)] if (rr >= 0 and e >= cost) else neg
+                U[base + e] = von if von > off else off
+                UA[base + e] = 1 if von > off else 0
+                Uoff[base + e] = off
+        for k in range(K):
+            dl = deltas[k]
+            code = codes[k]
+            a = Vc[lo:hi]
+            b = U[lo + dl : hi + dl]
+            aa = Ac[lo:hi]
+            ba = UA[lo + dl : hi + dl]
+            if k == 0:  # the hold move: shift 0, initialises the max
+                for i in range(n):
+                    a[i] = b[i]
+                    aa[i] = code + ba[i]
+            elif want_actions:
+                for i in range(n):
+                    v = b[i]
+                    w = a[i]
+                    better = v > w
+                    a[i] = v if better else w
+                    aa[i] = (code + ba[i]) if better else aa[i]
+            else:
+                for i in range(n):
+                    v = b[i]
+                    w = a[i]
+                    a[i] = v if v > w else w
+        if general:  # below min_soc the sample branch is not allowed: redo those states exactly
+            for p in range(P):
+                base = gidx[p] * W + PAD
+                for s in range(min(min_soc, S)):
+                    best = neg
+                    code_best = 0
+                    for k in range(K):
+                        v = Uoff[base + s + deltas[k]]
+                        if v > best:
+                            best = v
+                            code_best = codes[k]
+                    Vc[base + s] = best
+                    Ac[base + s] = code_best
+        if want_actions:
+            At = A[t]
+            for p in range(P):
+                base = gidx[p] * W + PAD
+                for s in range(S):
+                    At[s, p] = Ac[base + s]
+        Vn, Vc = Vc, Vn
+    out = np.zeros((P, S), dtype=dt)
+    for p in range(P):
+        base = gidx[p] * W + PAD
+        for s in range(S):
+            out[p, s] = Vn[base + s]
+    return out
+
+
+@dataclass
+class SlewDPSolution:
+    """Result of :func:`solve_slew_dp`.
+
+    Attributes:
+        action: ``(T, capacity + 1, P) int8`` action codes ``move * 2 + sample`` at ``(t, s, p)``
+            (``None`` for :func:`slew_dp_optimum`).
+        start_values: ``(P, capacity + 1) int64``: optimal totals from every start cell and SOC.
+        battery, geometry: the rules used (:class:`envs.slew.SlewGeometry`).
+    """
+
+    action: np.ndarray | None
+    start_values: np.ndarray
+    battery: Battery
+    geometry: object
+
+    def optimum(self, start_soc: int | None = None, start_cell: int | None = None) -> int:
+        """Optimal total from ``(start_soc, start_cell)`` (default: full battery, cell (0, 0))."""
+        s = self.battery.start_soc if start_soc is None else int(start_soc)
+        p = self.geometry.center if start_cell is None else int(start_cell)
+        return int(self.start_values[p, s])
+
+
+def slew_move_order(sg) -> np.ndarray:
+    """Move indices in the oracle's tie order: hold first, then by length, then by index."""
+    return np.lexsort((np.arange(sg.n_moves), sg.move_dist, np.arange(sg.n_moves) != sg.hold)).astype(np.int64)
+
+
+def _slew_args(cell_reward: np.ndarray, sg, battery: Battery):
+    """Kernel arguments: rewards in the value dtype and the padded-grid layout of :func:`_slew_dp_kernel`."""
+    R = np.asarray(cell_reward)
+    if R.ndim != 2 or R.shape[1] != sg.n_cells:
+        raise ValueError(f"cell rewards must be (T, {sg.n_cells}), got shape {R.shape}")
+    bound = int(np.maximum(R, 0).max(axis=1).sum()) if R.size else 0
+    R = np.ascontiguousarray(R, dtype=np.int32 if bound < 2**31 - 1 else np.int64)
+    b, kappa, w = battery, int(sg.slew.cost), int(sg.slew.rate)
+    lo = sg.cells.min(axis=0) - w
+    hi = sg.cells.max(axis=0) + w
+    GU, GV = (hi - lo + 1).tolist()
+    gidx = ((sg.cells[:, 0] - lo[0]) * GV + (sg.cells[:, 1] - lo[1])).astype(np.int64)
+    order = [m for m in slew_move_order(sg) if kappa * sg.move_dist[m] <= b.capacity]  # longer moves never fit
+    PAD = max(kappa * int(sg.move_dist[m]) for m in order)
+    W = b.n_soc + PAD
+    deltas = np.array([(sg.moves[m, 0] * GV + sg.moves[m, 1]) * W - kappa * sg.move_dist[m] for m in order], dtype=np.int64)
+    codes = np.array([2 * m for m in order], dtype=R.dtype)
+    return (R, gidx, GU * GV, W, PAD, deltas, codes, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+
+
+def solve_slew_dp(cell_reward: np.ndarray, sg, battery: Battery | None = None, keep_t: np.ndarray | None = None):
+    """Exact slew DP: the action table ``(T, S, P) int8`` and the start values.
+
+    ``cell_reward`` ``(T, P)``: the reward of a sample at each cell and step (``-1``: only no
+    data); ``sg``: :class:`envs.slew.SlewGeometry`. With ``keep_t`` ``(T,) bool`` also returns
+    ``V[t + 1]`` for those steps as a second value ``(n_keep, P, S)`` (in decreasing ``t``).
+    """
+    battery = battery or Battery()
+    args = _slew_args(cell_reward, sg, battery)
+    T = args[0].shape[0]
+    A = np.zeros((T, battery.n_soc, sg.n_cells), dtype=np.int8)
+    keep = np.zeros(T, dtype=np.bool_) if keep_t is None else np.ascontiguousarray(keep_t, dtype=np.bool_)
+    Vk = np.zeros((int(keep.sum()), sg.n_cells, battery.n_soc), dtype=args[0].dtype)
+    v0 = _slew_dp_kernel(*args, A, True, keep, Vk)
+    sol = SlewDPSolution(A, v0.astype(np.int64), battery, sg)
+    return (sol, Vk) if keep_t is not None else sol
+
+
+def slew_dp_optimum(cell_reward: np.ndarray, sg, battery: Battery | None = None) -> SlewDPSolution:
+    """Start values of the slew DP without the action table (``action`` is ``None``)."""
+    battery = battery or Battery()
+    args = _slew_args(cell_reward, sg, battery)
+    keep = np.zeros(args[0].shape[0], dtype=np.bool_)
+    v0 = _slew_dp_kernel(*args, np.zeros((0, 0, 0), dtype=np.int8), False, keep, np.zeros((0, 0, 0), dtype=args[0].dtype))
+    return SlewDPSolution(None, v0.astype(np.int64), battery, sg)
+
+
+def slew_dp_numpy(cell_reward: np.ndarray, sg, battery: Battery | None = None) -> np.ndarray:
+    """Plain numpy slew DP (Python loop over ``t`` and moves, numpy over cells and SOC): the
+    benchmark baseline. Returns ``V[0]`` ``(P, S)``, identical to :func:`slew_dp_optimum`."""
+    b = battery or Battery()
+    R = np.asarray(cell_reward, dtype=np.int64)
+    S, P = b.n_soc, sg.n_cells
+    e = np.arange(S)
+    e_off = np.minimum(b.capacity, e + b.recharge)
+    e_on = np.clip(e - b.sample_cost + b.recharge, 0, b.capacity)
+    on_ok = (e >= b.sample_cost)[None, :]
+    s_ok = (e >= b.min_soc)[None, :]
+    kappa = int(sg.slew.cost)
+    moves = [(m, sg.move_target[:, m], kappa * int(sg.move_dist[m])) for m in range(sg.n_moves)]
+    V = np.zeros((P, S), dtype=np.int64)
+    NEG = np.int64(-(2**62))
+    for t in range(R.shape[0] - 1, -1, -1):
+        r = R[t][:, None]
+        Uoff = V[:, e_off]
+        Uon = np.where(on_ok & (r >= 0), r + V[:, e_on], NEG)
+        out = np.full((P, S), NEG)
+        for _m, q, sh in moves:
+            ok = q >= 0
+            if not ok.any():
+                continue
+            qq = np.where(ok, q, 0)
+            val = np.full((P, S), NEG)
+            val[:, sh:] = np.maximum(Uoff[qq, : S - sh], np.where(s_ok[:, sh:], Uon[qq, : S - sh], NEG))
+            val[~ok] = NEG
+            out = np.maximum(out, val)
+        V = out
     return V

@@ -1,11 +1,12 @@
 """Env-steps per second of the batched torchrl env next to a plain per-row Python loop.
 
-Both play the same world (the same scene pool tables, the same battery rule, the same
-observations: ``soc``, ``features``, ``qstate``, ``action_mask``, ``day``, ``t`` by default) with
-random actions, resetting finished passes to new random training windows. The env is driven the
-way a torchrl collector drives it (``env.step_and_maybe_reset``, default backend: the numba
-kernels on CPU; ``--backend torch`` for the tensor-op path); a step of ``B`` rows counts ``B``
-env-steps. Prints a Markdown table.
+Both play the same world (the same scene pool tables, the same step rule — the loop calls the
+plain-Python form of :func:`envs.rules.base_step` — and the same observations: ``soc``,
+``features``, ``qstate``, ``action_mask``, ``day``, ``t`` by default) with random actions,
+resetting finished passes to new random training windows. The env is driven the way a torchrl
+collector drives it (``env.step_and_maybe_reset``); a step of ``B`` rows counts ``B`` env-steps.
+``--variant slew`` times the slew world's env (random valid moves and samples) against the same
+loop. Prints a Markdown table.
 
     python benchmarks/bench_env.py                       # full cloud training days
     python benchmarks/bench_env.py --quick --steps 100   # quick benchmark, fewer steps
@@ -27,7 +28,11 @@ import torch
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from envs.battery import Battery  # noqa: E402
-from envs.make import DEFAULT_OBSERVATIONS, N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
+from envs.pool import N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
+from envs.rules import base_step  # noqa: E402
+from envs.world import BASE_DEFAULT_OBSERVATIONS  # noqa: E402
+
+_base_step = base_step.py_func  # the rule itself, run by the Python interpreter
 
 
 class LoopEnv:
@@ -59,10 +64,9 @@ class LoopEnv:
         out = []
         for i in range(self.B):
             idx = self.day[i] * p.stride + self.t[i]
-            s = self.soc[i]
-            sampled = actions[i] == 1 and s >= b.min_soc and p.reachable[idx]
-            reward = float(p.reward[idx]) if sampled else 0.0
-            s = min(b.capacity, s - b.sample_cost * sampled + b.recharge)
+            r = int(p.reward[idx]) if p.reachable[idx] else -1
+            s, reward, _ = _base_step(self.soc[i], actions[i], r, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+            reward = float(reward)
             self.soc[i] = s
             self.t[i] += 1
             done = self.t[i] >= self.end[i]
@@ -84,13 +88,25 @@ class LoopEnv:
         return out
 
 
-def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, backend: str = "auto") -> float:
+def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, variant: str = "base") -> float:
     """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
     from envs.targeting_env import DynamicTargetingEnv
 
-    env = DynamicTargetingEnv(pool, batch_size=B, horizon=horizon, observations=observations, seed=0, backend=backend)
+    if variant == "slew":
+        from envs.slew import SlewWorld
+
+        world = SlewWorld(pool, B, horizon=horizon, observations=observations or None, seed=0)
+    else:
+        from envs.world import BaseWorld
+
+        world = BaseWorld(pool, B, horizon=horizon, observations=observations, seed=0)
+    env = DynamicTargetingEnv(world, seed=0)
     g = torch.Generator().manual_seed(0)
-    bank = [torch.randint(0, 2, (B,), generator=g) for _ in range(8)]
+    n = world.action_spec().n
+    if variant == "slew":  # random samples on the hold move and on random moves
+        bank = [torch.randint(0, n, (B,), generator=g) for _ in range(8)]
+    else:
+        bank = [torch.randint(0, 2, (B,), generator=g) for _ in range(8)]
     td = env.reset()
     for k in range(10):
         td["action"] = bank[k % 8]
@@ -122,8 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="cloud", choices=("cloud", "storm"))
     ap.add_argument("--quick", action="store_true", help="use the quick benchmark days instead of the full ones")
     ap.add_argument("--horizon", type=int, default=1000, help="train window length in steps (default 1000)")
-    ap.add_argument("--observations", default=",".join(DEFAULT_OBSERVATIONS), help="comma-separated observation keys")
-    ap.add_argument("--backend", default="auto", choices=("auto", "torch", "numba"), help="env backend (default auto)")
+    ap.add_argument("--observations", default=None, help="comma-separated observation keys (default: the variant's defaults)")
+    ap.add_argument("--variant", default="base", choices=("base", "slew"), help="which world (default base)")
     ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's choice); "
                     "on a shared 2-core machine 1 thread is faster and steadier than 2")
     args = ap.parse_args(argv)
@@ -136,7 +152,10 @@ def main(argv=None) -> int:
         sizes = [int(x) for x in args.batch_sizes.split(",") if x]
         if not sizes or min(sizes) < 1 or args.steps < 1:
             raise ValueError("batch sizes and --steps must be positive")
-        observations = tuple(k for k in args.observations.split(",") if k)
+        if args.observations is None:
+            observations = BASE_DEFAULT_OBSERVATIONS if args.variant == "base" else None
+        else:
+            observations = tuple(k for k in args.observations.split(",") if k)
         days, geometry = resolve_days(args.scenario, split="train", mode="train", quick=args.quick)
         pool = build_pool(days, "disk", geometry)
     except ValueError as exc:
@@ -144,13 +163,13 @@ def main(argv=None) -> int:
         return 2
     print(
         f"# env-steps/s, {args.scenario} training days ({pool.n_days} x {pool.max_len} steps{', quick' if args.quick else ''}), "
-        f"horizon {args.horizon}, observations {','.join(observations)}, backend {args.backend}, torch {torch.__version__}, "
+        f"horizon {args.horizon}, variant {args.variant}, observations {','.join(observations or ('default',))}, torch {torch.__version__}, "
         f"{torch.get_num_threads()} threads\n"
     )
     print("| B | torchrl env (steps/s) | Python loop (steps/s) | ratio |")
     print("|---:|---:|---:|---:|")
     for B in sizes:
-        e = bench_env(pool, B, args.steps, args.horizon, observations, args.backend)
+        e = bench_env(pool, B, args.steps, args.horizon, observations, args.variant)
         lp = bench_loop(pool, B, args.steps, args.horizon, args.loop_budget)
         ratio = e / lp
         print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {ratio:,.{1 if ratio >= 1 else 3}f}x |", flush=True)

@@ -1,356 +1,98 @@
-"""Scene pools and the ``make_env`` factory of the dynamic-targeting environments.
+"""``make_world`` and ``make_env``: one factory for every variant's world and its torchrl env.
 
-A *scene pool* is the list of days an environment plays, with every per-step table it needs
-stacked into padded arrays (numpy here; the torchrl env copies them onto its device once). This
-module needs no torchrl: the Gymnasium adapter builds its pool here too, and :func:`make_env`
-imports the torchrl env only when called.
-
-Padded layout. With ``D`` days of lengths ``L_d`` and ``T_max = max L_d``, every per-step table
-has ``S = T_max + 1`` rows per day (``stride``) and is stored flat, day ``d`` step ``t`` at row
-``d * S + t``. Rows ``t >= L_d`` are *no data*: nothing reachable, reward 0, all scene features 0,
-Q-bits 0. The extra row ``T_max`` is the observation after a day's last step.
+``make_world`` needs only numpy and numba (the Gymnasium and PettingZoo adapters build their
+worlds here); ``make_env`` wraps the world in the torchrl adapter, imported only when called.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
-
-import numpy as np
 
 from envs.battery import Battery
-from envs.geometry import CAPABILITIES, Geometry
-from envs.scene import Scene
-from envs.tables import SceneTables, compute_tables
+from envs.pool import build_pool, resolve_days
 
-OBSERVATION_KEYS = ("soc", "soc_level", "features", "qstate", "lookahead", "action_mask", "day", "t")
-"""Every observation an env can produce (see docs/env.md)."""
-DEFAULT_OBSERVATIONS = ("soc", "features", "qstate", "action_mask", "day", "t")
-"""Observations produced when ``observations`` is not given (everything but the costly image)."""
-MODES = ("train", "eval")
-N_QBITS = 64  # 6 presence bits: 3 classes in the primary disk, 3 in the lookahead view
-NO_DATA = 255
-DEFAULT_HORIZON = 1000
+VARIANTS = ("base", "slew", "constellation")
+#: options that only one variant takes: option -> variant
+VARIANT_OPTIONS = {
+    "cell": "slew", "rate": "slew", "cost": "slew",
+    "n_satellites": "constellation", "lags": "constellation", "offsets": "constellation",
+    "revisit_value": "constellation", "crosslink": "constellation",
+}
 
 
-@dataclass
-class ScenePool:
-    """The days an environment plays, as padded flat per-step tables (module docstring).
-
-    Attributes:
-        names: ``D`` report labels.
-        lengths: ``(D,) int64`` steps of each day.
-        stride: ``S = max(lengths) + 1`` rows per day in the flat tables.
-        reward: ``(D * S,) float32`` reward a sample earns at each step (0 where nothing is reachable).
-        reachable: ``(D * S,) bool`` something can be sampled (``best_class[capability] >= 0``).
-        features: ``(D * S, 13) float32`` BC feature rows with column 0 (``SOC / capacity``) left 0.
-        qbits: ``(D * S,) int64`` Q-learning presence bits in ``0..63``.
-        counts: ``(D * S, 6) int16`` pixels of class 0, 1, 2 in the primary disk, then in the
-            lookahead view (the features' presence is ``counts > 0``, their fractions
-            ``counts / region_sizes``).
-        region_sizes: ``(primary disk, lookahead view)`` pixel counts.
-        cls: ``(D * S,) int8`` class a sample takes (``-1`` = nothing reachable).
-        capability: which ``best_class`` table decides what a sample earns.
-        geometry: sensor radii (the lookahead image is ``(R_L + 1, 2 R_L + 1)``).
-        track_cols: ``(D,)`` ground-track column of each day.
-        scenes: the scenes, or the benchmark Days holding them (``None`` where only tables
-            were given; the lookahead image needs scenes).
-        tables: the :class:`SceneTables` of each day (for table-lookup policies: DP, heuristics).
-    """
-
-    names: list[str]
-    lengths: np.ndarray
-    stride: int
-    reward: np.ndarray
-    reachable: np.ndarray
-    features: np.ndarray
-    qbits: np.ndarray
-    counts: np.ndarray
-    region_sizes: tuple[int, int]
-    cls: np.ndarray
-    capability: str
-    geometry: Geometry
-    track_cols: np.ndarray
-    scenes: list[Any]
-    tables: list[SceneTables]
-    _image_rows: np.ndarray | None = field(default=None, repr=False)
-
-    @property
-    def n_days(self) -> int:
-        """Number of days ``D``."""
-        return len(self.names)
-
-    @property
-    def max_len(self) -> int:
-        """Longest day, ``T_max`` steps."""
-        return int(self.lengths.max())
-
-    @property
-    def max_reward(self) -> float:
-        """Largest reward one step can earn (the reward spec's upper bound)."""
-        return float(self.reward.max(initial=0.0))
-
-    @property
-    def image_shape(self) -> tuple[int, int]:
-        """Shape ``(R_L + 1, 2 R_L + 1)`` of the lookahead image."""
-        r = self.geometry.lookahead_radius
-        return (r + 1, 2 * r + 1)
-
-    @property
-    def image_stride(self) -> int:
-        """Rows per day in :meth:`image_rows` (``S + R_L``: the view of step ``T_max`` fits)."""
-        return self.stride + self.geometry.lookahead_radius
-
-    def image_disk(self) -> np.ndarray:
-        """``(R_L + 1, 2 R_L + 1) bool``: pixels inside the lookahead view (``dt**2 + dj**2 <= R_L**2``)."""
-        r = self.geometry.lookahead_radius
-        dt, dj = np.meshgrid(np.arange(r + 1), np.arange(-r, r + 1), indexing="ij")
-        return dt * dt + dj * dj <= r * r
-
-    def image_rows(self) -> np.ndarray:
-        """``(D * (S + R_L), 2 R_L + 1) uint8``: each day's classes re-centred on its ground track.
-
-        Row ``d * (S + R_L) + r``, column ``R_L + dj`` holds pixel ``(r, track_col + dj)`` of day
-        ``d``; pixels outside the scene (columns off the swath, rows ``>= L_d``) are 255. The
-        lookahead image of step ``t`` is rows ``t .. t + R_L`` of the day with the pixels outside
-        the view disk set to 255. Built on first call (about ``201`` bytes per step and day).
-        """
-        if self._image_rows is None:
-            missing = [n for n, s in zip(self.names, self.scenes) if s is None]
-            if missing:
-                raise ValueError(
-                    f"the 'lookahead' observation needs scenes, but days {missing[:3]} were given as tables only"
-                )
-            r = self.geometry.lookahead_radius
-            width = 2 * r + 1
-            rows = np.full((self.n_days, self.image_stride, width), NO_DATA, dtype=np.uint8)
-            for d, scene in enumerate(self.scenes):
-                scene = _as_scene(scene)
-                c = int(self.track_cols[d])
-                lo, hi = max(0, c - r), min(scene.W, c + r + 1)
-                rows[d, : scene.T, lo - (c - r) : hi - (c - r)] = scene.classes[:, lo:hi]
-            self._image_rows = rows.reshape(-1, width)
-        return self._image_rows
-
-    def lookahead_image(self, day: int, t: int) -> np.ndarray:
-        """Reference lookahead image of day ``day`` at step ``t``: ``(R_L + 1, 2 R_L + 1) uint8``."""
-        rows = self.image_rows()
-        base = day * self.image_stride + t
-        img = rows[base : base + self.image_shape[0]].copy()
-        img[~self.image_disk()] = NO_DATA
-        return img
-
-    def pad(self, arrays: Sequence[np.ndarray], fill) -> np.ndarray:
-        """Stack per-day arrays ``(L_d, ...)`` into ``(D, S, ...)`` padded with ``fill``.
-
-        Handy for table-lookup policies: e.g. a DP action table ``(L_d, 101)`` per day becomes
-        ``(D, S, 101)`` and a policy reads ``padded[day, t, soc_level]``.
-        """
-        if len(arrays) != self.n_days:
-            raise ValueError(f"pad needs one array per day ({self.n_days}), got {len(arrays)}")
-        first = np.asarray(arrays[0])
-        out = np.full((self.n_days, self.stride, *first.shape[1:]), fill, dtype=first.dtype)
-        for d, a in enumerate(arrays):
-            a = np.asarray(a)
-            if a.shape[0] != self.lengths[d]:
-                raise ValueError(f"pad: array {d} has {a.shape[0]} rows but day {self.names[d]!r} has {self.lengths[d]} steps")
-            out[d, : a.shape[0]] = a
-        return out
+def check_variant_options(variant: str, options: dict) -> None:
+    """Refuse an unknown variant, an unknown option, or an option of another variant (one-line ValueError)."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; expected one of {VARIANTS}")
+    for key in options:
+        owner = VARIANT_OPTIONS.get(key)
+        if owner is None:
+            raise ValueError(f"unknown option {key!r}; variant options are {sorted(VARIANT_OPTIONS)}")
+        if owner != variant:
+            raise ValueError(f"option {key!r} belongs to the {owner!r} variant, not to variant={variant!r}")
 
 
-def _as_scene(obj) -> Scene:
-    """The scene of a pool entry (loads a benchmark :class:`~envs.benchmark.Day` lazily)."""
-    return obj if isinstance(obj, Scene) else obj.scene
-
-
-def _entry(item, geometry: Geometry, i: int) -> tuple[str, SceneTables, Any]:
-    """Normalise one pool entry to ``(name, tables, scene-or-day-or-None)``."""
-    if isinstance(item, SceneTables):
-        return f"day{i:02d}", item, None
-    if isinstance(item, Scene):
-        return item.name, compute_tables(item, geometry), item
-    if isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], Scene) and isinstance(item[1], SceneTables):
-        if item[0].T != item[1].T:
-            raise ValueError(f"day {i}: scene has {item[0].T} steps but its tables have {item[1].T}")
-        return item[0].name, item[1], item[0]
-    if hasattr(item, "tables") and hasattr(item, "scene_path"):  # envs.benchmark.Day (scene loaded lazily)
-        return item.name, item.tables, item
-    raise ValueError(
-        f"day {i}: expected a Scene, SceneTables, (Scene, SceneTables) or benchmark Day, got {type(item).__name__}"
-    )
-
-
-def build_pool(days: Sequence, capability: str = "disk", geometry: Geometry | None = None) -> ScenePool:
-    """Stack the per-step tables of ``days`` into a :class:`ScenePool`.
-
-    Args:
-        days: non-empty sequence of :class:`Scene` (tables computed here with ``geometry``),
-            :class:`SceneTables` (no lookahead image then), ``(Scene, SceneTables)`` pairs, or
-            benchmark :class:`~envs.benchmark.Day` objects.
-        capability: ``"disk"`` (default, the primary reach), ``"lateral"`` or ``"nadir"``: which
-            ``best_class`` table decides what a sample takes and earns.
-        geometry: sensor radii (default :class:`Geometry()`).
-    """
-    geometry = geometry or Geometry()
-    if capability not in CAPABILITIES:
-        raise ValueError(f"unknown capability {capability!r}; expected one of {CAPABILITIES}")
-    if days is None or len(days) == 0:
-        raise ValueError("the scene pool is empty: pass at least one day (or a benchmark split that has days)")
-    entries = [_entry(item, geometry, i) for i, item in enumerate(days)]
-    names = [e[0] for e in entries]
-    tables = [e[1] for e in entries]
-    for n, tb in zip(names, tables):
-        if capability not in tb.best_class:
-            raise ValueError(f"day {n!r}: its tables have no {capability!r} capability")
-    lengths = np.array([tb.T for tb in tables], dtype=np.int64)
-    D, S = len(tables), int(lengths.max()) + 1
-    reward = np.zeros((D, S), dtype=np.float32)
-    cls = np.full((D, S), -1, dtype=np.int8)
-    features = np.zeros((D, S, 13), dtype=np.float32)
-    qbits = np.zeros((D, S), dtype=np.int64)
-    counts = np.zeros((D, S, 6), dtype=np.int16)
-    sizes = {(tb.primary_size, tb.lookahead_size) for tb in tables}
-    if len(sizes) != 1:
-        raise ValueError(f"all days must share one geometry (primary and lookahead sizes), got {sorted(sizes)}")
-    for d, tb in enumerate(tables):
-        L = tb.T
-        reward[d, :L] = tb.best_reward(capability)
-        cls[d, :L] = tb.best_class[capability]
-        features[d, :L, 1:] = tb.scene_features()
-        qbits[d, :L] = tb.qbits()
-        counts[d, :L, :3] = tb.primary_counts
-        counts[d, :L, 3:] = tb.lookahead_counts
-    return ScenePool(
-        names=names,
-        lengths=lengths,
-        stride=S,
-        reward=reward.reshape(-1),
-        reachable=(cls >= 0).reshape(-1),
-        features=features.reshape(D * S, 13),
-        qbits=qbits.reshape(-1),
-        counts=counts.reshape(D * S, 6),
-        region_sizes=sizes.pop(),
-        cls=cls.reshape(-1),
-        capability=capability,
-        geometry=geometry,
-        track_cols=np.array([tb.track_col for tb in tables], dtype=np.int64),
-        scenes=[e[2] for e in entries],
-        tables=tables,
-    )
-
-
-def resolve_days(scenario: str, days=None, split: str | None = None, mode: str = "train", quick: bool = False, cache_dir=None):
-    """The days an env plays and the geometry of their tables.
-
-    With ``days`` given they are used as they are (a :class:`Scene` of another scenario than
-    ``scenario`` is refused). Otherwise the benchmark of ``scenario`` (``quick`` or full) is loaded
-    and its ``split`` taken (default ``train`` in train mode, ``test`` in eval mode).
-    Returns ``(days, geometry)``.
-    """
-    if mode not in MODES:
-        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-    if scenario not in ("cloud", "storm"):
-        raise ValueError(f"unknown scenario {scenario!r}; expected 'cloud' or 'storm'")
-    if days is not None:
-        days = list(days)
-        for i, item in enumerate(days):
-            sc = item if isinstance(item, Scene) else item[0] if isinstance(item, tuple) and item else None
-            if isinstance(sc, Scene) and sc.scenario != scenario:
-                raise ValueError(f"day {i} ({sc.name!r}) is a {sc.scenario!r} scene but scenario={scenario!r}")
-        return days, Geometry()
-    from envs.benchmark import SPLITS, load_benchmark
-
-    split = split or ("train" if mode == "train" else "test")
-    if split not in SPLITS:
-        raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
-    bench = load_benchmark(scenario, quick=quick, cache_dir=cache_dir)
-    chosen = bench.split(split)
-    if not chosen:
-        raise ValueError(f"the {scenario} benchmark{' (quick)' if quick else ''} has no {split!r} days: the scene pool is empty")
-    return chosen, bench.spec.geometry
-
-
-def check_observations(observations) -> tuple[str, ...]:
-    """Validate and de-duplicate observation keys (order kept); ValueError names the valid keys."""
-    if isinstance(observations, str):
-        observations = (observations,)
-    obs = tuple(dict.fromkeys(observations))
-    unknown = [k for k in obs if k not in OBSERVATION_KEYS]
-    if unknown:
-        raise ValueError(f"unknown observation key(s) {unknown}; valid keys are {OBSERVATION_KEYS}")
-    if not obs:
-        raise ValueError(f"observations is empty; choose from {OBSERVATION_KEYS}")
-    return obs
-
-
-def check_horizon(pool: ScenePool, mode: str, horizon) -> int | None:
-    """Validate the train-mode window length; ValueError if longer than a day.
-
-    ``None`` = whole days; ``"auto"`` = ``DEFAULT_HORIZON`` (1000) steps or the shortest day if
-    that is shorter; an int = exactly that many steps (it must fit in every day).
-    """
-    if mode == "eval" or horizon is None:
-        return None
-    if horizon == "auto":
-        return int(min(DEFAULT_HORIZON, pool.lengths.min()))
-    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon must be a positive integer number of steps or None, got {horizon!r}")
-    shortest = int(pool.lengths.min())
-    if horizon > shortest:
-        d = int(pool.lengths.argmin())
-        raise ValueError(f"horizon {horizon} is longer than day {pool.names[d]!r} ({shortest} steps)")
-    return int(horizon)
-
-
-def check_start_soc(battery: Battery, mode: str, start_soc) -> tuple[int, int]:
-    """Start-SOC range ``(lo, hi)`` (inclusive) from ``None`` (battery start), an int, ``"random"`` or a pair."""
-    if start_soc is None:
-        return battery.start_soc, battery.start_soc
-    if isinstance(start_soc, str):
-        if start_soc != "random":
-            raise ValueError(f"start_soc must be None, an int, 'random' or a (lo, hi) pair, got {start_soc!r}")
-        lo, hi = 0, battery.capacity
-    elif isinstance(start_soc, (int, np.integer)) and not isinstance(start_soc, bool):
-        lo = hi = int(start_soc)
-    elif isinstance(start_soc, (tuple, list)) and len(start_soc) == 2:
-        lo, hi = (int(x) for x in start_soc)
-    else:
-        raise ValueError(f"start_soc must be None, an int, 'random' or a (lo, hi) pair, got {start_soc!r}")
-    if not 0 <= lo <= hi <= battery.capacity:
-        raise ValueError(f"start_soc range ({lo}, {hi}) must satisfy 0 <= lo <= hi <= capacity ({battery.capacity})")
-    if mode == "eval" and lo != hi:
-        raise ValueError("eval mode plays whole days from one fixed start SOC; a random start_soc is for train mode")
-    return lo, hi
-
-
-def make_env(
+def make_world(
     scenario: str = "cloud",
-    batch_size: int | Sequence[int] | None = None,
-    device="cpu",
+    batch_size=None,
     *,
+    variant: str = "base",
     mode: str = "train",
     split: str | None = None,
     quick: bool = False,
     days: Sequence | None = None,
     horizon: int | str | None = "auto",
     start_soc=None,
-    observations: Sequence[str] = DEFAULT_OBSERVATIONS,
+    observations: Sequence[str] | None = None,
     capability: str = "disk",
     battery: Battery | None = None,
     seed: int | None = None,
     check_actions: bool = True,
-    backend: str = "auto",
     cache_dir=None,
+    **options,
 ):
-    """Build a :class:`~envs.targeting_env.DynamicTargetingEnv` (torchrl ``EnvBase``, ``batch_size=[B]``).
+    """Build the :class:`~envs.world.World` of ``variant`` over a scene pool (see :func:`make_env`)."""
+    check_variant_options(variant, options)
+    pool_days, geometry = resolve_days(scenario, days, split, mode, quick, cache_dir)
+    pool = build_pool(pool_days, capability, geometry)
+    kw = dict(mode=mode, horizon=horizon, start_soc=start_soc, battery=battery, seed=seed, observations=observations,
+              check_actions=check_actions)
+    if variant == "base":
+        from envs.world import BaseWorld
+
+        return BaseWorld(pool, batch_size, **kw)
+    if variant == "slew":
+        from envs.slew import Slew, SlewWorld
+
+        return SlewWorld(pool, batch_size, slew=Slew(**options), **kw)
+    from envs.constellation import Constellation, ConstellationWorld
+
+    return ConstellationWorld(pool, batch_size, constellation=Constellation(**options), **kw)
+
+
+def make_env(
+    scenario: str = "cloud",
+    batch_size=None,
+    device="cpu",
+    *,
+    variant: str = "base",
+    seed: int | None = None,
+    reward_scale: float = 1.0,
+    shared_reward: bool = True,
+    **kw,
+):
+    """Build the batched torchrl env of one variant (``EnvBase``, ``batch_size=[B]``).
 
     Args:
         scenario: ``"cloud"`` or ``"storm"`` (which benchmark; also checked against given scenes).
-        batch_size: ``B`` satellites passes stepped together. Train mode: any ``B >= 1``
-            (default 1). Eval mode: ``B`` must equal the number of days ``D`` (default ``D``):
-            row ``i`` plays day ``i`` once, whole, from the battery's start SOC.
-        device: torch device of the tables, the state and every output tensor.
+        batch_size: ``B`` passes stepped together. Train mode: any ``B >= 1`` (default 1). Eval
+            mode: ``B`` must equal the number of days ``D`` (default ``D``): row ``i`` plays day
+            ``i`` once, whole, from the battery's start SOC.
+        device: torch device of every output tensor (the world steps on the CPU).
+        variant: ``"base"`` (the paper), ``"slew"`` (a pointing cell that costs charge to move;
+            options ``cell``, ``rate``, ``cost``) or ``"constellation"`` (N satellites sharing
+            targets; options ``n_satellites``, ``lags``, ``offsets``, ``revisit_value``,
+            ``crosslink``; a multi-agent env). See docs/env.md.
         mode: ``"train"`` (random windows of ``horizon`` steps from random days, optional random
             start SOC) or ``"eval"`` (whole days, each day of the pool exactly once).
         split: benchmark split ``train`` | ``val`` | ``test`` (default ``train`` in train mode,
@@ -362,30 +104,23 @@ def make_env(
             day if shorter; ``None`` = whole days; an explicit int longer than a day is an error.
         start_soc: train-mode start SOC: ``None`` (battery start, 100), an int, ``"random"``
             (uniform 0..capacity) or an inclusive ``(lo, hi)`` range.
-        observations: which observation keys to produce (subset of ``OBSERVATION_KEYS``).
-        capability: ``disk`` | ``lateral`` | ``nadir``: what a sample can reach (DESIGN 2.2).
+        observations: which observation keys to produce (default: the variant's defaults).
+        capability: ``disk`` | ``lateral`` | ``nadir``: what a sample can reach (base variant).
         battery: battery rule (default :class:`Battery()`).
-        seed: seed of the env's generator (default: drawn from torch's global RNG).
-        check_actions: validate actions at every step (one reduction; disable for the last %).
-        backend: ``"auto"`` (numba kernel on CPU, tensor ops elsewhere), ``"torch"`` or ``"numba"``;
-            identical results.
+        seed: seed of the world's reset generator (default: drawn from torch's global RNG).
+        check_actions: validate actions at every step.
         cache_dir: benchmark cache folder (default ``$DTLAB_CACHE`` or ``~/.cache/dtlab``).
+        reward_scale: rewards are multiplied by this (default 1 keeps the class rewards).
+        shared_reward: constellation only: every agent gets the team reward (default) or its own.
     """
+    world = make_world(scenario, batch_size, variant=variant, seed=seed, **kw)
+    if variant == "constellation":
+        from envs.multiagent_env import ConstellationEnv
+
+        return ConstellationEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale,
+                                shared_reward=shared_reward)
+    if shared_reward is not True:
+        raise ValueError("option 'shared_reward' belongs to the 'constellation' variant")
     from envs.targeting_env import DynamicTargetingEnv
 
-    pool_days, geometry = resolve_days(scenario, days, split, mode, quick, cache_dir)
-    pool = build_pool(pool_days, capability, geometry)
-    return DynamicTargetingEnv(
-        pool,
-        batch_size=batch_size,
-        device=device,
-        mode=mode,
-        horizon=horizon,
-        start_soc=start_soc,
-        observations=observations,
-        battery=battery,
-        seed=seed,
-        check_actions=check_actions,
-        scenario=scenario,
-        backend=backend,
-    )
+    return DynamicTargetingEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale)

@@ -1,0 +1,541 @@
+"""The slew-cost variant: the primary's boresight is a pointing cell that costs charge to move.
+
+Pointing cells (docs/slew.md). The boresight sits at a cell ``(u, v)`` (``u`` along track, ``v``
+across) of a grid of odd size ``g`` pixels. The cell's *footprint* is the pixels ``(dt, dj)`` with
+``|dt - g u| <= (g - 1) / 2`` and ``|dj - g v| <= (g - 1) / 2`` that lie in the primary disk; the
+allowed cells are those whose footprint is not empty (45 for ``g = 9`` and ``R_P = 27``). The
+boresight is fixed relative to nadir: holding a cell sweeps its footprint along the ground.
+
+Step (the rule: :func:`envs.rules.slew_step`). State ``(t, SOC, cell)``, start ``(0, 100, (0, 0))``.
+An action is a *move* ``(du, dv)`` with ``|du|, |dv| <= rate`` and a sample flag ``a``, encoded
+``move * 2 + a``; moves are numbered row-major over ``du, dv in -rate .. rate`` (so the hold move
+is ``M // 2``). The move costs ``cost * d`` SOC (``d`` = Chebyshev distance in cells); the sample
+is taken at the new cell and earns the best class reward in its footprint at step ``t``.
+
+This module holds the cell geometry, the per-step cell tables of a scene (computed once, numba),
+the :class:`SlewWorld` and the exact table rollout of the variant (:func:`play_slew_table`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numba as nb
+import numpy as np
+
+from envs.geometry import Geometry
+from envs.pool import N_QBITS, ScenePool
+from envs.rules import slew_feasible, slew_step
+from envs.world import Spec, World, base_records
+
+SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
+"""Every observation the slew world can produce (docs/env.md)."""
+SLEW_DEFAULT_OBSERVATIONS = ("soc", "cell", "features", "qstate", "action_mask", "day", "t")
+_THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class Slew:
+    """Slew-cost options (docs/slew.md).
+
+    Attributes:
+        cell: pointing-cell size ``g`` in pixels (odd, >= 1).
+        rate: largest move per step, in cells (Chebyshev), ``>= 0``.
+        cost: SOC (percent) per cell moved, ``>= 0``.
+    """
+
+    cell: int = 9
+    rate: int = 1
+    cost: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("cell", "rate", "cost"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ValueError(f"slew {name} must be an integer, got {v!r}")
+        if self.cell < 1 or self.cell % 2 == 0:
+            raise ValueError(f"slew cell size must be a positive odd number of pixels, got {self.cell}")
+        if self.rate < 0:
+            raise ValueError(f"slew rate must be >= 0 cells per step, got {self.rate}")
+        if self.cost < 0:
+            raise ValueError(f"slew cost must be >= 0 percent SOC per cell, got {self.cost}")
+
+
+class SlewGeometry:
+    """Cells, footprints and moves of a :class:`Slew` over a :class:`~envs.geometry.Geometry`.
+
+    Attributes:
+        cells: ``(P, 2) int64`` allowed cells ``(u, v)``, sorted by ``u`` then ``v``.
+        center: index of cell ``(0, 0)``.
+        moves: ``(M, 2) int64`` moves ``(du, dv)``, row-major; ``hold`` is the index of ``(0, 0)``.
+        move_dist: ``(M,) int64`` Chebyshev length of each move.
+        move_target: ``(P, M) int64`` cell reached by move ``m`` from cell ``p`` (``-1``: not allowed).
+    """
+
+    def __init__(self, slew: Slew | None = None, geometry: Geometry | None = None):
+        self.slew = slew or Slew()
+        self.geometry = geometry or Geometry()
+        g, R = self.slew.cell, self.geometry.primary_radius
+        h = (g - 1) // 2
+        n = R // g + 1
+        cells = []
+        for u in range(-n, n + 1):
+            for v in range(-n, n + 1):
+                if self._footprint(u, v, g, h, R).size:
+                    cells.append((u, v))
+        self.cells = np.array(cells, dtype=np.int64).reshape(-1, 2)
+        index = {(int(u), int(v)): i for i, (u, v) in enumerate(self.cells)}
+        self.center = index[(0, 0)]
+        w = self.slew.rate
+        du, dv = np.meshgrid(np.arange(-w, w + 1), np.arange(-w, w + 1), indexing="ij")
+        self.moves = np.stack([du.ravel(), dv.ravel()], axis=1).astype(np.int64)
+        self.hold = int(len(self.moves) // 2)
+        self.move_dist = np.maximum(np.abs(self.moves[:, 0]), np.abs(self.moves[:, 1])).astype(np.int64)
+        P, M = len(self.cells), len(self.moves)
+        target = np.full((P, M), -1, dtype=np.int64)
+        for p, (u, v) in enumerate(self.cells):
+            for m, (a, b) in enumerate(self.moves):
+                target[p, m] = index.get((int(u + a), int(v + b)), -1)
+        self.move_target = target
+
+    @staticmethod
+    def _footprint(u: int, v: int, g: int, h: int, R: int) -> np.ndarray:
+        dt, dj = np.meshgrid(np.arange(g * u - h, g * u + h + 1), np.arange(g * v - h, g * v + h + 1), indexing="ij")
+        inside = dt * dt + dj * dj <= R * R
+        return np.stack([dt[inside], dj[inside]], axis=1).astype(np.int64)
+
+    @property
+    def n_cells(self) -> int:
+        """``P``: number of allowed cells."""
+        return int(len(self.cells))
+
+    @property
+    def n_moves(self) -> int:
+        """``M = (2 rate + 1)**2``."""
+        return int(len(self.moves))
+
+    @property
+    def n_actions(self) -> int:
+        """``2 M``: moves times sample flag."""
+        return 2 * self.n_moves
+
+    @property
+    def span(self) -> int:
+        """Largest Chebyshev distance between two allowed cells (a rate of at least this moves anywhere)."""
+        c = self.cells
+        return int(np.abs(c[:, None, :] - c[None, :, :]).max()) if len(c) else 0
+
+    @cached_property
+    def footprints(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(offsets (K, 2) int64, start (P + 1,) int64)``: footprint pixels of cell ``p`` are
+        ``offsets[start[p]:start[p + 1]]`` (``(dt, dj)``; together they tile the primary disk)."""
+        g, R = self.slew.cell, self.geometry.primary_radius
+        h = (g - 1) // 2
+        parts = [self._footprint(int(u), int(v), g, h, R) for u, v in self.cells]
+        start = np.zeros(len(parts) + 1, dtype=np.int64)
+        start[1:] = np.cumsum([len(p) for p in parts])
+        return np.concatenate(parts).astype(np.int64), start
+
+    @cached_property
+    def cell_scale(self) -> np.ndarray:
+        """``(2,) float32``: largest ``|u|`` and ``|v|`` (observations divide the cell by them)."""
+        return np.maximum(np.abs(self.cells).max(axis=0), 1).astype(np.float32)
+
+
+@nb.njit(cache=True, parallel=True)
+def _cell_best_kernel(classes, track_col, offsets, start, out):
+    T, W = classes.shape
+    P = start.shape[0] - 1
+    for t in nb.prange(T):
+        for p in range(P):
+            b = -1
+            for i in range(start[p], start[p + 1]):
+                r = t + offsets[i, 0]
+                j = track_col + offsets[i, 1]
+                if r < 0 or r >= T or j < 0 or j >= W:
+                    continue
+                v = classes[r, j]
+                if v < 3 and v > b:
+                    b = v
+                    if b == 2:
+                        break
+            out[t, p] = b
+
+
+@nb.njit(cache=True)
+def _ahead_kernel(cls, horizon, out):
+    """``out[t, p]``: highest class of ``cls[u, p]`` over ``u in t+1 .. t+horizon`` (``-1``: none)."""
+    T, P = cls.shape
+    for p in range(P):
+        nxt = np.full(3, 1 << 40, dtype=np.int64)  # first u > t with cls[u, p] >= k
+        for t in range(T - 1, -1, -1):
+            if t + 1 < T:
+                c = cls[t + 1, p]
+                for k in range(3):
+                    if c >= k:
+                        nxt[k] = t + 1
+            b = -1
+            for k in range(2, -1, -1):
+                if nxt[k] - t <= horizon:
+                    b = k
+                    break
+            out[t, p] = b
+
+
+def cell_classes(classes: np.ndarray, track_col: int, sg: SlewGeometry) -> np.ndarray:
+    """``(T, P) int8``: the best class in each cell's footprint at every step (``-1``: only no data)."""
+    offsets, start = sg.footprints
+    out = np.empty((classes.shape[0], sg.n_cells), dtype=np.int8)
+    _cell_best_kernel(np.ascontiguousarray(classes), int(track_col), offsets, start, out)
+    return out
+
+
+def cell_ahead(cls: np.ndarray, horizon: int) -> np.ndarray:
+    """``(T, P) int8``: the best class each cell will reach within the next ``horizon`` steps."""
+    out = np.empty(cls.shape, dtype=np.int8)
+    _ahead_kernel(np.ascontiguousarray(cls), int(horizon), out)
+    return out
+
+
+def day_cell_classes(scene_or_day, tables, sg: SlewGeometry) -> np.ndarray:
+    """Cell classes of a day (cached on its tables), from a :class:`~envs.scene.Scene` or a benchmark day."""
+    key = ("cell_classes", sg.slew.cell, sg.geometry)
+    cache = tables._cache
+    if key not in cache:
+        scene = getattr(scene_or_day, "scene", scene_or_day)
+        if scene is None or not hasattr(scene, "classes"):
+            raise ValueError("the slew variant needs the scene pixels of every day (pass Scenes or benchmark days, not tables)")
+        cache[key] = cell_classes(scene.classes, tables.track_col, sg)
+    return cache[key]
+
+
+@dataclass
+class SlewTables:
+    """The per-step cell tables of a pool, flat like its other tables (row ``d * S + t``).
+
+    ``cls`` and ``ahead`` are ``(D * S, P) int8`` (padding rows: ``-1``). ``records`` packs, per
+    row, the base record (:func:`envs.world.base_records`, 16 bytes) and one byte per cell,
+    ``(cls + 1) | (ahead + 1) << 4``, into ``(D * S, K) uint8`` with ``K`` a multiple of 64 bytes
+    (one cache line for ``P <= 48``), so that the step of a row reads two adjacent records
+    (steps ``t`` and ``t + 1``) and nothing else.
+    """
+
+    cls: np.ndarray
+    ahead: np.ndarray
+    records: np.ndarray | None = None
+
+    def pack(self, base_rec: np.ndarray) -> None:
+        """Build :attr:`records` from the base records ``(D * S, 8) int16``."""
+        n, P = self.cls.shape
+        K = -(-(16 + P) // 64) * 64
+        rec = np.zeros((n, K), dtype=np.uint8)
+        rec[:, :16] = base_rec.view(np.uint8).reshape(n, 16)
+        rec[:, 16 : 16 + P] = (self.cls + 1).astype(np.uint8) | ((self.ahead + 1).astype(np.uint8) << 4)
+        self.records = rec
+
+    @classmethod
+    def of_pool(cls, pool: ScenePool, sg: SlewGeometry) -> "SlewTables":
+        D, S, P = pool.n_days, pool.stride, sg.n_cells
+        H = pool.geometry.visible_steps
+        c = np.full((D, S, P), -1, dtype=np.int8)
+        a = np.full((D, S, P), -1, dtype=np.int8)
+        for d, (item, tb) in enumerate(zip(pool.scenes, pool.tables)):
+            cc = day_cell_classes(item, tb, sg)
+            c[d, : tb.T] = cc
+            a[d, : tb.T] = cell_ahead(cc, H)
+        return cls(c.reshape(D * S, P), a.reshape(D * S, P))
+
+
+# ----------------------------------------------------------------------------------------------
+# the world
+# ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True, nogil=True)
+def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, width, loc, loc_cls):
+    """Copy what each row's step reads into scratch: the first ``width`` int64 words of its record
+    of step ``t + 1`` into ``loc`` and the class of the cell it points at (after its move) at step
+    ``t`` into ``loc_cls``. Independent loads, so the CPU keeps many cache misses in flight."""
+    for i in range(t.shape[0]):
+        ti = t[i]
+        row = base[i] + ti
+        q = target[cell[i], act[i] >> 1]
+        if q < 0:
+            q = cell[i]
+        loc_cls[i] = np.int8(R[row, 16 + q] & 15) - 1
+        nxt = row + (1 if ti < end[i] else 0)
+        for k in range(width):
+            loc[i, k] = R64[nxt, k]
+
+
+@nb.njit(cache=True, nogil=True)
+def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act, target, mdist, cap, cost, recharge,
+                      min_soc, kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated, truncated,
+                      socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+    """One step of every row of the slew world (the rule: :func:`envs.rules.slew_step`).
+
+    ``L`` / ``L16``: each row's gathered record of step ``t + 1`` (int8 / int16 views),
+    ``loc_cls`` the class at the cell it moves to (:func:`_slew_gather_kernel`).
+    """
+    for i in range(t.shape[0]):
+        ti = t[i]
+        s = soc[i]
+        p = cell[i]
+        r = 0
+        if ti < end[i]:
+            m = act[i] >> 1
+            q = target[p, m]
+            d = mdist[m]
+            if q < 0:  # a move off the grid: hold
+                q = p
+                d = 0
+            k = loc_cls[i]
+            rew = rewards[k] if k >= 0 else -1
+            s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, kappa)
+            if dd == d:
+                p = q
+            ti += 1
+        reward[i] = np.float32(r)
+        t_out[i] = ti
+        soc_out[i] = s
+        cell_out[i] = p
+        dn = ti >= end[i]
+        done[i] = dn
+        terminated[i] = dn and term[i]
+        truncated[i] = dn and not term[i]
+        _slew_obs_row(i, i, s, p, L, L16, P, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale,
+                      socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale,
+                  socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+    M = mdist.shape[0]
+    sf = np.float32(s) / np.float32(cap)
+    if want_soc:
+        socf[i] = sf
+    if want_f:
+        feats[i, 0] = sf
+        feats[i, 1] = np.float32(cells[p, 0]) / scale[0]
+        feats[i, 2] = np.float32(cells[p, 1]) / scale[1]
+        for k in range(6):
+            c = R16[row, 2 + k]
+            feats[i, 3 + k] = np.float32(1.0) if c > 0 else np.float32(0.0)
+            feats[i, 9 + k] = np.float32(c) / sizes[k]
+        for m in range(M):  # per move: the target cell's class now and ahead, (class + 1) / 3
+            q = target[p, m]
+            if q >= 0:
+                c = R[row, 16 + q]
+                feats[i, 15 + m] = _THIRDS[c & 15]
+                feats[i, 15 + M + m] = _THIRDS[c >> 4]
+            else:
+                feats[i, 15 + m] = np.float32(0.0)
+                feats[i, 15 + M + m] = np.float32(0.0)
+    if want_q:
+        qstate[i] = (s * P + p) * 64 + R16[row, 1]
+    if want_m:
+        for m in range(M):
+            ok = target[p, m] >= 0
+            mask[i, 2 * m] = ok and slew_feasible(s, mdist[m], 0, kappa, cost, min_soc)
+            mask[i, 2 * m + 1] = ok and slew_feasible(s, mdist[m], 1, kappa, cost, min_soc)
+    if want_c:
+        for q in range(P):
+            c = R[row, 16 + q]
+            ccls_out[i, 0, q] = np.int8(c & 15) - 1
+            ccls_out[i, 1, q] = np.int8(c >> 4) - 1
+
+
+@nb.njit(cache=True, nogil=True)
+def _slew_observe_kernel(R, R16, P, base, t, soc, cell, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale,
+                         socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+    for i in range(t.shape[0]):
+        _slew_obs_row(i, base[i] + t[i], soc[i], cell[i], R, R16, P, target, mdist, cap, cost, min_soc, kappa, sizes,
+                      cells, scale, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c)
+
+
+class SlewWorld(World):
+    """The slew-cost variant (module docstring): one satellite per row with a pointing cell.
+
+    Observations (per row): ``soc`` ``(1,)``; ``soc_level`` ``()``; ``cell`` ``()`` the cell index
+    (``geometry.cells[cell]`` is ``(u, v)``); ``features`` ``(15 + 2 P,) float32`` = [SOC / capacity,
+    ``u / max|u|``, ``v / max|v|``, the 12 base scene features, then per cell the best class now
+    and the best class it will reach within the next ``R_L - R_P`` steps, each as
+    ``(class + 1) / 3`` (0 = only no data or off the grid)]; ``cell_map`` ``(2, P) int8`` the best
+    class of every cell now and ahead (``-1``: none); ``qstate`` ``()``
+    ``(SOC * P + cell) * 64 + qbits``; ``action_mask`` ``(2 M,) bool`` (move allowed, sample
+    allowed, per move); ``day``; ``t``.
+    Action: ``move * 2 + sample`` in ``0 .. 2 M - 1``.
+
+    Args:
+        pool: the days (needs their scene pixels).
+        slew: the :class:`Slew` options.
+        other arguments: as :class:`~envs.world.World`.
+    """
+
+    variant = "slew"
+    observation_keys = SLEW_OBSERVATIONS
+    default_observations = SLEW_DEFAULT_OBSERVATIONS
+
+    def __init__(self, pool: ScenePool, batch_size=None, *, slew: Slew | None = None, **kw):
+        super().__init__(pool, batch_size, **kw)
+        if pool.capability != "disk":
+            raise ValueError(f"the slew variant samples with the primary disk; capability {pool.capability!r} is not used by it")
+        self.slew = slew or Slew()
+        self.sg = SlewGeometry(self.slew, pool.geometry)
+        self.tables = SlewTables.of_pool(pool, self.sg)
+        self.tables.pack(base_records(pool))
+        self._R = self.tables.records
+        self._R16 = self._R.view(np.int16)
+        self._R64 = self._R.view(np.int64)
+        w = {k: k in self.observations for k in SLEW_OBSERVATIONS}
+        self._width = self._R64.shape[1] if (w["features"] or w["cell_map"]) else 2
+        self._loc = np.empty((self.B, self._R64.shape[1]), dtype=np.int64)
+        self._loc8 = self._loc.view(np.uint8)
+        self._loc16 = self._loc.view(np.int16)
+        self._loc_cls = np.empty(self.B, dtype=np.int8)
+        self._rewards = np.asarray(pool.tables[0].rewards, dtype=np.int64)
+        p, l_ = pool.region_sizes
+        self._sizes = np.array([p] * 3 + [l_] * 3, dtype=np.float32)
+        self.cell = np.full(self.B, self.sg.center, dtype=np.int64)
+        self._want = {k: k in self.observations for k in SLEW_OBSERVATIONS}
+
+    @property
+    def n_features(self) -> int:
+        """Width of the ``features`` observation: ``15 + 2 M``."""
+        return 15 + 2 * self.sg.n_moves
+
+    def _reset_agents(self, soc: np.ndarray, mask: np.ndarray | None) -> None:
+        super()._reset_agents(soc, mask)
+        center = np.full(self.B, self.sg.center, dtype=np.int64)
+        self.cell = center if mask is None else np.where(mask, center, self.cell)
+
+    # ------------------------------------------------------------------ specs
+    def observation_specs(self) -> dict[str, Spec]:
+        C, pool, P = self.battery.capacity, self.pool, self.sg.n_cells
+        all_specs = {
+            "soc": Spec("box", (1,), "float32", 0.0, 1.0),
+            "soc_level": Spec("box", (), "int64", 0, C),
+            "cell": Spec("categorical", (), "int64", n=P),
+            "features": Spec("box", (self.n_features,), "float32", -1.0, 1.0),
+            "cell_map": Spec("box", (2, P), "int8", -1, 2),
+            "qstate": Spec("categorical", (), "int64", n=(C + 1) * P * N_QBITS),
+            "action_mask": Spec("binary", (self.sg.n_actions,), "bool"),
+            "day": Spec("categorical", (), "int64", n=pool.n_days),
+            "t": Spec("box", (), "int64", 0, pool.max_len),
+        }
+        return {k: all_specs[k] for k in self.observations}
+
+    def action_spec(self) -> Spec:
+        return Spec("categorical", (), "int64", n=self.sg.n_actions)
+
+    # ------------------------------------------------------------------ observe / step
+    def _outputs(self) -> dict[str, np.ndarray]:
+        B, w, P = self.B, self._want, self.sg.n_cells
+        return {
+            "socf": np.empty((B if w["soc"] else 0, 1), dtype=np.float32),
+            "feats": np.empty((B if w["features"] else 0, self.n_features), dtype=np.float32),
+            "qstate": np.empty(B if w["qstate"] else 0, dtype=np.int64),
+            "mask": np.empty((B if w["action_mask"] else 0, self.sg.n_actions), dtype=np.bool_),
+            "ccls": np.empty((B if w["cell_map"] else 0, 2, P), dtype=np.int8),
+        }
+
+    def _args(self):
+        b, sg = self.battery, self.sg
+        return (sg.move_target, sg.move_dist, b.capacity, b.sample_cost, b.min_soc, self.slew.cost, self._sizes,
+                sg.cells, sg.cell_scale)
+
+    def _pack(self, o: dict, t: np.ndarray, soc: np.ndarray, cell: np.ndarray) -> dict[str, np.ndarray]:
+        w, out = self._want, {}
+        if w["soc"]:
+            out["soc"] = o["socf"]
+        if w["soc_level"]:
+            out["soc_level"] = soc.copy()
+        if w["cell"]:
+            out["cell"] = cell.copy()
+        if w["features"]:
+            out["features"] = o["feats"]
+        if w["cell_map"]:
+            out["cell_map"] = o["ccls"]
+        if w["qstate"]:
+            out["qstate"] = o["qstate"]
+        if w["action_mask"]:
+            out["action_mask"] = o["mask"]
+        if w["day"]:
+            out["day"] = self.day.copy()
+        if w["t"]:
+            out["t"] = t.copy()
+        return out
+
+    def _flags(self):
+        w = self._want
+        return w["soc"], w["features"], w["qstate"], w["action_mask"], w["cell_map"]
+
+    def observe(self) -> dict[str, np.ndarray]:
+        o = self._outputs()
+        target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale = self._args()
+        _slew_observe_kernel(self._R, self._R16, self.sg.n_cells, self.day * self.pool.stride, self.t, self.soc,
+                             self.cell, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale, o["socf"][:, 0],
+                             o["feats"], o["qstate"], o["mask"], o["ccls"], *self._flags())
+        return self._pack(o, self.t, self.soc, self.cell)
+
+    def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
+        a = self.check_action_array(action, self.sg.n_actions)
+        B, b = self.B, self.battery
+        o = self._outputs()
+        t_out = np.empty(B, dtype=np.int64)
+        soc_out = np.empty(B, dtype=np.int64)
+        cell_out = np.empty(B, dtype=np.int64)
+        reward = np.empty((B, 1), dtype=np.float32)
+        done = np.empty((B, 1), dtype=np.bool_)
+        terminated = np.empty((B, 1), dtype=np.bool_)
+        truncated = np.empty((B, 1), dtype=np.bool_)
+        target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale = self._args()
+        P = self.sg.n_cells
+        _slew_gather_kernel(self._R, self._R64, P, self.day * self.pool.stride, self.t, end, self.cell, a, target,
+                            self._width, self._loc, self._loc_cls)
+        _slew_step_kernel(self._loc8, self._loc16, self._loc_cls, P, self._rewards,
+                          self.t, end, self.soc, self.cell, self.term, a, target, mdist, cap, cost, b.recharge, min_soc,
+                          kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward[:, 0], done[:, 0],
+                          terminated[:, 0], truncated[:, 0], o["socf"][:, 0], o["feats"], o["qstate"], o["mask"],
+                          o["ccls"], *self._flags())  # fmt: skip
+        self.t, self.soc, self.cell = t_out, soc_out, cell_out
+        out = self._pack(o, t_out, soc_out, cell_out)
+        out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
+        return out
+
+
+# ----------------------------------------------------------------------------------------------
+# exact table rollout (evaluation)
+# ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True)
+def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
+                    kappa):
+    """Follow ``action[t, soc, cell]`` (codes ``move * 2 + sample``) through :func:`envs.rules.slew_step`.
+
+    ``ccls`` ``(T, P) int8``: best class per cell and step. Returns ``(total, mix (4,), cells moved)``.
+    """
+    T = action.shape[0]
+    soc = start_soc
+    p = start_cell
+    total = 0
+    moved = 0
+    mix = np.zeros(4, dtype=np.int64)
+    for t in range(T):
+        code = action[t, soc, p]
+        m = code >> 1
+        q = target[p, m]
+        d = mdist[m]
+        if q < 0:
+            q = p
+            d = 0
+        k = ccls[t, q]
+        rew = rewards[k] if k >= 0 else -1
+        soc, got, on, dd = slew_step(soc, d, code & 1, rew, capacity, cost, recharge, min_soc, kappa)
+        if dd == d:
+            p = q
+            moved += dd
+        if on:
+            total += got
+            mix[1 + k] += 1
+        else:
+            mix[0] += 1
+    return total, mix, moved
