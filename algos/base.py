@@ -1,21 +1,34 @@
-"""The planner interface every method implements, and what a planner sees of a day.
+"""The interfaces every method implements: what a planner sees of a day, the planner, the learner.
 
-A :class:`Planner` turns a day into an action table ``(T, capacity + 1) int8``: its decision at
-every step and every SOC. Evaluation (:mod:`algos.evaluate`) replays that table through the
-battery rule; the CLI's ``solve`` and ``reproduce`` go through :func:`algos.registry.get_planner`.
+Planner contract (docs/learners.md). A :class:`Planner` is a policy over batched observations of
+a world (:meth:`Planner.act`, after :meth:`Planner.bind` to the days it will play). Where the
+agent state is small (``t, SOC`` in the base problem, ``t, SOC, cell`` in the slew variant) it may
+also give its decision at every state of a day as an *action table* (:meth:`Planner.action_table`)
+or play a day itself through the step rule (:meth:`Planner.play`): the exact, fast path that
+evaluation takes where it exists, with the same numbers as a rollout of :meth:`Planner.act`
+through the world (:mod:`algos.evaluate`).
+
+Learner contract: see :mod:`algos.trainer` (the one trainer loop).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Iterator
 
 import numpy as np
 
 from envs.battery import Battery
 from envs.scene import Scene
 from envs.tables import SceneTables
+
+
+def variant_name(variant) -> str:
+    """``"base"`` for ``None``, else the variant's ``name`` (``"slew"``, ``"constellation"``)."""
+    return "base" if variant is None else str(getattr(variant, "name", variant))
 
 
 @dataclass
@@ -26,8 +39,9 @@ class DayInput:
         tables: the per-step tables (ground track at ``tables.track_col``).
         battery: the battery rule.
         day_seed: seed of stochastic planners for this day (e.g. random, stochastic BC).
-        scene: the scene pixels (needed only by image-input planners); may be ``None``.
+        scene: the scene pixels (image inputs and the slew variant need them); may be ``None``.
         name: day label for reports.
+        variant: ``None`` (the base problem) or the variant's options (:class:`envs.slew.Slew`).
     """
 
     tables: SceneTables
@@ -35,22 +49,192 @@ class DayInput:
     day_seed: int = 0
     scene: Scene | None = None
     name: str = "day"
+    variant: Any = None
+
+    @property
+    def T(self) -> int:
+        """Steps in the day."""
+        return self.tables.T
+
+    def slew_geometry(self):
+        """The :class:`envs.slew.SlewGeometry` of this day's slew options (shared per options)."""
+        return cached_slew_geometry(self.variant)
+
+    def cell_classes(self) -> np.ndarray:
+        """``(T, P) int8``: best class per pointing cell and step (slew variant; cached on the tables)."""
+        from envs.slew import day_cell_classes
+
+        return day_cell_classes(self.scene, self.tables, self.slew_geometry())
+
+    def cell_rewards(self) -> np.ndarray:
+        """``(T, P) int64``: the reward a sample earns per cell and step (``-1``: only no data)."""
+        cc = self.cell_classes()
+        return np.where(cc >= 0, self.tables.rewards[np.maximum(cc, 0)], -1)
+
+
+_SG_CACHE: dict = {}
+
+
+def cached_slew_geometry(slew):
+    from envs.slew import SlewGeometry
+
+    if slew not in _SG_CACHE:
+        _SG_CACHE[slew] = SlewGeometry(slew)
+    return _SG_CACHE[slew]
 
 
 class Planner(ABC):
-    """A method that decides, for every ``(t, SOC)`` of a day, whether to sample."""
+    """A method's decisions on days (see the module docstring).
+
+    Subclasses implement at least one of :meth:`action_table` (the default :meth:`bind` /
+    :meth:`act` then read it) or :meth:`bind` + :meth:`act`.
+    """
 
     #: stable method name (CLI ``--method``)
     name: str = "planner"
     #: which reach the planner samples with: ``nadir`` | ``lateral`` | ``disk``
     capability: str = "disk"
-    #: whether :meth:`action_table` needs ``DayInput.scene`` (image inputs)
+    #: whether the planner needs ``DayInput.scene`` (image inputs)
     needs_scene: bool = False
+    #: which variant's decisions it makes: ``base`` | ``slew``
+    variant: str = "base"
+    #: world observations :meth:`act` reads (``day`` and ``t`` are always produced)
+    observations: tuple[str, ...] = ("soc_level",)
 
-    @abstractmethod
-    def action_table(self, day: DayInput) -> np.ndarray:
-        """``(T, battery.n_soc) int8``: 1 where the planner samples at ``(t, soc)``."""
+    # ---- exact fast paths
+    def action_table(self, day: DayInput) -> np.ndarray | None:
+        """The decision at every state of ``day``: base ``(T, n_soc) int8`` (1 = sample); slew
+        ``(T, n_soc, P) int8`` codes ``move * 2 + sample``. ``None``: this planner has no table."""
+        return None
+
+    def play(self, day: DayInput):
+        """Play ``day`` through the step rule: ``(total, mix (4,), cells moved)``, or ``None``.
+
+        The default replays :meth:`action_table` (:func:`algos.evaluate.play_action_table`).
+        """
+        table = self.action_table(day)
+        if table is None:
+            return None
+        from algos.evaluate import play_action_table
+
+        return play_action_table(table, day, self.capability)
+
+    # ---- the policy over observations
+    def bind(self, days: Sequence[DayInput]) -> None:
+        """Prepare :meth:`act` for a world over ``days`` (its ``day`` observation indexes them).
+
+        The default stacks the days' action tables.
+        """
+        tables = [self.action_table(d) for d in days]
+        if any(t is None for t in tables):
+            raise TypeError(f"planner {self.name!r} has neither action tables nor its own bind/act")
+        lengths = [t.shape[0] for t in tables]
+        out = np.zeros((len(tables), max(lengths) + 1, *tables[0].shape[1:]), dtype=np.int8)
+        for i, t in enumerate(tables):
+            out[i, : t.shape[0]] = t
+        self._bound_tables = out
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions ``(B,) int64`` for a batch of observations (after :meth:`bind`).
+
+        The default reads the bound action tables at ``(day, t, soc_level[, cell])``.
+        """
+        A = self._bound_tables
+        if A.ndim == 4:
+            return A[obs["day"], obs["t"], obs["soc_level"], obs["cell"]].astype(np.int64)
+        return A[obs["day"], obs["t"], obs["soc_level"]].astype(np.int64)
+
+    def required_observations(self) -> tuple[str, ...]:
+        """Observations a world must produce for :meth:`act`."""
+        keys = ("day", "t", *self.observations)
+        if self.variant == "slew" and "cell" not in keys and type(self).act is Planner.act:
+            keys += ("cell",)
+        return tuple(dict.fromkeys(keys))
 
     def save(self, path: str | Path) -> None:  # pragma: no cover - overridden by learned planners
         """Write the planner's parameters (learned planners override this)."""
         raise TypeError(f"planner {self.name!r} has no parameters to save")
+
+
+# ----------------------------------------------------------------------------------------------
+# learners
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class TrainContext:
+    """What a learner factory gets besides its params.
+
+    Attributes:
+        train_days / val_days: day objects (benchmark ``Day``, ``DayInput`` or ``SceneTables``);
+            use :func:`algos.trainer.day_input` to read them uniformly. Never test days.
+        battery: the battery rule.
+        seed: the run's seed (learners derive every RNG from it).
+        run_dir: the run folder (learners may write scratch files there).
+        device: torch device string for learners that use one.
+        progress: whether progress bars are wanted.
+        scenario: ``cloud`` | ``storm`` when known (label for envs built over the days).
+        variant: ``None`` (base) or the variant's options (:class:`envs.slew.Slew`).
+    """
+
+    train_days: list
+    val_days: list
+    battery: Battery
+    seed: int = 0
+    run_dir: Path | None = None
+    device: str = "cpu"
+    progress: bool = False
+    scenario: str | None = None
+    variant: Any = None
+
+
+class Learner(ABC):
+    """A trainable method (the contract: :mod:`algos.trainer`)."""
+
+    #: method name (the config's ``method``)
+    name: str = "learner"
+    #: extension of the model file the planner is saved to
+    model_suffix: str = ".pt"
+    #: length of a finite data source in batches, when known (else ``None``)
+    total_batches: int | None = None
+
+    @property
+    def planner_name(self) -> str:
+        """The :mod:`algos.registry` method that loads the model file (default: :attr:`name`)."""
+        return self.name
+
+    @abstractmethod
+    def batches(self) -> Iterator[Any]:
+        """The data source, from the learner's current position."""
+
+    @abstractmethod
+    def update(self, batch: Any) -> dict[str, float]:
+        """Consume one batch; returns scalar metrics."""
+
+    def frames(self, batch: Any) -> int:
+        """Environment transitions in ``batch`` (0 when the notion does not apply)."""
+        n = getattr(batch, "numel", None)
+        return int(n()) if callable(n) else 0
+
+    @abstractmethod
+    def planner(self) -> Planner:
+        """The current policy as an independent :class:`Planner` snapshot."""
+
+    @abstractmethod
+    def state_dict(self) -> dict:
+        """Everything needed to resume."""
+
+    @abstractmethod
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+
+    def load_planner(self, path: Path, variant=None) -> Planner:
+        """Read a model file written by ``planner().save`` (via the registry loader)."""
+        from algos.registry import get_planner
+
+        return get_planner(self.planner_name, path, variant=variant)
+
+    def summary(self) -> dict:
+        """Extra facts for ``summary.json`` (e.g. state coverage)."""
+        return {}
+
+    def close(self) -> None:
+        """Release resources (collectors, worker processes)."""

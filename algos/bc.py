@@ -24,7 +24,7 @@ experts; they differ only in which optimal action is shown.
 
 Features (``features``): ``default`` = ``[SOC / capacity, *SceneTables.scene_features()[t]]``
 (13: SOC, presence of each class in the primary disk and in the lookahead view, fraction of each
-class in both; DESIGN §2.4); ``presence`` = ``SOC / capacity`` and the 6 presence bits (7).
+class in both; docs/model.md); ``presence`` = ``SOC / capacity`` and the 6 presence bits (7).
 
 Network and training
 --------------------
@@ -46,7 +46,6 @@ layer is split into a per-step part and a per-SOC part, so a full day takes well
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import time
 from pathlib import Path
@@ -55,33 +54,17 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.base import DayInput, Planner
+from algos.base import DayInput, Learner, Planner, TrainContext
 from algos.dp import solve_dp
+from algos.evaluate import day_input
 from algos.model_file import read_model, write_model
-from algos.registry import register_learned
-from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
+from algos.registry import register_learned, register_learner
+from algos.schema import Field
+from algos.threads import torch_threads
 from envs.battery import Battery
 
 FEATURE_SETS = {"default": 13, "presence": 7}
 TABLE1_HIDDEN = (32, 16, 8, 4)
-
-
-@contextlib.contextmanager
-def torch_threads(n: int | None):
-    """Run the block with ``torch.set_num_threads(n)`` (restored after); ``None`` leaves it alone.
-
-    Tiny MLPs gain nothing from intra-op threads, and on a shared 2-core machine two threads are
-    10-20x slower than one (oversubscription), so BC trains and infers on one thread by default.
-    """
-    if n is None:
-        yield
-        return
-    old = torch.get_num_threads()
-    torch.set_num_threads(int(n))
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
 
 
 def make_mlp(n_in: int, hidden=TABLE1_HIDDEN) -> nn.Sequential:
@@ -112,7 +95,7 @@ def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng
     ``argmax_a D(t, SOC, a)``; where both actions are optimal (``D`` tied) it is 0 (``ties: off``,
     the tie rule of :func:`algos.dp.solve_dp`), 1 (``sample``) or 0.5 (``soft``).
     """
-    sol = solve_dp(tables.best_reward("disk"), battery)
+    sol = solve_dp(tables.best_reward("disk"), battery, values=True)
     cls = tables.best_class["disk"]
     T, n_soc = sol.action.shape
     n_allowed = n_soc - battery.min_soc
@@ -157,6 +140,7 @@ class BCPlanner(Planner):
 
     capability = "disk"
     name = "bc"
+    observations = ("features",)
 
     def __init__(self, net: nn.Sequential, features: str = "default", stochastic: bool = True, eval_seed: int = 0,
                  capacity: int = 100, chunk: int = 256, meta: dict | None = None, threads: int | None = 1):
@@ -193,6 +177,38 @@ class BCPlanner(Planner):
             out[i : i + self.chunk] = torch.addmm(b, h, W).view(-1, n_soc)
         return out.numpy()
 
+    @torch.no_grad()
+    def logits_of(self, features: np.ndarray) -> np.ndarray:
+        """``(N,) float32`` logits of observed 13-dim feature rows, computed exactly as :meth:`logits`
+        computes each table entry (a per-step part, a per-SOC part, then the rest of the net)."""
+        with torch_threads(self.threads):
+            f = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
+            steps = f[:, 1:] if self.features == "default" else f[:, 1:7]
+            lin = [(m.weight.detach().float().T.contiguous(), m.bias.detach().float()) for m in self._lin]
+            W1, b1 = lin[0]
+            h = (torch.addmm(b1, steps, W1[1:]) + f[:, :1] * W1[0]).clamp_(min=0)
+            for W, b in lin[1:-1]:
+                h = torch.addmm(b, h, W).clamp_(min=0)
+            W, b = lin[-1]
+            return torch.addmm(b, h, W)[:, 0].numpy()
+
+    def bind(self, days) -> None:
+        if days[0].battery.capacity != self.capacity:
+            raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {days[0].battery.capacity}")
+        T = max(d.T for d in days) + 1
+        self._thr = np.full((len(days), T), np.inf, dtype=np.float32)
+        for i, d in enumerate(days):
+            if self.stochastic:
+                u = _uniforms(self.eval_seed, d.day_seed, d.T)
+                with np.errstate(divide="ignore"):
+                    self._thr[i, : d.T] = (np.log(u) - np.log1p(-u)).astype(np.float32)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        z = self.logits_of(obs["features"])
+        if not self.stochastic:
+            return (z >= 0).astype(np.int64)
+        return (z > self._thr[obs["day"], obs["t"]]).astype(np.int64)
+
     def probabilities(self, tables, n_soc: int) -> np.ndarray:
         """``(T, n_soc) float32``: ``p(sample)`` at every state."""
         z = self.logits(tables, n_soc)
@@ -201,9 +217,9 @@ class BCPlanner(Planner):
     def action_table(self, day: DayInput) -> np.ndarray:
         if day.battery.capacity != self.capacity:
             raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {day.battery.capacity}")
-        return self.act(self.logits(day.tables, day.battery.n_soc), day.day_seed, self.stochastic)
+        return self.table_from_logits(self.logits(day.tables, day.battery.n_soc), day.day_seed, self.stochastic)
 
-    def act(self, z: np.ndarray, day_seed: int, stochastic: bool) -> np.ndarray:
+    def table_from_logits(self, z: np.ndarray, day_seed: int, stochastic: bool) -> np.ndarray:
         """Action table ``(T, n_soc) int8`` from logits ``z``: ``u[t] < p`` or ``p >= 0.5``."""
         if not stochastic:
             return (z >= 0).astype(np.int8)

@@ -351,6 +351,120 @@ def _slew_dp_kernel(R, gidx, G, W, PAD, deltas, codes, capacity, cost, recharge,
     return out
 
 
+@nb.njit(cache=True)
+def _box1(src, dst, GU, GV, S):
+    """``dst[g] = max over the 3 x 3 grid positions around g of src`` (rows of ``S``), separable."""
+    tmp = np.empty_like(src)
+    for u in range(GU):
+        for v in range(GV):
+            g = u * GV + v
+            a = src[g]
+            t_ = tmp[g]
+            for s in range(S):
+                t_[s] = a[s]
+            if v > 0:
+                b = src[g - 1]
+                for s in range(S):
+                    t_[s] = max(t_[s], b[s])
+            if v < GV - 1:
+                b = src[g + 1]
+                for s in range(S):
+                    t_[s] = max(t_[s], b[s])
+    for u in range(GU):
+        for v in range(GV):
+            g = u * GV + v
+            a = tmp[g]
+            d_ = dst[g]
+            for s in range(S):
+                d_[s] = a[s]
+            if u > 0:
+                b = tmp[g - GV]
+                for s in range(S):
+                    d_[s] = max(d_[s], b[s])
+            if u < GU - 1:
+                b = tmp[g + GV]
+                for s in range(S):
+                    d_[s] = max(d_[s], b[s])
+
+
+@nb.njit(cache=True)
+def _slew_dp_values_kernel(R, gpos, GU, GV, rate, kappa, capacity, cost, recharge, min_soc):
+    """Start values ``V[0]`` ``(P, S)`` of the slew DP by Chebyshev dilation (no action table).
+
+    The value is nondecreasing in SOC, so the best move of length exactly ``d`` is also the best
+    within the box of radius ``d`` at the SOC shift ``kappa * d``: ``V = max over d of
+    box_d(U)[s - kappa d]``, and ``box_{d+1} = box_1(box_d)`` (separable). That costs about
+    ``7 rate`` passes over the cells instead of one per move; large rates are capped at the
+    grid's span (where every cell is within reach).
+    """
+    T, P = R.shape
+    S = capacity + 1
+    G = GU * GV
+    dt = R.dtype
+    neg = dt.type(-1)
+    Vn = np.full((G, S), neg, dtype=dt)
+    for p in range(P):
+        for s in range(S):
+            Vn[gpos[p], s] = 0
+    Vc = np.full((G, S), neg, dtype=dt)
+    U = np.full((G, S), neg, dtype=dt)
+    Uo = np.full((G, S), neg, dtype=dt)
+    B = np.full((G, S), neg, dtype=dt)
+    Bo = np.full((G, S), neg, dtype=dt)
+    B2 = np.full((G, S), neg, dtype=dt)
+    general = min_soc > cost
+    dmax = min(rate, max(GU, GV) - 1)
+    for t in range(T - 1, -1, -1):
+        for p in range(P):
+            g = gpos[p]
+            rr = R[t, p]
+            vq = Vn[g]
+            for e in range(S):
+                off = vq[charge(e, 0, capacity, recharge)]
+                von = rr + vq[charge(e, cost, capacity, recharge)] if (rr >= 0 and e >= cost) else neg
+                U[g, e] = von if von > off else off
+                Uo[g, e] = off
+        for g in range(G):
+            for s in range(S):
+                Vc[g, s] = U[g, s]
+                B[g, s] = U[g, s]
+                Bo[g, s] = Uo[g, s]
+            if general:
+                for s in range(min(min_soc, S)):
+                    Vc[g, s] = Uo[g, s]
+        for d in range(1, dmax + 1):
+            _box1(B, B2, GU, GV, S)
+            B, B2 = B2, B
+            if general:
+                _box1(Bo, B2, GU, GV, S)
+                Bo, B2 = B2, Bo
+            sh = kappa * d
+            if sh >= S:
+                break
+            for g in range(G):
+                src = B[g]
+                dst = Vc[g]
+                lo = max(sh, min_soc) if general else sh
+                for s in range(lo, S):
+                    dst[s] = max(dst[s], src[s - sh])
+                if general:
+                    srco = Bo[g]
+                    for s in range(sh, min(min_soc, S)):
+                        dst[s] = max(dst[s], srco[s - sh])
+        for g in range(G):  # grid positions without a cell are not states
+            for s in range(S):
+                Vn[g, s] = neg
+        for p in range(P):
+            g = gpos[p]
+            for s in range(S):
+                Vn[g, s] = Vc[g, s]
+    out = np.zeros((P, S), dtype=dt)
+    for p in range(P):
+        for s in range(S):
+            out[p, s] = Vn[gpos[p], s]
+    return out
+
+
 @dataclass
 class SlewDPSolution:
     """Result of :func:`solve_slew_dp`.
@@ -418,11 +532,19 @@ def solve_slew_dp(cell_reward: np.ndarray, sg, battery: Battery | None = None, k
 
 
 def slew_dp_optimum(cell_reward: np.ndarray, sg, battery: Battery | None = None) -> SlewDPSolution:
-    """Start values of the slew DP without the action table (``action`` is ``None``)."""
+    """Start values of the slew DP without the action table (``action`` is ``None``).
+
+    Computed by Chebyshev dilation (:func:`_slew_dp_values_kernel`): the same values as
+    :func:`solve_slew_dp`, at a cost that grows with the rate, not with the number of moves.
+    """
     battery = battery or Battery()
-    args = _slew_args(cell_reward, sg, battery)
-    keep = np.zeros(args[0].shape[0], dtype=np.bool_)
-    v0 = _slew_dp_kernel(*args, np.zeros((0, 0, 0), dtype=np.int8), False, keep, np.zeros((0, 0, 0), dtype=args[0].dtype))
+    R = _slew_args(cell_reward, sg, battery)[0]
+    lo = sg.cells.min(axis=0)
+    GU, GV = (sg.cells.max(axis=0) - lo + 1).tolist()
+    gpos = ((sg.cells[:, 0] - lo[0]) * GV + (sg.cells[:, 1] - lo[1])).astype(np.int64)
+    b = battery
+    v0 = _slew_dp_values_kernel(R, gpos, GU, GV, int(sg.slew.rate), int(sg.slew.cost), b.capacity, b.sample_cost,
+                                b.recharge, b.min_soc)
     return SlewDPSolution(None, v0.astype(np.int64), battery, sg)
 
 

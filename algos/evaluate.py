@@ -1,45 +1,86 @@
-"""Evaluation shared by every planner: replay a per-day action table through the battery rule.
+"""The one evaluation path of every planner: days in, per-day results against the DP optimum out.
 
-Every planner in dtlab (DP, heuristics, Q-learning, BC, DQN, PPO) can state its decision at every
-``(t, SOC)`` of a day as an action table ``(T, capacity + 1) int8`` (1 = sample). Because the
-battery rule is deterministic and what a sample earns at step ``t`` depends only on the scene, one
-numba kernel replays any planner on a day exactly; the torchrl env must agree with it to the unit.
+:func:`evaluate_days` plays a planner on days in one of two ways, which give identical numbers
+where both exist (docs/learners.md):
+
+* ``play``: the planner's exact fast path (:meth:`~algos.base.Planner.play`; for a planner with
+  an action table, its replay through the step rule: :func:`envs.world.play_table`, or
+  :func:`envs.slew.play_slew_table` in the slew variant);
+* ``rollout``: a world in eval mode over the days (one row per day) stepped with the planner's
+  :meth:`~algos.base.Planner.act` on the world's observations.
+
+The DP optimum of a day (:func:`day_optimum`) is computed once and cached on its tables.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
-import numba as nb
 import numpy as np
 
+from algos.base import DayInput, Planner, variant_name
 from envs.battery import Battery
 
+PATHS = ("auto", "play", "rollout")
 
-@nb.njit(cache=True)
-def replay_table(action, cls, rewards, start_soc, capacity, cost, recharge, min_soc):
-    """Follow ``action[t, soc]`` from ``start_soc``.
 
-    A sample is taken only where it is allowed (``soc >= min_soc``) and something is reachable
-    (``cls[t] >= 0``); otherwise the step counts as off. Returns ``(total int64, mix (4,) int64)``
-    with ``mix`` = steps off, on class 0, on class 1, on class 2.
+# ----------------------------------------------------------------------------------------------
+# days
+# ----------------------------------------------------------------------------------------------
+def day_seed_of(day: Any, index: int = 0) -> int:
+    """The evaluation seed of a day: ``DayInput.day_seed``, a benchmark ``Day.index``, else ``index``."""
+    for attr in ("day_seed", "index"):
+        v = getattr(day, attr, None)
+        if isinstance(v, (int, np.integer)):
+            return int(v)
+    return int(index)
+
+
+def day_input(day: Any, battery: Battery, index: int = 0, with_scene: bool = False, variant=None) -> DayInput:
+    """A :class:`DayInput` from a benchmark ``Day``, a ``DayInput``, a ``(Scene, SceneTables)``
+    pair or bare ``SceneTables``.
+
+    The scene (large) is attached only when ``with_scene`` or a variant needs it (slew).
     """
-    T = action.shape[0]
-    soc = start_soc
-    total = 0
-    mix = np.zeros(4, dtype=np.int64)
-    for t in range(T):
-        k = cls[t]
-        a = 1 if (action[t, soc] != 0 and soc >= min_soc and k >= 0) else 0
-        if a:
-            total += rewards[k]
-            mix[1 + k] += 1
+    need_scene = with_scene or variant is not None
+    if isinstance(day, DayInput):
+        if day.battery == battery and day.variant == variant and (day.scene is not None or not need_scene):
+            return day
+        return DayInput(day.tables, battery, day.day_seed, day.scene, day.name, variant)
+    if isinstance(day, tuple) and len(day) == 2:
+        scene, tables = day
+        return DayInput(tables, battery, int(index), scene if need_scene else None, getattr(scene, "name", f"day{index}"),
+                        variant)
+    tables = getattr(day, "tables", day)
+    scene = getattr(day, "scene", None) if need_scene else None
+    name = getattr(day, "name", f"day{index}")
+    return DayInput(tables, battery, day_seed_of(day, index), scene, name, variant)
+
+
+def day_optimum(day: DayInput) -> int:
+    """The DP optimum of a day from the battery's start SOC (and cell (0, 0)); cached on its tables."""
+    b, v = day.battery, day.variant
+    key = ("dp_optimum", b, v)
+    cache = day.tables._cache
+    if key not in cache:
+        if v is None:
+            from algos.dp import dp_optimum
+
+            cache[key] = int(dp_optimum(day.tables.best_reward("disk"), b)[b.start_soc])
+        elif variant_name(v) == "slew":
+            from algos.dp import slew_dp_optimum
+
+            cache[key] = slew_dp_optimum(day.cell_rewards(), day.slew_geometry(), b).optimum()
         else:
-            mix[0] += 1
-        soc = min(capacity, soc - cost * a + recharge)
-    return total, mix
+            raise ValueError(f"no DP optimum for variant {variant_name(v)!r} (use the constellation bounds)")
+    return cache[key]
 
 
+# ----------------------------------------------------------------------------------------------
+# results
+# ----------------------------------------------------------------------------------------------
 @dataclass
 class DayResult:
     """Outcome of one planner on one day."""
@@ -50,6 +91,7 @@ class DayResult:
     total_reward: int
     dp_optimum: int
     mix: np.ndarray  # (4,) steps off / class 0 / class 1 / class 2
+    moved: int = 0  # cells slewed (slew variant)
 
     @property
     def percent_of_optimum(self) -> float:
@@ -79,16 +121,126 @@ class DayResult:
             "share_class0": float(sh[1]),
             "share_class1": float(sh[2]),
             "share_class2": float(sh[3]),
+            "cells_moved": int(self.moved),
         }
 
 
-def replay(action: np.ndarray, cls: np.ndarray, rewards: np.ndarray, battery: Battery, start_soc: int | None = None):
-    """Python wrapper of :func:`replay_table`; returns ``(total, mix)``."""
-    s = battery.start_soc if start_soc is None else int(start_soc)
-    if action.shape != (cls.shape[0], battery.n_soc):
-        raise ValueError(f"action table must have shape (T, {battery.n_soc}) = {(cls.shape[0], battery.n_soc)}, got {action.shape}")
-    total, mix = replay_table(
-        np.ascontiguousarray(action, dtype=np.int8), np.ascontiguousarray(cls, dtype=np.int8),
-        np.asarray(rewards, dtype=np.int64), s, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc,
-    )
-    return int(total), mix
+def mean_percent(results: Sequence[DayResult]) -> float:
+    """Mean percent of the DP optimum over days (NaN for no days)."""
+    return float(np.mean([r.percent_of_optimum for r in results])) if results else float("nan")
+
+
+# ----------------------------------------------------------------------------------------------
+# the exact path
+# ----------------------------------------------------------------------------------------------
+def play_action_table(table: np.ndarray, day: DayInput, capability: str = "disk"):
+    """Replay an action table through the step rule: ``(total, mix (4,), cells moved)``."""
+    b = day.battery
+    if day.variant is None:
+        from envs.world import play_table
+
+        if table.shape != (day.T, b.n_soc):
+            raise ValueError(f"action table must have shape (T, {b.n_soc}) = {(day.T, b.n_soc)}, got {table.shape}")
+        cls = np.ascontiguousarray(day.tables.best_class[capability], dtype=np.int8)
+        total, mix = play_table(np.ascontiguousarray(table, dtype=np.int8), cls, np.asarray(day.tables.rewards, np.int64),
+                                b.start_soc, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+        return int(total), mix, 0
+    from envs.slew import play_slew_table
+
+    sg = day.slew_geometry()
+    if table.shape != (day.T, b.n_soc, sg.n_cells):
+        raise ValueError(f"slew action table must have shape {(day.T, b.n_soc, sg.n_cells)}, got {table.shape}")
+    total, mix, moved = play_slew_table(np.ascontiguousarray(table, dtype=np.int8), day.cell_classes(),
+                                        np.asarray(day.tables.rewards, np.int64), sg.move_target, sg.move_dist,
+                                        b.start_soc, sg.center, b.capacity, b.sample_cost, b.recharge, b.min_soc,
+                                        int(sg.slew.cost))
+    return int(total), mix, int(moved)
+
+
+# ----------------------------------------------------------------------------------------------
+# the rollout path
+# ----------------------------------------------------------------------------------------------
+def eval_world(days: Sequence[DayInput], observations: Sequence[str], capability: str = "disk"):
+    """A world in eval mode over ``days`` (row ``i`` plays day ``i``) producing ``observations``."""
+    from envs.pool import build_pool
+
+    first = days[0]
+    entries = [(d.scene, d.tables) if d.scene is not None else d.tables for d in days]
+    pool = build_pool(entries, capability)
+    kw = dict(mode="eval", battery=first.battery, observations=tuple(observations), check_actions=True)
+    if first.variant is None:
+        from envs.world import BaseWorld
+
+        return BaseWorld(pool, len(days), **kw)
+    from envs.slew import SlewWorld
+
+    return SlewWorld(pool, len(days), slew=first.variant, **kw)
+
+
+def rollout(planner: Planner, days: Sequence[DayInput]) -> list[tuple[int, np.ndarray, int]]:
+    """Play ``planner.act`` on every day at once through a world: per day ``(total, mix (4,), cells moved)``."""
+    days = list(days)
+    planner.bind(days)
+    world = eval_world(days, planner.required_observations(), planner.capability)
+    rewards = np.asarray(days[0].tables.rewards, dtype=np.float64)
+    D = len(days)
+    totals = np.zeros(D, dtype=np.float64)
+    mix = np.zeros((D, 4), dtype=np.int64)
+    moved = np.zeros(D, dtype=np.int64)
+    lengths = world.pool.lengths
+    obs = world.reset()
+    for step in range(world.max_steps):
+        a = planner.act(obs)
+        cell_before = getattr(world, "cell", None)
+        cell_before = None if cell_before is None else cell_before.copy()
+        obs = world.step(a)
+        r = obs["reward"][:, 0].astype(np.float64)
+        live = step < lengths
+        totals += r
+        k = np.full(D, -1)
+        for c in range(3):  # which class a sample took (class rewards are distinct)
+            k = np.where((r > 0) & (r == rewards[c]) & (k < 0), c, k)
+        np.add.at(mix, (np.arange(D)[live], (k + 1)[live]), 1)
+        if cell_before is not None:
+            sg = world.sg
+            moved += np.abs(sg.cells[world.cell] - sg.cells[cell_before]).max(axis=1)
+    return [(int(round(totals[i])), mix[i], int(moved[i])) for i in range(D)]
+
+
+# ----------------------------------------------------------------------------------------------
+# the entry
+# ----------------------------------------------------------------------------------------------
+def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split: str = "val", variant=None,
+                  path: str = "auto") -> list[DayResult]:
+    """Play ``planner`` on each day; per-day :class:`DayResult` against the day's DP optimum.
+
+    Args:
+        planner: any :class:`~algos.base.Planner` (its ``variant`` must match ``variant``).
+        days: benchmark ``Day`` objects, ``DayInput``, ``(Scene, SceneTables)`` pairs or tables.
+        battery: the battery rule.
+        split: label of the days in the results.
+        variant: ``None`` (base) or the variant's options (:class:`envs.slew.Slew`).
+        path: ``auto`` (the exact fast path where the planner has one, else a rollout), ``play``
+            or ``rollout`` (module docstring).
+    """
+    if path not in PATHS:
+        raise ValueError(f"unknown evaluation path {path!r}; expected one of {PATHS}")
+    if planner.variant != variant_name(variant):
+        raise ValueError(f"planner {planner.name!r} plays the {planner.variant!r} variant, not {variant_name(variant)!r}")
+    dis = [day_input(d, battery, i, with_scene=planner.needs_scene, variant=variant) for i, d in enumerate(days)]
+    if not dis:
+        return []
+    played = None
+    if path in ("auto", "play"):
+        first = planner.play(dis[0])
+        if first is not None:
+            played = [first] + [planner.play(d) for d in dis[1:]]
+        elif path == "play":
+            raise ValueError(f"planner {planner.name!r} has no exact fast path (action table or play)")
+    if played is None:
+        played = rollout(planner, dis)
+    out = []
+    for d, di, (total, mix, moved) in zip(days, dis, played):
+        out.append(DayResult(planner.name, di.name, getattr(d, "split", split), int(total), day_optimum(di),
+                             np.asarray(mix), int(moved)))
+    return out

@@ -25,6 +25,7 @@ import numba as nb
 import numpy as np
 
 from envs.battery import Battery
+from envs.rules import base_step
 from envs.tables import SceneTables
 
 NEVER = np.int16(32_000)  # a need above any SOC: never sample
@@ -66,8 +67,10 @@ def _next_better(best_class, horizon):
 
 
 @nb.njit(cache=True, parallel=True)
-def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, start_soc):
+def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, min_soc, start_soc):
     """Run "sample iff SOC >= need[d, t]" on ``D`` days at once.
+
+    Every step goes through the step rule (:func:`envs.rules.base_step`).
 
     Args:
         need: ``(D, Tmax) int16`` per-step SOC needed to sample (``NEVER`` = never).
@@ -85,13 +88,13 @@ def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, start_s
         total = 0
         for t in range(lengths[d]):
             k = cls[d, t]
-            a = 1 if (k >= 0 and soc >= need[d, t]) else 0
-            if a:
-                total += rewards[k]
+            a = 1 if soc >= need[d, t] else 0
+            soc, got, on = base_step(soc, a, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc)
+            if on:
+                total += got
                 mix[d, 1 + k] += 1
             else:
                 mix[d, 0] += 1
-            soc = min(capacity, soc - cost * a + recharge)
         totals[d] = total
     return totals, mix
 
@@ -108,6 +111,8 @@ class HeuristicRule:
         p: sampling probability of ``random``.
         seed: seed of ``random``.
         visible_steps: look-ahead steps of ``window`` (``R_L - R_P`` = 73 by default).
+        price: slew variant only: reward units one percent of SOC is worth when the rule weighs
+            a target against the charge it costs to point there (docs/slew.md).
     """
 
     name: str
@@ -117,6 +122,7 @@ class HeuristicRule:
     p: float = 0.2
     seed: int = 0
     visible_steps: int = 73
+    price: float = 2.0
     notes: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -128,6 +134,8 @@ class HeuristicRule:
             raise ValueError(f"heuristic {self.name!r}: p must be in [0, 1], got {self.p}")
         if self.visible_steps < 0:
             raise ValueError(f"heuristic {self.name!r}: visible_steps must be >= 0")
+        if not (np.isfinite(self.price) and self.price >= 0):
+            raise ValueError(f"heuristic {self.name!r}: price must be a finite number >= 0, got {self.price}")
 
     def with_thresholds(self, thresholds) -> "HeuristicRule":
         """A copy with other thresholds (used by tuning)."""
@@ -188,7 +196,8 @@ def run_rule(
     need, lengths = pack_days([rule.need(tb, battery, s) for tb, s in zip(tables, day_seeds)], NEVER, np.int16)
     cls, _ = pack_days([rule.sample_class(tb) for tb in tables], -1, np.int8)
     rewards = tables[0].rewards
-    return simulate_need(need, cls, lengths, rewards, battery.capacity, battery.sample_cost, battery.recharge, battery.start_soc)
+    return simulate_need(need, cls, lengths, rewards, battery.capacity, battery.sample_cost, battery.recharge,
+                         battery.min_soc, battery.start_soc)
 
 
 def tune_thresholds(

@@ -16,8 +16,8 @@ the target is the reward alone.
 
 Update rule (2): ``Q(s,a) <- Q(s,a) + α_n (r + γ max_a' Q(s',a') - Q(s,a))`` where the max runs over
 the actions allowed at ``s'``. Step size: ``constant`` (``α_n = α``, the paper's 0.4) or ``1/n``
-(``α_n = 1/n`` for the n-th update of ``(s,a)``: Q becomes the running mean of its targets; DESIGN
-§2.4.1 reports that the constant step makes the table a snapshot of the last steps swept).
+(``α_n = 1/n`` for the n-th update of ``(s,a)``: Q becomes the running mean of its targets; a
+constant step makes the table a snapshot of the last steps swept, docs/learners.md).
 
 Algorithm 3 (:func:`sweep_day`): for ``t = T-1 .. 0``, for ``SOC = 0 .. C`` (ascending), for
 ``a = off, sample`` (sample skipped where ``SOC < min_soc``): one update. Training days are swept one
@@ -53,10 +53,12 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from algos.base import DayInput, Planner
-from algos.registry import register_learned
-from algos.trainer import Field, Learner, TrainContext, day_input, register_learner
+from algos.base import DayInput, Learner, Planner, TrainContext
+from algos.evaluate import day_input
+from algos.registry import register_learned, register_learner
+from algos.schema import Field
 from envs.battery import Battery
+from envs.rules import base_step
 
 N_BITS = 64
 STEP_SIZES = ("constant", "1/n")
@@ -112,17 +114,13 @@ def sweep_day(Q, N, qbits, cls, rewards, T, capacity, cost, recharge, min_soc, a
         last = t == T - 1
         bn = 0 if last else qbits[t + 1]
         k = cls[t]
+        rt = rewards[k] if k >= 0 else -1
         for s in range(S):
             i = s * N_BITS + b
             for a in range(2):
                 if a == 1 and s < min_soc:
                     continue
-                if a == 1 and k >= 0:
-                    r = rewards[k]
-                    s2 = min(capacity, s - cost + recharge)
-                else:
-                    r = 0
-                    s2 = min(capacity, s + recharge)
+                s2, r, _on = base_step(s, a, rt, capacity, cost, recharge, min_soc)
                 d = _td_update(Q, N, i, a, r, s2 * N_BITS + bn, s2, last, min_soc, alpha, gamma, harmonic)
                 td_sum += abs(d)
                 updates += 1
@@ -149,12 +147,7 @@ def egreedy_episode(Q, N, qbits, cls, rewards, T, start_soc, capacity, cost, rec
         else:
             a = 1 if (allowed and Q[i, 1] > Q[i, 0]) else 0
         k = cls[t]
-        if a == 1 and k >= 0:
-            r = rewards[k]
-            s2 = min(capacity, soc - cost + recharge)
-        else:
-            r = 0
-            s2 = min(capacity, soc + recharge)
+        s2, r, _on = base_step(soc, a, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc)
         last = t == T - 1
         j = s2 * N_BITS + (0 if last else qbits[t + 1])
         d = _td_update(Q, N, i, a, r, j, s2, last, min_soc, alpha, gamma, harmonic)
@@ -237,9 +230,10 @@ def greedy_policy(Q, N, n_soc, min_soc, nearest):
 # planner
 # ----------------------------------------------------------------------------------------------
 class QTablePlanner(Planner):
-    """Greedy policy of a Q-table: ``action_table[t, s] = policy[s * 64 + qbits[t]]``."""
+    """Greedy policy of a Q-table: ``act = policy[qstate]``; ``action_table[t, s] = policy[s * 64 + qbits[t]]``."""
 
     capability = "disk"
+    observations = ("qstate",)
 
     def __init__(self, Q: np.ndarray, N: np.ndarray, battery: Battery, unvisited: str = "nearest",
                  name: str = "qlearning", meta: dict | None = None):
@@ -264,6 +258,12 @@ class QTablePlanner(Planner):
         self._check_battery(day.battery)
         by_bits = np.ascontiguousarray(self.policy.reshape(self.battery.n_soc, N_BITS).T)  # (64, n_soc)
         return by_bits[day.tables.qbits()]  # row gather: (T, n_soc) int8
+
+    def bind(self, days) -> None:
+        self._check_battery(days[0].battery)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.policy[obs["qstate"]].astype(np.int64)
 
     def coverage(self, tables) -> dict:
         """Visited states of the table, and the share of a day's ``(t, SOC)`` grid that is unvisited."""

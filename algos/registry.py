@@ -1,23 +1,42 @@
-"""Method names -> planners. ``dtlab solve --method NAME`` and ``dtlab reproduce`` resolve here.
+"""The one registry of methods: names -> planners (``dtlab solve``) and names -> learners (``dtlab train``).
 
-Built-in, parameter-free methods (``dp`` and the five heuristics) are created from their config;
-learned methods register a loader that builds the planner from a saved model (``--model PATH``).
+* Parameter-free methods (``dp`` and the five heuristics) are built from their config, in the
+  base or the slew variant.
+* Learned methods register a *loader* (:func:`register_learned`: model file -> planner) and a
+  *learner factory* (:func:`register_learner`: params + context -> :class:`~algos.base.Learner`).
+* ``dp`` and the heuristics also go through the trainer as :class:`StaticLearner`.
 """
 
 from __future__ import annotations
 
+import importlib
+import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from algos.base import Planner
+from algos.base import Learner, Planner, TrainContext, variant_name
 from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
-from algos.planners import DPPlanner, HeuristicPlanner
+from algos.schema import ConfigError, Field, check_section
 
 #: loaders of learned planners: name -> f(model_path) -> Planner
 LEARNED: dict[str, Callable[[Path], Planner]] = {}
 
 #: short names that stand for whichever variant the model file holds (``--method dqn --model F``)
 ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
+
+#: modules that register learned methods (imported lazily: they import torch)
+_LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.dqn", "algos.ppo")
+
+
+@dataclass
+class _Factory:
+    fn: Callable[[dict, TrainContext], Learner]
+    params: dict[str, Field] | None
+
+
+#: learner factories: method name -> factory
+LEARNERS: dict[str, _Factory] = {}
 
 
 def register_learned(name: str):
@@ -30,49 +49,161 @@ def register_learned(name: str):
     return deco
 
 
+def register_learner(name: str, params: dict[str, Field] | None = None):
+    """Decorator: register ``f(params, ctx) -> Learner`` as the learner of method ``name``.
+
+    ``params`` is the schema of the config's ``params:`` section; when given, the trainer validates
+    and fills it before calling ``f``. When ``None``, ``f`` receives the raw dict and must validate.
+    """
+
+    def deco(fn):
+        LEARNERS[name] = _Factory(fn, params)
+        return fn
+
+    return deco
+
+
 def _import_learned() -> None:
-    """Import the modules that register learned methods (kept lazy: they import torch)."""
-    import importlib
-
-    for mod in ("algos.qlearning", "algos.bc", "algos.deep"):
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:  # a module not written yet
-            if exc.name != mod:
-                raise
+    for mod in _LEARNED_MODULES:
+        importlib.import_module(mod)
 
 
+# ----------------------------------------------------------------------------------------------
+# planners
+# ----------------------------------------------------------------------------------------------
 def method_names() -> list[str]:
     """All method names the CLI accepts."""
     _import_learned()
     return ["dp", *HEURISTIC_NAMES, *LEARNED, *(a for a, c in ALIASES.items() if all(m in LEARNED for m in c))]
 
 
-def get_planner(name: str, model: str | Path | None = None, rules: dict[str, HeuristicRule] | None = None) -> Planner:
-    """The planner called ``name``; learned methods need ``model`` (a saved model file)."""
+def builtin_planner(name: str, variant=None, rules: dict[str, HeuristicRule] | None = None) -> Planner:
+    """``dp`` or a heuristic in the base problem (``variant=None``) or in the slew variant."""
+    v = variant_name(variant)
     if name == "dp":
+        if v == "slew":
+            from algos.planners import SlewDPPlanner
+
+            return SlewDPPlanner()
+        from algos.planners import DPPlanner
+
         return DPPlanner()
     if name in HEURISTIC_NAMES:
         rules = rules or default_rules()
+        if v == "slew":
+            from algos.slew_heuristics import SlewHeuristicPlanner
+
+            return SlewHeuristicPlanner(rules[name])
+        from algos.planners import HeuristicPlanner
+
         return HeuristicPlanner(rules[name])
+    raise ValueError(f"unknown built-in method {name!r}")
+
+
+def get_planner(name: str, model: str | Path | None = None, rules: dict[str, HeuristicRule] | None = None,
+                variant=None) -> Planner:
+    """The planner called ``name``; learned methods need ``model`` (a saved model file)."""
+    if name == "dp" or name in HEURISTIC_NAMES:
+        return builtin_planner(name, variant, rules)
     _import_learned()
     if name in ALIASES and all(m in LEARNED for m in ALIASES[name]):
-        if model is None:
-            raise ValueError(f"method {name!r} is learned: pass --model PATH (train one with `dtlab train`)")
-        path = Path(model)
-        if not path.exists():
-            raise ValueError(f"model file {path} does not exist")
+        path = _model_path(name, model)
         for cand in ALIASES[name]:
             try:
-                return LEARNED[cand](path)
-            except ValueError:
+                return _checked(LEARNED[cand](path), variant, path)
+            except ValueError as exc:
+                if "variant" in str(exc):
+                    raise
                 continue
         raise ValueError(f"{path} is not a model of any of {list(ALIASES[name])}")
     if name in LEARNED:
-        if model is None:
-            raise ValueError(f"method {name!r} is learned: pass --model PATH (train one with `dtlab train`)")
-        path = Path(model)
-        if not path.exists():
-            raise ValueError(f"model file {path} does not exist")
-        return LEARNED[name](path)
+        path = _model_path(name, model)
+        return _checked(LEARNED[name](path), variant, path)
     raise ValueError(f"unknown method {name!r}; expected one of {method_names()}")
+
+
+def _model_path(name: str, model) -> Path:
+    if model is None:
+        raise ValueError(f"method {name!r} is learned: pass --model PATH (train one with `dtlab train`)")
+    path = Path(model)
+    if not path.exists():
+        raise ValueError(f"model file {path} does not exist")
+    return path
+
+
+def _checked(planner: Planner, variant, path: Path) -> Planner:
+    if planner.variant != variant_name(variant):
+        raise ValueError(f"{path}: this model plays the {planner.variant!r} variant, not {variant_name(variant)!r}")
+    return planner
+
+
+# ----------------------------------------------------------------------------------------------
+# learners
+# ----------------------------------------------------------------------------------------------
+def learner_names() -> list[str]:
+    """Every method the trainer can train (learned methods, and ``dp`` / heuristics as static)."""
+    _import_learned()
+    return sorted(LEARNERS)
+
+
+def learner_params(name: str) -> dict[str, Field] | None:
+    """The params schema of method ``name``."""
+    _import_learned()
+    if name not in LEARNERS:
+        raise ConfigError(f"unknown method {name!r}; trainable methods: {sorted(LEARNERS)}")
+    return LEARNERS[name].params
+
+
+def make_learner(name: str, params: dict | None, ctx: TrainContext) -> Learner:
+    """Build the learner of method ``name`` from (unvalidated) ``params``."""
+    schema = learner_params(name)
+    p = check_section(params, schema, f"{name}.params") if schema is not None else dict(params or {})
+    return LEARNERS[name].fn(p, ctx)
+
+
+class StaticLearner(Learner):
+    """A method without parameters (DP oracle, heuristics): "training" is nothing.
+
+    Its data source is empty, so the loop ends at once, evaluates on validation and writes a model
+    file ``model.json`` (``{"method": name}``) that :func:`get_planner` accepts.
+    """
+
+    model_suffix = ".json"
+    total_batches = 0
+
+    def __init__(self, method: str, variant=None):
+        self.name = method
+        self.variant = variant
+
+    def batches(self):
+        return iter(())
+
+    def update(self, batch):  # pragma: no cover - never called: no batches
+        return {}
+
+    def planner(self) -> Planner:
+        p = builtin_planner(self.name, self.variant)
+        method = self.name
+
+        def save(path, _m=method):
+            Path(path).write_text(json.dumps({"method": _m}) + "\n")
+
+        p.save = save  # parameter-free: the model file names the method
+        return p
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+    def load_planner(self, path: Path, variant=None) -> Planner:
+        return self.planner()
+
+
+def _register_static() -> None:
+    for m in ("dp", *HEURISTIC_NAMES):
+        LEARNERS.setdefault(m, _Factory(lambda params, ctx, _m=m: StaticLearner(_m, ctx.variant), {}))
+
+
+_register_static()

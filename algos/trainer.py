@@ -1,4 +1,4 @@
-"""The one trainer loop behind every learned method (DP oracle, Q-learning, BC, DQN, PPO).
+"""The one trainer loop behind every method (DP oracle, heuristics, Q-learning, BC, DQN, PPO).
 
 Every method is trained, checkpointed, resumed, evaluated, selected and saved by the same loop,
 :class:`Trainer`; a method plugs in as a :class:`Learner`. The loop is, in full::
@@ -15,14 +15,15 @@ Every method is trained, checkpointed, resumed, evaluated, selected and saved by
 
 The Learner interface
 ---------------------
-A learner is built by a factory registered under its method name with :func:`register_learner`::
+A learner is built by a factory registered under its method name with
+:func:`algos.registry.register_learner`::
 
     @register_learner("dqn_features", params=DQN_PARAMS)   # schema of the config's ``params``
     def make(params: dict, ctx: TrainContext) -> Learner: ...
 
 ``params`` has been checked against the schema (unknown keys and wrong types are rejected) and
-filled with defaults; ``ctx`` holds the training and validation days, the battery, the seed, the
-run folder and the device. The learner implements
+filled with defaults; ``ctx`` holds the training and validation days, the battery, the variant, the
+seed, the run folder and the device. The learner (:class:`algos.base.Learner`) implements
 
 * ``batches() -> Iterator``: its data source, **starting from its current position** (after
   :meth:`Learner.load_state_dict` on resume). A backward sweep yields one unit of work per day, a
@@ -55,7 +56,7 @@ model file ``model<suffix>`` (the best planner on validation, or the last one wi
 ``select: last``) and ``summary.json``. :func:`fit` is the single entry the CLI and the reproduce
 runner call for every method.
 
-Trainer options (the ``trainer:`` section of a method config, see :data:`TRAINER_FIELDS`):
+Trainer options (the ``trainer:`` section of a method config, see :data:`algos.schema.TRAINER_FIELDS`):
 ``max_iterations``, ``max_frames``, ``max_seconds`` (budget; the first reached stops the run),
 ``eval_every``, ``eval_every_frames``, ``eval_every_seconds`` (evaluation schedule; the loop also
 evaluates once at the end), ``checkpoint_every`` (iterations; default: at every evaluation),
@@ -64,192 +65,25 @@ evaluates once at the end), ``checkpoint_every`` (iterations; default: at every 
 
 from __future__ import annotations
 
-import copy
-import csv
-import importlib
 import json
 import math
 import os
 import time
-from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from algos.base import DayInput, Planner
-from algos.dp import dp_optimum
-from algos.evaluate import DayResult, replay
+from algos.base import DayInput, Learner, Planner, TrainContext, variant_name
+from algos.evaluate import day_input, evaluate_days, mean_percent
+from algos.metrics import MetricsLog
+from algos.registry import LEARNERS, learner_params
+from algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_section
 from envs.battery import Battery
 
-
-class ConfigError(ValueError):
-    """A config that breaks its schema (message: one line naming the key and the problem)."""
-
-
-# ----------------------------------------------------------------------------------------------
-# config schemas
-# ----------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Field:
-    """One config key: its type(s), default, and optional choices / bounds.
-
-    ``kind`` is ``int``, ``float``, ``bool``, ``str``, ``list`` or ``dict``; ``float`` accepts ints;
-    ``int`` rejects bools. ``nullable`` admits ``None`` (YAML ``null``).
-    """
-
-    kind: type
-    default: Any = None
-    nullable: bool = False
-    choices: tuple | None = None
-    min: float | None = None
-    max: float | None = None
-    doc: str = ""
-
-
-def _type_ok(value: Any, kind: type) -> bool:
-    if kind is int:
-        return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-    if kind is float:
-        return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    return isinstance(value, kind)
-
-
-def check_section(given: dict | None, schema: dict[str, Field], where: str) -> dict:
-    """Validate ``given`` against ``schema`` and fill defaults; raises :class:`ConfigError` (one line)."""
-    given = {} if given is None else given
-    if not isinstance(given, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(given).__name__}")
-    unknown = sorted(set(given) - set(schema))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; expected one of {sorted(schema)}")
-    out = {}
-    for key, f in schema.items():
-        v = given.get(key, copy.deepcopy(f.default))
-        if v is None:
-            if key in given and not f.nullable:
-                raise ConfigError(f"{where}.{key}: must not be null")
-            out[key] = None
-            continue
-        if not _type_ok(v, f.kind):
-            raise ConfigError(f"{where}.{key}: expected {f.kind.__name__}, got {type(v).__name__} ({v!r})")
-        if f.kind is float:
-            v = float(v)
-        elif f.kind is int:
-            v = int(v)
-        if f.choices is not None and v not in f.choices:
-            raise ConfigError(f"{where}.{key}: {v!r} is not one of {list(f.choices)}")
-        if f.min is not None and v < f.min:
-            raise ConfigError(f"{where}.{key}: must be >= {f.min}, got {v}")
-        if f.max is not None and v > f.max:
-            raise ConfigError(f"{where}.{key}: must be <= {f.max}, got {v}")
-        out[key] = v
-    return out
-
-
-#: schema of the ``trainer:`` section of a method config
-TRAINER_FIELDS: dict[str, Field] = {
-    "max_iterations": Field(int, None, nullable=True, min=0, doc="stop after this many batches"),
-    "max_frames": Field(int, None, nullable=True, min=0, doc="stop after this many env frames"),
-    "max_seconds": Field(float, None, nullable=True, min=0, doc="stop after this much wall time (all sessions)"),
-    "eval_every": Field(int, 1, nullable=True, min=1, doc="evaluate on validation every N iterations"),
-    "eval_every_frames": Field(int, None, nullable=True, min=1, doc="... or every N frames"),
-    "eval_every_seconds": Field(float, None, nullable=True, min=0, doc="... or every S seconds"),
-    "checkpoint_every": Field(int, None, nullable=True, min=1, doc="checkpoint every N iterations (default: at each evaluation)"),
-    "log_every": Field(int, 1, min=1, doc="write a train row every N iterations"),
-    "select": Field(str, "best_val", choices=("best_val", "last"), doc="which planner becomes the model file"),
-    "tensorboard": Field(bool, True, doc="also log to TensorBoard when it is installed"),
-}
-
-#: top-level keys of a method config file
-METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description", "quick")
-
-
-# ----------------------------------------------------------------------------------------------
-# days
-# ----------------------------------------------------------------------------------------------
-def day_seed_of(day: Any, index: int = 0) -> int:
-    """The evaluation seed of a day: ``DayInput.day_seed``, a benchmark ``Day.index`` (as
-    :func:`dtlab.runner.evaluate_planner` uses), else the position ``index``."""
-    for attr in ("day_seed", "index"):
-        v = getattr(day, attr, None)
-        if isinstance(v, (int, np.integer)):
-            return int(v)
-    return int(index)
-
-
-def day_input(day: Any, battery: Battery, index: int = 0, with_scene: bool = False) -> DayInput:
-    """A :class:`DayInput` from a benchmark ``Day``, a ``DayInput`` or bare ``SceneTables``.
-
-    The scene (large) is attached only when ``with_scene`` (image-input planners).
-    """
-    if isinstance(day, DayInput):
-        if day.battery == battery and (day.scene is not None or not with_scene):
-            return day
-        scene = day.scene
-        return DayInput(day.tables, battery, day.day_seed, scene, day.name)
-    tables = getattr(day, "tables", day)
-    scene = getattr(day, "scene", None) if with_scene else None
-    name = getattr(day, "name", f"day{index}")
-    return DayInput(tables, battery, day_seed_of(day, index), scene, name)
-
-
-def day_optimum(tables, battery: Battery) -> int:
-    """DP optimum of a day from the battery's start SOC (cached in the tables' cache)."""
-    key = ("dp_optimum", battery)
-    cache = getattr(tables, "_cache", None)
-    if cache is not None and key in cache:
-        return cache[key]
-    v = int(dp_optimum(tables.best_reward("disk"), battery)[battery.start_soc])
-    if cache is not None:
-        cache[key] = v
-    return v
-
-
-def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split: str = "val") -> list[DayResult]:
-    """Replay ``planner`` on each day (the shared evaluation, :func:`algos.evaluate.replay`)."""
-    out = []
-    for i, d in enumerate(days):
-        di = day_input(d, battery, i, with_scene=planner.needs_scene)
-        action = planner.action_table(di)
-        cls = di.tables.best_class[planner.capability]
-        total, mix = replay(action, cls, di.tables.rewards, battery)
-        out.append(DayResult(planner.name, di.name, getattr(d, "split", split), total, day_optimum(di.tables, battery), mix))
-    return out
-
-
-def mean_percent(results: Sequence[DayResult]) -> float:
-    """Mean percent of the DP optimum over days (NaN for no days)."""
-    return float(np.mean([r.percent_of_optimum for r in results])) if results else float("nan")
-
-
-# ----------------------------------------------------------------------------------------------
-# learners
-# ----------------------------------------------------------------------------------------------
-@dataclass
-class TrainContext:
-    """What a learner factory gets besides its params.
-
-    Attributes:
-        train_days / val_days: day objects (benchmark ``Day``, ``DayInput`` or ``SceneTables``);
-            use :func:`day_input` to read them uniformly. Never test days.
-        battery: the battery rule.
-        seed: the run's seed (learners derive every RNG from it).
-        run_dir: the run folder (learners may write scratch files there).
-        device: torch device string for learners that use one.
-        progress: whether progress bars are wanted.
-        scenario: ``cloud`` | ``storm`` when known (label for envs built over the days).
-    """
-
-    train_days: list
-    val_days: list
-    battery: Battery
-    seed: int = 0
-    run_dir: Path | None = None
-    device: str = "cpu"
-    progress: bool = False
-    scenario: str | None = None
+__all__ = ["fit", "Trainer", "apply_quick", "split_config", "infer_scenario", "day_input", "evaluate_days",
+           "mean_percent", "ConfigError"]
 
 
 def infer_scenario(days: Sequence[Any]) -> str | None:
@@ -265,115 +99,6 @@ def infer_scenario(days: Sequence[Any]) -> str | None:
         if head in SCENARIOS:
             return head
     return None
-
-
-class Learner(ABC):
-    """A trainable method (see the module docstring for the contract)."""
-
-    #: method name (the config's ``method``)
-    name: str = "learner"
-    #: extension of the model file the planner is saved to
-    model_suffix: str = ".pt"
-    #: length of a finite data source in batches, when known (else ``None``)
-    total_batches: int | None = None
-
-    @property
-    def planner_name(self) -> str:
-        """The :mod:`algos.registry` method that loads the model file (default: :attr:`name`)."""
-        return self.name
-
-    @abstractmethod
-    def batches(self) -> Iterator[Any]:
-        """The data source, from the learner's current position."""
-
-    @abstractmethod
-    def update(self, batch: Any) -> dict[str, float]:
-        """Consume one batch; returns scalar metrics."""
-
-    def frames(self, batch: Any) -> int:
-        """Environment transitions in ``batch`` (0 when the notion does not apply)."""
-        n = getattr(batch, "numel", None)
-        return int(n()) if callable(n) else 0
-
-    @abstractmethod
-    def planner(self) -> Planner:
-        """The current policy as an independent :class:`Planner` snapshot."""
-
-    @abstractmethod
-    def state_dict(self) -> dict:
-        """Everything needed to resume."""
-
-    @abstractmethod
-    def load_state_dict(self, state: dict) -> None:
-        """Inverse of :meth:`state_dict`."""
-
-    def load_planner(self, path: Path) -> Planner:
-        """Read a model file written by ``planner().save`` (via the registry loader)."""
-        from algos.registry import get_planner
-
-        return get_planner(self.planner_name, path)
-
-    def summary(self) -> dict:
-        """Extra facts for ``summary.json`` (e.g. state coverage)."""
-        return {}
-
-    def close(self) -> None:
-        """Release resources (collectors, worker processes)."""
-
-
-@dataclass
-class _Factory:
-    fn: Callable[[dict, TrainContext], Learner]
-    params: dict[str, Field] | None
-
-
-#: learner factories: method name -> factory
-LEARNERS: dict[str, _Factory] = {}
-_LEARNER_MODULES = ("algos.qlearning", "algos.bc", "algos.deep")
-
-
-def register_learner(name: str, params: dict[str, Field] | None = None):
-    """Decorator: register ``f(params, ctx) -> Learner`` as the learner of method ``name``.
-
-    ``params`` is the schema of the config's ``params:`` section; when given, the trainer validates
-    and fills it before calling ``f``. When ``None``, ``f`` receives the raw dict and must validate.
-    """
-
-    def deco(fn):
-        LEARNERS[name] = _Factory(fn, params)
-        return fn
-
-    return deco
-
-
-def _import_learners() -> None:
-    for mod in _LEARNER_MODULES:
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
-
-
-def learner_names() -> list[str]:
-    """Every method :func:`fit` can train."""
-    _import_learners()
-    return sorted(LEARNERS)
-
-
-def learner_params(name: str) -> dict[str, Field] | None:
-    """The params schema of method ``name``."""
-    _import_learners()
-    if name not in LEARNERS:
-        raise ConfigError(f"unknown method {name!r}; trainable methods: {sorted(LEARNERS)}")
-    return LEARNERS[name].params
-
-
-def make_learner(name: str, params: dict | None, ctx: TrainContext) -> Learner:
-    """Build the learner of method ``name`` from (unvalidated) ``params``."""
-    schema = learner_params(name)
-    p = check_section(params, schema, f"{name}.params") if schema is not None else dict(params or {})
-    return LEARNERS[name].fn(p, ctx)
 
 
 def apply_quick(method: str, config: dict | None) -> dict:
@@ -412,135 +137,6 @@ def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
     return params, trainer
 
 
-# ----------------------------------------------------------------------------------------------
-# static methods: the DP oracle and the heuristics go through the same entry point
-# ----------------------------------------------------------------------------------------------
-class StaticLearner(Learner):
-    """A method without parameters (DP oracle, heuristics): "training" is nothing, or the solve.
-
-    Its data source is empty, so the loop ends at once, evaluates on validation and writes a model
-    file ``model.json`` (``{"method": name}``) that :func:`algos.registry.get_planner` accepts.
-    """
-
-    model_suffix = ".json"
-    total_batches = 0
-
-    def __init__(self, method: str):
-        self.name = method
-
-    def batches(self):
-        return iter(())
-
-    def update(self, batch):  # pragma: no cover - never called: no batches
-        return {}
-
-    def planner(self) -> Planner:
-        from algos.registry import get_planner
-
-        p = get_planner(self.name)
-        method = self.name
-
-        def save(path, _m=method):
-            Path(path).write_text(json.dumps({"method": _m}) + "\n")
-
-        p.save = save  # parameter-free: the model file names the method
-        return p
-
-    def state_dict(self) -> dict:
-        return {}
-
-    def load_state_dict(self, state: dict) -> None:
-        pass
-
-    def load_planner(self, path: Path) -> Planner:
-        return self.planner()
-
-
-def _static_factory(method: str):
-    def make(params: dict, ctx: TrainContext) -> Learner:
-        return StaticLearner(method)
-
-    return make
-
-
-def _register_static() -> None:
-    from algos.heuristics import HEURISTIC_NAMES
-
-    for m in ("dp", *HEURISTIC_NAMES):
-        LEARNERS.setdefault(m, _Factory(_static_factory(m), {}))
-
-
-_register_static()
-
-
-# ----------------------------------------------------------------------------------------------
-# logging
-# ----------------------------------------------------------------------------------------------
-class MetricsLog:
-    """Rows of metrics to ``metrics.csv`` (header grows when new keys appear) and TensorBoard."""
-
-    FIXED = ("kind", "iteration", "frames", "seconds")
-
-    def __init__(self, path: Path, tensorboard: bool = True, resume: bool = False):
-        self.path = path
-        self.rows: list[dict] = []
-        self.columns: list[str] = list(self.FIXED)
-        if resume and path.exists():
-            with path.open(newline="") as f:
-                r = csv.DictReader(f)
-                self.columns = list(r.fieldnames or self.FIXED)
-                self.rows = list(r)
-        elif path.exists():
-            path.unlink()
-        self.tb = None
-        if tensorboard:
-            try:
-                from torch.utils.tensorboard import SummaryWriter  # needs the tensorboard package
-
-                self.tb = SummaryWriter(str(path.parent / "tb"))
-            except ImportError:
-                self.tb = None
-
-    def truncate(self, iteration: int) -> None:
-        """Drop rows logged after ``iteration`` (a resumed run repeats them)."""
-        keep = [r for r in self.rows if int(float(r["iteration"])) <= iteration]
-        if len(keep) != len(self.rows):
-            self.rows = keep
-            self._rewrite()
-
-    def _rewrite(self) -> None:
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, self.columns, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(self.rows)
-        os.replace(tmp, self.path)
-
-    def log(self, kind: str, iteration: int, frames: int, seconds: float, metrics: dict) -> None:
-        row = {"kind": kind, "iteration": iteration, "frames": frames, "seconds": round(seconds, 4)}
-        for k, v in metrics.items():
-            row[k] = float(v) if isinstance(v, (int, float, np.integer, np.floating)) else v
-        new = [k for k in row if k not in self.columns]
-        self.rows.append(row)
-        if new or not self.path.exists():
-            self.columns += new
-            self._rewrite()
-        else:
-            with self.path.open("a", newline="") as f:
-                csv.DictWriter(f, self.columns, extrasaction="ignore").writerow(row)
-        if self.tb is not None:
-            for k, v in metrics.items():
-                if isinstance(v, (int, float, np.integer, np.floating)) and math.isfinite(float(v)):
-                    self.tb.add_scalar(f"{kind}/{k}", float(v), iteration)
-
-    def close(self) -> None:
-        if self.tb is not None:
-            self.tb.close()
-
-
-# ----------------------------------------------------------------------------------------------
-# the loop
-# ----------------------------------------------------------------------------------------------
 @dataclass
 class LoopState:
     """Counters of the loop (saved in the checkpoint)."""
@@ -564,10 +160,12 @@ class Trainer:
 
     def __init__(self, learner: Learner, val_days: Sequence[Any], battery: Battery, run_dir: str | Path,
                  trainer_config: dict | None = None, progress: bool = False, resume: bool = False,
-                 meta: dict | None = None, on_eval: Callable[["Trainer", Planner, float], None] | None = None):
+                 meta: dict | None = None, on_eval: Callable[["Trainer", Planner, float], None] | None = None,
+                 variant=None):
         self.learner = learner
         self.val_days = list(val_days)
         self.battery = battery
+        self.variant = variant
         self.run_dir = Path(run_dir)
         self.cfg = check_section(trainer_config, TRAINER_FIELDS, "trainer")
         self.progress = progress
@@ -640,7 +238,7 @@ class Trainer:
         s = self.state
         planner = self.learner.planner()
         t0 = time.perf_counter()
-        results = evaluate_days(planner, self.val_days, self.battery, "val")
+        results = evaluate_days(planner, self.val_days, self.battery, "val", variant=self.variant)
         score = mean_percent(results)
         dt = time.perf_counter() - t0
         s.last_eval_iteration, s.last_eval_frames, s.last_eval_seconds = s.iterations, s.frames, s.seconds
@@ -774,12 +372,13 @@ def _jsonable(x):
 def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_days: Sequence[Any], run_dir: str | Path,
         battery: Battery | None = None, seed: int = 0, progress: bool = False, resume: bool = False,
         device: str = "cpu", quick: bool = False, scenario: str | None = None,
-        on_eval: Callable[[Trainer, Planner, float], None] | None = None) -> tuple[Planner, Path]:
+        on_eval: Callable[[Trainer, Planner, float], None] | None = None, variant=None) -> tuple[Planner, Path]:
     """Train ``method_name`` with ``config`` on ``train_days``, selecting on ``val_days``.
 
     Args:
-        method_name: a name of :func:`learner_names` (``qlearning``, ``qlearning_egreedy``, ``bc``,
-            ``dqn_features`` ..., and the parameter-free ``dp`` and heuristics).
+        method_name: a name of :func:`algos.registry.learner_names` (``qlearning``,
+            ``qlearning_egreedy``, ``bc``, ``dqn_features`` ..., and the parameter-free ``dp`` and
+            heuristics).
         config: the method config ``{method?, params?, trainer?, description?}`` (e.g. a parsed
             ``configs/methods/*.yaml``); validated, unknown keys and wrong types raise
             :class:`ConfigError`.
@@ -794,6 +393,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         scenario: ``cloud`` | ``storm`` (default: inferred from the days' names or scenes).
         on_eval: called as ``on_eval(trainer, planner, val_score)`` after every validation
             evaluation (ablations record each candidate model; it must not influence selection).
+        variant: ``None`` (the base problem) or the variant's options (:class:`envs.slew.Slew`).
 
     Returns:
         ``(planner, model_path)``: the selected planner (best on validation, read back from the
@@ -804,13 +404,15 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     scenario = scenario or infer_scenario(list(train_days) + list(val_days))
-    ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress, scenario)
+    ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress, scenario, variant)
     resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
-                "scenario": scenario,
+                "scenario": scenario, "variant": variant_name(variant),
+                "variant_options": dict(variant.__dict__) if variant is not None else {},
                 "battery": battery.__dict__, "train_days": [day_input(d, battery, i).name for i, d in enumerate(train_days)],
                 "val_days": [day_input(d, battery, i).name for i, d in enumerate(val_days)]}
     (run_dir / "config.json").write_text(json.dumps(resolved, indent=2, default=_jsonable) + "\n")
     learner = LEARNERS[method_name].fn(params, ctx)
-    trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)}, on_eval=on_eval)
+    trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)}, on_eval=on_eval,
+                      variant=variant)
     model_path = trainer.run()
-    return learner.load_planner(model_path), model_path
+    return learner.load_planner(model_path, variant), model_path

@@ -1,5 +1,5 @@
 """The paper's training ablations: Figure 5 (Q-learning vs number of training states N), Figure 6
-(BC vs fraction of demonstrations), and the Q-learning step-size ablation (DESIGN §2.4.1).
+(BC vs fraction of demonstrations), and the Q-learning step-size ablation (docs/learners.md).
 
 Every model is trained through :func:`algos.trainer.fit` on the training days, with the trainer's
 selection on the validation days. The figure values are test-day performance (the paper's figures
@@ -24,7 +24,9 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from algos.trainer import ConfigError, Field, check_section, evaluate_days, fit
+from algos.evaluate import day_input, day_optimum, evaluate_days, play_action_table
+from algos.schema import ConfigError, Field, check_section
+from algos.trainer import fit
 from envs.battery import Battery
 
 SETTING_KEYS = {"label", "params", "trainer"}
@@ -236,9 +238,6 @@ def fig6_rows(acfg: dict | None, cfg: Any, quick: bool = False, progress: bool =
     """One row per (scenario, fraction): BC trained on that share of the ``(t, SOC)`` states,
     selected on validation; test % with deterministic and with the paper's stochastic acting."""
     from algos.bc import BCPlanner
-    from algos.evaluate import replay
-    from algos.trainer import day_input, day_optimum
-
     c = _check(acfg, FIG6_FIELDS, "fig6_bc_fraction")
     fr = c["quick_fractions"] if (quick and c["quick_fractions"]) else c["fractions"]
     fractions = _numbers(fr, float, "fig6_bc_fraction.fractions", lo=0.0, hi=1.0)
@@ -261,10 +260,9 @@ def fig6_rows(acfg: dict | None, cfg: Any, quick: bool = False, progress: bool =
             for i, d in enumerate(test):  # logits once per day, both acting modes
                 di = day_input(d, battery, i)
                 z = planner.logits(di.tables, battery.n_soc)
-                opt = day_optimum(di.tables, battery)
+                opt = day_optimum(di)
                 for mode in pct:
-                    total, _ = replay(planner.act(z, di.day_seed, mode == "stochastic"), di.tables.best_class["disk"],
-                                      di.tables.rewards, battery)
+                    total, _, _ = play_action_table(planner.table_from_logits(z, di.day_seed, mode == "stochastic"), di)
                     pct[mode].append(100.0 * total / opt if opt > 0 else 100.0)
             rows.append({
                 "scenario": scen, "fraction": frac, "demonstrations": summ.get("learner_demonstrations"),

@@ -1,4 +1,4 @@
-"""Calibration of the heuristics' default thresholds on training days (DESIGN 2.6).
+"""Calibration of the heuristics' default thresholds on training days (docs/calibration.md).
 
 The paper does not publish its heuristics' thresholds. dtlab's *default* thresholds are those that
 bring each heuristic's percent of the DP optimum on the **training** days closest to the paper's

@@ -82,16 +82,44 @@ def cmd_scenes_info(args) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- variants
+def add_variant_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--variant`` and the slew options (shared by solve, evaluate, train)."""
+    parser.add_argument("--variant", choices=["base", "slew"], default=None,
+                        help="problem variant (default: the config's, base for configs/reproduce.yaml)")
+    parser.add_argument("--slew-cell", type=_positive_int, default=None, help="slew: pointing-cell size g, odd pixels (default 9)")
+    parser.add_argument("--slew-rate", type=_nonneg_int, default=None, help="slew: largest move per step, cells (default 1)")
+    parser.add_argument("--slew-cost", type=_nonneg_int, default=None, help="slew: SOC percent per cell moved (default 1)")
+
+
+def variant_from_args(args, cfg):
+    """The variant options from ``--variant`` / ``--slew-*`` on top of the config's ``variant``."""
+    from envs.slew import Slew
+
+    given = {k: getattr(args, f"slew_{k}", None) for k in ("cell", "rate", "cost")}
+    given = {k: v for k, v in given.items() if v is not None}
+    name = args.variant or ("slew" if cfg.variant is not None else "base")
+    if name == "base":
+        if given:
+            raise ValueError(f"--slew-{next(iter(given))} is an option of --variant slew, not of the base problem")
+        return None
+    base = cfg.variant.__dict__ if cfg.variant is not None else {}
+    return Slew(**{**base, **given})
+
+
 # ---------------------------------------------------------------- solve
 def cmd_solve(args) -> int:
+    from algos.base import variant_name
+    from algos.evaluate import evaluate_days
     from dtlab.config import load_reproduce
-    from dtlab.runner import evaluate_on_tables, make_planner
+    from dtlab.runner import make_planner
     from envs.scene import load_scene
     from envs.tables import compute_tables
 
     cfg = load_reproduce(args.config)
+    variant = variant_from_args(args, cfg)
     scene = load_scene(args.scene)
-    planner = make_planner(args.method, scene.scenario, args.model, cfg)
+    planner = make_planner(args.method, scene.scenario, args.model, cfg, variant)
     battery = cfg.battery
     if args.start_soc is not None:
         from dataclasses import replace
@@ -100,13 +128,17 @@ def cmd_solve(args) -> int:
             raise ValueError(f"--start-soc must be in [0, {battery.capacity}], got {args.start_soc}")
         battery = replace(battery, start_soc=args.start_soc)
     tables = compute_tables(scene, cfg.geometry)
-    res = evaluate_on_tables(planner, tables, battery, args.seed, scene if planner.needs_scene else None, scene.name)
+    from algos.base import DayInput
+
+    day = DayInput(tables, battery, args.seed, scene, scene.name, variant)
+    res = evaluate_days(planner, [day], battery, "", variant)[0]
     names = scene.spec.class_names
     shares = res.mix_shares()
     out = {
         "method": args.method,
         "scene": str(args.scene),
         "scenario": scene.scenario,
+        "variant": variant_name(variant),
         "steps": res.steps,
         "start_soc": battery.start_soc,
         "total_reward": res.total_reward,
@@ -115,14 +147,19 @@ def cmd_solve(args) -> int:
         "samples": int(res.mix[1:].sum()),
         "mix": {"off": float(shares[0]), **{names[k]: float(shares[1 + k]) for k in range(3)}},
     }
+    if variant is not None:
+        out["slew"] = dict(variant.__dict__)
+        out["cells_moved"] = res.moved
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{args.method} on {args.scene} ({scene.scenario}, {res.steps} steps)")
+        print(f"{args.method} on {args.scene} ({scene.scenario}, {res.steps} steps, variant {variant_name(variant)})")
         print(f"  total reward      {res.total_reward}")
         print(f"  DP optimum        {res.dp_optimum}")
         print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
         print("  mix               " + ", ".join(f"{k} {100 * v:.2f} %" for k, v in out["mix"].items()))
+        if variant is not None:
+            print(f"  cells moved       {res.moved}")
     return 0
 
 
@@ -132,11 +169,12 @@ def cmd_evaluate(args) -> int:
     from envs.benchmark import Benchmark
 
     cfg = load_reproduce(args.config)
+    variant = variant_from_args(args, cfg)
     if args.scenario not in cfg.scenarios:
         raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
-    planner = make_planner(args.method, args.scenario, args.model, cfg)
+    planner = make_planner(args.method, args.scenario, args.model, cfg, variant)
     bench = Benchmark(cfg.benchmark(args.scenario, args.quick), progress=True)
-    results = evaluate_planner(planner, bench.split(args.split), cfg.battery)
+    results = evaluate_planner(planner, bench.split(args.split), cfg.battery, variant)
     summ = summarise(results)
     if args.json:
         print(json.dumps({"method": args.method, "scenario": args.scenario, "split": args.split, "summary": summ, "days": [r.as_row() for r in results]}))
@@ -226,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--start-soc", type=int, default=None, help="start state of charge, percent (default 100)")
     so.add_argument("--seed", type=_nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
     so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
+    add_variant_arguments(so)
     so.set_defaults(func=cmd_solve)
 
     import importlib
@@ -249,6 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--quick", action="store_true", help="the quick benchmark's days")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (battery, benchmark, thresholds)")
+    add_variant_arguments(ev)
     ev.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser("reproduce", help="reproduce the paper's tables on the synthetic benchmark", description="Run every method on the benchmark of both scenarios; write tables, per-day CSV and plots into one run folder.")
@@ -278,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dtlab`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from dtlab.config import ConfigError
+    from algos.schema import ConfigError
     from envs.scene import SceneError
 
     try:

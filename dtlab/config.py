@@ -15,6 +15,7 @@ from typing import Any
 
 import yaml
 
+from algos.schema import ConfigError
 from envs.battery import Battery
 from envs.benchmark import BenchmarkSpec
 from envs.geometry import Geometry
@@ -23,10 +24,6 @@ from envs.synthetic import FieldSpec
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 DEFAULT_REPRODUCE = CONFIG_DIR / "reproduce.yaml"
-
-
-class ConfigError(ValueError):
-    """A config file that cannot be used (missing, malformed, wrong keys or types)."""
 
 
 def load_yaml(path: str | Path) -> dict:
@@ -91,6 +88,8 @@ class ReproduceConfig:
     methods: list[str]
     learned: dict[str, dict]
     ablations: dict[str, dict] = field(default_factory=dict)
+    variant: Any = None  # None (base) or the variant's options (envs.slew.Slew)
+    agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
 
     def benchmark(self, scenario: str, quick: bool) -> BenchmarkSpec:
         """Benchmark spec of ``scenario`` (full or quick)."""
@@ -107,7 +106,21 @@ class ReproduceConfig:
 
 
 def _thresholds(doc: dict, where: str, scenarios: list[str]) -> dict:
-    check_keys(doc, {"random_p", "thresholds", "tuned_thresholds"}, where, {"thresholds"})
+    check_keys(doc, {"random_p", "thresholds", "tuned_thresholds", "slew_price", "slew_tuned"}, where, {"thresholds"})
+    price = doc.get("slew_price", 2.0)
+    if isinstance(price, bool) or not isinstance(price, (int, float)) or not (price >= 0 and price < float("inf")):
+        raise ConfigError(f"{where}: slew_price must be a finite number >= 0, got {price!r}")
+    for scen, rules in (doc.get("slew_tuned") or {}).items():
+        if scen not in SCENARIOS:
+            raise ConfigError(f"{where}: slew_tuned has an unknown scenario {scen!r}")
+        check_keys(rules, {"greedy_nadir", "greedy_lateral", "greedy_radar", "greedy_window"}, f"{where}: slew_tuned.{scen}")
+        for name, spec in rules.items():
+            check_keys(spec, {"thresholds", "price"}, f"{where}: slew_tuned.{scen}.{name}", {"thresholds", "price"})
+            thr, pr = spec["thresholds"], spec["price"]
+            if not (isinstance(thr, list) and len(thr) == 3 and all(isinstance(x, int) and 0 <= x <= 1000 for x in thr)):
+                raise ConfigError(f"{where}: slew_tuned.{scen}.{name}.thresholds must be three integer SOC thresholds, got {thr!r}")
+            if isinstance(pr, bool) or not isinstance(pr, (int, float)) or not (0 <= pr < float("inf")):
+                raise ConfigError(f"{where}: slew_tuned.{scen}.{name}.price must be a finite number >= 0, got {pr!r}")
     p = _typed(doc.get("random_p", 0.2), (int, float), f"{where}: random_p")
     if not 0 <= p <= 1:
         raise ConfigError(f"{where}: random_p must be in [0, 1], got {p}")
@@ -125,11 +138,61 @@ def _thresholds(doc: dict, where: str, scenarios: list[str]) -> dict:
     return doc
 
 
+def _variant(doc: Any, where: str):
+    """The variant options of a config's ``variant:`` section (``None`` or ``{name: base}``: the base problem)."""
+    if doc is None:
+        return None
+    check_keys(doc, {"name", "cell", "rate", "cost"}, where, {"name"})
+    name = doc["name"]
+    opts = {k: v for k, v in doc.items() if k != "name"}
+    if name == "base":
+        if opts:
+            raise ConfigError(f"{where}: the base problem takes no variant options, got {sorted(opts)}")
+        return None
+    if name != "slew":
+        raise ConfigError(f"{where}: unknown variant {name!r}; expected 'base' or 'slew'")
+    from envs.slew import Slew
+
+    try:
+        return Slew(**opts)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def _agility(doc: Any, where: str) -> dict:
+    if doc is None:
+        return {}
+    check_keys(doc, {"rates", "costs", "days", "quick_days"}, where, {"rates", "costs"})
+    for key in ("rates", "costs"):
+        v = doc[key]
+        if not (isinstance(v, list) and v and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)):
+            raise ConfigError(f"{where}.{key}: expected a non-empty list of integers >= 0, got {v!r}")
+    for key in ("days", "quick_days"):
+        v = doc.get(key, 5)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"{where}.{key}: expected a positive integer, got {v!r}")
+    return {"rates": list(doc["rates"]), "costs": list(doc["costs"]), "days": doc.get("days", 5),
+            "quick_days": doc.get("quick_days", 2)}
+
+
 def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
-    """Load and validate a reproduce config (default ``configs/reproduce.yaml``)."""
+    """Load and validate a reproduce config (default ``configs/reproduce.yaml``).
+
+    ``extends: FILE`` (relative to the config) takes every key of ``FILE`` that the config does
+    not set itself (one level; so a variant's config shares the benchmark days of the base one).
+    """
     path = Path(path).resolve()
     doc = load_yaml(path)
-    top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned", "ablations"}
+    if "extends" in doc:
+        ref = doc.pop("extends")
+        if not isinstance(ref, str):
+            raise ConfigError(f"{path}: extends must name a config file, got {ref!r}")
+        parent = load_yaml(path.parent / ref)
+        if "extends" in parent:
+            raise ConfigError(f"{path.parent / ref}: a config named by 'extends' cannot extend another")
+        doc = {**parent, **doc}
+    top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned",
+           "ablations", "variant", "agility"}
     check_keys(doc, top, str(path), {"scenarios", "benchmark", "heuristics", "methods"})
     seed = _typed(doc.get("seed", 0), int, f"{path}: seed")
     scenarios = doc["scenarios"]
@@ -177,4 +240,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
     ablations = {}
     for name, ref in (doc.get("ablations") or {}).items():
         ablations[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else ref
-    return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods, learned, ablations)
+    variant = _variant(doc.get("variant"), f"{path}: variant")
+    agility = _agility(doc.get("agility"), f"{path}: agility")
+    return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods,
+                           learned, ablations, variant, agility)

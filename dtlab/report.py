@@ -36,6 +36,22 @@ def _fmt_delta(ours: float, paper: float | None) -> str:
     return "" if paper is None else f"{ours - paper:+.2f}"
 
 
+def variant_table_markdown(summary: dict[str, dict[str, dict]], methods: list[str], optimum: str) -> str:
+    """Percent of a variant's DP optimum on test days (mean ± sd over days, cells moved per day); no paper columns."""
+    scens = list(summary)
+    head = "| Method | " + " | ".join(f"{s}: % of {optimum} (mean ± sd) | {s}: cells moved / day" for s in scens) + " |"
+    lines = [head, "|---|" + "---:|" * (2 * len(scens))]
+    for m in methods:
+        cells = []
+        for s in scens:
+            r = summary[s].get(m)
+            cells += ["–", "–"] if r is None else [f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}", f"{r['cells_moved_mean']:.0f}"]
+        lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+    lines += ["", f"Mean ± sample standard deviation over test days, as percent of the {optimum}. (tuned): thresholds "
+              "and slew price fitted on training days to maximise reward. † beyond the paper."]
+    return "\n".join(lines) + "\n"
+
+
 def table3_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> str:
     """Table 3: mean percent of the DP optimum on test days (± std over days), ours vs paper."""
     scens = list(summary)
@@ -130,7 +146,8 @@ def write_csv(rows: list[dict], path: Path) -> Path:
     return path
 
 
-def bar_chart(summary: dict[str, dict[str, dict]], methods: list[str], path: Path, title: str) -> Path:
+def bar_chart(summary: dict[str, dict[str, dict]], methods: list[str], path: Path, title: str, paper: bool = True,
+              ylabel: str = "percent of DP optimum (test days)") -> Path:
     """Grouped bars of percent of optimum per method (error bars: sd over days), paper values as markers."""
     import matplotlib
 
@@ -147,10 +164,11 @@ def bar_chart(summary: dict[str, dict[str, dict]], methods: list[str], path: Pat
         sd = [summary[s][m]["pct_std"] if m in summary[s] else 0 for m in ms]
         pos = x + (i - (len(scens) - 1) / 2) * width
         ax.bar(pos, mean, width, yerr=sd, capsize=2, label=f"{s} (ours)")
-        paper = [TABLE3.get(m, {}).get(s, np.nan) for m in ms]
-        ax.scatter(pos, paper, marker="_", s=300, color="k", zorder=3, label="paper" if i == 0 else None)
+        if paper:
+            ref = [TABLE3.get(m, {}).get(s, np.nan) for m in ms]
+            ax.scatter(pos, ref, marker="_", s=300, color="k", zorder=3, label="paper" if i == 0 else None)
     ax.set_xticks(x, [display(m) for m in ms], rotation=30, ha="right")
-    ax.set_ylabel("percent of DP optimum (test days)")
+    ax.set_ylabel(ylabel)
     ax.set_ylim(0, 105)
     ax.set_title(title)
     ax.legend(loc="lower right", fontsize=8)

@@ -19,7 +19,14 @@ from tqdm.auto import tqdm
 from algos.heuristics import HEURISTIC_NAMES
 from algos.registry import method_names
 from dtlab.config import ConfigError, ReproduceConfig
-from dtlab.report import bar_chart, comparison_markdown, table2_markdown, table3_markdown, write_csv
+from dtlab.report import (
+    bar_chart,
+    comparison_markdown,
+    table2_markdown,
+    table3_markdown,
+    variant_table_markdown,
+    write_csv,
+)
 from dtlab.runner import evaluate_planner, make_planner, summarise
 from envs.benchmark import Benchmark
 
@@ -61,9 +68,10 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
         seed=cfg.seed,
         progress=progress,
         quick=quick,
+        variant=cfg.variant,
     )
     if name.startswith(("dqn", "ppo")):  # training curves of the collector-driven methods
-        from algos.deep import plot_curves
+        from dtlab.plots import plot_curves
 
         plot_curves(model_dir)
     return out
@@ -88,10 +96,10 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
             bar.set_postfix_str(f"{scen}:{m}")
             t0 = time.perf_counter()
             if m == "dp" or m in HEURISTIC_NAMES or m.endswith("_tuned"):
-                planner = make_planner(m, scen, cfg=cfg)
+                planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
             else:
                 planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress)
-            results = evaluate_planner(planner, test, cfg.battery)
+            results = evaluate_planner(planner, test, cfg.battery, cfg.variant)
             for r in results:
                 r.method = m
                 rows.append({"scenario": scen, **r.as_row()})
@@ -100,6 +108,8 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
             bar.update(1)
     bar.close()
     write_csv(rows, run_dir / "results.csv")
+    if cfg.variant is not None:
+        return _variant_report(cfg, run_dir, summary, timings, methods, quick, progress, echo)
     t3 = table3_markdown(summary, methods)
     t2 = table2_markdown(summary, methods)
     (run_dir / "table3.md").write_text("# Table 3: percent of the DP optimum (test days)\n\n" + t3)
@@ -117,6 +127,38 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     echo(t3)
     echo("Table 2 - percent of steps off / on each class on test days: ours (paper, difference)\n")
     echo(t2)
+    for f in figs:
+        echo(f"figure: {f}")
+    echo(f"run folder: {run_dir}")
+    return run_dir
+
+
+def _variant_report(cfg: ReproduceConfig, run_dir: Path, summary: dict, timings: dict, methods: list[str], quick: bool,
+                    progress: bool, echo) -> Path:
+    """Tables and figures of a variant's reproduction (no paper columns: the paper has no variants)."""
+    from algos.base import variant_name
+    from dtlab.agility import run_agility
+
+    name = variant_name(cfg.variant)
+    opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.__dict__.items())
+    optimum = f"{name} DP optimum"
+    table = variant_table_markdown(summary, methods, optimum)
+    (run_dir / "table.md").write_text(f"# Percent of the {optimum} ({opts}; test days)\n\n" + table)
+    bar_chart(summary, methods, run_dir / "percent_of_optimum.png",
+              f"Percent of the {optimum} ({opts})" + (" (quick)" if quick else ""), paper=False,
+              ylabel=f"percent of the {optimum} (test days)")
+    figs = run_agility(cfg, run_dir, quick, progress) if cfg.agility else []
+    agility = ""
+    if figs:
+        agility = (f"## Price of agility\n\n{(run_dir / 'agility.md').read_text()}\n"
+                   "![price of agility](agility.png)\n")
+    (run_dir / "report.md").write_text(
+        f"# dtlab reproduce, {name} variant ({opts}){' (quick)' if quick else ''}\n\n"
+        f"## Percent of the {optimum} on test days\n\n{table}\n![percent of optimum](percent_of_optimum.png)\n\n{agility}")
+    (run_dir / "summary.json").write_text(json.dumps({"variant": name, "options": dict(cfg.variant.__dict__),
+                                                      "summary": summary, "seconds": timings}, indent=2))
+    echo(f"\nPercent of the {optimum} on test days ({opts})\n")
+    echo(table)
     for f in figs:
         echo(f"figure: {f}")
     echo(f"run folder: {run_dir}")

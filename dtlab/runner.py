@@ -1,67 +1,50 @@
-"""Evaluate planners on days: the path every report and the CLI take.
+"""Planners by name with the configured thresholds, and the summaries every report prints.
 
-``evaluate_planner`` asks a planner for its action table on each day and replays it through the
-battery rule (:func:`algos.evaluate.replay`); the DP optimum of each day is computed once and
-cached on the :class:`~envs.tables.SceneTables` object.
+Evaluation itself is :func:`algos.evaluate.evaluate_days` (the one evaluation path); this module
+resolves a method name into a planner for a scenario and a variant, and summarises results.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from algos.base import DayInput, Planner
-from algos.dp import dp_optimum
-from algos.evaluate import DayResult, replay
+from algos.base import Planner
+from algos.evaluate import DayResult, evaluate_days
 from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
 from envs.battery import Battery
-from envs.tables import SceneTables
 
 
-def day_optimum(tables: SceneTables, battery: Battery) -> int:
-    """The DP optimum of a day from the battery's start SOC (cached on ``tables``)."""
-    key = ("dp_optimum", battery)
-    if key not in tables._cache:
-        tables._cache[key] = int(dp_optimum(tables.best_reward("disk"), battery)[battery.start_soc])
-    return tables._cache[key]
+def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False, variant: str = "base") -> dict[str, HeuristicRule]:
+    """Heuristic rules with the thresholds of ``heuristics`` (a validated heuristics.yaml) for ``scenario``.
 
-
-def evaluate_on_tables(
-    planner: Planner, tables: SceneTables, battery: Battery, day_seed: int = 0, scene=None, name: str = "day", split: str = ""
-) -> DayResult:
-    """Run ``planner`` on one day and return its :class:`DayResult`."""
-    day = DayInput(tables, battery, day_seed, scene, name)
-    action = planner.action_table(day)
-    total, mix = replay(action, tables.best_class[planner.capability], tables.rewards, battery)
-    return DayResult(planner.name, name, split, total, day_optimum(tables, battery), mix)
-
-
-def evaluate_planner(planner: Planner, days, battery: Battery) -> list[DayResult]:
-    """Run ``planner`` on benchmark days (objects with ``tables``, ``index``, ``name``, ``split`` and ``scene``)."""
-    out = []
-    for d in days:
-        scene = d.scene if planner.needs_scene else None
-        out.append(evaluate_on_tables(planner, d.tables, battery, d.index, scene, d.name, d.split))
-    return out
-
-
-def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False) -> dict[str, HeuristicRule]:
-    """Heuristic rules with the thresholds of ``heuristics`` (a validated heuristics.yaml) for ``scenario``."""
+    In the slew variant the ``slew_tuned`` block (thresholds and price) gives the tuned rules.
+    """
     rules = default_rules()
     rules["random"] = HeuristicRule("random", "random", "nadir", p=float(heuristics.get("random_p", 0.2)))
+    if variant == "slew" and tuned:
+        for name, spec in heuristics.get("slew_tuned", {}).get(scenario, {}).items():
+            rules[name] = replace(rules[name].with_thresholds(spec["thresholds"]), price=float(spec["price"]))
+        return rules
     block = heuristics.get("tuned_thresholds" if tuned else "thresholds", {}).get(scenario, {})
     for name, thr in block.items():
         rules[name] = rules[name].with_thresholds(thr)
+    if variant == "slew":
+        price = float(heuristics.get("slew_price", 2.0))
+        rules = {n: replace(r, price=price) for n, r in rules.items()}
     return rules
 
 
-def make_planner(method: str, scenario: str, model=None, cfg=None) -> Planner:
+def make_planner(method: str, scenario: str, model=None, cfg=None, variant=None) -> Planner:
     """A planner by name with the thresholds of ``cfg`` (default ``configs/reproduce.yaml``) for ``scenario``.
 
     Heuristics (and ``greedy_*_tuned``) take the calibrated thresholds of the scenario; learned
-    methods need ``model`` (a saved model file); ``dp`` needs nothing.
+    methods need ``model`` (a saved model file); ``dp`` needs nothing. ``variant``: ``None``
+    (base) or the variant's options (:class:`envs.slew.Slew`).
     """
-    from algos.planners import HeuristicPlanner
-    from algos.registry import get_planner, method_names
+    from algos.base import variant_name
+    from algos.registry import builtin_planner, get_planner, method_names
 
     if cfg is None:
         from dtlab.config import load_reproduce
@@ -70,12 +53,20 @@ def make_planner(method: str, scenario: str, model=None, cfg=None) -> Planner:
     tuned = method.endswith("_tuned")
     base = method[: -len("_tuned")] if tuned else method
     if base in HEURISTIC_NAMES and scenario in cfg.scenarios:
-        planner = HeuristicPlanner(rules_from_config(cfg.heuristics, scenario, tuned=tuned)[base])
+        if tuned and variant is not None and scenario not in cfg.heuristics.get("slew_tuned", {}):
+            raise ValueError(f"no tuned slew thresholds for {scenario!r} in the heuristics config (run `dtlab calibrate --variant slew`)")
+        rules = rules_from_config(cfg.heuristics, scenario, tuned=tuned, variant=variant_name(variant))
+        planner = builtin_planner(base, variant, rules)
         planner.name = method
         return planner
     if tuned:
         raise ValueError(f"unknown method {method!r}; expected one of {method_names()} (or greedy_*_tuned)")
-    return get_planner(method, model)
+    return get_planner(method, model, variant=variant)
+
+
+def evaluate_planner(planner: Planner, days, battery: Battery, variant=None) -> list[DayResult]:
+    """Evaluate ``planner`` on benchmark days (the one evaluation path, :func:`algos.evaluate.evaluate_days`)."""
+    return evaluate_days(planner, days, battery, variant=variant)
 
 
 def summarise(results: list[DayResult]) -> dict:
@@ -92,4 +83,5 @@ def summarise(results: list[DayResult]) -> dict:
         "pct_max": float(pct.max()) if len(pct) else float("nan"),
         "mix_mean": mix.mean(axis=0).tolist() if len(mix) else [float("nan")] * 4,
         "mix_pooled": pooled.tolist(),
+        "cells_moved_mean": float(np.mean([r.moved for r in results])) if results else 0.0,
     }

@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-scenes", nargs="+", default=None, metavar="FILE", help="validation scene files (with --train-scenes; none: keep the last model)")
     parser.add_argument("--reproduce-config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving battery, geometry and benchmark days")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from dtlab.cli import add_variant_arguments
+
+    add_variant_arguments(parser)
 
 
 def _scene_days(paths: list[str], geometry) -> list:
@@ -47,13 +50,17 @@ def _scene_days(paths: list[str], geometry) -> list:
     days = []
     for p in paths:
         scene = load_scene(p)
-        days.append(DayInput(compute_tables(scene, geometry), Battery(), 0, None, scene.name))
+        days.append(DayInput(compute_tables(scene, geometry), Battery(), 0, scene, scene.name))
     return days
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``dtlab train``; returns the exit status (errors raise ``ValueError`` with one line)."""
-    from algos.trainer import ConfigError, evaluate_days, fit, learner_names, mean_percent, split_config
+    from algos.evaluate import evaluate_days, mean_percent
+    from algos.registry import learner_names
+    from algos.schema import ConfigError
+    from algos.trainer import fit, split_config
+    from dtlab.cli import variant_from_args
     from dtlab.config import load_reproduce, load_yaml
     from envs.benchmark import Benchmark
 
@@ -74,6 +81,9 @@ def run(args: argparse.Namespace) -> int:
         if mcfg.get("quick") and (mcfg["quick"].get("trainer") or {}).get("max_seconds") is not None:
             mcfg["quick"] = {**mcfg["quick"], "trainer": {**mcfg["quick"]["trainer"], "max_seconds": float(args.budget_seconds)}}
     rcfg = load_reproduce(args.reproduce_config)
+    variant = variant_from_args(args, rcfg)
+    if args.seed is not None and args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
     seed = rcfg.seed if args.seed is None else int(args.seed)
     if args.val_scenes and not args.train_scenes:
         raise ConfigError("--val-scenes needs --train-scenes")
@@ -100,12 +110,13 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--resume: {out} has no checkpoint.pt")
     print(f"training {method} on {len(train)} days of the {source}, selecting on {len(val)} validation days -> {out}")
     planner, model_path = fit(method, mcfg, train, val, out, rcfg.battery, seed=seed, progress=not args.no_progress,
-                              resume=args.resume, quick=args.quick, scenario=args.scenario if not args.train_scenes else None)
+                              resume=args.resume, quick=args.quick, scenario=args.scenario if not args.train_scenes else None,
+                              variant=variant)
     summ = json.loads((out / "summary.json").read_text())
     line = f"{summ['iterations']} iterations, {summ['frames']} frames, {summ['seconds']:.1f} s (stopped by {summ['stopped_by']})"
     print(line)
     if val:
-        print(f"validation: {mean_percent(evaluate_days(planner, val, rcfg.battery)):.2f} % of the DP optimum "
+        print(f"validation: {mean_percent(evaluate_days(planner, val, rcfg.battery, variant=variant)):.2f} % of the DP optimum "
               f"(best at iteration {summ['best_iteration']})")
     print(f"model: {model_path}")
     return 0

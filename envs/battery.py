@@ -1,4 +1,4 @@
-"""The battery rule (DESIGN 2.3): integer state of charge in percent.
+"""The battery rule (docs/model.md): integer state of charge in percent.
 
 ``SOC`` lives in ``{0, ..., capacity}`` and starts at ``start_soc``. A sample is allowed only when
 ``SOC >= min_soc``. Each step ``SOC <- min(capacity, SOC - sample_cost * a + recharge)`` with

@@ -1,4 +1,4 @@
-"""Sensor geometry: the primary reach, the lookahead view, the lateral row and nadir (DESIGN 2.2).
+"""Sensor geometry: the primary reach, the lookahead view, the lateral row and nadir (docs/model.md).
 
 Offsets are ``(dt, dj)`` pairs relative to the nadir pixel ``(t, c)`` of step ``t`` on the ground
 track column ``c``: ``dt`` rows along track (positive = ahead), ``dj`` columns across track.

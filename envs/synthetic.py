@@ -1,6 +1,6 @@
 """Synthetic scenes: spatially correlated random fields thresholded to the paper's class shares.
 
-Real MODIS/GPM days cannot be downloaded here, so the embedded benchmark is synthetic (DESIGN 2.6).
+Real MODIS/GPM days cannot be downloaded here, so the embedded benchmark is synthetic (docs/model.md, docs/calibration.md).
 A day is made by filtering white Gaussian noise in the Fourier domain with a Gaussian or power-law
 spectrum (anisotropic: separate along-track and cross-track correlation lengths, in pixels), then
 cutting the field at its own quantiles so that the class shares match the scenario exactly: the

@@ -6,7 +6,7 @@ gathered from: the DP, the heuristics, Q-learning, BC and the torchrl env all re
 * ``best_class[cap]`` ``(T,) int8``: the highest class a sample with capability ``cap``
   (``nadir``/``lateral``/``disk``) can reach at step ``t``; ``-1`` when only no-data is in reach.
 * ``best_pixel[cap]`` ``(T,) int16``: index into :meth:`Geometry.offsets` of the pixel taken
-  (tie rule of DESIGN 2.2); ``-1`` when nothing can be sampled.
+  (the tie rule of docs/model.md); ``-1`` when nothing can be sampled.
 * ``primary_counts`` / ``lookahead_counts`` ``(T, 3) int16``: pixels of each class in the primary
   disk and in the lookahead view (no-data and off-scene pixels counted in neither).
 
@@ -173,7 +173,7 @@ class SceneTables:
         return self._cache["qbits"]
 
     def scene_features(self) -> np.ndarray:
-        """``(T, 12) float32``: the 12 SOC-free BC features (DESIGN 2.4) per step.
+        """``(T, 12) float32``: the 12 SOC-free BC features (docs/model.md) per step.
 
         Order: presence in the primary disk (3), presence in the lookahead (3), fraction in the
         primary disk (3), fraction in the lookahead (3). The full 13-vector prepends ``SOC / 100``.

@@ -1,4 +1,4 @@
-"""Networks and observation pre-processing of the deep learners (:mod:`algos.deep`).
+"""Networks and observation pre-processing of the deep learners (:mod:`algos.dqn`, :mod:`algos.ppo`).
 
 Every network here has the same *split* shape, so that a planner can evaluate it on all
 ``T * n_soc`` states of a day cheaply (``T`` up to 86,400 steps, ``n_soc = 101``)::
@@ -17,7 +17,7 @@ Observations
 ------------
 ``features`` input: the env's ``features`` key ``(..., 13) float32`` = ``[SOC / capacity, presence
 of each class in the primary disk (3), presence in the lookahead view (3), fraction of each class
-in the primary disk (3), fraction in the lookahead view (3)]`` (DESIGN 2.4).
+in the primary disk (3), fraction in the lookahead view (3)]`` (docs/model.md).
 
 ``image`` input: the env's ``soc`` key ``(..., 1)`` and the lookahead class image ``(..., 101, 201)
 uint8`` (row ``dt`` = steps ahead, column ``R_L + dj``; 255 outside the view / scene) turned into
@@ -101,6 +101,16 @@ class SplitHead(nn.Module):
 
     def forward(self, soc: torch.Tensor, emb: torch.Tensor) -> torch.Tensor:
         h = torch.relu(self.first(torch.cat([soc, emb], dim=-1)))
+        return self.rest(h)
+
+    @torch.no_grad()
+    def pairs(self, emb: torch.Tensor, soc: torch.Tensor) -> torch.Tensor:
+        """``(N, n_out)``: outputs at the pairs ``emb (N, E)``, ``soc (N,)``, computed exactly as
+        :meth:`table` computes each of its entries (so a policy acting on observations and its
+        action table agree to the bit)."""
+        W, b = self.first.weight, self.first.bias
+        A = torch.addmm(b, emb, W[:, 1:].T)
+        h = (A + soc[:, None] * W[:, 0]).clamp_(min=0)
         return self.rest(h)
 
     @torch.no_grad()

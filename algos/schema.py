@@ -1,0 +1,97 @@
+"""Config schemas: one error type, typed fields with defaults and bounds, and the trainer's options.
+
+Every config a user can write (method configs, ablation configs, the trainer section) is checked
+against a schema of :class:`Field` entries by :func:`check_section`: unknown keys, wrong types,
+non-finite numbers and out-of-range values are refused with one :class:`ConfigError` line naming
+the key (docs/learners.md lists the keys of every method).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+class ConfigError(ValueError):
+    """A config that breaks its schema (message: one line naming the key and the problem)."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One config key: its type(s), default, and optional choices / bounds.
+
+    ``kind`` is ``int``, ``float``, ``bool``, ``str``, ``list`` or ``dict``; ``float`` accepts ints;
+    ``int`` rejects bools. ``nullable`` admits ``None`` (YAML ``null``).
+    """
+
+    kind: type
+    default: Any = None
+    nullable: bool = False
+    choices: tuple | None = None
+    min: float | None = None
+    max: float | None = None
+    doc: str = ""
+
+
+def _type_ok(value: Any, kind: type) -> bool:
+    if kind is int:
+        return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if kind is float:
+        return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
+def check_section(given: dict | None, schema: dict[str, Field], where: str) -> dict:
+    """Validate ``given`` against ``schema`` and fill defaults; raises :class:`ConfigError` (one line)."""
+    given = {} if given is None else given
+    if not isinstance(given, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(given).__name__}")
+    unknown = sorted(set(given) - set(schema))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key {unknown[0]!r}; expected one of {sorted(schema)}")
+    out = {}
+    for key, f in schema.items():
+        v = given.get(key, copy.deepcopy(f.default))
+        if v is None:
+            if key in given and not f.nullable:
+                raise ConfigError(f"{where}.{key}: must not be null")
+            out[key] = None
+            continue
+        if not _type_ok(v, f.kind):
+            raise ConfigError(f"{where}.{key}: expected {f.kind.__name__}, got {type(v).__name__} ({v!r})")
+        if f.kind is float:
+            v = float(v)
+            if not math.isfinite(v):
+                raise ConfigError(f"{where}.{key}: must be a finite number, got {v}")
+        elif f.kind is int:
+            v = int(v)
+        if f.choices is not None and v not in f.choices:
+            raise ConfigError(f"{where}.{key}: {v!r} is not one of {list(f.choices)}")
+        if f.min is not None and v < f.min:
+            raise ConfigError(f"{where}.{key}: must be >= {f.min}, got {v}")
+        if f.max is not None and v > f.max:
+            raise ConfigError(f"{where}.{key}: must be <= {f.max}, got {v}")
+        out[key] = v
+    return out
+
+
+#: schema of the ``trainer:`` section of a method config
+TRAINER_FIELDS: dict[str, Field] = {
+    "max_iterations": Field(int, None, nullable=True, min=0, doc="stop after this many batches"),
+    "max_frames": Field(int, None, nullable=True, min=0, doc="stop after this many env frames"),
+    "max_seconds": Field(float, None, nullable=True, min=0, doc="stop after this much wall time (all sessions)"),
+    "eval_every": Field(int, 1, nullable=True, min=1, doc="evaluate on validation every N iterations"),
+    "eval_every_frames": Field(int, None, nullable=True, min=1, doc="... or every N frames"),
+    "eval_every_seconds": Field(float, None, nullable=True, min=0, doc="... or every S seconds"),
+    "checkpoint_every": Field(int, None, nullable=True, min=1, doc="checkpoint every N iterations (default: at each evaluation)"),
+    "log_every": Field(int, 1, min=1, doc="write a train row every N iterations"),
+    "select": Field(str, "best_val", choices=("best_val", "last"), doc="which planner becomes the model file"),
+    "tensorboard": Field(bool, True, doc="also log to TensorBoard when it is installed"),
+}
+
+#: top-level keys of a method config file
+METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description", "quick")

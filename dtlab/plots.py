@@ -1,0 +1,53 @@
+"""Plots of training runs (the curves of a run folder's ``metrics.csv``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Training curves of a run folder (its ``metrics.csv``) as a PNG; returns the PNG path.
+
+    Panels: validation percent of the DP optimum vs frames; training loss vs frames; reward per
+    step of the collected data (and ε for DQN). Default output: ``run_dir/curves.png``.
+    """
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    with (run_dir / "metrics.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+
+    def series(kind: str, key: str):
+        xs, ys = [], []
+        for r in rows:
+            if r.get("kind") == kind and r.get(key) not in (None, ""):
+                xs.append(float(r["frames"]))
+                ys.append(float(r[key]))
+        return xs, ys
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    x, y = series("val", "val_percent")
+    axes[0].plot(x, y, "o-")
+    axes[0].set(title="validation", xlabel="frames", ylabel="% of DP optimum")
+    x, y = series("train", "loss")
+    axes[1].plot(x, y)
+    axes[1].set(title="training loss", xlabel="frames", yscale="log" if y and min(y) > 0 else "linear")
+    x, y = series("train", "reward_per_step")
+    axes[2].plot(x, y, label="reward / step")
+    xe, ye = series("train", "epsilon")
+    if ye:
+        ax2 = axes[2].twinx()
+        ax2.plot(xe, ye, "r--", label="ε")
+        ax2.set_ylabel("ε")
+    axes[2].set(title="collected data", xlabel="frames")
+    fig.suptitle(run_dir.name)
+    fig.tight_layout()
+    out = Path(out) if out is not None else run_dir / "curves.png"
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out
