@@ -34,7 +34,7 @@ def test_demonstrations_are_the_dp_expert_and_balanced(days):
     b = Battery()
     tb = days[0]
     t, s, y = demonstrations(tb, b, 0.05, True, np.random.default_rng(0), ties="off")
-    A = solve_dp(tb.best_reward("disk"), b).action
+    A = solve_dp(tb.best_reward("disk"), b, values=True).action
     np.testing.assert_array_equal(y, A[t, s])  # ties: off is the DP table exactly
     assert (s >= b.min_soc).all() and (tb.best_class["disk"][t] >= 0).all()
     assert len(set(zip(t.tolist(), s.tolist()))) == len(t)  # each state at most once
@@ -46,7 +46,7 @@ def test_demonstrations_are_the_dp_expert_and_balanced(days):
         assert abs(counts[k] - expect) < 5 * np.sqrt(expect) + 1, (k, counts, expect)
     # soft / sample labels differ from the DP table only where both actions are optimal
     _, _, ys = demonstrations(tb, b, 0.05, True, np.random.default_rng(0), ties="soft")
-    sol = solve_dp(tb.best_reward("disk"), b)
+    sol = solve_dp(tb.best_reward("disk"), b, values=True)
     d_off = sol.value[t + 1, np.minimum(100, s + 1)]
     d_on = sol.best_reward[t] + sol.value[t + 1, np.minimum(100, s - 4)]
     np.testing.assert_array_equal(ys == 0.5, d_on == d_off)
@@ -58,7 +58,7 @@ def test_imitates_expert_on_held_out_states(days, trained):
     planner, _ = trained
     b = Battery()
     tb = days[2]
-    sol = solve_dp(tb.best_reward("disk"), b)
+    sol = solve_dp(tb.best_reward("disk"), b, values=True)
     s = np.arange(b.n_soc)
     d_off = sol.value[1:, np.minimum(100, s + 1)]
     d_on = sol.best_reward[:, None] + sol.value[1:, np.clip(s - 4, 0, 100)]

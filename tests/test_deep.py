@@ -15,9 +15,12 @@ import torch
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
 from algos.base import DayInput  # noqa: E402
-from algos.deep import DeepPlanner, METHODS, day_pooled_images, make_train_env  # noqa: E402
+from algos.deep_base import METHODS, DeepPlanner, day_pooled_images, make_train_env  # noqa: E402
 from algos.registry import get_planner, method_names  # noqa: E402
-from algos.trainer import TrainContext, evaluate_days, fit, make_learner, mean_percent  # noqa: E402
+from algos.base import TrainContext  # noqa: E402
+from algos.evaluate import evaluate_days, mean_percent  # noqa: E402
+from algos.registry import make_learner  # noqa: E402
+from algos.trainer import fit  # noqa: E402
 from envs.battery import Battery  # noqa: E402
 from envs.synthetic import generate_scene  # noqa: E402
 from envs.tables import compute_tables  # noqa: E402
@@ -171,7 +174,7 @@ def test_resume_continues(tmp_path, days):
 
 def test_image_planner_sees_the_env_image(days):
     """The planner's pooled image of step t is exactly the env observation at step t."""
-    from algos.deep_nets import pool_lookahead
+    from algos.nets import pool_lookahead
     from envs import make_env
 
     d = days[0]
@@ -201,7 +204,7 @@ def test_image_methods_train_and_plan(tmp_path, days):
 
 
 def test_plot_curves(tmp_path, days):
-    from algos.deep import plot_curves
+    from dtlab.plots import plot_curves
 
     fit("ppo_features", _cfg(4096, num_envs=16, steps_per_batch=64), [days[0]], [days[1]], tmp_path / "run", B, seed=0)
     png = plot_curves(tmp_path / "run")
@@ -220,9 +223,9 @@ def test_example_script_runs(tmp_path):
 
 def test_pool_steps_matches_pool_lookahead(days):
     """The numba pooled image (direct and box paths) equals pool_lookahead of the env image, any block."""
-    from algos.deep_features import pool_steps
-    from algos.deep_nets import pool_lookahead
-    from envs.make import build_pool
+    from envs.features import pool_steps
+    from algos.nets import pool_lookahead
+    from envs.pool import build_pool
 
     d = days[0]
     pool = build_pool([(d.scene, d.tables)], "disk")
@@ -239,7 +242,7 @@ def test_pool_steps_matches_pool_lookahead(days):
 
 def test_rich_features_definition_and_env_transform(days):
     """Rich columns follow their definition, and the training env's features carry them at (day, t)."""
-    from algos.deep_features import rich_features
+    from envs.features import rich_features
 
     d = days[0]
     rf = rich_features(d.tables)
@@ -263,7 +266,7 @@ def test_rich_features_definition_and_env_transform(days):
 def test_n_step_returns():
     from tensordict import TensorDict
 
-    from algos.deep import n_step_returns
+    from algos.dqn import n_step_returns
 
     Bn, T = 2, 6
     nxt = TensorDict({"obs": torch.arange(Bn * T).view(Bn, T, 1).float() + 1, "reward": torch.ones(Bn, T, 1),

@@ -60,12 +60,34 @@ def test_action_table_replay_gives_value(rng):
         assert np.array_equal(nxt, socs[1:])
 
 
-def test_value_only_and_numpy_dp_agree(rng):
-    battery = Battery()
+BATTERIES = [
+    Battery(),
+    Battery(capacity=50, sample_cost=3, recharge=2, min_soc=5, start_soc=50),  # recharge > 1, cost < min_soc
+    Battery(capacity=200, sample_cost=8, recharge=1, min_soc=7, start_soc=200),  # min_soc < cost
+    Battery(capacity=7, sample_cost=5, recharge=1, min_soc=6, start_soc=7),  # tiny: almost every state is boundary
+]
+
+
+@pytest.mark.parametrize("battery", BATTERIES)
+def test_value_only_tables_and_numpy_dp_agree(rng, battery):
     best = rng.choice([0, 1, 10, 100], size=3000)
-    sol = solve_dp(best, battery)
-    assert np.array_equal(dp_optimum(best, battery), sol.value[0])
-    assert np.array_equal(dp_numpy(best, battery), sol.value[0])
+    sol = solve_dp(best, battery, values=True)
+    ref = dp_numpy(best, battery)
+    assert np.array_equal(dp_optimum(best, battery), ref)
+    assert np.array_equal(sol.start_values, ref) and np.array_equal(sol.value[0], ref)
+    assert sol.action.dtype == np.int8 and solve_dp(best, battery).value is None
+    # the action table is the argmax of the value table (ties to off), step by step
+    V, A, b = sol.value.astype(np.int64), sol.action, battery
+    s = np.arange(b.n_soc)
+    off = V[1:, np.minimum(b.capacity, s + b.recharge)]
+    on = np.where(s >= b.min_soc, best[:, None] + V[1:, np.clip(s - b.sample_cost + b.recharge, 0, b.capacity)], -1)
+    assert np.array_equal(V[:-1], np.maximum(off, on))
+    assert np.array_equal(A, (on > off).astype(np.int8))
+
+
+def test_large_totals_use_int64(rng):
+    best = np.full(30_000, 1_000_000)  # totals beyond int32
+    assert dp_optimum(best)[100] == dp_numpy(best)[100] > 2**31
 
 
 def test_bad_input():

@@ -17,11 +17,12 @@ from torchrl.envs.transforms import ActionMask, RewardSum
 from torchrl.envs.utils import check_env_specs
 
 from algos.dp import solve_dp
-from algos.evaluate import replay
+from algos.base import DayInput
+from algos.evaluate import play_action_table
 from algos.heuristics import NEVER, default_rules, run_rule
 from envs import make_env
 from envs.battery import Battery
-from envs.make import OBSERVATION_KEYS
+from envs.world import BASE_OBSERVATIONS as OBSERVATION_KEYS
 from envs.scene import Scene
 from envs.synthetic import generate_scene
 from envs.tables import compute_tables
@@ -88,6 +89,10 @@ def reference(scene: Scene, t: int, soc: int):
 def test_world_core_and_envs_import_without_torchrl():
     code = "import sys, envs, envs.tables, envs.make, envs.gym_adapter; f = envs.make_env; assert 'torchrl' not in sys.modules, 'torchrl imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
+    # the world core itself is numpy + numba only (no torch at all)
+    code = ("import sys, envs.rules, envs.world, envs.slew, envs.pool, envs.make; "
+            "w = envs.make.make_world; assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
 
 
 # ---------------------------------------------------------------- specs
@@ -120,11 +125,9 @@ def test_rollout_values_lie_in_their_specs(tiny):
 
 
 # ---------------------------------------------------------------- exact agreement with the world model
-@pytest.mark.parametrize("backend", ["torch", "numba"])
-def test_observations_rewards_and_battery_match_plain_reference(tiny, backend):
+def test_observations_rewards_and_battery_match_plain_reference(tiny):
     B, H = 6, 60
-    env = make_env("cloud", batch_size=B, days=tiny, observations=OBSERVATION_KEYS, start_soc=(0, 12), horizon=H, seed=3,
-                   backend=backend)
+    env = make_env("cloud", batch_size=B, days=tiny, observations=OBSERVATION_KEYS, start_soc=(0, 12), horizon=H, seed=3)
     g = torch.Generator().manual_seed(0)
     td = env.reset()
     cases = set()  # which branches of the battery rule the random walk exercised
@@ -163,9 +166,8 @@ def _table_policy(table):
     return policy
 
 
-@pytest.mark.parametrize("backend", ["torch", "numba"])
-def test_dp_replay_equals_dp_optimum_on_every_day(days, backend):
-    env = make_env("cloud", mode="eval", days=days, observations=("day", "t", "soc_level"), backend=backend)
+def test_dp_replay_equals_dp_optimum_on_every_day(days):
+    env = make_env("cloud", mode="eval", days=days, observations=("day", "t", "soc_level"))
     sols = [solve_dp(tb.best_reward()) for _, tb in days]
     td = env.rollout(env.max_steps, _table_policy(env.pad_days([s.action for s in sols], 0)))
     assert td.shape == (3, max(tb.T for _, tb in days))
@@ -174,7 +176,7 @@ def test_dp_replay_equals_dp_optimum_on_every_day(days, backend):
     assert td["next", "terminated"][:, -1].all() and not td["next", "done"][:, :-1].any()
     # the sampling mix equals the shared replay's (a reward > 0 is a sample: rewards are 1/10/100)
     for d, ((_, tb), sol) in enumerate(zip(days, sols)):
-        _, mix = replay(sol.action, tb.best_class["disk"], tb.rewards, Battery())
+        _, mix, _ = play_action_table(sol.action, DayInput(tb, Battery()))
         r = td["next", "reward"][d, : tb.T, 0]
         assert [(r == v).sum().item() for v in (1, 10, 100)] == mix[1:].tolist()
 
@@ -217,23 +219,31 @@ def test_eval_mode_covers_every_day_once_from_full_charge(days):
         make_env("cloud", mode="eval", days=days, batch_size=4)
 
 
-def test_torch_and_numba_backends_give_identical_rollouts(tiny):
+def test_torchrl_env_is_the_world(tiny):
+    """The env adds nothing to the world: the same seed and actions give the same numbers."""
+    from envs.make import make_world
+
     kw = dict(batch_size=16, days=tiny, horizon=100, start_soc="random", seed=3, observations=OBSERVATION_KEYS)
-    out = {}
-    for backend in ("torch", "numba"):
-        env = make_env("cloud", backend=backend, **kw)
-        assert env.backend == backend
-        torch.manual_seed(0)  # the random policy draws from torch's global RNG
-        out[backend] = env.rollout(250, break_when_any_done=False)  # crosses two auto-resets per row
-    assert set(out["torch"].keys(True, True)) == set(out["numba"].keys(True, True))
-    assert (out["torch"] == out["numba"]).all()
-    assert make_env("cloud", days=tiny).backend == "numba"  # auto on CPU
+    env = make_env("cloud", **kw)
+    world = make_world("cloud", **kw)
+    td, obs = env.reset(), world.reset()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(250):  # crosses two auto-resets per row
+        a = torch.randint(0, 2, (16,), generator=g)
+        td["action"] = a
+        out, td = env.step_and_maybe_reset(td)
+        step = world.step(a.numpy())
+        for k, v in step.items():
+            assert np.array_equal(out["next", k].numpy(), v), k
+        done = step["done"][:, 0]
+        obs = world.reset(done) if done.any() else step
+        for k in OBSERVATION_KEYS:
+            assert np.array_equal(td[k].numpy(), obs[k]), k
 
 
 # ---------------------------------------------------------------- resets and seeding
-@pytest.mark.parametrize("backend", ["torch", "numba"])
-def test_partial_reset_only_resets_flagged_rows(tiny, backend):
-    env = make_env("cloud", batch_size=8, days=tiny, horizon=20, observations=("day", "t", "soc_level"), seed=5, backend=backend)
+def test_partial_reset_only_resets_flagged_rows(tiny):
+    env = make_env("cloud", batch_size=8, days=tiny, horizon=20, observations=("day", "t", "soc_level"), seed=5)
     td = env.reset()
     for _ in range(5):
         td["action"] = torch.ones(8, dtype=torch.long)
@@ -371,18 +381,15 @@ def test_bad_construction_gives_one_line_value_error(tiny, kw, msg):
     assert "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize("backend", ["torch", "numba"])
-def test_bad_input_other_cases(tiny, backend):
+def test_bad_input_other_cases(tiny):
     tables = [compute_tables(s) for s in tiny]
     with pytest.raises(ValueError, match="needs scenes"):
         make_env("cloud", days=tables, observations=("lookahead",))
     with pytest.raises(ValueError, match="unknown split"):
         make_env("cloud", split="holdout", quick=True)
-    with pytest.raises(ValueError, match="unknown backend"):
+    with pytest.raises(ValueError, match="unknown option 'backend'"):
         make_env("cloud", days=tables, backend="jax")
-    with pytest.raises(ValueError, match="CPU only"):
-        make_env("cloud", days=tables, backend="numba", device="meta")
-    env = make_env("cloud", batch_size=3, days=tables, backend=backend)
+    env = make_env("cloud", batch_size=3, days=tables)
     td = env.reset()
     for bad, msg in [(torch.tensor([0, 2, 1]), "out of range"), (torch.tensor([0, -1, 1]), "out of range"),
                      (torch.tensor([0.0, 1.0, 1.0]), "integer"), (torch.zeros(3, 2, dtype=torch.long), "one entry per row")]:

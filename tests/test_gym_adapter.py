@@ -108,5 +108,5 @@ def test_gym_bad_input(scenes):
     env = DynamicTargetingGym("storm", days=scenes)
     env.reset(seed=0)
     for bad in (2, -1, 0.5, "1", np.array([0, 1])):
-        with pytest.raises(ValueError, match="action must be 0"):
+        with pytest.raises(ValueError, match="action must be an integer in 0..1"):
             env.step(bad)

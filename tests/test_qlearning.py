@@ -8,7 +8,7 @@ import pytest
 
 from algos.base import DayInput
 from algos.dp import dp_optimum
-from algos.evaluate import replay
+from algos.evaluate import play_action_table
 from algos.qlearning import N_BITS, QTablePlanner, egreedy_episode, greedy_policy, sweep_day
 from algos.registry import get_planner
 from algos.trainer import evaluate_days, fit, mean_percent
@@ -83,7 +83,7 @@ def test_trained_on_one_day_approaches_optimum_on_that_day(days, tmp_path):
     day = days[0]
     b = Battery()
     planner, _ = fit("qlearning", {"params": {"alpha": 0.02, "sweeps": 3}}, [day], [], tmp_path, b)
-    total, _ = replay(planner.action_table(DayInput(day, b)), day.best_class["disk"], day.rewards, b)
+    total, _, _ = play_action_table(planner.action_table(DayInput(day, b)), DayInput(day, b))
     opt = int(dp_optimum(day.best_reward("disk"), b)[b.start_soc])
     assert total / opt > 0.95, total / opt
 

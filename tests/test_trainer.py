@@ -10,19 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algos.base import DayInput, Planner
-from algos.registry import get_planner
-from algos.trainer import (
-    ConfigError,
-    Learner,
-    TrainContext,
-    Trainer,
-    evaluate_days,
-    fit,
-    learner_names,
-    register_learner,
-    split_config,
-)
+from algos.base import DayInput, Learner, Planner, TrainContext
+from algos.evaluate import evaluate_days
+from algos.registry import get_planner, learner_names, register_learner
+from algos.schema import ConfigError
+from algos.trainer import Trainer, fit, split_config
 from envs.battery import Battery
 from envs.synthetic import generate_scene
 from envs.tables import compute_tables
@@ -86,7 +78,7 @@ class ToyLearner(Learner):
     def load_state_dict(self, state):
         self.pos, self.threshold = state["pos"], state["threshold"]
 
-    def load_planner(self, path):
+    def load_planner(self, path, variant=None):
         return ThresholdPlanner(json.loads(Path(path).read_text())["threshold"])
 
 
