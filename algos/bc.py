@@ -241,6 +241,10 @@ class BCPlanner(Planner):
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
 
         def build(blob: dict) -> "BCPlanner":
+            if blob.get("variant") == "slew":
+                from algos.slew_bc import SlewBCPlanner
+
+                return SlewBCPlanner.from_blob(blob)
             net = make_mlp(int(blob["n_in"]), blob["hidden"])
             net.load_state_dict(blob["state_dict"])
             st = blob["stochastic"] if stochastic is None else stochastic
@@ -268,6 +272,8 @@ BC_PARAMS: dict[str, Field] = {
     "stochastic": Field(bool, True, doc="act a ~ Bernoulli(p) (paper) or p >= 0.5"),
     "eval_seed": Field(int, 0, doc="key of the per-step uniforms of stochastic acting"),
     "threads": Field(int, 1, nullable=True, min=1, doc="torch threads for training and inference (null: torch's default)"),
+    "states_per_step": Field(int, 64, min=1, doc="slew variant: demonstration states (SOC, cell) per kept step"),
+    "slew_hidden": Field(list, [64, 64], doc="slew variant: hidden widths of the MLP (2 M logits out)"),
 }
 
 
@@ -373,4 +379,8 @@ class BCLearner(Learner):
 
 @register_learner("bc", params=BC_PARAMS)
 def _make_bc(params: dict, ctx: TrainContext) -> Learner:
+    if ctx.variant is not None:  # the slew variant: the cell and per-cell features, a move and a sample out
+        from algos.slew_bc import SlewBCLearner
+
+        return SlewBCLearner(params, ctx)
     return BCLearner(params, ctx)

@@ -296,13 +296,21 @@ class QTablePlanner(Planner):
         try:
             with np.load(path, allow_pickle=False) as z:
                 name = str(z["method"])
+                if name not in expect:
+                    raise ValueError(f"model file is for method {name!r}, expected one of {list(expect)}")
+                if not np.isfinite(z["Q"]).all():
+                    raise ValueError("the Q-table holds non-finite values")
+                if z["battery"].shape != (5,) or (z["N"] < 0).any():
+                    raise ValueError("battery must have 5 entries and visit counts must be >= 0")
+                if "variant" in z.files and str(z["variant"]) == "slew":
+                    from algos.slew_qlearning import SlewQTablePlanner
+
+                    return SlewQTablePlanner.from_npz(z, name)
                 Q, N, unv, bat, meta = z["Q"], z["N"], str(z["unvisited"]), z["battery"], json.loads(str(z["meta"]))
+                battery = Battery(*(int(x) for x in bat))
+                return cls(Q, N, battery, unv, name, meta)
         except Exception as exc:  # noqa: BLE001 - any unreadable file gets one clear line
-            raise ValueError(f"{path}: not a Q-learning model file ({type(exc).__name__}: {exc})") from None
-        if name not in expect:
-            raise ValueError(f"{path}: model file is for method {name!r}, expected one of {list(expect)}")
-        battery = Battery(*(int(x) for x in bat))
-        return cls(Q, N, battery, unv, name, meta)
+            raise ValueError(f"{path}: not a usable Q-learning model file ({type(exc).__name__}: {exc})") from None
 
 
 @register_learned("qlearning")
@@ -456,6 +464,10 @@ class SweepQLearner(_QBase):
 
 @register_learner("qlearning", params=SWEEP_PARAMS)
 def _make_sweep(params: dict, ctx: TrainContext) -> Learner:
+    if ctx.variant is not None:  # the slew variant: the state gains the pointing cell
+        from algos.slew_qlearning import SlewSweepQLearner
+
+        return SlewSweepQLearner(params, ctx)
     return SweepQLearner(params, ctx)
 
 
@@ -638,6 +650,8 @@ class EnvEGreedyQLearner(_QBase):
 
 @register_learner("qlearning_egreedy", params=EGREEDY_PARAMS)
 def _make_egreedy(params: dict, ctx: TrainContext) -> Learner:
+    if ctx.variant is not None:
+        raise ValueError("qlearning_egreedy plays the base problem only; use qlearning (the backward sweep) in the slew variant")
     if params["driver"] == "env":
         try:
             import envs.targeting_env  # noqa: F401  (the batched torchrl env)

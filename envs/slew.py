@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import ClassVar
 
 import numba as nb
 import numpy as np
@@ -45,6 +46,7 @@ class Slew:
         cost: SOC (percent) per cell moved, ``>= 0``.
     """
 
+    name: ClassVar[str] = "slew"
     cell: int = 9
     rate: int = 1
     cost: int = 1
@@ -331,7 +333,7 @@ def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, cap, cost, min_soc, ka
                 feats[i, 15 + m] = np.float32(0.0)
                 feats[i, 15 + M + m] = np.float32(0.0)
     if want_q:
-        qstate[i] = (s * P + p) * 64 + R16[row, 1]
+        qstate[i] = (R16[row, 1] * (cap + 1) + s) * P + p
     if want_m:
         for m in range(M):
             ok = target[p, m] >= 0
@@ -361,7 +363,7 @@ class SlewWorld(World):
     and the best class it will reach within the next ``R_L - R_P`` steps, each as
     ``(class + 1) / 3`` (0 = only no data or off the grid)]; ``cell_map`` ``(2, P) int8`` the best
     class of every cell now and ahead (``-1``: none); ``qstate`` ``()``
-    ``(SOC * P + cell) * 64 + qbits``; ``action_mask`` ``(2 M,) bool`` (move allowed, sample
+    ``(qbits * n_soc + SOC) * P + cell``; ``action_mask`` ``(2 M,) bool`` (move allowed, sample
     allowed, per move); ``day``; ``t``.
     Action: ``move * 2 + sample`` in ``0 .. 2 M - 1``.
 
@@ -476,6 +478,20 @@ class SlewWorld(World):
                              self.cell, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale, o["socf"][:, 0],
                              o["feats"], o["qstate"], o["mask"], o["ccls"], *self._flags())
         return self._pack(o, self.t, self.soc, self.cell)
+
+    def observe_at(self, day: np.ndarray, t: np.ndarray, soc: np.ndarray, cell: np.ndarray) -> dict[str, np.ndarray]:
+        """``features`` and ``action_mask`` of arbitrary states ``(day, t, soc, cell)`` (arrays of
+        length ``N``), exactly as a row in that state would observe them (the same kernel)."""
+        day, t, soc, cell = (np.ascontiguousarray(x, dtype=np.int64) for x in (day, t, soc, cell))
+        N = t.shape[0]
+        feats = np.empty((N, self.n_features), dtype=np.float32)
+        mask = np.empty((N, self.sg.n_actions), dtype=np.bool_)
+        target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale = self._args()
+        _slew_observe_kernel(self._R, self._R16, self.sg.n_cells, day * self.pool.stride, t, soc, cell, target, mdist,
+                             cap, cost, min_soc, kappa, sizes, cells, scale, np.empty(0, np.float32), feats,
+                             np.empty(0, np.int64), mask, np.empty((0, 2, self.sg.n_cells), np.int8), False, True, False,
+                             True, False)
+        return {"features": feats, "action_mask": mask}
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, self.sg.n_actions)

@@ -1,0 +1,275 @@
+"""Behavioural cloning of the slew DP expert: the cell and per-cell features in, a move and a sample out.
+
+Demonstrations (docs/slew.md). On every training day the exact slew DP
+(:func:`algos.dp.solve_slew_dp`) is solved once, keeping the values ``V[t + 1]`` of a random set of
+steps (``fraction`` of the steps, balanced across the best class in the primary disk as in
+:mod:`algos.bc`); at each kept step ``states_per_step`` random states ``(SOC, cell)`` with
+``SOC >= min_soc`` are demonstrations. For each, ``D(t, s, p, action)`` of every feasible action
+(``move * 2 + sample``) follows from the step rule (:func:`envs.rules.slew_step`) and ``V[t + 1]``;
+the label is the set of optimal actions, as a soft target (``ties: soft``, the default: uniform over
+the optimal actions) or the oracle's own choice (``ties: hard``: hold, then shorter moves, then off).
+
+Input: the slew world's ``features`` of the state (:class:`envs.slew.SlewWorld`: SOC, the cell, the
+12 base scene features, the class now and ahead of the cell each move leads to), computed by the
+world's own observation kernel (:meth:`envs.slew.SlewWorld.observe_at`). Network: an MLP of widths
+``hidden`` with ``2 M`` logits; loss: cross-entropy of the soft target against the softmax over the
+feasible actions (the world's ``action_mask``). Acting (:meth:`SlewBCPlanner.act`): the best
+feasible logit (``stochastic: false``, the default) or a draw from the masked softmax.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+import torch
+from torch import nn
+
+from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from algos.dp import slew_move_order, solve_slew_dp
+from algos.evaluate import day_input, eval_world
+from algos.model_file import read_model, write_model
+from algos.threads import torch_threads
+from envs.rules import slew_feasible, slew_step
+from envs.slew import Slew
+
+NEG = -1e9
+
+
+@nb.njit(cache=True)
+def _action_values(V_next, R_t, s, p, target, mdist, capacity, cost, recharge, min_soc, kappa, out):
+    """``out[c]`` = ``D(t, s, p, c)`` for every action code (``-inf``-like ``NEG`` where infeasible)."""
+    M = mdist.shape[0]
+    for m in range(M):
+        q = target[p, m]
+        for a in range(2):
+            c = 2 * m + a
+            if q < 0 or not slew_feasible(s, mdist[m], a, kappa, cost, min_soc):
+                out[c] = NEG
+                continue
+            s2, r, _on, _d = slew_step(s, mdist[m], a, R_t[q], capacity, cost, recharge, min_soc, kappa)
+            out[c] = r + V_next[q, s2]
+
+
+@nb.njit(cache=True)
+def _labels(V_keep, R, steps, kidx, socs, cells, target, mdist, order, capacity, cost, recharge, min_soc, kappa, soft):
+    """Soft (uniform over optimal actions) or hard (oracle tie order) targets ``(N, 2 M) float32``."""
+    N = steps.shape[0]
+    A = 2 * mdist.shape[0]
+    out = np.zeros((N, A), dtype=np.float32)
+    vals = np.empty(A, dtype=np.float64)
+    for n in range(N):
+        _action_values(V_keep[kidx[n]], R[steps[n]], socs[n], cells[n], target, mdist, capacity, cost, recharge, min_soc,
+                       kappa, vals)
+        best = vals.max()
+        if soft:
+            k = 0
+            for c in range(A):
+                if vals[c] == best:
+                    k += 1
+            for c in range(A):
+                if vals[c] == best:
+                    out[n, c] = 1.0 / k
+        else:
+            for j in range(order.shape[0]):  # the oracle's tie order: hold, shorter moves, off first
+                m = order[j]
+                if vals[2 * m] == best:
+                    out[n, 2 * m] = 1.0
+                    break
+                if vals[2 * m + 1] == best:
+                    out[n, 2 * m + 1] = 1.0
+                    break
+    return out
+
+
+def slew_demonstrations(day: DayInput, fraction: float, states_per_step: int, balance: bool, rng: np.random.Generator,
+                        soft: bool = True):
+    """``(t, soc, cell, target (N, 2 M))`` demonstrations of one day (module docstring)."""
+    sg, b = day.slew_geometry(), day.battery
+    T = day.T
+    cls = day.tables.best_class["disk"]
+    want = max(1, int(round(fraction * T)))
+    groups = [np.flatnonzero(cls == k) for k in range(3)]
+    if balance:
+        per = [min(len(g), max(1, want // 3)) if len(g) else 0 for g in groups]
+    else:
+        every = np.flatnonzero(cls >= 0)
+        groups, per = [every], [min(len(every), want)]
+    steps = np.sort(np.concatenate([rng.choice(g, size=k, replace=False) for g, k in zip(groups, per) if k] or
+                                   [np.zeros(0, np.int64)])).astype(np.int64)
+    keep = np.zeros(T, dtype=np.bool_)
+    keep[steps] = True
+    R = day.cell_rewards()
+    sol, V_keep = solve_slew_dp(R, sg, b, keep_t=keep)
+    del sol  # the action table is not needed here
+    # V_keep[j] holds V[t + 1] of the j-th kept step in decreasing t
+    order_desc = steps[::-1]
+    kpos = {int(t): j for j, t in enumerate(order_desc)}
+    t = np.repeat(steps, states_per_step)
+    kidx = np.array([kpos[int(x)] for x in t], dtype=np.int64)
+    soc = rng.integers(b.min_soc, b.capacity + 1, size=t.shape[0]).astype(np.int64)
+    cell = rng.integers(0, sg.n_cells, size=t.shape[0]).astype(np.int64)
+    tgt = _labels(V_keep, R, t, kidx, soc, cell, sg.move_target, sg.move_dist, slew_move_order(sg), b.capacity,
+                  b.sample_cost, b.recharge, b.min_soc, int(sg.slew.cost), soft)
+    return t, soc, cell, tgt
+
+
+def _mlp(n_in: int, hidden, n_out: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    d = n_in
+    for h in hidden:
+        layers += [nn.Linear(d, int(h)), nn.ReLU()]
+        d = int(h)
+    layers.append(nn.Linear(d, n_out))
+    return nn.Sequential(*layers)
+
+
+class SlewBCPlanner(Planner):
+    """The cloned slew policy: masked logits of the world's ``features`` (module docstring)."""
+
+    name = "bc"
+    variant = "slew"
+    observations = ("features", "action_mask")
+
+    def __init__(self, net: nn.Sequential, slew: Slew, capacity: int, min_soc: int, stochastic: bool = False,
+                 eval_seed: int = 0, meta: dict | None = None, threads: int | None = 1):
+        self.net = net.eval()
+        self.slew = slew
+        self.capacity, self.min_soc = int(capacity), int(min_soc)
+        self.stochastic, self.eval_seed = bool(stochastic), int(eval_seed)
+        self.meta, self.threads = dict(meta or {}), threads
+
+    def bind(self, days) -> None:
+        b = days[0].battery
+        if b.capacity != self.capacity or b.min_soc != self.min_soc or days[0].variant != self.slew:
+            raise ValueError(f"this slew BC model was trained for capacity {self.capacity}, min_soc {self.min_soc} and "
+                             f"{self.slew}; the days have {b.capacity} / {b.min_soc} / {days[0].variant}")
+        T = max(d.T for d in days) + 1
+        self._u = np.zeros((len(days), T))
+        for i, d in enumerate(days):
+            self._u[i, : d.T] = np.random.default_rng([self.eval_seed, int(d.day_seed) & 0xFFFFFFFF, 0xBC5]).random(d.T)
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        with torch_threads(self.threads):
+            z = self.net(torch.from_numpy(np.ascontiguousarray(obs["features"])))
+            z = z.masked_fill(~torch.from_numpy(np.ascontiguousarray(obs["action_mask"])), -torch.inf)
+            if not self.stochastic:
+                return z.argmax(dim=-1).numpy().astype(np.int64)
+            cdf = torch.softmax(z.double(), dim=-1).cumsum(dim=-1)
+            u = torch.from_numpy(self._u[obs["day"], obs["t"]])[:, None]
+            return torch.clamp((cdf < u).sum(dim=-1), max=z.shape[-1] - 1).numpy().astype(np.int64)
+
+    def save(self, path: str | Path) -> None:
+        lin = [m for m in self.net if isinstance(m, nn.Linear)]
+        blob = {"method": "bc", "variant": "slew", "slew": [self.slew.cell, self.slew.rate, self.slew.cost],
+                "state_dict": self.net.state_dict(), "n_in": lin[0].in_features,
+                "hidden": [m.out_features for m in lin[:-1]], "n_out": lin[-1].out_features, "capacity": self.capacity,
+                "min_soc": self.min_soc, "stochastic": self.stochastic, "eval_seed": self.eval_seed, "meta": self.meta}
+        write_model(blob, path)
+
+    @classmethod
+    def from_blob(cls, blob: dict) -> "SlewBCPlanner":
+        net = _mlp(int(blob["n_in"]), blob["hidden"], int(blob["n_out"]))
+        net.load_state_dict(blob["state_dict"])
+        return cls(net, Slew(*(int(x) for x in blob["slew"])), blob["capacity"], blob["min_soc"], blob["stochastic"],
+                   blob["eval_seed"], blob.get("meta"))
+
+
+class SlewBCLearner(Learner):
+    """Slew BC under the trainer loop: the data source is the demonstration set, in minibatches."""
+
+    name = "bc"
+    model_suffix = ".pt"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        p = self.p = dict(params)
+        self.ctx, self.battery, self.slew = ctx, ctx.battery, ctx.variant
+        self.sg = cached_slew_geometry(self.slew)
+        hidden = p["slew_hidden"]
+        if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
+            raise ValueError(f"bc.params.slew_hidden: expected a non-empty list of positive ints, got {hidden!r}")
+        if p["ties"] not in ("soft", "off"):
+            raise ValueError("bc in the slew variant takes ties 'soft' (uniform over optimal actions) or 'off' (the oracle's choice)")
+        t0 = time.perf_counter()
+        self.X, self.Y, self.M, self.stats = self._dataset()
+        self.dataset_s = time.perf_counter() - t0
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(ctx.seed)
+            self.net = _mlp(self.X.shape[1], hidden, self.sg.n_actions)
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
+        self.per_epoch = (self.X.shape[0] + p["batch_size"] - 1) // p["batch_size"]
+        self.total_batches = self.per_epoch * p["epochs"]
+        self.pos = 0
+
+    def _dataset(self):
+        p, b = self.p, self.battery
+        rng = np.random.default_rng([self.ctx.seed, 0x5B0C])
+        days = [day_input(d, b, i, variant=self.slew) for i, d in enumerate(self.ctx.train_days)]
+        world = eval_world(days, ("features", "action_mask"))
+        Xs, Ys, Ms = [], [], []
+        for i, d in enumerate(days):
+            t, soc, cell, tgt = slew_demonstrations(d, p["fraction"], p["states_per_step"], p["balance"], rng,
+                                                    soft=p["ties"] == "soft")
+            obs = world.observe_at(np.full_like(t, i), t, soc, cell)
+            Xs.append(obs["features"])
+            Ys.append(tgt)
+            Ms.append(obs["action_mask"])
+        X, Y, Mk = (torch.from_numpy(np.concatenate(a)) for a in (Xs, Ys, Ms))
+        if X.shape[0] == 0:
+            raise ValueError("bc: the demonstration set is empty (fraction too small)")
+        stats = {"demonstrations": int(X.shape[0]), "share_hold": float(Y[:, 2 * self.sg.hold : 2 * self.sg.hold + 2].sum() / len(Y)),
+                 "share_sample": float(Y[:, 1::2].sum() / len(Y))}
+        return X, Y, Mk, stats
+
+    def batches(self):
+        bs, n = self.p["batch_size"], self.X.shape[0]
+        k = self.pos
+        while k < self.total_batches:
+            epoch, j = divmod(k, self.per_epoch)
+            perm = torch.randperm(n, generator=torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch))
+            for jj in range(j, self.per_epoch):
+                yield {"unit": k, "epoch": epoch, "idx": perm[jj * bs : (jj + 1) * bs]}
+                k += 1
+
+    def update(self, batch) -> dict:
+        idx = batch["idx"]
+        self.net.train()
+        with torch_threads(self.p["threads"]):
+            z = self.net(self.X[idx]).masked_fill(~self.M[idx], NEG)
+            loss = -(self.Y[idx] * torch.log_softmax(z, dim=-1)).sum(dim=-1).mean()
+            self.opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.opt.step()
+        self.pos = batch["unit"] + 1
+        with torch.no_grad():
+            acc = (self.Y[idx].gather(1, z.argmax(dim=-1, keepdim=True)) > 0).float().mean()
+        return {"epoch": batch["epoch"], "loss": float(loss.detach()), "optimal_share": float(acc)}
+
+    def frames(self, batch) -> int:
+        return int(batch["idx"].numel())
+
+    def planner(self) -> SlewBCPlanner:
+        return SlewBCPlanner(copy.deepcopy(self.net).eval(), self.slew, self.battery.capacity, self.battery.min_soc,
+                             self.p["stochastic"], self.p["eval_seed"], meta={**self.p, "pos": self.pos, **self.stats},
+                             threads=self.p["threads"])
+
+    def state_dict(self) -> dict:
+        return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.opt.load_state_dict(state["opt"])
+        self.pos = int(state["pos"])
+
+    def summary(self) -> dict:
+        return {**self.stats, "dataset_s": round(self.dataset_s, 3), "minibatches_per_epoch": self.per_epoch}
+
+
+def load_slew_bc(path) -> SlewBCPlanner:
+    """Read a slew BC model file; ``ValueError`` (one line) for anything else."""
+    return read_model(path, ("bc",), "slew BC", SlewBCPlanner.from_blob)
+

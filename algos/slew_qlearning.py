@@ -1,0 +1,301 @@
+"""Backward-sweep Q-learning in the slew variant: the state gains the pointing cell (docs/slew.md).
+
+State ``(qbits[t], SOC, cell)`` (the 6 presence bits of the base problem, ``P`` cells; the world's
+``qstate`` observation is ``(qbits * n_soc + SOC) * P + cell``), actions the ``2 M`` codes
+``move * 2 + sample`` of the slew world; the Q-table is ``(64, n_soc, P, 2 M) float64``, one
+contiguous block per bit pattern. Transitions go through :func:`envs.rules.slew_step`.
+
+Sweep (Algorithm 3 in slew form, :func:`sweep_day_slew`): for ``t = T-1 .. 0``, for every SOC,
+every cell and every feasible action (the move leads to a cell and the battery allows it), one
+update of rule (2) towards ``r + gamma max_a' Q(s', a')`` over the actions feasible at ``s'``.
+The next-state maxima of step ``t`` are taken once, before its updates (the base sweep reads
+them as it goes; with ``2 M`` actions per state re-reading them would cost ``2 M`` times more).
+A step is ``n_soc * P * (2 M)`` updates (82 k at ``g = 9``, rate 1), so the configs train on the
+first ``first_n`` steps of each day. Every feasible state-action of a bit pattern is updated each
+time the pattern is swept, so the visit count of rule (2)'s ``1/n`` step size is one count per
+pattern (``counts``), and a state counts as visited once its pattern was swept.
+
+The greedy policy takes the best feasible action (ties: hold, then shorter moves, then off); at a
+bit pattern never seen in training it holds and samples iff the high class is in the disk.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+
+from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from algos.dp import slew_move_order
+from algos.evaluate import day_input
+from envs.battery import Battery
+from envs.rules import slew_feasible, slew_step
+from envs.slew import Slew
+
+N_BITS = 64
+
+
+@nb.njit(cache=True, parallel=True)
+def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, cost, recharge, min_soc, kappa, alpha,
+                   gamma, harmonic):  # fmt: skip
+    """Algorithm 3 in slew form over steps ``T-1 .. 0`` of one day, in place on ``Q`` ``(64, S, P, 2 M)``
+    and ``counts`` ``(64,)`` (sweeps of each bit pattern).
+
+    ``ccls`` ``(>= T, P) int8``: best class per cell and step. Returns ``(updates, mean |TD error|)``.
+    """
+    P, M = target.shape
+    S = capacity + 1
+    dmax = 0
+    for m in range(M):
+        dmax = max(dmax, mdist[m])
+    # the battery side of every (SOC, move length, sample) once: feasibility and successor SOC
+    feas = np.zeros((S, dmax + 1, 2), dtype=np.bool_)
+    succ = np.zeros((S, dmax + 1, 2), dtype=np.int64)  # successor when a sample is taken (a = 1) / off
+    for s in range(S):
+        for d in range(dmax + 1):
+            for a in range(2):
+                feas[s, d, a] = slew_feasible(s, d, a, kappa, cost, min_soc)
+                succ[s, d, a] = slew_step(s, d, a, 0, capacity, cost, recharge, min_soc, kappa)[0]
+    nmax = np.zeros((S, P), dtype=np.float64)
+    updates = 0
+    td_sum = 0.0
+    for t in range(T - 1, -1, -1):
+        last = t == T - 1
+        b = qbits[t]
+        if not last:  # max over the feasible actions of every next state (bits of step t + 1)
+            Qn = Q[qbits[t + 1]]
+            for s in nb.prange(S):
+                for p in range(P):
+                    best = -1e300
+                    row = Qn[s, p]
+                    for m in range(M):
+                        if target[p, m] < 0:
+                            continue
+                        d = mdist[m]
+                        if feas[s, d, 0] and row[2 * m] > best:
+                            best = row[2 * m]
+                        if feas[s, d, 1] and row[2 * m + 1] > best:
+                            best = row[2 * m + 1]
+                    nmax[s, p] = best  # (hold & off is always feasible, so best is finite)
+        counts[b] += 1
+        step = 1.0 / counts[b] if harmonic else alpha
+        Qb = Q[b]
+        for s in nb.prange(S):  # states of one step are independent: their targets read nmax only
+            for p in range(P):
+                row = Qb[s, p]
+                for m in range(M):
+                    q = target[p, m]
+                    if q < 0:
+                        continue
+                    d = mdist[m]
+                    k = ccls[t, q]
+                    for a in range(2):
+                        if not feas[s, d, a]:
+                            continue
+                        on = a == 1 and k >= 0
+                        r = rewards[k] if on else 0
+                        s2 = succ[s, d, 1 if on else 0]
+                        tv = float(r) if last else r + gamma * nmax[s2, q]
+                        dlt = tv - row[2 * m + a]
+                        row[2 * m + a] += step * dlt
+                        td_sum += abs(dlt)
+                        updates += 1
+    return updates, td_sum / max(updates, 1)
+
+
+@nb.njit(cache=True)
+def greedy_policy_slew(Q, counts, target, mdist, order, kappa, cost, min_soc):
+    """Per-state action code ``(64 * n_soc * P,) int8`` (index = the ``qstate`` observation) and
+    the visited mask (the state's bit pattern was swept)."""
+    NB, S, P, A = Q.shape
+    M = mdist.shape[0]
+    hold = M // 2
+    n = NB * S * P
+    pol = np.full(n, hold * 2, dtype=np.int8)
+    vis = np.zeros(n, dtype=np.bool_)
+    for b in range(NB):
+        for s in range(S):
+            for p in range(P):
+                i = (b * S + s) * P + p
+                if counts[b] > 0:
+                    vis[i] = True
+                    best = -1e300
+                    code = hold * 2
+                    for k in range(M):
+                        m = order[k]
+                        if target[p, m] < 0:
+                            continue
+                        for a in range(2):
+                            if slew_feasible(s, mdist[m], a, kappa, cost, min_soc) and Q[b, s, p, 2 * m + a] > best:
+                                best = Q[b, s, p, 2 * m + a]
+                                code = 2 * m + a
+                    pol[i] = code
+                elif (b & 4) and slew_feasible(s, 0, 1, kappa, cost, min_soc):
+                    pol[i] = hold * 2 + 1  # unseen pattern: hold, sample iff the high class is in the disk
+    return pol, vis
+
+
+@nb.njit(cache=True)
+def _play_policy(pol, qbits, ccls, rewards, T, P, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
+                 kappa):  # fmt: skip
+    """Play ``pol[(qbits[t] * n_soc + SOC) * P + cell]`` on one day through :func:`envs.rules.slew_step`."""
+    S = capacity + 1
+    s = start_soc
+    p = start_cell
+    total = 0
+    moved = 0
+    mix = np.zeros(4, dtype=np.int64)
+    for t in range(T):
+        code = pol[(qbits[t] * S + s) * P + p]
+        m = code >> 1
+        q = target[p, m]
+        d = mdist[m]
+        if q < 0:
+            q = p
+            d = 0
+        k = ccls[t, q]
+        s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc, kappa)
+        if dd == d:
+            p = q
+            moved += dd
+        if on:
+            total += got
+            mix[1 + k] += 1
+        else:
+            mix[0] += 1
+    return total, mix, moved
+
+
+class SlewQTablePlanner(Planner):
+    """Greedy policy of a slew Q-table: ``act = policy[qstate]`` (module docstring)."""
+
+    capability = "disk"
+    variant = "slew"
+    observations = ("qstate",)
+
+    def __init__(self, Q: np.ndarray, counts: np.ndarray, battery: Battery, slew: Slew, name: str = "qlearning",
+                 meta: dict | None = None):
+        self.slew = slew
+        self.sg = cached_slew_geometry(slew)
+        P, M = self.sg.n_cells, self.sg.n_moves
+        shape = (N_BITS, battery.n_soc, P, 2 * M)
+        if Q.shape != shape or counts.shape != (N_BITS,):
+            raise ValueError(f"slew Q-table must have shape {shape} and counts ({N_BITS},), got {Q.shape} / {counts.shape}")
+        self.Q = np.array(Q, dtype=np.float64)
+        self.counts = np.array(counts, dtype=np.int64)
+        self.battery, self.name, self.meta = battery, name, dict(meta or {})
+        b = battery
+        self.policy, self.visited = greedy_policy_slew(self.Q, self.counts, self.sg.move_target, self.sg.move_dist,
+                                                       slew_move_order(self.sg), int(slew.cost), b.sample_cost, b.min_soc)
+
+    def _check(self, day: DayInput) -> None:
+        b = day.battery
+        if b.n_soc != self.battery.n_soc or b.min_soc != self.battery.min_soc or day.variant != self.slew:
+            raise ValueError(f"this slew Q-table was trained for {self.battery.n_soc} SOC levels, min_soc "
+                             f"{self.battery.min_soc} and {self.slew}; the day has {b.n_soc} / {b.min_soc} / {day.variant}")
+
+    def play(self, day: DayInput):
+        self._check(day)
+        b, sg = day.battery, self.sg
+        total, mix, moved = _play_policy(self.policy, day.tables.qbits(), day.cell_classes(),
+                                         np.asarray(day.tables.rewards, np.int64), day.T, sg.n_cells, sg.move_target,
+                                         sg.move_dist, b.start_soc, sg.center, b.capacity, b.sample_cost, b.recharge,
+                                         b.min_soc, int(self.slew.cost))
+        return int(total), mix, int(moved)
+
+    def bind(self, days) -> None:
+        self._check(days[0])
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return self.policy[obs["qstate"]].astype(np.int64)
+
+    def save(self, path: str | Path) -> None:
+        """Write ``.npz``: Q, N, battery, slew options, training metadata."""
+        b = self.battery
+        buf = io.BytesIO()
+        np.savez(buf, method=np.asarray(self.name), variant=np.asarray("slew"), Q=self.Q, N=self.counts,
+                 slew=np.asarray([self.slew.cell, self.slew.rate, self.slew.cost]),
+                 battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
+                 meta=np.asarray(json.dumps(self.meta, default=str)))
+        Path(path).write_bytes(buf.getvalue())
+
+    @classmethod
+    def from_npz(cls, z, name: str) -> "SlewQTablePlanner":
+        """Build from an open ``.npz`` written by :meth:`save` (validation by the caller's ``ValueError``)."""
+        battery = Battery(*(int(x) for x in z["battery"]))
+        slew = Slew(*(int(x) for x in z["slew"]))
+        return cls(z["Q"], z["N"], battery, slew, name, json.loads(str(z["meta"])))
+
+
+class SlewSweepQLearner(Learner):
+    """Algorithm 3 in slew form under the trainer loop: one batch = one training day swept once
+    (per step size of ``alpha_grid``: the table is reset between candidates, best on validation)."""
+
+    name = "qlearning"
+    model_suffix = ".npz"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        self.p, self.ctx, self.battery, self.slew = dict(params), ctx, ctx.battery, ctx.variant
+        if self.p["mode"] != "pooled" or self.p["step_size"] not in ("constant", "1/n"):
+            raise ValueError("qlearning in the slew variant supports mode 'pooled' only")
+        self.days = [day_input(d, ctx.battery, i, variant=ctx.variant) for i, d in enumerate(ctx.train_days)]
+        if not self.days:
+            raise ValueError("qlearning: no training days")
+        self.sg = cached_slew_geometry(self.slew)
+        grid = self.p["alpha_grid"]
+        self.alphas = [float(a) for a in grid] if grid else [float(self.p["alpha"])]
+        self.harmonic = self.p["step_size"] == "1/n"
+        if self.harmonic:
+            self.alphas = [0.0]
+        n = len(self.days)
+        self.per_candidate = n * self.p["sweeps"]
+        self.total_batches = self.per_candidate * len(self.alphas)
+        self.Q = np.zeros((N_BITS, self.battery.n_soc, self.sg.n_cells, self.sg.n_actions))
+        self.N = np.zeros(N_BITS, dtype=np.int64)
+        self.pos, self.alpha = 0, self.alphas[0]
+
+    def batches(self):
+        n = len(self.days)
+        for k in range(self.pos, self.total_batches):
+            c, j = divmod(k, self.per_candidate)
+            yield {"unit": k, "candidate": c, "sweep": j // n, "day": j % n, "reset": j == 0}
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        self.alpha = self.alphas[batch["candidate"]]
+        if batch["reset"]:
+            self.Q[:] = 0.0
+            self.N[:] = 0
+        d = self.days[batch["day"]]
+        T = d.T if self.p["first_n"] is None else min(d.T, self.p["first_n"])
+        b, sg = self.battery, self.sg
+        upd, td = sweep_day_slew(self.Q, self.N, d.tables.qbits(), d.cell_classes(), np.asarray(d.tables.rewards, np.int64),
+                                 T, sg.move_target, sg.move_dist, b.capacity, b.sample_cost, b.recharge, b.min_soc,
+                                 int(self.slew.cost), self.alpha, self.p["gamma"], self.harmonic)
+        batch["frames"] = int(upd)
+        self.pos = batch["unit"] + 1
+        return {"day": batch["day"], "sweep": batch["sweep"], "alpha": self.alpha, "updates": upd, "mean_abs_td": td,
+                "update_s": time.perf_counter() - t0}
+
+    def frames(self, batch) -> int:
+        return int(batch.get("frames", 0))
+
+    def planner(self) -> SlewQTablePlanner:
+        return SlewQTablePlanner(self.Q, self.N, self.battery, self.slew, self.name,
+                                 meta={**self.p, "alpha": self.alpha, "pos": self.pos})
+
+    def state_dict(self) -> dict:
+        return {"Q": self.Q.copy(), "N": self.N.copy(), "pos": self.pos, "alpha": self.alpha}  # N: sweeps per pattern
+
+    def load_state_dict(self, state: dict) -> None:
+        self.Q = np.array(state["Q"], dtype=np.float64)
+        self.N = np.array(state["N"], dtype=np.int64)
+        self.pos, self.alpha = int(state["pos"]), float(state["alpha"])
+
+    def summary(self) -> dict:
+        pl = self.planner()
+        return {"visited_states": int(pl.visited.sum()), "states": int(pl.visited.size)}
