@@ -268,7 +268,7 @@ class SlewHeuristicPlanner(Planner):
 
 
 def tune_slew_rule(rule: HeuristicRule, days: Sequence[DayInput], grid=tuple(range(10, 101, 10)),
-                   prices=(0.5, 1.0, 2.0, 5.0), objective=None) -> tuple[HeuristicRule, float]:
+                   prices=(0.0, 0.25, 0.5, 1.0, 2.0, 5.0), objective=None) -> tuple[HeuristicRule, float]:
     """Fit thresholds ``(theta_0, theta_1)`` (``theta_0 >= theta_1``, ``theta_2 = min_soc``) and the
     slew price of a slew rule on ``days`` (training days); ``objective(totals)`` is maximised
     (default: mean total). Ties keep the first candidate in grid order."""

@@ -9,6 +9,7 @@ row per scenario, day and grid point), ``agility.md`` (the mean ratio per grid p
 
 from __future__ import annotations
 
+import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -19,21 +20,23 @@ from tqdm.auto import tqdm
 
 def _day_ratios(task):
     """Worker: ``[(rate, cost, slew optimum, base optimum), ...]`` of one day over the grid."""
-    day, battery, slew, rates, costs = task
+    (index, name, scene_path, tables_path), battery, slew, rates, costs = task
     from algos.base import DayInput, cached_slew_geometry
-    from algos.evaluate import day_optimum
     from algos.dp import slew_dp_optimum
+    from algos.evaluate import day_optimum
+    from envs.scene import load_scene
+    from envs.tables import SceneTables
 
-    base = DayInput(day.tables, battery, day.index, None, day.name)
-    opt = day_optimum(base)
-    di = DayInput(day.tables, battery, day.index, day.scene, day.name, slew)
+    tables, scene = SceneTables.load(tables_path), load_scene(scene_path)
+    opt = day_optimum(DayInput(tables, battery, index, None, name))
+    di = DayInput(tables, battery, index, scene, name, slew)
     R = di.cell_rewards()
     out = []
     for rate in rates:
         for cost in costs:
             sg = cached_slew_geometry(replace(slew, rate=int(rate), cost=int(cost)))
             out.append((int(rate), int(cost), slew_dp_optimum(R, sg, battery).optimum(), opt))
-    return day.name, out
+    return name, out
 
 
 def agility_rows(cfg, quick: bool = False, progress: bool = False, workers: int = 2) -> list[dict]:
@@ -46,12 +49,14 @@ def agility_rows(cfg, quick: bool = False, progress: bool = False, workers: int 
     for scen in cfg.scenarios:
         days = Benchmark(cfg.benchmark(scen, quick)).split("test")[:n]
         for d in days:
-            tasks.append((d, cfg.battery, cfg.variant, grid["rates"], grid["costs"]))
+            tasks.append(((d.index, d.name, d.scene_path, d.tables_path), cfg.battery, cfg.variant, grid["rates"],
+                          grid["costs"]))
             scen_of.append(scen)
     rows = []
     bar = tqdm(total=len(tasks), desc="price of agility", disable=not progress, leave=False)
     if workers > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # spawned workers: forking a process whose numba / torch threads are running is unsafe
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             results = []
             for r in pool.map(_day_ratios, tasks):
                 results.append(r)

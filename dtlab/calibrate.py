@@ -44,18 +44,61 @@ def calibrate(rules: dict[str, HeuristicRule], tables: list[SceneTables], batter
     return out
 
 
-def write_heuristics_yaml(result: dict[str, dict[str, dict]], path: str | Path, p_random: float = 0.2) -> Path:
-    """Write ``configs/heuristics.yaml`` from ``{scenario: calibrate(...)}``."""
+def calibrate_slew(rules: dict[str, HeuristicRule], days: list, scenario: str, progress: bool = True) -> dict[str, dict]:
+    """Slew forms of the greedy heuristics tuned on ``days`` (training ``DayInput`` of the slew
+    variant): thresholds and slew price maximising the mean percent of the slew DP optimum.
+    Returns ``{name: {"thresholds": [t0, t1, t2], "price": p}}``."""
+    from tqdm.auto import tqdm
+
+    from algos.evaluate import day_optimum
+    from algos.slew_heuristics import tune_slew_rule
+
+    opt = np.array([day_optimum(d) for d in days], dtype=np.float64)
+    out = {}
+    names = [n for n in HEURISTIC_NAMES if rules[n].kind != "random"]
+    for name in tqdm(names, desc=f"calibrating slew {scenario}", disable=not progress, leave=False):
+        tuned, _ = tune_slew_rule(rules[name], days, objective=lambda tot: float(np.mean(tot / opt)))
+        out[name] = {"thresholds": list(tuned.thresholds), "price": float(tuned.price)}
+    return out
+
+
+HEADER = (
+    "# Heuristic thresholds: SOC (percent) needed to sample class 0 / 1 / 2.\n"
+    "# 'thresholds' are the defaults, fitted on TRAINING days so each heuristic's percent of the DP\n"
+    "# optimum approaches the paper's Table 3 row; 'tuned_thresholds' maximise reward on the same\n"
+    "# training days (the *_tuned rows). 'slew_price' is the price (reward per percent SOC) the slew\n"
+    "# forms put on slewing; 'slew_tuned' holds their thresholds and price fitted on the training days\n"
+    "# of the slew variant. Written by `dtlab calibrate [--variant slew]`; edit by hand if you like.\n"
+)
+
+
+def write_slew_tuned(result: dict[str, dict[str, dict]], path: str | Path) -> Path:
+    """Add (or replace) the ``slew_tuned`` block of a heuristics file, keeping every other key."""
+    import os
+    import tempfile
+
     path = Path(path)
+    doc = yaml.safe_load(path.read_text()) if path.exists() else {}
+    doc = doc or {}
+    doc.setdefault("slew_price", 2.0)
+    doc["slew_tuned"] = {**(doc.get("slew_tuned") or {}), **result}
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    os.replace(tmp, path)
+    return path
+
+
+def write_heuristics_yaml(result: dict[str, dict[str, dict]], path: str | Path, p_random: float = 0.2) -> Path:
+    """Write ``configs/heuristics.yaml`` from ``{scenario: calibrate(...)}`` (keeps the slew blocks)."""
+    path = Path(path)
+    old = (yaml.safe_load(path.read_text()) or {}) if path.exists() else {}
     doc = {"random_p": p_random, "thresholds": {}, "tuned_thresholds": {}}
+    for key in ("slew_price", "slew_tuned"):
+        if key in old:
+            doc[key] = old[key]
     for scen, res in result.items():
         doc["thresholds"][scen] = {n: r["paper"] for n, r in res.items()}
         doc["tuned_thresholds"][scen] = {n: r["tuned"] for n, r in res.items()}
-    header = (
-        "# Heuristic thresholds: SOC (percent) needed to sample class 0 / 1 / 2.\n"
-        "# 'thresholds' are the defaults, fitted on TRAINING days so each heuristic's percent of the DP\n"
-        "# optimum approaches the paper's Table 3 row; 'tuned_thresholds' maximise reward on the same\n"
-        "# training days (the *_tuned rows). Written by `dtlab calibrate`; edit by hand if you like.\n"
-    )
-    path.write_text(header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    path.write_text(HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     return path

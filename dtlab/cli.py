@@ -211,6 +211,22 @@ def cmd_calibrate(args) -> int:
     from envs.benchmark import Benchmark
 
     cfg = load_reproduce(args.config)
+    variant = variant_from_args(args, cfg)
+    if variant is not None:
+        from algos.evaluate import day_input
+        from dtlab.calibrate import calibrate_slew, write_slew_tuned
+        from dtlab.runner import rules_from_config
+
+        result = {}
+        for scen in cfg.scenarios:
+            bench = Benchmark(cfg.benchmark(scen, args.quick), progress=True)
+            days = [day_input(d, cfg.battery, i, variant=variant) for i, d in enumerate(bench.split("train"))]
+            rules = rules_from_config(cfg.heuristics, scen, variant="slew")
+            result[scen] = calibrate_slew(rules, days, scen)
+        path = write_slew_tuned(result, args.out)
+        print(Path(path).read_text())
+        print(f"wrote {path}")
+        return 0
     result = {}
     for scen in cfg.scenarios:
         bench = Benchmark(cfg.benchmark(scen, args.quick), progress=True)
@@ -228,10 +244,18 @@ def cmd_bench(args) -> int:
     return 0
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with dtlab's error contract: one line ``dtlab: error: ...`` and exit status 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's hook
+        cmd = self.prog.split(" ", 1)[1] + ": " if " " in self.prog else ""
+        self.exit(2, f"dtlab: error: {cmd}{message.splitlines()[0] if message else 'bad arguments'} (see --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dtlab.config import DEFAULT_REPRODUCE
 
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="dtlab",
         description="Dynamic targeting lab: scenes, the DP oracle, heuristics and learned planners "
         "for Earth-observation satellites (reproduces Breitfeld et al.).",
@@ -305,6 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config")
     ca.add_argument("--out", default=str(Path(DEFAULT_REPRODUCE).parent / "heuristics.yaml"), help="heuristics file to write")
     ca.add_argument("--quick", action="store_true", help="calibrate on the quick benchmark")
+    add_variant_arguments(ca)
     ca.set_defaults(func=cmd_calibrate)
 
     be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, heuristics)", description="Time the hot paths against plain baselines measured in the same run.")

@@ -19,7 +19,8 @@ from torchrl.envs import EnvBase
 
 from envs.world import Spec, World
 
-_DTYPES = {"float32": torch.float32, "int64": torch.int64, "uint8": torch.uint8, "bool": torch.bool, "int16": torch.int16}
+_DTYPES = {"float32": torch.float32, "int64": torch.int64, "uint8": torch.uint8, "bool": torch.bool, "int16": torch.int16,
+           "int8": torch.int8}
 
 
 def torch_spec(spec: Spec, batch: tuple[int, ...], device):

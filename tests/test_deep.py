@@ -84,11 +84,13 @@ def test_methods_registered():
 @pytest.mark.parametrize("method,frames,params,loss_key", [
     ("dqn_features", 30_000, dict(num_envs=32, steps_per_batch=32, updates_per_batch=16, batch_size=512,
                                   eps_frames=10_000, learning_starts=2048, horizon=1000), "td_rel"),
-    ("ppo_features", 60_000, dict(num_envs=32, steps_per_batch=64, horizon=1000), "loss_critic"),
+    ("ppo_features", 60_000, dict(num_envs=32, steps_per_batch=64, horizon=1000, init_sample_prob=0.1,
+                                  entropy_coeff=0.001, lr=3e-3), "loss_critic"),
 ])
 def test_learns_on_tiny_scene(tmp_path, patch_days, method, frames, params, loss_key):
-    """The loss goes down (DQN: RMS TD error relative to |Q|; PPO: critic loss) and DQN's greedy policy's
-    share of the DP optimum goes up on a 3000-step scene whose optimum is far from 'always sample'."""
+    """The loss goes down (DQN: RMS TD error relative to |Q|; PPO: critic loss) and the greedy policy's
+    share of the DP optimum goes up on a 3000-step scene whose optimum is far from 'always sample'
+    (PPO starts from a policy that rarely samples: 0 % of the optimum)."""
     train, val = [patch_days[0]], [patch_days[1]]
     init = make_learner(method, params, TrainContext(train, val, B, seed=0)).planner()
     before = mean_percent(evaluate_days(init, val, B))
@@ -100,8 +102,8 @@ def test_learns_on_tiny_scene(tmp_path, patch_days, method, frames, params, loss
     assert np.mean(losses[-k:]) < np.mean(losses[:k])
     if method.startswith("dqn"):
         assert after > before + 10.0, (before, after)
-    else:  # PPO first settles on 'sample whenever allowed' and leaves it after ~250k frames (docs/deep.md)
-        assert after >= before - 1e-9, (before, after)
+    else:
+        assert after > max(90.0, before + 50.0), (before, after)
     assert all(float(r["masked_taken"]) == 0 for r in rows)
 
 

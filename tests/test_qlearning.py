@@ -172,15 +172,33 @@ def test_egreedy_kernel_matches_plain_python():
     np.testing.assert_allclose(Q, Qr, rtol=1e-12)
 
 
-def test_egreedy_through_env_equals_numba_run(tmp_path):
-    """ε = 0, one env row, one step per batch: the env-driven Algorithm 2 is the numba run exactly."""
-    pytest.importorskip("envs.targeting_env")
+def test_egreedy_through_env_applies_rule_2_to_what_the_env_did():
+    """ε = 0.5 through the torchrl env (one row, one step per batch): every transition the env
+    produced obeys the base rule on the day's tables, and the learner's table is rule (2) applied
+    to those transitions in order, written out in plain Python (non-zero: samples were taken)."""
+    from algos.base import TrainContext
+    from algos.registry import make_learner
+
     b = Battery()
-    day = compute_tables(generate_scene("cloud", T=300, seed=9))
-    common = {"epsilon": 0.0, "episodes": 1, "alpha": 0.4}
-    env_p, _ = fit("qlearning_egreedy", {"params": {**common, "driver": "env", "num_envs": 1, "steps_per_batch": 1,
-                                                    "horizon": None}, "trainer": {"eval_every": None}},
-                   [day], [], tmp_path / "env", b, scenario="cloud")
-    tab_p, _ = fit("qlearning_egreedy", {"params": {**common, "driver": "tables"}}, [day], [], tmp_path / "tab", b)
-    np.testing.assert_array_equal(env_p.N, tab_p.N)
-    np.testing.assert_allclose(env_p.Q, tab_p.Q, rtol=1e-6)
+    day = compute_tables(generate_scene("cloud", T=400, seed=9))
+    L = make_learner("qlearning_egreedy", {"epsilon": 0.5, "episodes": 1, "alpha": 0.4, "driver": "env", "num_envs": 1,
+                                           "steps_per_batch": 1, "horizon": None},
+                     TrainContext([day], [], b, seed=0, scenario="cloud"))
+    Qr = np.zeros((b.n_soc * N_BITS, 2))
+    samples = 0
+    for batch in L.batches():
+        td = batch["td"].reshape(-1)
+        s, a = int(td["qstate"][0]), int(td["action"][0])
+        nxt = td["next"]
+        r, s2, done = float(nxt["reward"][0, 0]), int(nxt["qstate"][0]), bool(nxt["terminated"][0, 0])
+        soc = s // N_BITS
+        sampled = a == 1 and soc >= b.min_soc and r > 0
+        samples += sampled
+        assert s2 // N_BITS == min(100, soc - 5 * sampled + 1)
+        assert r in ((1.0, 10.0, 100.0) if sampled else (0.0,))
+        fut = 0.0 if done else max(Qr[s2, 0], Qr[s2, 1] if s2 // N_BITS >= b.min_soc else -np.inf)
+        Qr[s, a] += 0.4 * (r + 0.99 * fut - Qr[s, a])
+        L.update(batch)
+    L.close()
+    assert samples > 10 and np.abs(Qr).sum() > 0
+    np.testing.assert_allclose(L.Q, Qr, rtol=1e-9, atol=1e-12)

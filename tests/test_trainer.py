@@ -178,12 +178,21 @@ def test_config_validation():
 
 
 def test_shipped_configs_are_valid():
+    """Every method config shipped under configs/ (all variants), and every reproduce config."""
     import yaml
 
-    root = Path(__file__).resolve().parents[1] / "configs" / "methods"
-    for name in ("qlearning", "qlearning_egreedy", "bc"):
-        cfg = yaml.safe_load((root / f"{name}.yaml").read_text())
-        split_config(name, cfg)
+    from dtlab.config import load_reproduce
+
+    root = Path(__file__).resolve().parents[1] / "configs"
+    files = sorted((root / "methods").rglob("*.yaml"))
+    assert len(files) >= 7
+    for f in files:
+        cfg = yaml.safe_load(f.read_text())
+        split_config(cfg["method"], cfg)
+    for f in sorted(root.glob("reproduce*.yaml")):
+        cfg = load_reproduce(f)
+        for name, mcfg in cfg.learned.items():
+            split_config(name, mcfg)
 
 
 def test_dp_goes_through_the_same_entry(days, tmp_path):

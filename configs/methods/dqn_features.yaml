@@ -1,4 +1,4 @@
-# Double DQN with 16-step returns on the rich 18-dim feature vector (beyond the paper: its future work). algos/deep.py.
+# Double DQN with 16-step returns on the rich 18-dim feature vector (beyond the paper: its future work). algos/dqn.py.
 method: dqn_features
 description: >-
   torchrl DQNLoss (double DQN, 16-step returns, smooth L1) with a SoftUpdate target network, a uniform
@@ -8,7 +8,7 @@ description: >-
   full day's (T x 101) action table takes about a second.
 params:
   hidden: [32, 32]
-  features: rich               # 13 BC features + 5 look-ahead distances/shares (algos/deep_features.py)
+  features: rich               # 13 BC features + 5 look-ahead distances/shares (envs/features.py)
   num_envs: 64
   steps_per_batch: 32          # 2048 frames per collected batch
   horizon: 2000

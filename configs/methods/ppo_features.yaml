@@ -1,4 +1,4 @@
-# PPO on the 13-dim BC feature vector (beyond the paper: its future work). algos/deep.py.
+# PPO on the 13-dim BC feature vector (beyond the paper: its future work). algos/ppo.py.
 method: ppo_features
 description: >-
   torchrl ClipPPOLoss (clip 0.2, entropy bonus 0.01, smooth-L1 critic) with GAE (gamma 0.995,
@@ -8,7 +8,7 @@ description: >-
   MLP 13-32-32.
 params:
   hidden: [32, 32]
-  features: rich               # 13 BC features + 5 look-ahead distances/shares (algos/deep_features.py)
+  features: rich               # 13 BC features + 5 look-ahead distances/shares (envs/features.py)
   num_envs: 64
   steps_per_batch: 64
   horizon: 2000
