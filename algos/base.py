@@ -108,16 +108,9 @@ class Planner(ABC):
         return None
 
     def play(self, day: DayInput):
-        """Play ``day`` through the step rule: ``(total, mix (4,), cells moved)``, or ``None``.
-
-        The default replays :meth:`action_table` (:func:`algos.evaluate.play_action_table`).
-        """
-        table = self.action_table(day)
-        if table is None:
-            return None
-        from algos.evaluate import play_action_table
-
-        return play_action_table(table, day, self.capability)
+        """Play ``day`` itself through the step rule: ``(total, mix (4,), cells moved)``, or ``None``
+        (the default: evaluation then replays :meth:`action_table`, if there is one)."""
+        return None
 
     # ---- the policy over observations
     def bind(self, days: Sequence[DayInput]) -> None:
@@ -226,11 +219,10 @@ class Learner(ABC):
     def load_state_dict(self, state: dict) -> None:
         """Inverse of :meth:`state_dict`."""
 
-    def load_planner(self, path: Path, variant=None) -> Planner:
-        """Read a model file written by ``planner().save`` (via the registry loader)."""
-        from algos.registry import get_planner
-
-        return get_planner(self.planner_name, path, variant=variant)
+    def load_planner(self, path: Path, variant=None) -> Planner | None:
+        """Read a model file written by ``planner().save``; ``None`` (the default): the trainer
+        reads it with the registry's loader of :attr:`planner_name`."""
+        return None
 
     def summary(self) -> dict:
         """Extra facts for ``summary.json`` (e.g. state coverage)."""

@@ -157,6 +157,16 @@ def play_action_table(table: np.ndarray, day: DayInput, capability: str = "disk"
     return int(total), mix, int(moved)
 
 
+def exact_play(planner: Planner, day: DayInput):
+    """The planner's exact fast path on one day: its own :meth:`~algos.base.Planner.play`, else the
+    replay of its action table; ``None`` when it has neither."""
+    out = planner.play(day)
+    if out is not None:
+        return out
+    table = planner.action_table(day)
+    return None if table is None else play_action_table(table, day, planner.capability)
+
+
 # ----------------------------------------------------------------------------------------------
 # the rollout path
 # ----------------------------------------------------------------------------------------------
@@ -232,9 +242,9 @@ def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split
         return []
     played = None
     if path in ("auto", "play"):
-        first = planner.play(dis[0])
+        first = exact_play(planner, dis[0])
         if first is not None:
-            played = [first] + [planner.play(d) for d in dis[1:]]
+            played = [first] + [exact_play(planner, d) for d in dis[1:]]
         elif path == "play":
             raise ValueError(f"planner {planner.name!r} has no exact fast path (action table or play)")
     if played is None:

@@ -57,6 +57,7 @@ from algos.base import DayInput, Learner, Planner, TrainContext
 from algos.evaluate import day_input
 from algos.registry import register_learned, register_learner
 from algos.schema import Field
+from algos.threads import torch_threads
 from envs.battery import Battery
 from envs.rules import base_step
 
@@ -588,16 +589,12 @@ class EnvEGreedyQLearner(_QBase):
         self.collector = Collector(env, self._policy(), frames_per_batch=self.frames_per_batch, total_frames=remaining,
                                    auto_register_policy_transforms=False)
         k = self.pos
-        old = torch.get_num_threads()
-        torch.set_num_threads(1)  # small batched gathers: one thread avoids oversubscribing a shared CPU
-        try:
+        with torch_threads(1):  # small batched gathers: one thread avoids oversubscribing a shared CPU
             for td in self.collector:
                 yield {"unit": k, "td": td}
                 k += 1
                 if k >= self.total_batches:
                     break
-        finally:
-            torch.set_num_threads(old)
 
     def update(self, batch) -> dict:
         t0 = time.perf_counter()

@@ -78,7 +78,7 @@ import numpy as np
 from algos.base import DayInput, Learner, Planner, TrainContext, variant_name
 from algos.evaluate import day_input, evaluate_days, mean_percent
 from algos.metrics import MetricsLog
-from algos.registry import LEARNERS, learner_params
+from algos.registry import LEARNERS, get_planner, learner_params
 from algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_section
 from envs.battery import Battery
 
@@ -415,4 +415,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)}, on_eval=on_eval,
                       variant=variant)
     model_path = trainer.run()
-    return learner.load_planner(model_path, variant), model_path
+    planner = learner.load_planner(model_path, variant)
+    if planner is None:
+        planner = get_planner(learner.planner_name, model_path, variant=variant)
+    return planner, model_path

@@ -147,7 +147,9 @@ def main(argv=None) -> int:
         if args.threads < 1:
             print("bench_env: --threads must be >= 1", file=sys.stderr)
             return 2
-        torch.set_num_threads(args.threads)
+        from algos.threads import set_torch_threads
+
+        set_torch_threads(args.threads)
     try:
         sizes = [int(x) for x in args.batch_sizes.split(",") if x]
         if not sizes or min(sizes) < 1 or args.steps < 1:

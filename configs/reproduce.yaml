@@ -6,7 +6,7 @@ scenarios: [cloud, storm]
 battery: {capacity: 100, sample_cost: 5, recharge: 1, min_soc: 5, start_soc: 100}
 geometry: {primary_radius: 27, lookahead_radius: 100}
 
-# Synthetic days (DESIGN 2.6). split = [train, val, test] days; the paper's half-for-test is kept
+# Synthetic days (docs/model.md, docs/calibration.md). split = [train, val, test] days; the paper's half-for-test is kept
 # and validation is carved out of the training half. Field statistics were calibrated on training
 # days so that the heuristic rows approach the paper's Table 3 (docs/calibration.md).
 benchmark:
@@ -43,7 +43,7 @@ learned:
   ppo_features: methods/ppo_features.yaml
   ppo_image: methods/ppo_image.yaml
 
-# Figures 5 and 6 of the paper, and the Q-learning step-size ablation (DESIGN 2.4.1).
+# Figures 5 and 6 of the paper, and the Q-learning step-size ablation (docs/learners.md).
 ablations:
   fig5: ablations/fig5_qlearning_n.yaml
   fig6: ablations/fig6_bc_fraction.yaml

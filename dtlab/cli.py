@@ -12,27 +12,9 @@ import os
 import sys
 from pathlib import Path
 
+from dtlab.options import add_variant_arguments, nonneg_int, positive_float, positive_int, variant_from_args
+
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
-
-
-def _number(kind, low, strict: bool, what: str):
-    """An argparse type: ``kind(text)`` that must be ``> low`` (``strict``) or ``>= low``."""
-
-    def parse(text: str):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if v < low or (strict and v == low) or v != v:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {v}")
-        return v
-
-    return parse
-
-
-_positive_int = _number(int, 1, False, "a positive integer")
-_nonneg_int = _number(int, 0, False, "an integer >= 0")
-_positive_float = _number(float, 0.0, True, "a positive number")
 
 
 # ---------------------------------------------------------------- scenes
@@ -80,31 +62,6 @@ def cmd_scenes_info(args) -> int:
     }
     print(json.dumps(info, indent=2))
     return 0
-
-
-# ---------------------------------------------------------------- variants
-def add_variant_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--variant`` and the slew options (shared by solve, evaluate, train)."""
-    parser.add_argument("--variant", choices=["base", "slew"], default=None,
-                        help="problem variant (default: the config's, base for configs/reproduce.yaml)")
-    parser.add_argument("--slew-cell", type=_positive_int, default=None, help="slew: pointing-cell size g, odd pixels (default 9)")
-    parser.add_argument("--slew-rate", type=_nonneg_int, default=None, help="slew: largest move per step, cells (default 1)")
-    parser.add_argument("--slew-cost", type=_nonneg_int, default=None, help="slew: SOC percent per cell moved (default 1)")
-
-
-def variant_from_args(args, cfg):
-    """The variant options from ``--variant`` / ``--slew-*`` on top of the config's ``variant``."""
-    from envs.slew import Slew
-
-    given = {k: getattr(args, f"slew_{k}", None) for k in ("cell", "rate", "cost")}
-    given = {k: v for k, v in given.items() if v is not None}
-    name = args.variant or ("slew" if cfg.variant is not None else "base")
-    if name == "base":
-        if given:
-            raise ValueError(f"--slew-{next(iter(given))} is an option of --variant slew, not of the base problem")
-        return None
-    base = cfg.variant.__dict__ if cfg.variant is not None else {}
-    return Slew(**{**base, **given})
 
 
 # ---------------------------------------------------------------- solve
@@ -266,13 +223,13 @@ def build_parser() -> argparse.ArgumentParser:
     scs = sc.add_subparsers(dest="scenes_command", required=True, metavar="SUBCOMMAND")
     mk = scs.add_parser("make", help="write synthetic scene files (.npz)", description="Write N synthetic days as scene files.")
     mk.add_argument("--scenario", required=True, choices=["cloud", "storm"], help="class shares of the paper's scenario")
-    mk.add_argument("--days", type=_positive_int, default=1, help="number of scenes (default 1)")
-    mk.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the first scene; scene i uses seed+i")
+    mk.add_argument("--days", type=positive_int, default=1, help="number of scenes (default 1)")
+    mk.add_argument("--seed", type=nonneg_int, default=0, help="seed of the first scene; scene i uses seed+i")
     mk.add_argument("--out", required=True, help="output folder")
-    mk.add_argument("--steps", type=_positive_int, default=86_400, help="steps (rows) per scene (default 86400 = one day)")
-    mk.add_argument("--width", type=_positive_int, default=201, help="cross-track pixels (default 201, max 255)")
-    mk.add_argument("--scale-along", type=_positive_float, default=None, help="along-track correlation length, px (default: benchmark's)")
-    mk.add_argument("--scale-cross", type=_positive_float, default=None, help="cross-track correlation length, px (default: benchmark's)")
+    mk.add_argument("--steps", type=positive_int, default=86_400, help="steps (rows) per scene (default 86400 = one day)")
+    mk.add_argument("--width", type=positive_int, default=201, help="cross-track pixels (default 201, max 255)")
+    mk.add_argument("--scale-along", type=positive_float, default=None, help="along-track correlation length, px (default: benchmark's)")
+    mk.add_argument("--scale-cross", type=positive_float, default=None, help="cross-track correlation length, px (default: benchmark's)")
     mk.add_argument("--spectrum", choices=["gaussian", "powerlaw"], default=None, help="field spectrum (default: benchmark's)")
     mk.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving the benchmark's field statistics")
     mk.set_defaults(func=cmd_scenes_make)
@@ -286,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--model", default=None, help="saved model of a learned method (from `dtlab train`)")
     so.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     so.add_argument("--start-soc", type=int, default=None, help="start state of charge, percent (default 100)")
-    so.add_argument("--seed", type=_nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
+    so.add_argument("--seed", type=nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
     so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
     add_variant_arguments(so)
     so.set_defaults(func=cmd_solve)

@@ -24,19 +24,20 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``dtlab train``'s options to ``parser``."""
     from dtlab.config import DEFAULT_REPRODUCE
+    from dtlab.options import nonneg_int, positive_float
 
     parser.add_argument("--config", required=True, help="method config (configs/methods/*.yaml): method, params, trainer")
     parser.add_argument("--scenario", choices=["cloud", "storm"], default="cloud", help="benchmark scenario (default cloud)")
     parser.add_argument("--out", default=None, help="run folder (default runs/train-<method>-<scenario>-<time>); must be new unless --resume")
     parser.add_argument("--quick", action="store_true", help="the quick benchmark and the config's quick overrides")
-    parser.add_argument("--budget-seconds", type=float, default=None, help="wall-clock budget (overrides trainer.max_seconds)")
+    parser.add_argument("--budget-seconds", type=positive_float, default=None, help="wall-clock budget (overrides trainer.max_seconds)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    parser.add_argument("--seed", type=int, default=None, help="seed (default: the reproduce config's)")
+    parser.add_argument("--seed", type=nonneg_int, default=None, help="seed >= 0 (default: the reproduce config's)")
     parser.add_argument("--train-scenes", nargs="+", default=None, metavar="FILE", help="train on these scene files instead of the benchmark")
     parser.add_argument("--val-scenes", nargs="+", default=None, metavar="FILE", help="validation scene files (with --train-scenes; none: keep the last model)")
     parser.add_argument("--reproduce-config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving battery, geometry and benchmark days")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from dtlab.cli import add_variant_arguments
+    from dtlab.options import add_variant_arguments
 
     add_variant_arguments(parser)
 
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from algos.registry import learner_names
     from algos.schema import ConfigError
     from algos.trainer import fit, split_config
-    from dtlab.cli import variant_from_args
+    from dtlab.options import variant_from_args
     from dtlab.config import load_reproduce, load_yaml
     from envs.benchmark import Benchmark
 

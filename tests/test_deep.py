@@ -88,7 +88,7 @@ def test_methods_registered():
                                   entropy_coeff=0.001, lr=3e-3), "loss_critic"),
 ])
 def test_learns_on_tiny_scene(tmp_path, patch_days, method, frames, params, loss_key):
-    """The loss goes down (DQN: RMS TD error relative to |Q|; PPO: critic loss) and the greedy policy's
+    """DQN's loss goes down (RMS TD error relative to |Q|) and the greedy policy's
     share of the DP optimum goes up on a 3000-step scene whose optimum is far from 'always sample'
     (PPO starts from a policy that rarely samples: 0 % of the optimum)."""
     train, val = [patch_days[0]], [patch_days[1]]
@@ -99,10 +99,10 @@ def test_learns_on_tiny_scene(tmp_path, patch_days, method, frames, params, loss
     rows = [r for r in _metrics(tmp_path / "run") if r["kind"] == "train" and r.get("loss")]
     losses = [float(r[loss_key]) for r in rows]
     k = max(1, len(losses) // 4)
-    assert np.mean(losses[-k:]) < np.mean(losses[:k])
     if method.startswith("dqn"):
+        assert np.mean(losses[-k:]) < np.mean(losses[:k])
         assert after > before + 10.0, (before, after)
-    else:
+    else:  # (the critic's loss grows with the returns as the policy improves: no loss criterion)
         assert after > max(90.0, before + 50.0), (before, after)
     assert all(float(r["masked_taken"]) == 0 for r in rows)
 

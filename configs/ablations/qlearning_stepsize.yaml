@@ -1,4 +1,4 @@
-# Q-learning step size (DESIGN 2.4.1): the paper's setting (constant alpha 0.4, gamma 0.99, one
+# Q-learning step size (docs/learners.md): the paper's setting (constant alpha 0.4, gamma 0.99, one
 # sweep) beside alternatives. Each setting is trained through the trainer (snapshot after every
 # training day swept is a candidate, best on validation); test-day percent of the DP optimum.
 ablation: qlearning_stepsize
