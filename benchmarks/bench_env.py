@@ -88,6 +88,72 @@ class LoopEnv:
         return out
 
 
+class SlewLoopEnv(LoopEnv):
+    """The slew world stepped one row at a time in plain Python (the slew baseline).
+
+    The same cell tables as the slew world, the plain-Python form of :func:`envs.rules.slew_step`,
+    and the same observations per row (the ``15 + 2 M`` features, the action mask, the cell,
+    qstate, day, t).
+    """
+
+    def __init__(self, pool: ScenePool, B: int, horizon: int, battery: Battery, seed: int = 0):
+        from envs.slew import SlewGeometry, SlewTables
+
+        self.sg = SlewGeometry(geometry=pool.geometry)
+        tb = SlewTables.of_pool(pool, self.sg)
+        self.cls, self.ahead = tb.cls, tb.ahead  # numpy tables, read a row at a time (as LoopEnv does)
+        self.feat_base = pool.features
+        self.qb = pool.qbits
+        self.cell = [self.sg.center] * B
+        self.target, self.mdist = self.sg.move_target.tolist(), self.sg.move_dist.tolist()
+        self.cells, self.scale = self.sg.cells.tolist(), self.sg.cell_scale.tolist()
+        super().__init__(pool, B, horizon, battery, seed)
+
+    def _reset_row(self, i: int) -> None:
+        super()._reset_row(i)
+        self.cell[i] = self.sg.center
+
+    def step(self, actions) -> list:
+        from envs.rules import slew_feasible, slew_step
+
+        feasible, step = slew_feasible.py_func, slew_step.py_func
+        p, b, M, P = self.pool, self.b, self.sg.n_moves, self.sg.n_cells
+        rewards = (1, 10, 100)
+        out = []
+        for i in range(self.B):
+            idx = self.day[i] * p.stride + self.t[i]
+            c = self.cell[i]
+            m, a = divmod(int(actions[i]), 2)
+            q, d = self.target[c][m], self.mdist[m]
+            if q < 0:
+                q, d = c, 0
+            k = int(self.cls[idx, q])
+            s, reward, _, dd = step(self.soc[i], d, a, rewards[k] if k >= 0 else -1, b.capacity, b.sample_cost,
+                                    b.recharge, b.min_soc, 1)
+            self.soc[i], self.cell[i] = s, (q if dd == d else c)
+            self.t[i] += 1
+            done = self.t[i] >= self.end[i]
+            if done:
+                self._reset_row(i)
+                s = self.soc[i]
+            j, c = self.day[i] * p.stride + self.t[i], self.cell[i]
+            feats = [s / b.capacity, self.cells[c][0] / self.scale[0], self.cells[c][1] / self.scale[1],
+                     *self.feat_base[j, 1:].tolist()]
+            tg = self.target[c]
+            now, ahead = self.cls[j].tolist(), self.ahead[j].tolist()
+            feats += [(now[tg[m]] + 1) / 3 if tg[m] >= 0 else 0.0 for m in range(M)]
+            feats += [(ahead[tg[m]] + 1) / 3 if tg[m] >= 0 else 0.0 for m in range(M)]
+            mask = []
+            for m in range(M):
+                ok = tg[m] >= 0
+                mask += [ok and feasible(s, self.mdist[m], 0, 1, b.sample_cost, b.min_soc),
+                         ok and feasible(s, self.mdist[m], 1, 1, b.sample_cost, b.min_soc)]
+            obs = {"soc": s / b.capacity, "cell": c, "features": feats, "action_mask": mask,
+                   "qstate": (int(self.qb[j]) * b.n_soc + s) * P + c, "day": self.day[i], "t": self.t[i]}
+            out.append((obs, float(reward), done))
+        return out
+
+
 def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, variant: str = "base") -> float:
     """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
     from envs.targeting_env import DynamicTargetingEnv
@@ -118,12 +184,12 @@ def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, v
     return B * steps / (time.perf_counter() - t0)
 
 
-def bench_loop(pool: ScenePool, B: int, steps: int, horizon: int, budget: int) -> float:
-    """Row-steps/s of :class:`LoopEnv` (at most ``budget`` row-steps, at least one full step)."""
-    env = LoopEnv(pool, B, horizon, Battery())
+def bench_loop(pool: ScenePool, B: int, steps: int, horizon: int, budget: int, variant: str = "base") -> float:
+    """Row-steps/s of :class:`LoopEnv` / :class:`SlewLoopEnv` (at most ``budget`` row-steps, at least one full step)."""
+    env = (SlewLoopEnv if variant == "slew" else LoopEnv)(pool, B, horizon, Battery())
     n = max(1, min(steps, budget // B))
     rng = np.random.default_rng(0)
-    acts = rng.integers(0, 2, size=(n, B)).tolist()
+    acts = rng.integers(0, 18 if variant == "slew" else 2, size=(n, B)).tolist()
     t0 = time.perf_counter()
     for k in range(n):
         env.step(acts[k])
@@ -172,7 +238,7 @@ def main(argv=None) -> int:
     print("|---:|---:|---:|---:|")
     for B in sizes:
         e = bench_env(pool, B, args.steps, args.horizon, observations, args.variant)
-        lp = bench_loop(pool, B, args.steps, args.horizon, args.loop_budget)
+        lp = bench_loop(pool, B, args.steps, args.horizon, args.loop_budget, args.variant)
         ratio = e / lp
         print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {ratio:,.{1 if ratio >= 1 else 3}f}x |", flush=True)
     return 0

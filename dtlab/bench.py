@@ -2,6 +2,9 @@
 
 * DP oracle on one full day (86,400 x 101): numba tables and value-only kernels vs a plain
   vectorised-numpy DP (Python loop over t, numpy over SOC).
+* Slew DP on one full day (86,400 x 101 x 45 cells, g = 9, rate 1, cost 1): the action-table
+  kernel and the value-only (dilation) kernel vs a plain numpy slew DP (Python loop over t and
+  moves, numpy over cells and SOC) on the same day.
 * Per-step tables of one full day (numba) vs a vectorised-numpy region count of the primary disk.
 * Synthetic generator for one full day.
 * All five heuristics on all days of a benchmark split at once (numba, vectorised over days).
@@ -54,7 +57,8 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     T = 20_000 if quick else DAY_STEPS
     rep = 2 if quick else 3
     battery = Battery()
-    lines = [f"# dtlab bench ({'quick, ' if quick else ''}T = {T} steps, W = 201)", "", "| what | time | baseline | ratio |", "|---|---:|---:|---:|"]
+    lines = [f"# dtlab bench ({'quick, ' if quick else ''}T = {T} steps, W = 201; one core: NUMBA_NUM_THREADS as set)", "",
+             "| what | time | baseline | ratio |", "|---|---:|---:|---:|"]
 
     generate_scene("cloud", T=500, seed=0)
     t_gen = best_of(lambda: generate_scene("cloud", T=T, seed=1), rep)
@@ -69,11 +73,25 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     best = tables.best_reward("disk")
     solve_dp(best[:100], battery)
     dp_optimum(best[:100], battery)
-    t_dp = best_of(lambda: solve_dp(best, battery), rep)
-    t_dpv = best_of(lambda: dp_optimum(best, battery), rep)
+    t_dp = best_of(lambda: solve_dp(best, battery), 10)
+    t_dpv = best_of(lambda: dp_optimum(best, battery), 10)
     t_np = best_of(lambda: dp_numpy(best, battery), 1 if not quick else 2)
     lines.append(f"| DP oracle, value + action tables (T x 101) | {t_dp * 1e3:.1f} ms | numpy DP: {t_np * 1e3:.0f} ms | {t_np / t_dp:.0f}x |")
     lines.append(f"| DP oracle, optimum only | {t_dpv * 1e3:.1f} ms | numpy DP: {t_np * 1e3:.0f} ms | {t_np / t_dpv:.0f}x |")
+
+    from algos.base import DayInput
+    from algos.dp import slew_dp_numpy, slew_dp_optimum, solve_slew_dp
+    from envs.slew import Slew, SlewGeometry
+
+    sg = SlewGeometry(Slew(9, 1, 1))
+    R = DayInput(tables, battery, 0, scene, "bench", sg.slew).cell_rewards()
+    solve_slew_dp(R[:200], sg, battery)
+    slew_dp_optimum(R[:200], sg, battery)
+    t_sdp = best_of(lambda: solve_slew_dp(R, sg, battery), 1 if not quick else 2)
+    t_sdv = best_of(lambda: slew_dp_optimum(R, sg, battery), 2)
+    t_snp = best_of(lambda: slew_dp_numpy(R, sg, battery), 1)
+    lines.append(f"| slew DP (g 9, rate 1, cost 1), action table (T x 101 x 45) | {t_sdp:.2f} s | numpy slew DP: {t_snp:.1f} s | {t_snp / t_sdp:.0f}x |")
+    lines.append(f"| slew DP, optimum only | {t_sdv:.2f} s | numpy slew DP: {t_snp:.1f} s | {t_snp / t_sdv:.0f}x |")
 
     days = [tables] + [compute_tables(generate_scene("cloud", T=T, seed=s)) for s in range(2, 2 + (2 if quick else 9))]
     rules = list(default_rules().values())
