@@ -57,7 +57,7 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     T = 20_000 if quick else DAY_STEPS
     rep = 2 if quick else 3
     battery = Battery()
-    lines = [f"# dtlab bench ({'quick, ' if quick else ''}T = {T} steps, W = 201; one core: NUMBA_NUM_THREADS as set)", "",
+    lines = [f"# dtlab bench ({'quick, ' if quick else ''}T = {T} steps, W = 201; the DP kernels run on one core)", "",
              "| what | time | baseline | ratio |", "|---|---:|---:|---:|"]
 
     generate_scene("cloud", T=500, seed=0)

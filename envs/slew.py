@@ -270,9 +270,9 @@ def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, width, loc, 
 
 
 @nb.njit(cache=True, nogil=True)
-def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act, target, mdist, cap, cost, recharge,
-                      min_soc, kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated, truncated,
-                      socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act, target, mdist, feas, cap, cost,
+                      recharge, min_soc, kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated,
+                      truncated, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
     """One step of every row of the slew world (the rule: :func:`envs.rules.slew_step`).
 
     ``L`` / ``L16``: each row's gathered record of step ``t + 1`` (int8 / int16 views),
@@ -304,12 +304,12 @@ def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act,
         done[i] = dn
         terminated[i] = dn and term[i]
         truncated[i] = dn and not term[i]
-        _slew_obs_row(i, i, s, p, L, L16, P, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale,
+        _slew_obs_row(i, i, s, p, L, L16, P, target, mdist, feas, cap, sizes, cells, scale,
                       socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale,
+def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, feas, cap, sizes, cells, scale,
                   socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
     M = mdist.shape[0]
     sf = np.float32(s) / np.float32(cap)
@@ -334,11 +334,12 @@ def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, cap, cost, min_soc, ka
                 feats[i, 15 + M + m] = np.float32(0.0)
     if want_q:
         qstate[i] = (R16[row, 1] * (cap + 1) + s) * P + p
-    if want_m:
+    if want_m:  # feasibility by (SOC, move length, sample) from the table of slew_feasible (SlewWorld.feas)
         for m in range(M):
             ok = target[p, m] >= 0
-            mask[i, 2 * m] = ok and slew_feasible(s, mdist[m], 0, kappa, cost, min_soc)
-            mask[i, 2 * m + 1] = ok and slew_feasible(s, mdist[m], 1, kappa, cost, min_soc)
+            d = mdist[m]
+            mask[i, 2 * m] = ok and feas[s, d, 0]
+            mask[i, 2 * m + 1] = ok and feas[s, d, 1]
     if want_c:
         for q in range(P):
             c = R[row, 16 + q]
@@ -347,10 +348,10 @@ def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, cap, cost, min_soc, ka
 
 
 @nb.njit(cache=True, nogil=True)
-def _slew_observe_kernel(R, R16, P, base, t, soc, cell, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale,
+def _slew_observe_kernel(R, R16, P, base, t, soc, cell, target, mdist, feas, cap, sizes, cells, scale,
                          socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
     for i in range(t.shape[0]):
-        _slew_obs_row(i, base[i] + t[i], soc[i], cell[i], R, R16, P, target, mdist, cap, cost, min_soc, kappa, sizes,
+        _slew_obs_row(i, base[i] + t[i], soc[i], cell[i], R, R16, P, target, mdist, feas, cap, sizes,
                       cells, scale, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c)
 
 
@@ -399,6 +400,11 @@ class SlewWorld(World):
         self._sizes = np.array([p] * 3 + [l_] * 3, dtype=np.float32)
         self.cell = np.full(self.B, self.sg.center, dtype=np.int64)
         self._want = {k: k in self.observations for k in SLEW_OBSERVATIONS}
+        b = self.battery
+        dmax = int(self.sg.move_dist.max())
+        #: (SOC, move length, sample) -> feasible, from the rule (envs.rules.slew_feasible)
+        self.feas = np.array([[[slew_feasible.py_func(s, d, a, self.slew.cost, b.sample_cost, b.min_soc) for a in (0, 1)]
+                               for d in range(dmax + 1)] for s in range(b.n_soc)], dtype=np.bool_)
 
     @property
     def n_features(self) -> int:
@@ -431,28 +437,27 @@ class SlewWorld(World):
 
     # ------------------------------------------------------------------ observe / step
     def _outputs(self) -> dict[str, np.ndarray]:
-        B, w, P = self.B, self._want, self.sg.n_cells
+        B, w, P, e = self.B, self._want, self.sg.n_cells, self._empty
         return {
-            "socf": np.empty((B if w["soc"] else 0, 1), dtype=np.float32),
-            "feats": np.empty((B if w["features"] else 0, self.n_features), dtype=np.float32),
-            "qstate": np.empty(B if w["qstate"] else 0, dtype=np.int64),
-            "mask": np.empty((B if w["action_mask"] else 0, self.sg.n_actions), dtype=np.bool_),
-            "ccls": np.empty((B if w["cell_map"] else 0, 2, P), dtype=np.int8),
+            "socf": e("soc", (B if w["soc"] else 0, 1), np.float32),
+            "feats": e("features", (B if w["features"] else 0, self.n_features), np.float32),
+            "qstate": e("qstate", (B if w["qstate"] else 0,), np.int64),
+            "mask": e("action_mask", (B if w["action_mask"] else 0, self.sg.n_actions), np.bool_),
+            "ccls": e("cell_map", (B if w["cell_map"] else 0, 2, P), np.int8),
         }
 
     def _args(self):
-        b, sg = self.battery, self.sg
-        return (sg.move_target, sg.move_dist, b.capacity, b.sample_cost, b.min_soc, self.slew.cost, self._sizes,
-                sg.cells, sg.cell_scale)
+        sg = self.sg
+        return sg.move_target, sg.move_dist, self.feas, self.battery.capacity, self._sizes, sg.cells, sg.cell_scale
 
     def _pack(self, o: dict, t: np.ndarray, soc: np.ndarray, cell: np.ndarray) -> dict[str, np.ndarray]:
         w, out = self._want, {}
         if w["soc"]:
             out["soc"] = o["socf"]
         if w["soc_level"]:
-            out["soc_level"] = soc.copy()
+            out["soc_level"] = self._copy("soc_level", soc)
         if w["cell"]:
-            out["cell"] = cell.copy()
+            out["cell"] = self._copy("cell", cell)
         if w["features"]:
             out["features"] = o["feats"]
         if w["cell_map"]:
@@ -462,9 +467,9 @@ class SlewWorld(World):
         if w["action_mask"]:
             out["action_mask"] = o["mask"]
         if w["day"]:
-            out["day"] = self.day.copy()
+            out["day"] = self._copy("day", self.day)
         if w["t"]:
-            out["t"] = t.copy()
+            out["t"] = self._copy("t", t)
         return out
 
     def _flags(self):
@@ -473,9 +478,9 @@ class SlewWorld(World):
 
     def observe(self) -> dict[str, np.ndarray]:
         o = self._outputs()
-        target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale = self._args()
+        target, mdist, feas, cap, sizes, cells, scale = self._args()
         _slew_observe_kernel(self._R, self._R16, self.sg.n_cells, self.day * self.pool.stride, self.t, self.soc,
-                             self.cell, target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale, o["socf"][:, 0],
+                             self.cell, target, mdist, feas, cap, sizes, cells, scale, o["socf"][:, 0],
                              o["feats"], o["qstate"], o["mask"], o["ccls"], *self._flags())
         return self._pack(o, self.t, self.soc, self.cell)
 
@@ -486,31 +491,31 @@ class SlewWorld(World):
         N = t.shape[0]
         feats = np.empty((N, self.n_features), dtype=np.float32)
         mask = np.empty((N, self.sg.n_actions), dtype=np.bool_)
-        target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale = self._args()
+        target, mdist, feas, cap, sizes, cells, scale = self._args()
         _slew_observe_kernel(self._R, self._R16, self.sg.n_cells, day * self.pool.stride, t, soc, cell, target, mdist,
-                             cap, cost, min_soc, kappa, sizes, cells, scale, np.empty(0, np.float32), feats,
+                             feas, cap, sizes, cells, scale, np.empty(0, np.float32), feats,
                              np.empty(0, np.int64), mask, np.empty((0, 2, self.sg.n_cells), np.int8), False, True, False,
                              True, False)
         return {"features": feats, "action_mask": mask}
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, self.sg.n_actions)
-        B, b = self.B, self.battery
+        B, b, e = self.B, self.battery, self._empty
         o = self._outputs()
-        t_out = np.empty(B, dtype=np.int64)
-        soc_out = np.empty(B, dtype=np.int64)
-        cell_out = np.empty(B, dtype=np.int64)
-        reward = np.empty((B, 1), dtype=np.float32)
-        done = np.empty((B, 1), dtype=np.bool_)
-        terminated = np.empty((B, 1), dtype=np.bool_)
-        truncated = np.empty((B, 1), dtype=np.bool_)
-        target, mdist, cap, cost, min_soc, kappa, sizes, cells, scale = self._args()
+        t_out = e("state_t", (B,), np.int64)
+        soc_out = e("state_soc", (B,), np.int64)
+        cell_out = e("state_cell", (B,), np.int64)
+        reward = e("reward", (B, 1), np.float32)
+        done = e("done", (B, 1), np.bool_)
+        terminated = e("terminated", (B, 1), np.bool_)
+        truncated = e("truncated", (B, 1), np.bool_)
+        target, mdist, feas, cap, sizes, cells, scale = self._args()
         P = self.sg.n_cells
         _slew_gather_kernel(self._R, self._R64, P, self.day * self.pool.stride, self.t, end, self.cell, a, target,
                             self._width, self._loc, self._loc_cls)
         _slew_step_kernel(self._loc8, self._loc16, self._loc_cls, P, self._rewards,
-                          self.t, end, self.soc, self.cell, self.term, a, target, mdist, cap, cost, b.recharge, min_soc,
-                          kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward[:, 0], done[:, 0],
+                          self.t, end, self.soc, self.cell, self.term, a, target, mdist, feas, cap, b.sample_cost,
+                          b.recharge, b.min_soc, self.slew.cost, sizes, cells, scale, t_out, soc_out, cell_out, reward[:, 0], done[:, 0],
                           terminated[:, 0], truncated[:, 0], o["socf"][:, 0], o["feats"], o["qstate"], o["mask"],
                           o["ccls"], *self._flags())  # fmt: skip
         self.t, self.soc, self.cell = t_out, soc_out, cell_out

@@ -66,6 +66,33 @@ class Spec:
     n: int = 0
 
 
+class Recycler:
+    """Output arrays, handed out fresh and taken back once nobody else holds them.
+
+    Every step returns new arrays (a caller may keep them, e.g. a collector's batch), but
+    allocating megabytes of new memory per step costs a page fault per 4 kB. An array whose only
+    remaining reference is this pool's (``sys.getrefcount``) is handed out again instead; one still
+    referenced anywhere (a tensor made with ``torch.from_numpy`` keeps its array alive) never is.
+    """
+
+    def __init__(self, keep: int = 4):
+        self.keep = keep
+        self.pools: dict = {}
+
+    def empty(self, key, shape, dtype) -> np.ndarray:
+        """An array of ``shape`` and ``dtype`` that no caller holds (contents undefined)."""
+        import sys
+
+        pool = self.pools.setdefault((key, tuple(shape), np.dtype(dtype).str), [])
+        for a in pool:
+            if sys.getrefcount(a) <= 3:  # the pool's list, the loop variable, getrefcount's argument
+                return a
+        a = np.empty(shape, dtype=dtype)
+        if len(pool) < self.keep:
+            pool.append(a)
+        return a
+
+
 def batch_rows(batch_size, default: int) -> int:
     """``B`` from an int, ``[B]``, ``(B,)`` or ``None`` (-> ``default``); ``ValueError`` otherwise."""
     if batch_size is None:
@@ -141,6 +168,16 @@ class World(ABC):
         self.term = np.ones(B, dtype=np.bool_)
         self.soc = np.full(B * self.n_agents, self.battery.start_soc, dtype=np.int64)
         self.rng = np.random.default_rng(check_seed(seed))
+        self._rc = Recycler()
+
+    def _empty(self, key: str, shape, dtype) -> np.ndarray:
+        """A fresh-or-recycled output array (see :class:`Recycler`)."""
+        return self._rc.empty(key, shape, dtype)
+
+    def _copy(self, key: str, a: np.ndarray) -> np.ndarray:
+        out = self._rc.empty(key, a.shape, a.dtype)
+        np.copyto(out, a)
+        return out
 
     # ------------------------------------------------------------------ seeding and resets
     def seed(self, seed: int | None) -> None:
@@ -421,12 +458,12 @@ class BaseWorld(World):
 
     # ------------------------------------------------------------------ observe / step
     def _outputs(self) -> dict[str, np.ndarray]:
-        B, w = self.B, self._want
+        B, w, e = self.B, self._want, self._empty
         return {
-            "socf": np.empty((B if w["soc"] else 0, 1), dtype=np.float32),
-            "feats": np.empty((B if w["features"] else 0, 13), dtype=np.float32),
-            "qstate": np.empty(B if w["qstate"] else 0, dtype=np.int64),
-            "mask": np.empty((B if w["action_mask"] else 0, 2), dtype=np.bool_),
+            "socf": e("soc", (B if w["soc"] else 0, 1), np.float32),
+            "feats": e("features", (B if w["features"] else 0, 13), np.float32),
+            "qstate": e("qstate", (B if w["qstate"] else 0,), np.int64),
+            "mask": e("action_mask", (B if w["action_mask"] else 0, 2), np.bool_),
         }
 
     def _pack(self, o: dict, t: np.ndarray, soc: np.ndarray) -> dict[str, np.ndarray]:
@@ -434,7 +471,7 @@ class BaseWorld(World):
         if w["soc"]:
             out["soc"] = o["socf"]
         if w["soc_level"]:
-            out["soc_level"] = soc.copy()
+            out["soc_level"] = self._copy("soc_level", soc)
         if w["features"]:
             out["features"] = o["feats"]
         if w["qstate"]:
@@ -444,9 +481,9 @@ class BaseWorld(World):
         if w["action_mask"]:
             out["action_mask"] = o["mask"]
         if w["day"]:
-            out["day"] = self.day.copy()
+            out["day"] = self._copy("day", self.day)
         if w["t"]:
-            out["t"] = t.copy()
+            out["t"] = self._copy("t", t)
         return out
 
     def observe(self) -> dict[str, np.ndarray]:
@@ -458,14 +495,14 @@ class BaseWorld(World):
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, 2)
-        B, w, b = self.B, self._want, self.battery
+        B, w, b, e = self.B, self._want, self.battery, self._empty
         o = self._outputs()
-        t_out = np.empty(B, dtype=np.int64)
-        soc_out = np.empty(B, dtype=np.int64)
-        reward = np.empty((B, 1), dtype=np.float32)
-        done = np.empty((B, 1), dtype=np.bool_)
-        terminated = np.empty((B, 1), dtype=np.bool_)
-        truncated = np.empty((B, 1), dtype=np.bool_)
+        t_out = e("state_t", (B,), np.int64)
+        soc_out = e("state_soc", (B,), np.int64)
+        reward = e("reward", (B, 1), np.float32)
+        done = e("done", (B, 1), np.bool_)
+        terminated = e("terminated", (B, 1), np.bool_)
+        truncated = e("truncated", (B, 1), np.bool_)
         _gather_kernel(self._rec64, self.day * self.pool.stride, self.t, end, self._loc)
         _base_step_kernel(self._loc16, self.t, end, self.soc, self.term, a, b.capacity, b.sample_cost, b.recharge,
                           b.min_soc, self._sizes, t_out, soc_out, reward[:, 0], done[:, 0], terminated[:, 0],
