@@ -73,9 +73,20 @@ def day_optimum(day: DayInput) -> int:
             from algos.dp import slew_dp_optimum
 
             cache[key] = slew_dp_optimum(day.cell_rewards(), day.slew_geometry(), b).optimum()
-        else:
-            raise ValueError(f"no DP optimum for variant {variant_name(v)!r} (use the constellation bounds)")
+        else:  # the constellation: the upper bound (the joint optimum is not computed)
+            from algos.constellation import day_bounds
+
+            cache[key] = day_bounds(day).upper
     return cache[key]
+
+
+def day_lower_bound(day: DayInput) -> float | None:
+    """The constellation's lower bound of a day (``None`` in the other variants, whose DP is exact)."""
+    if variant_name(day.variant) != "constellation":
+        return None
+    from algos.constellation import day_bounds
+
+    return day_bounds(day).lower
 
 
 # ----------------------------------------------------------------------------------------------
@@ -90,8 +101,9 @@ class DayResult:
     split: str
     total_reward: int
     dp_optimum: int
-    mix: np.ndarray  # (4,) steps off / class 0 / class 1 / class 2
+    mix: np.ndarray  # (4,) steps off / class 0 / class 1 / class 2 (summed over satellites)
     moved: int = 0  # cells slewed (slew variant)
+    lower_bound: float | None = None  # constellation: the oracle's lower bound (dp_optimum is the upper)
 
     @property
     def percent_of_optimum(self) -> float:
@@ -114,15 +126,23 @@ class DayResult:
             "method": self.method,
             "day": self.day,
             "split": self.split,
-            "total_reward": int(self.total_reward),
-            "dp_optimum": int(self.dp_optimum),
+            "total_reward": _num(self.total_reward),
+            "dp_optimum": _num(self.dp_optimum),
             "percent_of_optimum": round(self.percent_of_optimum, 4),
             "share_off": float(sh[0]),
             "share_class0": float(sh[1]),
             "share_class1": float(sh[2]),
             "share_class2": float(sh[3]),
             "cells_moved": int(self.moved),
+            **({} if self.lower_bound is None else {"lower_bound": float(self.lower_bound),
+                                                     "percent_of_lower": round(100.0 * self.total_reward / self.lower_bound
+                                                                               if self.lower_bound > 0 else 100.0, 4)}),
         }
+
+
+def _num(x):
+    """An int where the value is integral (base and slew totals), else the float (constellation with rho > 0)."""
+    return int(x) if float(x).is_integer() else float(x)
 
 
 def mean_percent(results: Sequence[DayResult]) -> float:
@@ -182,6 +202,10 @@ def eval_world(days: Sequence[DayInput], observations: Sequence[str], capability
         from envs.world import BaseWorld
 
         return BaseWorld(pool, len(days), **kw)
+    if variant_name(first.variant) == "constellation":
+        from envs.constellation import ConstellationWorld
+
+        return ConstellationWorld(pool, len(days), constellation=first.variant, **kw)
     from envs.slew import SlewWorld
 
     return SlewWorld(pool, len(days), slew=first.variant, **kw)
@@ -204,17 +228,18 @@ def rollout(planner: Planner, days: Sequence[DayInput]) -> list[tuple[int, np.nd
         cell_before = getattr(world, "cell", None)
         cell_before = None if cell_before is None else cell_before.copy()
         obs = world.step(a)
-        r = obs["reward"][:, 0].astype(np.float64)
+        rr = obs["reward"].reshape(D, -1).astype(np.float64)  # (D, satellites)
         live = step < lengths
-        totals += r
-        k = np.full(D, -1)
+        totals += rr.sum(axis=1)
+        k = np.full(rr.shape, -1)
         for c in range(3):  # which class a sample took (class rewards are distinct)
-            k = np.where((r > 0) & (r == rewards[c]) & (k < 0), c, k)
-        np.add.at(mix, (np.arange(D)[live], (k + 1)[live]), 1)
+            k = np.where((rr > 0) & (rr == rewards[c]) & (k < 0), c, k)
+        for j in range(rr.shape[1]):
+            np.add.at(mix, (np.arange(D)[live], (k[:, j] + 1)[live]), 1)
         if cell_before is not None:
             sg = world.sg
             moved += np.abs(sg.cells[world.cell] - sg.cells[cell_before]).max(axis=1)
-    return [(int(round(totals[i])), mix[i], int(moved[i])) for i in range(D)]
+    return [(_num(round(totals[i], 6)), mix[i], int(moved[i])) for i in range(D)]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -251,6 +276,6 @@ def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split
         played = rollout(planner, dis)
     out = []
     for d, di, (total, mix, moved) in zip(days, dis, played):
-        out.append(DayResult(planner.name, di.name, getattr(d, "split", split), int(total), day_optimum(di),
-                             np.asarray(mix), int(moved)))
+        out.append(DayResult(planner.name, di.name, getattr(d, "split", split), _num(total), day_optimum(di),
+                             np.asarray(mix), int(moved), day_lower_bound(di)))
     return out

@@ -26,7 +26,7 @@ LEARNED: dict[str, Callable[[Path], Planner]] = {}
 ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
 
 #: modules that register learned methods (imported lazily: they import torch)
-_LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.dqn", "algos.ppo")
+_LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.dqn", "algos.ppo", "algos.mappo")
 
 
 @dataclass
@@ -74,12 +74,31 @@ def _import_learned() -> None:
 def method_names() -> list[str]:
     """All method names the CLI accepts."""
     _import_learned()
-    return ["dp", *HEURISTIC_NAMES, *LEARNED, *(a for a, c in ALIASES.items() if all(m in LEARNED for m in c))]
+    return ["dp", *HEURISTIC_NAMES, *COORDINATED, *LEARNED,
+            *(a for a, c in ALIASES.items() if all(m in LEARNED for m in c))]
+
+
+#: coordinated heuristics of the constellation variant (they skip what another satellite took)
+COORDINATED = tuple(f"{n}_coord" for n in HEURISTIC_NAMES if n != "random")
 
 
 def builtin_planner(name: str, variant=None, rules: dict[str, HeuristicRule] | None = None) -> Planner:
-    """``dp`` or a heuristic in the base problem (``variant=None``) or in the slew variant."""
+    """``dp`` or a heuristic in the base problem (``variant=None``), the slew or the constellation variant."""
     v = variant_name(variant)
+    if v == "constellation":
+        from algos.constellation import CoordinatedHeuristicPlanner, IndependentPlanner, SequentialDPPlanner
+        from algos.planners import HeuristicPlanner
+
+        rules = rules or default_rules()
+        if name == "dp":
+            return SequentialDPPlanner()
+        if name in COORDINATED:
+            return CoordinatedHeuristicPlanner(rules[name.removesuffix("_coord")], name)
+        if name in HEURISTIC_NAMES:
+            return IndependentPlanner(HeuristicPlanner(rules[name]), name)
+        raise ValueError(f"unknown built-in method {name!r}")
+    if name in COORDINATED:
+        raise ValueError(f"method {name!r} belongs to the constellation variant (--variant constellation)")
     if name == "dp":
         if v == "slew":
             from algos.planners import SlewDPPlanner
@@ -102,8 +121,12 @@ def builtin_planner(name: str, variant=None, rules: dict[str, HeuristicRule] | N
 
 def get_planner(name: str, model: str | Path | None = None, rules: dict[str, HeuristicRule] | None = None,
                 variant=None) -> Planner:
-    """The planner called ``name``; learned methods need ``model`` (a saved model file)."""
-    if name == "dp" or name in HEURISTIC_NAMES:
+    """The planner called ``name``; learned methods need ``model`` (a saved model file).
+
+    In the constellation variant a single-satellite model (trained in the base problem) is flown
+    by every satellite on its own track (:class:`algos.constellation.IndependentPlanner`).
+    """
+    if name == "dp" or name in HEURISTIC_NAMES or name in COORDINATED:
         return builtin_planner(name, variant, rules)
     _import_learned()
     if name in ALIASES and all(m in LEARNED for m in ALIASES[name]):
@@ -132,6 +155,10 @@ def _model_path(name: str, model) -> Path:
 
 
 def _checked(planner: Planner, variant, path: Path) -> Planner:
+    if variant_name(variant) == "constellation" and planner.variant == "base":
+        from algos.constellation import IndependentPlanner
+
+        return IndependentPlanner(planner)
     if planner.variant != variant_name(variant):
         raise ValueError(f"{path}: this model plays the {planner.variant!r} variant, not {variant_name(variant)!r}")
     return planner
@@ -202,7 +229,7 @@ class StaticLearner(Learner):
 
 
 def _register_static() -> None:
-    for m in ("dp", *HEURISTIC_NAMES):
+    for m in ("dp", *HEURISTIC_NAMES, *COORDINATED):
         LEARNERS.setdefault(m, _Factory(lambda params, ctx, _m=m: StaticLearner(_m, ctx.variant), {}))
 
 

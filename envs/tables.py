@@ -32,7 +32,8 @@ def _packed_row_cumsum(classes):
     """Cumulative class counts along each row, three classes packed in the bytes of one int32.
 
     ``cum[r, j]`` holds, in byte ``k``, the number of class-``k`` pixels in ``classes[r, :j]``;
-    shape ``(T, W + 1)``. Bytes never overflow because ``W <= 255`` is checked by the caller.
+    shape ``(T, W + 1)``. Bytes never overflow because the caller passes at most 255 columns (the
+    window of the lookahead view around the track).
     """
     T, W = classes.shape
     cum = np.zeros((T, W + 1), dtype=np.int32)
@@ -244,15 +245,20 @@ def compute_tables(
     geometry = geometry or Geometry()
     classes = scene.classes
     T, W = classes.shape
-    if W > 255:
-        raise ValueError(f"scene width {W} > 255 is not supported by the packed counters")
     c = W // 2 if track_col is None else int(track_col)
+    if not 0 <= c < W:
+        raise ValueError(f"ground-track column {c} is outside the scene (width {W})")
+    R = geometry.lookahead_radius
+    if 2 * R + 1 > 255:
+        raise ValueError(f"lookahead radius {R} > 127 px is not supported by the packed counters")
     rw = np.asarray(rewards if rewards is not None else scene.spec.rewards, dtype=np.int64)
-    cum = _packed_row_cumsum(classes)
+    # only the columns of the lookahead view around the track count (any scene width)
+    lo, hi = max(0, c - R), min(W, c + R + 1)
+    cum = _packed_row_cumsum(np.ascontiguousarray(classes[:, lo:hi]))
     p_dt0, p_h = geometry.primary_rows
     l_dt0, l_h = geometry.lookahead_rows
-    pc = _region_counts(cum, c, p_dt0, p_h)
-    lc = _region_counts(cum, c, l_dt0, l_h)
+    pc = _region_counts(cum, c - lo, p_dt0, p_h)
+    lc = _region_counts(cum, c - lo, l_dt0, l_h)
     del cum
     disk_best = np.where(pc[:, 2] > 0, 2, np.where(pc[:, 1] > 0, 1, np.where(pc[:, 0] > 0, 0, -1))).astype(np.int8)
     best_class, best_pixel = {}, {}

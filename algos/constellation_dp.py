@@ -1,0 +1,197 @@
+"""Oracle bounds of the constellation variant (docs/constellation.md).
+
+The joint DP is exponential in the number of satellites, so the oracle gives two bounds:
+
+* ``upper_bound`` = the sum of each satellite's single-satellite DP optimum on its own track
+  (remaining values never exceed the base ones, and each battery is the same);
+* ``lower_bound`` = the best team total, *replayed through the step rule*
+  (:func:`play_plans`), of the joint plans found: each satellite's optimal plan with the others
+  idle; the sequential DP (satellite 0 optimal alone, then each next one optimal on the values the
+  earlier ones leave it); and that plan refined by coordinate ascent (each satellite re-planned
+  on what all the others leave it, kept when the replayed team total improves).
+
+A plan is an action table over ``(global step, SOC)`` per satellite. The values a satellite is
+left (:func:`probe_values`) come from a replay of the others' plans with it idle: at each step,
+after the satellites before it acted, the best remaining value in its reach (with crosslink; the
+remaining value of its base choice without). Replay matters: a follower can reach a pixel before
+the leader's planned sample of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from algos.dp import _dp_action_kernel, dp_optimum
+from envs.battery import Battery
+from envs.constellation import Constellation, ConstellationTables, _clear_row, best_remaining, take_sample
+from envs.rules import base_step
+
+
+@nb.njit(cache=True)
+def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, lags, offsets, rewards, rho, crosslink,
+                 start_soc, cap, cost, recharge, min_soc):  # fmt: skip
+    """Replay per-satellite plans ``plans[i, g, soc]`` of one day through the step rule.
+
+    Returns ``(per-satellite totals (N,), per-satellite mix (N, 4), probe values (Tg,))``; the probe
+    values are those of satellite ``probe`` (``-1``: none) at each step, taken when it would act.
+    """
+    N = cols.shape[0]
+    T, W = classes.shape
+    mem = np.zeros((WN, (W + 63) // 64), dtype=np.uint64)
+    soc = np.full(N, start_soc, dtype=np.int64)
+    totals = np.zeros(N, dtype=np.float64)
+    mix = np.zeros((N, 4), dtype=np.int64)
+    pv = np.full(Tg, -1.0, dtype=np.float64)
+    for g in range(Tg):
+        _clear_row(mem, g - min_lag + R_P + 2 * WN, WN)
+        for i in range(N):
+            ri = rec[g, i]
+            trow = g - lags[i]
+            if i == probe and ri[0] >= 0:
+                if crosslink:
+                    _j, v = best_remaining(mem, WN, classes, T, W, trow, cols[i], offsets, ri[8], rewards, rho)
+                else:
+                    r0 = trow + offsets[ri[8], 0]
+                    c0 = cols[i] + offsets[ri[8], 1]
+                    slot = (r0 + 2 * WN) % WN
+                    v = float(rewards[ri[9]])
+                    if (mem[slot, c0 >> 6] >> np.uint64(c0 & 63)) & np.uint64(1):
+                        v *= rho
+                pv[g] = v
+            a = 0 if idle[i] else plans[i, g, soc[i]]
+            s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, recharge, min_soc)
+            soc[i] = s2
+            if on:
+                v = take_sample(mem, WN, classes, T, W, trow, cols[i], offsets, ri[8], ri[9], rewards, rho, crosslink)
+                totals[i] += v
+                mix[i, 1 + ri[9]] += 1
+            else:
+                mix[i, 0] += 1
+    return totals, mix, pv
+
+
+@dataclass
+class DayFormation:
+    """One day seen by a formation: the per-satellite records on the global step axis."""
+
+    rec: np.ndarray  # (Tg, N, 10) int16
+    classes: np.ndarray  # (T, W) uint8
+    Tg: int
+    cols: np.ndarray
+    lags: np.ndarray
+    tables: list  # per-satellite SceneTables
+    constellation: Constellation
+    R_P: int
+    offsets: np.ndarray
+    rewards: np.ndarray
+
+    @classmethod
+    def of(cls, scene, tables, c: Constellation, geometry=None) -> "DayFormation":
+        from envs.pool import build_pool
+
+        pool = build_pool([(scene, tables)], "disk", geometry)
+        ct = ConstellationTables.of_pool(pool, c)
+        Tg = int(tables.T + c.max_lag)
+        return cls(ct.rec[:Tg].copy(), ct.classes[0], Tg, ct.cols, ct.lags, ct.tables[0], c, pool.geometry.primary_radius,
+                   pool.geometry.offsets("disk"), np.asarray(tables.rewards, np.int64))
+
+    @property
+    def WN(self) -> int:
+        c = self.constellation
+        return c.max_lag - min(c.lags) + 2 * self.R_P + 2
+
+    def single_rewards(self, i: int) -> np.ndarray:
+        """``(Tg,)``: satellite ``i``'s base best reward at each global step (0 where nothing is in reach)."""
+        return np.maximum(self.rec[:, i, 0].astype(np.int64), 0)
+
+
+def play_plans(df: DayFormation, plans: np.ndarray, battery: Battery, idle=None, probe: int = -1):
+    """Replay plans ``(N, Tg, n_soc) int8`` on one day: ``(totals (N,), mix (N, 4), probe values (Tg,))``."""
+    c, b = df.constellation, battery
+    N = c.n_satellites
+    idle = np.zeros(N, dtype=np.bool_) if idle is None else np.asarray(idle, dtype=np.bool_)
+    return _play_kernel(df.rec, df.classes, df.Tg, np.ascontiguousarray(plans, dtype=np.int8), idle, int(probe), df.WN,
+                        min(c.lags), df.R_P, df.cols, df.lags, df.offsets, df.rewards, c.revisit_value, c.crosslink,
+                        b.start_soc, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+
+
+def plan_on(values: np.ndarray, battery: Battery) -> np.ndarray:
+    """The single-satellite DP plan ``(Tg, n_soc) int8`` on per-step values (``< 0``: nothing in reach)."""
+    best = np.ascontiguousarray(np.maximum(values, 0.0), dtype=np.float64)
+    A = np.empty((best.shape[0], battery.n_soc), dtype=np.int8)
+    _dp_action_kernel(best, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc, A,
+                      np.zeros((0, battery.n_soc)), False)
+    return A
+
+
+def probe_values(df: DayFormation, plans: np.ndarray, i: int, battery: Battery) -> np.ndarray:
+    """What satellite ``i`` is left at each step when the others follow ``plans`` and it idles."""
+    idle = np.zeros(df.constellation.n_satellites, dtype=np.bool_)
+    idle[i] = True
+    return play_plans(df, plans, battery, idle, probe=i)[2]
+
+
+@dataclass
+class Bounds:
+    """The bounds of one day (module docstring) and the plans that reach the lower one."""
+
+    upper: float
+    lower: float
+    plans: np.ndarray  # (N, Tg, n_soc) int8: the best joint plan found
+    singles: list = field(default_factory=list)  # each satellite's optimum alone
+    sequential: float = 0.0  # team total of the sequential DP (replayed)
+    rounds: int = 0  # coordinate-ascent rounds run
+
+    @property
+    def gap(self) -> float:
+        """``(upper - lower) / upper`` in percent."""
+        return 100.0 * (self.upper - self.lower) / self.upper if self.upper > 0 else 0.0
+
+
+def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2) -> Bounds:
+    """``upper_bound`` and ``lower_bound`` of one day (module docstring)."""
+    b = battery or Battery()
+    N = df.constellation.n_satellites
+    singles = [float(dp_optimum(df.single_rewards(i), b)[b.start_soc]) for i in range(N)]
+    upper = float(sum(singles))
+    zero = np.zeros((N, df.Tg, b.n_soc), dtype=np.int8)
+    best_total, best_plans = -1.0, zero
+    # each satellite optimal alone, the others idle
+    for i in range(N):
+        p = zero.copy()
+        p[i] = plan_on(df.single_rewards(i).astype(np.float64), b)
+        idle = np.ones(N, dtype=np.bool_)
+        idle[i] = False
+        tot = float(play_plans(df, p, b, idle)[0].sum())
+        if tot > best_total:
+            best_total, best_plans = tot, p
+    # sequential DP: satellite i optimal on what satellites 0 .. i-1 leave it (the later ones idle)
+    plans = zero.copy()
+    for i in range(N):
+        idle = np.zeros(N, dtype=np.bool_)
+        idle[i:] = True
+        vals = play_plans(df, plans, b, idle, probe=i)[2]
+        plans[i] = plan_on(vals, b)
+    seq = float(play_plans(df, plans, b)[0].sum())
+    if seq > best_total:
+        best_total, best_plans = seq, plans.copy()
+    # coordinate ascent from the sequential plan
+    cur, cur_total = plans, seq
+    done = 0
+    for _ in range(rounds):
+        improved = False
+        for i in range(N):
+            cand = cur.copy()
+            cand[i] = plan_on(probe_values(df, cur, i, b), b)
+            tot = float(play_plans(df, cand, b)[0].sum())
+            if tot > cur_total + 1e-9:
+                cur, cur_total, improved = cand, tot, True
+        done += 1
+        if not improved:
+            break
+    if cur_total > best_total:
+        best_total, best_plans = cur_total, cur
+    return Bounds(upper, best_total, best_plans, singles, seq, done)

@@ -1,0 +1,243 @@
+"""IPPO and MAPPO on the constellation's multi-agent torchrl env (docs/constellation.md).
+
+Both methods train one policy shared by the satellites (torchrl's ``MultiAgentMLP`` with
+``share_params``) on each agent's ``("agents", "observation")``, a ``MaskedCategorical`` over
+off / sample with the agent's ``action_mask``, and ``ClipPPOLoss`` with the ``("agents", ...)``
+keys, GAE on the per-agent team reward and done flags. The critic decides the method: IPPO's
+reads each agent's own observation; MAPPO's is *centralised* (it reads every agent's observation,
+``MultiAgentMLP(centralised=True)``), which is where coordination can be learned: the team
+reward of a shared target depends on who takes it. Trained by the one trainer loop; the data
+source is a ``torchrl.collectors.Collector`` over the training days.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from algos.base import Learner, Planner, TrainContext
+from algos.model_file import read_model, write_model
+from algos.registry import register_learned, register_learner
+from algos.schema import Field
+from algos.threads import set_torch_threads
+
+METHODS = ("ippo", "mappo")
+GROUP = "agents"
+
+PARAMS: dict[str, Field] = {
+    "hidden": Field(int, 64, min=1, doc="width of the hidden layers of actor and critic"),
+    "depth": Field(int, 2, min=1, doc="hidden layers of actor and critic"),
+    "num_envs": Field(int, 32, min=1, doc="env rows B stepped together (each with N satellites)"),
+    "steps_per_batch": Field(int, 64, min=1, doc="env steps per collected batch"),
+    "horizon": Field(int, 2000, nullable=True, min=1, doc="window length of a training episode (null: whole days)"),
+    "start_soc": Field(str, "random", choices=("random", "full"), doc="start SOC of a training episode"),
+    "gamma": Field(float, 0.995, min=0.0, max=1.0),
+    "lmbda": Field(float, 0.95, min=0.0, max=1.0),
+    "lr": Field(float, 1e-3, min=0.0),
+    "reward_scale": Field(float, 0.01, min=0.0, doc="rewards are multiplied by this before the loss"),
+    "clip_epsilon": Field(float, 0.2, min=0.0),
+    "entropy_coeff": Field(float, 0.003, min=0.0),
+    "critic_coeff": Field(float, 0.5, min=0.0),
+    "epochs": Field(int, 4, min=1),
+    "minibatch_size": Field(int, 1024, min=1),
+    "init_sample_prob": Field(float, 0.1, nullable=True, min=1e-4, max=1 - 1e-4,
+                              doc="initial P(sample) everywhere (small last layer); null: default init"),
+    "max_grad_norm": Field(float, 10.0, min=0.0),
+    "threads": Field(int, 1, nullable=True, min=1),
+}
+
+
+def _policy_net(n_obs: int, n_agents: int, hidden: int, depth: int) -> nn.Module:
+    from torchrl.modules import MultiAgentMLP
+
+    return MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2, n_agents=n_agents, centralised=False, share_params=True,
+                         depth=depth, num_cells=hidden, activation_class=nn.Tanh)
+
+
+class MAPPOPlanner(Planner):
+    """The greedy masked policy of a shared multi-agent actor (acts on ``[B, N]`` observations)."""
+
+    variant = "constellation"
+    observations = ("observation", "action_mask")
+    needs_scene = True
+
+    def __init__(self, arch: dict, state_dict: dict, name: str, meta: dict | None = None):
+        self.arch, self.name, self.meta = dict(arch), name, dict(meta or {})
+        self.net = _policy_net(arch["n_obs"], arch["n_agents"], arch["hidden"], arch["depth"])
+        self.net.load_state_dict(state_dict)
+        self.net.eval()
+
+    def required_observations(self) -> tuple[str, ...]:
+        return ("day", "t", *self.observations)
+
+    def bind(self, days) -> None:
+        n = days[0].variant.n_satellites
+        if n != self.arch["n_agents"]:
+            raise ValueError(f"this {self.name} model flies {self.arch['n_agents']} satellites, the formation has {n}")
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        z = self.net(torch.from_numpy(np.ascontiguousarray(obs["observation"])))
+        z = z.masked_fill(~torch.from_numpy(np.ascontiguousarray(obs["action_mask"])), -torch.inf)
+        return (z[..., 1] > z[..., 0]).numpy().astype(np.int64)
+
+    def save(self, path: str | Path) -> None:
+        write_model({"method": self.name, "variant": "constellation", "arch": self.arch, "state_dict": self.net.state_dict(),
+                     "meta": self.meta}, path)
+
+    @classmethod
+    def load(cls, path, expect: str) -> "MAPPOPlanner":
+        p = read_model(path, METHODS, "IPPO/MAPPO", lambda b: cls(b["arch"], b["state_dict"], b["method"], b.get("meta")))
+        if p.name != expect:
+            raise ValueError(f"{path}: model file is for method {p.name!r}, not {expect!r}")
+        return p
+
+
+class MAPPOLearner(Learner):
+    """IPPO / MAPPO under the trainer loop (module docstring)."""
+
+    model_suffix = ".pt"
+
+    def __init__(self, name: str, params: dict, ctx: TrainContext):
+        if ctx.variant is None or getattr(ctx.variant, "name", "") != "constellation":
+            raise ValueError(f"{name} trains the constellation variant (--variant constellation)")
+        self.name, self.p, self.ctx, self.battery = name, dict(params), ctx, ctx.battery
+        self.c = ctx.variant
+        if not ctx.train_days:
+            raise ValueError(f"{name}: no training days")
+        from envs.constellation import N_OBS
+
+        self.arch = {"n_obs": N_OBS, "n_agents": self.c.n_satellites, "hidden": self.p["hidden"], "depth": self.p["depth"],
+                     "centralised_critic": name == "mappo"}
+        self.pos, self.frames_seen = 0, 0
+        self._collector = None
+        self._threads_before = None
+        self._build()
+
+    def _build(self) -> None:
+        from tensordict.nn import TensorDictModule
+        from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
+        from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+        p, a = self.p, self.arch
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(self.ctx.seed)
+            self.actor_net = _policy_net(a["n_obs"], a["n_agents"], a["hidden"], a["depth"])
+            self.critic_net = MultiAgentMLP(n_agent_inputs=a["n_obs"], n_agent_outputs=1, n_agents=a["n_agents"],
+                                            centralised=a["centralised_critic"], share_params=True, depth=a["depth"],
+                                            num_cells=a["hidden"], activation_class=nn.Tanh)
+        if p["init_sample_prob"] is not None:
+            last = [m for m in self.actor_net.modules() if isinstance(m, nn.Linear)][-1]
+            with torch.no_grad():
+                last.weight.mul_(0.01)
+                last.bias.copy_(torch.tensor([0.0, float(np.log(p["init_sample_prob"] / (1 - p["init_sample_prob"])))]))
+        self.actor = ProbabilisticActor(
+            TensorDictModule(self.actor_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "logits")]),
+            in_keys={"logits": (GROUP, "logits"), "mask": (GROUP, "action_mask")}, out_keys=[(GROUP, "action")],
+            distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key=(GROUP, "sample_log_prob"))
+        self.critic = TensorDictModule(self.critic_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "state_value")])
+        self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=p["clip_epsilon"], entropy_bonus=True,
+                                entropy_coeff=p["entropy_coeff"], critic_coeff=p["critic_coeff"],
+                                loss_critic_type="smooth_l1", normalize_advantage=False)
+        self.loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"), sample_log_prob=(GROUP, "sample_log_prob"),
+                           value=(GROUP, "state_value"), done=(GROUP, "done"), terminated=(GROUP, "terminated"))
+        self.loss.make_value_estimator(ValueEstimators.GAE, gamma=p["gamma"], lmbda=p["lmbda"])
+        self.opt = torch.optim.Adam(self.loss.parameters(), lr=p["lr"])
+
+    def _env(self, seed: int):
+        from algos.deep_base import _env_days, _scenario_of
+        from envs import make_env
+
+        c = self.c
+        from algos.evaluate import day_input
+
+        shortest = min(day_input(d, self.battery, i).T for i, d in enumerate(self.ctx.train_days)) + c.max_lag
+        h = None if self.p["horizon"] is None else min(int(self.p["horizon"]), shortest)
+        return make_env(_scenario_of(self.ctx.train_days), batch_size=self.p["num_envs"],
+                        days=_env_days(self.ctx.train_days, True), mode="train", horizon=h,
+                        start_soc="random" if self.p["start_soc"] == "random" else None,
+                        observations=("observation", "action_mask", "day", "t"), battery=self.battery, seed=seed,
+                        check_actions=False, variant="constellation", n_satellites=c.n_satellites, lags=list(c.lags),
+                        offsets=list(c.offsets), revisit_value=c.revisit_value, crosslink=c.crosslink)
+
+    def batches(self):
+        from torchrl.collectors import Collector
+
+        self.close()
+        self._threads_before = set_torch_threads(self.p["threads"])
+        seed = int(self.ctx.seed) * 7919 + self.pos
+        torch.manual_seed(seed)
+        env = self._env(seed)
+        fpb = self.p["num_envs"] * self.p["steps_per_batch"]
+        self._collector = Collector(env, self.actor, frames_per_batch=fpb, total_frames=-1, device="cpu",
+                                    auto_register_policy_transforms=False)
+        for batch in self._collector:
+            yield batch
+
+    def close(self) -> None:
+        if self._collector is not None:
+            try:
+                self._collector.shutdown()
+            finally:
+                self._collector = None
+        if self._threads_before is not None:
+            set_torch_threads(self._threads_before)
+            self._threads_before = None
+
+    def frames(self, batch) -> int:
+        return int(batch.numel()) * self.c.n_satellites  # agent-steps
+
+    def update(self, batch) -> dict:
+        t0 = time.perf_counter()
+        p = self.p
+        batch = batch.exclude("collector")
+        team = float(batch["next", GROUP, "reward"][..., 0, 0].mean())  # (team reward per row and step)
+        batch["next", GROUP, "reward"] = batch["next", GROUP, "reward"] * p["reward_scale"]
+        with torch.no_grad():
+            self.loss.value_estimator(batch, params=self.loss.critic_network_params,
+                                      target_params=self.loss.target_critic_network_params)
+        flat = batch.reshape(-1)
+        n = flat.numel()
+        self.frames_seen += n * self.c.n_satellites
+        mb = min(p["minibatch_size"], n)
+        losses = []
+        for _ in range(p["epochs"]):
+            perm = torch.randperm(n)
+            for i in range(0, n - mb + 1, mb):
+                ltd = self.loss(flat[perm[i : i + mb]])
+                loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
+                self.opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.loss.parameters(), p["max_grad_norm"])
+                self.opt.step()
+                losses.append(float(loss.detach()))
+        self.pos += 1
+        a = batch[GROUP, "action"]
+        return {"team_reward_per_step": team, "sample_share": float(a.float().mean()), "loss": float(np.mean(losses)),
+                "update_s": time.perf_counter() - t0}
+
+    def planner(self) -> MAPPOPlanner:
+        return MAPPOPlanner(self.arch, copy.deepcopy(self.actor_net.state_dict()), self.name,
+                            meta={**self.p, "seed": int(self.ctx.seed), "batches": self.pos, "frames": self.frames_seen})
+
+    def state_dict(self) -> dict:
+        return {"loss": copy.deepcopy(self.loss.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos,
+                "frames": self.frames_seen}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.opt.load_state_dict(state["opt"])
+        self.pos, self.frames_seen = int(state["pos"]), int(state["frames"])
+
+    def summary(self) -> dict:
+        return {"agent_frames": self.frames_seen, "batches": self.pos, "centralised_critic": self.arch["centralised_critic"]}
+
+
+for _m in METHODS:
+    register_learner(_m, params=PARAMS)(lambda params, ctx, _m=_m: MAPPOLearner(_m, params, ctx))
+    register_learned(_m)(lambda path, _m=_m: MAPPOPlanner.load(path, _m))

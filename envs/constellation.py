@@ -1,0 +1,505 @@
+"""The constellation variant: N satellites over one scene, sharing its targets (docs/constellation.md).
+
+Formation. Satellite ``i`` has an along-track lag ``L_i >= 0`` steps and a cross-track offset
+``o_i`` pixels (its ground track is column ``W // 2 + o_i``). At global step ``g`` it is over row
+``g - L_i``; rows outside the scene are no data. Each satellite has the base geometry and its own
+battery; an episode of a whole day lasts ``T + max L`` steps.
+
+Shared targets. A pixel sampled by any satellite is worth ``revisit_value`` (``rho``, default 0)
+times its class reward afterwards; within a step the satellites act in index order. With
+``crosslink`` (default on) a satellite knows what was sampled and its sample takes the pixel of
+highest *remaining* value in reach (the base tie rule); without it, it takes the base choice (the
+highest class) and earns what remains of it. The battery rule is :func:`envs.rules.base_step`;
+the choice of pixel and its remaining value is :func:`take_sample` — together the step rule.
+
+Memory. Which pixels were sampled is kept per row in a ring of bitmaps over the rows any
+satellite can still reach, ``max L - min L + 2 R_P + 1`` rows of ``W`` bits: bounded by the reach
+window, never by the day.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numba as nb
+import numpy as np
+
+from envs.pool import N_QBITS, ScenePool
+from envs.rules import base_step
+from envs.tables import SceneTables, compute_tables
+from envs.world import Spec, World
+
+CONSTELLATION_OBSERVATIONS = ("observation", "features", "soc", "soc_level", "qstate", "action_mask", "local_t", "day", "t")
+"""Every observation of the constellation world (per agent unless ``day`` / ``t``; docs/constellation.md)."""
+CONSTELLATION_DEFAULT_OBSERVATIONS = ("observation", "action_mask", "day", "t")
+N_OBS = 16  # width of the per-agent "observation" vector
+REC = 10  # int16 fields per satellite and global step (see constellation_records)
+
+
+@dataclass(frozen=True)
+class Constellation:
+    """Constellation options (docs/constellation.md).
+
+    Attributes:
+        n_satellites: ``N >= 1``.
+        lags: ``N`` along-track lags in steps (``>= 0``); default ``0, 40, 80, ...``.
+        offsets: ``N`` cross-track offsets in pixels; default all 0 (one track).
+        revisit_value: ``rho`` in ``[0, 1]``: a sampled pixel is worth ``rho`` times its reward afterwards.
+        crosslink: satellites know which pixels were sampled (and pick the best remaining one).
+    """
+
+    name: ClassVar[str] = "constellation"
+    n_satellites: int = 2
+    lags: tuple | None = None
+    offsets: tuple | None = None
+    revisit_value: float = 0.0
+    crosslink: bool = True
+
+    def __post_init__(self) -> None:
+        n = self.n_satellites
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n_satellites must be an integer >= 1, got {n!r}")
+        lags = tuple(40 * i for i in range(n)) if self.lags is None else self.lags
+        offsets = tuple(0 for _ in range(n)) if self.offsets is None else self.offsets
+        for name, v in (("lags", lags), ("offsets", offsets)):
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+                raise ValueError(f"{name} must be a list of {n} integers, got {v!r}")
+            if len(v) != n:
+                raise ValueError(f"{name} has {len(v)} entries but n_satellites is {n} (lags and offsets need one per satellite)")
+            if not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in v):
+                raise ValueError(f"{name} must be integers, got {list(v)!r}")
+        if min(lags) < 0:
+            raise ValueError(f"lags must be >= 0 steps behind the leader, got {list(lags)!r}")
+        rho = self.revisit_value
+        if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not (0.0 <= float(rho) <= 1.0):
+            raise ValueError(f"revisit_value must be a number in [0, 1], got {rho!r}")
+        if not isinstance(self.crosslink, (bool, np.bool_)):
+            raise ValueError(f"crosslink must be true or false, got {self.crosslink!r}")
+        object.__setattr__(self, "lags", tuple(int(x) for x in lags))
+        object.__setattr__(self, "offsets", tuple(int(x) for x in offsets))
+        object.__setattr__(self, "revisit_value", float(rho))
+        object.__setattr__(self, "crosslink", bool(self.crosslink))
+
+    @property
+    def max_lag(self) -> int:
+        return max(self.lags)
+
+    def check_scene_width(self, W: int, where: str = "scene") -> None:
+        """``ValueError`` unless every track ``W // 2 + o_i`` lies in ``0 .. W - 1``."""
+        bad = [o for o in self.offsets if not 0 <= W // 2 + o < W]
+        if bad:
+            raise ValueError(f"offsets {bad} put a ground track outside the {where} (width {W}: offsets must be in "
+                             f"{-(W // 2)}..{W - 1 - W // 2})")
+
+
+# ----------------------------------------------------------------------------------------------
+# tables
+# ----------------------------------------------------------------------------------------------
+def satellite_tables(scene, tables: SceneTables, offset: int, geometry) -> SceneTables:
+    """The per-step tables of a day seen from the track of a satellite at cross-track ``offset``
+    (the day's own tables for offset 0; others computed once and cached on them)."""
+    col = scene.W // 2 + offset
+    if col == tables.track_col:
+        return tables
+    key = ("track", col, geometry)
+    if key not in tables._cache:
+        tables._cache[key] = compute_tables(scene, geometry, col)
+    return tables._cache[key]
+
+
+@dataclass
+class ConstellationTables:
+    """Per-satellite records on the global step axis, flat over days (row ``d * S + g``).
+
+    ``rec`` ``(D * S, N, 10) int16`` holds for satellite ``i`` at global step ``g`` (its row
+    ``g - L_i``): 0 the best reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts
+    (primary disk 0, 1, 2, lookahead 0, 1, 2), 8 the index of the base choice in the tie-ordered
+    disk offsets, 9 its class. ``classes`` ``(D, T_max, W) uint8`` are the pixels (crosslink scans).
+    """
+
+    rec: np.ndarray
+    classes: np.ndarray
+    stride: int
+    lengths: np.ndarray
+    cols: np.ndarray
+    lags: np.ndarray
+    tables: list = field(default_factory=list)  # [day][satellite] SceneTables
+
+    @classmethod
+    def of_pool(cls, pool: ScenePool, c: Constellation) -> "ConstellationTables":
+        D, N, maxL = pool.n_days, c.n_satellites, c.max_lag
+        S = pool.max_len + maxL + 1
+        W = {(_scene(x)).W for x in pool.scenes}
+        if len(W) != 1:
+            raise ValueError(f"the constellation needs days of one width, got widths {sorted(W)}")
+        W = W.pop()
+        c.check_scene_width(W)
+        rec = np.zeros((D, S, N, REC), dtype=np.int16)
+        rec[..., 0] = -1
+        rec[..., 8] = -1
+        rec[..., 9] = -1
+        classes = np.full((D, pool.max_len, W), 255, dtype=np.uint8)
+        per_day = []
+        for d, (item, tb) in enumerate(zip(pool.scenes, pool.tables)):
+            scene = _scene(item)
+            T = tb.T
+            classes[d, :T] = scene.classes
+            sats = []
+            for i, (lag, off) in enumerate(zip(c.lags, c.offsets)):
+                st = satellite_tables(scene, tb, off, pool.geometry)
+                sats.append(st)
+                g = slice(lag, lag + T)
+                rec[d, g, i, 0] = np.where(st.best_class["disk"] >= 0, st.best_reward("disk"), -1)
+                rec[d, g, i, 1] = st.qbits()
+                rec[d, g, i, 2:5] = st.primary_counts
+                rec[d, g, i, 5:8] = st.lookahead_counts
+                rec[d, g, i, 8] = st.best_pixel["disk"]
+                rec[d, g, i, 9] = st.best_class["disk"]
+            per_day.append(sats)
+        cols = np.array([W // 2 + o for o in c.offsets], dtype=np.int64)
+        return cls(rec.reshape(D * S, N, REC), classes, S, pool.lengths + maxL, cols, np.array(c.lags, np.int64), per_day)
+
+
+def _scene(item):
+    return item if hasattr(item, "classes") else item.scene
+
+
+# ----------------------------------------------------------------------------------------------
+# the step rule of a shared target
+# ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def _is_sampled(mem, r, c, WN):
+    slot = r % WN
+    return (mem[slot, c >> 6] >> np.uint64(c & 63)) & np.uint64(1)
+
+
+@nb.njit(cache=True, inline="always")
+def _mark(mem, r, c, WN):
+    slot = r % WN
+    mem[slot, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
+
+
+@nb.njit(cache=True)
+def best_remaining(mem, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho):
+    """``(offset index, value)`` of the highest remaining value in the primary disk of a satellite
+    over row ``trow`` at column ``col`` (base tie order; ``(-1, -1.0)`` when nothing is in reach).
+
+    ``first`` is the index of the base choice (the first pixel of the top class): when it is
+    unsampled it is the answer (nothing remains worth more); otherwise the disk is scanned.
+    """
+    if first < 0:
+        return -1, -1.0
+    r0 = trow + offsets[first, 0]
+    c0 = col + offsets[first, 1]
+    top = classes_d[r0, c0]
+    if not _is_sampled(mem, r0 + 2 * WN, c0, WN):
+        return first, float(rewards[top])
+    best = -1.0
+    bi = -1
+    vmax = float(rewards[top])
+    for j in range(offsets.shape[0]):
+        r = trow + offsets[j, 0]
+        c = col + offsets[j, 1]
+        if r < 0 or r >= T or c < 0 or c >= W:
+            continue
+        k = classes_d[r, c]
+        if k >= 3:
+            continue
+        v = float(rewards[k])
+        if _is_sampled(mem, r + 2 * WN, c, WN):
+            v *= rho
+        if v > best:
+            best = v
+            bi = j
+            if v >= vmax:
+                break
+    return bi, best
+
+
+@nb.njit(cache=True, inline="always")
+def take_sample(mem, WN, classes_d, T, W, trow, col, offsets, first, first_cls, rewards, rho, crosslink):
+    """The value a sample earns and the pixel it takes (marked sampled in ``mem``).
+
+    With ``crosslink`` the pixel of highest remaining value (:func:`best_remaining`); without it
+    the base choice ``first`` (the highest class), which earns ``rho`` times its reward when it
+    was sampled before.
+    """
+    if crosslink:
+        j, v = best_remaining(mem, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho)
+    else:
+        j = first
+        r0 = trow + offsets[j, 0]
+        c0 = col + offsets[j, 1]
+        v = float(rewards[first_cls])
+        if _is_sampled(mem, r0 + 2 * WN, c0, WN):
+            v *= rho
+    r = trow + offsets[j, 0]
+    c = col + offsets[j, 1]
+    _mark(mem, r + 2 * WN, c, WN)
+    return v
+
+
+@nb.njit(cache=True, inline="always")
+def _clear_row(mem, r, WN):
+    slot = r % WN
+    for w in range(mem.shape[1]):
+        mem[slot, w] = np.uint64(0)
+
+
+@nb.njit(cache=True)
+def _sat_obs(b, i, s, rec_i, gcur, lag, mem, WN, classes_d, T, W, col, offsets, rewards, rho, crosslink, cap, min_soc,
+             sizes, rmax, lag_scale, off_scale, offset, obs, feats, socf, soclvl, qstate, mask, local_t,
+             want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
+    sf = np.float32(s) / np.float32(cap)
+    if want_o or want_f:
+        for k in range(6):
+            c = rec_i[2 + k]
+            pres = np.float32(1.0) if c > 0 else np.float32(0.0)
+            frac = np.float32(c) / sizes[k]
+            if want_o:
+                obs[b, i, 1 + k] = pres
+                obs[b, i, 7 + k] = frac
+            if want_f:
+                feats[b, i, 1 + k] = pres
+                feats[b, i, 7 + k] = frac
+        if want_f:
+            feats[b, i, 0] = sf
+        if want_o:
+            obs[b, i, 0] = sf
+            v = -1.0
+            if rec_i[0] >= 0:
+                if crosslink:
+                    _j, v = best_remaining(mem, WN, classes_d, T, W, gcur - lag, col, offsets, rec_i[8], rewards, rho)
+                else:
+                    v = float(rec_i[0])
+            obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
+            obs[b, i, 14] = np.float32(lag) / lag_scale
+            obs[b, i, 15] = np.float32(offset) / off_scale
+    if want_s:
+        socf[b, i, 0] = sf
+    if want_l:
+        soclvl[b, i] = s
+    if want_q:
+        qstate[b, i] = s * N_QBITS + rec_i[1]
+    if want_m:
+        mask[b, i, 0] = True
+        mask[b, i, 1] = s >= min_soc
+    if want_t:
+        local_t[b, i] = gcur - lag
+
+
+@nb.njit(cache=True, nogil=True)
+def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act, mem, WN, min_lag, R_P, cols, lags, offs,
+                               offsets, rewards, rho, crosslink, cap, cost, recharge, min_soc, sizes, rmax, lag_scale,
+                               off_scale, t_out, soc_out, reward, done, terminated, truncated, obs, feats, socf, soclvl,
+                               qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
+    """One step of every row of the constellation world: satellites in index order (the rule:
+    :func:`envs.rules.base_step` and :func:`take_sample`), then the observations of the next step."""
+    B = t.shape[0]
+    N = cols.shape[0]
+    T_all = classes.shape[1]
+    W = classes.shape[2]
+    for b in range(B):
+        g = t[b]
+        d = day[b]
+        base = d * stride
+        memb = mem[b]
+        cd = classes[d]
+        active = g < end[b]
+        if active:
+            _clear_row(memb, g - min_lag + R_P + 2 * WN, WN)  # the newest row in reach enters the ring
+        for i in range(N):
+            s = soc[b * N + i]
+            r = 0.0
+            if active:
+                ri = rec[base + g, i]
+                s, _got, on = base_step(s, act[b * N + i], ri[0], cap, cost, recharge, min_soc)
+                if on:
+                    r = take_sample(memb, WN, cd, T_all, W, g - lags[i], cols[i], offsets, ri[8], ri[9], rewards, rho,
+                                    crosslink)
+            reward[b, i, 0] = np.float32(r)
+            soc_out[b * N + i] = s
+        gn = g + 1 if active else g
+        t_out[b] = gn
+        dn = gn >= end[b]
+        done[b, 0] = dn
+        terminated[b, 0] = dn and term[b]
+        truncated[b, 0] = dn and not term[b]
+        if active and not dn:
+            _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)  # observations of step gn see its new row empty
+        for i in range(N):
+            _sat_obs(b, i, soc_out[b * N + i], rec[base + gn, i], gn, lags[i], memb, WN, cd, T_all, W, cols[i], offsets,
+                     rewards, rho, crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, offs[i], obs, feats, socf,
+                     soclvl, qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t)
+
+
+@nb.njit(cache=True, nogil=True)
+def _constellation_observe_kernel(rec, classes, stride, day, t, soc, mem, WN, min_lag, R_P, cols, lags, offs, offsets,
+                                  rewards, rho, crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats,
+                                  socf, soclvl, qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m,
+                                  want_t):  # fmt: skip
+    N = cols.shape[0]
+    T_all = classes.shape[1]
+    W = classes.shape[2]
+    for b in range(t.shape[0]):
+        g = t[b]
+        d = day[b]
+        for i in range(N):
+            _sat_obs(b, i, soc[b * N + i], rec[d * stride + g, i], g, lags[i], mem[b], WN, classes[d], T_all, W, cols[i],
+                     offsets, rewards, rho, crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, offs[i], obs,
+                     feats, socf, soclvl, qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t)
+
+
+# ----------------------------------------------------------------------------------------------
+# the world
+# ----------------------------------------------------------------------------------------------
+class ConstellationWorld(World):
+    """``N`` satellites per row over one scene, sharing its targets (module docstring).
+
+    Observations (``[B, N, ...]`` per agent; ``day`` and ``t``, the global step, per row):
+    ``observation`` ``(16,) float32`` = [SOC / capacity, the 12 base scene features of its own
+    track and row, the best remaining value in reach / the top class reward (crosslink; without it
+    the base best), its lag / max lag, its offset / (W / 2)]; ``features`` ``(13,)`` (the base
+    problem's vector on its own track: a single-satellite planner reads it); ``soc`` ``(1,)``;
+    ``soc_level``; ``qstate`` (base encoding); ``action_mask`` ``(2,)``; ``local_t`` (its own row
+    ``g - L_i``). Action ``[B, N]`` in ``{0, 1}``; reward ``[B, N, 1]`` (what each satellite earned).
+    """
+
+    variant = "constellation"
+    observation_keys = CONSTELLATION_OBSERVATIONS
+    default_observations = CONSTELLATION_DEFAULT_OBSERVATIONS
+
+    def __init__(self, pool: ScenePool, batch_size=None, *, constellation: Constellation | None = None, **kw):
+        c = constellation or Constellation()
+        self.n_agents = c.n_satellites
+        self.constellation = c
+        if pool.capability != "disk":
+            raise ValueError(f"the constellation samples with the primary disk; capability {pool.capability!r} is not used")
+        self._extend_pool_lengths(pool, c)
+        super().__init__(pool, batch_size, **kw)
+        self.tables = ConstellationTables.of_pool(pool, c)
+        self.max_steps = pool.max_len if (self.mode == "eval" or self.horizon is None) else self.horizon
+        R_P = pool.geometry.primary_radius
+        self.R_P = R_P
+        self.min_lag = min(c.lags)
+        self.WN = c.max_lag - self.min_lag + 2 * R_P + 2
+        W = self.tables.classes.shape[2]
+        self.mem = np.zeros((self.B, self.WN, -(-W // 64)), dtype=np.uint64)
+        self._offsets = pool.geometry.offsets("disk")
+        self._rewards = np.asarray(pool.tables[0].rewards, dtype=np.int64)
+        p, l_ = pool.region_sizes
+        self._sizes = np.array([p] * 3 + [l_] * 3, dtype=np.float32)
+        self._rmax = float(max(self._rewards.max(), 1))
+        self._lag_scale = float(max(c.max_lag, 1))
+        self._off_scale = float(max(W // 2, 1))
+        self._want = {k: k in self.observations for k in CONSTELLATION_OBSERVATIONS}
+
+    @staticmethod
+    def _extend_pool_lengths(pool: ScenePool, c: Constellation) -> None:
+        """A day lasts ``T + max L`` global steps: the pool's lengths and padding grow by ``max L``."""
+        if getattr(pool, "_constellation_extension", None) is not None:
+            if pool._constellation_extension != c.max_lag:
+                raise ValueError("this scene pool was already extended for another formation; build a new one")
+            return
+        pool.lengths = pool.lengths + c.max_lag
+        pool._constellation_extension = c.max_lag
+
+    # ------------------------------------------------------------------ resets
+    def _reset_agents(self, soc: np.ndarray, mask: np.ndarray | None) -> None:
+        N = self.n_agents
+        full = np.repeat(soc.astype(np.int64), N)
+        if mask is None:
+            self.soc = full
+            self.mem[:] = 0
+        else:
+            m = np.repeat(np.asarray(mask, dtype=np.bool_), N)
+            self.soc = np.where(m, full, self.soc)
+            self.mem[np.asarray(mask, dtype=np.bool_)] = 0
+
+    # ------------------------------------------------------------------ specs
+    def observation_specs(self) -> dict[str, Spec]:
+        C, pool = self.battery.capacity, self.pool
+        all_specs = {
+            "observation": Spec("box", (N_OBS,), "float32", -1.0, 1.0),
+            "features": Spec("box", (13,), "float32", 0.0, 1.0),
+            "soc": Spec("box", (1,), "float32", 0.0, 1.0),
+            "soc_level": Spec("box", (), "int64", 0, C),
+            "qstate": Spec("categorical", (), "int64", n=(C + 1) * N_QBITS),
+            "action_mask": Spec("binary", (2,), "bool"),
+            "local_t": Spec("box", (), "int64", -self.constellation.max_lag, pool.max_len),
+            "day": Spec("categorical", (), "int64", n=pool.n_days),
+            "t": Spec("box", (), "int64", 0, pool.max_len),
+        }
+        return {k: all_specs[k] for k in self.observations}
+
+    #: observations that are per row, not per agent
+    ROW_KEYS = ("day", "t")
+
+    def action_spec(self) -> Spec:
+        return Spec("categorical", (), "int64", n=2)
+
+    @property
+    def max_reward(self) -> float:
+        return self._rmax * self.n_agents
+
+    # ------------------------------------------------------------------ observe / step
+    def _outputs(self) -> dict[str, np.ndarray]:
+        B, N, w, e = self.B, self.n_agents, self._want, self._empty
+
+        def z(key, shape, dtype):
+            return e(key, (B if w[key] else 0, N, *shape), dtype)
+
+        return {"observation": z("observation", (N_OBS,), np.float32), "features": z("features", (13,), np.float32),
+                "soc": z("soc", (1,), np.float32), "soc_level": z("soc_level", (), np.int64),
+                "qstate": z("qstate", (), np.int64), "action_mask": z("action_mask", (2,), np.bool_),
+                "local_t": z("local_t", (), np.int64)}
+
+    def _flags(self):
+        w = self._want
+        return (w["observation"], w["features"], w["soc"], w["soc_level"], w["qstate"], w["action_mask"], w["local_t"])
+
+    def _common(self):
+        c, b, tb = self.constellation, self.battery, self.tables
+        return (tb.cols, tb.lags, np.array(c.offsets, np.int64), self._offsets, self._rewards, c.revisit_value,
+                c.crosslink)
+
+    def _pack(self, o: dict, t: np.ndarray) -> dict[str, np.ndarray]:
+        out = {k: v for k, v in o.items() if self._want[k]}
+        if self._want["day"]:
+            out["day"] = self._copy("day", self.day)
+        if self._want["t"]:
+            out["t"] = self._copy("t", t)
+        return out
+
+    def observe(self) -> dict[str, np.ndarray]:
+        o, b, tb = self._outputs(), self.battery, self.tables
+        cols, lags, offs, offsets, rewards, rho, xl = self._common()
+        _constellation_observe_kernel(tb.rec, tb.classes, tb.stride, self.day, self.t, self.soc, self.mem, self.WN,
+                                      self.min_lag, self.R_P, cols, lags, offs, offsets, rewards, rho, xl, b.capacity,
+                                      b.min_soc, self._sizes, self._rmax, self._lag_scale, self._off_scale,
+                                      o["observation"], o["features"], o["soc"], o["soc_level"], o["qstate"],
+                                      o["action_mask"], o["local_t"], *self._flags())
+        return self._pack(o, self.t)
+
+    def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
+        a = self.check_action_array(action, 2, (self.n_agents,)).reshape(-1)
+        B, N, b, tb, e = self.B, self.n_agents, self.battery, self.tables, self._empty
+        o = self._outputs()
+        t_out = e("state_t", (B,), np.int64)
+        soc_out = e("state_soc", (B * N,), np.int64)
+        reward = e("reward", (B, N, 1), np.float32)
+        done = e("done", (B, 1), np.bool_)
+        terminated = e("terminated", (B, 1), np.bool_)
+        truncated = e("truncated", (B, 1), np.bool_)
+        cols, lags, offs, offsets, rewards, rho, xl = self._common()
+        _constellation_step_kernel(tb.rec, tb.classes, tb.stride, self.day, self.t, end, self.soc, self.term, a, self.mem,
+                                   self.WN, self.min_lag, self.R_P, cols, lags, offs, offsets, rewards, rho, xl,
+                                   b.capacity, b.sample_cost, b.recharge, b.min_soc, self._sizes, self._rmax,
+                                   self._lag_scale, self._off_scale, t_out, soc_out, reward, done, terminated, truncated,
+                                   o["observation"], o["features"], o["soc"], o["soc_level"], o["qstate"],
+                                   o["action_mask"], o["local_t"], *self._flags())  # fmt: skip
+        self.t, self.soc = t_out, soc_out
+        out = self._pack(o, t_out)
+        out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
+        return out

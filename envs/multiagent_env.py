@@ -1,0 +1,144 @@
+"""The torchrl multi-agent env of the constellation: group ``"agents"`` with ``[B, N, ...]`` leaves.
+
+A thin adapter over a :class:`~envs.constellation.ConstellationWorld` (the world steps every row
+with its one compiled kernel; this class only declares specs and wraps arrays), written to the
+conventions of torchrl's multi-agent tools (``MultiAgentMLP``, ``ClipPPOLoss`` with
+``("agents", ...)`` keys, VMAS-style groups):
+
+* ``("agents", "observation")`` ``[B, N, 16]``, ``("agents", "action_mask")`` ``[B, N, 2]`` and any
+  other per-agent observation asked for; ``day`` and ``t`` (the global step) at the root ``[B]``;
+* ``("agents", "action")`` ``[B, N]`` in ``{0, 1}``;
+* ``("agents", "reward")`` ``[B, N, 1]``: the team reward (sum over the satellites) copied to
+  every agent, or each agent's own with ``shared_reward=False``;
+* ``done`` / ``terminated`` / ``truncated`` at the root ``[B, 1]`` and per agent
+  ``("agents", ...)`` ``[B, N, 1]`` (the agents of a row end together).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from envs.constellation import ConstellationWorld
+from envs.targeting_env import torch_spec
+
+GROUP = "agents"
+
+
+class ConstellationEnv(EnvBase):
+    """Batched multi-agent env (torchrl ``EnvBase``, ``batch_size=[B]``) over a constellation world.
+
+    Args:
+        world: the :class:`~envs.constellation.ConstellationWorld`.
+        device: torch device of every output (the world steps on the CPU).
+        seed: reset generator seed (default drawn from torch's global RNG).
+        scenario: label only.
+        reward_scale: rewards are multiplied by this.
+        shared_reward: every agent gets the team reward (default) or its own.
+    """
+
+    batch_locked = True
+
+    def __init__(self, world: ConstellationWorld, *, device="cpu", seed: int | None = None, scenario: str | None = None,
+                 reward_scale: float = 1.0, shared_reward: bool = True):
+        if not isinstance(world, ConstellationWorld):
+            raise ValueError("ConstellationEnv adapts a ConstellationWorld (envs.make_env(..., variant='constellation'))")
+        if not (isinstance(reward_scale, (int, float)) and np.isfinite(reward_scale) and reward_scale > 0):
+            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+        B, N = world.B, world.n_agents
+        super().__init__(device=torch.device(device), batch_size=torch.Size([B]))
+        self.world, self.scenario = world, scenario
+        self.reward_scale, self.shared_reward = float(reward_scale), bool(shared_reward)
+        self.n_agents = N
+        self.group_map = {GROUP: [f"sat_{i}" for i in range(N)]}
+        dev = self.device
+        specs = world.observation_specs()
+        agent = {k: torch_spec(s, (B, N), dev) for k, s in specs.items() if k not in world.ROW_KEYS}
+        row = {k: torch_spec(s, (B,), dev) for k, s in specs.items() if k in world.ROW_KEYS}
+        self.observation_spec = Composite({GROUP: Composite(agent, shape=(B, N), device=dev), **row}, shape=(B,), device=dev)
+        self.action_spec = Composite({GROUP: Composite({"action": Categorical(2, shape=(B, N), dtype=torch.int64, device=dev)},
+                                                       shape=(B, N), device=dev)}, shape=(B,), device=dev)
+        self.reward_spec = Composite({GROUP: Composite({"reward": Unbounded(shape=(B, N, 1), device=dev)}, shape=(B, N),
+                                                       device=dev)}, shape=(B,), device=dev)
+
+        def flags(shape):
+            return {k: Categorical(2, shape=shape, dtype=torch.bool, device=dev) for k in ("done", "terminated", "truncated")}
+
+        self.done_spec = Composite({**flags((B, 1)), GROUP: Composite(flags((B, N, 1)), shape=(B, N), device=dev)},
+                                   shape=(B,), device=dev)
+        self._cpu = self.device.type == "cpu"
+        self._set_seed(seed)
+
+    @property
+    def pool(self):
+        return self.world.pool
+
+    @property
+    def max_steps(self) -> int:
+        return self.world.max_steps
+
+    @property
+    def variant(self) -> str:
+        return "constellation"
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
+        self.world.seed(int(seed))
+
+    def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
+        B, N = self.world.B, self.n_agents
+        agents, root = {}, {}
+        for k, v in out.items():
+            if k in ("done", "terminated", "truncated"):
+                t = torch.from_numpy(v)
+                root[k] = t
+                agents[k] = t.unsqueeze(1).expand(B, N, 1).clone()
+            elif k == "reward":
+                r = torch.from_numpy(v)
+                if self.shared_reward:
+                    r = r.sum(dim=1, keepdim=True).expand(B, N, 1).clone()
+                agents[k] = r * self.reward_scale if self.reward_scale != 1.0 else r
+            elif k in self.world.ROW_KEYS:
+                root[k] = torch.from_numpy(v)
+            else:
+                agents[k] = torch.from_numpy(v)
+        td = {GROUP: TensorDict._new_unsafe(agents, batch_size=torch.Size([B, N])), **root}
+        out_td = TensorDict._new_unsafe(td, batch_size=self.batch_size)
+        return out_td if self._cpu else out_td.to(self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None
+        if tensordict is not None:
+            B = self.world.B
+            m = tensordict.get("_reset", None)
+            ma = tensordict.get((GROUP, "_reset"), None)
+            parts = []
+            if m is not None:
+                parts.append(m.reshape(B, -1).any(-1))
+            if ma is not None:
+                parts.append(ma.reshape(B, -1).any(-1))
+            if parts:
+                mask = torch.stack(parts).any(0).cpu().numpy()
+        return self._wrap(self.world.reset(mask))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        a = tensordict.get((GROUP, "action"), None)
+        if a is None:
+            raise ValueError("the step tensordict has no ('agents', 'action') entry")
+        if a.is_floating_point() or a.is_complex():
+            raise ValueError(f"action must be an integer or bool tensor, got dtype {a.dtype}")
+        a = a.detach()
+        if a.dtype == torch.bool:
+            a = a.to(torch.uint8)
+        partial = tensordict.get("_step", None)
+        active = None if partial is None else partial.reshape(-1).to(torch.bool).cpu().numpy()
+        return self._wrap(self.world.step(a.cpu().numpy(), active))
+
+    def to(self, device) -> "ConstellationEnv":
+        out = super().to(device)
+        self._cpu = self.device.type == "cpu"
+        return out
