@@ -40,15 +40,26 @@ def day_bounds(day: DayInput) -> Bounds:
 
 
 def satellite_day(day: DayInput, i: int) -> DayInput:
-    """What satellite ``i`` sees of a day in the base problem: the tables of its own track."""
+    """What satellite ``i`` sees of a day in the base problem: the tables of its own track over
+    the padded rows ``-R_L .. T + R_P - 1`` (and that padded scene)."""
+    from envs.constellation import padded_scene
+
     df = formation_of(day)
-    return DayInput(df.tables[i], day.battery, day.day_seed, day.scene, f"{day.name}-sat{i}", None)
+    tb = df.tables[i]
+    key = ("padded_scene",)
+    if key not in tb._cache:
+        tb._cache[key] = padded_scene(day.scene, df.geometry)
+    return DayInput(tb, day.battery, day.day_seed, tb._cache[key], f"{day.name}-sat{i}", None)
 
 
-def to_global(table: np.ndarray, lag: int, Tg: int) -> np.ndarray:
-    """A satellite's action table over its own rows ``(T, n_soc)`` on the global step axis ``(Tg, n_soc)``."""
+def to_global(table: np.ndarray, lag: int, Tg: int, top: int) -> np.ndarray:
+    """A satellite's action table over its padded rows ``(T + R_L + R_P, n_soc)`` on the global
+    step axis ``(Tg, n_soc)`` (global step ``g`` is padded row ``g - lag + top``)."""
     out = np.zeros((Tg, table.shape[1]), dtype=np.int8)
-    out[lag : lag + table.shape[0]] = table
+    g = np.arange(Tg)
+    j = g - lag + top
+    ok = (j >= 0) & (j < table.shape[0])
+    out[g[ok]] = table[j[ok]]
     return out
 
 
@@ -129,13 +140,14 @@ class IndependentPlanner(ConstellationPlanner):
             tab = self.base.action_table(satellite_day(day, i))
             if tab is None:
                 return None
-            out.append(to_global(tab, int(lag), df.Tg))
+            out.append(to_global(tab, int(lag), df.Tg, df.top))
         return np.stack(out)
 
     def bind(self, days: Sequence[DayInput]) -> None:
         if self.plans(days[0]) is not None:
             return super().bind(days)
         N = formation_of(days[0]).constellation.n_satellites
+        self._top = formation_of(days[0]).top
         self._per_agent = []
         for i in range(N):
             p = copy.copy(self.base)
@@ -151,7 +163,7 @@ class IndependentPlanner(ConstellationPlanner):
         for i, p in enumerate(self._per_agent):
             o = {k: _flat(v[:, i]) for k, v in obs.items() if k not in ("day", "t") and v.ndim >= 2}
             o["day"] = obs["day"]
-            o["t"] = np.maximum(obs["local_t"][:, i], 0)
+            o["t"] = obs["local_t"][:, i] + self._top  # the padded row of the satellite's own tables
             out[:, i] = p.act(o)
         return out
 
@@ -188,7 +200,11 @@ class CoordinatedHeuristicPlanner(ConstellationPlanner):
                 need = self.rule.need(df.tables[i], d.battery, d.day_seed).astype(np.int64)
                 cls = df.tables[i].best_class[self.rule.capability]
                 own = np.where(cls >= 0, thr[np.maximum(cls, 0)], need)
-                self._reserve[k, i, df.lags[i] : df.lags[i] + need.shape[0]] = np.where(need < NEVER, need - own, 0)
+                res = np.where(need < NEVER, need - own, 0)
+                g = np.arange(df.Tg)
+                j = g - df.lags[i] + df.top
+                ok = (j >= 0) & (j < res.shape[0])
+                self._reserve[k, i, g[ok]] = res[j[ok]]
         rw = np.asarray(days[0].tables.rewards, dtype=np.float64)
         self._rewards, self._rmax = rw, float(max(rw.max(), 1))
 

@@ -26,7 +26,14 @@ import numpy as np
 
 from algos.dp import _dp_action_kernel, dp_optimum
 from envs.battery import Battery
-from envs.constellation import Constellation, ConstellationTables, _clear_row, best_remaining, take_sample
+from envs.constellation import (
+    Constellation,
+    ConstellationTables,
+    _clear_row,
+    best_remaining,
+    sampled_by_others,
+    take_sample,
+)
 from envs.rules import base_step
 
 
@@ -40,7 +47,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
     """
     N = cols.shape[0]
     T, W = classes.shape
-    mem = np.zeros((WN, (W + 63) // 64), dtype=np.uint64)
+    mem = np.zeros((N, WN, (W + 63) // 64), dtype=np.uint64)
     soc = np.full(N, start_soc, dtype=np.int64)
     totals = np.zeros(N, dtype=np.float64)
     mix = np.zeros((N, 4), dtype=np.int64)
@@ -52,20 +59,19 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
             trow = g - lags[i]
             if i == probe and ri[0] >= 0:
                 if crosslink:
-                    _j, v = best_remaining(mem, WN, classes, T, W, trow, cols[i], offsets, ri[8], rewards, rho)
+                    _j, v = best_remaining(mem, i, WN, classes, T, W, trow, cols[i], offsets, ri[8], rewards, rho)
                 else:
                     r0 = trow + offsets[ri[8], 0]
                     c0 = cols[i] + offsets[ri[8], 1]
-                    slot = (r0 + 2 * WN) % WN
                     v = float(rewards[ri[9]])
-                    if (mem[slot, c0 >> 6] >> np.uint64(c0 & 63)) & np.uint64(1):
+                    if sampled_by_others(mem, i, r0 + 2 * WN, c0, WN):
                         v *= rho
                 pv[g] = v
             a = 0 if idle[i] else plans[i, g, soc[i]]
             s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, recharge, min_soc)
             soc[i] = s2
             if on:
-                v = take_sample(mem, WN, classes, T, W, trow, cols[i], offsets, ri[8], ri[9], rewards, rho, crosslink)
+                v = take_sample(mem, i, WN, classes, T, W, trow, cols[i], offsets, ri[8], ri[9], rewards, rho, crosslink)
                 totals[i] += v
                 mix[i, 1 + ri[9]] += 1
             else:
@@ -87,16 +93,20 @@ class DayFormation:
     R_P: int
     offsets: np.ndarray
     rewards: np.ndarray
+    geometry: object = None
+    top: int = 0  # padding rows before the day in the satellites' tables (envs.constellation.padding)
 
     @classmethod
     def of(cls, scene, tables, c: Constellation, geometry=None) -> "DayFormation":
+        from envs.constellation import padding
         from envs.pool import build_pool
 
         pool = build_pool([(scene, tables)], "disk", geometry)
         ct = ConstellationTables.of_pool(pool, c)
         Tg = int(tables.T + c.max_lag)
         return cls(ct.rec[:Tg].copy(), ct.classes[0], Tg, ct.cols, ct.lags, ct.tables[0], c, pool.geometry.primary_radius,
-                   pool.geometry.offsets("disk"), np.asarray(tables.rewards, np.int64))
+                   pool.geometry.offsets("disk"), np.asarray(tables.rewards, np.int64), pool.geometry,
+                   padding(pool.geometry)[0])
 
     @property
     def WN(self) -> int:

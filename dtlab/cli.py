@@ -104,18 +104,29 @@ def cmd_solve(args) -> int:
         "samples": int(res.mix[1:].sum()),
         "mix": {"off": float(shares[0]), **{names[k]: float(shares[1 + k]) for k in range(3)}},
     }
-    if variant is not None:
+    if variant_name(variant) == "slew":
         out["slew"] = dict(variant.__dict__)
         out["cells_moved"] = res.moved
+    if variant_name(variant) == "constellation":
+        out["constellation"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in variant.__dict__.items()}
+        out["upper_bound"] = res.dp_optimum
+        out["lower_bound"] = res.lower_bound
+        out["percent_of_upper"] = out.pop("percent_of_optimum")
+        out["percent_of_lower"] = round(100.0 * res.total_reward / res.lower_bound, 4) if res.lower_bound else 100.0
+        del out["dp_optimum"]
     if args.json:
         print(json.dumps(out))
     else:
         print(f"{args.method} on {args.scene} ({scene.scenario}, {res.steps} steps, variant {variant_name(variant)})")
         print(f"  total reward      {res.total_reward}")
-        print(f"  DP optimum        {res.dp_optimum}")
-        print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
+        if "upper_bound" in out:
+            print(f"  upper bound       {out['upper_bound']}  ({out['percent_of_upper']:.2f} %)")
+            print(f"  lower bound       {out['lower_bound']}  ({out['percent_of_lower']:.2f} %)")
+        else:
+            print(f"  DP optimum        {res.dp_optimum}")
+            print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
         print("  mix               " + ", ".join(f"{k} {100 * v:.2f} %" for k, v in out["mix"].items()))
-        if variant is not None:
+        if variant_name(variant) == "slew":
             print(f"  cells moved       {res.moved}")
     return 0
 
@@ -227,7 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     mk.add_argument("--seed", type=nonneg_int, default=0, help="seed of the first scene; scene i uses seed+i")
     mk.add_argument("--out", required=True, help="output folder")
     mk.add_argument("--steps", type=positive_int, default=86_400, help="steps (rows) per scene (default 86400 = one day)")
-    mk.add_argument("--width", type=positive_int, default=201, help="cross-track pixels (default 201, max 255)")
+    mk.add_argument("--width", type=positive_int, default=201,
+                    help="cross-track pixels (default 201; wider scenes leave room for the offset tracks of a constellation)")
     mk.add_argument("--scale-along", type=positive_float, default=None, help="along-track correlation length, px (default: benchmark's)")
     mk.add_argument("--scale-cross", type=positive_float, default=None, help="cross-track correlation length, px (default: benchmark's)")
     mk.add_argument("--spectrum", choices=["gaussian", "powerlaw"], default=None, help="field spectrum (default: benchmark's)")

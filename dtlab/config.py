@@ -88,8 +88,10 @@ class ReproduceConfig:
     methods: list[str]
     learned: dict[str, dict]
     ablations: dict[str, dict] = field(default_factory=dict)
-    variant: Any = None  # None (base) or the variant's options (envs.slew.Slew)
+    variant: Any = None  # None (base) or the variant's options (envs.slew.Slew, envs.constellation.Constellation)
     agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
+    formations: dict = field(default_factory=dict)  # constellation experiment: name -> Constellation options
+    crosslinks: list = field(default_factory=list)  # constellation experiment: crosslink settings to run
 
     def benchmark(self, scenario: str, quick: bool) -> BenchmarkSpec:
         """Benchmark spec of ``scenario`` (full or quick)."""
@@ -138,25 +140,57 @@ def _thresholds(doc: dict, where: str, scenarios: list[str]) -> dict:
     return doc
 
 
+VARIANT_KEYS = {"base": set(), "slew": {"cell", "rate", "cost"},
+                "constellation": {"n_satellites", "lags", "offsets", "revisit_value", "crosslink"}}
+
+
 def _variant(doc: Any, where: str):
     """The variant options of a config's ``variant:`` section (``None`` or ``{name: base}``: the base problem)."""
     if doc is None:
         return None
-    check_keys(doc, {"name", "cell", "rate", "cost"}, where, {"name"})
+    if not isinstance(doc, dict) or "name" not in doc:
+        raise ConfigError(f"{where}: expected a mapping with 'name' (base | slew | constellation)")
     name = doc["name"]
+    if name not in VARIANT_KEYS:
+        raise ConfigError(f"{where}: unknown variant {name!r}; expected one of {sorted(VARIANT_KEYS)}")
+    check_keys(doc, {"name"} | VARIANT_KEYS[name], where, {"name"})
     opts = {k: v for k, v in doc.items() if k != "name"}
     if name == "base":
-        if opts:
-            raise ConfigError(f"{where}: the base problem takes no variant options, got {sorted(opts)}")
         return None
-    if name != "slew":
-        raise ConfigError(f"{where}: unknown variant {name!r}; expected 'base' or 'slew'")
     from envs.slew import Slew
 
     try:
-        return Slew(**opts)
+        return Slew(**opts) if name == "slew" else _constellation(opts)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def _constellation(opts: dict):
+    from envs.constellation import Constellation
+
+    opts = dict(opts)
+    if "n_satellites" not in opts and (opts.get("lags") or opts.get("offsets")):
+        opts["n_satellites"] = len(opts.get("lags") or opts.get("offsets"))
+    return Constellation(**opts)
+
+
+def _formations(doc: Any, crosslink: Any, where: str) -> tuple[dict, list]:
+    """The constellation experiment's formations (name -> options) and crosslink settings."""
+    if doc is None:
+        return {}, []
+    if not isinstance(doc, dict) or not doc:
+        raise ConfigError(f"{where}: formations must be a non-empty mapping of name -> options")
+    out = {}
+    for name, opts in doc.items():
+        check_keys(opts, VARIANT_KEYS["constellation"] - {"crosslink"}, f"{where}.{name}")
+        try:
+            out[name] = _constellation(opts)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}.{name}: {exc}") from None
+    cl = [True] if crosslink is None else crosslink
+    if not (isinstance(cl, list) and cl and all(isinstance(x, bool) for x in cl)):
+        raise ConfigError(f"{where.rsplit('.', 1)[0]}: crosslink must be a list of true/false, got {crosslink!r}")
+    return out, list(dict.fromkeys(cl))
 
 
 def _agility(doc: Any, where: str) -> dict:
@@ -192,7 +226,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
             raise ConfigError(f"{path.parent / ref}: a config named by 'extends' cannot extend another")
         doc = {**parent, **doc}
     top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned",
-           "ablations", "variant", "agility"}
+           "ablations", "variant", "agility", "formations", "crosslink"}
     check_keys(doc, top, str(path), {"scenarios", "benchmark", "heuristics", "methods"})
     seed = _typed(doc.get("seed", 0), int, f"{path}: seed")
     scenarios = doc["scenarios"]
@@ -242,5 +276,6 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
         ablations[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else ref
     variant = _variant(doc.get("variant"), f"{path}: variant")
     agility = _agility(doc.get("agility"), f"{path}: agility")
+    formations, crosslinks = _formations(doc.get("formations"), doc.get("crosslink"), f"{path}: formations")
     return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods,
-                           learned, ablations, variant, agility)
+                           learned, ablations, variant, agility, formations, crosslinks)

@@ -5,16 +5,18 @@ Formation. Satellite ``i`` has an along-track lag ``L_i >= 0`` steps and a cross
 ``g - L_i``; rows outside the scene are no data. Each satellite has the base geometry and its own
 battery; an episode of a whole day lasts ``T + max L`` steps.
 
-Shared targets. A pixel sampled by any satellite is worth ``revisit_value`` (``rho``, default 0)
-times its class reward afterwards; within a step the satellites act in index order. With
+Shared targets. A pixel sampled by one satellite is worth ``revisit_value`` (``rho``, default 0)
+times its class reward to every *other* satellite afterwards (a satellite's own revisits are
+scored as in the base problem, so one satellite, or ``rho = 1``, is the base problem exactly);
+within a step the satellites act in index order. With
 ``crosslink`` (default on) a satellite knows what was sampled and its sample takes the pixel of
 highest *remaining* value in reach (the base tie rule); without it, it takes the base choice (the
 highest class) and earns what remains of it. The battery rule is :func:`envs.rules.base_step`;
 the choice of pixel and its remaining value is :func:`take_sample` — together the step rule.
 
-Memory. Which pixels were sampled is kept per row in a ring of bitmaps over the rows any
-satellite can still reach, ``max L - min L + 2 R_P + 1`` rows of ``W`` bits: bounded by the reach
-window, never by the day.
+Memory. Which pixels each satellite sampled is kept per row in a ring of bitmaps over the rows
+any satellite can still reach, ``N x (max L - min L + 2 R_P + 2)`` rows of ``W`` bits: bounded by
+the reach window, never by the day.
 """
 
 from __future__ import annotations
@@ -96,15 +98,30 @@ class Constellation:
 # ----------------------------------------------------------------------------------------------
 # tables
 # ----------------------------------------------------------------------------------------------
+def padding(geometry) -> tuple[int, int]:
+    """Rows of no data added before and after a day so that a satellite over a row outside the
+    scene still sees (``R_L`` ahead) and reaches (``R_P`` behind) the scene rows near its edges."""
+    return int(geometry.lookahead_radius), int(geometry.primary_radius)
+
+
+def padded_scene(scene, geometry):
+    """The scene with :func:`padding` rows of no data before and after (rows ``-R_L .. T + R_P - 1``)."""
+    from envs.scene import Scene
+
+    top, bottom = padding(geometry)
+    W = scene.W
+    classes = np.concatenate([np.full((top, W), 255, np.uint8), scene.classes, np.full((bottom, W), 255, np.uint8)])
+    return Scene(classes, scene.scenario, dict(scene.meta), f"{scene.name}-padded")
+
+
 def satellite_tables(scene, tables: SceneTables, offset: int, geometry) -> SceneTables:
-    """The per-step tables of a day seen from the track of a satellite at cross-track ``offset``
-    (the day's own tables for offset 0; others computed once and cached on them)."""
+    """The per-step tables of a day seen from the track of a satellite at cross-track ``offset``,
+    over the rows ``-R_L .. T + R_P - 1`` (:func:`padding`): index ``j`` is row ``j - R_L``.
+    Computed once per track and cached on the day's tables."""
     col = scene.W // 2 + offset
-    if col == tables.track_col:
-        return tables
-    key = ("track", col, geometry)
+    key = ("constellation_track", col, geometry)
     if key not in tables._cache:
-        tables._cache[key] = compute_tables(scene, geometry, col)
+        tables._cache[key] = compute_tables(padded_scene(scene, geometry), geometry, col)
     return tables._cache[key]
 
 
@@ -113,7 +130,7 @@ class ConstellationTables:
     """Per-satellite records on the global step axis, flat over days (row ``d * S + g``).
 
     ``rec`` ``(D * S, N, 10) int16`` holds for satellite ``i`` at global step ``g`` (its row
-    ``g - L_i``): 0 the best reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts
+    ``g - L_i``, which may lie outside the scene while its reach or view does not): 0 the best reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts
     (primary disk 0, 1, 2, lookahead 0, 1, 2), 8 the index of the base choice in the tie-ordered
     disk offsets, 9 its class. ``classes`` ``(D, T_max, W) uint8`` are the pixels (crosslink scans).
     """
@@ -141,6 +158,7 @@ class ConstellationTables:
         rec[..., 9] = -1
         classes = np.full((D, pool.max_len, W), 255, dtype=np.uint8)
         per_day = []
+        top, _bottom = padding(pool.geometry)
         for d, (item, tb) in enumerate(zip(pool.scenes, pool.tables)):
             scene = _scene(item)
             T = tb.T
@@ -149,13 +167,17 @@ class ConstellationTables:
             for i, (lag, off) in enumerate(zip(c.lags, c.offsets)):
                 st = satellite_tables(scene, tb, off, pool.geometry)
                 sats.append(st)
-                g = slice(lag, lag + T)
-                rec[d, g, i, 0] = np.where(st.best_class["disk"] >= 0, st.best_reward("disk"), -1)
-                rec[d, g, i, 1] = st.qbits()
-                rec[d, g, i, 2:5] = st.primary_counts
-                rec[d, g, i, 5:8] = st.lookahead_counts
-                rec[d, g, i, 8] = st.best_pixel["disk"]
-                rec[d, g, i, 9] = st.best_class["disk"]
+                # global step g is row g - lag, padded index j = g - lag + top
+                g = np.arange(T + maxL)
+                j = g - lag + top
+                ok = (j >= 0) & (j < st.T)
+                g, j = g[ok], j[ok]
+                rec[d, g, i, 0] = np.where(st.best_class["disk"][j] >= 0, st.best_reward("disk")[j], -1)
+                rec[d, g, i, 1] = st.qbits()[j]
+                rec[d, g, i, 2:5] = st.primary_counts[j]
+                rec[d, g, i, 5:8] = st.lookahead_counts[j]
+                rec[d, g, i, 8] = st.best_pixel["disk"][j]
+                rec[d, g, i, 9] = st.best_class["disk"][j]
             per_day.append(sats)
         cols = np.array([W // 2 + o for o in c.offsets], dtype=np.int64)
         return cls(rec.reshape(D * S, N, REC), classes, S, pool.lengths + maxL, cols, np.array(c.lags, np.int64), per_day)
@@ -169,31 +191,39 @@ def _scene(item):
 # the step rule of a shared target
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _is_sampled(mem, r, c, WN):
+def sampled_by_others(mem, i, r, c, WN):
+    """Whether a satellite other than ``i`` sampled pixel ``(r, c)`` (``mem`` ``(N, WN, words)``;
+    ``r`` offset by a multiple of ``WN`` so that it is not negative)."""
     slot = r % WN
-    return (mem[slot, c >> 6] >> np.uint64(c & 63)) & np.uint64(1)
+    w = c >> 6
+    bit = np.uint64(1) << np.uint64(c & 63)
+    for j in range(mem.shape[0]):
+        if j != i and (mem[j, slot, w] & bit):
+            return True
+    return False
 
 
 @nb.njit(cache=True, inline="always")
-def _mark(mem, r, c, WN):
+def _mark(mem, i, r, c, WN):
     slot = r % WN
-    mem[slot, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
+    mem[i, slot, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
 
 
 @nb.njit(cache=True)
-def best_remaining(mem, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho):
-    """``(offset index, value)`` of the highest remaining value in the primary disk of a satellite
-    over row ``trow`` at column ``col`` (base tie order; ``(-1, -1.0)`` when nothing is in reach).
+def best_remaining(mem, i, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho):
+    """``(offset index, value)`` of the highest remaining value for satellite ``i`` in its primary
+    disk over row ``trow`` at column ``col`` (base tie order; ``(-1, -1.0)``: nothing in reach).
 
-    ``first`` is the index of the base choice (the first pixel of the top class): when it is
-    unsampled it is the answer (nothing remains worth more); otherwise the disk is scanned.
+    ``first`` is the index of the base choice (the first pixel of the top class): when no other
+    satellite sampled it, it is the answer (nothing remains worth more); otherwise the disk is
+    scanned.
     """
     if first < 0:
         return -1, -1.0
     r0 = trow + offsets[first, 0]
     c0 = col + offsets[first, 1]
     top = classes_d[r0, c0]
-    if not _is_sampled(mem, r0 + 2 * WN, c0, WN):
+    if not sampled_by_others(mem, i, r0 + 2 * WN, c0, WN):
         return first, float(rewards[top])
     best = -1.0
     bi = -1
@@ -207,7 +237,7 @@ def best_remaining(mem, WN, classes_d, T, W, trow, col, offsets, first, rewards,
         if k >= 3:
             continue
         v = float(rewards[k])
-        if _is_sampled(mem, r + 2 * WN, c, WN):
+        if sampled_by_others(mem, i, r + 2 * WN, c, WN):
             v *= rho
         if v > best:
             best = v
@@ -218,33 +248,34 @@ def best_remaining(mem, WN, classes_d, T, W, trow, col, offsets, first, rewards,
 
 
 @nb.njit(cache=True, inline="always")
-def take_sample(mem, WN, classes_d, T, W, trow, col, offsets, first, first_cls, rewards, rho, crosslink):
-    """The value a sample earns and the pixel it takes (marked sampled in ``mem``).
+def take_sample(mem, i, WN, classes_d, T, W, trow, col, offsets, first, first_cls, rewards, rho, crosslink):
+    """The value satellite ``i``'s sample earns and the pixel it takes (marked as its own in ``mem``).
 
     With ``crosslink`` the pixel of highest remaining value (:func:`best_remaining`); without it
-    the base choice ``first`` (the highest class), which earns ``rho`` times its reward when it
-    was sampled before.
+    the base choice ``first`` (the highest class), which earns ``rho`` times its reward when
+    another satellite sampled it before.
     """
     if crosslink:
-        j, v = best_remaining(mem, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho)
+        j, v = best_remaining(mem, i, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho)
     else:
         j = first
         r0 = trow + offsets[j, 0]
         c0 = col + offsets[j, 1]
         v = float(rewards[first_cls])
-        if _is_sampled(mem, r0 + 2 * WN, c0, WN):
+        if sampled_by_others(mem, i, r0 + 2 * WN, c0, WN):
             v *= rho
     r = trow + offsets[j, 0]
     c = col + offsets[j, 1]
-    _mark(mem, r + 2 * WN, c, WN)
+    _mark(mem, i, r + 2 * WN, c, WN)
     return v
 
 
 @nb.njit(cache=True, inline="always")
 def _clear_row(mem, r, WN):
     slot = r % WN
-    for w in range(mem.shape[1]):
-        mem[slot, w] = np.uint64(0)
+    for j in range(mem.shape[0]):
+        for w in range(mem.shape[2]):
+            mem[j, slot, w] = np.uint64(0)
 
 
 @nb.njit(cache=True)
@@ -270,7 +301,7 @@ def _sat_obs(b, i, s, rec_i, gcur, lag, mem, WN, classes_d, T, W, col, offsets, 
             v = -1.0
             if rec_i[0] >= 0:
                 if crosslink:
-                    _j, v = best_remaining(mem, WN, classes_d, T, W, gcur - lag, col, offsets, rec_i[8], rewards, rho)
+                    _j, v = best_remaining(mem, i, WN, classes_d, T, W, gcur - lag, col, offsets, rec_i[8], rewards, rho)
                 else:
                     v = float(rec_i[0])
             obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
@@ -316,7 +347,7 @@ def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act
                 ri = rec[base + g, i]
                 s, _got, on = base_step(s, act[b * N + i], ri[0], cap, cost, recharge, min_soc)
                 if on:
-                    r = take_sample(memb, WN, cd, T_all, W, g - lags[i], cols[i], offsets, ri[8], ri[9], rewards, rho,
+                    r = take_sample(memb, i, WN, cd, T_all, W, g - lags[i], cols[i], offsets, ri[8], ri[9], rewards, rho,
                                     crosslink)
             reward[b, i, 0] = np.float32(r)
             soc_out[b * N + i] = s
@@ -385,7 +416,7 @@ class ConstellationWorld(World):
         self.min_lag = min(c.lags)
         self.WN = c.max_lag - self.min_lag + 2 * R_P + 2
         W = self.tables.classes.shape[2]
-        self.mem = np.zeros((self.B, self.WN, -(-W // 64)), dtype=np.uint64)
+        self.mem = np.zeros((self.B, self.n_agents, self.WN, -(-W // 64)), dtype=np.uint64)
         self._offsets = pool.geometry.offsets("disk")
         self._rewards = np.asarray(pool.tables[0].rewards, dtype=np.int64)
         p, l_ = pool.region_sizes

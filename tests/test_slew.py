@@ -317,7 +317,7 @@ def test_cli_solve_and_train_slew(tmp_path, capsys, days):
     win = json.loads(capsys.readouterr().out)
     assert 0 < win["total_reward"] <= out["dp_optimum"] and win["cells_moved"] > 0
     for bad, msg in ((["--slew-cell", "8"], "odd"), (["--slew-rate", "-1"], "integer >= 0"),
-                     (["--variant", "base", "--slew-cost", "2"], "option of --variant slew")):
+                     (["--variant", "base", "--slew-cost", "2"], "option of another variant")):
         args = ["solve", "--scene", str(path), "--method", "dp", *bad]
         if "--variant" not in bad:
             args += ["--variant", "slew"]

@@ -1,0 +1,283 @@
+"""The constellation variant against independent truth: a literal simulation of the shared-target
+rule, an exhaustive joint search of two satellites on tiny scenes for the oracle bounds, PettingZoo's
+own API tests, torchrl's spec checks and multi-agent modules, and bad input."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from torchrl.envs.utils import check_env_specs  # noqa: E402
+
+from algos.base import DayInput  # noqa: E402
+from algos.constellation_dp import DayFormation, constellation_bounds, play_plans  # noqa: E402
+from algos.evaluate import evaluate_days  # noqa: E402
+from algos.registry import get_planner  # noqa: E402
+from algos.trainer import fit  # noqa: E402
+from envs import make_env  # noqa: E402
+from envs.battery import Battery  # noqa: E402
+from envs.constellation import Constellation  # noqa: E402
+from envs.geometry import Geometry  # noqa: E402
+from envs.make import make_world  # noqa: E402
+from envs.scene import Scene  # noqa: E402
+from envs.synthetic import FieldSpec, generate_scene  # noqa: E402
+from envs.tables import compute_tables  # noqa: E402
+
+SPEC = FieldSpec(scale_along=40.0, scale_cross=40.0)
+PAIR = Constellation(2, (0, 40), (0, 0))
+
+
+@pytest.fixture(scope="module")
+def days():
+    return [(s, compute_tables(s)) for s in (generate_scene("cloud", 1200, 201, k, SPEC, f"cloud-c{k}") for k in (1, 2, 3))]
+
+
+# ---------------------------------------------------------------- the rule, written out literally
+def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray, geometry: Geometry):
+    """Plain-Python simulation of docs/constellation.md: ``(per-satellite totals, SOC trace (Tg, N))``."""
+    T, W = scene.classes.shape
+    R = geometry.primary_radius
+    rewards = scene.spec.rewards
+    disk = sorted(((dt, dj) for dt in range(-R, R + 1) for dj in range(-R, R + 1) if dt * dt + dj * dj <= R * R),
+                  key=lambda o: (o[0] ** 2 + o[1] ** 2, o[0], o[1]))
+    sampled: dict = {}  # pixel -> the satellites that sampled it
+    soc = [b.start_soc] * c.n_satellites
+    totals = [0.0] * c.n_satellites
+    trace = []
+    for g in range(actions.shape[0]):
+        for i in range(c.n_satellites):
+            t, col = g - c.lags[i], W // 2 + c.offsets[i]
+            reach = [(t + dt, col + dj) for dt, dj in disk if 0 <= t + dt < T and 0 <= col + dj < W
+                     and scene.classes[t + dt, col + dj] < 3]
+            if actions[g, i] and soc[i] >= b.min_soc and reach:
+                def value(px, i=i):  # another satellite's sample leaves rho of the reward
+                    return rewards[scene.classes[px]] * (c.revisit_value if sampled.get(px, set()) - {i} else 1.0)
+
+                if c.crosslink:
+                    px = max(reach, key=value)  # max() keeps the first of equal values: the tie order
+                else:
+                    px = max(reach, key=lambda p: scene.classes[p])
+                totals[i] += value(px)
+                sampled.setdefault(px, set()).add(i)
+                soc[i] = min(b.capacity, soc[i] - b.sample_cost + b.recharge)
+            else:
+                soc[i] = min(b.capacity, soc[i] + b.recharge)
+        trace.append(list(soc))
+    return np.array(totals), np.array(trace)
+
+
+@pytest.mark.parametrize("c", [PAIR, Constellation(3, (0, 10, 20), (0, 0, 5), 0.0, True),
+                               Constellation(2, (0, 30), (0, 0), 0.0, False), Constellation(2, (0, 0), (-20, 20), 0.5, True),
+                               Constellation(2, (0, 15), (0, 0), 0.3, False)])
+def test_world_and_replay_match_the_literal_rule(c):
+    rng = np.random.default_rng(sum(c.lags) + int(10 * c.revisit_value) + c.crosslink)
+    scene = generate_scene("storm", 160, 201, 7, SPEC, "s")
+    scene = Scene(np.where(rng.random(scene.classes.shape) < 0.3, 2, scene.classes).astype(np.uint8), "storm", name="s")
+    tb = compute_tables(scene)
+    b = Battery(capacity=20, sample_cost=5, recharge=1, min_soc=5, start_soc=20)
+    Tg = 160 + c.max_lag
+    actions = (rng.random((Tg, c.n_satellites)) < 0.6).astype(np.int64)
+    ref, trace = literal_run(scene, c, b, actions, Geometry())
+    # the world, stepped
+    w = make_world("storm", 1, variant="constellation", days=[scene], battery=b, horizon=None,
+                   observations=("soc_level", "t"), **{k: getattr(c, k) for k in ("n_satellites", "lags", "offsets",
+                                                                                   "revisit_value", "crosslink")})
+    w.start_row(0, 0, 0, Tg, b.start_soc)
+    got = np.zeros(c.n_satellites)
+    for g in range(Tg):
+        out = w.step(actions[g][None, :])
+        got += out["reward"][0, :, 0]
+        assert out["soc_level"][0].tolist() == trace[g].tolist(), g
+    np.testing.assert_allclose(got, ref, rtol=1e-6)
+    assert out["done"][0, 0] and out["terminated"][0, 0]
+    # the oracle's replay of open-loop plans
+    df = DayFormation.of(scene, tb, c)
+    plans = np.repeat(actions.T[:, :, None], b.n_soc, axis=2).astype(np.int8)
+    np.testing.assert_allclose(play_plans(df, plans, b)[0], ref, rtol=1e-9)
+
+
+def test_memory_is_bounded_by_the_reach_window(days):
+    w = make_world("cloud", 8, variant="constellation", days=days, n_satellites=3, lags=[0, 40, 80], offsets=[0, 0, 0])
+    assert w.mem.shape == (8, 3, 80 + 2 * 27 + 2, 4)  # per satellite, the rows any can still reach, W = 201 bits
+    long = make_world("cloud", 8, variant="constellation", days=[generate_scene("cloud", 5000, 201, 1)], n_satellites=3,
+                      lags=[0, 40, 80], offsets=[0, 0, 0])
+    assert long.mem.shape == w.mem.shape  # not the day's length
+
+
+# ---------------------------------------------------------------- bounds against exhaustive search
+def test_bounds_bracket_the_exact_joint_optimum():
+    rng = np.random.default_rng(0)
+    g = Geometry(primary_radius=1, lookahead_radius=2)
+    b = Battery(capacity=10, sample_cost=5, recharge=1, min_soc=5, start_soc=10)
+    strict = 0
+    for trial in range(12):
+        scene = Scene(rng.choice([0, 1, 2], size=(4, 5), p=[0.5, 0.3, 0.2]).astype(np.uint8), "cloud", name="tiny")
+        tb = compute_tables(scene, g)
+        for c in (Constellation(2, (0, 1), (0, 0), 0.0, True), Constellation(2, (0, 1), (0, 0), 0.0, False),
+                  Constellation(2, (0, 2), (0, 1), 0.5, True)):
+            df = DayFormation.of(scene, tb, c, g)
+            bd = constellation_bounds(df, b)
+            exact = max(play_plans(df, np.repeat(np.array(seq).reshape(2, df.Tg)[:, :, None], b.n_soc, 2).astype(np.int8),
+                                   b)[0].sum() for seq in itertools.product((0, 1), repeat=2 * df.Tg))
+            assert bd.lower - 1e-9 <= exact <= bd.upper + 1e-9, (trial, c, bd.lower, exact, bd.upper)
+            assert bd.lower >= max(bd.singles) - 1e-9
+            strict += bd.upper > exact + 1e-9
+        # rho = 1: sampling takes nothing away, lower = upper
+        bd = constellation_bounds(DayFormation.of(scene, tb, Constellation(2, (0, 1), (0, 0), 1.0, True), g), b)
+        assert bd.lower == pytest.approx(bd.upper)
+    assert strict > 0  # the upper bound is not always reached: the test can fail
+
+
+def test_disjoint_reach_gives_lower_equal_upper(days):
+    scene, tb = days[0]
+    c = Constellation(2, (0, 0), (-60, 60), 0.0, True)  # tracks 120 px apart: the disks (R 27) never meet
+    bd = constellation_bounds(DayFormation.of(scene, tb, c), Battery())
+    assert bd.lower == pytest.approx(bd.upper) and bd.gap == pytest.approx(0.0)
+
+
+# ---------------------------------------------------------------- planners
+def _dis(days, c=PAIR):
+    return [DayInput(t, Battery(), k, s, s.name, c) for k, (s, t) in enumerate(days)]
+
+
+def test_planners_exact_path_equals_rollout_and_respect_the_upper_bound(days, tmp_path):
+    dis = _dis(days)
+    b = Battery()
+    names = ["dp", "random", "greedy_radar", "greedy_window"]
+    q, path = fit("qlearning", {"params": {"alpha": 0.05}, "trainer": {"tensorboard": False}},
+                  [d for _, d in days[:2]], [], tmp_path / "q", b)
+    planners = [get_planner(n, variant=PAIR) for n in names] + [get_planner("qlearning", path, variant=PAIR)]
+    for p in planners:
+        fast = evaluate_days(p, dis, b, variant=PAIR, path="play")
+        slow = evaluate_days(p, dis, b, variant=PAIR, path="rollout")
+        assert [r.total_reward for r in fast] == pytest.approx([r.total_reward for r in slow]), p.name
+        assert all(r.total_reward <= r.dp_optimum + 1e-9 for r in fast), p.name
+    dp = evaluate_days(get_planner("dp", variant=PAIR), dis, b, variant=PAIR)
+    assert all(r.total_reward == pytest.approx(r.lower_bound) for r in dp)
+    # with crosslink, skipping what was taken beats flying the same rule blind to it
+    ind = evaluate_days(get_planner("greedy_window", variant=PAIR), dis, b, variant=PAIR)
+    coord = evaluate_days(get_planner("greedy_window_coord", variant=PAIR), dis, b, variant=PAIR)
+    assert sum(r.total_reward for r in coord) > sum(r.total_reward for r in ind)
+
+
+def test_ippo_and_mappo_train_through_the_loop(days, tmp_path):
+    dis = _dis(days)
+    for m in ("ippo", "mappo"):
+        cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256},
+               "trainer": {"max_frames": 2048, "eval_every": None, "eval_every_frames": 2048, "tensorboard": False}}
+        p, path = fit(m, cfg, dis[:2], dis[2:], tmp_path / m, seed=0, variant=PAIR)
+        again = get_planner(m, path, variant=PAIR)
+        a = evaluate_days(p, dis[2:], Battery(), variant=PAIR)
+        assert [r.total_reward for r in a] == [r.total_reward for r in evaluate_days(again, dis[2:], Battery(), variant=PAIR)]
+        assert 0 <= a[0].total_reward <= a[0].dp_optimum
+        summ = json.loads((tmp_path / m / "summary.json").read_text())
+        assert summ["learner_centralised_critic"] == (m == "mappo")
+
+
+# ---------------------------------------------------------------- torchrl
+def test_multiagent_env_specs_and_torchrl_modules(days):
+    from tensordict.nn import TensorDictModule
+    from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
+    from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+    env = make_env("cloud", batch_size=4, variant="constellation", days=days, n_satellites=3, lags=[0, 40, 80],
+                   offsets=[0, 0, 0], horizon=300, seed=0)
+    check_env_specs(env)
+    assert env.action_key == ("agents", "action") and env.reward_key == ("agents", "reward")
+    n_obs = env.observation_spec["agents", "observation"].shape[-1]
+    actor = ProbabilisticActor(
+        TensorDictModule(MultiAgentMLP(n_obs, 2, 3, centralised=False, share_params=True, depth=1, num_cells=16),
+                         in_keys=[("agents", "observation")], out_keys=[("agents", "logits")]),
+        in_keys={"logits": ("agents", "logits"), "mask": ("agents", "action_mask")}, out_keys=[("agents", "action")],
+        distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key=("agents", "sample_log_prob"))
+    critic = TensorDictModule(MultiAgentMLP(n_obs, 1, 3, centralised=True, share_params=True, depth=1, num_cells=16),
+                              in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
+    loss = ClipPPOLoss(actor, critic)
+    loss.set_keys(reward=("agents", "reward"), action=("agents", "action"), sample_log_prob=("agents", "sample_log_prob"),
+                  value=("agents", "state_value"), done=("agents", "done"), terminated=("agents", "terminated"))
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.99, lmbda=0.95)
+    with torch.no_grad():
+        td = env.rollout(40, actor, break_when_any_done=False)
+    assert td["next", "agents", "reward"].shape == (4, 40, 3, 1)
+    # the team reward is copied to every agent
+    r = td["next", "agents", "reward"]
+    assert torch.equal(r[..., 0, :], r[..., 1, :]) and torch.equal(r[..., 0, :], r[..., 2, :])
+    with torch.no_grad():
+        loss.value_estimator(td, params=loss.critic_network_params, target_params=loss.target_critic_network_params)
+    out = loss(td.reshape(-1))
+    (out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]).backward()
+    # own rewards sum to the team reward
+    own = make_env("cloud", batch_size=4, variant="constellation", days=days, n_satellites=3, lags=[0, 40, 80],
+                   offsets=[0, 0, 0], horizon=300, seed=0, shared_reward=False)
+    with torch.no_grad():
+        td2 = own.rollout(40, actor, break_when_any_done=False)
+    assert td2["next", "agents", "reward"].shape == (4, 40, 3, 1)
+
+
+# ---------------------------------------------------------------- PettingZoo
+def test_pettingzoo_api_seed_and_torchrl_wrapper(days):
+    from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    from envs import constellation_v0
+
+    kw = dict(days=[s for s, _ in days], n_satellites=3, lags=[0, 10, 20], offsets=[0, 0, 30], horizon=200)
+    parallel_api_test(constellation_v0.parallel_env(**kw), num_cycles=250)
+    parallel_seed_test(lambda: constellation_v0.parallel_env(**kw), num_cycles=150)
+    api_test(constellation_v0.env(**kw), num_cycles=250)
+    assert constellation_v0.parallel_env(**kw).possible_agents == ["sat_0", "sat_1", "sat_2"]
+    raw = constellation_v0.raw_env(**kw)
+    raw.reset(seed=1)
+    assert raw.agent_selection == "sat_0"
+    check_env_specs(PettingZooWrapper(constellation_v0.parallel_env(**kw), use_mask=True))
+    # the same world: parallel steps give what the world gives
+    env = constellation_v0.parallel_env(**{**kw, "mode": "eval", "horizon": None})
+    obs, _ = env.reset(seed=0)
+    total, steps = 0.0, 0
+    while env.agents:
+        obs, rew, term, trunc, info = env.step({a: int(obs[a]["action_mask"][1]) for a in env.agents})
+        total += rew["sat_0"]
+        steps += 1
+    assert steps == days[0][1].T + 20 and term["sat_0"] and not trunc["sat_0"]
+    assert total > 0
+
+
+# ---------------------------------------------------------------- wide scenes and bad input
+def test_wide_scenes_and_cli(tmp_path, capsys):
+    from dtlab.cli import main
+
+    assert main(["scenes", "make", "--scenario", "storm", "--steps", "600", "--width", "1001", "--out", str(tmp_path)]) == 0
+    path = capsys.readouterr().out.strip().splitlines()[-1]
+    assert main(["scenes", "info", path]) == 0 and json.loads(capsys.readouterr().out)["width"] == 1001
+    args = ["solve", "--scene", path, "--variant", "constellation", "--lags", "0,0", "--offsets=-300,300", "--method", "dp",
+            "--json"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["lower_bound"] == out["upper_bound"] == out["total_reward"]  # 600 px apart: disjoint reach
+    for bad, msg in ((["--lags", "0,40", "--offsets", "0"], "one per satellite"), (["--lags", "0,-1"], "lags must be >= 0"),
+                     (["--lags", "0,0", "--offsets", "0,600"], "outside the scene"),
+                     (["--revisit-value", "2"], "[0, 1]"), (["--n-satellites", "0"], "positive integer")):
+        code = None
+        try:
+            code = main(["solve", "--scene", path, "--variant", "constellation", "--method", "dp", *bad])
+        except SystemExit as exc:
+            code = exc.code
+        err = capsys.readouterr().err
+        assert code == 2 and msg in err and err.count("\n") == 1, (bad, err)
+
+
+def test_bad_options_name_the_option(days):
+    s = [days[0][0]]
+    for kw, msg in ((dict(n_satellites=0), "n_satellites"), (dict(n_satellites=2, lags=[0], offsets=[0, 0]), "lags"),
+                    (dict(n_satellites=2, lags=[0, -3]), "lags"), (dict(n_satellites=2, offsets=[0, 101]), "offsets"),
+                    (dict(revisit_value=1.5), "revisit_value"), (dict(crosslink="yes"), "crosslink")):
+        with pytest.raises(ValueError, match=msg):
+            make_env("cloud", days=s, variant="constellation", **kw)
+    with pytest.raises(ValueError, match="belongs to the 'constellation' variant"):
+        make_env("cloud", days=s, lags=[0, 40])
