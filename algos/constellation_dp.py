@@ -47,7 +47,8 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
     """
     N = cols.shape[0]
     T, W = classes.shape
-    mem = np.zeros((N, WN, (W + 63) // 64), dtype=np.uint64)
+    col0 = cols.min() - R_P
+    mem = np.zeros((N, WN, (cols.max() - cols.min() + 2 * R_P + 64) // 64), dtype=np.uint64)
     soc = np.full(N, start_soc, dtype=np.int64)
     totals = np.zeros(N, dtype=np.float64)
     mix = np.zeros((N, 4), dtype=np.int64)
@@ -59,19 +60,20 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
             trow = g - lags[i]
             if i == probe and ri[0] >= 0:
                 if crosslink:
-                    _j, v = best_remaining(mem, i, WN, classes, T, W, trow, cols[i], offsets, ri[8], rewards, rho)
+                    _j, v = best_remaining(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri[8], rewards, rho)
                 else:
                     r0 = trow + offsets[ri[8], 0]
                     c0 = cols[i] + offsets[ri[8], 1]
                     v = float(rewards[ri[9]])
-                    if sampled_by_others(mem, i, r0 + 2 * WN, c0, WN):
+                    if sampled_by_others(mem, i, r0 + 2 * WN, c0 - col0, WN):
                         v *= rho
                 pv[g] = v
             a = 0 if idle[i] else plans[i, g, soc[i]]
             s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, recharge, min_soc)
             soc[i] = s2
             if on:
-                v = take_sample(mem, i, WN, classes, T, W, trow, cols[i], offsets, ri[8], ri[9], rewards, rho, crosslink)
+                v = take_sample(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri[8], ri[9], rewards, rho,
+                                crosslink)
                 totals[i] += v
                 mix[i, 1 + ri[9]] += 1
             else:

@@ -154,6 +154,111 @@ class SlewLoopEnv(LoopEnv):
         return out
 
 
+class ConstellationLoopEnv:
+    """The constellation world stepped one row at a time in plain Python (the multi-agent baseline).
+
+    The same per-satellite records as the world, the plain-Python rule (``base_step.py_func`` for
+    the battery, a Python dict of who sampled which pixel for the shared targets, with crosslink),
+    and the per-agent 13 base features and action mask as observations.
+    """
+
+    def __init__(self, world, B: int, horizon: int, seed: int = 0):
+        self.w, self.B, self.H = world, B, horizon
+        self.rng = random.Random(seed)
+        self.N = world.n_agents
+        self.tb = world.tables
+        self.day, self.g, self.end = [0] * B, [0] * B, [0] * B
+        self.soc = [[world.battery.start_soc] * self.N for _ in range(B)]
+        self.taken = [dict() for _ in range(B)]
+        self.offsets = world._offsets.tolist()
+        for i in range(B):
+            self._reset_row(i)
+
+    def _reset_row(self, i: int) -> None:
+        L = int(self.w.pool.lengths[self.rng.randrange(self.w.pool.n_days)])
+        d = self.rng.randrange(self.w.pool.n_days)
+        start = self.rng.randrange(int(self.w.pool.lengths[d]) - self.H + 1)
+        self.day[i], self.g[i], self.end[i] = d, start, start + self.H
+        self.soc[i] = [self.w.battery.start_soc] * self.N
+        self.taken[i] = {}
+        _ = L
+
+    def step(self, actions) -> list:
+        b, tb, out = self.w.battery, self.tb, []
+        rewards = (1, 10, 100)
+        T, W = tb.classes.shape[1:]
+        for i in range(self.B):
+            d, g = self.day[i], self.g[i]
+            rec = tb.rec[d * tb.stride + g]
+            cd = tb.classes[d]
+            rs = []
+            for k in range(self.N):
+                r_best = int(rec[k, 0])
+                s, _, on = _base_step(self.soc[i][k], actions[i][k], r_best, b.capacity, b.sample_cost, b.recharge,
+                                      b.min_soc)
+                self.soc[i][k] = s
+                v = 0.0
+                if on:  # crosslink: the best remaining pixel in tie order
+                    trow, col = g - int(tb.lags[k]), int(tb.cols[k])
+                    best, bp = -1.0, None
+                    for dt, dj in self.offsets:
+                        r, c = trow + dt, col + dj
+                        if 0 <= r < T and 0 <= c < W and cd[r, c] < 3:
+                            who = self.taken[i].get((r, c), ())
+                            val = rewards[cd[r, c]] * (0.0 if any(x != k for x in who) else 1.0)
+                            if val > best:
+                                best, bp = val, (r, c)
+                                if val >= rewards[2]:
+                                    break
+                    self.taken[i].setdefault(bp, set()).add(k)
+                    v = best
+                rs.append(v)
+            self.g[i] += 1
+            done = self.g[i] >= self.end[i]
+            if done:
+                self._reset_row(i)
+            nrec = tb.rec[self.day[i] * tb.stride + self.g[i]]
+            obs = []
+            for k in range(self.N):
+                s = self.soc[i][k]
+                cnt = nrec[k, 2:8].tolist()
+                obs.append(([s / b.capacity] + [1.0 if x > 0 else 0.0 for x in cnt] + [x / 2289.0 for x in cnt],
+                            (True, s >= b.min_soc)))
+            out.append((obs, rs, done))
+        return out
+
+
+def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int, N: int = 2):
+    """Agent-steps/s of the multi-agent torchrl env and of :class:`ConstellationLoopEnv` at ``B`` rows."""
+    from envs.make import make_world
+    from envs.multiagent_env import ConstellationEnv
+
+    opts = dict(n_satellites=N, lags=[40 * k for k in range(N)], offsets=[0] * N)
+    world = make_world("cloud", B, variant="constellation", days=pool_days, horizon=horizon, seed=0,
+                       observations=("observation", "action_mask", "day", "t"), **opts)
+    env = ConstellationEnv(world, seed=0)
+    g = torch.Generator().manual_seed(0)
+    bank = [torch.randint(0, 2, (B, N), generator=g) for _ in range(8)]
+    td = env.reset()
+    for k in range(10):
+        td["agents", "action"] = bank[k % 8]
+        _, td = env.step_and_maybe_reset(td)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        td["agents", "action"] = bank[k % 8]
+        _, td = env.step_and_maybe_reset(td)
+    fast = B * N * steps / (time.perf_counter() - t0)
+    small = make_world("cloud", 1, variant="constellation", days=pool_days, horizon=horizon, **opts)
+    loop = ConstellationLoopEnv(small, max(1, min(B, budget // max(1, steps))), horizon)
+    n = max(1, min(steps, budget // loop.B))
+    acts = np.random.default_rng(0).integers(0, 2, size=(n, loop.B, N)).tolist()
+    t0 = time.perf_counter()
+    for k in range(n):
+        loop.step(acts[k])
+    slow = loop.B * N * n / (time.perf_counter() - t0)
+    return fast, slow
+
+
 def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, variant: str = "base") -> float:
     """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
     from envs.targeting_env import DynamicTargetingEnv
@@ -205,7 +310,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="use the quick benchmark days instead of the full ones")
     ap.add_argument("--horizon", type=int, default=1000, help="train window length in steps (default 1000)")
     ap.add_argument("--observations", default=None, help="comma-separated observation keys (default: the variant's defaults)")
-    ap.add_argument("--variant", default="base", choices=("base", "slew"), help="which world (default base)")
+    ap.add_argument("--variant", default="base", choices=("base", "slew", "constellation"),
+                    help="which world (default base; constellation: B rows of N satellites, agent-steps/s)")
+    ap.add_argument("--satellites", type=int, default=2, help="constellation: satellites per row (lags 0, 40, ...)")
     ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's choice); "
                     "on a shared 2-core machine 1 thread is faster and steadier than 2")
     args = ap.parse_args(argv)
@@ -234,6 +341,15 @@ def main(argv=None) -> int:
         f"horizon {args.horizon}, variant {args.variant}, observations {','.join(observations or ('default',))}, torch {torch.__version__}, "
         f"{torch.get_num_threads()} threads\n"
     )
+    if args.variant == "constellation":
+        print(f"{args.satellites} satellites per row, same track, lags 0, 40, ...; crosslink; agent-steps/s\n")
+        print("| B x N | torchrl multi-agent env (agent-steps/s) | Python loop (agent-steps/s) | ratio |")
+        print("|---:|---:|---:|---:|")
+        for B in sizes:
+            e, lp = bench_constellation(days, max(1, B // args.satellites), args.steps, args.horizon, args.loop_budget,
+                                        args.satellites)
+            print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {e / lp:,.1f}x |", flush=True)
+        return 0
     print("| B | torchrl env (steps/s) | Python loop (steps/s) | ratio |")
     print("|---:|---:|---:|---:|")
     for B in sizes:

@@ -104,6 +104,9 @@ class ReproduceConfig:
         out["learned"] = self.learned
         out["ablations"] = self.ablations
         out["config_file"] = str(self.path)
+        if self.formations:
+            out["formations"] = {k: {kk: (list(vv) if isinstance(vv, tuple) else vv) for kk, vv in v.__dict__.items()}
+                                 for k, v in self.formations.items()}
         return out
 
 

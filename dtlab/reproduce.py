@@ -17,7 +17,7 @@ import yaml
 from tqdm.auto import tqdm
 
 from algos.heuristics import HEURISTIC_NAMES
-from algos.registry import method_names
+from algos.registry import COORDINATED, method_names
 from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.report import (
     bar_chart,
@@ -49,7 +49,9 @@ def check_methods(cfg: ReproduceConfig) -> None:
         base = m[: -len("_tuned")] if m.endswith("_tuned") else m
         if base not in known:
             raise ConfigError(f"{cfg.path}: unknown method {m!r}; known: {known}")
-        if base not in ("dp", *HEURISTIC_NAMES) and base not in cfg.learned:
+        if base in COORDINATED and not cfg.formations:
+            raise ConfigError(f"{cfg.path}: method {m!r} belongs to the constellation variant (a config with formations)")
+        if base not in ("dp", *HEURISTIC_NAMES, *COORDINATED) and base not in cfg.learned:
             raise ConfigError(f"{cfg.path}: learned method {m!r} has no entry under 'learned'")
 
 
@@ -82,6 +84,10 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     check_methods(cfg)
     run_dir = new_run_dir(out, "reproduce-quick" if quick else "reproduce")
     (run_dir / "config.yaml").write_text(yaml.safe_dump({**cfg.resolved(), "quick": quick}, sort_keys=False))
+    if cfg.formations:  # the constellation experiment
+        from dtlab.formations import run_formations
+
+        return run_formations(cfg, run_dir, quick, progress, echo)
     methods = list(cfg.methods)
     if cfg.tuned:
         methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]

@@ -15,8 +15,8 @@ highest class) and earns what remains of it. The battery rule is :func:`envs.rul
 the choice of pixel and its remaining value is :func:`take_sample` — together the step rule.
 
 Memory. Which pixels each satellite sampled is kept per row in a ring of bitmaps over the rows
-any satellite can still reach, ``N x (max L - min L + 2 R_P + 2)`` rows of ``W`` bits: bounded by
-the reach window, never by the day.
+any satellite can still reach, ``N x (max L - min L + 2 R_P + 2)`` rows of bits over the columns
+any satellite can reach (55 for one track): bounded by the reach window, never by the day.
 """
 
 from __future__ import annotations
@@ -209,8 +209,8 @@ def _mark(mem, i, r, c, WN):
     mem[i, slot, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
 
 
-@nb.njit(cache=True)
-def best_remaining(mem, i, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho):
+@nb.njit(cache=True, inline="always")
+def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, rewards, rho):
     """``(offset index, value)`` of the highest remaining value for satellite ``i`` in its primary
     disk over row ``trow`` at column ``col`` (base tie order; ``(-1, -1.0)``: nothing in reach).
 
@@ -223,12 +223,21 @@ def best_remaining(mem, i, WN, classes_d, T, W, trow, col, offsets, first, rewar
     r0 = trow + offsets[first, 0]
     c0 = col + offsets[first, 1]
     top = classes_d[r0, c0]
-    if not sampled_by_others(mem, i, r0 + 2 * WN, c0, WN):
+    if not sampled_by_others(mem, i, r0 + 2 * WN, c0 - col0, WN):
         return first, float(rewards[top])
+    # an untaken pixel of the top class after the base choice wins (those before it are of lower classes)
+    n = offsets.shape[0]
+    for j in range(first + 1, n):
+        r = trow + offsets[j, 0]
+        c = col + offsets[j, 1]
+        if r < 0 or r >= T or c < 0 or c >= W:
+            continue
+        if classes_d[r, c] == top and not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
+            return j, float(rewards[top])
+    # every top-class pixel was taken: the best of what remains, over the whole disk
     best = -1.0
     bi = -1
-    vmax = float(rewards[top])
-    for j in range(offsets.shape[0]):
+    for j in range(n):
         r = trow + offsets[j, 0]
         c = col + offsets[j, 1]
         if r < 0 or r >= T or c < 0 or c >= W:
@@ -237,18 +246,16 @@ def best_remaining(mem, i, WN, classes_d, T, W, trow, col, offsets, first, rewar
         if k >= 3:
             continue
         v = float(rewards[k])
-        if sampled_by_others(mem, i, r + 2 * WN, c, WN):
+        if sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
             v *= rho
         if v > best:
             best = v
             bi = j
-            if v >= vmax:
-                break
     return bi, best
 
 
 @nb.njit(cache=True, inline="always")
-def take_sample(mem, i, WN, classes_d, T, W, trow, col, offsets, first, first_cls, rewards, rho, crosslink):
+def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, first_cls, rewards, rho, crosslink):
     """The value satellite ``i``'s sample earns and the pixel it takes (marked as its own in ``mem``).
 
     With ``crosslink`` the pixel of highest remaining value (:func:`best_remaining`); without it
@@ -256,17 +263,17 @@ def take_sample(mem, i, WN, classes_d, T, W, trow, col, offsets, first, first_cl
     another satellite sampled it before.
     """
     if crosslink:
-        j, v = best_remaining(mem, i, WN, classes_d, T, W, trow, col, offsets, first, rewards, rho)
+        j, v = best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, rewards, rho)
     else:
         j = first
         r0 = trow + offsets[j, 0]
         c0 = col + offsets[j, 1]
         v = float(rewards[first_cls])
-        if sampled_by_others(mem, i, r0 + 2 * WN, c0, WN):
+        if sampled_by_others(mem, i, r0 + 2 * WN, c0 - col0, WN):
             v *= rho
     r = trow + offsets[j, 0]
     c = col + offsets[j, 1]
-    _mark(mem, i, r + 2 * WN, c, WN)
+    _mark(mem, i, r + 2 * WN, c - col0, WN)
     return v
 
 
@@ -278,55 +285,12 @@ def _clear_row(mem, r, WN):
             mem[j, slot, w] = np.uint64(0)
 
 
-@nb.njit(cache=True)
-def _sat_obs(b, i, s, rec_i, gcur, lag, mem, WN, classes_d, T, W, col, offsets, rewards, rho, crosslink, cap, min_soc,
-             sizes, rmax, lag_scale, off_scale, offset, obs, feats, socf, soclvl, qstate, mask, local_t,
-             want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
-    sf = np.float32(s) / np.float32(cap)
-    if want_o or want_f:
-        for k in range(6):
-            c = rec_i[2 + k]
-            pres = np.float32(1.0) if c > 0 else np.float32(0.0)
-            frac = np.float32(c) / sizes[k]
-            if want_o:
-                obs[b, i, 1 + k] = pres
-                obs[b, i, 7 + k] = frac
-            if want_f:
-                feats[b, i, 1 + k] = pres
-                feats[b, i, 7 + k] = frac
-        if want_f:
-            feats[b, i, 0] = sf
-        if want_o:
-            obs[b, i, 0] = sf
-            v = -1.0
-            if rec_i[0] >= 0:
-                if crosslink:
-                    _j, v = best_remaining(mem, i, WN, classes_d, T, W, gcur - lag, col, offsets, rec_i[8], rewards, rho)
-                else:
-                    v = float(rec_i[0])
-            obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
-            obs[b, i, 14] = np.float32(lag) / lag_scale
-            obs[b, i, 15] = np.float32(offset) / off_scale
-    if want_s:
-        socf[b, i, 0] = sf
-    if want_l:
-        soclvl[b, i] = s
-    if want_q:
-        qstate[b, i] = s * N_QBITS + rec_i[1]
-    if want_m:
-        mask[b, i, 0] = True
-        mask[b, i, 1] = s >= min_soc
-    if want_t:
-        local_t[b, i] = gcur - lag
-
-
 @nb.njit(cache=True, nogil=True)
-def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act, mem, WN, min_lag, R_P, cols, lags, offs,
-                               offsets, rewards, rho, crosslink, cap, cost, recharge, min_soc, sizes, rmax, lag_scale,
-                               off_scale, t_out, soc_out, reward, done, terminated, truncated, obs, feats, socf, soclvl,
-                               qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
-    """One step of every row of the constellation world: satellites in index order (the rule:
-    :func:`envs.rules.base_step` and :func:`take_sample`), then the observations of the next step."""
+def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act, mem, WN, col0, min_lag, R_P, cols, lags,
+                               offsets, rewards, rho, crosslink, cap, cost, recharge, min_soc, t_out, soc_out, reward, done,
+                               terminated, truncated):  # fmt: skip
+    """One step of every row of the constellation world: the satellites in index order (the rule:
+    :func:`envs.rules.base_step` for the battery, :func:`take_sample` for the shared target)."""
     B = t.shape[0]
     N = cols.shape[0]
     T_all = classes.shape[1]
@@ -334,9 +298,8 @@ def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act
     for b in range(B):
         g = t[b]
         d = day[b]
-        base = d * stride
+        row = d * stride + g
         memb = mem[b]
-        cd = classes[d]
         active = g < end[b]
         if active:
             _clear_row(memb, g - min_lag + R_P + 2 * WN, WN)  # the newest row in reach enters the ring
@@ -344,11 +307,10 @@ def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act
             s = soc[b * N + i]
             r = 0.0
             if active:
-                ri = rec[base + g, i]
-                s, _got, on = base_step(s, act[b * N + i], ri[0], cap, cost, recharge, min_soc)
+                s, _got, on = base_step(s, act[b * N + i], rec[row, i, 0], cap, cost, recharge, min_soc)
                 if on:
-                    r = take_sample(memb, i, WN, cd, T_all, W, g - lags[i], cols[i], offsets, ri[8], ri[9], rewards, rho,
-                                    crosslink)
+                    r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, rec[row, i, 8],
+                                    rec[row, i, 9], rewards, rho, crosslink)
             reward[b, i, 0] = np.float32(r)
             soc_out[b * N + i] = s
         gn = g + 1 if active else g
@@ -358,28 +320,60 @@ def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act
         terminated[b, 0] = dn and term[b]
         truncated[b, 0] = dn and not term[b]
         if active and not dn:
-            _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)  # observations of step gn see its new row empty
-        for i in range(N):
-            _sat_obs(b, i, soc_out[b * N + i], rec[base + gn, i], gn, lags[i], memb, WN, cd, T_all, W, cols[i], offsets,
-                     rewards, rho, crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, offs[i], obs, feats, socf,
-                     soclvl, qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t)
+            _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)  # the next step's observations see its new row empty
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_observe_kernel(rec, classes, stride, day, t, soc, mem, WN, min_lag, R_P, cols, lags, offs, offsets,
-                                  rewards, rho, crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats,
-                                  socf, soclvl, qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m,
-                                  want_t):  # fmt: skip
+def _constellation_observe_kernel(rec, classes, stride, day, t, soc, mem, WN, col0, cols, lags, offs, offsets, rewards, rho,
+                                  crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats, socf, soclvl,
+                                  qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
+    """The per-agent observations of every row at its current state (docs/constellation.md)."""
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
     for b in range(t.shape[0]):
         g = t[b]
         d = day[b]
+        row = d * stride + g
         for i in range(N):
-            _sat_obs(b, i, soc[b * N + i], rec[d * stride + g, i], g, lags[i], mem[b], WN, classes[d], T_all, W, cols[i],
-                     offsets, rewards, rho, crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, offs[i], obs,
-                     feats, socf, soclvl, qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t)
+            s = soc[b * N + i]
+            sf = np.float32(s) / np.float32(cap)
+            if want_o or want_f:
+                for k in range(6):
+                    c = rec[row, i, 2 + k]
+                    pres = np.float32(1.0) if c > 0 else np.float32(0.0)
+                    frac = np.float32(c) / sizes[k]
+                    if want_o:
+                        obs[b, i, 1 + k] = pres
+                        obs[b, i, 7 + k] = frac
+                    if want_f:
+                        feats[b, i, 1 + k] = pres
+                        feats[b, i, 7 + k] = frac
+                if want_f:
+                    feats[b, i, 0] = sf
+                if want_o:
+                    obs[b, i, 0] = sf
+                    v = -1.0
+                    if rec[row, i, 0] >= 0:
+                        if crosslink:
+                            _j, v = best_remaining(mem[b], i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets,
+                                                   rec[row, i, 8], rewards, rho)
+                        else:
+                            v = float(rec[row, i, 0])
+                    obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
+                    obs[b, i, 14] = np.float32(lags[i]) / lag_scale
+                    obs[b, i, 15] = np.float32(offs[i]) / off_scale
+            if want_s:
+                socf[b, i, 0] = sf
+            if want_l:
+                soclvl[b, i] = s
+            if want_q:
+                qstate[b, i] = s * N_QBITS + rec[row, i, 1]
+            if want_m:
+                mask[b, i, 0] = True
+                mask[b, i, 1] = s >= min_soc
+            if want_t:
+                local_t[b, i] = g - lags[i]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -416,7 +410,10 @@ class ConstellationWorld(World):
         self.min_lag = min(c.lags)
         self.WN = c.max_lag - self.min_lag + 2 * R_P + 2
         W = self.tables.classes.shape[2]
-        self.mem = np.zeros((self.B, self.n_agents, self.WN, -(-W // 64)), dtype=np.uint64)
+        # bitmap columns: only those any satellite can reach (col0 .. col0 + width - 1)
+        self.col0 = int(self.tables.cols.min()) - R_P
+        width = int(self.tables.cols.max()) - int(self.tables.cols.min()) + 2 * R_P + 1
+        self.mem = np.zeros((self.B, self.n_agents, self.WN, -(-width // 64)), dtype=np.uint64)
         self._offsets = pool.geometry.offsets("disk")
         self._rewards = np.asarray(pool.tables[0].rewards, dtype=np.int64)
         p, l_ = pool.region_sizes
@@ -491,7 +488,7 @@ class ConstellationWorld(World):
         return (w["observation"], w["features"], w["soc"], w["soc_level"], w["qstate"], w["action_mask"], w["local_t"])
 
     def _common(self):
-        c, b, tb = self.constellation, self.battery, self.tables
+        c, tb = self.constellation, self.tables
         return (tb.cols, tb.lags, np.array(c.offsets, np.int64), self._offsets, self._rewards, c.revisit_value,
                 c.crosslink)
 
@@ -503,14 +500,18 @@ class ConstellationWorld(World):
             out["t"] = self._copy("t", t)
         return out
 
-    def observe(self) -> dict[str, np.ndarray]:
-        o, b, tb = self._outputs(), self.battery, self.tables
+    def _observe_into(self, o: dict, t: np.ndarray, soc: np.ndarray) -> None:
+        b, tb = self.battery, self.tables
         cols, lags, offs, offsets, rewards, rho, xl = self._common()
-        _constellation_observe_kernel(tb.rec, tb.classes, tb.stride, self.day, self.t, self.soc, self.mem, self.WN,
-                                      self.min_lag, self.R_P, cols, lags, offs, offsets, rewards, rho, xl, b.capacity,
-                                      b.min_soc, self._sizes, self._rmax, self._lag_scale, self._off_scale,
-                                      o["observation"], o["features"], o["soc"], o["soc_level"], o["qstate"],
-                                      o["action_mask"], o["local_t"], *self._flags())
+        _constellation_observe_kernel(tb.rec, tb.classes, tb.stride, self.day, t, soc, self.mem, self.WN, self.col0, cols,
+                                      lags, offs,
+                                      offsets, rewards, rho, xl, b.capacity, b.min_soc, self._sizes, self._rmax,
+                                      self._lag_scale, self._off_scale, o["observation"], o["features"], o["soc"],
+                                      o["soc_level"], o["qstate"], o["action_mask"], o["local_t"], *self._flags())
+
+    def observe(self) -> dict[str, np.ndarray]:
+        o = self._outputs()
+        self._observe_into(o, self.t, self.soc)
         return self._pack(o, self.t)
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
@@ -525,12 +526,11 @@ class ConstellationWorld(World):
         truncated = e("truncated", (B, 1), np.bool_)
         cols, lags, offs, offsets, rewards, rho, xl = self._common()
         _constellation_step_kernel(tb.rec, tb.classes, tb.stride, self.day, self.t, end, self.soc, self.term, a, self.mem,
-                                   self.WN, self.min_lag, self.R_P, cols, lags, offs, offsets, rewards, rho, xl,
-                                   b.capacity, b.sample_cost, b.recharge, b.min_soc, self._sizes, self._rmax,
-                                   self._lag_scale, self._off_scale, t_out, soc_out, reward, done, terminated, truncated,
-                                   o["observation"], o["features"], o["soc"], o["soc_level"], o["qstate"],
-                                   o["action_mask"], o["local_t"], *self._flags())  # fmt: skip
+                                   self.WN, self.col0, self.min_lag, self.R_P, cols, lags, offsets, rewards, rho, xl, b.capacity,
+                                   b.sample_cost, b.recharge, b.min_soc, t_out, soc_out, reward, done, terminated,
+                                   truncated)  # fmt: skip
         self.t, self.soc = t_out, soc_out
+        self._observe_into(o, t_out, soc_out)
         out = self._pack(o, t_out)
         out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
         return out

@@ -1,0 +1,34 @@
+# MAPPO in the constellation variant: one policy shared by the satellites, a centralised critic
+# (algos/mappo.py, docs/constellation.md).
+method: mappo
+description: >-
+  torchrl MultiAgentMLP actor (shared parameters) on each satellite's 16-float observation with a
+  MaskedCategorical over off / sample, a centralised MultiAgentMLP critic on every agent's
+  observation, ClipPPOLoss with ("agents", ...) keys and GAE on the per-agent team reward.
+params:
+  hidden: 64
+  depth: 2
+  num_envs: 32
+  steps_per_batch: 64
+  horizon: 2000
+  start_soc: random
+  gamma: 0.995
+  lmbda: 0.95
+  lr: 0.001
+  reward_scale: 0.01
+  clip_epsilon: 0.2
+  entropy_coeff: 0.003
+  critic_coeff: 0.5
+  epochs: 4
+  minibatch_size: 1024
+  init_sample_prob: 0.1
+  threads: 1
+trainer:
+  max_frames: 600000           # agent-steps
+  max_seconds: 240
+  eval_every: null
+  eval_every_frames: 200000
+  log_every: 5
+  select: best_val
+quick:
+  trainer: {max_frames: 16384, eval_every_frames: 16384, max_seconds: 30}

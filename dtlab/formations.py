@@ -1,0 +1,167 @@
+"""The constellation experiment: formations x crosslink x scenario, every method against the oracle bounds.
+
+For each formation of the config, each crosslink setting and each scenario, every method plays
+the test days (learned methods are trained on the training days and selected on the validation
+days of that setting; a single-satellite model is trained once per scenario in the base problem
+and flown by every satellite). Writes into the run folder ``results.csv`` (one row per setting,
+method and day), ``table.md`` (percent of the upper bound, mean ± sd over days, the lower bound
+beside it), ``value.png`` and ``value.md`` (the value of coordination: coordinated minus
+independent; and of crosslink: on minus off), ``summary.json`` and ``report.md``. See
+docs/constellation.md.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from algos.evaluate import evaluate_days
+from algos.registry import COORDINATED, builtin_planner
+from dtlab.report import display, write_csv
+from envs.benchmark import Benchmark
+
+MULTI_AGENT = ("ippo", "mappo")
+
+
+def _needs_crosslink(method: str) -> bool:
+    return method in COORDINATED
+
+
+def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = True, echo=print) -> Path:
+    """Run the experiment of a reproduce config with ``formations`` (module docstring)."""
+    from algos.trainer import fit
+    from dtlab.runner import rules_from_config
+
+    rows, summary, seconds = [], {}, {}
+    settings = [(f, xl) for f in cfg.formations for xl in cfg.crosslinks]
+    tasks = [(s, f, xl, m) for s in cfg.scenarios for f, xl in settings for m in cfg.methods]
+    bar = tqdm(total=len(tasks), desc="constellation", disable=not progress)
+    for scen in cfg.scenarios:
+        bench = Benchmark(cfg.benchmark(scen, quick), progress=progress)
+        train, val, test = bench.split("train"), bench.split("val"), bench.split("test")
+        single = {}  # single-satellite models, trained once per scenario in the base problem
+        for f, xl in settings:
+            c = replace(cfg.formations[f], crosslink=xl)
+            key = f"{scen}/{f}/{'crosslink' if xl else 'no-crosslink'}"
+            summary[key] = {}
+            for m in cfg.methods:
+                bar.set_postfix_str(f"{key}:{m}")
+                t0 = time.perf_counter()
+                if _needs_crosslink(m) and not xl:
+                    bar.update(1)
+                    continue
+                if m in MULTI_AGENT:
+                    planner, _ = fit(m, dict(cfg.learned[m]), train, val, run_dir / "models" / f"{scen}-{f}-{xl}-{m}",
+                                     cfg.battery, seed=cfg.seed, progress=False, quick=quick, variant=c)
+                elif m in cfg.learned:
+                    if m not in single:
+                        base, _ = fit(m, dict(cfg.learned[m]), train, val, run_dir / "models" / f"{scen}-{m}", cfg.battery,
+                                      seed=cfg.seed, progress=False, quick=quick)
+                        single[m] = base
+                    from algos.constellation import IndependentPlanner
+
+                    planner = IndependentPlanner(single[m], m)
+                else:
+                    planner = builtin_planner(m, c, rules_from_config(cfg.heuristics, scen))
+                res = evaluate_days(planner, test, cfg.battery, "test", c)
+                for r in res:
+                    rows.append({"scenario": scen, "formation": f, "crosslink": xl, **r.as_row(), "method": m})
+                pct = np.array([r.percent_of_optimum for r in res])
+                low = np.array([100.0 * r.lower_bound / r.dp_optimum if r.dp_optimum > 0 else 100.0 for r in res])
+                summary[key][m] = {"pct_mean": float(pct.mean()), "pct_std": float(pct.std(ddof=1)) if len(pct) > 1 else 0.0,
+                                   "lower_pct_mean": float(low.mean()), "days": len(res)}
+                seconds[f"{key}:{m}"] = round(time.perf_counter() - t0, 2)
+                bar.update(1)
+    bar.close()
+    write_csv(rows, run_dir / "results.csv")
+    table = formations_table(summary, cfg)
+    (run_dir / "table.md").write_text("# Constellation: percent of the upper bound (test days)\n\n" + table)
+    value_md, fig = value_figure(summary, cfg, run_dir / "value.png")
+    (run_dir / "value.md").write_text(value_md)
+    (run_dir / "summary.json").write_text(json.dumps({"summary": summary, "seconds": seconds,
+                                                      "formations": {k: dict(v.__dict__) for k, v in cfg.formations.items()}},
+                                                     indent=2, default=list))
+    (run_dir / "report.md").write_text(f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n{table}\n"
+                                       f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")
+    echo(table)
+    echo(value_md)
+    echo(f"figure: {fig}")
+    echo(f"run folder: {run_dir}")
+    return run_dir
+
+
+def formations_table(summary: dict, cfg) -> str:
+    """One table per scenario: methods (rows) x settings (columns), % of the upper bound ± sd over days."""
+    out = []
+    for scen in cfg.scenarios:
+        keys = [k for k in summary if k.startswith(scen + "/")]
+        head = "| Method | " + " | ".join(k.split("/", 1)[1] for k in keys) + " |"
+        lines = [f"**{scen}**", "", head, "|---|" + "---:|" * len(keys)]
+        for m in cfg.methods:
+            cells = []
+            for k in keys:
+                r = summary[k].get(m)
+                cells.append("–" if r is None else f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}")
+            lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+        lows = []
+        for k in keys:
+            any_r = next(iter(summary[k].values()), None)
+            lows.append("–" if any_r is None else f"{any_r['lower_pct_mean']:.2f}")
+        lines.append("| *lower bound (oracle)* | " + " | ".join(lows) + " |")
+        out.append("\n".join(lines))
+    return ("\n\n".join(out) + "\n\nPercent of the upper bound (the sum of each satellite's single-satellite DP optimum), "
+            "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it. "
+            "Coordinated heuristics need the crosslink (–).\n")
+
+
+def value_figure(summary: dict, cfg, path: Path) -> tuple[str, Path]:
+    """The value of coordination (``*_coord`` - independent, MAPPO - IPPO) and of crosslink (on - off)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    coord_pairs = [(f"{m}_coord", m) for m in ("greedy_radar", "greedy_window") if f"{m}_coord" in cfg.methods and m in cfg.methods]
+    if "mappo" in cfg.methods and "ippo" in cfg.methods:
+        coord_pairs.append(("mappo", "ippo"))
+    xl_methods = [m for m in cfg.methods if not _needs_crosslink(m)]
+    lines = ["| scenario / formation | " + " | ".join(f"{display(a)} − {display(b)}" for a, b in coord_pairs)
+             + " | " + " | ".join(f"crosslink: {display(m)}" for m in xl_methods) + " |",
+             "|---|" + "---:|" * (len(coord_pairs) + len(xl_methods))]
+    labels, coord_vals, xl_vals = [], [], []
+    for scen in cfg.scenarios:
+        for f in cfg.formations:
+            on = summary.get(f"{scen}/{f}/crosslink", {})
+            off = summary.get(f"{scen}/{f}/no-crosslink", {})
+            cv = [on[a]["pct_mean"] - on[b]["pct_mean"] if a in on and b in on else np.nan for a, b in coord_pairs]
+            xv = [on[m]["pct_mean"] - off[m]["pct_mean"] if m in on and m in off else np.nan for m in xl_methods]
+            labels.append(f"{scen}\n{f}")
+            coord_vals.append(cv)
+            xl_vals.append(xv)
+            lines.append(f"| {scen} / {f} | " + " | ".join("–" if np.isnan(v) else f"{v:+.2f}" for v in cv) + " | "
+                         + " | ".join("–" if np.isnan(v) else f"{v:+.2f}" for v in xv) + " |")
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
+    x = np.arange(len(labels))
+    for ax, vals, names, title in ((axes[0], coord_vals, [f"{display(a)} − {display(b)}" for a, b in coord_pairs],
+                                    "value of coordination (crosslink on)"),
+                                   (axes[1], xl_vals, [display(m) for m in xl_methods], "value of crosslink (on − off)")):
+        V = np.array(vals, dtype=float).reshape(len(labels), -1)
+        w = 0.8 / max(1, V.shape[1])
+        for j in range(V.shape[1]):
+            ax.bar(x + (j - (V.shape[1] - 1) / 2) * w, np.nan_to_num(V[:, j]), w, label=names[j])
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_xticks(x, labels, fontsize=8)
+        ax.set_ylabel("points of the upper bound")
+        ax.set_title(title)
+        ax.legend(fontsize=7)
+        ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    md = "\n".join(lines) + "\n\nDifferences in points of the upper bound (mean over test days).\n"
+    return md, path

@@ -1,0 +1,104 @@
+"""Train MAPPO on the constellation env with plain torchrl, the way torchrl's multi-agent PPO tutorial does.
+
+A stand-alone torchrl client: the env comes from ``envs.make_env(..., variant="constellation")``
+and the training uses only torchrl's pieces (``Collector``, ``MultiAgentMLP`` actor with shared
+parameters and a centralised critic, ``ProbabilisticActor`` with a ``MaskedCategorical``,
+``ClipPPOLoss`` with ``("agents", ...)`` keys and GAE). The last line printed is
+``percent_of_upper_bound: XX.XX`` on the evaluation days (the oracle's upper bound: the sum of each
+satellite's single-satellite DP optimum, from ``algos.constellation_dp``).
+
+    python examples/train_mappo.py --frames 200000 --scenario storm
+    python examples/train_mappo.py --frames 4096 --quick            # smoke test
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from tensordict.nn import TensorDictModule  # noqa: E402
+from torch import nn  # noqa: E402
+from torchrl.collectors import Collector  # noqa: E402
+from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
+from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor  # noqa: E402
+from torchrl.objectives import ClipPPOLoss, ValueEstimators  # noqa: E402
+
+from envs import make_env  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=200_000, help="env steps of all rows (each with N agents)")
+    ap.add_argument("--scenario", default="storm", choices=["cloud", "storm"])
+    ap.add_argument("--quick", action="store_true", help="the quick benchmark's short days")
+    ap.add_argument("--lags", default="0,40", help="comma-separated lags (one per satellite)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-split", default="test", choices=["val", "test"])
+    args = ap.parse_args()
+    if args.frames < 1:
+        ap.error("--frames must be >= 1")
+    lags = [int(x) for x in args.lags.split(",")]
+    formation = dict(variant="constellation", n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)
+
+    env = make_env(args.scenario, batch_size=32, quick=args.quick, horizon=1000, start_soc="random", seed=args.seed,
+                   reward_scale=0.01, **formation)
+    n_obs = env.observation_spec["agents", "observation"].shape[-1]
+    actor_net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2, n_agents=env.n_agents, centralised=False,
+                              share_params=True, depth=2, num_cells=64, activation_class=nn.Tanh)
+    policy = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=[("agents", "observation")], out_keys=[("agents", "logits")]),
+        in_keys={"logits": ("agents", "logits"), "mask": ("agents", "action_mask")}, out_keys=[env.action_key],
+        distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key=("agents", "sample_log_prob"))
+    critic = TensorDictModule(
+        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=env.n_agents, centralised=True, share_params=True,
+                      depth=2, num_cells=64, activation_class=nn.Tanh),
+        in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
+    loss = ClipPPOLoss(policy, critic, clip_epsilon=0.2, entropy_coeff=0.003, normalize_advantage=False)
+    loss.set_keys(reward=env.reward_key, action=env.action_key, sample_log_prob=("agents", "sample_log_prob"),
+                  value=("agents", "state_value"), done=("agents", "done"), terminated=("agents", "terminated"))
+    loss.make_value_estimator(ValueEstimators.GAE, gamma=0.995, lmbda=0.95)
+    optim = torch.optim.Adam(loss.parameters(), 1e-3)
+
+    fpb = 32 * 64
+    collector = Collector(env, policy, frames_per_batch=fpb, total_frames=max(args.frames, fpb))
+    for data in collector:
+        with torch.no_grad():
+            loss.value_estimator(data, params=loss.critic_network_params, target_params=loss.target_critic_network_params)
+        flat = data.reshape(-1)
+        for _ in range(4):
+            for idx in torch.randperm(flat.numel()).split(512):
+                out = loss(flat[idx])
+                (out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]).backward()
+                nn.utils.clip_grad_norm_(loss.parameters(), 10.0)
+                optim.step()
+                optim.zero_grad()
+        collector.update_policy_weights_()
+    collector.shutdown()
+
+    # evaluation: the greedy policy on every evaluation day, whole, against the oracle's upper bound
+    from algos.constellation_dp import DayFormation, constellation_bounds
+    from envs.benchmark import load_benchmark
+    from envs.constellation import Constellation
+
+    ev = make_env(args.scenario, mode="eval", split=args.eval_split, quick=args.quick, **formation)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = ev.rollout(ev.max_steps, policy, break_when_any_done=False)
+    team = td["next", "agents", "reward"][..., 0, 0].sum(-1).double()  # the team reward (every agent holds it)
+    c = Constellation(len(lags), tuple(lags), tuple([0] * len(lags)))
+    bench = load_benchmark(args.scenario, quick=args.quick)
+    days = bench.split(args.eval_split)
+    upper = np.array([constellation_bounds(DayFormation.of(d.scene, d.tables, c)).upper for d in days])
+    pct = 100.0 * team.numpy() / upper
+    for d, p in zip(days, pct):
+        print(f"{d.name}: {p:.2f} % of the upper bound")
+    print(f"percent_of_upper_bound: {pct.mean():.2f}")
+
+
+if __name__ == "__main__":
+    main()
