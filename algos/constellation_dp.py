@@ -48,7 +48,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
     N = cols.shape[0]
     T, W = classes.shape
     col0 = cols.min() - R_P
-    mem = np.zeros((N, WN, (cols.max() - cols.min() + 2 * R_P + 64) // 64), dtype=np.uint64)
+    mem = np.zeros((WN, N, (cols.max() - cols.min() + 2 * R_P + 64) // 64), dtype=np.uint64)
     soc = np.full(N, start_soc, dtype=np.int64)
     totals = np.zeros(N, dtype=np.float64)
     mix = np.zeros((N, 4), dtype=np.int64)
@@ -60,7 +60,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
             trow = g - lags[i]
             if i == probe and ri[0] >= 0:
                 if crosslink:
-                    _j, v = best_remaining(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri[8], rewards, rho)
+                    _j, v = best_remaining(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri, rewards, rho)
                 else:
                     r0 = trow + offsets[ri[8], 0]
                     c0 = cols[i] + offsets[ri[8], 1]
@@ -72,8 +72,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
             s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, recharge, min_soc)
             soc[i] = s2
             if on:
-                v = take_sample(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri[8], ri[9], rewards, rho,
-                                crosslink)
+                v = take_sample(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri, rewards, rho, crosslink)
                 totals[i] += v
                 mix[i, 1 + ri[9]] += 1
             else:

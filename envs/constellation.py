@@ -36,7 +36,8 @@ CONSTELLATION_OBSERVATIONS = ("observation", "features", "soc", "soc_level", "qs
 """Every observation of the constellation world (per agent unless ``day`` / ``t``; docs/constellation.md)."""
 CONSTELLATION_DEFAULT_OBSERVATIONS = ("observation", "action_mask", "day", "t")
 N_OBS = 16  # width of the per-agent "observation" vector
-REC = 10  # int16 fields per satellite and global step (see constellation_records)
+REC = 18  # int16 fields per satellite and global step (see ConstellationTables)
+K_TOP = 8  # top-class candidates per record (the first K pixels of the top class in tie order)
 
 
 @dataclass(frozen=True)
@@ -121,7 +122,10 @@ def satellite_tables(scene, tables: SceneTables, offset: int, geometry) -> Scene
     col = scene.W // 2 + offset
     key = ("constellation_track", col, geometry)
     if key not in tables._cache:
-        tables._cache[key] = compute_tables(padded_scene(scene, geometry), geometry, col)
+        padded = padded_scene(scene, geometry)
+        st = compute_tables(padded, geometry, col)
+        st._cache[("padded_scene_of_tables",)] = padded
+        tables._cache[key] = st
     return tables._cache[key]
 
 
@@ -129,10 +133,12 @@ def satellite_tables(scene, tables: SceneTables, offset: int, geometry) -> Scene
 class ConstellationTables:
     """Per-satellite records on the global step axis, flat over days (row ``d * S + g``).
 
-    ``rec`` ``(D * S, N, 10) int16`` holds for satellite ``i`` at global step ``g`` (its row
-    ``g - L_i``, which may lie outside the scene while its reach or view does not): 0 the best reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts
-    (primary disk 0, 1, 2, lookahead 0, 1, 2), 8 the index of the base choice in the tie-ordered
-    disk offsets, 9 its class. ``classes`` ``(D, T_max, W) uint8`` are the pixels (crosslink scans).
+    ``rec`` ``(D * S, N, 18) int16`` holds for satellite ``i`` at global step ``g`` (its row
+    ``g - L_i``, which may lie outside the scene while its reach or view does not): 0 the best
+    reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts (primary disk 0, 1, 2,
+    lookahead 0, 1, 2), 8 the index of the base choice in the tie-ordered disk offsets, 9 its
+    class, 10..17 the indices of the first 8 pixels of that class in tie order (``-1``: fewer).
+    ``classes`` ``(D, T_max, W) uint8`` are the pixels (crosslink scans).
     """
 
     rec: np.ndarray
@@ -178,6 +184,7 @@ class ConstellationTables:
                 rec[d, g, i, 5:8] = st.lookahead_counts[j]
                 rec[d, g, i, 8] = st.best_pixel["disk"][j]
                 rec[d, g, i, 9] = st.best_class["disk"][j]
+                rec[d, g, i, 10:] = top_candidates(st, pool.geometry)[j]
             per_day.append(sats)
         cols = np.array([W // 2 + o for o in c.offsets], dtype=np.int64)
         return cls(rec.reshape(D * S, N, REC), classes, S, pool.lengths + maxL, cols, np.array(c.lags, np.int64), per_day)
@@ -187,18 +194,54 @@ def _scene(item):
     return item if hasattr(item, "classes") else item.scene
 
 
+@nb.njit(cache=True, parallel=True)
+def _top_kernel(classes, track_col, offsets, best, K, out):
+    T, W = classes.shape
+    for t in nb.prange(T):
+        k = best[t]
+        n = 0
+        if k < 0:
+            continue
+        for j in range(offsets.shape[0]):
+            r = t + offsets[j, 0]
+            c = track_col + offsets[j, 1]
+            if r < 0 or r >= T or c < 0 or c >= W:
+                continue
+            if classes[r, c] == k:
+                out[t, n] = j
+                n += 1
+                if n == K:
+                    break
+
+
+def top_candidates(tables: SceneTables, geometry) -> np.ndarray:
+    """``(T, 8) int16``: per step, the tie-order indices of the first 8 pixels of the top class in
+    the primary disk (``-1``: fewer), from the padded scene the tables were computed on (cached)."""
+    key = ("top_candidates", K_TOP)
+    if key not in tables._cache:
+        scene = tables._cache.get(("padded_scene_of_tables",))
+        if scene is None:
+            raise ValueError("top candidates need the tables of a padded scene (envs.constellation.satellite_tables)")
+        out = np.full((tables.T, K_TOP), -1, dtype=np.int16)
+        _top_kernel(scene.classes, tables.track_col, geometry.offsets("disk"),
+                    np.ascontiguousarray(tables.best_class["disk"]), K_TOP, out)
+        tables._cache[key] = out
+    return tables._cache[key]
+
+
 # ----------------------------------------------------------------------------------------------
 # the step rule of a shared target
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
 def sampled_by_others(mem, i, r, c, WN):
-    """Whether a satellite other than ``i`` sampled pixel ``(r, c)`` (``mem`` ``(N, WN, words)``;
-    ``r`` offset by a multiple of ``WN`` so that it is not negative)."""
+    """Whether a satellite other than ``i`` sampled pixel ``(r, c)`` (``mem`` ``(WN, N, words)``,
+    one row's slot of every satellite in one cache line; ``r`` offset by a multiple of ``WN`` so
+    that it is not negative, ``c`` relative to the first reachable column)."""
     slot = r % WN
     w = c >> 6
     bit = np.uint64(1) << np.uint64(c & 63)
-    for j in range(mem.shape[0]):
-        if j != i and (mem[j, slot, w] & bit):
+    for j in range(mem.shape[1]):
+        if j != i and (mem[slot, j, w] & bit):
             return True
     return False
 
@@ -206,34 +249,42 @@ def sampled_by_others(mem, i, r, c, WN):
 @nb.njit(cache=True, inline="always")
 def _mark(mem, i, r, c, WN):
     slot = r % WN
-    mem[i, slot, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
+    mem[slot, i, c >> 6] |= np.uint64(1) << np.uint64(c & 63)
 
 
 @nb.njit(cache=True, inline="always")
-def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, rewards, rho):
+def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, rewards, rho):
     """``(offset index, value)`` of the highest remaining value for satellite ``i`` in its primary
     disk over row ``trow`` at column ``col`` (base tie order; ``(-1, -1.0)``: nothing in reach).
 
-    ``first`` is the index of the base choice (the first pixel of the top class): when no other
-    satellite sampled it, it is the answer (nothing remains worth more); otherwise the disk is
-    scanned.
+    ``rec_i`` is the satellite's record (:class:`ConstellationTables`): its top-class candidates
+    come first (the first one no other satellite sampled is the answer: nothing remains worth
+    more, and every pixel before it in tie order is of a lower class); only when all of them were
+    taken is the disk scanned.
     """
+    first = rec_i[8]
     if first < 0:
         return -1, -1.0
-    r0 = trow + offsets[first, 0]
-    c0 = col + offsets[first, 1]
-    top = classes_d[r0, c0]
-    if not sampled_by_others(mem, i, r0 + 2 * WN, c0 - col0, WN):
-        return first, float(rewards[top])
-    # an untaken pixel of the top class after the base choice wins (those before it are of lower classes)
-    n = offsets.shape[0]
-    for j in range(first + 1, n):
+    top = rec_i[9]
+    n_cand = 0
+    for k in range(8):
+        j = rec_i[10 + k]
+        if j < 0:
+            break
+        n_cand += 1
         r = trow + offsets[j, 0]
         c = col + offsets[j, 1]
-        if r < 0 or r >= T or c < 0 or c >= W:
-            continue
-        if classes_d[r, c] == top and not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
+        if not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
             return j, float(rewards[top])
+    n = offsets.shape[0]
+    if n_cand == 8:  # more top-class pixels may follow the candidates
+        for j in range(rec_i[17] + 1, n):
+            r = trow + offsets[j, 0]
+            c = col + offsets[j, 1]
+            if r < 0 or r >= T or c < 0 or c >= W:
+                continue
+            if classes_d[r, c] == top and not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
+                return j, float(rewards[top])
     # every top-class pixel was taken: the best of what remains, over the whole disk
     best = -1.0
     bi = -1
@@ -255,7 +306,7 @@ def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first,
 
 
 @nb.njit(cache=True, inline="always")
-def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, first_cls, rewards, rho, crosslink):
+def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, rewards, rho, crosslink):
     """The value satellite ``i``'s sample earns and the pixel it takes (marked as its own in ``mem``).
 
     With ``crosslink`` the pixel of highest remaining value (:func:`best_remaining`); without it
@@ -263,12 +314,12 @@ def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, fi
     another satellite sampled it before.
     """
     if crosslink:
-        j, v = best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, rewards, rho)
+        j, v = best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, rewards, rho)
     else:
-        j = first
+        j = rec_i[8]
         r0 = trow + offsets[j, 0]
         c0 = col + offsets[j, 1]
-        v = float(rewards[first_cls])
+        v = float(rewards[rec_i[9]])
         if sampled_by_others(mem, i, r0 + 2 * WN, c0 - col0, WN):
             v *= rho
     r = trow + offsets[j, 0]
@@ -280,17 +331,31 @@ def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, first, fi
 @nb.njit(cache=True, inline="always")
 def _clear_row(mem, r, WN):
     slot = r % WN
-    for j in range(mem.shape[0]):
+    for j in range(mem.shape[1]):
         for w in range(mem.shape[2]):
-            mem[j, slot, w] = np.uint64(0)
+            mem[slot, j, w] = np.uint64(0)
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act, mem, WN, col0, min_lag, R_P, cols, lags,
+def _gather_records(rec, stride, day, t, out):
+    """Copy each row's records of its step into ``out`` ``(B, N, 18)``: independent loads, so the
+    CPU keeps many cache misses in flight (the kernels then read a contiguous scratch)."""
+    N = rec.shape[1]
+    F = rec.shape[2]
+    for b in range(t.shape[0]):
+        row = day[b] * stride + t[b]
+        for i in range(N):
+            for f in range(F):
+                out[b, i, f] = rec[row, i, f]
+
+
+@nb.njit(cache=True, nogil=True)
+def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, WN, col0, min_lag, R_P, cols, lags,
                                offsets, rewards, rho, crosslink, cap, cost, recharge, min_soc, t_out, soc_out, reward, done,
                                terminated, truncated):  # fmt: skip
     """One step of every row of the constellation world: the satellites in index order (the rule:
-    :func:`envs.rules.base_step` for the battery, :func:`take_sample` for the shared target)."""
+    :func:`envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
+    ``loc`` ``(B, N, 18)``: each row's records of its step (:func:`_gather_records`)."""
     B = t.shape[0]
     N = cols.shape[0]
     T_all = classes.shape[1]
@@ -298,19 +363,16 @@ def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act
     for b in range(B):
         g = t[b]
         d = day[b]
-        row = d * stride + g
         memb = mem[b]
         active = g < end[b]
-        if active:
-            _clear_row(memb, g - min_lag + R_P + 2 * WN, WN)  # the newest row in reach enters the ring
         for i in range(N):
             s = soc[b * N + i]
             r = 0.0
             if active:
-                s, _got, on = base_step(s, act[b * N + i], rec[row, i, 0], cap, cost, recharge, min_soc)
+                s, _got, on = base_step(s, act[b * N + i], loc[b, i, 0], cap, cost, recharge, min_soc)
                 if on:
-                    r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, rec[row, i, 8],
-                                    rec[row, i, 9], rewards, rho, crosslink)
+                    r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, loc[b, i],
+                                    rewards, rho, crosslink)
             reward[b, i, 0] = np.float32(r)
             soc_out[b * N + i] = s
         gn = g + 1 if active else g
@@ -319,22 +381,23 @@ def _constellation_step_kernel(rec, classes, stride, day, t, end, soc, term, act
         done[b, 0] = dn
         terminated[b, 0] = dn and term[b]
         truncated[b, 0] = dn and not term[b]
-        if active and not dn:
-            _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)  # the next step's observations see its new row empty
+        if active and not dn:  # the newest row in reach at the next step enters the ring (empty)
+            _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_observe_kernel(rec, classes, stride, day, t, soc, mem, WN, col0, cols, lags, offs, offsets, rewards, rho,
+def _constellation_observe_kernel(rec, classes, day, t, soc, mem, WN, col0, cols, lags, offs, offsets, rewards, rho,
                                   crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats, socf, soclvl,
                                   qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
-    """The per-agent observations of every row at its current state (docs/constellation.md)."""
+    """The per-agent observations of every row at its current state (docs/constellation.md);
+    ``rec`` ``(B, N, 18)``: each row's records of its step (:func:`_gather_records`)."""
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
     for b in range(t.shape[0]):
         g = t[b]
         d = day[b]
-        row = d * stride + g
+        row = b
         for i in range(N):
             s = soc[b * N + i]
             sf = np.float32(s) / np.float32(cap)
@@ -357,7 +420,7 @@ def _constellation_observe_kernel(rec, classes, stride, day, t, soc, mem, WN, co
                     if rec[row, i, 0] >= 0:
                         if crosslink:
                             _j, v = best_remaining(mem[b], i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets,
-                                                   rec[row, i, 8], rewards, rho)
+                                                   rec[row, i], rewards, rho)
                         else:
                             v = float(rec[row, i, 0])
                     obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
@@ -413,7 +476,8 @@ class ConstellationWorld(World):
         # bitmap columns: only those any satellite can reach (col0 .. col0 + width - 1)
         self.col0 = int(self.tables.cols.min()) - R_P
         width = int(self.tables.cols.max()) - int(self.tables.cols.min()) + 2 * R_P + 1
-        self.mem = np.zeros((self.B, self.n_agents, self.WN, -(-width // 64)), dtype=np.uint64)
+        self.mem = np.zeros((self.B, self.WN, self.n_agents, -(-width // 64)), dtype=np.uint64)
+        self._loc = np.empty((self.B, self.n_agents, REC), dtype=np.int16)  # scratch: the gathered records
         self._offsets = pool.geometry.offsets("disk")
         self._rewards = np.asarray(pool.tables[0].rewards, dtype=np.int64)
         p, l_ = pool.region_sizes
@@ -503,7 +567,8 @@ class ConstellationWorld(World):
     def _observe_into(self, o: dict, t: np.ndarray, soc: np.ndarray) -> None:
         b, tb = self.battery, self.tables
         cols, lags, offs, offsets, rewards, rho, xl = self._common()
-        _constellation_observe_kernel(tb.rec, tb.classes, tb.stride, self.day, t, soc, self.mem, self.WN, self.col0, cols,
+        _gather_records(tb.rec, tb.stride, self.day, t, self._loc)
+        _constellation_observe_kernel(self._loc, tb.classes, self.day, t, soc, self.mem, self.WN, self.col0, cols,
                                       lags, offs,
                                       offsets, rewards, rho, xl, b.capacity, b.min_soc, self._sizes, self._rmax,
                                       self._lag_scale, self._off_scale, o["observation"], o["features"], o["soc"],
@@ -525,7 +590,8 @@ class ConstellationWorld(World):
         terminated = e("terminated", (B, 1), np.bool_)
         truncated = e("truncated", (B, 1), np.bool_)
         cols, lags, offs, offsets, rewards, rho, xl = self._common()
-        _constellation_step_kernel(tb.rec, tb.classes, tb.stride, self.day, self.t, end, self.soc, self.term, a, self.mem,
+        _gather_records(tb.rec, tb.stride, self.day, self.t, self._loc)
+        _constellation_step_kernel(self._loc, tb.classes, self.day, self.t, end, self.soc, self.term, a, self.mem,
                                    self.WN, self.col0, self.min_lag, self.R_P, cols, lags, offsets, rewards, rho, xl, b.capacity,
                                    b.sample_cost, b.recharge, b.min_soc, t_out, soc_out, reward, done, terminated,
                                    truncated)  # fmt: skip

@@ -104,7 +104,7 @@ def test_world_and_replay_match_the_literal_rule(c):
 
 def test_memory_is_bounded_by_the_reach_window(days):
     w = make_world("cloud", 8, variant="constellation", days=days, n_satellites=3, lags=[0, 40, 80], offsets=[0, 0, 0])
-    assert w.mem.shape == (8, 3, 80 + 2 * 27 + 2, 1)  # per satellite, the rows any can still reach, 55 columns
+    assert w.mem.shape == (8, 80 + 2 * 27 + 2, 3, 1)  # the rows any can still reach, per satellite, 55 columns
     long = make_world("cloud", 8, variant="constellation", days=[generate_scene("cloud", 5000, 201, 1)], n_satellites=3,
                       lags=[0, 40, 80], offsets=[0, 0, 0])
     assert long.mem.shape == w.mem.shape  # not the day's length
