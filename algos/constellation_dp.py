@@ -31,6 +31,7 @@ from envs.constellation import (
     ConstellationTables,
     _clear_row,
     best_remaining,
+    disk_half_widths,
     sampled_by_others,
     take_sample,
 )
@@ -38,7 +39,7 @@ from envs.rules import base_step
 
 
 @nb.njit(cache=True)
-def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, lags, offsets, rewards, rho, crosslink,
+def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, lags, offsets, halfw, rewards, rho, crosslink,
                  start_soc, cap, cost, recharge, min_soc):  # fmt: skip
     """Replay per-satellite plans ``plans[i, g, soc]`` of one day through the step rule.
 
@@ -60,7 +61,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
             trow = g - lags[i]
             if i == probe and ri[0] >= 0:
                 if crosslink:
-                    _j, v = best_remaining(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri, rewards, rho)
+                    _j, v = best_remaining(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, halfw, ri, rewards, rho, False)
                 else:
                     r0 = trow + offsets[ri[8], 0]
                     c0 = cols[i] + offsets[ri[8], 1]
@@ -72,7 +73,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
             s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, recharge, min_soc)
             soc[i] = s2
             if on:
-                v = take_sample(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, ri, rewards, rho, crosslink)
+                v = take_sample(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, halfw, ri, rewards, rho, crosslink)
                 totals[i] += v
                 mix[i, 1 + ri[9]] += 1
             else:
@@ -84,7 +85,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
 class DayFormation:
     """One day seen by a formation: the per-satellite records on the global step axis."""
 
-    rec: np.ndarray  # (Tg, N, 10) int16
+    rec: np.ndarray  # (Tg, N, 18) int16 (envs.constellation.ConstellationTables)
     classes: np.ndarray  # (T, W) uint8
     Tg: int
     cols: np.ndarray
@@ -125,7 +126,8 @@ def play_plans(df: DayFormation, plans: np.ndarray, battery: Battery, idle=None,
     N = c.n_satellites
     idle = np.zeros(N, dtype=np.bool_) if idle is None else np.asarray(idle, dtype=np.bool_)
     return _play_kernel(df.rec, df.classes, df.Tg, np.ascontiguousarray(plans, dtype=np.int8), idle, int(probe), df.WN,
-                        min(c.lags), df.R_P, df.cols, df.lags, df.offsets, df.rewards, c.revisit_value, c.crosslink,
+                        min(c.lags), df.R_P, df.cols, df.lags, df.offsets, disk_half_widths(df.geometry), df.rewards,
+                        c.revisit_value, c.crosslink,
                         b.start_soc, b.capacity, b.sample_cost, b.recharge, b.min_soc)
 
 

@@ -218,27 +218,33 @@ def rollout(planner: Planner, days: Sequence[DayInput]) -> list[tuple[int, np.nd
     world = eval_world(days, planner.required_observations(), planner.capability)
     rewards = np.asarray(days[0].tables.rewards, dtype=np.float64)
     D = len(days)
-    totals = np.zeros(D, dtype=np.float64)
-    mix = np.zeros((D, 4), dtype=np.int64)
     moved = np.zeros(D, dtype=np.int64)
     lengths = world.pool.lengths
     obs = world.reset()
+    trace = None  # (steps, D, satellites) rewards, booked after the loop
     for step in range(world.max_steps):
         a = planner.act(obs)
         cell_before = getattr(world, "cell", None)
         cell_before = None if cell_before is None else cell_before.copy()
         obs = world.step(a)
-        rr = obs["reward"].reshape(D, -1).astype(np.float64)  # (D, satellites)
-        live = step < lengths
-        totals += rr.sum(axis=1)
-        k = np.full(rr.shape, -1)
-        for c in range(3):  # which class a sample took (class rewards are distinct)
-            k = np.where((rr > 0) & (rr == rewards[c]) & (k < 0), c, k)
-        for j in range(rr.shape[1]):
-            np.add.at(mix, (np.arange(D)[live], (k[:, j] + 1)[live]), 1)
+        r = obs["reward"].reshape(D, -1)
+        if trace is None:
+            trace = np.zeros((world.max_steps, *r.shape), dtype=r.dtype)
+        trace[step] = r
         if cell_before is not None:
             sg = world.sg
             moved += np.abs(sg.cells[world.cell] - sg.cells[cell_before]).max(axis=1)
+    if trace is None:
+        trace = np.zeros((0, D, 1), dtype=np.float32)
+    totals = trace.sum(axis=(0, 2), dtype=np.float64)
+    live = (np.arange(trace.shape[0])[:, None] < lengths[None, :D])[:, :, None]  # (steps, D, 1)
+    mix = np.zeros((D, 4), dtype=np.int64)
+    left = live & (trace > 0)
+    for c in range(3):  # which class a sample took (class rewards are distinct)
+        hit = left & (trace == rewards[c])
+        mix[:, 1 + c] = hit.sum(axis=(0, 2))
+        left &= ~hit
+    mix[:, 0] = live.sum(axis=(0, 2)) * trace.shape[2] - mix[:, 1:].sum(axis=1)
     return [(_num(round(totals[i], 6)), mix[i], int(moved[i])) for i in range(D)]
 
 

@@ -71,6 +71,15 @@ class MAPPOPlanner(Planner):
         self.net = _policy_net(arch["n_obs"], arch["n_agents"], arch["hidden"], arch["depth"])
         self.net.load_state_dict(state_dict)
         self.net.eval()
+        # the same MLP as numpy arrays: a rollout acts on a few rows per step, where torch's
+        # per-call overhead (~100 us) would dominate the evaluation of a day
+        # (MultiAgentMLP with shared parameters keeps them as ``params.<layer>.weight|bias``)
+        sd = {k: v.detach().cpu().numpy() for k, v in self.net.state_dict().items()}
+        idx = sorted({int(k.split(".")[1]) for k in sd if k.startswith("params.")})
+        if not idx or any(f"params.{i}.weight" not in sd or sd[f"params.{i}.weight"].ndim != 2 for i in idx):
+            raise ValueError(f"{name}: unexpected actor parameters {sorted(sd)} (expected one shared MLP)")
+        self._layers = [(np.ascontiguousarray(sd[f"params.{i}.weight"].T, dtype=np.float32),
+                         sd[f"params.{i}.bias"].astype(np.float32)) for i in idx]
 
     def required_observations(self) -> tuple[str, ...]:
         return ("day", "t", *self.observations)
@@ -80,11 +89,20 @@ class MAPPOPlanner(Planner):
         if n != self.arch["n_agents"]:
             raise ValueError(f"this {self.name} model flies {self.arch['n_agents']} satellites, the formation has {n}")
 
-    @torch.no_grad()
+    def logits(self, observation: np.ndarray) -> np.ndarray:
+        """``[..., 2]`` logits of the shared actor (``nn.Tanh`` MLP) for ``[..., n_obs]`` observations."""
+        h = np.asarray(observation, dtype=np.float32)
+        for k, (w, b) in enumerate(self._layers):
+            h = h @ w + b
+            if k < len(self._layers) - 1:
+                np.tanh(h, out=h)
+        return h
+
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        z = self.net(torch.from_numpy(np.ascontiguousarray(obs["observation"])))
-        z = z.masked_fill(~torch.from_numpy(np.ascontiguousarray(obs["action_mask"])), -torch.inf)
-        return (z[..., 1] > z[..., 0]).numpy().astype(np.int64)
+        z = self.logits(obs["observation"])
+        mask = np.asarray(obs["action_mask"], dtype=np.bool_)
+        z = np.where(mask, z, -np.inf)
+        return (z[..., 1] > z[..., 0]).astype(np.int64)
 
     def save(self, path: str | Path) -> None:
         write_model({"method": self.name, "variant": "constellation", "arch": self.arch, "state_dict": self.net.state_dict(),

@@ -109,6 +109,8 @@ def cmd_solve(args) -> int:
         out["cells_moved"] = res.moved
     if variant_name(variant) == "constellation":
         out["constellation"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in variant.__dict__.items()}
+        out["agent_steps"] = out.pop("steps")  # summed over satellites; the episode is T + max lag steps
+        out["steps"] = scene.T + max(variant.lags)
         out["upper_bound"] = res.dp_optimum
         out["lower_bound"] = res.lower_bound
         out["percent_of_upper"] = out.pop("percent_of_optimum")
@@ -117,7 +119,8 @@ def cmd_solve(args) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{args.method} on {args.scene} ({scene.scenario}, {res.steps} steps, variant {variant_name(variant)})")
+        extra = f" x {variant.n_satellites} satellites" if "upper_bound" in out else ""
+        print(f"{args.method} on {args.scene} ({scene.scenario}, {out['steps']} steps{extra}, variant {variant_name(variant)})")
         print(f"  total reward      {res.total_reward}")
         if "upper_bound" in out:
             print(f"  upper bound       {out['upper_bound']}  ({out['percent_of_upper']:.2f} %)")

@@ -99,6 +99,17 @@ class Constellation:
 # ----------------------------------------------------------------------------------------------
 # tables
 # ----------------------------------------------------------------------------------------------
+def disk_half_widths(geometry) -> np.ndarray:
+    """``(2 R_P + 1,) int64``: the half width of each row ``dt = -R_P .. R_P`` of the primary disk
+    (the disk's offsets are exactly ``|dj| <= h[dt]``)."""
+    R = geometry.primary_radius
+    h = geometry.half_widths(R, -R)
+    off = geometry.offsets("disk")
+    if len(off) != int(np.sum(2 * h + 1)) or np.any(np.abs(off[:, 1]) > h[off[:, 0] + R]):
+        raise AssertionError("the primary disk's offsets are not its rows' spans")
+    return h
+
+
 def padding(geometry) -> tuple[int, int]:
     """Rows of no data added before and after a day so that a satellite over a row outside the
     scene still sees (``R_L`` ahead) and reaches (``R_P`` behind) the scene rows near its edges."""
@@ -253,14 +264,42 @@ def _mark(mem, i, r, c, WN):
 
 
 @nb.njit(cache=True, inline="always")
-def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, rewards, rho):
+def _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho):
+    """The highest remaining value for satellite ``i`` in its primary disk over row ``trow`` at column
+    ``col`` (``-1.0``: nothing in reach): one pass over the disk row by row (``halfw[dt + R]`` the
+    half width of disk row ``dt``), reading each scene row and bitmap slot contiguously."""
+    R = (halfw.shape[0] - 1) // 2
+    best = -1.0
+    for dt in range(-R, R + 1):
+        r = trow + dt
+        if r < 0 or r >= T:
+            continue
+        h = halfw[dt + R]
+        lo = max(col - h, 0)
+        hi = min(col + h, W - 1)
+        for c in range(lo, hi + 1):
+            k = classes_d[r, c]
+            if k >= 3:
+                continue
+            v = float(rewards[k])
+            if v > best:  # a taken pixel is worth rho * v <= v: only a possible improvement is looked up
+                if sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
+                    v *= rho
+                if v > best:
+                    best = v
+    return best
+
+
+@nb.njit(cache=True, inline="always")
+def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, halfw, rec_i, rewards, rho, need_index=True):
     """``(offset index, value)`` of the highest remaining value for satellite ``i`` in its primary
     disk over row ``trow`` at column ``col`` (base tie order; ``(-1, -1.0)``: nothing in reach).
 
     ``rec_i`` is the satellite's record (:class:`ConstellationTables`): its top-class candidates
     come first (the first one no other satellite sampled is the answer: nothing remains worth
     more, and every pixel before it in tie order is of a lower class); only when all of them were
-    taken is the disk scanned.
+    taken is the disk scanned: its best value row by row (:func:`_disk_best_value`), then, if
+    ``need_index``, the first pixel of that value in tie order (otherwise the index is ``-1``).
     """
     first = rec_i[8]
     if first < 0:
@@ -286,8 +325,9 @@ def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i,
             if classes_d[r, c] == top and not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
                 return j, float(rewards[top])
     # every top-class pixel was taken: the best of what remains, over the whole disk
-    best = -1.0
-    bi = -1
+    best = _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho)
+    if best < 0.0 or not need_index:
+        return -1, best
     for j in range(n):
         r = trow + offsets[j, 0]
         c = col + offsets[j, 1]
@@ -297,16 +337,17 @@ def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i,
         if k >= 3:
             continue
         v = float(rewards[k])
+        if v < best:
+            continue
         if sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
             v *= rho
-        if v > best:
-            best = v
-            bi = j
-    return bi, best
+        if v == best:
+            return j, best
+    return -1, best  # not reached: the pass above found a pixel of value ``best``
 
 
 @nb.njit(cache=True, inline="always")
-def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, rewards, rho, crosslink):
+def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, halfw, rec_i, rewards, rho, crosslink):
     """The value satellite ``i``'s sample earns and the pixel it takes (marked as its own in ``mem``).
 
     With ``crosslink`` the pixel of highest remaining value (:func:`best_remaining`); without it
@@ -314,7 +355,7 @@ def take_sample(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, re
     another satellite sampled it before.
     """
     if crosslink:
-        j, v = best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, rec_i, rewards, rho)
+        j, v = best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, halfw, rec_i, rewards, rho)
     else:
         j = rec_i[8]
         r0 = trow + offsets[j, 0]
@@ -351,7 +392,7 @@ def _gather_records(rec, stride, day, t, out):
 
 @nb.njit(cache=True, nogil=True)
 def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, WN, col0, min_lag, R_P, cols, lags,
-                               offsets, rewards, rho, crosslink, cap, cost, recharge, min_soc, t_out, soc_out, reward, done,
+                               offsets, halfw, rewards, rho, crosslink, cap, cost, recharge, min_soc, t_out, soc_out, reward, done,
                                terminated, truncated):  # fmt: skip
     """One step of every row of the constellation world: the satellites in index order (the rule:
     :func:`envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
@@ -371,7 +412,7 @@ def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, W
             if active:
                 s, _got, on = base_step(s, act[b * N + i], loc[b, i, 0], cap, cost, recharge, min_soc)
                 if on:
-                    r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, loc[b, i],
+                    r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, halfw, loc[b, i],
                                     rewards, rho, crosslink)
             reward[b, i, 0] = np.float32(r)
             soc_out[b * N + i] = s
@@ -386,7 +427,7 @@ def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, W
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_observe_kernel(rec, classes, day, t, soc, mem, WN, col0, cols, lags, offs, offsets, rewards, rho,
+def _constellation_observe_kernel(rec, classes, day, t, soc, mem, WN, col0, cols, lags, offs, offsets, halfw, rewards, rho,
                                   crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats, socf, soclvl,
                                   qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
     """The per-agent observations of every row at its current state (docs/constellation.md);
@@ -420,7 +461,7 @@ def _constellation_observe_kernel(rec, classes, day, t, soc, mem, WN, col0, cols
                     if rec[row, i, 0] >= 0:
                         if crosslink:
                             _j, v = best_remaining(mem[b], i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets,
-                                                   rec[row, i], rewards, rho)
+                                                   halfw, rec[row, i], rewards, rho, False)
                         else:
                             v = float(rec[row, i, 0])
                     obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
@@ -479,6 +520,7 @@ class ConstellationWorld(World):
         self.mem = np.zeros((self.B, self.WN, self.n_agents, -(-width // 64)), dtype=np.uint64)
         self._loc = np.empty((self.B, self.n_agents, REC), dtype=np.int16)  # scratch: the gathered records
         self._offsets = pool.geometry.offsets("disk")
+        self._halfw = disk_half_widths(pool.geometry)
         self._rewards = np.asarray(pool.tables[0].rewards, dtype=np.int64)
         p, l_ = pool.region_sizes
         self._sizes = np.array([p] * 3 + [l_] * 3, dtype=np.float32)
@@ -553,8 +595,8 @@ class ConstellationWorld(World):
 
     def _common(self):
         c, tb = self.constellation, self.tables
-        return (tb.cols, tb.lags, np.array(c.offsets, np.int64), self._offsets, self._rewards, c.revisit_value,
-                c.crosslink)
+        return (tb.cols, tb.lags, np.array(c.offsets, np.int64), self._offsets, self._halfw, self._rewards,
+                c.revisit_value, c.crosslink)
 
     def _pack(self, o: dict, t: np.ndarray) -> dict[str, np.ndarray]:
         out = {k: v for k, v in o.items() if self._want[k]}
@@ -566,11 +608,11 @@ class ConstellationWorld(World):
 
     def _observe_into(self, o: dict, t: np.ndarray, soc: np.ndarray) -> None:
         b, tb = self.battery, self.tables
-        cols, lags, offs, offsets, rewards, rho, xl = self._common()
+        cols, lags, offs, offsets, halfw, rewards, rho, xl = self._common()
         _gather_records(tb.rec, tb.stride, self.day, t, self._loc)
         _constellation_observe_kernel(self._loc, tb.classes, self.day, t, soc, self.mem, self.WN, self.col0, cols,
                                       lags, offs,
-                                      offsets, rewards, rho, xl, b.capacity, b.min_soc, self._sizes, self._rmax,
+                                      offsets, halfw, rewards, rho, xl, b.capacity, b.min_soc, self._sizes, self._rmax,
                                       self._lag_scale, self._off_scale, o["observation"], o["features"], o["soc"],
                                       o["soc_level"], o["qstate"], o["action_mask"], o["local_t"], *self._flags())
 
@@ -589,10 +631,11 @@ class ConstellationWorld(World):
         done = e("done", (B, 1), np.bool_)
         terminated = e("terminated", (B, 1), np.bool_)
         truncated = e("truncated", (B, 1), np.bool_)
-        cols, lags, offs, offsets, rewards, rho, xl = self._common()
+        cols, lags, offs, offsets, halfw, rewards, rho, xl = self._common()
         _gather_records(tb.rec, tb.stride, self.day, self.t, self._loc)
         _constellation_step_kernel(self._loc, tb.classes, self.day, self.t, end, self.soc, self.term, a, self.mem,
-                                   self.WN, self.col0, self.min_lag, self.R_P, cols, lags, offsets, rewards, rho, xl, b.capacity,
+                                   self.WN, self.col0, self.min_lag, self.R_P, cols, lags, offsets, halfw, rewards, rho, xl,
+                                   b.capacity,
                                    b.sample_cost, b.recharge, b.min_soc, t_out, soc_out, reward, done, terminated,
                                    truncated)  # fmt: skip
         self.t, self.soc = t_out, soc_out

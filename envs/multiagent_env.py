@@ -90,18 +90,24 @@ class ConstellationEnv(EnvBase):
         self.world.seed(int(seed))
 
     def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
-        B, N = self.world.B, self.n_agents
+        B, N, empty = self.world.B, self.n_agents, self.world._empty
         agents, root = {}, {}
         for k, v in out.items():
-            if k in ("done", "terminated", "truncated"):
-                t = torch.from_numpy(v)
-                root[k] = t
-                agents[k] = t.unsqueeze(1).expand(B, N, 1).clone()
+            if k in ("done", "terminated", "truncated"):  # per row, and copied to every agent
+                root[k] = torch.from_numpy(v)
+                per_agent = empty("agent_" + k, (B, N, 1), np.bool_)
+                np.copyto(per_agent, v[:, None, :])
+                agents[k] = torch.from_numpy(per_agent)
             elif k == "reward":
-                r = torch.from_numpy(v)
-                if self.shared_reward:
-                    r = r.sum(dim=1, keepdim=True).expand(B, N, 1).clone()
-                agents[k] = r * self.reward_scale if self.reward_scale != 1.0 else r
+                if self.shared_reward:  # the team's reward, copied to every agent
+                    team = empty("team_reward", (B, 1, 1), np.float32)
+                    np.sum(v, axis=1, keepdims=True, out=team)
+                    r = empty("agent_reward", (B, N, 1), np.float32)
+                    np.copyto(r, team)
+                    v = r
+                if self.reward_scale != 1.0:
+                    v *= np.float32(self.reward_scale)  # v is this step's own array
+                agents[k] = torch.from_numpy(v)
             elif k in self.world.ROW_KEYS:
                 root[k] = torch.from_numpy(v)
             else:

@@ -28,6 +28,7 @@ table rollout of the base problem (:func:`play_table`); :mod:`envs.slew` and
 
 from __future__ import annotations
 
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -66,6 +67,9 @@ class Spec:
     n: int = 0
 
 
+_getrefcount = sys.getrefcount
+
+
 class Recycler:
     """Output arrays, handed out fresh and taken back once nobody else holds them.
 
@@ -81,11 +85,12 @@ class Recycler:
 
     def empty(self, key, shape, dtype) -> np.ndarray:
         """An array of ``shape`` and ``dtype`` that no caller holds (contents undefined)."""
-        import sys
-
-        pool = self.pools.setdefault((key, tuple(shape), np.dtype(dtype).str), [])
+        k = (key, shape, dtype)  # called several times a step: no normalisation of the key
+        pool = self.pools.get(k)
+        if pool is None:
+            pool = self.pools[k] = []
         for a in pool:
-            if sys.getrefcount(a) <= 3:  # the pool's list, the loop variable, getrefcount's argument
+            if _getrefcount(a) <= 3:  # the pool's list, the loop variable, getrefcount's argument
                 return a
         a = np.empty(shape, dtype=dtype)
         if len(pool) < self.keep:

@@ -40,7 +40,8 @@ def days():
 
 # ---------------------------------------------------------------- the rule, written out literally
 def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray, geometry: Geometry):
-    """Plain-Python simulation of docs/constellation.md: ``(per-satellite totals, SOC trace (Tg, N))``."""
+    """Plain-Python simulation of docs/constellation.md: ``(per-satellite totals, SOC trace (Tg, N),
+    best remaining value in reach at the start of each step (Tg, N), -1 where nothing is in reach)``."""
     T, W = scene.classes.shape
     R = geometry.primary_radius
     rewards = scene.spec.rewards
@@ -49,16 +50,24 @@ def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray,
     sampled: dict = {}  # pixel -> the satellites that sampled it
     soc = [b.start_soc] * c.n_satellites
     totals = [0.0] * c.n_satellites
-    trace = []
-    for g in range(actions.shape[0]):
-        for i in range(c.n_satellites):
-            t, col = g - c.lags[i], W // 2 + c.offsets[i]
-            reach = [(t + dt, col + dj) for dt, dj in disk if 0 <= t + dt < T and 0 <= col + dj < W
-                     and scene.classes[t + dt, col + dj] < 3]
-            if actions[g, i] and soc[i] >= b.min_soc and reach:
-                def value(px, i=i):  # another satellite's sample leaves rho of the reward
-                    return rewards[scene.classes[px]] * (c.revisit_value if sampled.get(px, set()) - {i} else 1.0)
+    trace, seen = [], []
 
+    def reach_of(g, i):
+        t, col = g - c.lags[i], W // 2 + c.offsets[i]
+        return [(t + dt, col + dj) for dt, dj in disk if 0 <= t + dt < T and 0 <= col + dj < W
+                and scene.classes[t + dt, col + dj] < 3]
+
+    def value_for(i):
+        def value(px):  # another satellite's sample leaves rho of the reward
+            return rewards[scene.classes[px]] * (c.revisit_value if sampled.get(px, set()) - {i} else 1.0)
+        return value
+
+    for g in range(actions.shape[0]):
+        seen.append([max(map(value_for(i), reach_of(g, i)), default=-1.0) for i in range(c.n_satellites)])
+        for i in range(c.n_satellites):
+            reach = reach_of(g, i)
+            if actions[g, i] and soc[i] >= b.min_soc and reach:
+                value = value_for(i)
                 if c.crosslink:
                     px = max(reach, key=value)  # max() keeps the first of equal values: the tie order
                 else:
@@ -69,29 +78,38 @@ def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray,
             else:
                 soc[i] = min(b.capacity, soc[i] + b.recharge)
         trace.append(list(soc))
-    return np.array(totals), np.array(trace)
+    return np.array(totals), np.array(trace), np.array(seen)
 
 
-@pytest.mark.parametrize("c", [PAIR, Constellation(3, (0, 10, 20), (0, 0, 5), 0.0, True),
-                               Constellation(2, (0, 30), (0, 0), 0.0, False), Constellation(2, (0, 0), (-20, 20), 0.5, True),
-                               Constellation(2, (0, 15), (0, 0), 0.3, False)])
-def test_world_and_replay_match_the_literal_rule(c):
+@pytest.mark.parametrize("c,top_share", [
+    (PAIR, 0.3), (Constellation(3, (0, 10, 20), (0, 0, 5), 0.0, True), 0.3),
+    (Constellation(2, (0, 30), (0, 0), 0.0, False), 0.3), (Constellation(2, (0, 0), (-20, 20), 0.5, True), 0.3),
+    (Constellation(2, (0, 15), (0, 0), 0.3, False), 0.3),
+    # a rare top class: the satellites exhaust it, and the disk is searched for what remains
+    (Constellation(3, (0, 2, 4), (0, 0, 0), 0.0, True), 0.0005), (Constellation(2, (0, 3), (0, 1), 0.6, True), 0.0005)])
+def test_world_and_replay_match_the_literal_rule(c, top_share):
     rng = np.random.default_rng(sum(c.lags) + int(10 * c.revisit_value) + c.crosslink)
     scene = generate_scene("storm", 160, 201, 7, SPEC, "s")
-    scene = Scene(np.where(rng.random(scene.classes.shape) < 0.3, 2, scene.classes).astype(np.uint8), "storm", name="s")
+    classes = np.where(scene.classes == 2, 1, scene.classes)  # the top class only where the draw puts it
+    scene = Scene(np.where(rng.random(classes.shape) < top_share, 2, classes).astype(np.uint8), "storm", name="s")
     tb = compute_tables(scene)
     b = Battery(capacity=20, sample_cost=5, recharge=1, min_soc=5, start_soc=20)
     Tg = 160 + c.max_lag
     actions = (rng.random((Tg, c.n_satellites)) < 0.6).astype(np.int64)
-    ref, trace = literal_run(scene, c, b, actions, Geometry())
+    ref, trace, seen = literal_run(scene, c, b, actions, Geometry())
     # the world, stepped
     w = make_world("storm", 1, variant="constellation", days=[scene], battery=b, horizon=None,
-                   observations=("soc_level", "t"), **{k: getattr(c, k) for k in ("n_satellites", "lags", "offsets",
-                                                                                   "revisit_value", "crosslink")})
+                   observations=("observation", "soc_level", "t"),
+                   **{k: getattr(c, k) for k in ("n_satellites", "lags", "offsets", "revisit_value", "crosslink")})
     w.start_row(0, 0, 0, Tg, b.start_soc)
+    obs = w.observe()
+    rmax = max(scene.spec.rewards)
     got = np.zeros(c.n_satellites)
     for g in range(Tg):
-        out = w.step(actions[g][None, :])
+        if c.crosslink:  # the observed best remaining value in reach
+            np.testing.assert_allclose(obs["observation"][0, :, 13] * rmax, np.maximum(seen[g], 0.0), atol=1e-5,
+                                       err_msg=f"step {g}")
+        out = obs = w.step(actions[g][None, :])
         got += out["reward"][0, :, 0]
         assert out["soc_level"][0].tolist() == trace[g].tolist(), g
     np.testing.assert_allclose(got, ref, rtol=1e-6)
@@ -178,6 +196,11 @@ def test_ippo_and_mappo_train_through_the_loop(days, tmp_path):
         assert 0 <= a[0].total_reward <= a[0].dp_optimum
         summ = json.loads((tmp_path / m / "summary.json").read_text())
         assert summ["learner_centralised_critic"] == (m == "mappo")
+        # the planner's numpy forward pass is the trained torch actor
+        x = np.random.default_rng(0).uniform(-1, 1, (64, 2, 16)).astype(np.float32)
+        with torch.no_grad():
+            want = p.net(torch.from_numpy(x)).numpy()
+        np.testing.assert_allclose(p.logits(x), want, rtol=1e-5, atol=1e-5)
 
 
 # ---------------------------------------------------------------- torchrl

@@ -1,0 +1,340 @@
+seed: 0
+scenarios:
+- cloud
+- storm
+battery:
+  capacity: 100
+  sample_cost: 5
+  recharge: 1
+  min_soc: 5
+  start_soc: 100
+geometry:
+  primary_radius: 27
+  lookahead_radius: 100
+benchmark:
+  cloud:
+    split:
+    - 15
+    - 5
+    - 19
+    steps: 86400
+    seed: 1000
+    field:
+      scale_along: 160.0
+      scale_cross: 160.0
+      spectrum: powerlaw
+      beta: 3.0
+  storm:
+    split:
+    - 3
+    - 2
+    - 5
+    steps: 86400
+    seed: 2000
+    field:
+      scale_along: 80.0
+      scale_cross: 80.0
+      spectrum: powerlaw
+      beta: 3.0
+quick: false
+heuristics:
+  random_p: 0.2
+  thresholds:
+    cloud:
+      greedy_nadir:
+      - 45
+      - 25
+      - 5
+      greedy_lateral:
+      - 60
+      - 10
+      - 5
+      greedy_radar:
+      - 60
+      - 10
+      - 5
+      greedy_window:
+      - 70
+      - 55
+      - 5
+    storm:
+      greedy_nadir:
+      - 100
+      - 25
+      - 5
+      greedy_lateral:
+      - 60
+      - 25
+      - 5
+      greedy_radar:
+      - 60
+      - 10
+      - 5
+      greedy_window:
+      - 100
+      - 80
+      - 5
+  tuned_thresholds:
+    cloud:
+      greedy_nadir:
+      - 100
+      - 100
+      - 5
+      greedy_lateral:
+      - 100
+      - 100
+      - 5
+      greedy_radar:
+      - 100
+      - 100
+      - 5
+      greedy_window:
+      - 100
+      - 100
+      - 5
+    storm:
+      greedy_nadir:
+      - 100
+      - 25
+      - 5
+      greedy_lateral:
+      - 100
+      - 60
+      - 5
+      greedy_radar:
+      - 100
+      - 100
+      - 5
+      greedy_window:
+      - 100
+      - 100
+      - 5
+  slew_price: 2.0
+  slew_tuned:
+    cloud:
+      greedy_nadir:
+        thresholds:
+        - 100
+        - 100
+        - 5
+        price: 0.0
+      greedy_lateral:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+      greedy_radar:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+      greedy_window:
+        thresholds:
+        - 100
+        - 100
+        - 5
+        price: 0.0
+    storm:
+      greedy_nadir:
+        thresholds:
+        - 100
+        - 10
+        - 5
+        price: 0.0
+      greedy_lateral:
+        thresholds:
+        - 100
+        - 70
+        - 5
+        price: 0.0
+      greedy_radar:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+      greedy_window:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+tuned: true
+methods:
+- random
+- greedy_nadir
+- greedy_lateral
+- greedy_radar
+- greedy_window
+- bc
+- qlearning
+- dqn_features
+- ppo_features
+- dp
+learned:
+  qlearning:
+    method: qlearning
+    description: State (6 presence bits, SOC, cell), actions move x sample (18 at
+      rate 1). A step of the sweep is 101 x 45 x 18 updates, so each training day
+      is swept over its first 10,000 steps; the constant step size is searched on
+      the validation days over alpha_grid.
+    params:
+      alpha: 0.1
+      alpha_grid:
+      - 0.1
+      - 0.02
+      gamma: 0.99
+      step_size: constant
+      sweeps: 1
+      first_n: 10000
+      mode: pooled
+      unvisited: nearest
+    trainer:
+      eval_every: 1
+      select: best_val
+      max_seconds: 600
+    quick:
+      params:
+        first_n: 3000
+        alpha_grid:
+        - 0.1
+  bc:
+    method: bc
+    description: 'Demonstrations: 2 % of the steps of each training day (balanced
+      across the best class in the primary disk), 64 random (SOC, cell) states at
+      each, labelled with every optimal action of the exact slew DP (soft target,
+      uniform over ties). Input: the slew world''s features (SOC, cell, the 12 base
+      scene features, each move''s cell class now and ahead); MLP 33-64-64-18 on the
+      masked logits, soft cross-entropy, Adam. Acting: the best feasible logit.'
+    params:
+      fraction: 0.02
+      states_per_step: 64
+      balance: true
+      ties: soft
+      slew_hidden:
+      - 64
+      - 64
+      lr: 0.002
+      weight_decay: 0.0
+      batch_size: 2048
+      epochs: 10
+      stochastic: false
+      eval_seed: 0
+    trainer:
+      max_iterations: 4000
+      max_seconds: 300
+      eval_every: 1000
+      log_every: 100
+      select: best_val
+    quick:
+      params:
+        fraction: 0.05
+      trainer:
+        max_iterations: 600
+        eval_every: 300
+  dqn_features:
+    method: dqn_features
+    description: As configs/methods/dqn_features.yaml on the slew world's features
+      (33 at rate 1) with 18 masked Q-values; n-step returns, soft target updates,
+      linear epsilon annealing.
+    params:
+      hidden:
+      - 64
+      - 64
+      features: default
+      num_envs: 64
+      steps_per_batch: 32
+      horizon: 2000
+      start_soc: random
+      gamma: 0.995
+      lr: 0.001
+      reward_scale: 0.01
+      batch_size: 1024
+      updates_per_batch: 32
+      buffer_size: 200000
+      learning_starts: 4096
+      eps_init: 1.0
+      eps_end: 0.02
+      eps_frames: 100000
+      target_update: soft
+      tau: 0.005
+      loss: smooth_l1
+      n_steps: 16
+      threads: 1
+    trainer:
+      max_frames: 400000
+      max_seconds: 300
+      eval_every: null
+      eval_every_frames: 100000
+      log_every: 1
+      select: best_val
+    quick:
+      params:
+        learning_starts: 2048
+        updates_per_batch: 16
+        n_steps: 4
+      trainer:
+        max_frames: 8192
+        eval_every_frames: 8192
+        max_seconds: 20
+  ppo_features:
+    method: ppo_features
+    description: As configs/methods/ppo_features.yaml on the slew world's features
+      (33 at rate 1) with an 18-way masked categorical actor; the initial policy holds
+      and rarely samples (init_sample_prob), so that the value of charge is seen early.
+    params:
+      hidden:
+      - 64
+      - 64
+      features: default
+      num_envs: 64
+      steps_per_batch: 64
+      horizon: 2000
+      start_soc: random
+      gamma: 0.995
+      lmbda: 0.95
+      lr: 0.001
+      reward_scale: 0.01
+      clip_epsilon: 0.2
+      entropy_coeff: 0.003
+      critic_coeff: 0.5
+      epochs: 4
+      minibatch_size: 1024
+      normalize_advantage: true
+      init_sample_prob: 0.1
+      max_grad_norm: 10.0
+      threads: 1
+    trainer:
+      max_frames: 1500000
+      max_seconds: 300
+      eval_every: null
+      eval_every_frames: 375000
+      log_every: 5
+      select: best_val
+    quick:
+      trainer:
+        max_frames: 32768
+        eval_every_frames: 32768
+        max_seconds: 20
+ablations: {}
+variant:
+  name: slew
+  cell: 9
+  rate: 1
+  cost: 1
+agility:
+  rates:
+  - 1
+  - 2
+  - 3
+  - 6
+  costs:
+  - 0
+  - 1
+  - 2
+  - 4
+  days: 3
+  quick_days: 1
+config_file: /work/main/configs/reproduce_slew.yaml
