@@ -164,11 +164,17 @@ class Bounds:
         return 100.0 * (self.upper - self.lower) / self.upper if self.upper > 0 else 0.0
 
 
+def single_optima(df: DayFormation, battery: Battery | None = None) -> list[float]:
+    """Each satellite's single-satellite DP optimum on its own track (their sum is ``upper_bound``)."""
+    b = battery or Battery()
+    return [float(dp_optimum(df.single_rewards(i), b)[b.start_soc]) for i in range(df.constellation.n_satellites)]
+
+
 def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2) -> Bounds:
     """``upper_bound`` and ``lower_bound`` of one day (module docstring)."""
     b = battery or Battery()
     N = df.constellation.n_satellites
-    singles = [float(dp_optimum(df.single_rewards(i), b)[b.start_soc]) for i in range(N)]
+    singles = single_optima(df, b)
     upper = float(sum(singles))
     zero = np.zeros((N, df.Tg, b.n_soc), dtype=np.int8)
     best_total, best_plans = -1.0, zero

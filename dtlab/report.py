@@ -18,6 +18,8 @@ EXTRA_DISPLAY = {
     "dqn_image": "DQN (image) †",
     "ppo_features": "PPO (features) †",
     "ppo_image": "PPO (image) †",
+    "ippo": "IPPO †",
+    "mappo": "MAPPO †",
 }
 
 
@@ -29,6 +31,8 @@ def display(name: str) -> str:
         return EXTRA_DISPLAY[name]
     if name.endswith("_tuned") and name[: -len("_tuned")] in DISPLAY:
         return DISPLAY[name[: -len("_tuned")]] + " (tuned)"
+    if name.endswith("_coord") and name[: -len("_coord")] in DISPLAY:
+        return DISPLAY[name[: -len("_coord")]] + " (coordinated)"
     return name
 
 

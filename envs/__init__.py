@@ -1,6 +1,17 @@
 """dtlab's world: scenes, geometry, battery, per-step tables, and the env interfaces."""
 
+import os as _os
+
 __all__ = ["make_env"]
+
+if "NUMBA_THREADING_LAYER" not in _os.environ:
+    # numba's default OpenMP layer shares torch's OpenMP runtime: its first parallel kernel resets
+    # torch's thread count to the core count and leaves spinning workers behind, which makes small
+    # torch calls 100-1000x slower on a busy 2-core machine (docs/env.md). Its own workqueue layer
+    # touches neither. Set NUMBA_THREADING_LAYER to choose another.
+    import numba as _numba
+
+    _numba.config.THREADING_LAYER = "workqueue"
 
 
 def __getattr__(name: str):

@@ -82,7 +82,7 @@ def main() -> None:
     collector.shutdown()
 
     # evaluation: the greedy policy on every evaluation day, whole, against the oracle's upper bound
-    from algos.constellation_dp import DayFormation, constellation_bounds
+    from algos.constellation_dp import DayFormation, single_optima
     from envs.benchmark import load_benchmark
     from envs.constellation import Constellation
 
@@ -93,7 +93,7 @@ def main() -> None:
     c = Constellation(len(lags), tuple(lags), tuple([0] * len(lags)))
     bench = load_benchmark(args.scenario, quick=args.quick)
     days = bench.split(args.eval_split)
-    upper = np.array([constellation_bounds(DayFormation.of(d.scene, d.tables, c)).upper for d in days])
+    upper = np.array([sum(single_optima(DayFormation.of(d.scene, d.tables, c))) for d in days])
     pct = 100.0 * team.numpy() / upper
     for d, p in zip(days, pct):
         print(f"{d.name}: {p:.2f} % of the upper bound")

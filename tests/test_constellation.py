@@ -7,6 +7,9 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
@@ -304,3 +307,15 @@ def test_bad_options_name_the_option(days):
             make_env("cloud", days=s, variant="constellation", **kw)
     with pytest.raises(ValueError, match="belongs to the 'constellation' variant"):
         make_env("cloud", days=s, lags=[0, 40])
+
+
+def test_mappo_example_script_runs(tmp_path):
+    """examples/train_mappo.py, as a user runs it: trains, evaluates, last line the percent of the upper bound."""
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "RL_LOGGING_LEVEL": "WARNING"}
+    r = subprocess.run([sys.executable, str(root / "examples" / "train_mappo.py"), "--frames", "2048", "--quick",
+                        "--eval-split", "val", "--scenario", "storm"], capture_output=True, text=True, timeout=600,
+                       env=env, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    key, val = r.stdout.strip().splitlines()[-1].split(":")
+    assert key == "percent_of_upper_bound" and 0.0 <= float(val) <= 100.0
