@@ -1,0 +1,313 @@
+seed: 0
+scenarios:
+- cloud
+- storm
+battery:
+  capacity: 100
+  sample_cost: 5
+  recharge: 1
+  min_soc: 5
+  start_soc: 100
+geometry:
+  primary_radius: 27
+  lookahead_radius: 100
+benchmark:
+  cloud:
+    split:
+    - 15
+    - 5
+    - 19
+    steps: 86400
+    seed: 1000
+    field:
+      scale_along: 160.0
+      scale_cross: 160.0
+      spectrum: powerlaw
+      beta: 3.0
+  storm:
+    split:
+    - 3
+    - 2
+    - 5
+    steps: 86400
+    seed: 2000
+    field:
+      scale_along: 80.0
+      scale_cross: 80.0
+      spectrum: powerlaw
+      beta: 3.0
+quick: false
+heuristics:
+  random_p: 0.2
+  thresholds:
+    cloud:
+      greedy_nadir:
+      - 45
+      - 25
+      - 5
+      greedy_lateral:
+      - 60
+      - 10
+      - 5
+      greedy_radar:
+      - 60
+      - 10
+      - 5
+      greedy_window:
+      - 70
+      - 55
+      - 5
+    storm:
+      greedy_nadir:
+      - 100
+      - 25
+      - 5
+      greedy_lateral:
+      - 60
+      - 25
+      - 5
+      greedy_radar:
+      - 60
+      - 10
+      - 5
+      greedy_window:
+      - 100
+      - 80
+      - 5
+  tuned_thresholds:
+    cloud:
+      greedy_nadir:
+      - 100
+      - 100
+      - 5
+      greedy_lateral:
+      - 100
+      - 100
+      - 5
+      greedy_radar:
+      - 100
+      - 100
+      - 5
+      greedy_window:
+      - 100
+      - 100
+      - 5
+    storm:
+      greedy_nadir:
+      - 100
+      - 25
+      - 5
+      greedy_lateral:
+      - 100
+      - 60
+      - 5
+      greedy_radar:
+      - 100
+      - 100
+      - 5
+      greedy_window:
+      - 100
+      - 100
+      - 5
+  slew_price: 2.0
+  slew_tuned:
+    cloud:
+      greedy_nadir:
+        thresholds:
+        - 100
+        - 100
+        - 5
+        price: 0.0
+      greedy_lateral:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+      greedy_radar:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+      greedy_window:
+        thresholds:
+        - 100
+        - 100
+        - 5
+        price: 0.0
+    storm:
+      greedy_nadir:
+        thresholds:
+        - 100
+        - 10
+        - 5
+        price: 0.0
+      greedy_lateral:
+        thresholds:
+        - 100
+        - 70
+        - 5
+        price: 0.0
+      greedy_radar:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+      greedy_window:
+        thresholds:
+        - 100
+        - 90
+        - 5
+        price: 0.0
+tuned: false
+methods:
+- random
+- greedy_radar
+- greedy_window
+- greedy_radar_coord
+- greedy_window_coord
+- qlearning
+- ippo
+- mappo
+- dp
+learned:
+  qlearning:
+    method: qlearning
+    description: Backward sweep over every step and every SOC of the training days,
+      both actions, gamma 0.99. The paper chose its constant step size "based on a
+      parameter search"; here the search runs over alpha_grid (0.4 = the paper's value)
+      and the trainer keeps the table that is best on the validation days. configs/ablations/qlearning_stepsize.yaml
+      shows the paper's alpha alone and 1/n.
+    params:
+      alpha: 0.4
+      alpha_grid:
+      - 0.4
+      - 0.2
+      - 0.1
+      - 0.05
+      - 0.02
+      - 0.01
+      - 0.005
+      gamma: 0.99
+      step_size: constant
+      sweeps: 1
+      first_n: null
+      mode: pooled
+      day_order: given
+      unvisited: nearest
+    trainer:
+      eval_every: 1
+      select: best_val
+      max_seconds: 300
+  ippo:
+    method: ippo
+    description: torchrl MultiAgentMLP actor (shared parameters) on each satellite's
+      16-float observation with a MaskedCategorical over off / sample, a per-agent
+      MultiAgentMLP critic on its own observation, ClipPPOLoss with ("agents", ...)
+      keys and GAE on the per-agent team reward.
+    params:
+      hidden: 64
+      depth: 2
+      num_envs: 32
+      steps_per_batch: 64
+      horizon: 2000
+      start_soc: random
+      gamma: 0.995
+      lmbda: 0.95
+      lr: 0.001
+      reward_scale: 0.01
+      clip_epsilon: 0.2
+      entropy_coeff: 0.003
+      critic_coeff: 0.5
+      epochs: 4
+      minibatch_size: 1024
+      init_sample_prob: 0.1
+      threads: 1
+    trainer:
+      max_frames: 600000
+      max_seconds: 240
+      eval_every: null
+      eval_every_frames: 200000
+      log_every: 5
+      select: best_val
+    quick:
+      trainer:
+        max_frames: 16384
+        eval_every_frames: 16384
+        max_seconds: 30
+  mappo:
+    method: mappo
+    description: torchrl MultiAgentMLP actor (shared parameters) on each satellite's
+      16-float observation with a MaskedCategorical over off / sample, a centralised
+      MultiAgentMLP critic on every agent's observation, ClipPPOLoss with ("agents",
+      ...) keys and GAE on the per-agent team reward.
+    params:
+      hidden: 64
+      depth: 2
+      num_envs: 32
+      steps_per_batch: 64
+      horizon: 2000
+      start_soc: random
+      gamma: 0.995
+      lmbda: 0.95
+      lr: 0.001
+      reward_scale: 0.01
+      clip_epsilon: 0.2
+      entropy_coeff: 0.003
+      critic_coeff: 0.5
+      epochs: 4
+      minibatch_size: 1024
+      init_sample_prob: 0.1
+      threads: 1
+    trainer:
+      max_frames: 600000
+      max_seconds: 240
+      eval_every: null
+      eval_every_frames: 200000
+      log_every: 5
+      select: best_val
+    quick:
+      trainer:
+        max_frames: 16384
+        eval_every_frames: 16384
+        max_seconds: 30
+ablations: {}
+formations:
+  pair_lag40:
+    n_satellites: 2
+    lags:
+    - 0
+    - 40
+    offsets:
+    - 0
+    - 0
+    revisit_value: 0.0
+    crosslink: true
+  trio_lag40:
+    n_satellites: 3
+    lags:
+    - 0
+    - 40
+    - 80
+    offsets:
+    - 0
+    - 0
+    - 0
+    revisit_value: 0.0
+    crosslink: true
+  pair_parallel:
+    n_satellites: 2
+    lags:
+    - 0
+    - 0
+    offsets:
+    - -60
+    - 60
+    revisit_value: 0.0
+    crosslink: true
+crosslink:
+- true
+- false
+config_file: /work/main/configs/reproduce_constellation.yaml
