@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from pathlib import Path
 
 import numpy as np
+
+from envs.files import atomic_write
 
 
 class MetricsLog:
@@ -43,12 +44,13 @@ class MetricsLog:
             self._rewrite()
 
     def _rewrite(self) -> None:
-        tmp = self.path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, self.columns, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(self.rows)
-        os.replace(tmp, self.path)
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as f:
+                w = csv.DictWriter(f, self.columns, extrasaction="ignore")
+                w.writeheader()
+                w.writerows(self.rows)
+
+        atomic_write(self.path, write)
 
     def log(self, kind: str, iteration: int, frames: int, seconds: float, metrics: dict) -> None:
         row = {"kind": kind, "iteration": iteration, "frames": frames, "seconds": round(seconds, 4)}

@@ -59,6 +59,7 @@ from algos.registry import register_learned, register_learner
 from algos.schema import Field
 from algos.threads import torch_threads
 from envs.battery import Battery
+from envs.files import atomic_write_bytes
 from envs.rules import base_step
 
 N_BITS = 64
@@ -288,7 +289,7 @@ class QTablePlanner(Planner):
         np.savez(buf, method=np.asarray(self.name), Q=self.Q, N=self.N, unvisited=np.asarray(self.unvisited),
                  battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
                  meta=np.asarray(json.dumps(self.meta)))
-        Path(path).write_bytes(buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
     def load(cls, path: str | Path, expect: tuple[str, ...] = ("qlearning", "qlearning_egreedy")) -> "QTablePlanner":

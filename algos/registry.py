@@ -18,6 +18,7 @@ from typing import Callable
 from algos.base import Learner, Planner, TrainContext, variant_name
 from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
 from algos.schema import ConfigError, Field, check_section
+from envs.files import atomic_write_text
 
 #: loaders of learned planners: name -> f(model_path) -> Planner
 LEARNED: dict[str, Callable[[Path], Planner]] = {}
@@ -213,7 +214,7 @@ class StaticLearner(Learner):
         method = self.name
 
         def save(path, _m=method):
-            Path(path).write_text(json.dumps({"method": _m}) + "\n")
+            atomic_write_text(path, json.dumps({"method": _m}) + "\n")
 
         p.save = save  # parameter-free: the model file names the method
         return p

@@ -33,6 +33,7 @@ from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geo
 from algos.dp import slew_move_order
 from algos.evaluate import day_input
 from envs.battery import Battery
+from envs.files import atomic_write_bytes
 from envs.rules import slew_feasible, slew_step
 from envs.slew import Slew
 
@@ -221,7 +222,7 @@ class SlewQTablePlanner(Planner):
                  slew=np.asarray([self.slew.cell, self.slew.rate, self.slew.cost]),
                  battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
                  meta=np.asarray(json.dumps(self.meta, default=str)))
-        Path(path).write_bytes(buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
     def from_npz(cls, z, name: str) -> "SlewQTablePlanner":

@@ -67,7 +67,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -178,22 +177,24 @@ class Trainer:
 
     # -- persistence --
     def save_checkpoint(self) -> None:
-        import torch
+        from algos.model_file import write_checkpoint
 
         blob = {"trainer": self.state.__dict__, "learner": self.learner.state_dict(), "method": self.learner.name,
                 "meta": self.meta}
-        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
-        torch.save(blob, tmp)
-        os.replace(tmp, self.checkpoint_path)
+        write_checkpoint(blob, self.checkpoint_path)
         self.state.last_ckpt_iteration = self.state.iterations
 
     def load_checkpoint(self) -> bool:
-        """Restore from ``checkpoint.pt`` when it exists; returns whether it did."""
-        import torch
+        """Restore from ``checkpoint.pt`` when it exists; returns whether it did (``ConfigError``
+        when the file is damaged or is not a checkpoint: it is read as data only)."""
+        from algos.model_file import read_checkpoint
 
         if not self.checkpoint_path.exists():
             return False
-        blob = torch.load(self.checkpoint_path, map_location="cpu", weights_only=False)
+        try:
+            blob = read_checkpoint(self.checkpoint_path)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         if blob.get("method") != self.learner.name:
             raise ConfigError(f"checkpoint {self.checkpoint_path} is for method {blob.get('method')!r}, not {self.learner.name!r}")
         self.learner.load_state_dict(blob["learner"])
@@ -201,9 +202,7 @@ class Trainer:
         return True
 
     def _save_model(self, planner: Planner) -> None:
-        tmp = self.model_path.with_name(self.model_path.stem + ".tmp" + self.model_path.suffix)
-        planner.save(tmp)
-        os.replace(tmp, self.model_path)
+        planner.save(self.model_path)  # every planner's save is atomic (envs.files)
 
     # -- schedule --
     def _budget_hit(self) -> str:

@@ -18,6 +18,7 @@ from algos.dp import dp_optimum
 from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, run_rule, tune_thresholds
 from dtlab.paper import TABLE3
 from envs.battery import Battery
+from envs.files import atomic_write_text
 from envs.tables import SceneTables
 
 
@@ -74,19 +75,12 @@ HEADER = (
 
 def write_slew_tuned(result: dict[str, dict[str, dict]], path: str | Path) -> Path:
     """Add (or replace) the ``slew_tuned`` block of a heuristics file, keeping every other key."""
-    import os
-    import tempfile
-
     path = Path(path)
     doc = yaml.safe_load(path.read_text()) if path.exists() else {}
     doc = doc or {}
     doc.setdefault("slew_price", 2.0)
     doc["slew_tuned"] = {**(doc.get("slew_tuned") or {}), **result}
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
 def write_heuristics_yaml(result: dict[str, dict[str, dict]], path: str | Path, p_random: float = 0.2) -> Path:
@@ -100,5 +94,5 @@ def write_heuristics_yaml(result: dict[str, dict[str, dict]], path: str | Path, 
     for scen, res in result.items():
         doc["thresholds"][scen] = {n: r["paper"] for n, r in res.items()}
         doc["tuned_thresholds"][scen] = {n: r["tuned"] for n, r in res.items()}
-    path.write_text(HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    atomic_write_text(path, HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     return path

@@ -26,6 +26,7 @@ from dataclasses import field as dc_field
 from functools import cached_property
 from pathlib import Path
 
+from envs.files import atomic_write
 from envs.geometry import Geometry
 from envs.scene import Scene, load_scene, save_scene
 from envs.synthetic import DAY_STEPS, SWATH_WIDTH, FieldSpec, generate_scene
@@ -155,10 +156,8 @@ class Benchmark:
         for day in bar:
             scene = generate_scene(self.spec.scenario, self.spec.T, self.spec.W, day.seed, self.spec.field, day.name)
             tables = compute_tables(scene, self.spec.geometry)
-            tmp = day.tables_path.with_name(day.tables_path.name + ".tmp.npz")
-            tables.save(tmp)
             save_scene(scene, day.scene_path)
-            os.replace(tmp, day.tables_path)
+            atomic_write(day.tables_path, tables.save)  # the tables last: a day is cached once they exist
 
     def split(self, name: str) -> list[Day]:
         """Days of split ``name`` (``train`` | ``val`` | ``test``)."""

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.files import atomic_write
 from envs.scenarios import NO_DATA, SCENARIOS, Scenario, get_scenario
 
 OPTIONAL_KEYS = ("pixel_km", "source", "seed", "lat", "lon")
@@ -121,7 +122,4 @@ def save_scene(scene: Scene, path: str | os.PathLike) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     extra = {k: np.asarray(v) for k, v in scene.meta.items() if k in OPTIONAL_KEYS}
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, classes=scene.classes, scenario=np.asarray(scene.scenario), **extra)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, lambda tmp: np.savez(tmp, classes=scene.classes, scenario=np.asarray(scene.scenario), **extra))

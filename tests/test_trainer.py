@@ -145,6 +145,43 @@ def test_resume_continues_where_it_stopped(days, tmp_path):
     assert [int(r["day"].split(".")[0]) for r in rows(tmp_path / "r", "train")] == [0, 1, 2, 3]
 
 
+class _Payload:
+    """A pickled object whose unpickling would create a file (what a hostile checkpoint does)."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_checkpoint_is_data_only(days, tmp_path):
+    """numpy arrays round-trip through a checkpoint read with weights_only=True; a file that
+    would run code on load, or a damaged one, is refused with a one-line ConfigError naming it."""
+    import torch
+
+    from algos.model_file import read_checkpoint, write_checkpoint
+
+    Q = np.arange(12, dtype=np.float64).reshape(3, 4)
+    write_checkpoint({"learner": {"Q": Q, "n": np.int64(3), "rows": [np.float32(1.5)]}}, tmp_path / "c.pt")
+    back = read_checkpoint(tmp_path / "c.pt")
+    np.testing.assert_array_equal(back["learner"]["Q"], Q)
+    assert back["learner"]["n"] == 3 and back["learner"]["rows"] == [1.5]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.pt"]  # no temporary file left behind
+
+    cfg = {"params": {"alpha": 0.1}, "trainer": {"max_iterations": 1}}
+    run = tmp_path / "run"
+    fit("qlearning", cfg, days[:1], [], run, Battery())
+    marker = tmp_path / "code-ran"
+    torch.save({"method": "qlearning", "learner": _Payload(marker)}, run / "checkpoint.pt")
+    with pytest.raises(ConfigError, match="checkpoint.pt: not a readable checkpoint"):
+        fit("qlearning", cfg, days[:1], [], run, Battery(), resume=True)
+    assert not marker.exists()
+    (run / "checkpoint.pt").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(ConfigError, match="not a readable checkpoint"):
+        fit("qlearning", cfg, days[:1], [], run, Battery(), resume=True)
+
+
 def test_resume_bc_matches_uninterrupted(days, tmp_path):
     p = {"fraction": 0.01, "epochs": 2, "batch_size": 256, "stochastic": False}
     fit("bc", {"params": p, "trainer": {"max_iterations": 5}}, days[:1], [], tmp_path / "r", Battery(), seed=3)
