@@ -20,15 +20,13 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
-from torchrl.envs import EnvBase
-
 from envs.constellation import ConstellationWorld
-from envs.targeting_env import torch_spec
+from envs.targeting_env import WorldEnv, torch_spec
 
 GROUP = "agents"
 
 
-class ConstellationEnv(EnvBase):
+class ConstellationEnv(WorldEnv):
     """Batched multi-agent env (torchrl ``EnvBase``, ``batch_size=[B]``) over a constellation world.
 
     Args:
@@ -40,18 +38,15 @@ class ConstellationEnv(EnvBase):
         shared_reward: every agent gets the team reward (default) or its own.
     """
 
-    batch_locked = True
+    _world_action_key = ("agents", "action")
 
     def __init__(self, world: ConstellationWorld, *, device="cpu", seed: int | None = None, scenario: str | None = None,
                  reward_scale: float = 1.0, shared_reward: bool = True):
         if not isinstance(world, ConstellationWorld):
             raise ValueError("ConstellationEnv adapts a ConstellationWorld (envs.make_env(..., variant='constellation'))")
-        if not (isinstance(reward_scale, (int, float)) and np.isfinite(reward_scale) and reward_scale > 0):
-            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+        super().__init__(world, device, reward_scale)
         B, N = world.B, world.n_agents
-        super().__init__(device=torch.device(device), batch_size=torch.Size([B]))
-        self.world, self.scenario = world, scenario
-        self.reward_scale, self.shared_reward = float(reward_scale), bool(shared_reward)
+        self.scenario, self.shared_reward = scenario, bool(shared_reward)
         self.n_agents = N
         self.group_map = {GROUP: [f"sat_{i}" for i in range(N)]}
         dev = self.device
@@ -69,25 +64,7 @@ class ConstellationEnv(EnvBase):
 
         self.done_spec = Composite({**flags((B, 1)), GROUP: Composite(flags((B, N, 1)), shape=(B, N), device=dev)},
                                    shape=(B,), device=dev)
-        self._cpu = self.device.type == "cpu"
         self._set_seed(seed)
-
-    @property
-    def pool(self):
-        return self.world.pool
-
-    @property
-    def max_steps(self) -> int:
-        return self.world.max_steps
-
-    @property
-    def variant(self) -> str:
-        return "constellation"
-
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is None:
-            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
-        self.world.seed(int(seed))
 
     def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
         B, N, empty = self.world.B, self.n_agents, self.world._empty
@@ -130,21 +107,3 @@ class ConstellationEnv(EnvBase):
             if parts:
                 mask = torch.stack(parts).any(0).cpu().numpy()
         return self._wrap(self.world.reset(mask))
-
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        a = tensordict.get((GROUP, "action"), None)
-        if a is None:
-            raise ValueError("the step tensordict has no ('agents', 'action') entry")
-        if a.is_floating_point() or a.is_complex():
-            raise ValueError(f"action must be an integer or bool tensor, got dtype {a.dtype}")
-        a = a.detach()
-        if a.dtype == torch.bool:
-            a = a.to(torch.uint8)
-        partial = tensordict.get("_step", None)
-        active = None if partial is None else partial.reshape(-1).to(torch.bool).cpu().numpy()
-        return self._wrap(self.world.step(a.cpu().numpy(), active))
-
-    def to(self, device) -> "ConstellationEnv":
-        out = super().to(device)
-        self._cpu = self.device.type == "cpu"
-        return out

@@ -36,7 +36,65 @@ def torch_spec(spec: Spec, batch: tuple[int, ...], device):
     raise ValueError(f"unknown spec kind {spec.kind!r}")
 
 
-class DynamicTargetingEnv(EnvBase):
+class WorldEnv(EnvBase):
+    """What the torchrl adapters share: the world, seeding, the step (actions and torchrl's partial
+    steps into the world, its outputs back through :meth:`_wrap`) and moving outputs to a device.
+    Subclasses declare the specs and implement ``_wrap`` and ``_reset``."""
+
+    batch_locked = True
+    _world_action_key: str | tuple = "action"  # where _step reads the action
+
+    def __init__(self, world: World, device, reward_scale: float):
+        if not (isinstance(reward_scale, (int, float)) and np.isfinite(reward_scale) and reward_scale > 0):
+            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+        super().__init__(device=torch.device(device), batch_size=torch.Size([world.B]))
+        self.world, self.reward_scale = world, float(reward_scale)
+        self._cpu = self.device.type == "cpu"
+
+    @property
+    def pool(self):
+        """The world's scene pool."""
+        return self.world.pool
+
+    @property
+    def max_steps(self) -> int:
+        """Longest episode in steps."""
+        return self.world.max_steps
+
+    @property
+    def variant(self) -> str:
+        return self.world.variant
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
+        self.world.seed(int(seed))
+
+    def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
+        raise NotImplementedError
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        key = self._world_action_key
+        a = tensordict.get(key, None)
+        if a is None:
+            raise ValueError(f"the step tensordict has no {key!r} entry")
+        if a.is_floating_point() or a.is_complex():
+            raise ValueError(f"action must be an integer or bool tensor, got dtype {a.dtype}")
+        a = a.detach()
+        if a.dtype == torch.bool:
+            a = a.to(torch.uint8)
+        partial = tensordict.get("_step", None)
+        active = None if partial is None else partial.reshape(-1).to(torch.bool).cpu().numpy()
+        return self._wrap(self.world.step(a.cpu().numpy(), active))
+
+    def to(self, device):
+        """Move the outputs (and specs) to ``device``; the world keeps stepping on the CPU."""
+        out = super().to(device)
+        self._cpu = self.device.type == "cpu"
+        return out
+
+
+class DynamicTargetingEnv(WorldEnv):
     """Batched dynamic-targeting env (torchrl ``EnvBase``, ``batch_size=[B]``) over a world.
 
     Observations: the world's (:meth:`World.observation_specs`; docs/env.md lists them per
@@ -53,20 +111,14 @@ class DynamicTargetingEnv(EnvBase):
         reward_scale: rewards are multiplied by this (default 1: the class rewards 1 / 10 / 100).
     """
 
-    batch_locked = True
-
     def __init__(self, world: World, *, device="cpu", seed: int | None = None, scenario: str | None = None,
                  reward_scale: float = 1.0):
         if world.n_agents != 1:
             raise ValueError(f"DynamicTargetingEnv adapts single-satellite worlds; this one has {world.n_agents} "
                              "satellites per row (use envs.multiagent_env.ConstellationEnv)")
-        if not (isinstance(reward_scale, (int, float)) and np.isfinite(reward_scale) and reward_scale > 0):
-            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
-        B = world.B
-        super().__init__(device=torch.device(device), batch_size=torch.Size([B]))
-        self.world, self.scenario, self.reward_scale = world, scenario, float(reward_scale)
-        self._cpu = self.device.type == "cpu"
-        dev = self.device
+        super().__init__(world, device, reward_scale)
+        self.scenario = scenario
+        B, dev = world.B, self.device
         self.observation_spec = Composite(
             {k: torch_spec(s, (B,), dev) for k, s in world.observation_specs().items()}, shape=(B,), device=dev)
         self.action_spec = torch_spec(world.action_spec(), (B,), dev)
@@ -80,11 +132,6 @@ class DynamicTargetingEnv(EnvBase):
 
     # ------------------------------------------------------------------ pass-through attributes
     @property
-    def pool(self):
-        """The world's scene pool."""
-        return self.world.pool
-
-    @property
     def battery(self):
         return self.world.battery
 
@@ -97,25 +144,11 @@ class DynamicTargetingEnv(EnvBase):
         return self.world.horizon
 
     @property
-    def max_steps(self) -> int:
-        """Longest episode in steps."""
-        return self.world.max_steps
-
-    @property
-    def variant(self) -> str:
-        return self.world.variant
-
-    @property
     def day_names(self) -> list[str]:
         """Report labels of the pool's days (index = the ``day`` observation)."""
         return list(self.world.pool.names)
 
     # ------------------------------------------------------------------ torchrl API
-    def _set_seed(self, seed: int | None) -> None:
-        if seed is None:
-            seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
-        self.world.seed(int(seed))
-
     def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
         td = {k: torch.from_numpy(v) for k, v in out.items()}
         if "reward" in td and self.reward_scale != 1.0:
@@ -131,25 +164,6 @@ class DynamicTargetingEnv(EnvBase):
             if m is not None:
                 mask = m.reshape(self.batch_size[0]).to(torch.bool).cpu().numpy()
         return self._wrap(self.world.reset(mask))
-
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        a = tensordict.get("action", None)
-        if a is None:
-            raise ValueError("the step tensordict has no 'action' entry")
-        if a.is_floating_point() or a.is_complex():
-            raise ValueError(f"action must be an integer or bool tensor, got dtype {a.dtype}")
-        a = a.detach()
-        if a.dtype == torch.bool:
-            a = a.to(torch.uint8)
-        partial = tensordict.get("_step", None)
-        active = None if partial is None else partial.reshape(-1).to(torch.bool).cpu().numpy()
-        return self._wrap(self.world.step(a.cpu().numpy(), active))
-
-    def to(self, device) -> "DynamicTargetingEnv":
-        """Move the outputs (and specs) to ``device``; the world keeps stepping on the CPU."""
-        out = super().to(device)
-        self._cpu = self.device.type == "cpu"
-        return out
 
     # ------------------------------------------------------------------ conveniences
     def pad_days(self, arrays: Sequence[np.ndarray], fill) -> torch.Tensor:
