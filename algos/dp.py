@@ -110,25 +110,9 @@ def _dp_action_kernel(best, capacity, cost, recharge, min_soc, A, V_all, want_va
                 At[s] = 0
         else:
             for s in range(lo):
-                v = nxt[charge(s, 0, capacity, recharge)]
-                a = 0
-                if s >= min_soc:
-                    von = b + nxt[charge(s, cost, capacity, recharge)]
-                    if von > v:
-                        v = von
-                        a = 1
-                cur[s] = v
-                At[s] = a
+                cur[s], At[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)
         for s in range(tail, S):
-            v = nxt[charge(s, 0, capacity, recharge)]
-            a = 0
-            if s >= min_soc:
-                von = b + nxt[charge(s, cost, capacity, recharge)]
-                if von > v:
-                    v = von
-                    a = 1
-            cur[s] = v
-            At[s] = a
+            cur[s], At[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)
         src_off = nxt[lo + recharge : lo + recharge + n]
         src_on = nxt[lo - cost + recharge : lo - cost + recharge + n]
         dst = cur[lo : lo + n]
