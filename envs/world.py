@@ -371,7 +371,7 @@ def _base_step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc,
                 feats[i, 1 + k] = np.float32(1.0) if c > 0 else np.float32(0.0)
                 feats[i, 7 + k] = np.float32(c) / sizes[k]
         if want_q:
-            qstate[i] = s * 64 + rec[i, 1]
+            qstate[i] = s * N_QBITS + rec[i, 1]
         if want_m:
             mask[i, 0] = True
             mask[i, 1] = s >= min_soc
@@ -379,7 +379,12 @@ def _base_step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc,
 
 @nb.njit(cache=True, nogil=True)
 def _base_observe_kernel(rec, soc, cap, min_soc, sizes, socf, feats, qstate, mask, want_soc, want_f, want_q, want_m):
-    """The wanted observations of every row from its current record and SOC (resets)."""
+    """The wanted observations of every row from its current record and SOC (resets).
+
+    The same observation code stands in :func:`_base_step_kernel` on purpose: moved into a shared
+    row function (inlined or not) the step ran at 6-9 M instead of 18 M env-steps/s at B = 65,536
+    (``benchmarks/bench_env.py``), the compiler no longer hoisting the ``want_*`` tests out of the loop.
+    """
     for i in range(soc.shape[0]):
         s = soc[i]
         sf = np.float32(s) / np.float32(cap)
@@ -392,7 +397,7 @@ def _base_observe_kernel(rec, soc, cap, min_soc, sizes, socf, feats, qstate, mas
                 feats[i, 1 + k] = np.float32(1.0) if c > 0 else np.float32(0.0)
                 feats[i, 7 + k] = np.float32(c) / sizes[k]
         if want_q:
-            qstate[i] = s * 64 + rec[i, 1]
+            qstate[i] = s * N_QBITS + rec[i, 1]
         if want_m:
             mask[i, 0] = True
             mask[i, 1] = s >= min_soc
