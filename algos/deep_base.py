@@ -351,7 +351,50 @@ def int_list(p: dict, key: str, method: str, n: int | None = None) -> list[int]:
     return [int(x) for x in v]
 
 
-class DeepLearner(Learner):
+class CollectorSource:
+    """The data source of the torchrl learners (DQN, PPO, IPPO/MAPPO): a torchrl ``Collector`` over
+    a fresh training env per (re)start, seeded from the run seed and the batch position (a resumed
+    run continues with the next batch), with torch's threads pinned while it runs.
+
+    The learner sets ``self.p`` (``threads``, ``num_envs``, ``steps_per_batch``), ``self.ctx``,
+    ``self.pos`` and implements :meth:`_train_env` and :meth:`_collector_policy`.
+    """
+
+    _collector = None
+    _threads_before: int | None = None
+
+    def _train_env(self, seed: int):
+        raise NotImplementedError
+
+    def _collector_policy(self):
+        raise NotImplementedError
+
+    def batches(self):
+        from torchrl.collectors import Collector
+
+        self.close()
+        self._threads_before = set_torch_threads(self.p["threads"])
+        seed = int(self.ctx.seed) * 7919 + self.pos
+        torch.manual_seed(seed)
+        env = self._train_env(seed)
+        fpb = self.p["num_envs"] * self.p["steps_per_batch"]
+        self._collector = Collector(env, self._collector_policy(), frames_per_batch=fpb, total_frames=-1, device="cpu",
+                                    auto_register_policy_transforms=False)
+        for batch in self._collector:
+            yield batch
+
+    def close(self) -> None:
+        if self._collector is not None:
+            try:
+                self._collector.shutdown()
+            finally:
+                self._collector = None
+        if self._threads_before is not None:
+            set_torch_threads(self._threads_before)
+            self._threads_before = None
+
+
+class DeepLearner(CollectorSource, Learner):
     """Shared plumbing of DQN and PPO: architecture, collector data source, seeds, planner snapshots."""
 
     model_suffix = ".pt"
@@ -385,8 +428,6 @@ class DeepLearner(Learner):
         self.n_out = self.arch["n_out"]
         self.pos = 0  # collector batches consumed
         self.frames_seen = 0
-        self._collector = None
-        self._threads_before: int | None = None
         self._build()
 
     # -- implemented by DQNLearner / PPOLearner --
@@ -402,32 +443,14 @@ class DeepLearner(Learner):
     def _greedy_net(self) -> nn.Module:
         """The network whose outputs rank the actions for the greedy planner."""
 
-    # -- data source --
-    def batches(self):
-        from torchrl.collectors import Collector
+    # -- data source (CollectorSource) --
+    def _train_env(self, seed: int):
+        return make_train_env(self.ctx.train_days, self.inp, self.p["num_envs"], self.p["horizon"],
+                              "random" if self.p["start_soc"] == "random" else None, self.battery, seed,
+                              self.arch.get("block", (8, 8)), self.p["features"], self.variant)
 
-        self.close()
-        self._threads_before = set_torch_threads(self.p["threads"])
-        seed = int(self.ctx.seed) * 7919 + self.pos
-        torch.manual_seed(seed)
-        env = make_train_env(self.ctx.train_days, self.inp, self.p["num_envs"], self.p["horizon"],
-                             "random" if self.p["start_soc"] == "random" else None, self.battery, seed,
-                             self.arch.get("block", (8, 8)), self.p["features"], self.variant)
-        fpb = self.p["num_envs"] * self.p["steps_per_batch"]
-        self._collector = Collector(env, self._policy(), frames_per_batch=fpb, total_frames=-1, device="cpu",
-                                    auto_register_policy_transforms=False)
-        for batch in self._collector:
-            yield batch
-
-    def close(self) -> None:
-        if self._collector is not None:
-            try:
-                self._collector.shutdown()
-            finally:
-                self._collector = None
-        if self._threads_before is not None:
-            set_torch_threads(self._threads_before)
-            self._threads_before = None
+    def _collector_policy(self):
+        return self._policy()
 
     def frames(self, batch) -> int:
         return int(batch.numel())

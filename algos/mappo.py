@@ -24,7 +24,7 @@ from algos.base import Learner, Planner, TrainContext
 from algos.model_file import read_model, write_model
 from algos.registry import register_learned, register_learner
 from algos.schema import Field
-from algos.threads import set_torch_threads
+from algos.deep_base import CollectorSource, _env_days, _scenario_of
 
 METHODS = ("ippo", "mappo")
 GROUP = "agents"
@@ -116,7 +116,7 @@ class MAPPOPlanner(Planner):
         return p
 
 
-class MAPPOLearner(Learner):
+class MAPPOLearner(CollectorSource, Learner):
     """IPPO / MAPPO under the trainer loop (module docstring)."""
 
     model_suffix = ".pt"
@@ -133,8 +133,6 @@ class MAPPOLearner(Learner):
         self.arch = {"n_obs": N_OBS, "n_agents": self.c.n_satellites, "hidden": self.p["hidden"], "depth": self.p["depth"],
                      "centralised_critic": name == "mappo"}
         self.pos, self.frames_seen = 0, 0
-        self._collector = None
-        self._threads_before = None
         self._build()
 
     def _build(self) -> None:
@@ -167,13 +165,11 @@ class MAPPOLearner(Learner):
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=p["gamma"], lmbda=p["lmbda"])
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=p["lr"])
 
-    def _env(self, seed: int):
-        from algos.deep_base import _env_days, _scenario_of
+    def _train_env(self, seed: int):
+        from algos.evaluate import day_input
         from envs import make_env
 
         c = self.c
-        from algos.evaluate import day_input
-
         shortest = min(day_input(d, self.battery, i).T for i, d in enumerate(self.ctx.train_days)) + c.max_lag
         h = None if self.p["horizon"] is None else min(int(self.p["horizon"]), shortest)
         return make_env(_scenario_of(self.ctx.train_days), batch_size=self.p["num_envs"],
@@ -183,29 +179,8 @@ class MAPPOLearner(Learner):
                         check_actions=False, variant="constellation", n_satellites=c.n_satellites, lags=list(c.lags),
                         offsets=list(c.offsets), revisit_value=c.revisit_value, crosslink=c.crosslink)
 
-    def batches(self):
-        from torchrl.collectors import Collector
-
-        self.close()
-        self._threads_before = set_torch_threads(self.p["threads"])
-        seed = int(self.ctx.seed) * 7919 + self.pos
-        torch.manual_seed(seed)
-        env = self._env(seed)
-        fpb = self.p["num_envs"] * self.p["steps_per_batch"]
-        self._collector = Collector(env, self.actor, frames_per_batch=fpb, total_frames=-1, device="cpu",
-                                    auto_register_policy_transforms=False)
-        for batch in self._collector:
-            yield batch
-
-    def close(self) -> None:
-        if self._collector is not None:
-            try:
-                self._collector.shutdown()
-            finally:
-                self._collector = None
-        if self._threads_before is not None:
-            set_torch_threads(self._threads_before)
-            self._threads_before = None
+    def _collector_policy(self):
+        return self.actor
 
     def frames(self, batch) -> int:
         return int(batch.numel()) * self.c.n_satellites  # agent-steps
