@@ -32,7 +32,7 @@ import numpy as np
 
 from algos.base import DayInput, Planner
 from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, _splitmix_uniform
-from envs.rules import slew_feasible, slew_step
+from envs.rules import resolve_move, slew_feasible, slew_step
 
 KIND_CODES = {"random": 0, "greedy_nadir": 1, "greedy_lateral": 2, "greedy_radar": 3, "greedy_window": 4}
 
@@ -164,12 +164,7 @@ def _rollout_kernel(kind, ccls, nadir, u_rand, nbd, nbk, bestcell, lengths, rewa
         for t in range(lengths[di]):
             code = _decide(kind, t, s, p, ccls[di], nadir[di], u_rand[di], nbd[di], nbk[di], bestcell[di], rewards, thr,
                            price, p_rand, target, mdist, order, cells, rate, kappa, cost, recharge, capacity, min_soc)
-            m = code >> 1
-            q = target[p, m]
-            d = mdist[m]
-            if q < 0:
-                q = p
-                d = 0
+            q, d = resolve_move(p, code >> 1, target, mdist)
             k = ccls[di, t, q]
             s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc,
                                        kappa)

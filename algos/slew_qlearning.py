@@ -34,7 +34,7 @@ from algos.dp import slew_move_order
 from algos.evaluate import day_input
 from envs.battery import Battery
 from envs.files import atomic_write_bytes
-from envs.rules import slew_feasible, slew_step
+from envs.rules import resolve_move, slew_feasible, slew_step
 from envs.slew import Slew
 
 N_BITS = 64
@@ -152,12 +152,7 @@ def _play_policy(pol, qbits, ccls, rewards, T, P, target, mdist, start_soc, star
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
         code = pol[(qbits[t] * S + s) * P + p]
-        m = code >> 1
-        q = target[p, m]
-        d = mdist[m]
-        if q < 0:
-            q = p
-            d = 0
+        q, d = resolve_move(p, code >> 1, target, mdist)
         k = ccls[t, q]
         s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc, kappa)
         if dd == d:

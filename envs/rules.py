@@ -52,6 +52,16 @@ def slew_feasible(soc, d, a, slew_cost, cost, min_soc):
 
 
 @nb.njit(cache=True, inline="always")
+def resolve_move(p, m, target, mdist):
+    """``(cell, d)``: the cell that move ``m`` leads to from cell ``p`` (``target`` ``(P, M)``, ``-1``
+    off the grid) and its Chebyshev length (``mdist`` ``(M,)``); a move off the grid holds (``(p, 0)``)."""
+    q = target[p, m]
+    if q < 0:
+        return p, 0
+    return q, mdist[m]
+
+
+@nb.njit(cache=True, inline="always")
 def slew_step(soc, d, a, reward, capacity, cost, recharge, min_soc, slew_cost):
     """One step of the slew variant for one satellite, the boresight moving ``d`` cells.
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from envs.geometry import Geometry
 from envs.pool import N_QBITS, ScenePool
-from envs.rules import slew_feasible, slew_step
+from envs.rules import resolve_move, slew_feasible, slew_step
 from envs.world import Spec, World, base_records
 
 SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
@@ -253,16 +253,14 @@ class SlewTables:
 # the world
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True, nogil=True)
-def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, width, loc, loc_cls):
+def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, mdist, width, loc, loc_cls):
     """Copy what each row's step reads into scratch: the first ``width`` int64 words of its record
     of step ``t + 1`` into ``loc`` and the class of the cell it points at (after its move) at step
     ``t`` into ``loc_cls``. Independent loads, so the CPU keeps many cache misses in flight."""
     for i in range(t.shape[0]):
         ti = t[i]
         row = base[i] + ti
-        q = target[cell[i], act[i] >> 1]
-        if q < 0:
-            q = cell[i]
+        q, _d = resolve_move(cell[i], act[i] >> 1, target, mdist)
         loc_cls[i] = np.int8(R[row, 16 + q] & 15) - 1
         nxt = row + (1 if ti < end[i] else 0)
         for k in range(width):
@@ -284,12 +282,7 @@ def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act,
         p = cell[i]
         r = 0
         if ti < end[i]:
-            m = act[i] >> 1
-            q = target[p, m]
-            d = mdist[m]
-            if q < 0:  # a move off the grid: hold
-                q = p
-                d = 0
+            q, d = resolve_move(p, act[i] >> 1, target, mdist)
             k = loc_cls[i]
             rew = rewards[k] if k >= 0 else -1
             s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, kappa)
@@ -511,7 +504,7 @@ class SlewWorld(World):
         truncated = e("truncated", (B, 1), np.bool_)
         target, mdist, feas, cap, sizes, cells, scale = self._args()
         P = self.sg.n_cells
-        _slew_gather_kernel(self._R, self._R64, P, self.day * self.pool.stride, self.t, end, self.cell, a, target,
+        _slew_gather_kernel(self._R, self._R64, P, self.day * self.pool.stride, self.t, end, self.cell, a, target, mdist,
                             self._width, self._loc, self._loc_cls)
         _slew_step_kernel(self._loc8, self._loc16, self._loc_cls, P, self._rewards,
                           self.t, end, self.soc, self.cell, self.term, a, target, mdist, feas, cap, b.sample_cost,
@@ -542,12 +535,7 @@ def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell,
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
         code = action[t, soc, p]
-        m = code >> 1
-        q = target[p, m]
-        d = mdist[m]
-        if q < 0:
-            q = p
-            d = 0
+        q, d = resolve_move(p, code >> 1, target, mdist)
         k = ccls[t, q]
         rew = rewards[k] if k >= 0 else -1
         soc, got, on, dd = slew_step(soc, d, code & 1, rew, capacity, cost, recharge, min_soc, kappa)
