@@ -496,6 +496,7 @@ class ConstellationWorld(World):
     """
 
     variant = "constellation"
+    multi_agent = True
     observation_keys = CONSTELLATION_OBSERVATIONS
     default_observations = CONSTELLATION_DEFAULT_OBSERVATIONS
 
@@ -599,12 +600,7 @@ class ConstellationWorld(World):
                 c.revisit_value, c.crosslink)
 
     def _pack(self, o: dict, t: np.ndarray) -> dict[str, np.ndarray]:
-        out = {k: v for k, v in o.items() if self._want[k]}
-        if self._want["day"]:
-            out["day"] = self._copy("day", self.day)
-        if self._want["t"]:
-            out["t"] = self._copy("t", t)
-        return out
+        return self._pack_state({k: v for k, v in o.items() if self._want[k]}, t)
 
     def _observe_into(self, o: dict, t: np.ndarray, soc: np.ndarray) -> None:
         b, tb = self.battery, self.tables
@@ -623,14 +619,9 @@ class ConstellationWorld(World):
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, 2, (self.n_agents,)).reshape(-1)
-        B, N, b, tb, e = self.B, self.n_agents, self.battery, self.tables, self._empty
+        b, tb = self.battery, self.tables
         o = self._outputs()
-        t_out = e("state_t", (B,), np.int64)
-        soc_out = e("state_soc", (B * N,), np.int64)
-        reward = e("reward", (B, N, 1), np.float32)
-        done = e("done", (B, 1), np.bool_)
-        terminated = e("terminated", (B, 1), np.bool_)
-        truncated = e("truncated", (B, 1), np.bool_)
+        t_out, soc_out, reward, done, terminated, truncated = self._step_arrays()
         cols, lags, offs, offsets, halfw, rewards, rho, xl = self._common()
         _gather_records(tb.rec, tb.stride, self.day, self.t, self._loc)
         _constellation_step_kernel(self._loc, tb.classes, self.day, self.t, end, self.soc, self.term, a, self.mem,

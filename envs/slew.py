@@ -447,8 +447,6 @@ class SlewWorld(World):
         w, out = self._want, {}
         if w["soc"]:
             out["soc"] = o["socf"]
-        if w["soc_level"]:
-            out["soc_level"] = self._copy("soc_level", soc)
         if w["cell"]:
             out["cell"] = self._copy("cell", cell)
         if w["features"]:
@@ -459,11 +457,7 @@ class SlewWorld(World):
             out["qstate"] = o["qstate"]
         if w["action_mask"]:
             out["action_mask"] = o["mask"]
-        if w["day"]:
-            out["day"] = self._copy("day", self.day)
-        if w["t"]:
-            out["t"] = self._copy("t", t)
-        return out
+        return self._pack_state(out, t, soc)
 
     def _flags(self):
         w = self._want
@@ -493,15 +487,10 @@ class SlewWorld(World):
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, self.sg.n_actions)
-        B, b, e = self.B, self.battery, self._empty
+        B, b = self.B, self.battery
         o = self._outputs()
-        t_out = e("state_t", (B,), np.int64)
-        soc_out = e("state_soc", (B,), np.int64)
-        cell_out = e("state_cell", (B,), np.int64)
-        reward = e("reward", (B, 1), np.float32)
-        done = e("done", (B, 1), np.bool_)
-        terminated = e("terminated", (B, 1), np.bool_)
-        truncated = e("truncated", (B, 1), np.bool_)
+        t_out, soc_out, reward, done, terminated, truncated = self._step_arrays()
+        cell_out = self._empty("state_cell", (B,), np.int64)
         target, mdist, feas, cap, sizes, cells, scale = self._args()
         P = self.sg.n_cells
         _slew_gather_kernel(self._R, self._R64, P, self.day * self.pool.stride, self.t, end, self.cell, a, target, mdist,

@@ -141,6 +141,8 @@ class World(ABC):
 
     #: satellites per row
     n_agents: int = 1
+    #: per-agent outputs (``[B, N, ...]``, even for one satellite)
+    multi_agent: bool = False
     #: variant name (``base`` | ``slew`` | ``constellation``)
     variant: str = "base"
     #: every observation key this world can produce, and the default subset
@@ -182,6 +184,26 @@ class World(ABC):
     def _copy(self, key: str, a: np.ndarray) -> np.ndarray:
         out = self._rc.empty(key, a.shape, a.dtype)
         np.copyto(out, a)
+        return out
+
+    def _step_arrays(self):
+        """Fresh-or-recycled arrays a step kernel writes: next ``t`` ``(B,)``, next SOC
+        ``(B * n_agents,)``, ``reward`` ``(B, 1)`` (``(B, n_agents, 1)`` in a multi-agent world) and
+        the done / terminated / truncated flags ``(B, 1)``."""
+        B, N, e = self.B, self.n_agents, self._empty
+        rshape = (B, N, 1) if self.multi_agent else (B, 1)
+        return (e("state_t", (B,), np.int64), e("state_soc", (B * N,), np.int64), e("reward", rshape, np.float32),
+                e("done", (B, 1), np.bool_), e("terminated", (B, 1), np.bool_), e("truncated", (B, 1), np.bool_))
+
+    def _pack_state(self, out: dict, t: np.ndarray, soc: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Add the wanted state observations (``soc_level`` when ``soc`` is given, ``day``, ``t``) to ``out``."""
+        w = self._want
+        if soc is not None and w.get("soc_level"):
+            out["soc_level"] = self._copy("soc_level", soc)
+        if w.get("day"):
+            out["day"] = self._copy("day", self.day)
+        if w.get("t"):
+            out["t"] = self._copy("t", t)
         return out
 
     # ------------------------------------------------------------------ seeding and resets
@@ -480,8 +502,6 @@ class BaseWorld(World):
         w, out = self._want, {}
         if w["soc"]:
             out["soc"] = o["socf"]
-        if w["soc_level"]:
-            out["soc_level"] = self._copy("soc_level", soc)
         if w["features"]:
             out["features"] = o["feats"]
         if w["qstate"]:
@@ -490,11 +510,7 @@ class BaseWorld(World):
             out["lookahead"] = self.pool.lookahead_images(self.day, t)
         if w["action_mask"]:
             out["action_mask"] = o["mask"]
-        if w["day"]:
-            out["day"] = self._copy("day", self.day)
-        if w["t"]:
-            out["t"] = self._copy("t", t)
-        return out
+        return self._pack_state(out, t, soc)
 
     def observe(self) -> dict[str, np.ndarray]:
         o, w, b = self._outputs(), self._want, self.battery
@@ -505,14 +521,9 @@ class BaseWorld(World):
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, 2)
-        B, w, b, e = self.B, self._want, self.battery, self._empty
+        w, b = self._want, self.battery
         o = self._outputs()
-        t_out = e("state_t", (B,), np.int64)
-        soc_out = e("state_soc", (B,), np.int64)
-        reward = e("reward", (B, 1), np.float32)
-        done = e("done", (B, 1), np.bool_)
-        terminated = e("terminated", (B, 1), np.bool_)
-        truncated = e("truncated", (B, 1), np.bool_)
+        t_out, soc_out, reward, done, terminated, truncated = self._step_arrays()
         _gather_kernel(self._rec64, self.day * self.pool.stride, self.t, end, self._loc)
         _base_step_kernel(self._loc16, self.t, end, self.soc, self.term, a, b.capacity, b.sample_cost, b.recharge,
                           b.min_soc, self._sizes, t_out, soc_out, reward[:, 0], done[:, 0], terminated[:, 0],
