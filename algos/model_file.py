@@ -1,6 +1,7 @@
 """Files of torch tensors and plain values: the torch planners' model files (BC, DQN, PPO,
 IPPO/MAPPO) and the trainer's checkpoints. Both are read with ``torch.load(weights_only=True)``,
-so a file can hold tensors, numbers, strings, lists and dicts but never code."""
+so a file can hold tensors, numbers, strings, lists and dicts but never code; a file that is not a
+regular file or is over the size cap (docs/files.md) is refused before it is opened."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any, Callable, TypeVar
 import numpy as np
 import torch
 
-from envs.files import atomic_write_bytes
+from envs.files import atomic_write_bytes, check_regular_file
 
 P = TypeVar("P")
 _NDARRAY = "__ndarray__"  # a numpy array, stored as a tensor under this one key
@@ -57,6 +58,7 @@ def write_checkpoint(blob: dict, path: str | Path) -> None:
 def read_checkpoint(path: str | Path) -> dict:
     """Read a file written by :func:`write_checkpoint`; ``ValueError`` naming the file when it is
     damaged or holds anything but data (nothing in it is executed)."""
+    check_regular_file(path, "checkpoint")
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
         if not isinstance(blob, dict):
@@ -72,7 +74,7 @@ def read_model(path: str | Path, methods: tuple[str, ...], kind: str, build: Cal
     Any problem (unreadable file, other method, missing key, shape mismatch in ``build``) becomes a
     one-line ``ValueError`` naming the file and ``kind`` (e.g. ``"BC"``).
     """
-    path = Path(path)
+    path = check_regular_file(path, f"{kind} model")
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
         if not isinstance(blob, dict) or blob.get("method") not in methods:

@@ -59,7 +59,7 @@ from algos.registry import register_learned, register_learner
 from algos.schema import Field
 from algos.threads import torch_threads
 from envs.battery import Battery
-from envs.files import atomic_write_bytes
+from envs.files import FileProblem, atomic_write_bytes, read_npz
 from envs.rules import base_step
 
 N_BITS = 64
@@ -296,21 +296,23 @@ class QTablePlanner(Planner):
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as z:
-                name = str(z["method"])
-                if name not in expect:
-                    raise ValueError(f"model file is for method {name!r}, expected one of {list(expect)}")
-                if not np.isfinite(z["Q"]).all():
-                    raise ValueError("the Q-table holds non-finite values")
-                if z["battery"].shape != (5,) or (z["N"] < 0).any():
-                    raise ValueError("battery must have 5 entries and visit counts must be >= 0")
-                if "variant" in z.files and str(z["variant"]) == "slew":
-                    from algos.slew_qlearning import SlewQTablePlanner
+            z = read_npz(path, "Q-learning model", required=("method", "Q", "N", "battery", "meta"))
+            name = str(z["method"])
+            if name not in expect:
+                raise ValueError(f"model file is for method {name!r}, expected one of {list(expect)}")
+            if not np.isfinite(z["Q"]).all():
+                raise ValueError("the Q-table holds non-finite values")
+            if z["battery"].shape != (5,) or (z["N"] < 0).any():
+                raise ValueError("battery must have 5 entries and visit counts must be >= 0")
+            if "variant" in z and str(z["variant"]) == "slew":
+                from algos.slew_qlearning import SlewQTablePlanner
 
-                    return SlewQTablePlanner.from_npz(z, name)
-                Q, N, unv, bat, meta = z["Q"], z["N"], str(z["unvisited"]), z["battery"], json.loads(str(z["meta"]))
-                battery = Battery(*(int(x) for x in bat))
-                return cls(Q, N, battery, unv, name, meta)
+                return SlewQTablePlanner.from_npz(z, name)
+            Q, N, unv, bat, meta = z["Q"], z["N"], str(z["unvisited"]), z["battery"], json.loads(str(z["meta"]))
+            battery = Battery(*(int(x) for x in bat))
+            return cls(Q, N, battery, unv, name, meta)
+        except FileProblem:
+            raise
         except Exception as exc:  # noqa: BLE001 - any unreadable file gets one clear line
             raise ValueError(f"{path}: not a usable Q-learning model file ({type(exc).__name__}: {exc})") from None
 

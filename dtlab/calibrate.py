@@ -16,6 +16,7 @@ import yaml
 
 from algos.dp import dp_optimum
 from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, run_rule, tune_thresholds
+from dtlab.config import load_yaml
 from dtlab.paper import TABLE3
 from envs.battery import Battery
 from envs.files import atomic_write_text
@@ -76,8 +77,7 @@ HEADER = (
 def write_slew_tuned(result: dict[str, dict[str, dict]], path: str | Path) -> Path:
     """Add (or replace) the ``slew_tuned`` block of a heuristics file, keeping every other key."""
     path = Path(path)
-    doc = yaml.safe_load(path.read_text()) if path.exists() else {}
-    doc = doc or {}
+    doc = (load_yaml(path) if path.exists() else {}) or {}
     doc.setdefault("slew_price", 2.0)
     doc["slew_tuned"] = {**(doc.get("slew_tuned") or {}), **result}
     return atomic_write_text(path, HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
@@ -86,7 +86,7 @@ def write_slew_tuned(result: dict[str, dict[str, dict]], path: str | Path) -> Pa
 def write_heuristics_yaml(result: dict[str, dict[str, dict]], path: str | Path, p_random: float = 0.2) -> Path:
     """Write ``configs/heuristics.yaml`` from ``{scenario: calibrate(...)}`` (keeps the slew blocks)."""
     path = Path(path)
-    old = (yaml.safe_load(path.read_text()) or {}) if path.exists() else {}
+    old = (load_yaml(path) or {}) if path.exists() else {}
     doc = {"random_p": p_random, "thresholds": {}, "tuned_thresholds": {}}
     for key in ("slew_price", "slew_tuned"):
         if key in old:

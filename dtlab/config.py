@@ -18,6 +18,7 @@ import yaml
 from algos.schema import ConfigError
 from envs.battery import Battery
 from envs.benchmark import BenchmarkSpec
+from envs.files import FileProblem, read_text_file
 from envs.geometry import Geometry
 from envs.scenarios import SCENARIOS
 from envs.synthetic import FieldSpec
@@ -29,10 +30,12 @@ DEFAULT_REPRODUCE = CONFIG_DIR / "reproduce.yaml"
 def load_yaml(path: str | Path) -> dict:
     """Read a YAML mapping; raise :class:`ConfigError` naming the file on any problem."""
     path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"{path}: no such config file")
     try:
-        doc = yaml.safe_load(path.read_text())
+        text = read_text_file(path, "config")
+    except FileProblem as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
     if not isinstance(doc, dict):
@@ -101,6 +104,8 @@ class ReproduceConfig:
         """The config with every referenced file inlined (written to the run folder)."""
         out = copy.deepcopy(self.raw)
         out["heuristics"] = self.heuristics
+        out["methods"] = list(self.methods)
+        out["tuned"] = bool(self.tuned)
         out["learned"] = self.learned
         out["ablations"] = self.ablations
         out["config_file"] = str(self.path)

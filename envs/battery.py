@@ -24,6 +24,11 @@ class Battery:
     start_soc: int = 100
 
     def __post_init__(self) -> None:
+        for name in ("capacity", "sample_cost", "recharge", "min_soc", "start_soc"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise ValueError(f"battery {name} must be an integer (percent SOC), got {v!r}")
+            object.__setattr__(self, name, int(v))
         if self.capacity < 1:
             raise ValueError(f"battery capacity must be >= 1, got {self.capacity}")
         if self.sample_cost < 0 or self.recharge < 0:

@@ -7,21 +7,20 @@ A scene file is an ``.npz`` archive with
 * ``scenario``: ``"cloud"`` or ``"storm"`` (a 0-d string array).
 * optional metadata: ``pixel_km``, ``source``, ``seed``, ``lat``, ``lon``.
 
-:func:`load_scene` refuses anything else with a :class:`SceneError` whose message is one line
-naming the file and the problem.
+:func:`load_scene` refuses anything else (other keys included) with a :class:`SceneError`
+whose message is one line naming the file and the problem.
 """
 
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from envs.files import atomic_write
+from envs.files import FileProblem, atomic_write, read_npz
 from envs.scenarios import NO_DATA, SCENARIOS, Scenario, get_scenario
 
 OPTIONAL_KEYS = ("pixel_km", "source", "seed", "lat", "lon")
@@ -89,28 +88,23 @@ def validate_classes(classes: Any, where: str = "scene") -> None:
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
-    """Load and validate a scene file; raise :class:`SceneError` with a one-line reason."""
+    """Load and validate a scene file; raise :class:`SceneError` with a one-line reason.
+
+    The file is read by :func:`envs.files.read_npz`: a regular file only, under the size cap of
+    docs/files.md, no pickled objects, no keys beyond ``classes``, ``scenario`` and the metadata.
+    """
     path = Path(path)
-    if not path.exists():
-        raise SceneError(f"{path}: no such scene file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            keys = set(data.files)
-            for key in ("classes", "scenario"):
-                if key not in keys:
-                    raise SceneError(f"{path}: missing key {key!r} (scene files need 'classes' and 'scenario')")
-            classes = data["classes"]
-            scenario_arr = data["scenario"]
-            meta = {k: data[k].item() if data[k].ndim == 0 else data[k] for k in OPTIONAL_KEYS if k in keys}
-    except SceneError:
-        raise
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        raise SceneError(f"{path}: not a readable .npz scene file ({exc.__class__.__name__}: {exc})") from None
+        data = read_npz(path, "scene", required=("classes", "scenario"), allowed=("classes", "scenario", *OPTIONAL_KEYS))
+    except FileProblem as exc:
+        raise SceneError(str(exc)) from None
+    classes, scenario_arr = data["classes"], data["scenario"]
+    meta = {k: data[k].item() if data[k].ndim == 0 else data[k] for k in OPTIONAL_KEYS if k in data}
     if scenario_arr.ndim != 0 or scenario_arr.dtype.kind not in "US":
         raise SceneError(f"{path}: 'scenario' must be a string, got {scenario_arr.dtype} of shape {scenario_arr.shape}")
-    scenario = str(scenario_arr.item())
-    if isinstance(scenario_arr.item(), bytes):
-        scenario = scenario_arr.item().decode()
+    scenario = scenario_arr.item()
+    if isinstance(scenario, bytes):
+        scenario = scenario.decode(errors="replace")
     if scenario not in SCENARIOS:
         raise SceneError(f"{path}: unknown scenario {scenario!r}; expected one of {sorted(SCENARIOS)}")
     validate_classes(classes, where=str(path))

@@ -22,6 +22,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
+from envs.files import FileProblem, read_npz
 from envs.geometry import CAPABILITIES, Geometry
 from envs.scenarios import N_CLASSES
 from envs.scene import Scene
@@ -223,9 +224,13 @@ class SceneTables:
 
     @classmethod
     def load(cls, path: str | Path) -> "SceneTables":
-        """Read tables written by :meth:`save`."""
-        with np.load(path) as a:
-            return cls.from_arrays({k: a[k] for k in a.files})
+        """Read tables written by :meth:`save` (:class:`envs.files.FileProblem` when damaged)."""
+        a = read_npz(path, "tables", required=("track_col", "rewards", "primary_counts", "lookahead_counts",
+                                               "primary_size", "lookahead_size"))
+        try:
+            return cls.from_arrays(a)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise FileProblem(f"{path}: damaged tables file ({type(exc).__name__}: {exc})") from None
 
 
 def compute_tables(

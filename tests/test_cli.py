@@ -42,7 +42,7 @@ def _bad_files(tmp_path):
     return paths
 
 
-EXPECT = {"dtype": "uint8", "values": "outside", "rank": "rank 2", "missing": "missing key 'scenario'", "scenario": "unknown scenario", "junk": "not a readable", "absent": "no such scene file"}
+EXPECT = {"dtype": "uint8", "values": "outside", "rank": "rank 2", "missing": "missing key 'scenario'", "scenario": "unknown scenario", "junk": "not a .npz (zip) archive", "absent": "no such scene file"}
 
 
 @pytest.mark.parametrize("command", ["solve", "info"])

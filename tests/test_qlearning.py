@@ -136,7 +136,7 @@ def test_save_load_round_trip(days, tmp_path):
     for d in days:
         np.testing.assert_array_equal(loaded.action_table(DayInput(d, b)), planner.action_table(DayInput(d, b)))
     assert [r.total_reward for r in evaluate_days(loaded, days, b)] == [r.total_reward for r in evaluate_days(planner, days, b)]
-    with pytest.raises(ValueError, match="not a usable Q-learning model"):
+    with pytest.raises(ValueError, match="Q-learning model file"):
         (tmp_path / "junk.npz").write_bytes(b"junk")
         QTablePlanner.load(tmp_path / "junk.npz")
 
