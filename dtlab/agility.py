@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from dtlab.report import save_figure
+from envs.files import atomic_write_text
+
 
 def _day_ratios(task):
     """Worker: ``[(rate, cost, slew optimum, base optimum), ...]`` of one day over the grid."""
@@ -49,6 +52,7 @@ def agility_rows(cfg, quick: bool = False, progress: bool = False, workers: int 
     for scen in cfg.scenarios:
         days = Benchmark(cfg.benchmark(scen, quick)).split("test")[:n]
         for d in days:
+            d.verify()  # the workers read the files directly: check them against the cache manifest first
             tasks.append(((d.index, d.name, d.scene_path, d.tables_path), cfg.battery, cfg.variant, grid["rates"],
                           grid["costs"]))
             scen_of.append(scen)
@@ -118,9 +122,7 @@ def plot_agility(rows: list[dict], path: Path, title: str = "") -> Path:
         fig.colorbar(im, ax=ax, label="slew optimum / base optimum (%)")
     fig.suptitle(title or "Price of agility")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, 110)
 
 
 def run_agility(cfg, run_dir: Path, quick: bool = False, progress: bool = False) -> list[Path]:
@@ -129,5 +131,5 @@ def run_agility(cfg, run_dir: Path, quick: bool = False, progress: bool = False)
 
     rows = agility_rows(cfg, quick, progress)
     write_csv(rows, run_dir / "agility.csv")
-    (run_dir / "agility.md").write_text(agility_markdown(rows))
+    atomic_write_text(run_dir / "agility.md", agility_markdown(rows))
     return [plot_agility(rows, run_dir / "agility.png", f"Price of agility (cell {cfg.variant.cell} px)")]

@@ -13,20 +13,24 @@ storm      3      2      5
 
 Days are generated once (deterministic in the spec) and cached as ``.npz`` scene files plus their
 per-step tables under ``$DTLAB_CACHE`` (default ``~/.cache/dtlab``), keyed by a hash of the spec,
-so a second run reads them back instead of regenerating.
+so a second run reads them back instead of regenerating. Each day has a manifest (content hashes);
+a damaged or substituted file is detected and regenerated (docs/files.md).
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
+import logging
 import os
 from dataclasses import asdict, dataclass
 from dataclasses import field as dc_field
 from functools import cached_property
 from pathlib import Path
 
-from envs.files import atomic_write
+from envs.files import atomic_write, atomic_write_text, sha256_file
 from envs.geometry import Geometry
 from envs.scene import Scene, load_scene, save_scene
 from envs.synthetic import DAY_STEPS, SWATH_WIDTH, FieldSpec, generate_scene
@@ -103,24 +107,92 @@ def cache_root() -> Path:
     return Path(os.environ.get("DTLAB_CACHE", Path.home() / ".cache" / "dtlab"))
 
 
+MANIFEST_VERSION = 1
+log = logging.getLogger("dtlab")
+
+
+@contextlib.contextmanager
+def _folder_lock(folder: Path, what: str):
+    """Hold an exclusive lock on ``folder`` (``flock`` on ``folder/.lock``): one process fills or
+    repairs a cache folder at a time; the others wait, then read what it wrote."""
+    with open(folder / ".lock", "a+b") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            log.warning("dtlab: waiting for another process filling the cache of %s (%s)", what, folder)
+            fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 @dataclass
 class Day:
-    """One benchmark day: its index, split, scene file and per-step tables (loaded lazily)."""
+    """One benchmark day: its index, split, scene file and per-step tables (loaded lazily).
+
+    Both files are checked against the day's manifest (``<name>.manifest.json``: the spec key, the
+    seed and each file's SHA-256) when they are read; a damaged or substituted file is regenerated
+    with a one-line notice (docs/files.md).
+    """
 
     index: int
     split: str
     seed: int
     scene_path: Path
     tables_path: Path
+    bench: "Benchmark | None" = dc_field(default=None, repr=False, compare=False)
+
+    @property
+    def manifest_path(self) -> Path:
+        """The day's manifest file."""
+        return self.scene_path.with_name(self.scene_path.stem + ".manifest.json")
+
+    def problem(self, full: bool = True) -> str | None:
+        """Why the cached files cannot be trusted (``None``: they can). ``full=False`` checks the
+        manifest and the file sizes only; ``full=True`` also the content hashes."""
+        try:
+            m = json.loads(self.manifest_path.read_text())
+        except FileNotFoundError:
+            return "files without a manifest" if self.scene_path.exists() or self.tables_path.exists() else "not cached yet"
+        except (OSError, ValueError):
+            return "unreadable manifest"
+        spec_key = self.bench.spec.key() if self.bench is not None else m.get("spec")
+        if not isinstance(m, dict) or m.get("version") != MANIFEST_VERSION or m.get("spec") != spec_key \
+                or m.get("seed") != self.seed or not isinstance(m.get("files"), dict):
+            return "manifest of another benchmark spec"
+        for path in (self.scene_path, self.tables_path):
+            rec = m["files"].get(path.name)
+            if not isinstance(rec, dict):
+                return f"{path.name} missing from the manifest"
+            try:
+                size = path.stat().st_size
+            except OSError:
+                return f"{path.name} missing"
+            if size != rec.get("bytes"):
+                return f"{path.name} has {size} bytes, the manifest says {rec.get('bytes')}"
+            if full and sha256_file(path) != rec.get("sha256"):
+                return f"{path.name} content differs from the manifest (damaged or replaced)"
+        return None
+
+    def verify(self) -> None:
+        """Check both files against the manifest (full hashes) and regenerate them if they fail."""
+        if self.bench is not None and getattr(self, "_verified", False) is False:
+            why = self.problem(full=True)
+            if why is not None:
+                self.bench.repair(self, why)
+            self._verified = True
 
     @cached_property
     def scene(self) -> Scene:
-        """The day's scene (read from the cache)."""
+        """The day's scene (read from the cache, checked against the manifest)."""
+        self.verify()
         return load_scene(self.scene_path)
 
     @cached_property
     def tables(self) -> SceneTables:
-        """The day's per-step tables (read from the cache)."""
+        """The day's per-step tables (read from the cache, checked against the manifest)."""
+        self.verify()
         return SceneTables.load(self.tables_path)
 
     @property
@@ -130,7 +202,12 @@ class Day:
 
 
 class Benchmark:
-    """The days of one :class:`BenchmarkSpec`, generated on first use and cached on disk."""
+    """The days of one :class:`BenchmarkSpec`, generated on first use and cached on disk.
+
+    Concurrent processes share one cache folder safely: generation and repair hold a lock on the
+    folder, every file is written atomically under a unique temporary name, and a day's manifest is
+    written last (a day without a valid manifest is regenerated).
+    """
 
     def __init__(self, spec: BenchmarkSpec, cache_dir: str | Path | None = None, progress: bool = False):
         self.spec = spec
@@ -138,26 +215,51 @@ class Benchmark:
         self.days: list[Day] = []
         self._materialise(progress)
 
+    def _day(self, i: int) -> Day:
+        stem = f"{self.spec.scenario}-d{i:02d}"
+        return Day(i, self.spec.split_of(i), self.spec.seed + i, self.folder / f"{stem}.npz",
+                   self.folder / f"{stem}.tables.npz", self)
+
     def _materialise(self, progress: bool) -> None:
         from tqdm.auto import tqdm
 
+        self.days = [self._day(i) for i in range(self.spec.n_days)]
+        if all(d.problem(full=False) is None for d in self.days):
+            return
         self.folder.mkdir(parents=True, exist_ok=True)
-        spec_file = self.folder / "spec.json"
-        if not spec_file.exists():
-            spec_file.write_text(json.dumps(asdict(self.spec), indent=2, default=str))
-        todo = []
-        for i in range(self.spec.n_days):
-            stem = f"{self.spec.scenario}-d{i:02d}"
-            day = Day(i, self.spec.split_of(i), self.spec.seed + i, self.folder / f"{stem}.npz", self.folder / f"{stem}.tables.npz")
-            self.days.append(day)
-            if not (day.scene_path.exists() and day.tables_path.exists()):
-                todo.append(day)
-        bar = tqdm(todo, desc=f"generating {self.spec.scenario} days", disable=not (progress and todo), leave=False)
-        for day in bar:
-            scene = generate_scene(self.spec.scenario, self.spec.T, self.spec.W, day.seed, self.spec.field, day.name)
-            tables = compute_tables(scene, self.spec.geometry)
-            save_scene(scene, day.scene_path)
-            atomic_write(day.tables_path, tables.save)  # the tables last: a day is cached once they exist
+        with _folder_lock(self.folder, f"{self.spec.scenario} days"):
+            spec_file = self.folder / "spec.json"
+            if not spec_file.exists():
+                atomic_write_text(spec_file, json.dumps(asdict(self.spec), indent=2, default=str))
+            todo = [d for d in self.days if d.problem(full=False) is not None]  # again: another process may have filled it
+            stale = [d for d in todo if d.problem(full=False) != "not cached yet"]
+            for d in stale:
+                log.warning("dtlab: cache: %s: %s; regenerating (%s)", d.name, d.problem(full=False), self.folder)
+            bar = tqdm(todo, desc=f"generating {self.spec.scenario} days", disable=not (progress and todo), leave=False)
+            for day in bar:
+                self._generate(day)
+
+    def _generate(self, day: Day) -> None:
+        """Write the day's scene, tables and (last) manifest; the caller holds the folder lock."""
+        with contextlib.suppress(OSError):
+            day.manifest_path.unlink()
+        scene = generate_scene(self.spec.scenario, self.spec.T, self.spec.W, day.seed, self.spec.field, day.name)
+        tables = compute_tables(scene, self.spec.geometry)
+        save_scene(scene, day.scene_path)
+        atomic_write(day.tables_path, tables.save)
+        files = {p.name: {"bytes": p.stat().st_size, "sha256": sha256_file(p)} for p in (day.scene_path, day.tables_path)}
+        atomic_write_text(day.manifest_path, json.dumps({"version": MANIFEST_VERSION, "spec": self.spec.key(),
+                                                         "seed": day.seed, "files": files}, indent=2))
+        day.__dict__.pop("scene", None)
+        day.__dict__.pop("tables", None)
+
+    def repair(self, day: Day, why: str) -> None:
+        """Regenerate ``day`` (damaged or substituted cache files) with a one-line notice."""
+        with _folder_lock(self.folder, f"{self.spec.scenario} days"):
+            if day.problem(full=True) is None:  # another process repaired it meanwhile
+                return
+            log.warning("dtlab: cache: %s: %s; regenerating (%s)", day.name, why, self.folder)
+            self._generate(day)
 
     def split(self, name: str) -> list[Day]:
         """Days of split ``name`` (``train`` | ``val`` | ``test``)."""
