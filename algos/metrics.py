@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
@@ -21,10 +22,16 @@ class MetricsLog:
         self.rows: list[dict] = []
         self.columns: list[str] = list(self.FIXED)
         if resume and path.exists():
-            with path.open(newline="") as f:
+            text = path.read_text()
+            cut = bool(text) and not text.endswith("\n")  # a run killed mid-append left a partial last row
+            if cut:
+                text = text[: text.rfind("\n") + 1]
+            with io.StringIO(text, newline="") as f:
                 r = csv.DictReader(f)
                 self.columns = list(r.fieldnames or self.FIXED)
                 self.rows = list(r)
+            if cut:
+                self._rewrite()
         elif path.exists():
             path.unlink()
         self.tb = None

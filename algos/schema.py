@@ -9,7 +9,9 @@ the key (docs/learners.md lists the keys of every method).
 from __future__ import annotations
 
 import copy
+import json
 import math
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Any
 
@@ -95,3 +97,32 @@ TRAINER_FIELDS: dict[str, Field] = {
 
 #: top-level keys of a method config file
 METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description", "quick")
+
+
+def first_difference(old: Any, new: Any, where: str = "") -> tuple[str, Any, Any] | None:
+    """The first dotted key at which two JSON-like values differ, with both values (``None``: equal)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for k in list(old) + [k for k in new if k not in old]:
+            if k not in old or k not in new:
+                return (f"{where}{k}", old.get(k, "<absent>"), new.get(k, "<absent>"))
+            d = first_difference(old[k], new[k], f"{where}{k}.")
+            if d is not None:
+                return d
+        return None
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        for i, (a, b) in enumerate(zip(old, new)):
+            d = first_difference(a, b, f"{where}{i}.")
+            if d is not None:
+                return d
+        return None
+    return None if old == new else (where.rstrip(".") or "<root>", old, new)
+
+
+def check_resume(record: Any, current: Any, path: Path) -> None:
+    """Refuse to resume a run whose recorded settings (``path``) differ from the current ones."""
+    norm = json.loads(json.dumps(current, default=str))
+    d = first_difference(record, norm)
+    if d is not None:
+        key, a, b = d
+        raise ConfigError(f"--resume: {path} was started with {key} = {a!r}, not {b!r}; resume with the same "
+                          "settings or start a new run")

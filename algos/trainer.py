@@ -65,6 +65,7 @@ evaluates once at the end), ``checkpoint_every`` (iterations; default: at every 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import time
@@ -78,8 +79,9 @@ from algos.base import DayInput, Learner, Planner, TrainContext, variant_name
 from algos.evaluate import day_input, evaluate_days, mean_percent
 from algos.metrics import MetricsLog
 from algos.registry import LEARNERS, get_planner, learner_params
-from algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_section
+from algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_resume, check_section
 from envs.battery import Battery
+from envs.files import atomic_write_text
 
 __all__ = ["fit", "Trainer", "apply_quick", "split_config", "infer_scenario", "day_input", "evaluate_days",
            "mean_percent", "ConfigError"]
@@ -352,7 +354,29 @@ class Trainer:
             "model_path": str(self.model_path),
             **{f"learner_{k}": v for k, v in self.learner.summary().items()},
         }
-        (self.run_dir / "summary.json").write_text(json.dumps(summ, indent=2, default=_jsonable) + "\n")
+        atomic_write_text(self.run_dir / "summary.json", json.dumps(summ, indent=2, default=_jsonable) + "\n")
+
+
+def _day_records(days: Sequence[Any], battery: Battery) -> list[str]:
+    """``name:fingerprint`` of each day (the fingerprint hashes its per-step rewards), so a resumed
+    run can tell other days from its own even when the names agree."""
+    out = []
+    for i, d in enumerate(days):
+        di = day_input(d, battery, i)
+        digest = hashlib.sha1(np.ascontiguousarray(di.tables.best_reward("disk")).tobytes()).hexdigest()[:12]
+        out.append(f"{di.name}:{digest}")
+    return out
+
+
+#: trainer keys a resumed run may change (its budget); every other setting must match the run's
+BUDGET_KEYS = ("max_iterations", "max_frames", "max_seconds")
+
+
+def _without_budget(resolved: dict) -> dict:
+    out = {k: v for k, v in resolved.items() if k != "budget_history"}
+    if isinstance(out.get("trainer"), dict):
+        out["trainer"] = {k: v for k, v in out["trainer"].items() if k not in BUDGET_KEYS}
+    return out
 
 
 def _jsonable(x):
@@ -386,7 +410,10 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         battery: battery rule (default :class:`Battery()`).
         seed: seed of every random choice of the learner.
         progress: show a tqdm progress bar.
-        resume: continue from ``run_dir/checkpoint.pt`` when it exists.
+        resume: continue from ``run_dir/checkpoint.pt`` when it exists; every setting but the
+            trainer's budget (``max_iterations``, ``max_frames``, ``max_seconds``) must equal the run's
+            ``config.json`` (``ConfigError`` names the first difference); a new budget is recorded
+            there under ``budget_history``.
         device: torch device for learners that use one.
         quick: apply the config's ``quick:`` overrides (smaller budgets for smoke runs).
         scenario: ``cloud`` | ``storm`` (default: inferred from the days' names or scenes).
@@ -407,9 +434,22 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
                 "scenario": scenario, "variant": variant_name(variant),
                 "variant_options": dict(variant.__dict__) if variant is not None else {},
-                "battery": battery.__dict__, "train_days": [day_input(d, battery, i).name for i, d in enumerate(train_days)],
-                "val_days": [day_input(d, battery, i).name for i, d in enumerate(val_days)]}
-    (run_dir / "config.json").write_text(json.dumps(resolved, indent=2, default=_jsonable) + "\n")
+                "battery": battery.__dict__, "train_days": _day_records(train_days, battery),
+                "val_days": _day_records(val_days, battery)}
+    cfg_path = run_dir / "config.json"
+    if resume and cfg_path.exists():  # a resumed run continues only with the settings it started with
+        try:
+            recorded = json.loads(cfg_path.read_text())
+        except (OSError, ValueError):
+            raise ConfigError(f"--resume: {cfg_path} is unreadable; start a new run") from None
+        current = json.loads(json.dumps(resolved, default=_jsonable))
+        check_resume(_without_budget(recorded), _without_budget(current), cfg_path)
+        old_budget = {k: recorded["trainer"].get(k) for k in BUDGET_KEYS}
+        if old_budget != {k: current["trainer"].get(k) for k in BUDGET_KEYS}:  # a longer (or shorter) budget: recorded
+            current["budget_history"] = list(recorded.get("budget_history", [])) + [old_budget]
+            atomic_write_text(cfg_path, json.dumps(current, indent=2) + "\n")
+    else:
+        atomic_write_text(cfg_path, json.dumps(resolved, indent=2, default=_jsonable) + "\n")
     learner = LEARNERS[method_name].fn(params, ctx)
     trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)}, on_eval=on_eval,
                       variant=variant)

@@ -27,7 +27,9 @@ from tqdm.auto import tqdm
 from algos.evaluate import day_input, day_optimum, evaluate_days, play_action_table
 from algos.schema import ConfigError, Field, check_section
 from algos.trainer import fit
+from dtlab.report import save_figure, write_csv
 from envs.battery import Battery
+from envs.files import atomic_write_text
 
 SETTING_KEYS = {"label", "params", "trainer"}
 
@@ -120,14 +122,11 @@ def _test_pct(planner, days, battery) -> list[float]:
 
 def _save(fig, path: Path, suptitle: str | None = None) -> Path:
     """Title, lay out, write and close ``fig``; returns ``path``."""
-    import matplotlib.pyplot as plt
 
     if suptitle:
         fig.suptitle(suptitle)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, 120)
 
 
 def _run(rows_fn, plot_fn, name: str, acfg, cfg, run_dir, quick: bool, progress: bool) -> list[Path]:
@@ -139,17 +138,9 @@ def _run(rows_fn, plot_fn, name: str, acfg, cfg, run_dir, quick: bool, progress:
 
 
 def _write(rows: list[dict], out: Path, name: str) -> None:
-    import csv
-
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{name}.json").write_text(json.dumps(rows, indent=2) + "\n")
-    cols: list[str] = []
-    for r in rows:
-        cols += [k for k in r if k not in cols]
-    with (out / f"{name}.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, cols)
-        w.writeheader()
-        w.writerows(rows)
+    atomic_write_text(out / f"{name}.json", json.dumps(rows, indent=2) + "\n")
+    write_csv(rows, out / f"{name}.csv")
 
 
 def _plt():

@@ -164,15 +164,27 @@ def cmd_reproduce(args) -> int:
     from dtlab.reproduce import reproduce
 
     cfg = load_reproduce(args.config)
-    if args.methods:
-        cfg.methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-        cfg.tuned = cfg.tuned and not args.no_tuned
+    if args.methods is not None:
+        cfg.methods = method_list(args.methods)
     if args.no_tuned:
         cfg.tuned = False
     if args.no_ablations:
         cfg.ablations = {}
-    reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress)
+    reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress, resume=args.resume)
     return 0
+
+
+def method_list(text: str) -> list[str]:
+    """``--methods a,b,c`` as a list: no empty entry, no duplicate (``ConfigError`` naming it)."""
+    from algos.schema import ConfigError
+
+    names = [m.strip() for m in text.split(",")]
+    if not text.strip() or any(not m for m in names):
+        raise ConfigError(f"--methods {text!r}: expected comma-separated method names with no empty entry")
+    dup = [m for i, m in enumerate(names) if m in names[:i]]
+    if dup:
+        raise ConfigError(f"--methods {text!r}: method {dup[0]!r} is named twice")
+    return names
 
 
 def cmd_calibrate(args) -> int:
@@ -289,7 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("reproduce", help="reproduce the paper's tables on the synthetic benchmark", description="Run every method on the benchmark of both scenarios; write tables, per-day CSV and plots into one run folder.")
     rp.add_argument("--quick", action="store_true", help="a few short days (about a minute)")
-    rp.add_argument("--out", default=None, help="run folder (default runs/reproduce-<time>); must be new or empty")
+    rp.add_argument("--out", default=None, help="run folder (default runs/reproduce-<time>); must be new or empty unless --resume")
+    rp.add_argument("--resume", action="store_true", help="finish the interrupted reproduction in --out (same config and options)")
     rp.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (default configs/reproduce.yaml)")
     rp.add_argument("--methods", default=None, help="comma-separated subset of methods to run")
     rp.add_argument("--no-tuned", action="store_true", help="skip the *_tuned heuristic rows")
@@ -311,6 +324,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def os_error_line(exc: OSError) -> str:
+    """One line for an operating-system error: what went wrong and the path(s) it concerns."""
+    what = exc.strerror or exc.__class__.__name__
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
+    return f"{what.lower()} ({' -> '.join(paths)})" if paths else what.lower()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dtlab`` console script."""
     parser = build_parser()
@@ -320,9 +340,12 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return int(args.func(args) or 0)
-    except (SceneError, ConfigError, ValueError, FileNotFoundError) as exc:
+    except (SceneError, ConfigError, ValueError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
         print(f"dtlab: error: {msg}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path that is a file, lies under a file, is not writable, a full disk ...
+        print(f"dtlab: error: {os_error_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("dtlab: interrupted", file=sys.stderr)

@@ -22,8 +22,10 @@ from tqdm.auto import tqdm
 
 from algos.evaluate import evaluate_days
 from algos.registry import COORDINATED, builtin_planner
-from dtlab.report import display, write_csv
+from dtlab.report import display, save_figure, write_csv
+from dtlab.runs import STATUS_LINE, Parts
 from envs.benchmark import Benchmark
+from envs.files import atomic_write_text
 
 MULTI_AGENT = ("ippo", "mappo")
 
@@ -37,13 +39,12 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
     from algos.trainer import fit
     from dtlab.runner import rules_from_config
 
-    rows, summary, seconds = [], {}, {}
+    rows, summary, seconds, parts = [], {}, {}, Parts(run_dir)
     settings = [(f, xl) for f in cfg.formations for xl in cfg.crosslinks]
     tasks = [(s, f, xl, m) for s in cfg.scenarios for f, xl in settings for m in cfg.methods]
     bar = tqdm(total=len(tasks), desc="constellation", disable=not progress)
     for scen in cfg.scenarios:
-        bench = Benchmark(cfg.benchmark(scen, quick), progress=progress)
-        train, val, test = bench.split("train"), bench.split("val"), bench.split("test")
+        bench = None
         single = {}  # single-satellite models, trained once per scenario in the base problem
         for f, xl in settings:
             c = replace(cfg.formations[f], crosslink=xl)
@@ -51,43 +52,51 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
             summary[key] = {}
             for m in cfg.methods:
                 bar.set_postfix_str(f"{key}:{m}")
-                t0 = time.perf_counter()
                 if _needs_crosslink(m) and not xl:
                     bar.update(1)
                     continue
-                if m in MULTI_AGENT:
-                    planner, _ = fit(m, dict(cfg.learned[m]), train, val, run_dir / "models" / f"{scen}-{f}-{xl}-{m}",
-                                     cfg.battery, seed=cfg.seed, progress=False, quick=quick, variant=c)
-                elif m in cfg.learned:
-                    if m not in single:
-                        base, _ = fit(m, dict(cfg.learned[m]), train, val, run_dir / "models" / f"{scen}-{m}", cfg.battery,
-                                      seed=cfg.seed, progress=False, quick=quick)
-                        single[m] = base
-                    from algos.constellation import IndependentPlanner
+                done = parts.get(f"{key}:{m}")
+                if done is None:
+                    t0 = time.perf_counter()
+                    bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
+                    train, val, test = bench.split("train"), bench.split("val"), bench.split("test")
+                    if m in MULTI_AGENT:
+                        mdir = run_dir / "models" / f"{scen}-{f}-{xl}-{m}"
+                        planner, _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
+                                         progress=False, quick=quick, variant=c, resume=(mdir / "checkpoint.pt").exists())
+                    elif m in cfg.learned:
+                        if m not in single:
+                            mdir = run_dir / "models" / f"{scen}-{m}"
+                            single[m], _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
+                                               progress=False, quick=quick, resume=(mdir / "checkpoint.pt").exists())
+                        from algos.constellation import IndependentPlanner
 
-                    planner = IndependentPlanner(single[m], m)
-                else:
-                    planner = builtin_planner(m, c, rules_from_config(cfg.heuristics, scen))
-                res = evaluate_days(planner, test, cfg.battery, "test", c)
-                for r in res:
-                    rows.append({"scenario": scen, "formation": f, "crosslink": xl, **r.as_row(), "method": m})
-                pct = np.array([r.percent_of_optimum for r in res])
-                low = np.array([100.0 * r.lower_bound / r.dp_optimum if r.dp_optimum > 0 else 100.0 for r in res])
-                summary[key][m] = {"pct_mean": float(pct.mean()), "pct_std": float(pct.std(ddof=1)) if len(pct) > 1 else 0.0,
-                                   "lower_pct_mean": float(low.mean()), "days": len(res)}
-                seconds[f"{key}:{m}"] = round(time.perf_counter() - t0, 2)
+                        planner = IndependentPlanner(single[m], m)
+                    else:
+                        planner = builtin_planner(m, c, rules_from_config(cfg.heuristics, scen))
+                    res = evaluate_days(planner, test, cfg.battery, "test", c)
+                    pct = np.array([r.percent_of_optimum for r in res])
+                    low = np.array([100.0 * r.lower_bound / r.dp_optimum if r.dp_optimum > 0 else 100.0 for r in res])
+                    done = parts.put(f"{key}:{m}", {
+                        "rows": [{"scenario": scen, "formation": f, "crosslink": xl, **r.as_row(), "method": m} for r in res],
+                        "summary": {"pct_mean": float(pct.mean()), "pct_std": float(pct.std(ddof=1)) if len(pct) > 1 else 0.0,
+                                    "lower_pct_mean": float(low.mean()), "days": len(res)},
+                        "seconds": round(time.perf_counter() - t0, 2)})
+                rows += done["rows"]
+                summary[key][m] = done["summary"]
+                seconds[f"{key}:{m}"] = done["seconds"]
                 bar.update(1)
     bar.close()
     write_csv(rows, run_dir / "results.csv")
     table = formations_table(summary, cfg)
-    (run_dir / "table.md").write_text("# Constellation: percent of the upper bound (test days)\n\n" + table)
+    atomic_write_text(run_dir / "table.md", "# Constellation: percent of the upper bound (test days)\n\n" + table)
     value_md, fig = value_figure(summary, cfg, run_dir / "value.png")
-    (run_dir / "value.md").write_text(value_md)
-    (run_dir / "summary.json").write_text(json.dumps({"summary": summary, "seconds": seconds,
-                                                      "formations": {k: dict(v.__dict__) for k, v in cfg.formations.items()}},
-                                                     indent=2, default=list))
-    (run_dir / "report.md").write_text(f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n{table}\n"
-                                       f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")
+    atomic_write_text(run_dir / "value.md", value_md)
+    atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": seconds, "formations": {
+        k: dict(v.__dict__) for k, v in cfg.formations.items()}}, indent=2, default=list))
+    atomic_write_text(run_dir / "report.md", f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n"
+                                             f"{STATUS_LINE}\n\n{table}\n"
+                                             f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")
     echo(table)
     echo(value_md)
     echo(f"figure: {fig}")
@@ -161,7 +170,6 @@ def value_figure(summary: dict, cfg, path: Path) -> tuple[str, Path]:
         ax.legend(fontsize=7)
         ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, 110)
     md = "\n".join(lines) + "\n\nDifferences in points of the upper bound (mean over test days).\n"
     return md, path

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from dtlab.report import save_figure
+
 
 def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Training curves of a run folder (its ``metrics.csv``) as a PNG; returns the PNG path.
@@ -48,6 +50,5 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     fig.suptitle(run_dir.name)
     fig.tight_layout()
     out = Path(out) if out is not None else run_dir / "curves.png"
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out, 100)
     return out

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from dtlab.paper import DISPLAY, TABLE2, TABLE3
+from envs.files import atomic_write
 from envs.scenarios import get_scenario
 
 
@@ -139,15 +140,30 @@ def comparison_markdown(summary: dict[str, dict[str, dict]], methods: list[str])
 
 
 def write_csv(rows: list[dict], path: Path) -> Path:
-    """Write dict rows (same keys) to CSV."""
-    if not rows:
-        path.write_text("")
-        return path
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    return path
+    """Write dict rows to CSV atomically (columns: the union of the rows' keys, in first-seen order)."""
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            if cols:
+                w = csv.DictWriter(f, fieldnames=cols)
+                w.writeheader()
+                w.writerows(rows)
+
+    return atomic_write(path, write)
+
+
+def save_figure(fig, path: Path, dpi: int = 120) -> Path:
+    """Write a matplotlib figure atomically (format from ``path``'s suffix) and close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or "png"))
+    finally:
+        plt.close(fig)
+    return Path(path)
 
 
 def bar_chart(summary: dict[str, dict[str, dict]], methods: list[str], path: Path, title: str, paper: bool = True,
@@ -178,6 +194,4 @@ def bar_chart(summary: dict[str, dict[str, dict]], methods: list[str], path: Pat
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, 120)

@@ -28,18 +28,9 @@ from dtlab.report import (
     write_csv,
 )
 from dtlab.runner import evaluate_planner, make_planner, summarise
+from dtlab.runs import STATUS_LINE, Parts, check_resume, claim_run_dir, run_status
 from envs.benchmark import Benchmark
-
-
-def new_run_dir(out: str | Path | None, tag: str) -> Path:
-    """A fresh run folder: ``out`` if given (must be empty or absent) else ``runs/<tag>-<time>``."""
-    if out is None:
-        out = Path("runs") / f"{tag}-{time.strftime('%Y%m%d-%H%M%S')}"
-    out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        raise ConfigError(f"output folder {out} is not empty; pass a new --out")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+from envs.files import atomic_write_text
 
 
 def check_methods(cfg: ReproduceConfig) -> None:
@@ -71,6 +62,7 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
         progress=progress,
         quick=quick,
         variant=cfg.variant,
+        resume=(model_dir / "checkpoint.pt").exists(),  # an interrupted reproduction continues its training
     )
     if name.startswith(("dqn", "ppo")):  # training curves of the collector-driven methods
         from dtlab.plots import plot_curves
@@ -79,15 +71,43 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
     return out
 
 
-def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print) -> Path:
-    """Run the reproduction described by ``cfg``; returns the run folder."""
-    check_methods(cfg)
-    run_dir = new_run_dir(out, "reproduce-quick" if quick else "reproduce")
-    (run_dir / "config.yaml").write_text(yaml.safe_dump({**cfg.resolved(), "quick": quick}, sort_keys=False))
-    if cfg.formations:  # the constellation experiment
-        from dtlab.formations import run_formations
+def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: bool) -> Path:
+    """The run folder of a reproduction: a new one (its ``config.yaml`` written), or with ``resume``
+    the folder of an interrupted one whose ``config.yaml`` matches ``cfg`` (else ``ConfigError``)."""
+    run_dir = claim_run_dir(out, "reproduce-quick" if quick else "reproduce", resume=resume)
+    record = json.loads(json.dumps({**cfg.resolved(), "quick": quick}, default=str))
+    cfg_path = run_dir / "config.yaml"
+    if resume:
+        try:
+            old = yaml.safe_load(cfg_path.read_text())
+        except (OSError, yaml.YAMLError):
+            raise ConfigError(f"--resume: {run_dir} has no readable config.yaml (not a reproduce run folder)") from None
+        check_resume(old, record, cfg_path)
+    else:
+        atomic_write_text(cfg_path, yaml.safe_dump(record, sort_keys=False))
+    return run_dir
 
-        return run_formations(cfg, run_dir, quick, progress, echo)
+
+def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,
+              resume: bool = False) -> Path:
+    """Run the reproduction described by ``cfg``; returns the run folder.
+
+    Every finished (scenario, method) result and ablation is kept under ``<run>/parts``, and the
+    tables, ``summary.json`` and ``report.md`` are written only once everything has run, followed
+    by ``status.json`` = ``complete``. ``resume=True`` finishes an interrupted run in ``out``.
+    """
+    check_methods(cfg)
+    run_dir = open_run(cfg, out, quick, resume)
+    with run_status(run_dir, "reproduce", resume=resume):
+        if cfg.formations:  # the constellation experiment
+            from dtlab.formations import run_formations
+
+            return run_formations(cfg, run_dir, quick, progress, echo)
+        return _reproduce(cfg, run_dir, quick, progress, echo)
+
+
+def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo) -> Path:
+    parts = Parts(run_dir)
     methods = list(cfg.methods)
     if cfg.tuned:
         methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]
@@ -95,40 +115,47 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     tasks = [(s, m) for s in cfg.scenarios for m in methods]
     bar = tqdm(total=len(tasks), desc="reproduce", disable=not progress)
     for scen in cfg.scenarios:
-        bench = Benchmark(cfg.benchmark(scen, quick), progress=progress)
-        test = bench.split("test")
+        bench = None
         summary[scen] = {}
         for m in methods:
             bar.set_postfix_str(f"{scen}:{m}")
-            t0 = time.perf_counter()
-            if m == "dp" or m in HEURISTIC_NAMES or m.endswith("_tuned"):
-                planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
-            else:
-                planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress)
-            results = evaluate_planner(planner, test, cfg.battery, cfg.variant)
-            for r in results:
-                r.method = m
-                rows.append({"scenario": scen, **r.as_row()})
-            summary[scen][m] = summarise(results)
-            timings[f"{scen}:{m}"] = round(time.perf_counter() - t0, 3)
+            done = parts.get(f"{scen}-{m}")
+            if done is None:
+                bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
+                t0 = time.perf_counter()
+                if m == "dp" or m in HEURISTIC_NAMES or m.endswith("_tuned"):
+                    planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
+                else:
+                    planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress)
+                results = evaluate_planner(planner, bench.split("test"), cfg.battery, cfg.variant)
+                for r in results:
+                    r.method = m
+                done = parts.put(f"{scen}-{m}", {"rows": [{"scenario": scen, **r.as_row()} for r in results],
+                                                 "summary": summarise(results),
+                                                 "seconds": round(time.perf_counter() - t0, 3)})
+            rows += done["rows"]
+            summary[scen][m] = done["summary"]
+            timings[f"{scen}:{m}"] = done["seconds"]
             bar.update(1)
     bar.close()
-    write_csv(rows, run_dir / "results.csv")
     if cfg.variant is not None:
-        return _variant_report(cfg, run_dir, summary, timings, methods, quick, progress, echo)
+        return _variant_report(cfg, run_dir, rows, summary, timings, methods, quick, progress, echo)
+    figs = run_ablations(cfg, run_dir, quick, progress)
+    write_csv(rows, run_dir / "results.csv")
     t3 = table3_markdown(summary, methods)
     t2 = table2_markdown(summary, methods)
-    (run_dir / "table3.md").write_text("# Table 3: percent of the DP optimum (test days)\n\n" + t3)
-    (run_dir / "table2.md").write_text("# Table 2: percent of steps off / on each class (test days, pooled)\n\n" + t2)
+    atomic_write_text(run_dir / "table3.md", "# Table 3: percent of the DP optimum (test days)\n\n" + t3)
+    atomic_write_text(run_dir / "table2.md", "# Table 2: percent of steps off / on each class (test days, pooled)\n\n" + t2)
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png", "Percent of DP optimum" + (" (quick)" if quick else ""))
-    (run_dir / "report.md").write_text(
-        f"# dtlab reproduce{' (quick)' if quick else ''}\n\n## Table 3: percent of the DP optimum on test days\n\n{t3}\n"
+    atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": timings}, indent=2))
+    atomic_write_text(
+        run_dir / "report.md",
+        f"# dtlab reproduce{' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n"
+        f"## Table 3: percent of the DP optimum on test days\n\n{t3}\n"
         f"## Where and why we differ from the paper\n\n{comparison_markdown(summary, methods)}\n"
         f"## Table 2: percent of steps off / on each class (test days, pooled): ours (paper, difference)\n\n{t2}\n"
-        "![percent of optimum](percent_of_optimum.png)\n"
+        "![percent of optimum](percent_of_optimum.png)\n",
     )
-    (run_dir / "summary.json").write_text(json.dumps({"summary": summary, "seconds": timings}, indent=2))
-    figs = run_ablations(cfg, run_dir, quick, progress)
     echo("\nTable 3 - percent of the DP optimum on test days (ours vs paper)\n")
     echo(t3)
     echo("Table 2 - percent of steps off / on each class on test days: ours (paper, difference)\n")
@@ -139,8 +166,8 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     return run_dir
 
 
-def _variant_report(cfg: ReproduceConfig, run_dir: Path, summary: dict, timings: dict, methods: list[str], quick: bool,
-                    progress: bool, echo) -> Path:
+def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],
+                    quick: bool, progress: bool, echo) -> Path:
     """Tables and figures of a variant's reproduction (no paper columns: the paper has no variants)."""
     from algos.base import variant_name
     from dtlab.agility import run_agility
@@ -148,21 +175,24 @@ def _variant_report(cfg: ReproduceConfig, run_dir: Path, summary: dict, timings:
     name = variant_name(cfg.variant)
     opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.__dict__.items())
     optimum = f"{name} DP optimum"
+    figs = Parts(run_dir).run("agility", lambda: [str(f) for f in run_agility(cfg, run_dir, quick, progress)]) \
+        if cfg.agility else []
+    write_csv(rows, run_dir / "results.csv")
     table = variant_table_markdown(summary, methods, optimum)
-    (run_dir / "table.md").write_text(f"# Percent of the {optimum} ({opts}; test days)\n\n" + table)
+    atomic_write_text(run_dir / "table.md", f"# Percent of the {optimum} ({opts}; test days)\n\n" + table)
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png",
               f"Percent of the {optimum} ({opts})" + (" (quick)" if quick else ""), paper=False,
               ylabel=f"percent of the {optimum} (test days)")
-    figs = run_agility(cfg, run_dir, quick, progress) if cfg.agility else []
     agility = ""
     if figs:
         agility = (f"## Price of agility\n\n{(run_dir / 'agility.md').read_text()}\n"
                    "![price of agility](agility.png)\n")
-    (run_dir / "report.md").write_text(
-        f"# dtlab reproduce, {name} variant ({opts}){' (quick)' if quick else ''}\n\n"
+    atomic_write_text(
+        run_dir / "report.md",
+        f"# dtlab reproduce, {name} variant ({opts}){' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n"
         f"## Percent of the {optimum} on test days\n\n{table}\n![percent of optimum](percent_of_optimum.png)\n\n{agility}")
-    (run_dir / "summary.json").write_text(json.dumps({"variant": name, "options": dict(cfg.variant.__dict__),
-                                                      "summary": summary, "seconds": timings}, indent=2))
+    atomic_write_text(run_dir / "summary.json", json.dumps({"variant": name, "options": dict(cfg.variant.__dict__),
+                                                            "summary": summary, "seconds": timings}, indent=2))
     echo(f"\nPercent of the {optimum} on test days ({opts})\n")
     echo(table)
     for f in figs:
@@ -177,10 +207,11 @@ def run_ablations(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bo
         return []
     from dtlab import ablations
 
-    figs = []
+    figs, parts = [], Parts(run_dir)
     for name, acfg in cfg.ablations.items():
         fn = getattr(ablations, f"run_{name}", None)
         if fn is None:
             raise ConfigError(f"{cfg.path}: unknown ablation {name!r}")
-        figs += fn(acfg, cfg, run_dir, quick=quick, progress=progress)
+        figs += [Path(f) for f in parts.run(f"ablation-{name}", lambda: [str(f) for f in fn(acfg, cfg, run_dir, quick=quick,
+                                                                                              progress=progress)])]
     return figs

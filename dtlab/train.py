@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
-from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -99,20 +97,16 @@ def run(args: argparse.Namespace) -> int:
         source = f"{args.scenario} benchmark{' (quick)' if args.quick else ''}"
     if not train:
         raise ConfigError("no training days")
-    if args.out is None:
-        if args.resume:
-            raise ConfigError("--resume needs --out (the run folder to continue)")
-        out = Path("runs") / f"train-{method}-{args.scenario}-{time.strftime('%Y%m%d-%H%M%S')}"
-    else:
-        out = Path(args.out)
-        if out.exists() and any(out.iterdir()) and not args.resume:
-            raise ConfigError(f"output folder {out} is not empty; pass a new --out or --resume")
-        if args.resume and not (out / "checkpoint.pt").exists():
-            raise ConfigError(f"--resume: {out} has no checkpoint.pt")
+    from dtlab.runs import claim_run_dir, run_status
+
+    out = claim_run_dir(args.out, f"train-{method}-{args.scenario}", resume=args.resume)
+    if args.resume and not (out / "checkpoint.pt").exists():
+        raise ConfigError(f"--resume: {out} has no checkpoint.pt")
     print(f"training {method} on {len(train)} days of the {source}, selecting on {len(val)} validation days -> {out}")
-    planner, model_path = fit(method, mcfg, train, val, out, rcfg.battery, seed=seed, progress=not args.no_progress,
-                              resume=args.resume, quick=args.quick, scenario=args.scenario if not args.train_scenes else None,
-                              variant=variant)
+    with run_status(out, "train", resume=args.resume):
+        planner, model_path = fit(method, mcfg, train, val, out, rcfg.battery, seed=seed, progress=not args.no_progress,
+                                  resume=args.resume, quick=args.quick,
+                                  scenario=args.scenario if not args.train_scenes else None, variant=variant)
     summ = json.loads((out / "summary.json").read_text())
     line = f"{summ['iterations']} iterations, {summ['frames']} frames, {summ['seconds']:.1f} s (stopped by {summ['stopped_by']})"
     print(line)

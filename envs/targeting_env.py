@@ -9,6 +9,7 @@ numpy. Semantics of a step, modes and resets: :mod:`envs.world` and docs/env.md.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -72,6 +73,23 @@ class WorldEnv(EnvBase):
 
     def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
         raise NotImplementedError
+
+    def step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """torchrl's ``step``, after checking the tensordict's batch size and the action's shape
+        (a ``ValueError`` that says what the env expects, instead of a tensordict shape error)."""
+        if tensordict.batch_size != self.batch_size:
+            raise ValueError(f"step: expected a tensordict with batch_size {list(self.batch_size)} (one row per world "
+                             f"row), got {list(tensordict.batch_size)}")
+        key, want = self._action_shape
+        a = tensordict.get(key, None)
+        if a is not None and a.shape != want:
+            raise ValueError(f"step: action {key!r} must have shape {list(want)}, got {list(a.shape)}")
+        return super().step(tensordict)
+
+    @functools.cached_property
+    def _action_shape(self) -> tuple:
+        """``(action key, action shape)``, looked up once (a spec lookup costs tens of µs)."""
+        return self.action_key, self.full_action_spec[self.action_key].shape
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         key = self._world_action_key

@@ -167,6 +167,7 @@ def test_resume_continues(tmp_path, days):
     cfg = _cfg(4096, num_envs=16, steps_per_batch=64)
     fit("ppo_features", cfg, [days[0]], [days[1]], tmp_path / "run", B, seed=0)
     cfg2 = _cfg(8192, num_envs=16, steps_per_batch=64)
+    cfg2["trainer"]["eval_every_frames"] = 2048  # a resumed run may change its budget only
     fit("ppo_features", cfg2, [days[0]], [days[1]], tmp_path / "run", B, seed=0, resume=True)
     import json
 

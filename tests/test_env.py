@@ -392,7 +392,7 @@ def test_bad_input_other_cases(tiny):
     env = make_env("cloud", batch_size=3, days=tables)
     td = env.reset()
     for bad, msg in [(torch.tensor([0, 2, 1]), "out of range"), (torch.tensor([0, -1, 1]), "out of range"),
-                     (torch.tensor([0.0, 1.0, 1.0]), "integer"), (torch.zeros(3, 2, dtype=torch.long), "one entry per row")]:
+                     (torch.tensor([0.0, 1.0, 1.0]), "integer"), (torch.zeros(3, 2, dtype=torch.long), r"must have shape \[3\]")]:
         td["action"] = bad
         with pytest.raises(ValueError, match=msg) as err:
             env.step(td)

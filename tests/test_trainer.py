@@ -133,7 +133,7 @@ def test_keeps_best_on_validation(days, tmp_path):
 
 def test_resume_continues_where_it_stopped(days, tmp_path):
     """Q-learning over 4 days: 2 iterations, then resume to 4, equals 4 in one go."""
-    cfg = {"params": {"alpha": 0.1}, "trainer": {"max_iterations": 2}}
+    cfg = {"params": {"alpha": 0.1}, "trainer": {"max_iterations": 2, "select": "last"}}
     fit("qlearning", cfg, days, days[:1], tmp_path / "r", Battery())
     cfg2 = {"params": {"alpha": 0.1}, "trainer": {"max_iterations": 4, "select": "last"}}
     resumed, _ = fit("qlearning", cfg2, days, days[:1], tmp_path / "r", Battery(), resume=True)
@@ -184,7 +184,7 @@ def test_checkpoint_is_data_only(days, tmp_path):
 
 def test_resume_bc_matches_uninterrupted(days, tmp_path):
     p = {"fraction": 0.01, "epochs": 2, "batch_size": 256, "stochastic": False}
-    fit("bc", {"params": p, "trainer": {"max_iterations": 5}}, days[:1], [], tmp_path / "r", Battery(), seed=3)
+    fit("bc", {"params": p, "trainer": {"max_iterations": 5, "select": "last"}}, days[:1], [], tmp_path / "r", Battery(), seed=3)
     full = {"params": p, "trainer": {"max_iterations": 12, "select": "last"}}
     a, _ = fit("bc", full, days[:1], [], tmp_path / "r", Battery(), seed=3, resume=True)
     b, _ = fit("bc", full, days[:1], [], tmp_path / "s", Battery(), seed=3)
