@@ -102,5 +102,7 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     report = "\n".join(lines) + "\n"
     print(report)
     if out:
-        Path(out).write_text(report)
+        from envs.files import atomic_write_text
+
+        atomic_write_text(out, report)
     return report
