@@ -9,6 +9,7 @@ into every run folder.
 from __future__ import annotations
 
 import copy
+import importlib.resources
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,8 +24,41 @@ from envs.geometry import Geometry
 from envs.scenarios import SCENARIOS
 from envs.synthetic import FieldSpec
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+#: the shipped configs (package data of the ``configs`` package; the repo's ``configs/`` folder)
+CONFIG_DIR = Path(str(importlib.resources.files("configs")))
 DEFAULT_REPRODUCE = CONFIG_DIR / "reproduce.yaml"
+_KIND_FOLDERS = {"reproduce": ("",), "method": ("methods",), "ablation": ("ablations",)}
+
+
+def shipped_configs(kind: str = "reproduce") -> list[str]:
+    """Names of the shipped configs of ``kind`` (``reproduce`` | ``method`` | ``ablation``)."""
+    names = []
+    for folder in _KIND_FOLDERS[kind]:
+        root = CONFIG_DIR / folder
+        pattern = "*.yaml" if kind != "method" else "**/*.yaml"
+        names += sorted(str(p.relative_to(root).with_suffix("")) for p in root.glob(pattern)
+                        if kind != "reproduce" or p.stem.startswith("reproduce"))
+    return names
+
+
+def resolve_config(arg: str | Path, kind: str = "reproduce", variant: str | None = None) -> Path:
+    """``arg`` if it names a file (or ends in ``.yaml``), else the shipped config of that name:
+    ``qlearning`` -> ``configs/methods/qlearning.yaml`` (``configs/methods/<variant>/`` first for
+    the slew and constellation variants), ``slew/bc`` -> ``configs/methods/slew/bc.yaml``,
+    ``reproduce_slew`` -> ``configs/reproduce_slew.yaml``. Works from any directory and after a
+    non-editable install. ``ConfigError`` lists the shipped names when nothing matches."""
+    p = Path(arg)
+    if p.exists() or p.suffix in (".yaml", ".yml"):
+        return p
+    folders = _KIND_FOLDERS[kind]
+    if kind == "method" and variant not in (None, "base"):
+        folders = (f"methods/{variant}", *folders)
+    for folder in folders:
+        cand = CONFIG_DIR / folder / f"{arg}.yaml"
+        if cand.is_file():
+            return cand
+    raise ConfigError(f"{arg}: no such config file, and no shipped {kind} config of that name "
+                      f"(shipped: {', '.join(shipped_configs(kind))})")
 
 
 def load_yaml(path: str | Path) -> dict:
@@ -223,7 +257,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
     ``extends: FILE`` (relative to the config) takes every key of ``FILE`` that the config does
     not set itself (one level; so a variant's config shares the benchmark days of the base one).
     """
-    path = Path(path).resolve()
+    path = resolve_config(path, "reproduce").resolve()
     doc = load_yaml(path)
     if "extends" in doc:
         ref = doc.pop("extends")

@@ -24,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dtlab.config import DEFAULT_REPRODUCE
     from dtlab.options import nonneg_int, positive_float
 
-    parser.add_argument("--config", required=True, help="method config (configs/methods/*.yaml): method, params, trainer")
+    parser.add_argument("--config", required=True, help="method config: a file, or a shipped name (qlearning, bc, "
+                        "dqn_features, ppo_features, slew/qlearning, constellation/mappo, ...)")
     parser.add_argument("--scenario", choices=["cloud", "storm"], default="cloud", help="benchmark scenario (default cloud)")
     parser.add_argument("--out", default=None, help="run folder (default runs/train-<method>-<scenario>-<time>); must be new unless --resume")
     parser.add_argument("--quick", action="store_true", help="the quick benchmark and the config's quick overrides")
@@ -60,9 +61,10 @@ def run(args: argparse.Namespace) -> int:
     from algos.schema import ConfigError
     from algos.trainer import fit, split_config
     from dtlab.options import variant_from_args
-    from dtlab.config import load_reproduce, load_yaml
+    from dtlab.config import load_reproduce, load_yaml, resolve_config
     from envs.benchmark import Benchmark
 
+    args.config = resolve_config(args.config, "method", args.variant)
     mcfg = load_yaml(args.config)
     method = mcfg.get("method")
     if not isinstance(method, str):

@@ -1,21 +1,31 @@
 """A Gymnasium env of one satellite (base or slew variant), for users of other RL libraries.
 
-Registered on import under ``dtlab/DynamicTargeting-v0``::
+Registered under ``dtlab/DynamicTargeting-v0`` by ``import dtlab`` (and by importing this module)::
 
     import gymnasium as gym
-    import envs.gym_adapter  # registers the id
+    import dtlab  # registers the id
     env = gym.make("dtlab/DynamicTargeting-v0", scenario="storm", observation="features", quick=True)
+
+A process that has not imported dtlab (a vector-env worker started by another library) finds the
+id as ``gym.make("dtlab:dtlab/DynamicTargeting-v0")`` (Gymnasium imports the module named before
+the colon); ``gym.make_vec`` and workers of scripts that import dtlab need nothing extra.
 
 A thin adapter over a one-row :class:`~envs.world.World` (the same world and step rule as the
 torchrl env; this module does not import torchrl).
 
 * ``observation="features"``: ``Box(.., (F,), float32)``, the world's ``features`` (base: the 13 BC
   features; slew: ``15 + 2 P``, docs/env.md).
-* ``observation="image"`` (base only): ``Dict(image=Box(0, 255, (R_L + 1, 2 R_L + 1), uint8),
-  soc=Box(0, 1, (1,), float32))``: the class image of the lookahead view (255 outside the view
-  disk or the scene).
+* ``observation="image"`` (base only): ``Dict(image=Box(0, 255, (1, R_L + 1, 2 R_L + 1), uint8),
+  soc=Box(0, 1, (1,), float32))``: the class image of the lookahead view, channel first (class
+  index 0 / 1 / 2; 255 outside the view disk or the scene); SB3's ``MultiInputPolicy``.
+* ``observation="pixels"`` (base only): ``Box(0, 255, (2, R_L + 1, 2 R_L + 1), uint8)``: channel 0
+  the view with classes 0 / 1 / 2 as 85 / 170 / 255 and no data as 0, channel 1 a constant plane
+  ``round(255 SOC / capacity)``; SB3's ``CnnPolicy``.
 * action: ``Discrete(2)`` (base: 0 off, 1 sample) or ``Discrete(2 M)`` (slew: ``move * 2 + sample``);
-  reward: the class reward (1 / 10 / 100) when a sample is taken, else 0.
+  ints, numpy integers and bools are accepted. Reward: the class reward (1 / 10 / 100) when a
+  sample is taken, else 0, times ``reward_scale`` (default 1).
+* ``render_mode="rgb_array"``: :meth:`DynamicTargetingGym.render` draws the view (scene in the
+  scenario's colours, lookahead view, primary disk, pointing, last samples) as ``uint8 H x W x 3``.
 * ``info``: ``day`` (pool index), ``t`` (step in the day), ``soc_level`` (integer SOC),
   ``action_mask`` (``int8``; base ``[1, SOC >= min_soc]``), and ``cell`` in the slew variant.
 
@@ -27,6 +37,7 @@ day ``i`` in either mode).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 import gymnasium as gym
@@ -37,8 +48,12 @@ from envs.battery import Battery
 from envs.make import make_world
 from envs.pool import MODES
 
-ENV_ID = "dtlab/DynamicTargeting-v0"
-OBSERVATIONS = ("features", "image")
+ENV_ID = "dtlab/DynamicTargeting-v0"  # dtlab.GYM_ID
+OBSERVATIONS = ("features", "image", "pixels")
+RENDER_SAMPLES = 40  # samples marked by render()
+#: ``pixels`` observation: class 0, 1, 2 -> 85, 170, 255; no data (and outside the view) -> 0
+PIXEL_LEVELS = np.zeros(256, dtype=np.uint8)
+PIXEL_LEVELS[:3] = (85, 170, 255)
 
 
 class DynamicTargetingGym(gym.Env):
@@ -46,7 +61,7 @@ class DynamicTargetingGym(gym.Env):
 
     Args:
         scenario: ``"cloud"`` | ``"storm"``.
-        observation: ``"features"`` | ``"image"``.
+        observation: ``"features"`` | ``"image"`` | ``"pixels"``.
         mode: ``"train"`` | ``"eval"``.
         split, quick, days, cache_dir: the pool, as in :func:`envs.make.make_env`.
         horizon: train-mode window length; ``"auto"`` (default) = min(1000, shortest day); ``None`` = whole days.
@@ -54,9 +69,11 @@ class DynamicTargetingGym(gym.Env):
         capability: ``disk`` | ``lateral`` | ``nadir`` (base variant).
         battery: battery rule (default :class:`Battery()`).
         variant: ``"base"`` | ``"slew"``; slew options ``cell``, ``rate``, ``cost``.
+        render_mode: ``None`` | ``"rgb_array"``.
+        reward_scale: factor on every reward (default 1: the paper's 1 / 10 / 100).
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
@@ -74,20 +91,25 @@ class DynamicTargetingGym(gym.Env):
         cache_dir=None,
         render_mode=None,
         variant: str = "base",
+        reward_scale: float = 1.0,
         **options,
     ):
         if observation not in OBSERVATIONS:
             raise ValueError(f"unknown observation {observation!r}; expected one of {OBSERVATIONS}")
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-        if render_mode is not None:
-            raise ValueError("DynamicTargetingGym has no render modes")
+        if not (isinstance(reward_scale, (int, float)) and not isinstance(reward_scale, bool)
+                and np.isfinite(reward_scale) and reward_scale > 0):
+            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+        self.reward_scale = float(reward_scale)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
         if variant not in ("base", "slew"):
             raise ValueError(f"the Gymnasium env plays one satellite: variant must be 'base' or 'slew', got {variant!r}")
-        if observation == "image" and variant != "base":
-            raise ValueError("observation='image' is available in the base variant only")
+        if observation in ("image", "pixels") and variant != "base":
+            raise ValueError(f"observation={observation!r} is available in the base variant only")
         keys = ("features", "action_mask", "day", "t", "soc_level") + (("cell",) if variant == "slew" else ())
-        if observation == "image":
+        if observation in ("image", "pixels"):
             keys = ("soc", "lookahead", "action_mask", "day", "t", "soc_level")
         # the world draws nothing itself: every reset is told its day, window and SOC (from np_random)
         self.world = make_world(scenario, 1, variant=variant, mode="train", split=split or ("test" if mode == "eval" else None),
@@ -105,15 +127,19 @@ class DynamicTargetingGym(gym.Env):
         if observation == "features":
             f = specs["features"]
             self.observation_space = spaces.Box(f.low, f.high, shape=f.shape, dtype=np.float32)
-        else:
+        elif observation == "image":
             self.observation_space = spaces.Dict(
                 {
-                    "image": spaces.Box(0, 255, shape=self.pool.image_shape, dtype=np.uint8),
+                    "image": spaces.Box(0, 255, shape=(1, *self.pool.image_shape), dtype=np.uint8),
                     "soc": spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
                 }
             )
+        else:
+            self.observation_space = spaces.Box(0, 255, shape=(2, *self.pool.image_shape), dtype=np.uint8)
+        self.render_mode = render_mode
         self._next_day = 0
         self._last: dict | None = None
+        self._samples: deque = deque(maxlen=RENDER_SAMPLES)
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -141,26 +167,70 @@ class DynamicTargetingGym(gym.Env):
             soc = int(rng.integers(self._soc_lo, self._soc_hi + 1))
         w.start_row(0, int(day), start, end, soc)
         self._last = w.observe()
+        self._samples.clear()
         return self._obs(), self._info()
 
     def step(self, action):
-        """One step (the world's rule); returns ``(obs, reward, terminated, truncated, info)``."""
+        """One step (the world's rule); returns ``(obs, reward, terminated, truncated, info)``.
+
+        ``action``: an int, a numpy integer or bool, or a 0-d / 1-element integer or bool array.
+        """
         n = self.action_space.n
         a = np.asarray(action)
-        if a.shape not in ((), (1,)) or a.dtype.kind not in "iu" or not 0 <= int(a.reshape(())) < n:
+        if a.shape not in ((), (1,)) or a.dtype.kind not in "iub" or not 0 <= int(a.reshape(())) < n:
             raise ValueError(f"action must be an integer in 0..{n - 1}, got {action!r}")
         if self._last is None or self.world.done_rows()[0]:
             raise ValueError("step() called after the episode ended; call reset() first")
+        before = self._last
+        t, day = int(before["t"][0]), int(before["day"][0])
         out = self.world.step(a.reshape(1).astype(np.int64))
         self._last = out
-        return self._obs(), float(out["reward"][0, 0]), bool(out["terminated"][0, 0]), bool(out["truncated"][0, 0]), self._info()
+        reward = float(out["reward"][0, 0])
+        if reward > 0 and self.variant == "base":  # every class earns > 0: a positive reward is a sample
+            self._samples.append(self._pointing(day, t))
+        return self._obs(), reward * self.reward_scale, bool(out["terminated"][0, 0]), bool(out["truncated"][0, 0]), self._info()
+
+    def render(self):
+        """``render_mode="rgb_array"``: the view at the current step as ``(H, W, 3) uint8``: the
+        scene from ``R_P`` rows behind nadir to ``R_L`` ahead in the scenario's colours, dimmed
+        outside the lookahead view, the primary disk's outline (yellow), nadir (white), the pixel a
+        sample would take now (magenta) and the last samples (dark); :func:`envs.render.render_view`."""
+        if self.render_mode is None:
+            return None
+        from envs.render import render_view
+
+        o = self._last
+        day, t = (int(o["day"][0]), int(o["t"][0])) if o is not None else (0, 0)
+        scene = self.pool.scenes[day] if self.pool.scenes is not None else None
+        if scene is not None and not hasattr(scene, "classes"):
+            scene = scene.scene  # a benchmark Day
+        classes = None if scene is None else scene.classes
+        g = self.pool.geometry
+        pointing = self._pointing(day, t) if self.variant == "base" and t < int(self.pool.lengths[day]) else None
+        return render_view(classes, self.scenario, t, int(self.pool.track_cols[day]), g.primary_radius, g.lookahead_radius,
+                           pointing, self._samples)
+
+    def _pointing(self, day: int, t: int) -> tuple[int, int] | None:
+        """Scene pixel ``(row, column)`` a sample at step ``t`` of ``day`` takes (``None``: nothing reachable)."""
+        cap = self.pool.capability
+        idx = int(self.pool.tables[day].best_pixel[cap][t])
+        if idx < 0:
+            return None
+        dt, dj = self.pool.geometry.offsets(cap)[idx]
+        return t + int(dt), int(self.pool.track_cols[day]) + int(dj)
 
     # ------------------------------------------------------------------ helpers
     def _obs(self):
         o = self._last
         if self.observation == "features":
             return o["features"][0].copy()
-        return {"image": o["lookahead"][0].copy(), "soc": o["soc"][0].copy()}
+        img = o["lookahead"][0]
+        if self.observation == "image":
+            return {"image": img[None].copy(), "soc": o["soc"][0].copy()}
+        pixels = np.empty((2, *img.shape), dtype=np.uint8)  # class intensities; SOC as a constant plane
+        pixels[0] = PIXEL_LEVELS[img]
+        pixels[1] = np.uint8(round(255 * float(o["soc"][0, 0])))
+        return pixels
 
     def _info(self) -> dict:
         o = self._last
@@ -171,5 +241,10 @@ class DynamicTargetingGym(gym.Env):
         return info
 
 
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="envs.gym_adapter:DynamicTargetingGym")
+def register() -> None:
+    """Register :data:`ENV_ID` with Gymnasium (idempotent; ``import dtlab`` calls it too)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="envs.gym_adapter:DynamicTargetingGym")
+
+
+register()

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from envs.battery import Battery
 from envs.pool import build_pool, resolve_days
 
@@ -87,7 +89,9 @@ def make_env(
         scenario: ``"cloud"`` or ``"storm"`` (which benchmark; also checked against given scenes).
         batch_size: ``B`` passes stepped together. Train mode: any ``B >= 1`` (default 1). Eval
             mode: ``B`` must equal the number of days ``D`` (default ``D``): row ``i`` plays day
-            ``i`` once, whole, from the battery's start SOC.
+            ``i`` once, whole, from the battery's start SOC. ``()`` gives an unbatched env (one
+            pass, ``batch_size=[]``, every tensor without the leading ``B``: the shape of
+            torchrl's tutorials and ``GymEnv``).
         device: torch device of every output tensor (the world steps on the CPU).
         variant: ``"base"`` (the paper), ``"slew"`` (a pointing cell that costs charge to move;
             options ``cell``, ``rate``, ``cost``) or ``"constellation"`` (N satellites sharing
@@ -113,7 +117,11 @@ def make_env(
         reward_scale: rewards are multiplied by this (default 1 keeps the class rewards).
         shared_reward: constellation only: every agent gets the team reward (default) or its own.
     """
-    world = make_world(scenario, batch_size, variant=variant, seed=seed, **kw)
+    unbatched = batch_size is not None and not isinstance(batch_size, (int, np.integer)) and len(batch_size) == 0
+    world = make_world(scenario, 1 if unbatched else batch_size, variant=variant, seed=seed, **kw)
+    if unbatched and variant == "constellation":
+        raise ValueError("batch_size=() (an unbatched env) is for single-satellite variants; the constellation env "
+                         "is batched: batch_size=B")
     if variant == "constellation":
         from envs.multiagent_env import ConstellationEnv
 
@@ -123,4 +131,5 @@ def make_env(
         raise ValueError("option 'shared_reward' belongs to the 'constellation' variant")
     from envs.targeting_env import DynamicTargetingEnv
 
-    return DynamicTargetingEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale)
+    return DynamicTargetingEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale,
+                               unbatched=unbatched)

@@ -45,11 +45,11 @@ class WorldEnv(EnvBase):
     batch_locked = True
     _world_action_key: str | tuple = "action"  # where _step reads the action
 
-    def __init__(self, world: World, device, reward_scale: float):
+    def __init__(self, world: World, device, reward_scale: float, unbatched: bool = False):
         if not (isinstance(reward_scale, (int, float)) and np.isfinite(reward_scale) and reward_scale > 0):
             raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
-        super().__init__(device=torch.device(device), batch_size=torch.Size([world.B]))
-        self.world, self.reward_scale = world, float(reward_scale)
+        super().__init__(device=torch.device(device), batch_size=torch.Size([] if unbatched else [world.B]))
+        self.world, self.reward_scale, self.unbatched = world, float(reward_scale), bool(unbatched)
         self._cpu = self.device.type == "cpu"
 
     @property
@@ -103,7 +103,8 @@ class WorldEnv(EnvBase):
             a = a.to(torch.uint8)
         partial = tensordict.get("_step", None)
         active = None if partial is None else partial.reshape(-1).to(torch.bool).cpu().numpy()
-        return self._wrap(self.world.step(a.cpu().numpy(), active))
+        a = a.cpu().numpy()
+        return self._wrap(self.world.step(a.reshape(1) if self.unbatched else a, active))
 
     def to(self, device):
         """Move the outputs (and specs) to ``device``; the world keeps stepping on the CPU."""
@@ -130,22 +131,24 @@ class DynamicTargetingEnv(WorldEnv):
     """
 
     def __init__(self, world: World, *, device="cpu", seed: int | None = None, scenario: str | None = None,
-                 reward_scale: float = 1.0):
+                 reward_scale: float = 1.0, unbatched: bool = False):
         if world.n_agents != 1:
             raise ValueError(f"DynamicTargetingEnv adapts single-satellite worlds; this one has {world.n_agents} "
                              "satellites per row (use envs.multiagent_env.ConstellationEnv)")
-        super().__init__(world, device, reward_scale)
+        if unbatched and world.B != 1:
+            raise ValueError(f"an unbatched env adapts a one-row world; this one has {world.B} rows")
+        super().__init__(world, device, reward_scale, unbatched)
         self.scenario = scenario
-        B, dev = world.B, self.device
+        bs, dev = tuple(self.batch_size), self.device
         self.observation_spec = Composite(
-            {k: torch_spec(s, (B,), dev) for k, s in world.observation_specs().items()}, shape=(B,), device=dev)
-        self.action_spec = torch_spec(world.action_spec(), (B,), dev)
-        self.reward_spec = Unbounded(shape=(B, 1), dtype=torch.float32, device=dev)
+            {k: torch_spec(s, bs, dev) for k, s in world.observation_specs().items()}, shape=bs, device=dev)
+        self.action_spec = torch_spec(world.action_spec(), bs, dev)
+        self.reward_spec = Unbounded(shape=(*bs, 1), dtype=torch.float32, device=dev)
         self.done_spec = Composite(
-            done=Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
-            terminated=Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
-            truncated=Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
-            shape=(B,), device=dev)
+            done=Categorical(2, shape=(*bs, 1), dtype=torch.bool, device=dev),
+            terminated=Categorical(2, shape=(*bs, 1), dtype=torch.bool, device=dev),
+            truncated=Categorical(2, shape=(*bs, 1), dtype=torch.bool, device=dev),
+            shape=bs, device=dev)
         self._set_seed(seed)
 
     # ------------------------------------------------------------------ pass-through attributes
@@ -168,6 +171,8 @@ class DynamicTargetingEnv(WorldEnv):
 
     # ------------------------------------------------------------------ torchrl API
     def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
+        if self.unbatched:  # the one row, without its batch dimension
+            out = {k: v[0:1].reshape(v.shape[1:]) for k, v in out.items()}
         td = {k: torch.from_numpy(v) for k, v in out.items()}
         if "reward" in td and self.reward_scale != 1.0:
             td["reward"] = td["reward"] * self.reward_scale
@@ -180,7 +185,7 @@ class DynamicTargetingEnv(WorldEnv):
         if tensordict is not None:
             m = tensordict.get("_reset", None)
             if m is not None:
-                mask = m.reshape(self.batch_size[0]).to(torch.bool).cpu().numpy()
+                mask = m.reshape(self.world.B).to(torch.bool).cpu().numpy()
         return self._wrap(self.world.reset(mask))
 
     # ------------------------------------------------------------------ conveniences

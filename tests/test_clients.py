@@ -1,0 +1,223 @@
+"""Outside clients, driven the way their own docs write them: torchrl's tutorial transforms,
+Gymnasium's checker and vector envs, Stable-Baselines3's ``make_vec_env``, a non-editable install."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dtlab  # noqa: F401 - registers the Gymnasium id, as a user's script would
+
+ROOT = Path(__file__).resolve().parent.parent
+GYM_ID = "dtlab/DynamicTargeting-v0"
+
+
+def _run(code: str, cwd: Path, timeout: int = 240, env: dict | None = None) -> subprocess.CompletedProcess:
+    script = cwd / "client.py"
+    script.write_text(textwrap.dedent(code))
+    return subprocess.run([sys.executable, str(script)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})})
+
+
+# ---------------------------------------------------------------- torchrl
+def test_torchrl_tutorial_transforms_pass_check_env_specs():
+    """The PPO tutorial's order on an unbatched env (ObservationNorm statistics, DoubleToFloat,
+    StepCounter, then RewardSum / RewardScaling) and the batched env with the same transforms."""
+    from torchrl.envs import Compose, DoubleToFloat, ObservationNorm, RewardScaling, RewardSum, StepCounter, TransformedEnv
+    from torchrl.envs.utils import check_env_specs
+
+    from envs.make import make_env
+
+    env = TransformedEnv(make_env("cloud", batch_size=(), quick=True, seed=0),
+                         Compose(ObservationNorm(in_keys=["features"]), DoubleToFloat(), StepCounter(), RewardSum()))
+    env.transform[0].init_stats(num_iter=200, reduce_dim=0, cat_dim=0)
+    check_env_specs(env)
+    assert env.batch_size == () and env.reset()["features"].shape == (13,)
+    roll = env.rollout(50, break_when_any_done=False)
+    assert roll["next", "step_count"][-1].item() == 50
+    np.testing.assert_allclose(roll["next", "episode_reward"][-1].item(), roll["next", "reward"].sum().item(), rtol=1e-6)
+    batched = TransformedEnv(make_env("storm", batch_size=4, quick=True, seed=0),
+                             Compose(StepCounter(), RewardSum(), RewardScaling(loc=0.0, scale=0.01)))
+    check_env_specs(batched)
+
+
+def test_reward_scale_scales_every_reward():
+    import torch
+
+    from envs.make import make_env
+
+    def total(scale):
+        env = make_env("cloud", batch_size=8, quick=True, seed=3, reward_scale=scale)
+        torch.manual_seed(0)
+        return env.rollout(300, lambda td: td.set("action", torch.ones(8, dtype=torch.int64)))["next", "reward"].sum().item()
+
+    assert total(0.01) == pytest.approx(total(1.0) * 0.01, rel=1e-5)
+    with pytest.raises(ValueError, match="reward_scale"):
+        make_env("cloud", batch_size=2, quick=True, reward_scale=0)
+
+
+# ---------------------------------------------------------------- Gymnasium
+@pytest.mark.parametrize("observation", ["features", "image", "pixels"])
+def test_gymnasium_checker(observation):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(GYM_ID, quick=True, observation=observation, render_mode="rgb_array", horizon=300)
+    check_env(env.unwrapped, skip_render_check=False)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    if observation == "image":
+        assert obs["image"].shape == (1, 101, 201) and obs["image"].dtype == np.uint8
+    if observation == "pixels":
+        assert obs.shape == (2, 101, 201) and set(np.unique(obs[0])) <= {0, 85, 170, 255} and obs[1, 0, 0] == 255
+
+
+def test_render_draws_the_view():
+    import gymnasium as gym
+
+    from envs.render import POINTING, TRACK
+
+    env = gym.make(GYM_ID, quick=True, render_mode="rgb_array", horizon=400)
+    env.reset(seed=1)
+    for k in range(200):
+        env.step(k % 5 == 0)  # Python bools are actions too
+    img = env.render()
+    assert img.shape == (2 * 128, 2 * 201, 3) and img.dtype == np.uint8
+    colours = {tuple(c) for c in img.reshape(-1, 3)}
+    assert tuple(TRACK) in colours and tuple(POINTING) in colours
+    assert len(colours) > 6  # classes, dimmed classes, the disk, marks
+    from envs.gym_adapter import DynamicTargetingGym
+
+    with pytest.raises(ValueError, match="render_mode"):
+        DynamicTargetingGym(quick=True, render_mode="ansi")
+    plain = gym.make(GYM_ID, quick=True)
+    plain.reset(seed=0)
+    assert plain.render() is None
+
+
+def test_gym_actions_of_every_integer_kind():
+    import gymnasium as gym
+
+    env = gym.make(GYM_ID, quick=True, horizon=100)
+    env.reset(seed=0)
+    for a in (1, np.int64(0), np.bool_(True), True, np.array(1, dtype=np.int8), np.array([0], dtype=np.uint8)):
+        env.step(a)
+    for bad in (0.5, np.array([0, 1]), 2, -1):
+        with pytest.raises(ValueError, match="action must be"):
+            env.step(bad)
+
+
+def test_import_dtlab_registers_and_spawned_workers_find_the_id(tmp_path):
+    proc = _run(f"""
+        import gymnasium as gym
+        import numpy as np
+        import dtlab
+
+        def make():
+            return gym.make("{GYM_ID}", quick=True, horizon=50)
+
+        if __name__ == "__main__":
+            env = gym.vector.AsyncVectorEnv([make, make], context="spawn")
+            env.reset(seed=0)
+            _, r, *_ = env.step(np.ones(2, dtype=np.int64))
+            env.close()
+            venv = gym.make_vec("{GYM_ID}", num_envs=2, vectorization_mode="async", vector_kwargs={{"context": "spawn"}},
+                                quick=True, horizon=50)
+            venv.reset(seed=0)
+            venv.close()
+            fresh = gym.make("dtlab:{GYM_ID}", quick=True)  # the module:id form imports dtlab itself
+            print("ok", r.shape)
+    """, tmp_path, env={"DTLAB_CACHE": os.environ.get("DTLAB_CACHE", str(Path.home() / ".cache" / "dtlab"))})
+    assert proc.returncode == 0 and "ok (2,)" in proc.stdout, proc.stderr[-2000:]
+
+
+# ---------------------------------------------------------------- Stable-Baselines3
+def test_sb3_make_vec_env_ppo_dqn_and_vecnormalize():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.env_checker import check_env
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import gymnasium as gym
+
+    check_env(gym.make(GYM_ID, quick=True, horizon=200).unwrapped)
+    venv = make_vec_env(GYM_ID, n_envs=4, seed=0, env_kwargs={"quick": True, "horizon": 200, "reward_scale": 0.01})
+    venv = VecNormalize(venv, norm_reward=False)
+    PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(512)
+    DQN("MlpPolicy", make_vec_env(GYM_ID, n_envs=1, env_kwargs={"quick": True, "horizon": 200}), learning_starts=50,
+        buffer_size=1000, seed=0, device="cpu").learn(256)
+
+
+def test_sb3_cnn_policy_on_pixels_and_multi_input_on_image():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    for obs, policy in (("pixels", "CnnPolicy"), ("image", "MultiInputPolicy")):
+        venv = make_vec_env(GYM_ID, n_envs=2, env_kwargs={"quick": True, "horizon": 100, "observation": obs})
+        PPO(policy, venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu").learn(64)
+
+
+def test_sb3_subproc_vec_env(tmp_path):
+    """SubprocVecEnv starts its workers by forkserver (spawn elsewhere): they import the user's
+    script, which imports dtlab, so the id resolves there too."""
+    pytest.importorskip("stable_baselines3")
+    proc = _run(f"""
+        import dtlab
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        if __name__ == "__main__":
+            venv = make_vec_env("{GYM_ID}", n_envs=2, vec_env_cls=SubprocVecEnv, env_kwargs={{"quick": True, "horizon": 50}})
+            venv.reset()
+            obs, r, done, info = venv.step([1, 0])
+            venv.close()
+            print("ok", obs.shape)
+    """, tmp_path, env={"DTLAB_CACHE": os.environ.get("DTLAB_CACHE", str(Path.home() / ".cache" / "dtlab"))})
+    assert proc.returncode == 0 and "ok (2, 13)" in proc.stdout, proc.stderr[-2000:]
+
+
+# ---------------------------------------------------------------- a non-editable install
+@pytest.mark.slow
+def test_wheel_install_works_from_any_directory(tmp_path):
+    """Build the wheel, install it (no dependencies: they are this interpreter's) into a folder
+    that shadows the editable checkout, and run the CLI from an empty directory."""
+    wheels = tmp_path / "wheels"
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels),
+                            str(ROOT)], capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stderr[-2000:]
+    wheel = next(wheels.glob("dtlab-*.whl"))
+    site = tmp_path / "site"
+    inst = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
+                          capture_output=True, text=True, timeout=300)
+    assert inst.returncode == 0, inst.stderr[-2000:]
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    scene = work / "s.npz"
+
+    def dtlab_cli(*args):
+        return subprocess.run([sys.executable, "-c", "import sys, dtlab.cli; sys.exit(dtlab.cli.main())", *args], cwd=work,
+                              env=env, capture_output=True, text=True, timeout=600)
+
+    where = subprocess.run([sys.executable, "-c", "import dtlab, configs, envs; print(dtlab.__file__, configs.__file__)"],
+                           cwd=work, env=env, capture_output=True, text=True)
+    assert all(p.startswith(str(site)) for p in where.stdout.split()), where.stdout + where.stderr
+    r = dtlab_cli("scenes", "make", "--scenario", "cloud", "--steps", "2000", "--out", str(work))
+    assert r.returncode == 0, r.stderr
+    next(work.glob("cloud-*.npz")).rename(scene)
+    r = dtlab_cli("solve", "--scene", str(scene), "--method", "greedy_window", "--json")
+    assert r.returncode == 0 and '"percent_of_optimum"' in r.stdout, r.stderr
+    r = dtlab_cli("train", "--config", "qlearning", "--quick", "--no-progress", "--out", str(work / "t"))
+    assert r.returncode == 0 and "model:" in r.stdout, r.stderr[-2000:]
+    r = dtlab_cli("reproduce", "--quick", "--methods", "dp,greedy_window", "--no-tuned", "--no-ablations", "--no-progress",
+                  "--out", str(work / "r"))
+    assert r.returncode == 0 and (work / "r" / "report.md").exists(), r.stderr[-2000:]
+    assert (ROOT / "LICENSE").read_text().startswith("MIT License")
