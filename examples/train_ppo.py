@@ -1,15 +1,17 @@
 """Train PPO on the dynamic-targeting env with plain torchrl, then evaluate it against the DP optimum.
 
-A stand-alone torchrl client: it uses only the public env factory ``envs.make_env`` and torchrl's
-own pieces (``Collector``, ``ProbabilisticActor`` with a ``MaskedCategorical`` policy,
-``ValueOperator``, ``GAE``, ``ClipPPOLoss``). Nothing from dtlab's ``algos`` package is used.
+A stand-alone torchrl client: it uses only the public env factory ``envs.make_env``, dtlab's
+``RichFeatures`` transform and torchrl's own pieces (``Collector``, ``ProbabilisticActor`` with a
+``MaskedCategorical`` policy, ``ValueOperator``, ``GAE``, ``ClipPPOLoss``). Nothing from dtlab's
+``algos`` package is used.
 
-    python examples/train_ppo.py --frames 2000000 --scenario cloud --seed 0
+    python examples/train_ppo.py --quick                        # the default budget on the quick days
     python examples/train_ppo.py --frames 4096 --quick          # smoke test (CI)
 
 Observation: the 13-dim ``features`` vector ([SOC/100, class presence and fractions in the primary
-disk and in the lookahead view]); the ``action_mask`` ([True, SOC >= 5]) masks the *sample*
-action. Training: random windows of ``--horizon`` steps of the training days from random start
+disk and in the lookahead view]) plus, with ``--features rich`` (default), 5 look-ahead columns
+(how many steps to the next sample of each class, shares of the good ones; docs/deep.md); the
+``action_mask`` ([True, SOC >= 5]) masks the *sample* action. Rewards are scaled by 0.01. Training: random windows of ``--horizon`` steps of the training days from random start
 SOCs. Evaluation: the greedy (mode) policy plays every evaluation day whole from SOC 100 in the
 env's eval mode; its total reward per day is divided by that day's DP optimum (Algorithm 1 of the
 paper, computed here from the env's per-step reward table). The last line printed is
@@ -24,50 +26,22 @@ import time
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
-import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from tensordict.nn import TensorDictModule  # noqa: E402
 from torch import nn  # noqa: E402
 from torchrl.collectors import Collector  # noqa: E402
-from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
+from torchrl.envs import TransformedEnv  # noqa: E402
 from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator  # noqa: E402
 from torchrl.objectives import ClipPPOLoss  # noqa: E402
 from torchrl.objectives.value import GAE  # noqa: E402
 
+from common import Curve, evaluate, mean_percent  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
 from envs import make_env  # noqa: E402
+from envs.transforms import RichFeatures  # noqa: E402
 
 
 def mlp(n_in: int, n_out: int, width: int = 64) -> nn.Module:
     return nn.Sequential(nn.Linear(n_in, width), nn.Tanh(), nn.Linear(width, width), nn.Tanh(), nn.Linear(width, n_out))
-
-
-def dp_optimum(reward: np.ndarray, capacity: int = 100, cost: int = 5, recharge: int = 1, min_soc: int = 5,
-               start: int = 100) -> float:
-    """Best total reward of one day (paper Algorithm 1): ``reward`` = best reward a sample earns per step."""
-    soc = np.arange(capacity + 1)
-    up = np.minimum(capacity, soc + recharge)
-    down = np.minimum(capacity, np.maximum(soc - cost + recharge, 0))
-    can = soc >= min_soc
-    V = np.zeros(capacity + 1)
-    for r in reward[::-1]:
-        V = np.maximum(V[up], np.where(can, r + V[down], -np.inf))
-    return float(V[start])
-
-
-@torch.no_grad()
-def evaluate(actor, scenario: str, quick: bool, split: str, seed: int) -> list[tuple[str, float, float]]:
-    """``(day, total reward, DP optimum)`` of the greedy policy on every day of ``split``."""
-    env = make_env(scenario, mode="eval", split=split, quick=quick, observations=("features", "action_mask"), seed=seed)
-    pool = env.pool
-    totals = torch.zeros(env.batch_size[0])
-    td = env.reset()
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(env.max_steps):
-            td = env.step(actor(td))
-            totals += td["next", "reward"].squeeze(-1)
-            td = td["next"]
-    reward = pool.reward.reshape(pool.n_days, pool.stride)
-    return [(pool.names[d], float(totals[d]), dp_optimum(reward[d, : pool.lengths[d]])) for d in range(pool.n_days)]
 
 
 def main() -> None:
@@ -82,13 +56,18 @@ def main() -> None:
     ap.add_argument("--horizon", type=int, default=2000, help="training window in steps")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
+    ap.add_argument("--curve-every", type=int, default=250_000, help="frames between two points of the curve")
+    ap.add_argument("--features", choices=("rich", "default"), default="rich",
+                    help="rich: dtlab's RichFeatures transform appends 5 look-ahead columns to the 13 features")
     args = ap.parse_args()
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
-    env = make_env(args.scenario, batch_size=args.num_envs, mode="train", split="train", quick=args.quick,
-                   horizon=min(args.horizon, 12_000 if args.quick else 86_400), start_soc="random",
-                   observations=("features", "action_mask"), seed=args.seed, check_actions=False)
+    base = make_env(args.scenario, batch_size=args.num_envs, mode="train", split="train", quick=args.quick,
+                    horizon=min(args.horizon, 12_000 if args.quick else 86_400), start_soc="random",
+                    observations=("features", "action_mask", "day", "t"), seed=args.seed, check_actions=False)
+    env = TransformedEnv(base, RichFeatures(base.pool)) if args.features == "rich" else base
     n_obs = env.observation_spec["features"].shape[-1]
 
     actor = ProbabilisticActor(
@@ -104,6 +83,9 @@ def main() -> None:
     fpb = args.num_envs * args.steps
     collector = Collector(env, actor, frames_per_batch=fpb, total_frames=max(args.frames, fpb),
                           auto_register_policy_transforms=False)
+    wrap = (lambda e: TransformedEnv(e, RichFeatures(e.pool))) if args.features == "rich" else None
+    curve = Curve(args.curve, args.curve_every if args.curve else None,
+                  lambda: mean_percent(evaluate(actor, args.scenario, args.quick, "val", args.seed, wrap=wrap)))
     t0, frames = time.perf_counter(), 0
     for i, batch in enumerate(collector):
         batch = batch.exclude("collector")
@@ -120,16 +102,17 @@ def main() -> None:
                 nn.utils.clip_grad_norm_(loss_fn.parameters(), 1.0)
                 opt.step()
         frames += batch.numel()
+        curve.update(frames, time.perf_counter() - t0)
         if i % 20 == 0:
             print(f"frames {frames:>9d}  reward/step {100 * float(batch['next', 'reward'].mean()):6.2f}  "
                   f"sample share {float(batch['action'].float().mean()):.3f}  {time.perf_counter() - t0:6.1f}s", flush=True)
     collector.shutdown()
-    train_s = time.perf_counter() - t0
+    train_s = time.perf_counter() - t0 - curve.eval_seconds
 
-    results = evaluate(actor, args.scenario, args.quick, args.eval_split, args.seed)
+    results = evaluate(actor, args.scenario, args.quick, args.eval_split, args.seed, wrap=wrap)
     for name, total, opt_v in results:
         print(f"{name}: reward {total:.0f} / DP optimum {opt_v:.0f} = {100 * total / max(opt_v, 1):.2f} %")
-    pct = float(np.mean([100 * t / o if o > 0 else 100.0 for _, t, o in results]))
+    pct = mean_percent(results)
     print(f"trained {frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
     print(f"percent_of_dp_optimum: {pct:.2f}")
 

@@ -221,3 +221,20 @@ def test_wheel_install_works_from_any_directory(tmp_path):
                   "--out", str(work / "r"))
     assert r.returncode == 0 and (work / "r" / "report.md").exists(), r.stderr[-2000:]
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
+
+
+# ---------------------------------------------------------------- the examples, as a user runs them
+@pytest.mark.parametrize("script,frames", [("train_ppo.py", 4096), ("train_dqn.py", 8192), ("sb3_ppo.py", 2048)])
+def test_examples_run_and_report_percent_of_optimum(tmp_path, script, frames):
+    if script.startswith("sb3"):
+        pytest.importorskip("stable_baselines3")
+    curve = tmp_path / "curve.csv"
+    proc = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--quick", "--frames", str(frames), "--curve",
+                           str(curve), "--curve-every", str(frames // 2)], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    last = proc.stdout.strip().splitlines()[-1]
+    assert last.startswith("percent_of_dp_optimum: ")
+    assert 0 < float(last.split()[-1]) <= 100
+    rows = curve.read_text().splitlines()
+    assert rows[0] == "frames,seconds,val_percent" and len(rows) >= 2

@@ -1,0 +1,82 @@
+"""What the examples share: the DP optimum of a day (the paper's Algorithm 1, written plainly) and
+the evaluation of a greedy torchrl policy on whole days of the env's eval mode against it."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from envs import make_env
+
+
+def dp_optimum(reward: np.ndarray, capacity: int = 100, cost: int = 5, recharge: int = 1, min_soc: int = 5,
+               start: int = 100) -> float:
+    """Best total reward of one day (paper Algorithm 1): ``reward`` = best reward a sample earns per step."""
+    soc = np.arange(capacity + 1)
+    up = np.minimum(capacity, soc + recharge)
+    down = np.minimum(capacity, np.maximum(soc - cost + recharge, 0))
+    can = soc >= min_soc
+    V = np.zeros(capacity + 1)
+    for r in reward[::-1]:
+        V = np.maximum(V[up], np.where(can, r + V[down], -np.inf))
+    return float(V[start])
+
+
+@torch.no_grad()
+def evaluate(actor, scenario: str, quick: bool, split: str, seed: int, wrap=None) -> list[tuple[str, float, float]]:
+    """``(day, total reward, DP optimum)`` of the greedy policy on every day of ``split``
+    (``wrap(env)``: the transforms the policy was trained behind, if any)."""
+    base = make_env(scenario, mode="eval", split=split, quick=quick, observations=("features", "action_mask", "day", "t"),
+                    seed=seed)
+    pool = base.pool
+    env = wrap(base) if wrap is not None else base
+    totals = torch.zeros(env.batch_size[0])
+    td = env.reset()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(env.max_steps):
+            td = env.step(actor(td))
+            totals += td["next", "reward"].squeeze(-1)
+            td = td["next"]
+    reward = pool.reward.reshape(pool.n_days, pool.stride)
+    return [(pool.names[d], float(totals[d]), dp_optimum(reward[d, : pool.lengths[d]])) for d in range(pool.n_days)]
+
+
+def mean_percent(results: list[tuple[str, float, float]]) -> float:
+    """Mean over days of ``100 * total / DP optimum`` (100 on a day whose optimum is 0)."""
+    return float(np.mean([100 * t / o if o > 0 else 100.0 for _, t, o in results]))
+
+
+class Curve:
+    """A learning curve and best-on-validation model selection: every ``every`` frames (``None``:
+    never), ``score()`` (percent of the DP optimum on the validation days) is computed, appended
+    to the CSV ``path`` (if given) as ``frames,seconds,val_percent``, and ``on_best()`` is called
+    when it is the best so far. ``seconds`` is training time only (evaluations not counted)."""
+
+    def __init__(self, path: str | None, every: int | None, score, on_best=None):
+        self.path, self.score, self.on_best = path, score, on_best
+        self.every = None if every is None else max(int(every), 1)
+        self.next, self.eval_seconds, self.best = self.every, 0.0, float("-inf")
+        if path:
+            with open(path, "w") as f:
+                f.write("frames,seconds,val_percent\n")
+
+    def update(self, frames: int, seconds: float) -> None:
+        """Call after each batch with the frames so far and the wall time since training began."""
+        import time
+
+        if self.every is None or frames < self.next:
+            return
+        self.next = (frames // self.every + 1) * self.every
+        train_s = seconds - self.eval_seconds
+        t0 = time.perf_counter()
+        pct = self.score()
+        if pct > self.best:
+            self.best = pct
+            if self.on_best is not None:
+                self.on_best()
+        self.eval_seconds += time.perf_counter() - t0
+        if self.path:
+            with open(self.path, "a") as f:
+                f.write(f"{frames},{train_s:.1f},{pct:.2f}\n")
+        print(f"frames {frames:>9d}  validation {pct:6.2f} % of the DP optimum (best {self.best:.2f})", flush=True)

@@ -1,0 +1,105 @@
+"""Train Stable-Baselines3 PPO on dtlab's Gymnasium env, written as SB3's own docs write it.
+
+``make_vec_env`` on the registered id ``dtlab/DynamicTargeting-v0`` (``import dtlab`` registers
+it), the default ``MlpPolicy``, then an evaluation of the deterministic policy on whole days
+against the DP optimum. Nothing from dtlab's ``algos`` is used for training.
+
+    python examples/sb3_ppo.py --quick                 # the default budget on the quick days
+    python examples/sb3_ppo.py --frames 20000 --quick  # smoke run
+
+Choices (docs/training.md explains each): the 13 ``features`` observation; rewards scaled by
+0.01 (1 / 10 / 100 become 0.01 / 0.1 / 1); training windows of 2,000 steps from random start
+SOCs; gamma 0.995 (a sample's battery cost is paid back over ~20 steps). The last line printed is
+``percent_of_dp_optimum: XX.XX`` (mean over the evaluation days).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+
+import dtlab  # noqa: E402  (registers dtlab/DynamicTargeting-v0)
+from algos.dp import dp_optimum  # noqa: E402  (the oracle: what 100 % means)
+from common import Curve, mean_percent  # noqa: E402  (examples/common.py)
+
+
+class Progress(BaseCallback):
+    """Print frames, reward per step and the sample share every ``every`` frames; feed the curve."""
+
+    def __init__(self, every: int, curve: Curve):
+        super().__init__()
+        self.every, self.next, self.t0, self.curve = every, every, time.perf_counter(), curve
+        self.rewards, self.actions = [], []
+
+    def _on_step(self) -> bool:
+        self.curve.update(self.num_timesteps, time.perf_counter() - self.t0)
+        self.rewards.append(float(np.mean(self.locals["rewards"])))
+        self.actions.append(float(np.mean(self.locals["actions"])))
+        if self.num_timesteps >= self.next:
+            self.next += self.every
+            print(f"frames {self.num_timesteps:>8d}  reward/step {100 * np.mean(self.rewards):6.2f}  "
+                  f"sample share {np.mean(self.actions):.3f}  {time.perf_counter() - self.t0:6.1f}s", flush=True)
+            self.rewards, self.actions = [], []
+        return True
+
+
+def evaluate(model, scenario: str, quick: bool, split: str) -> list[tuple[str, float, float]]:
+    """``(day, total reward, DP optimum)`` of the deterministic policy on every day of ``split``."""
+    env = gym.make(dtlab.GYM_ID, scenario=scenario, mode="eval", split=split, quick=quick).unwrapped
+    out = []
+    for d in range(env.pool.n_days):
+        obs, _ = env.reset(options={"day": d})
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, r, term, trunc, _ = env.step(action)
+            total += r
+            done = term or trunc
+        best = float(dp_optimum(env.pool.tables[d].best_reward("disk"))[env.battery.start_soc])
+        out.append((env.pool.names[d], total, best))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1_000_000, help="training budget in env frames (default: about 3 min here)")
+    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
+    ap.add_argument("--quick", action="store_true", help="the small quick benchmark (short days)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n-envs", type=int, default=8)
+    ap.add_argument("--eval-split", default="test", choices=("val", "test"))
+    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
+    ap.add_argument("--curve-every", type=int, default=100_000, help="frames between two points of the curve")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+
+    venv = make_vec_env(dtlab.GYM_ID, n_envs=args.n_envs, seed=args.seed,
+                        env_kwargs={"scenario": args.scenario, "quick": args.quick, "horizon": 2000,
+                                    "start_soc": "random", "reward_scale": 0.01})
+    model = PPO("MlpPolicy", venv, n_steps=512, batch_size=512, n_epochs=4, gamma=0.995, gae_lambda=0.95,
+                learning_rate=1e-3, ent_coef=0.01, seed=args.seed, device="cpu", verbose=0)
+    curve = Curve(args.curve, args.curve_every if args.curve else None,
+                  lambda: mean_percent(evaluate(model, args.scenario, args.quick, "val")))
+    t0 = time.perf_counter()
+    model.learn(args.frames, callback=Progress(max(args.frames // 10, 1), curve))
+    train_s = time.perf_counter() - t0 - curve.eval_seconds
+    results = evaluate(model, args.scenario, args.quick, args.eval_split)
+    for name, total, best in results:
+        print(f"{name}: reward {total:.0f} / DP optimum {best:.0f} = {100 * total / max(best, 1):.2f} %")
+    pct = mean_percent(results)
+    print(f"trained {args.frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
+    print(f"percent_of_dp_optimum: {pct:.2f}")
+
+
+if __name__ == "__main__":
+    main()

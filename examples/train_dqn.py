@@ -1,0 +1,124 @@
+"""Train DQN on the dynamic-targeting env with plain torchrl, then evaluate it against the DP optimum.
+
+A stand-alone torchrl client in the shape of torchrl's DQN tutorial: ``Collector`` with an
+ε-greedy ``QValueActor`` (``EGreedyModule``, the env's ``action_mask``), a
+``TensorDictReplayBuffer``, ``DQNLoss`` (double DQN) with a ``SoftUpdate`` target and n-step
+returns through torchrl's ``MultiStep`` postproc. Nothing from dtlab's ``algos`` package is used.
+
+    python examples/train_dqn.py --quick                  # the default budget on the quick days
+    python examples/train_dqn.py --frames 8192 --quick    # smoke run
+
+Choices (docs/training.md explains each): the ``features`` observation with dtlab's
+``RichFeatures`` transform (13 + 5 look-ahead columns: where the next good target is); rewards
+scaled by 0.01; 16-step returns (one-step TD learns the battery cost of a sample too slowly);
+gamma 0.995; the snapshot best on the validation days (evaluated every ``--curve-every`` frames)
+is the one tested. The last line printed is ``percent_of_dp_optimum: XX.XX`` (mean over the days).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
+
+import torch  # noqa: E402
+from tensordict.nn import TensorDictModule, TensorDictSequential  # noqa: E402
+from torch import nn  # noqa: E402
+from torchrl.collectors import Collector  # noqa: E402
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer  # noqa: E402
+from torchrl.data.postprocs import MultiStep  # noqa: E402
+from torchrl.envs import TransformedEnv  # noqa: E402
+from torchrl.modules import EGreedyModule, QValueActor  # noqa: E402
+from torchrl.objectives import DQNLoss, SoftUpdate  # noqa: E402
+
+from common import Curve, evaluate, mean_percent  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
+from envs import make_env  # noqa: E402
+from envs.transforms import RichFeatures  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=400_000, help="training budget in env frames")
+    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="use the small quick benchmark (short days)")
+    ap.add_argument("--eval-split", default="test", choices=("val", "test"), help="days to evaluate on")
+    ap.add_argument("--num-envs", type=int, default=64)
+    ap.add_argument("--steps", type=int, default=32, help="env steps per collected batch")
+    ap.add_argument("--n-steps", type=int, default=16, help="n of the n-step return")
+    ap.add_argument("--updates", type=int, default=32, help="gradient steps per collected batch")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--eps-frames", type=int, default=50_000, help="frames over which epsilon anneals 1 -> 0.02")
+    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
+    ap.add_argument("--curve-every", type=int, default=50_000,
+                    help="frames between two validation evaluations (the curve, and the model kept: best on validation)")
+    args = ap.parse_args()
+
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)
+    base = make_env(args.scenario, batch_size=args.num_envs, mode="train", split="train", quick=args.quick, horizon=2000,
+                    start_soc="random", observations=("features", "action_mask", "day", "t"), seed=args.seed,
+                    check_actions=False)
+    env = TransformedEnv(base, RichFeatures(base.pool))
+    n_obs = env.observation_spec["features"].shape[-1]
+
+    net = nn.Sequential(nn.Linear(n_obs, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, 2))
+    qnet = QValueActor(TensorDictModule(net, in_keys=["features"], out_keys=["action_value"]), in_keys=["features"],
+                       spec=env.action_spec_unbatched, action_mask_key="action_mask")
+    explore = EGreedyModule(env.action_spec, eps_init=1.0, eps_end=0.02, annealing_num_steps=args.eps_frames,
+                            action_mask_key="action_mask")
+    policy = TensorDictSequential(qnet, explore)
+    loss_fn = DQNLoss(qnet, action_space=env.action_spec_unbatched, double_dqn=True, delay_value=True, loss_function="smooth_l1")
+    loss_fn.make_value_estimator(gamma=0.995)
+    target = SoftUpdate(loss_fn, tau=0.005)
+    opt = torch.optim.Adam(loss_fn.parameters(), lr=args.lr)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(200_000), batch_size=1024)
+
+    fpb = args.num_envs * args.steps
+    collector = Collector(env, policy, frames_per_batch=fpb, total_frames=max(args.frames, fpb),
+                          postproc=MultiStep(gamma=0.995, n_steps=args.n_steps), auto_register_policy_transforms=False)
+    wrap = lambda e: TransformedEnv(e, RichFeatures(e.pool))  # noqa: E731
+    best = {}  # DQN's greedy policy drifts after its peak: keep the snapshot that is best on validation
+    curve = Curve(args.curve, args.curve_every,
+                  lambda: mean_percent(evaluate(qnet, args.scenario, args.quick, "val", args.seed, wrap=wrap)),
+                  on_best=lambda: best.update({k: v.clone() for k, v in qnet.state_dict().items()}))
+    t0, frames = time.perf_counter(), 0
+    for i, batch in enumerate(collector):
+        batch = batch.exclude("collector")
+        batch["next", "reward"] = batch["next", "reward"] / 100.0  # rewards 1/10/100 -> 0.01/0.1/1
+        buffer.extend(batch.reshape(-1))
+        frames += batch.numel()
+        explore.step(batch.numel())
+        if frames >= 4096:
+            for _ in range(args.updates):
+                ltd = loss_fn(buffer.sample())
+                opt.zero_grad()
+                ltd["loss"].backward()
+                nn.utils.clip_grad_norm_(loss_fn.parameters(), 10.0)
+                opt.step()
+                target.step()
+        curve.update(frames, time.perf_counter() - t0)
+        if i % 20 == 0:
+            raw = batch.get(("next", "original_reward"), None)  # MultiStep keeps the one-step reward here
+            raw = raw if raw is not None else 100 * batch["next", "reward"]
+            print(f"frames {frames:>9d}  reward/step {float(raw.float().mean()):6.2f}  "
+                  f"sample share {float(batch['action'].float().mean()):.3f}  eps {float(explore.eps):.3f}  "
+                  f"{time.perf_counter() - t0:6.1f}s", flush=True)
+    collector.shutdown()
+    train_s = time.perf_counter() - t0 - curve.eval_seconds
+    curve.update(frames + curve.every, time.perf_counter() - t0)  # the last model is a candidate too
+    qnet.load_state_dict(best)
+    print(f"selected the snapshot best on validation ({curve.best:.2f} %)")
+
+    results = evaluate(qnet, args.scenario, args.quick, args.eval_split, args.seed, wrap=wrap)
+    for name, total, opt_v in results:
+        print(f"{name}: reward {total:.0f} / DP optimum {opt_v:.0f} = {100 * total / max(opt_v, 1):.2f} %")
+    pct = mean_percent(results)
+    print(f"trained {frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
+    print(f"percent_of_dp_optimum: {pct:.2f}")
+
+
+if __name__ == "__main__":
+    main()
