@@ -93,7 +93,7 @@ from algos.threads import set_torch_threads
 from envs.battery import Battery
 from envs.features import FEATURE_SETS, n_features, pool_rich_table, pool_steps, step_features
 
-METHODS = ("dqn_features", "dqn_image", "ppo_features", "ppo_image")
+METHODS = ("dqn_features", "dqn_image", "ppo_features", "ppo_image", "bc_image")
 INPUTS = ("features", "image")
 IMAGE_SHAPE = (101, 201)  # (R_L + 1, 2 R_L + 1) with the default geometry
 POOLED_KEY = "lookahead_pooled"

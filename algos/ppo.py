@@ -39,6 +39,9 @@ PPO_PARAMS: dict[str, Field] = {
     "normalize_advantage": Field(bool, True, doc="normalise advantages per minibatch"),
     "init_sample_prob": Field(float, None, nullable=True, min=1e-4, max=1 - 1e-4,
                               doc="initial policy: P(sample) everywhere (small last layer); null: default init"),
+    "init_model": Field(str, None, nullable=True,
+                        doc="start the actor (and the critic's encoder) from this bc_image / ppo model file "
+                            "(same architecture): fine-tuning"),
 }
 
 
@@ -46,6 +49,26 @@ class PPOLearner(DeepLearner):
     """PPO with the clipped objective and GAE (see the module docstring)."""
 
     algo = "ppo"
+
+    def _init_from(self, path: str) -> None:
+        """Load a pretrained actor (e.g. ``bc_image``'s CNN and head) and copy its image encoder
+        into the critic; ``ConfigError`` when the file's architecture is not this learner's."""
+        from algos.deep_base import DeepPlanner
+        from algos.schema import ConfigError
+
+        try:
+            pre = DeepPlanner.load(path)
+        except ValueError as exc:
+            raise ConfigError(f"{self.name}.params.init_model: {exc}") from None
+        keys = ("input", "hidden", "n_out", "block", "channels", "embed", "encoder", "pixels", "features")
+        theirs, ours = ({k: a.get(k) for k in keys} for a in (pre.arch, self.arch))
+        if theirs != ours:
+            diff = next(k for k in keys if theirs[k] != ours[k])
+            raise ConfigError(f"{self.name}.params.init_model: {path} has {diff} = {theirs[diff]!r}, this learner "
+                              f"{ours[diff]!r}")
+        self.actor_net.load_state_dict(pre.net.state_dict())
+        if hasattr(self.critic_net, "encoder"):
+            self.critic_net.encoder.load_state_dict(pre.net.encoder.state_dict())
 
     def _build(self) -> None:
         from tensordict.nn import TensorDictModule
@@ -67,6 +90,8 @@ class PPOLearner(DeepLearner):
                 bias = torch.zeros(self.n_out)
                 bias[1::2] = math.log(p["init_sample_prob"] / (1.0 - p["init_sample_prob"]))  # odd actions sample
                 last.bias.copy_(bias)
+        if p["init_model"] is not None:
+            self._init_from(p["init_model"])
         self.actor = ProbabilisticActor(
             TensorDictModule(self.actor_net, in_keys=in_keys_of(self.inp), out_keys=["logits"]),
             in_keys={"logits": "logits", "mask": "action_mask"}, out_keys=["action"],

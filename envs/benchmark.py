@@ -232,9 +232,14 @@ class Benchmark:
             if not spec_file.exists():
                 atomic_write_text(spec_file, json.dumps(asdict(self.spec), indent=2, default=str))
             todo = [d for d in self.days if d.problem(full=False) is not None]  # again: another process may have filled it
-            stale = [d for d in todo if d.problem(full=False) != "not cached yet"]
-            for d in stale:
-                log.warning("dtlab: cache: %s: %s; regenerating (%s)", d.name, d.problem(full=False), self.folder)
+            reasons: dict[str, list[str]] = {}
+            for d in todo:
+                why = d.problem(full=False)
+                if why != "not cached yet":
+                    reasons.setdefault(why.replace(d.name, "<day>"), []).append(d.name)
+            for why, names in reasons.items():  # one line per reason, not per day
+                shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+                log.warning("dtlab: cache: %s: %s; regenerating (%s)", shown, why, self.folder)
             bar = tqdm(todo, desc=f"generating {self.spec.scenario} days", disable=not (progress and todo), leave=False)
             for day in bar:
                 self._generate(day)

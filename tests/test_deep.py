@@ -283,3 +283,29 @@ def test_n_step_returns():
     assert out["next", "obs"].squeeze(-1).tolist() == [[3, 3, 3, 6, 6, 6], [9, 10, 11, 12, 12, 12]]
     assert out["next", "terminated"].squeeze(-1).tolist()[0] == [True, True, True, False, False, False]
     np.testing.assert_allclose(out["next", "reward"].squeeze(-1)[1].numpy(), [1.75, 1.75, 1.75, 1.75, 1.5, 1.0])
+
+
+def test_bc_image_learns_the_patches_and_starts_ppo(patch_days, tmp_path):
+    """bc_image on the patch days (DP labels, image input) beats sampling whenever allowed; its
+    model file loads through the registry with the same totals; ppo_image's init_model starts the
+    actor at exactly its weights, and a file of another architecture is refused naming the key."""
+    from algos.schema import ConfigError
+
+    params = {"fraction": 0.05, "epochs": 4, "batch_size": 256}
+    init = make_learner("bc_image", params, TrainContext(list(patch_days), [], B, seed=0)).planner()
+    before = mean_percent(evaluate_days(init, patch_days, B))
+    planner, model = fit("bc_image", {"params": params, "trainer": {"tensorboard": False, "select": "last"}}, patch_days, [],
+                         tmp_path / "bc", B, seed=0)
+    after = mean_percent(evaluate_days(planner, patch_days, B))
+    assert after > max(80.0, before + 20.0), (before, after)
+    loaded = get_planner("bc_image", model)
+    assert [r.total_reward for r in evaluate_days(loaded, patch_days, B)] == \
+        [r.total_reward for r in evaluate_days(planner, patch_days, B)]
+    ctx = TrainContext(list(patch_days), [], B, 0, tmp_path / "ppo")
+    base = {"channels": [16, 32], "embed": 64, "hidden": [32, 32], "pixels": "both", "num_envs": 4, "steps_per_batch": 16}
+    learner = make_learner("ppo_image", {**base, "init_model": str(model)}, ctx)
+    sd, pre = learner.actor_net.state_dict(), loaded.net.state_dict()
+    assert all(torch.equal(sd[k], pre[k]) for k in pre)
+    learner.close()
+    with pytest.raises(ConfigError, match="pixels"):
+        make_learner("ppo_image", {**base, "pixels": "fraction", "init_model": str(model)}, ctx)

@@ -25,7 +25,7 @@ def scenes():
     return [generate_scene("storm", T, 201, seed) for seed, T in [(31, 900), (32, 700)]]
 
 
-@pytest.mark.parametrize("observation", ["features", "image"])
+@pytest.mark.parametrize("observation", ["features", "image", "pixels"])
 @pytest.mark.parametrize("mode", ["train", "eval"])
 def test_gymnasium_env_checker(scenes, observation, mode):
     env = gym.make(ENV_ID, scenario="storm", days=scenes, observation=observation, mode=mode, horizon=50, start_soc="random" if mode == "train" else None)
@@ -90,7 +90,7 @@ def test_gym_observations_equal_torchrl_env(scenes):
     rng = np.random.default_rng(0)
     for _ in range(30):
         np.testing.assert_array_equal(obs_f, td["features"][1].numpy())
-        np.testing.assert_array_equal(obs_i["image"], td["lookahead"][1].numpy())
+        np.testing.assert_array_equal(obs_i["image"][0], td["lookahead"][1].numpy())  # channel first
         a = int(rng.integers(2))
         obs_i, *_ = genv.step(a)
         obs_f, *_ = fenv.step(a)
@@ -100,7 +100,7 @@ def test_gym_observations_equal_torchrl_env(scenes):
 
 def test_gym_bad_input(scenes):
     with pytest.raises(ValueError, match="unknown observation"):
-        DynamicTargetingGym("storm", days=scenes, observation="pixels")
+        DynamicTargetingGym("storm", days=scenes, observation="rgb")
     with pytest.raises(ValueError, match="longer than day"):
         DynamicTargetingGym("storm", days=scenes, horizon=800)
     with pytest.raises(ValueError, match="scene pool is empty"):
