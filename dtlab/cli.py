@@ -19,6 +19,7 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
 # ---------------------------------------------------------------- scenes
 def cmd_scenes_make(args) -> int:
+    from algos.schema import ConfigError
     from dtlab.config import load_reproduce
     from envs.scene import save_scene
     from envs.synthetic import FieldSpec, generate_scene
@@ -33,6 +34,8 @@ def cmd_scenes_make(args) -> int:
         base.beta,
     )
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{out}: exists and is not a folder (--out names the folder of the scene files)")
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for i in tqdm(range(args.days), desc="scenes", disable=args.days < 2):
