@@ -277,7 +277,43 @@ BC_PARAMS: dict[str, Field] = {
 }
 
 
-class BCLearner(Learner):
+class DemonstrationMinibatches:
+    """What the cloning learners (``bc``, slew ``bc``, ``bc_image``) share under the trainer loop:
+    seeded, reshuffled-every-epoch minibatches over the demonstrations as the data source, and the
+    resumable state (network, optimiser, position). Needs ``self.p`` (``batch_size``,
+    ``epochs``), ``self.ctx``, ``self.net`` and ``self.opt``; call :meth:`_plan_minibatches` once
+    the demonstration count is known."""
+
+    def _plan_minibatches(self, n_demos: int) -> None:
+        self._n_demos = int(n_demos)
+        self.per_epoch = (self._n_demos + self.p["batch_size"] - 1) // self.p["batch_size"]
+        self.total_batches = self.per_epoch * self.p["epochs"]
+        self.pos = 0
+
+    def batches(self):
+        bs, M = self.p["batch_size"], self._n_demos
+        k = self.pos
+        while k < self.total_batches:
+            epoch, j = divmod(k, self.per_epoch)
+            g = torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch)
+            perm = torch.randperm(M, generator=g)
+            for jj in range(j, self.per_epoch):
+                yield {"unit": k, "epoch": epoch, "idx": perm[jj * bs : (jj + 1) * bs]}
+                k += 1
+
+    def frames(self, batch) -> int:
+        return int(batch["idx"].numel())
+
+    def state_dict(self) -> dict:
+        return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.opt.load_state_dict(state["opt"])
+        self.pos = int(state["pos"])
+
+
+class BCLearner(DemonstrationMinibatches, Learner):
     """Algorithm 4 under the trainer loop: the data source is the demonstration set, in minibatches."""
 
     name = "bc"
@@ -300,9 +336,7 @@ class BCLearner(Learner):
             self.net = make_mlp(self.X.shape[1], hidden)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
         self.loss_fn = nn.BCEWithLogitsLoss()
-        self.per_epoch = (self.X.shape[0] + p["batch_size"] - 1) // p["batch_size"]
-        self.total_batches = self.per_epoch * p["epochs"]
-        self.pos = 0
+        self._plan_minibatches(self.X.shape[0])
 
     def _dataset(self, ctx: TrainContext):
         p, b = self.p, ctx.battery
@@ -327,18 +361,6 @@ class BCLearner(Learner):
                  "per_class": counts.tolist(), "share_sample": float(y.mean()) if len(y) else 0.0}
         return X, y, stats
 
-    def batches(self):
-        bs, M = self.p["batch_size"], self.X.shape[0]
-        k = self.pos
-        while k < self.total_batches:
-            epoch, j = divmod(k, self.per_epoch)
-            g = torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch)
-            perm = torch.randperm(M, generator=g)
-            for jj in range(j, self.per_epoch):
-                idx = perm[jj * bs : (jj + 1) * bs]
-                yield {"unit": k, "epoch": epoch, "idx": idx}
-                k += 1
-
     def update(self, batch) -> dict:
         idx = batch["idx"]
         self.net.train()
@@ -356,21 +378,10 @@ class BCLearner(Learner):
             acc = ((logit >= 0).float() == (self.y[idx] >= 0.5).float()).float().mean()
         return {"epoch": batch["epoch"], "loss": float(loss.detach()), "accuracy": float(acc)}
 
-    def frames(self, batch) -> int:
-        return int(batch["idx"].numel())
-
     def planner(self) -> BCPlanner:
         net = copy.deepcopy(self.net).eval()
         return BCPlanner(net, self.p["features"], self.p["stochastic"], self.p["eval_seed"], self.battery.capacity,
                          meta={**self.p, "pos": self.pos, **self.stats}, threads=self.p["threads"])
-
-    def state_dict(self) -> dict:
-        return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.net.load_state_dict(state["net"])
-        self.opt.load_state_dict(state["opt"])
-        self.pos = int(state["pos"])
 
     def summary(self) -> dict:
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "epochs": self.p["epochs"],

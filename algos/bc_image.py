@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from algos.base import Learner, TrainContext
-from algos.bc import demonstrations
+from algos.bc import DemonstrationMinibatches, demonstrations
 from algos.deep_base import IMAGE_SHAPE, DeepPlanner, day_pooled_images, int_list, register_loaders
 from algos.evaluate import day_input
 from algos.nets import build_net, pooled_shape
@@ -47,7 +47,7 @@ BC_IMAGE_PARAMS: dict[str, Field] = {
 register_loaders(("bc_image",))
 
 
-class BCImageLearner(Learner):
+class BCImageLearner(DemonstrationMinibatches, Learner):
     """Minibatches of image demonstrations under the trainer loop (one batch = one minibatch)."""
 
     name = "bc_image"
@@ -72,9 +72,7 @@ class BCImageLearner(Learner):
             torch.manual_seed(ctx.seed)
             self.net = build_net(self.arch)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"])
-        self.per_epoch = (self.y.numel() + p["batch_size"] - 1) // p["batch_size"]
-        self.total_batches = self.per_epoch * p["epochs"]
-        self.pos = 0
+        self._plan_minibatches(self.y.numel())
 
     def _dataset(self, ctx: TrainContext):
         """Pooled images of the kept steps only (``(S, 3, gh, gw) uint8``), and per demonstration
@@ -98,16 +96,6 @@ class BCImageLearner(Learner):
         stats = {"demonstrations": int(y.numel()), "images": n_img, "share_sample": float(y.mean()) if y.numel() else 0.0}
         return (torch.cat(imgs), torch.from_numpy(np.concatenate(steps)), torch.from_numpy(np.concatenate(socs)), y, stats)
 
-    def batches(self):
-        bs, M = self.p["batch_size"], self.y.numel()
-        k = self.pos
-        while k < self.total_batches:
-            epoch, j = divmod(k, self.per_epoch)
-            g = torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch)
-            perm = torch.randperm(M, generator=g)
-            for jj in range(j, self.per_epoch):
-                yield {"unit": k, "epoch": epoch, "idx": perm[jj * bs: (jj + 1) * bs]}
-                k += 1
 
     def update(self, batch) -> dict:
         idx = batch["idx"]
@@ -124,21 +112,10 @@ class BCImageLearner(Learner):
             acc = ((logit > 0).float() == (self.y[idx] >= 0.5).float()).float().mean()
         return {"epoch": batch["epoch"], "loss": float(loss.detach()), "accuracy": float(acc)}
 
-    def frames(self, batch) -> int:
-        return int(batch["idx"].numel())
-
     def planner(self) -> DeepPlanner:
         meta = {**self.p, "seed": int(self.ctx.seed), "pos": self.pos, **self.stats}
         return DeepPlanner(self.arch, copy.deepcopy(self.net.state_dict()), "bc_image", self.battery.capacity,
                            self.battery.min_soc, meta)
-
-    def state_dict(self) -> dict:
-        return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.net.load_state_dict(state["net"])
-        self.opt.load_state_dict(state["opt"])
-        self.pos = int(state["pos"])
 
     def summary(self) -> dict:
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "minibatches_per_epoch": self.per_epoch}

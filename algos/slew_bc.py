@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from algos.bc import DemonstrationMinibatches
 from algos.dp import slew_move_order, solve_slew_dp
 from algos.evaluate import day_input, eval_world
 from algos.model_file import read_model, write_model
@@ -179,7 +180,7 @@ class SlewBCPlanner(Planner):
                    blob["eval_seed"], blob.get("meta"))
 
 
-class SlewBCLearner(Learner):
+class SlewBCLearner(DemonstrationMinibatches, Learner):
     """Slew BC under the trainer loop: the data source is the demonstration set, in minibatches."""
 
     name = "bc"
@@ -201,9 +202,7 @@ class SlewBCLearner(Learner):
             torch.manual_seed(ctx.seed)
             self.net = _mlp(self.X.shape[1], hidden, self.sg.n_actions)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
-        self.per_epoch = (self.X.shape[0] + p["batch_size"] - 1) // p["batch_size"]
-        self.total_batches = self.per_epoch * p["epochs"]
-        self.pos = 0
+        self._plan_minibatches(self.X.shape[0])
 
     def _dataset(self):
         p, b = self.p, self.battery
@@ -225,15 +224,6 @@ class SlewBCLearner(Learner):
                  "share_sample": float(Y[:, 1::2].sum() / len(Y))}
         return X, Y, Mk, stats
 
-    def batches(self):
-        bs, n = self.p["batch_size"], self.X.shape[0]
-        k = self.pos
-        while k < self.total_batches:
-            epoch, j = divmod(k, self.per_epoch)
-            perm = torch.randperm(n, generator=torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch))
-            for jj in range(j, self.per_epoch):
-                yield {"unit": k, "epoch": epoch, "idx": perm[jj * bs : (jj + 1) * bs]}
-                k += 1
 
     def update(self, batch) -> dict:
         idx = batch["idx"]
@@ -249,21 +239,10 @@ class SlewBCLearner(Learner):
             acc = (self.Y[idx].gather(1, z.argmax(dim=-1, keepdim=True)) > 0).float().mean()
         return {"epoch": batch["epoch"], "loss": float(loss.detach()), "optimal_share": float(acc)}
 
-    def frames(self, batch) -> int:
-        return int(batch["idx"].numel())
-
     def planner(self) -> SlewBCPlanner:
         return SlewBCPlanner(copy.deepcopy(self.net).eval(), self.slew, self.battery.capacity, self.battery.min_soc,
                              self.p["stochastic"], self.p["eval_seed"], meta={**self.p, "pos": self.pos, **self.stats},
                              threads=self.p["threads"])
-
-    def state_dict(self) -> dict:
-        return {"net": copy.deepcopy(self.net.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()), "pos": self.pos}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.net.load_state_dict(state["net"])
-        self.opt.load_state_dict(state["opt"])
-        self.pos = int(state["pos"])
 
     def summary(self) -> dict:
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "minibatches_per_epoch": self.per_epoch}
