@@ -20,7 +20,8 @@ import torch
 from torch import nn
 
 from algos.base import Learner, TrainContext
-from algos.bc import DemonstrationMinibatches, demonstrations
+from algos.bc import demonstrations
+from algos.minibatches import DemonstrationMinibatches
 from algos.deep_base import IMAGE_SHAPE, DeepPlanner, day_pooled_images, int_list, register_loaders
 from algos.evaluate import day_input
 from algos.nets import build_net, pooled_shape

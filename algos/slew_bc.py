@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
-from algos.bc import DemonstrationMinibatches
+from algos.minibatches import DemonstrationMinibatches
 from algos.dp import slew_move_order, solve_slew_dp
 from algos.evaluate import day_input, eval_world
 from algos.model_file import read_model, write_model
