@@ -148,7 +148,7 @@ def cmd_evaluate(args) -> int:
         raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
     planner = make_planner(args.method, args.scenario, args.model, cfg, variant)
     bench = Benchmark(cfg.benchmark(args.scenario, args.quick), progress=True)
-    results = evaluate_planner(planner, bench.split(args.split), cfg.battery, variant)
+    results = evaluate_planner(planner, bench.split(args.split), cfg.battery, variant, split=args.split)
     summ = summarise(results)
     if args.json:
         print(json.dumps({"method": args.method, "scenario": args.scenario, "split": args.split, "summary": summ, "days": [r.as_row() for r in results]}))
@@ -173,8 +173,22 @@ def cmd_reproduce(args) -> int:
         cfg.tuned = False
     if args.no_ablations:
         cfg.ablations = {}
-    reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress, resume=args.resume)
+    reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress, resume=args.resume,
+              scenes=_scene_files(args.scenes, "--scenes"), train_scenes=_scene_files(args.train_scenes, "--train-scenes"))
     return 0
+
+
+def _scene_files(arg: str | None, flag: str) -> list[str] | None:
+    """``--scenes DIR`` (every ``*.npz`` in it) or a single file, as a sorted list; ``None`` if unset."""
+    from algos.schema import ConfigError
+
+    if arg is None:
+        return None
+    p = Path(arg)
+    files = sorted(str(f) for f in p.glob("*.npz")) if p.is_dir() else [str(p)]
+    if not files:
+        raise ConfigError(f"{flag} {arg}: no .npz scene files in this folder")
+    return files
 
 
 def method_list(text: str) -> list[str]:
@@ -266,6 +280,12 @@ def build_parser() -> argparse.ArgumentParser:
     info = scs.add_parser("info", help="validate a scene file and print its summary")
     info.add_argument("scene", help="scene file (.npz)")
     info.set_defaults(func=cmd_scenes_info)
+    from dtlab import importing, render
+
+    im = scs.add_parser("import", help="MOD35 / GPM 2A-DPR / IMERG product files -> scene files",
+                        description="Import real product files as scene files (docs/data.md); needs pip install 'dtlab[data]'.")
+    importing.add_arguments(im)
+    im.set_defaults(func=importing.run)
 
     so = sub.add_parser("solve", help="run one method on a scene file", description="Run a method on a scene file and report its reward against the DP optimum.")
     so.add_argument("--scene", required=True, help="scene file (.npz with 'classes' and 'scenario')")
@@ -306,6 +326,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true", help="a few short days (about a minute)")
     rp.add_argument("--out", default=None, help="run folder (default runs/reproduce-<time>); must be new or empty unless --resume")
     rp.add_argument("--resume", action="store_true", help="finish the interrupted reproduction in --out (same config and options)")
+    rp.add_argument("--scenes", default=None, metavar="DIR",
+                    help="test on these scene files (a folder of .npz, e.g. from 'dtlab scenes import') instead of the benchmark's test days")
+    rp.add_argument("--train-scenes", default=None, metavar="DIR",
+                    help="with --scenes: train learned methods on these scene files instead of the benchmark's training days")
     rp.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (default configs/reproduce.yaml)")
     rp.add_argument("--methods", default=None, help="comma-separated subset of methods to run")
     rp.add_argument("--no-tuned", action="store_true", help="skip the *_tuned heuristic rows")
@@ -319,6 +343,11 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--quick", action="store_true", help="calibrate on the quick benchmark")
     add_variant_arguments(ca)
     ca.set_defaults(func=cmd_calibrate)
+
+    rd = sub.add_parser("render", help="picture of a scene strip with the DP's and a method's samples",
+                        description="Draw a window of a scene: classes, ground track, lookahead view, primary disk and samples.")
+    render.add_arguments(rd)
+    rd.set_defaults(func=render.run)
 
     be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, heuristics)", description="Time the hot paths against plain baselines measured in the same run.")
     be.add_argument("--quick", action="store_true", help="short runs only")

@@ -46,7 +46,8 @@ def check_methods(cfg: ReproduceConfig) -> None:
             raise ConfigError(f"{cfg.path}: learned method {m!r} has no entry under 'learned'")
 
 
-def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: Path, quick: bool, progress: bool):
+def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: Path, quick: bool, progress: bool,
+                   train_days=None):
     from algos.trainer import fit
 
     mcfg = dict(cfg.learned[name])
@@ -54,7 +55,7 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
     out = fit(
         name,
         mcfg,
-        bench.split("train"),
+        bench.split("train") if train_days is None else train_days,
         bench.split("val"),
         model_dir,
         cfg.battery,
@@ -71,11 +72,11 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
     return out
 
 
-def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: bool) -> Path:
+def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: bool, extra: dict | None = None) -> Path:
     """The run folder of a reproduction: a new one (its ``config.yaml`` written), or with ``resume``
     the folder of an interrupted one whose ``config.yaml`` matches ``cfg`` (else ``ConfigError``)."""
     run_dir = claim_run_dir(out, "reproduce-quick" if quick else "reproduce", resume=resume)
-    record = json.loads(json.dumps({**cfg.resolved(), "quick": quick}, default=str))
+    record = json.loads(json.dumps({**cfg.resolved(), "quick": quick, **(extra or {})}, default=str))
     cfg_path = run_dir / "config.yaml"
     if resume:
         try:
@@ -88,25 +89,53 @@ def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: 
     return run_dir
 
 
+def scene_days(paths, geometry) -> dict[str, list]:
+    """Scene files as ``(Scene, SceneTables)`` days grouped by scenario (``ConfigError`` for none)."""
+    from envs.scene import load_scene
+    from envs.tables import compute_tables
+
+    out: dict[str, list] = {}
+    for p in paths:
+        sc = load_scene(p)
+        out.setdefault(sc.scenario, []).append((sc, compute_tables(sc, geometry)))
+    return out
+
+
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,
-              resume: bool = False) -> Path:
+              resume: bool = False, scenes: list | None = None, train_scenes: list | None = None) -> Path:
     """Run the reproduction described by ``cfg``; returns the run folder.
 
     Every finished (scenario, method) result and ablation is kept under ``<run>/parts``, and the
     tables, ``summary.json`` and ``report.md`` are written only once everything has run, followed
     by ``status.json`` = ``complete``. ``resume=True`` finishes an interrupted run in ``out``.
+    ``scenes`` (scene files, e.g. imported ones) replace the benchmark's test days, for the
+    scenarios they hold; learned methods train on the benchmark's training days, or on
+    ``train_scenes``, and are selected on its validation days.
     """
     check_methods(cfg)
-    run_dir = open_run(cfg, out, quick, resume)
+    tests = trains = None
+    extra = {}
+    if scenes:
+        if cfg.formations or cfg.variant is not None:
+            raise ConfigError("--scenes runs the base problem's methods (configs/reproduce.yaml)")
+        tests = scene_days(scenes, cfg.geometry)
+        trains = scene_days(train_scenes, cfg.geometry) if train_scenes else None
+        cfg.scenarios = [s for s in cfg.scenarios if s in tests]
+        cfg.ablations = {}
+        extra = {"scenes": [str(Path(p).resolve()) for p in scenes],
+                 "train_scenes": [str(Path(p).resolve()) for p in train_scenes or []]}
+    elif train_scenes:
+        raise ConfigError("--train-scenes needs --scenes")
+    run_dir = open_run(cfg, out, quick, resume, extra)
     with run_status(run_dir, "reproduce", resume=resume):
         if cfg.formations:  # the constellation experiment
             from dtlab.formations import run_formations
 
             return run_formations(cfg, run_dir, quick, progress, echo)
-        return _reproduce(cfg, run_dir, quick, progress, echo)
+        return _reproduce(cfg, run_dir, quick, progress, echo, tests, trains)
 
 
-def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo) -> Path:
+def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo, tests=None, trains=None) -> Path:
     parts = Parts(run_dir)
     methods = list(cfg.methods)
     if cfg.tuned:
@@ -126,8 +155,10 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
                 if m == "dp" or m in HEURISTIC_NAMES or m.endswith("_tuned"):
                     planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
                 else:
-                    planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress)
-                results = evaluate_planner(planner, bench.split("test"), cfg.battery, cfg.variant)
+                    own = None if trains is None else trains.get(scen)
+                    planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress, own)
+                test_days = bench.split("test") if tests is None else tests[scen]
+                results = evaluate_planner(planner, test_days, cfg.battery, cfg.variant)
                 for r in results:
                     r.method = m
                 done = parts.put(f"{scen}-{m}", {"rows": [{"scenario": scen, **r.as_row()} for r in results],

@@ -64,9 +64,9 @@ def make_planner(method: str, scenario: str, model=None, cfg=None, variant=None)
     return get_planner(method, model, variant=variant)
 
 
-def evaluate_planner(planner: Planner, days, battery: Battery, variant=None) -> list[DayResult]:
-    """Evaluate ``planner`` on benchmark days (the one evaluation path, :func:`algos.evaluate.evaluate_days`)."""
-    return evaluate_days(planner, days, battery, variant=variant)
+def evaluate_planner(planner: Planner, days, battery: Battery, variant=None, split: str = "test") -> list[DayResult]:
+    """Evaluate ``planner`` on test days (the one evaluation path, :func:`algos.evaluate.evaluate_days`)."""
+    return evaluate_days(planner, days, battery, split=split, variant=variant)
 
 
 def summarise(results: list[DayResult]) -> dict:
