@@ -213,3 +213,20 @@ def test_render_and_reproduce_on_scene_files(tmp_path, capsys):
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 2 * 2 and all(",storm-" in r for r in rows[1:]) and all(",test," in r for r in rows[1:])
     assert "storm" in (out / "table3.md").read_text() and "cloud" not in (out / "table3.md").read_text()
+
+
+def test_tle_orbit_and_bad_tle(tmp_path, capsys):
+    pytest.importorskip("sgp4")
+    from envs.orbit import OrbitError, nadir_track, tle_satellite
+
+    # the ISS element set printed as the example of the TLE format (inclination 51.64 degrees)
+    l1 = "1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927"
+    l2 = "2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537"
+    lat, _ = nadir_track(tle_satellite(l1, l2), datetime(2008, 9, 20, 12, 0, tzinfo=timezone.utc), 5600)
+    assert lat.max() == pytest.approx(51.6, abs=0.3)
+    with pytest.raises(OrbitError):
+        tle_satellite("1 garbage", "2 garbage")
+    bad = tmp_path / "bad.tle"
+    bad.write_text("ISS\nnot a tle\n")
+    assert main(["scenes", "import", "--format", "imerg", str(bad), "--tle-file", str(bad), "--out", str(tmp_path)]) == 2
+    assert "two-line element set" in _err(capsys)
