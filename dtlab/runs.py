@@ -121,8 +121,9 @@ def run_status(run_dir: str | Path, kind: str, resume: bool = False) -> Iterator
     except ConfigError:
         if old is not None:  # a refused resume (other settings) leaves the run as it was
             _write_status(run_dir, old)
-            raise
-        _write_status(run_dir, {**record, "state": "failed", "updated": _now(), "error": "refused its settings"})
+        else:
+            exc = sys.exc_info()[1]
+            _write_status(run_dir, {**record, "state": "failed", "updated": _now(), "error": f"ConfigError: {exc}"})
         raise
     except BaseException as exc:
         line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
