@@ -43,7 +43,7 @@ from pettingzoo.utils import conversions, wrappers
 
 from envs.constellation import N_OBS
 from envs.make import make_world
-from envs.pool import MODES, check_horizon, check_start_soc
+from envs.pool import MODES, check_horizon, check_start_soc, plan_pass
 
 __all__ = ["ConstellationParallelEnv", "parallel_env", "env", "raw_env"]
 
@@ -97,23 +97,9 @@ class ConstellationParallelEnv(ParallelEnv):
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self._next_day = 0
-        pool, rng = self.pool, self._rng
-        day = None if not options else options.get("day")
-        if day is not None and not (isinstance(day, (int, np.integer)) and 0 <= int(day) < pool.n_days):
-            raise ValueError(f"options['day'] must be an integer in 0..{pool.n_days - 1}, got {day!r}")
-        if self.mode == "eval":
-            if day is None:
-                day, self._next_day = self._next_day, (self._next_day + 1) % pool.n_days
-            start, end, soc = 0, int(pool.lengths[day]), self.battery.start_soc
-        else:
-            day = int(rng.integers(pool.n_days)) if day is None else int(day)
-            L = int(pool.lengths[day])
-            if self.horizon is None:
-                start, end = 0, L
-            else:
-                start = int(rng.integers(0, L - self.horizon + 1))
-                end = start + self.horizon
-            soc = int(rng.integers(self._soc_lo, self._soc_hi + 1))
+        day, start, end, soc, self._next_day = plan_pass(self.pool, self.mode, self._rng,
+                                                         None if not options else options.get("day"), self._next_day,
+                                                         self.horizon, (self._soc_lo, self._soc_hi), self.battery.start_soc)
         self.world.start_row(0, int(day), start, end, soc)
         self._last = self.world.observe()
         self._steps = 0

@@ -46,7 +46,7 @@ from gymnasium import spaces
 
 from envs.battery import Battery
 from envs.make import make_world
-from envs.pool import MODES
+from envs.pool import MODES, plan_pass
 
 ENV_ID = "dtlab/DynamicTargeting-v0"  # dtlab.GYM_ID
 OBSERVATIONS = ("features", "image", "pixels")
@@ -148,23 +148,9 @@ class DynamicTargetingGym(gym.Env):
         if seed is not None:
             self._next_day = 0  # a seeded reset restarts the eval cycle at day 0 (determinism)
         pool, rng, w = self.pool, self.np_random, self.world
-        day = None if not options else options.get("day")
-        if day is not None and not (isinstance(day, (int, np.integer)) and 0 <= int(day) < pool.n_days):
-            raise ValueError(f"options['day'] must be an integer in 0..{pool.n_days - 1}, got {day!r}")
-        if self.mode == "eval":
-            if day is None:
-                day, self._next_day = self._next_day, (self._next_day + 1) % pool.n_days
-            start, soc = 0, self.battery.start_soc
-            end = int(pool.lengths[day])
-        else:
-            day = int(rng.integers(pool.n_days)) if day is None else int(day)
-            L = int(pool.lengths[day])
-            if self.horizon is None:
-                start, end = 0, L
-            else:
-                start = int(rng.integers(0, L - self.horizon + 1))
-                end = start + self.horizon
-            soc = int(rng.integers(self._soc_lo, self._soc_hi + 1))
+        day, start, end, soc, self._next_day = plan_pass(pool, self.mode, rng, None if not options else options.get("day"),
+                                                         self._next_day, self.horizon, (self._soc_lo, self._soc_hi),
+                                                         self.battery.start_soc)
         w.start_row(0, int(day), start, end, soc)
         self._last = w.observe()
         self._samples.clear()

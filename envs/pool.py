@@ -331,3 +331,30 @@ def check_start_soc(battery: Battery, mode: str, start_soc) -> tuple[int, int]:
     if mode == "eval" and lo != hi:
         raise ValueError("eval mode plays whole days from one fixed start SOC; a random start_soc is for train mode")
     return lo, hi
+
+
+def plan_pass(pool: ScenePool, mode: str, rng: np.random.Generator, day, next_day: int, horizon: int | None,
+              soc_range: tuple[int, int], start_soc: int) -> tuple[int, int, int, int, int]:
+    """The next one-row pass of the single-pass adapters (Gymnasium, PettingZoo):
+    ``(day, start, end, start SOC, next_day)``.
+
+    Eval mode: ``day`` (or the eval cycle's ``next_day``, which then advances) whole, from
+    ``start_soc``. Train mode: ``day`` (or one drawn from ``rng``), a window of ``horizon`` steps at
+    a start drawn from ``rng`` (``None``: the whole day), a start SOC drawn from ``soc_range``.
+    ``day`` must be ``None`` or a day index (``ValueError`` otherwise).
+    """
+    if day is not None and not (isinstance(day, (int, np.integer)) and 0 <= int(day) < pool.n_days):
+        raise ValueError(f"options['day'] must be an integer in 0..{pool.n_days - 1}, got {day!r}")
+    if mode == "eval":
+        if day is None:
+            day, next_day = next_day, (next_day + 1) % pool.n_days
+        return int(day), 0, int(pool.lengths[day]), int(start_soc), next_day
+    day = int(rng.integers(pool.n_days)) if day is None else int(day)
+    L = int(pool.lengths[day])
+    if horizon is None:
+        start, end = 0, L
+    else:
+        start = int(rng.integers(0, L - horizon + 1))
+        end = start + horizon
+    return day, start, end, int(rng.integers(soc_range[0], soc_range[1] + 1)), next_day
+
