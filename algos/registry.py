@@ -27,7 +27,7 @@ LEARNED: dict[str, Callable[[Path], Planner]] = {}
 ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
 
 #: modules that register learned methods (imported lazily: they import torch)
-_LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.bc_image", "algos.dqn", "algos.ppo", "algos.mappo")
+_LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.bc_image", "algos.dqn", "algos.ppo", "algos.mappo", "algos.mpc")
 
 
 @dataclass

@@ -33,10 +33,11 @@ tuned: true                      # also report *_tuned heuristics (thresholds fi
 # validation days and evaluated on the test days; each reads its hyperparameters from its file.
 # dqn_* and ppo_* are beyond the paper (its future work), marked with a dagger in the tables.
 methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, qlearning_egreedy,
-          dqn_features, dqn_image, ppo_features, ppo_image, dp]
+          mpc, dqn_features, dqn_image, ppo_features, ppo_image, dp]
 learned:
   qlearning: methods/qlearning.yaml
   qlearning_egreedy: methods/qlearning_egreedy.yaml
+  mpc: methods/mpc.yaml
   bc: methods/bc.yaml
   dqn_features: methods/dqn_features.yaml
   dqn_image: methods/dqn_image.yaml

@@ -93,6 +93,19 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     lines.append(f"| slew DP (g 9, rate 1, cost 1), action table (T x 101 x 45) | {t_sdp:.2f} s | numpy slew DP: {t_snp:.1f} s | {t_snp / t_sdp:.0f}x |")
     lines.append(f"| slew DP, optimum only | {t_sdv:.2f} s | numpy slew DP: {t_snp:.1f} s | {t_snp / t_sdv:.0f}x |")
 
+    from algos.mpc import MPCPlanner, window_action_numpy
+
+    g = np.linspace(0.0, 330.0, battery.n_soc)  # a value of charge of the fitted size (about 0.2 x the mean DP's)
+    mpc = MPCPlanner(g, 73, battery)
+    day_in = DayInput(tables, battery, 0, None, "bench")
+    mpc.play(DayInput(compute_tables(scene.window(0, 300)), battery, 0, None, "w"))
+    t_mpc = best_of(lambda: mpc.play(day_in), 2)
+    rew = np.where(best > 0, best, -1).astype(np.float64)
+    n_np = 300
+    t_mnp = best_of(lambda: [window_action_numpy(rew, t, 73, 60, g, battery) for t in range(n_np)], 1) / n_np
+    lines.append(f"| MPC (73-step window DP every step), one decision | {t_mpc / T * 1e6:.1f} µs | numpy window DP: "
+                 f"{t_mnp * 1e6:.0f} µs | {t_mnp / (t_mpc / T):.0f}x |")
+
     days = [tables] + [compute_tables(generate_scene("cloud", T=T, seed=s)) for s in range(2, 2 + (2 if quick else 9))]
     rules = list(default_rules().values())
     for r in rules:

@@ -19,6 +19,8 @@ EXTRA_DISPLAY = {
     "dqn_image": "DQN (image) †",
     "ppo_features": "PPO (features) †",
     "ppo_image": "PPO (image) †",
+    "bc_image": "BC (image) †",
+    "mpc": "MPC (73-step window DP) †",
     "ippo": "IPPO †",
     "mappo": "MAPPO †",
 }

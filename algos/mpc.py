@@ -1,0 +1,263 @@
+"""Model-predictive control (``mpc``): a receding-horizon DP over what the lookahead sensor sees.
+
+At every step the planner solves the exact DP of the next ``H`` steps (default ``R_L - R_P = 73``:
+the steps whose whole primary disk lies inside the current lookahead view, so it knows exactly
+what ``greedy_window`` knows), with a terminal value of state of charge at the window's end, and
+takes the first action; the window then slides by one step (replanning every step). The
+terminal value ``g(SOC)`` is learned from the training days' DP value tables: the mean over
+days and steps of ``V(t, SOC) - V(t, 0)`` (the value of charge), times ``terminal_scale``, which
+is chosen on the validation days from ``scale_grid``. At a day's end the window is cut and the
+terminal value is 0 (nothing follows). docs/learners.md.
+
+``play(day)`` is an exact numba kernel of the whole day (one window DP per step, the step rule of
+:mod:`envs.rules`); ``act`` plans each row of a world batch in parallel (``prange``).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+
+from algos.base import DayInput, Learner, Planner, TrainContext
+from algos.dp import solve_dp
+from algos.evaluate import day_input
+from algos.registry import register_learned, register_learner
+from algos.schema import Field
+from envs.battery import Battery
+from envs.files import FileProblem, atomic_write_bytes, read_npz
+from envs.rules import base_step, charge
+
+NEG = -1e18
+
+
+@nb.njit(cache=True, inline="always")
+def _window_action(reward, t0, T, H, soc, g, V, W, capacity, cost, recharge, min_soc):
+    """The first action of the DP over steps ``t0 .. min(t0 + H, T) - 1`` from ``soc``; ``V``/``W``
+    are ``(n_soc,)`` scratch rows. Terminal value ``g`` at ``t0 + H`` (0 at the day's end)."""
+    end = t0 + H
+    if end >= T:
+        end = T
+        for s in range(V.shape[0]):
+            V[s] = 0.0
+    else:
+        for s in range(V.shape[0]):
+            V[s] = g[s]
+    for t in range(end - 1, t0, -1):  # back to t0 + 1
+        r = reward[t]
+        for s in range(V.shape[0]):
+            off = V[charge(s, 0, capacity, recharge)]
+            if r >= 0 and s >= min_soc:
+                on = r + V[charge(s, cost, capacity, recharge)]
+                W[s] = on if on > off else off
+            else:
+                W[s] = off
+        for s in range(V.shape[0]):
+            V[s] = W[s]
+    r = reward[t0]
+    if r < 0 or soc < min_soc:
+        return 0
+    return 1 if r + V[charge(soc, cost, capacity, recharge)] > V[charge(soc, 0, capacity, recharge)] else 0
+
+
+@nb.njit(cache=True)
+def _mpc_play(reward, cls, H, start_soc, g, capacity, cost, recharge, min_soc):
+    """Play a day with MPC: ``(total, mix (4,))`` (steps off, on class 0, 1, 2)."""
+    T = reward.shape[0]
+    V = np.empty(capacity + 1)
+    W = np.empty(capacity + 1)
+    soc = start_soc
+    total = 0
+    mix = np.zeros(4, dtype=np.int64)
+    for t in range(T):
+        a = _window_action(reward, t, T, H, soc, g, V, W, capacity, cost, recharge, min_soc)
+        soc, got, on = base_step(soc, a, reward[t], capacity, cost, recharge, min_soc)
+        if on:
+            total += got
+            mix[cls[t] + 1] += 1
+        else:
+            mix[0] += 1
+    return total, mix
+
+
+@nb.njit(cache=True, parallel=True)
+def _mpc_act(reward_flat, stride, lengths, day, t, soc, H, g, capacity, cost, recharge, min_soc, out):
+    for i in nb.prange(day.shape[0]):
+        d = day[i]
+        V = np.empty(capacity + 1)
+        W = np.empty(capacity + 1)
+        base = d * stride
+        out[i] = _window_action(reward_flat[base: base + lengths[d]], t[i], lengths[d], H, soc[i], g, V, W, capacity,
+                                cost, recharge, min_soc) if t[i] < lengths[d] else 0
+
+
+def window_action_numpy(reward: np.ndarray, t0: int, H: int, soc: int, g: np.ndarray, battery: Battery) -> int:
+    """The MPC decision at ``(t0, soc)`` written plainly in numpy (the kernel's test oracle and the
+    benchmark's baseline): the DP of the window over all SOC levels at once."""
+    b, T = battery, reward.shape[0]
+    s = np.arange(b.n_soc)
+    up, down = np.minimum(b.capacity, s + b.recharge), np.minimum(b.capacity, s - b.sample_cost + b.recharge)
+    end = min(t0 + H, T)
+    V = np.zeros(b.n_soc) if end == T else np.asarray(g, dtype=np.float64).copy()
+    for t in range(end - 1, t0, -1):
+        on = np.where((s >= b.min_soc) & (reward[t] >= 0), reward[t] + V[np.maximum(down, 0)], NEG)
+        V = np.maximum(V[up], on)
+    if reward[t0] < 0 or soc < b.min_soc:
+        return 0
+    return int(reward[t0] + V[down[soc]] > V[up[soc]])
+
+
+def _rewards(day: DayInput) -> np.ndarray:
+    best = day.tables.best_reward("disk")
+    return np.where(best > 0, best, -1).astype(np.float64)  # -1: nothing reachable (the oracle's convention)
+
+
+class MPCPlanner(Planner):
+    """Receding-horizon DP with a terminal value of SOC (module docstring).
+
+    Args:
+        g: ``(capacity + 1,) float64`` terminal value of SOC.
+        horizon: steps planned ahead (``H``).
+        battery: the battery it was fitted for (capacity and min SOC must match the days').
+        meta: training facts stored in the model file.
+    """
+
+    name = "mpc"
+    observations = ("soc_level",)
+
+    def __init__(self, g: np.ndarray, horizon: int, battery: Battery, meta: dict | None = None):
+        self.g = np.ascontiguousarray(g, dtype=np.float64)
+        self.horizon = int(horizon)
+        self.battery = battery
+        self.meta = dict(meta or {})
+        if self.g.shape != (battery.n_soc,) or not np.isfinite(self.g).all() or self.horizon < 1:
+            raise ValueError(f"mpc: the terminal value must be {battery.n_soc} finite numbers and the horizon >= 1")
+
+    def _check(self, b: Battery) -> None:
+        if b.n_soc != self.battery.n_soc or b.min_soc != self.battery.min_soc:
+            raise ValueError(f"this MPC model was fitted for {self.battery.n_soc} SOC levels and min_soc "
+                             f"{self.battery.min_soc}; the day's battery has {b.n_soc} / {b.min_soc}")
+
+    def play(self, day: DayInput):
+        b = day.battery
+        self._check(b)
+        total, mix = _mpc_play(_rewards(day), day.tables.best_class["disk"].astype(np.int64), self.horizon, b.start_soc,
+                               self.g, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+        return int(total), mix, 0
+
+    def bind(self, days) -> None:
+        self._check(days[0].battery)
+        self._b = days[0].battery
+        rows = [_rewards(d) for d in days]
+        self._lengths = np.array([len(r) for r in rows], dtype=np.int64)
+        self._stride = int(self._lengths.max()) + 1
+        self._flat = np.full(len(rows) * self._stride, -1.0)
+        for i, r in enumerate(rows):
+            self._flat[i * self._stride: i * self._stride + len(r)] = r
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        b = self._b
+        day = np.ascontiguousarray(obs["day"], dtype=np.int64)
+        out = np.zeros(day.shape[0], dtype=np.int64)
+        _mpc_act(self._flat, self._stride, self._lengths, day, np.ascontiguousarray(obs["t"], dtype=np.int64),
+                 np.ascontiguousarray(obs["soc_level"], dtype=np.int64), self.horizon, self.g, b.capacity, b.sample_cost,
+                 b.recharge, b.min_soc, out)
+        return out
+
+    def save(self, path: str | Path) -> None:
+        b = self.battery
+        buf = io.BytesIO()
+        np.savez(buf, method=np.asarray("mpc"), g=self.g, horizon=np.asarray(self.horizon),
+                 battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
+                 meta=np.asarray(json.dumps(self.meta)))
+        atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "MPCPlanner":
+        """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
+        try:
+            z = read_npz(path, "MPC model", required=("method", "g", "horizon", "battery", "meta"),
+                         allowed=("method", "g", "horizon", "battery", "meta"))
+            if str(z["method"]) != "mpc" or z["battery"].shape != (5,):
+                raise ValueError("not an MPC model (method / battery)")
+            return cls(z["g"], int(z["horizon"]), Battery(*(int(x) for x in z["battery"])), json.loads(str(z["meta"])))
+        except FileProblem:
+            raise
+        except Exception as exc:  # noqa: BLE001 - one clear line
+            raise ValueError(f"{path}: not a usable MPC model file ({type(exc).__name__}: {exc})") from None
+
+
+@register_learned("mpc")
+def _load_mpc(path: Path) -> Planner:
+    return MPCPlanner.load(path)
+
+
+def value_of_charge(days, battery: Battery, every: int = 16) -> np.ndarray:
+    """``(n_soc,)``: the mean over ``days`` and every ``every``-th step of ``V(t, SOC) - V(t, 0)``
+    of each day's exact DP value table."""
+    acc, n = np.zeros(battery.n_soc), 0
+    for i, d in enumerate(days):
+        V = solve_dp(day_input(d, battery, i).tables.best_reward("disk"), battery, values=True).value[:-1:every]
+        acc += (V - V[:, :1]).sum(axis=0)
+        n += V.shape[0]
+    return acc / max(n, 1)
+
+
+MPC_PARAMS: dict[str, Field] = {
+    "horizon": Field(int, None, nullable=True, min=1, doc="steps planned ahead (null: R_L - R_P = 73, what the lookahead sees)"),
+    "scale_grid": Field(list, [0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0], doc="terminal-value scales to try (best on validation)"),
+    "every": Field(int, 16, min=1, doc="every k-th step of the training days' value tables enters the mean"),
+}
+
+
+class MPCLearner(Learner):
+    """Fitting MPC under the trainer loop: the value of charge from the training days, then one
+    batch per terminal-value scale (the trainer keeps the one best on validation)."""
+
+    name = "mpc"
+    model_suffix = ".npz"
+
+    def __init__(self, params: dict, ctx: TrainContext):
+        if ctx.variant is not None:
+            raise ValueError("mpc plays the base problem only")
+        from envs.geometry import Geometry
+
+        self.p, self.ctx, self.battery = dict(params), ctx, ctx.battery
+        grid = self.p["scale_grid"]
+        if not grid or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x >= 0
+                               for x in grid):
+            raise ValueError(f"mpc.params.scale_grid: expected a non-empty list of finite numbers >= 0, got {grid!r}")
+        self.horizon = self.p["horizon"] or Geometry().visible_steps
+        self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"])
+        self.total_batches = len(grid)
+        self.pos, self.scale = 0, float(grid[0])
+
+    def batches(self):
+        for k in range(self.pos, self.total_batches):
+            yield k
+
+    def update(self, batch) -> dict:
+        self.scale = float(self.p["scale_grid"][batch])
+        self.pos = batch + 1
+        return {"terminal_scale": self.scale}
+
+    def frames(self, batch) -> int:
+        return 0
+
+    def planner(self) -> MPCPlanner:
+        return MPCPlanner(self.base_g * self.scale, self.horizon, self.battery,
+                          {"terminal_scale": self.scale, "horizon": self.horizon, "every": self.p["every"]})
+
+    def state_dict(self) -> dict:
+        return {"pos": self.pos, "scale": self.scale}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.pos, self.scale = int(state["pos"]), float(state["scale"])
+
+
+@register_learner("mpc", params=MPC_PARAMS)
+def _make_mpc(params: dict, ctx: TrainContext) -> Learner:
+    return MPCLearner(params, ctx)
