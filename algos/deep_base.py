@@ -76,7 +76,7 @@ from __future__ import annotations
 
 import copy
 import math
-from abc import abstractmethod
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -351,7 +351,7 @@ def int_list(p: dict, key: str, method: str, n: int | None = None) -> list[int]:
     return [int(x) for x in v]
 
 
-class CollectorSource:
+class CollectorSource(ABC):
     """The data source of the torchrl learners (DQN, PPO, IPPO/MAPPO): a torchrl ``Collector`` over
     a fresh training env per (re)start, seeded from the run seed and the batch position (a resumed
     run continues with the next batch), with torch's threads pinned while it runs.
@@ -363,11 +363,13 @@ class CollectorSource:
     _collector = None
     _threads_before: int | None = None
 
+    @abstractmethod
     def _train_env(self, seed: int):
-        raise NotImplementedError
+        """The torchrl env the collector runs, seeded with ``seed``."""
 
+    @abstractmethod
     def _collector_policy(self):
-        raise NotImplementedError
+        """The exploration policy the collector runs."""
 
     def batches(self):
         from torchrl.collectors import Collector

@@ -231,11 +231,11 @@ class Benchmark:
             spec_file = self.folder / "spec.json"
             if not spec_file.exists():
                 atomic_write_text(spec_file, json.dumps(asdict(self.spec), indent=2, default=str))
-            todo = [d for d in self.days if d.problem(full=False) is not None]  # again: another process may have filled it
+            found = [(d, d.problem(full=False)) for d in self.days]  # again: another process may have filled it
+            todo = [d for d, why in found if why is not None]
             reasons: dict[str, list[str]] = {}
-            for d in todo:
-                why = d.problem(full=False)
-                if why != "not cached yet":
+            for d, why in found:
+                if why is not None and why != "not cached yet":
                     reasons.setdefault(why.replace(d.name, "<day>"), []).append(d.name)
             for why, names in reasons.items():  # one line per reason, not per day
                 shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")

@@ -171,6 +171,7 @@ def read_npz(path: str | os.PathLike, what: str = "array", required: Iterable[st
     except zipfile.BadZipFile:
         raise FileProblem(f"{path}: not a .npz (zip) archive, or a damaged one; expected a {what} file") from None
     except (ValueError, OSError, EOFError, zipfile.LargeZipFile, NotImplementedError) as exc:
+        # zipfile raises NotImplementedError for a compression method it does not support
         raise FileProblem(f"{path}: damaged {what} file ({exc})") from None
     missing = [k for k in required if k not in out]
     if missing:

@@ -40,7 +40,8 @@ def torch_spec(spec: Spec, batch: tuple[int, ...], device):
 class WorldEnv(EnvBase):
     """What the torchrl adapters share: the world, seeding, the step (actions and torchrl's partial
     steps into the world, its outputs back through :meth:`_wrap`) and moving outputs to a device.
-    Subclasses declare the specs and implement ``_wrap`` and ``_reset``."""
+    Subclasses declare the specs and implement ``_wrap(out) -> TensorDict`` (the world's numpy
+    outputs as the env's TensorDict) and ``_reset``."""
 
     batch_locked = True
     _world_action_key: str | tuple = "action"  # where _step reads the action
@@ -70,9 +71,6 @@ class WorldEnv(EnvBase):
         if seed is None:
             seed = int(torch.randint(0, 2**62, (), dtype=torch.int64).item())
         self.world.seed(int(seed))
-
-    def _wrap(self, out: dict[str, np.ndarray]) -> TensorDictBase:
-        raise NotImplementedError
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         """torchrl's ``step``, after checking the tensordict's batch size and the action's shape

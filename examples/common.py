@@ -1,5 +1,6 @@
-"""What the examples share: the DP optimum of a day (the paper's Algorithm 1, written plainly) and
-the evaluation of a greedy torchrl policy on whole days of the env's eval mode against it."""
+"""What the examples share: their common options, the DP optimum of a day (the paper's Algorithm 1,
+written plainly), the evaluation of a greedy torchrl policy on whole days of the env's eval mode
+against it, the report they print, and the learning curve / best-on-validation selection."""
 
 from __future__ import annotations
 
@@ -8,6 +9,29 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from envs import make_env
+
+
+def example_parser(doc: str, frames: int, curve_every: int, curve_help: str = "frames between two points of the curve"):
+    """An ``argparse`` parser with the options every example has (``--frames`` … ``--curve-every``)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=frames, help="training budget in env frames")
+    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="use the small quick benchmark (short days)")
+    ap.add_argument("--eval-split", default="test", choices=("val", "test"), help="days to evaluate on")
+    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
+    ap.add_argument("--curve-every", type=int, default=curve_every, help=curve_help)
+    return ap
+
+
+def report(results: list[tuple[str, float, float]], frames: int, train_s: float, split: str) -> None:
+    """Print each day against its DP optimum, then (last line) ``percent_of_dp_optimum: XX.XX``."""
+    for name, total, best in results:
+        print(f"{name}: reward {total:.0f} / DP optimum {best:.0f} = {100 * total / max(best, 1):.2f} %")
+    print(f"trained {frames} frames in {train_s:.1f}s; evaluated {len(results)} {split} days")
+    print(f"percent_of_dp_optimum: {mean_percent(results):.2f}")
 
 
 def dp_optimum(reward: np.ndarray, capacity: int = 100, cost: int = 5, recharge: int = 1, min_soc: int = 5,

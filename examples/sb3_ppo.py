@@ -15,7 +15,6 @@ SOCs; gamma 0.995 (a sample's battery cost is paid back over ~20 steps). The las
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
@@ -30,7 +29,7 @@ from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 import dtlab  # noqa: E402  (registers dtlab/DynamicTargeting-v0)
 from algos.dp import dp_optimum  # noqa: E402  (the oracle: what 100 % means)
-from common import Curve, mean_percent  # noqa: E402  (examples/common.py)
+from common import Curve, example_parser, mean_percent, report  # noqa: E402  (examples/common.py)
 
 
 class Progress(BaseCallback):
@@ -71,15 +70,8 @@ def evaluate(model, scenario: str, quick: bool, split: str) -> list[tuple[str, f
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=1_000_000, help="training budget in env frames (default: about 3 min here)")
-    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
-    ap.add_argument("--quick", action="store_true", help="the small quick benchmark (short days)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap = example_parser(__doc__, 1_000_000, 100_000)
     ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--eval-split", default="test", choices=("val", "test"))
-    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
-    ap.add_argument("--curve-every", type=int, default=100_000, help="frames between two points of the curve")
     args = ap.parse_args()
     torch.set_num_threads(1)
 
@@ -94,11 +86,7 @@ def main() -> None:
     model.learn(args.frames, callback=Progress(max(args.frames // 10, 1), curve))
     train_s = time.perf_counter() - t0 - curve.eval_seconds
     results = evaluate(model, args.scenario, args.quick, args.eval_split)
-    for name, total, best in results:
-        print(f"{name}: reward {total:.0f} / DP optimum {best:.0f} = {100 * total / max(best, 1):.2f} %")
-    pct = mean_percent(results)
-    print(f"trained {args.frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
-    print(f"percent_of_dp_optimum: {pct:.2f}")
+    report(results, args.frames, train_s, args.eval_split)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ is the one tested. The last line printed is ``percent_of_dp_optimum: XX.XX`` (me
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
@@ -33,27 +32,19 @@ from torchrl.envs import TransformedEnv  # noqa: E402
 from torchrl.modules import EGreedyModule, QValueActor  # noqa: E402
 from torchrl.objectives import DQNLoss, SoftUpdate  # noqa: E402
 
-from common import Curve, evaluate, mean_percent  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
+from common import Curve, evaluate, example_parser, mean_percent, report  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
 from envs import make_env  # noqa: E402
 from envs.transforms import RichFeatures  # noqa: E402
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=400_000, help="training budget in env frames")
-    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="use the small quick benchmark (short days)")
-    ap.add_argument("--eval-split", default="test", choices=("val", "test"), help="days to evaluate on")
+    ap = example_parser(__doc__, 400_000, 50_000, "frames between two validation evaluations (the curve, and the model kept: best on validation)")
     ap.add_argument("--num-envs", type=int, default=64)
     ap.add_argument("--steps", type=int, default=32, help="env steps per collected batch")
     ap.add_argument("--n-steps", type=int, default=16, help="n of the n-step return")
     ap.add_argument("--updates", type=int, default=32, help="gradient steps per collected batch")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--eps-frames", type=int, default=50_000, help="frames over which epsilon anneals 1 -> 0.02")
-    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
-    ap.add_argument("--curve-every", type=int, default=50_000,
-                    help="frames between two validation evaluations (the curve, and the model kept: best on validation)")
     args = ap.parse_args()
 
     torch.manual_seed(args.seed)
@@ -113,11 +104,7 @@ def main() -> None:
     print(f"selected the snapshot best on validation ({curve.best:.2f} %)")
 
     results = evaluate(qnet, args.scenario, args.quick, args.eval_split, args.seed, wrap=wrap)
-    for name, total, opt_v in results:
-        print(f"{name}: reward {total:.0f} / DP optimum {opt_v:.0f} = {100 * total / max(opt_v, 1):.2f} %")
-    pct = mean_percent(results)
-    print(f"trained {frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
-    print(f"percent_of_dp_optimum: {pct:.2f}")
+    report(results, frames, train_s, args.eval_split)
 
 
 if __name__ == "__main__":

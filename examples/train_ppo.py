@@ -20,7 +20,6 @@ paper, computed here from the env's per-step reward table). The last line printe
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
@@ -35,7 +34,7 @@ from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss  # noqa: E402
 from torchrl.objectives.value import GAE  # noqa: E402
 
-from common import Curve, evaluate, mean_percent  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
+from common import Curve, evaluate, example_parser, mean_percent, report  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
 from envs import make_env  # noqa: E402
 from envs.transforms import RichFeatures  # noqa: E402
 
@@ -45,19 +44,12 @@ def mlp(n_in: int, n_out: int, width: int = 64) -> nn.Module:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=2_000_000, help="training budget in env frames")
-    ap.add_argument("--scenario", choices=("cloud", "storm"), default="cloud")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="use the small quick benchmark (short days)")
-    ap.add_argument("--eval-split", default="test", choices=("val", "test"), help="days to evaluate on")
+    ap = example_parser(__doc__, 2_000_000, 250_000)
     ap.add_argument("--num-envs", type=int, default=64)
     ap.add_argument("--steps", type=int, default=64, help="env steps per collected batch")
     ap.add_argument("--horizon", type=int, default=2000, help="training window in steps")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    ap.add_argument("--curve", default=None, help="write the learning curve (validation %% of the DP optimum) to this CSV")
-    ap.add_argument("--curve-every", type=int, default=250_000, help="frames between two points of the curve")
     ap.add_argument("--features", choices=("rich", "default"), default="rich",
                     help="rich: dtlab's RichFeatures transform appends 5 look-ahead columns to the 13 features")
     args = ap.parse_args()
@@ -110,11 +102,7 @@ def main() -> None:
     train_s = time.perf_counter() - t0 - curve.eval_seconds
 
     results = evaluate(actor, args.scenario, args.quick, args.eval_split, args.seed, wrap=wrap)
-    for name, total, opt_v in results:
-        print(f"{name}: reward {total:.0f} / DP optimum {opt_v:.0f} = {100 * total / max(opt_v, 1):.2f} %")
-    pct = mean_percent(results)
-    print(f"trained {frames} frames in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
-    print(f"percent_of_dp_optimum: {pct:.2f}")
+    report(results, frames, train_s, args.eval_split)
 
 
 if __name__ == "__main__":
