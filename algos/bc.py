@@ -68,14 +68,26 @@ FEATURE_SETS = {"default": 13, "presence": 7}
 TABLE1_HIDDEN = (32, 16, 8, 4)
 
 
-def make_mlp(n_in: int, hidden=TABLE1_HIDDEN) -> nn.Sequential:
-    """Table 1: Linear-ReLU blocks of widths ``hidden`` and a 1-unit output (logit; sigmoid applied by callers)."""
+def make_mlp(n_in: int, hidden=TABLE1_HIDDEN, init: str = "torch") -> nn.Sequential:
+    """Table 1: Linear-ReLU blocks of widths ``hidden`` and a 1-unit output (logit; sigmoid applied by callers).
+
+    ``init``: ``torch`` (PyTorch's default, uniform with variance 1 / (3 fan_in)) or ``he`` (normal
+    with variance 2 / fan_in, zero biases: the ReLU initialisation of He et al. 2015, under which
+    the signal keeps its scale through the narrow 8- and 4-unit layers instead of shrinking until
+    every unit of a layer is dead, as it does for some seeds under ``torch``; docs/learners.md)."""
     layers: list[nn.Module] = []
     d = n_in
     for h in hidden:
         layers += [nn.Linear(d, int(h)), nn.ReLU()]
         d = int(h)
     layers.append(nn.Linear(d, 1))
+    if init == "he":
+        for m in layers:
+            if isinstance(m, nn.Linear):
+                nn.init.kaiming_normal_(m.weight, nonlinearity="relu")
+                nn.init.zeros_(m.bias)
+    elif init != "torch":
+        raise ValueError(f"unknown init {init!r}; expected torch or he")
     return nn.Sequential(*layers)
 
 
@@ -268,6 +280,7 @@ BC_PARAMS: dict[str, Field] = {
     "hidden": Field(list, list(TABLE1_HIDDEN), doc="hidden widths (Table 1: 32, 16, 8, 4)"),
     "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
     "weight_decay": Field(float, 0.0, min=0.0, doc="Adam weight decay"),
+    "init": Field(str, "he", choices=("he", "torch"), doc="weight initialisation (he: ReLU init; torch: PyTorch default)"),
     "batch_size": Field(int, 512, min=1, doc="minibatch size"),
     "epochs": Field(int, 10, min=1, doc="passes over the demonstrations"),
     "stochastic": Field(bool, True, doc="act a ~ Bernoulli(p) (paper) or p >= 0.5"),
@@ -298,7 +311,7 @@ class BCLearner(DemonstrationMinibatches, Learner):
             raise ValueError("bc: the demonstration set is empty (fraction too small or no reachable targets)")
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(ctx.seed)
-            self.net = make_mlp(self.X.shape[1], hidden)
+            self.net = make_mlp(self.X.shape[1], hidden, p["init"])
         self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
         self.loss_fn = nn.BCEWithLogitsLoss()
         self._plan_minibatches(self.X.shape[0])

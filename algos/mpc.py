@@ -258,6 +258,6 @@ class MPCLearner(Learner):
         self.pos, self.scale = int(state["pos"]), float(state["scale"])
 
 
-@register_learner("mpc", params=MPC_PARAMS)
+@register_learner("mpc", params=MPC_PARAMS, seeded=False)
 def _make_mpc(params: dict, ctx: TrainContext) -> Learner:
     return MPCLearner(params, ctx)

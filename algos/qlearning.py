@@ -466,7 +466,7 @@ class SweepQLearner(_QBase):
         return int(batch.get("frames", 0))
 
 
-@register_learner("qlearning", params=SWEEP_PARAMS)
+@register_learner("qlearning", params=SWEEP_PARAMS, seeded=lambda p: p["day_order"] == "shuffled")
 def _make_sweep(params: dict, ctx: TrainContext) -> Learner:
     if ctx.variant is not None:  # the slew variant: the state gains the pointing cell
         from algos.slew_qlearning import SlewSweepQLearner

@@ -34,6 +34,7 @@ _LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.bc_image", "algos.dqn"
 class _Factory:
     fn: Callable[[dict, TrainContext], Learner]
     params: dict[str, Field] | None
+    seeded: bool | Callable[[dict], bool] = True
 
 
 #: learner factories: method name -> factory
@@ -50,18 +51,31 @@ def register_learned(name: str):
     return deco
 
 
-def register_learner(name: str, params: dict[str, Field] | None = None):
+def register_learner(name: str, params: dict[str, Field] | None = None, seeded: bool | Callable[[dict], bool] = True):
     """Decorator: register ``f(params, ctx) -> Learner`` as the learner of method ``name``.
 
     ``params`` is the schema of the config's ``params:`` section; when given, the trainer validates
     and fills it before calling ``f``. When ``None``, ``f`` receives the raw dict and must validate.
+    ``seeded``: whether the seed changes what the learner trains (``False`` for a deterministic
+    learner such as the Q-learning sweep over days in their given order), or a function of the
+    validated params saying so; ``dtlab reproduce --seeds N`` trains an unseeded learner once.
     """
 
     def deco(fn):
-        LEARNERS[name] = _Factory(fn, params)
+        LEARNERS[name] = _Factory(fn, params, seeded)
         return fn
 
     return deco
+
+
+def learner_uses_seed(name: str, config: dict | None) -> bool:
+    """Whether training ``name`` with method config ``config`` depends on the seed (see :func:`register_learner`)."""
+    _import_learned()
+    f = LEARNERS[name]
+    if callable(f.seeded):
+        params = (config or {}).get("params")
+        return bool(f.seeded(check_section(params, f.params, f"{name}.params") if f.params is not None else dict(params or {})))
+    return bool(f.seeded)
 
 
 def _import_learned() -> None:

@@ -126,3 +126,47 @@ def check_resume(record: Any, current: Any, path: Path) -> None:
         key, a, b = d
         raise ConfigError(f"--resume: {path} was started with {key} = {a!r}, not {b!r}; resume with the same "
                           "settings or start a new run")
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"params.alpha=0.1"`` -> ``(["params", "alpha"], 0.1)``: a dotted key and a YAML value
+    (``0.1`` float, ``3`` int, ``true`` bool, ``null`` None, ``[1, 2]`` list, anything else a string)."""
+    import yaml
+
+    key, sep, raw = str(text).partition("=")
+    parts = key.strip().split(".")
+    if not sep or not all(p.strip() for p in parts):
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE with a dotted KEY, e.g. params.alpha=0.1")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {text!r}: the value is not valid YAML") from None
+    return [p.strip() for p in parts], value
+
+
+def apply_overrides(doc: dict, overrides: list[str] | tuple = (), where: str = "config") -> dict:
+    """A deep copy of ``doc`` with every ``KEY=VALUE`` of ``overrides`` set (missing mappings are
+    created; setting below a value that is not a mapping raises :class:`ConfigError`). The result
+    is validated by the config's own reader, so an unknown key or a wrong type fails there."""
+    out = copy.deepcopy(doc)
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = out
+        for i, k in enumerate(keys[:-1]):
+            nxt = node.get(k)
+            if nxt is None:
+                nxt = node[k] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"--set {text!r}: {where}: {'.'.join(keys[: i + 1])} is {nxt!r}, not a mapping")
+            node = nxt
+        node[keys[-1]] = value
+    return out
+
+
+def split_overrides(overrides: list[str] | tuple, local_keys: tuple | set) -> tuple[list[str], list[str]]:
+    """``(those whose first key is in local_keys, the others)``: e.g. a method config's ``params.*`` /
+    ``trainer.*`` overrides apart from the reproduce config's ``geometry.*``, ``battery.*`` ..."""
+    mine, rest = [], []
+    for text in overrides:
+        (mine if parse_override(text)[0][0] in local_keys else rest).append(text)
+    return mine, rest

@@ -79,6 +79,7 @@ from algos.base import DayInput, Learner, Planner, TrainContext, variant_name
 from algos.evaluate import day_input, evaluate_days, mean_percent
 from algos.metrics import MetricsLog
 from algos.registry import LEARNERS, get_planner, learner_params
+from algos.seeding import deterministic_run
 from algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_resume, check_section
 from envs.battery import Battery
 from envs.files import atomic_write_text
@@ -408,7 +409,9 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         train_days / val_days: benchmark ``Day`` objects (or ``DayInput`` / ``SceneTables``).
         run_dir: run folder (created); holds the config, metrics, checkpoint, model and summary.
         battery: battery rule (default :class:`Battery()`).
-        seed: seed of every random choice of the learner.
+        seed: seed of every random choice of the learner; the run is deterministic given it
+            (:func:`algos.seeding.deterministic_run` seeds the global generators and runs torch on
+            one thread unless the method's ``params.threads`` says otherwise).
         progress: show a tqdm progress bar.
         resume: continue from ``run_dir/checkpoint.pt`` when it exists; every setting but the
             trainer's budget (``max_iterations``, ``max_frames``, ``max_seconds``) must equal the run's
@@ -450,10 +453,11 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
             atomic_write_text(cfg_path, json.dumps(current, indent=2) + "\n")
     else:
         atomic_write_text(cfg_path, json.dumps(resolved, indent=2, default=_jsonable) + "\n")
-    learner = LEARNERS[method_name].fn(params, ctx)
-    trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)}, on_eval=on_eval,
-                      variant=variant)
-    model_path = trainer.run()
+    with deterministic_run(int(seed), threads=1):  # every global RNG seeded, torch on one thread (algos.seeding)
+        learner = LEARNERS[method_name].fn(params, ctx)
+        trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)},
+                          on_eval=on_eval, variant=variant)
+        model_path = trainer.run()
     planner = learner.load_planner(model_path, variant)
     if planner is None:
         planner = get_planner(learner.planner_name, model_path, variant=variant)

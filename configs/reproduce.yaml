@@ -1,6 +1,7 @@
 # dtlab reproduce: the paper's Tables 2 and 3 (and Figures 5 and 6) on the embedded synthetic benchmark.
 # Every number of the model lives here; `dtlab reproduce --config FILE` takes another file of this form.
 seed: 0
+seeds: 3          # training runs of every learned method whose training depends on its seed (seeds 0, 1, 2)
 scenarios: [cloud, storm]
 
 battery: {capacity: 100, sample_cost: 5, recharge: 1, min_soc: 5, start_soc: 100}

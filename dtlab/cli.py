@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from dtlab.options import add_variant_arguments, nonneg_int, positive_float, positive_int, variant_from_args
+from dtlab.options import add_set_argument, add_variant_arguments, nonneg_int, positive_float, positive_int, variant_from_args
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
@@ -25,7 +25,7 @@ def cmd_scenes_make(args) -> int:
     from envs.synthetic import FieldSpec, generate_scene
     from tqdm.auto import tqdm
 
-    cfg = load_reproduce(args.config)
+    cfg = load_reproduce(args.config, args.overrides)
     base = cfg.benchmarks[args.scenario].field if args.scenario in cfg.benchmarks else FieldSpec()
     spec = FieldSpec(
         args.scale_along if args.scale_along else base.scale_along,
@@ -76,7 +76,7 @@ def cmd_solve(args) -> int:
     from envs.scene import load_scene
     from envs.tables import compute_tables
 
-    cfg = load_reproduce(args.config)
+    cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
     scene = load_scene(args.scene)
     planner = make_planner(args.method, scene.scenario, args.model, cfg, variant)
@@ -142,7 +142,7 @@ def cmd_evaluate(args) -> int:
     from dtlab.runner import evaluate_planner, make_planner, summarise
     from envs.benchmark import Benchmark
 
-    cfg = load_reproduce(args.config)
+    cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
     if args.scenario not in cfg.scenarios:
         raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
@@ -166,7 +166,7 @@ def cmd_reproduce(args) -> int:
     from dtlab.config import load_reproduce
     from dtlab.reproduce import reproduce
 
-    cfg = load_reproduce(args.config)
+    cfg = load_reproduce(args.config, args.overrides)
     if args.methods is not None:
         cfg.methods = method_list(args.methods)
     if args.no_tuned:
@@ -174,7 +174,8 @@ def cmd_reproduce(args) -> int:
     if args.no_ablations:
         cfg.ablations = {}
     reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress, resume=args.resume,
-              scenes=_scene_files(args.scenes, "--scenes"), train_scenes=_scene_files(args.train_scenes, "--train-scenes"))
+              scenes=_scene_files(args.scenes, "--scenes"), train_scenes=_scene_files(args.train_scenes, "--train-scenes"),
+              seeds=args.seeds, workers=args.workers)
     return 0
 
 
@@ -204,13 +205,28 @@ def method_list(text: str) -> list[str]:
     return names
 
 
+def cmd_report(args) -> int:
+    from dtlab.readme import readme_differs, update_readme
+
+    if args.check:
+        if readme_differs(args.readme, args.run):
+            print(f"{args.readme}: its results table differs from {args.run} (run: dtlab report {args.run} "
+                  f"--readme {args.readme})", file=sys.stderr)
+            return 1
+        print(f"{args.readme}: results table matches {args.run}")
+        return 0
+    changed = update_readme(args.readme, args.run)
+    print(f"{args.readme}: results table {'updated from' if changed else 'already matches'} {args.run}")
+    return 0
+
+
 def cmd_calibrate(args) -> int:
     from algos.heuristics import default_rules
     from dtlab.calibrate import calibrate, write_heuristics_yaml
     from dtlab.config import load_reproduce
     from envs.benchmark import Benchmark
 
-    cfg = load_reproduce(args.config)
+    cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
     if variant is not None:
         from algos.evaluate import day_input
@@ -276,6 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
     mk.add_argument("--scale-cross", type=positive_float, default=None, help="cross-track correlation length, px (default: benchmark's)")
     mk.add_argument("--spectrum", choices=["gaussian", "powerlaw"], default=None, help="field spectrum (default: benchmark's)")
     mk.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving the benchmark's field statistics")
+    add_set_argument(mk)
     mk.set_defaults(func=cmd_scenes_make)
     info = scs.add_parser("info", help="validate a scene file and print its summary")
     info.add_argument("scene", help="scene file (.npz)")
@@ -296,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--seed", type=nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
     so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
     add_variant_arguments(so)
+    add_set_argument(so)
     so.set_defaults(func=cmd_solve)
 
     import importlib
@@ -320,6 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (battery, benchmark, thresholds)")
     add_variant_arguments(ev)
+    add_set_argument(ev)
     ev.set_defaults(func=cmd_evaluate)
 
     rp = sub.add_parser("reproduce", help="reproduce the paper's tables on the synthetic benchmark", description="Run every method on the benchmark of both scenarios; write tables, per-day CSV and plots into one run folder.")
@@ -334,7 +353,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--methods", default=None, help="comma-separated subset of methods to run")
     rp.add_argument("--no-tuned", action="store_true", help="skip the *_tuned heuristic rows")
     rp.add_argument("--no-ablations", action="store_true", help="skip the ablation figures")
+    rp.add_argument("--seeds", type=int, default=None, metavar="N",
+                    help="training runs (seeds) of every learned method that depends on its seed (default: the config's "
+                         "'seeds', 3); Table 3 gives the mean and the sd over seeds")
+    rp.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="training runs at once, each in its own process on one thread (default: the cores, at most 8)")
     rp.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_set_argument(rp)
     rp.set_defaults(func=cmd_reproduce)
 
     ca = sub.add_parser("calibrate", help="fit the heuristics' default thresholds on training days", description="Fit heuristic thresholds on training days: defaults approach the paper's Table 3, tuned maximise reward.")
@@ -342,12 +367,22 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--out", default=str(Path(DEFAULT_REPRODUCE).parent / "heuristics.yaml"), help="heuristics file to write")
     ca.add_argument("--quick", action="store_true", help="calibrate on the quick benchmark")
     add_variant_arguments(ca)
+    add_set_argument(ca)
     ca.set_defaults(func=cmd_calibrate)
 
     rd = sub.add_parser("render", help="picture of a scene strip with the DP's and a method's samples",
                         description="Draw a window of a scene: classes, ground track, lookahead view, primary disk and samples.")
     render.add_arguments(rd)
+    add_set_argument(rd)
     rd.set_defaults(func=render.run)
+
+    rep = sub.add_parser("report", help="put a reproduction's Table 3 into the README (or check that it is there)",
+                         description="Replace the README's generated results block with RUN's Table 3 and provenance "
+                                     "line; with --check only compare (exit 1 when they differ).")
+    rep.add_argument("run", help="a complete reproduction folder (e.g. docs/results/paper)")
+    rep.add_argument("--readme", default="README.md", help="the README holding the markers (default README.md)")
+    rep.add_argument("--check", action="store_true", help="change nothing; exit 1 when the README differs")
+    rep.set_defaults(func=cmd_report)
 
     be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, heuristics)", description="Time the hot paths against plain baselines measured in the same run.")
     be.add_argument("--quick", action="store_true", help="short runs only")

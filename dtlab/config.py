@@ -16,7 +16,7 @@ from typing import Any
 
 import yaml
 
-from algos.schema import ConfigError
+from algos.schema import ConfigError, apply_overrides, parse_override
 from envs.battery import Battery
 from envs.benchmark import BenchmarkSpec
 from envs.files import FileProblem, read_text_file
@@ -129,6 +129,7 @@ class ReproduceConfig:
     agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
     formations: dict = field(default_factory=dict)  # constellation experiment: name -> Constellation options
     crosslinks: list = field(default_factory=list)  # constellation experiment: crosslink settings to run
+    seeds: int = 3  # training runs (seeds seed, seed + 1, ...) of every learned method whose training depends on it
 
     def benchmark(self, scenario: str, quick: bool) -> BenchmarkSpec:
         """Benchmark spec of ``scenario`` (full or quick)."""
@@ -143,6 +144,7 @@ class ReproduceConfig:
         out["learned"] = self.learned
         out["ablations"] = self.ablations
         out["config_file"] = str(self.path)
+        out["seeds"] = int(self.seeds)
         if self.formations:
             out["formations"] = {k: {kk: (list(vv) if isinstance(vv, tuple) else vv) for kk, vv in v.__dict__.items()}
                                  for k, v in self.formations.items()}
@@ -251,11 +253,13 @@ def _agility(doc: Any, where: str) -> dict:
             "quick_days": doc.get("quick_days", 2)}
 
 
-def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
+def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | tuple = ()) -> ReproduceConfig:
     """Load and validate a reproduce config (default ``configs/reproduce.yaml``).
 
     ``extends: FILE`` (relative to the config) takes every key of ``FILE`` that the config does
     not set itself (one level; so a variant's config shares the benchmark days of the base one).
+    ``overrides``: ``KEY=VALUE`` strings with dotted keys (``--set geometry.lookahead_radius=60``,
+    ``--set learned.qlearning.params.alpha=0.1``), applied before validation.
     """
     path = resolve_config(path, "reproduce").resolve()
     doc = load_yaml(path)
@@ -267,10 +271,18 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
         if "extends" in parent:
             raise ConfigError(f"{path.parent / ref}: a config named by 'extends' cannot extend another")
         doc = {**parent, **doc}
+    sub = ("learned", "ablations")  # overrides inside the files these sections name: applied once they are read
+    late = [o for o in overrides if parse_override(o)[0][0] in sub and len(parse_override(o)[0]) > 2]
+    doc = apply_overrides(doc, [o for o in overrides if o not in late], str(path))
     top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned",
-           "ablations", "variant", "agility", "formations", "crosslink"}
+           "ablations", "variant", "agility", "formations", "crosslink", "seeds"}
     check_keys(doc, top, str(path), {"scenarios", "benchmark", "heuristics", "methods"})
     seed = _typed(doc.get("seed", 0), int, f"{path}: seed")
+    if seed < 0:
+        raise ConfigError(f"{path}: seed must be >= 0, got {seed}")
+    n_seeds = _typed(doc.get("seeds", 3), int, f"{path}: seeds")
+    if n_seeds < 1:
+        raise ConfigError(f"{path}: seeds must be >= 1, got {n_seeds}")
     scenarios = doc["scenarios"]
     if not (isinstance(scenarios, list) and scenarios and all(s in SCENARIOS for s in scenarios)):
         raise ConfigError(f"{path}: scenarios must be a non-empty list of {sorted(SCENARIOS)}, got {scenarios!r}")
@@ -316,8 +328,14 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE) -> ReproduceConfig:
     ablations = {}
     for name, ref in (doc.get("ablations") or {}).items():
         ablations[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else ref
+    for o in late:
+        keys, _ = parse_override(o)
+        section = learned if keys[0] == "learned" else ablations
+        if keys[1] not in section:
+            raise ConfigError(f"--set {o!r}: {path} has no {keys[0]} entry {keys[1]!r} (it has {sorted(section)})")
+        section[keys[1]] = apply_overrides(section[keys[1]], [".".join(keys[2:]) + "=" + o.partition("=")[2]], str(path))
     variant = _variant(doc.get("variant"), f"{path}: variant")
     agility = _agility(doc.get("agility"), f"{path}: agility")
     formations, crosslinks = _formations(doc.get("formations"), doc.get("crosslink"), f"{path}: formations")
     return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods,
-                           learned, ablations, variant, agility, formations, crosslinks)
+                           learned, ablations, variant, agility, formations, crosslinks, n_seeds)

@@ -95,3 +95,10 @@ def variant_from_args(args, cfg):
         if given is not None:
             opts["n_satellites"] = len(given)
     return Constellation(**opts)
+
+
+def add_set_argument(parser: argparse.ArgumentParser, what: str = "the reproduce config") -> None:
+    """``--set KEY=VALUE`` (repeatable): a dotted override of ``what`` (docs/sweeps.md)."""
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"override a key of {what} (dotted, YAML value; repeatable), e.g. "
+                             "--set geometry.lookahead_radius=60 --set battery.sample_cost=8")

@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     from envs.scene import load_scene
     from envs.tables import compute_tables
 
-    cfg = load_reproduce(args.config)
+    cfg = load_reproduce(args.config, args.overrides)
     scene = load_scene(args.scene)
     out = Path(args.out)
     if out.suffix.lower() != ".png":

@@ -59,27 +59,57 @@ def variant_table_markdown(summary: dict[str, dict[str, dict]], methods: list[st
     return "\n".join(lines) + "\n"
 
 
+def _seed_sd(r: dict) -> str:
+    return "–" if r.get("seed_std") is None else f"{r['seed_std']:.2f}"
+
+
 def table3_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> str:
-    """Table 3: mean percent of the DP optimum on test days (± std over days), ours vs paper."""
+    """Table 3: mean percent of the DP optimum on test days, ours vs paper.
+
+    Per scenario: the mean over seeds of the mean over test days ± the sd over days, the sd over
+    seeds (``–`` for methods trained once: no training, or a training that does not depend on its
+    seed), the paper's value and the difference; the ``seeds`` column counts the training runs."""
     scens = list(summary)
-    head = "| Method | " + " | ".join(f"{s}: ours (mean ± sd) | {s}: paper | {s}: Δ" for s in scens) + " |"
-    sep = "|---|" + "---:|" * (3 * len(scens))
+    head = ("| Method | seeds | " + " | ".join(f"{s}: ours (mean ± sd days) | {s}: sd seeds | {s}: paper | {s}: Δ"
+                                               for s in scens) + " |")
+    sep = "|---|---:|" + "---:|" * (4 * len(scens))
     lines = [head, sep]
     for m in methods:
         cells = []
+        n_seeds = max((summary[s][m].get("seeds", 1) for s in scens if m in summary[s]), default=1)
         for s in scens:
             r = summary[s].get(m)
             paper = TABLE3.get(m, {}).get(s)
             if r is None:
-                cells += ["–", "–" if paper is None else f"{paper:.2f}", ""]
+                cells += ["–", "–", "–" if paper is None else f"{paper:.2f}", ""]
                 continue
             cells += [
                 f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}",
+                _seed_sd(r),
                 "–" if paper is None else f"{paper:.2f}",
                 _fmt_delta(r["pct_mean"], paper),
             ]
+        lines.append(f"| {display(m)} | {n_seeds} | " + " | ".join(cells) + " |")
+    lines += ["", "Mean over seeds of the mean over test days ± the sample standard deviation over test days; sd seeds: "
+              "sample standard deviation over seeds of the per-seed means (– : one training run, the method does not "
+              "depend on a seed). (tuned): thresholds fitted on training days to maximise reward. † beyond the paper "
+              "(its future work)."]
+    return "\n".join(lines) + "\n"
+
+
+def seeds_markdown(summary: dict[str, dict[str, dict]], methods: list[str]) -> str:
+    """Per-seed mean percent of the DP optimum on test days of every method trained with several seeds."""
+    scens = list(summary)
+    rows = [m for m in methods if any(summary[s].get(m, {}).get("seeds", 1) > 1 for s in scens)]
+    if not rows:
+        return "Every method was trained once.\n"
+    lines = ["| Method | " + " | ".join(f"{s}: per seed" for s in scens) + " |", "|---|" + "---|" * len(scens)]
+    for m in rows:
+        cells = []
+        for s in scens:
+            r = summary[s].get(m)
+            cells.append("–" if r is None else ", ".join(f"{k}: {v:.2f}" for k, v in zip(r["seed_list"], r["per_seed"])))
         lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
-    lines += ["", "Mean ± sample standard deviation over test days. (tuned): thresholds fitted on training days to maximise reward. † beyond the paper (its future work)."]
     return "\n".join(lines) + "\n"
 
 

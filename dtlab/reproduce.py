@@ -22,6 +22,7 @@ from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.report import (
     bar_chart,
     comparison_markdown,
+    seeds_markdown,
     table2_markdown,
     table3_markdown,
     variant_table_markdown,
@@ -47,11 +48,11 @@ def check_methods(cfg: ReproduceConfig) -> None:
 
 
 def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: Path, quick: bool, progress: bool,
-                   train_days=None):
+                   train_days=None, seed: int | None = None, model_dir: Path | None = None):
     from algos.trainer import fit
 
     mcfg = dict(cfg.learned[name])
-    model_dir = run_dir / "models" / f"{bench.spec.scenario}-{name}"
+    model_dir = model_dir or run_dir / "models" / f"{bench.spec.scenario}-{name}"
     out = fit(
         name,
         mcfg,
@@ -59,7 +60,7 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
         bench.split("val"),
         model_dir,
         cfg.battery,
-        seed=cfg.seed,
+        seed=cfg.seed if seed is None else seed,
         progress=progress,
         quick=quick,
         variant=cfg.variant,
@@ -69,6 +70,76 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
         from dtlab.plots import plot_curves
 
         plot_curves(model_dir)
+    return out
+
+
+def is_fixed(method: str) -> bool:
+    """Whether ``method`` needs no training (the DP oracle and the heuristics, default or tuned)."""
+    return method == "dp" or method in HEURISTIC_NAMES or method.endswith("_tuned")
+
+
+def method_seeds(cfg: ReproduceConfig, method: str, n_seeds: int) -> list[int]:
+    """The training seeds of ``method``: ``cfg.seed, cfg.seed + 1, ...`` (``n_seeds`` of them) for a
+    learner whose training depends on its seed, else ``[cfg.seed]`` (one run says it all)."""
+    from algos.registry import learner_uses_seed
+
+    if is_fixed(method) or not learner_uses_seed(method, cfg.learned[method]):
+        return [cfg.seed]
+    return [cfg.seed + k for k in range(n_seeds)]
+
+
+def part_key(scen: str, method: str, seed: int | None) -> str:
+    """Key of one (scenario, method[, seed]) result under ``<run>/parts`` (and its model folder name)."""
+    return f"{scen}-{method}" if seed is None else f"{scen}-{method}-seed{seed}"
+
+
+def learned_job(cfg: ReproduceConfig, scen: str, method: str, seed: int, seeded: bool, run_dir: str, quick: bool,
+                test_scenes: list | None = None, train_scenes: list | None = None) -> dict:
+    """Train ``method`` with ``seed`` on the training days of ``scen``, evaluate it on the test days:
+    ``{"rows", "summary", "seconds", "stopped_by"}``. Runs in a worker process (:mod:`dtlab.parallel`),
+    so it reads the benchmark (and scene files) itself."""
+    t0 = time.perf_counter()
+    bench = Benchmark(cfg.benchmark(scen, quick), progress=False)
+    tests = scene_days(test_scenes, cfg.geometry)[scen] if test_scenes else bench.split("test")
+    trains = scene_days(train_scenes, cfg.geometry).get(scen) if train_scenes else None
+    model_dir = Path(run_dir) / "models" / part_key(scen, method, seed if seeded else None)
+    planner, _ = _train_learned(method, cfg, bench, Path(run_dir), quick, False, trains, seed, model_dir)
+    results = evaluate_planner(planner, tests, cfg.battery, cfg.variant)
+    try:
+        trained = json.loads((model_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        trained = {}
+    rows = []
+    for r in results:
+        r.method = method
+        rows.append({"scenario": scen, "seed": seed, **r.as_row()})
+    return {"rows": rows, "summary": summarise(results), "seconds": round(time.perf_counter() - t0, 3),
+            "stopped_by": trained.get("stopped_by", ""), "frames": trained.get("frames")}
+
+
+def combine_seeds(parts: list[dict], seeds: list[int]) -> dict:
+    """One method's summary over its seeds: ``pct_mean`` = mean over seeds of the mean over days,
+    ``pct_std`` = the sd over days averaged over seeds, ``seed_std`` = sd over seeds of the per-seed
+    means (``None`` for one seed), ``per_seed`` = those means."""
+    import numpy as np
+
+    summ = [p["summary"] for p in parts]
+    means = [s["pct_mean"] for s in summ]
+    out = dict(summ[0]) if len(summ) == 1 else {
+        "days": summ[0]["days"],
+        "pct_mean": float(np.mean(means)),
+        "pct_std": float(np.mean([s["pct_std"] for s in summ])),
+        "pct_min": float(min(s["pct_min"] for s in summ)),
+        "pct_max": float(max(s["pct_max"] for s in summ)),
+        "mix_mean": np.mean([s["mix_mean"] for s in summ], axis=0).tolist(),
+        "mix_pooled": np.mean([s["mix_pooled"] for s in summ], axis=0).tolist(),
+        "cells_moved_mean": float(np.mean([s["cells_moved_mean"] for s in summ])),
+    }
+    out["seeds"] = len(summ)
+    out["seed_list"] = list(seeds)
+    out["per_seed"] = [float(m) for m in means]
+    out["seed_std"] = float(np.std(means, ddof=1)) if len(means) > 1 else None
+    out["stopped_by"] = sorted({p.get("stopped_by", "") for p in parts} - {""})
     return out
 
 
@@ -102,24 +173,31 @@ def scene_days(paths, geometry) -> dict[str, list]:
 
 
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,
-              resume: bool = False, scenes: list | None = None, train_scenes: list | None = None) -> Path:
+              resume: bool = False, scenes: list | None = None, train_scenes: list | None = None,
+              seeds: int | None = None, workers: int | None = None) -> Path:
     """Run the reproduction described by ``cfg``; returns the run folder.
 
-    Every finished (scenario, method) result and ablation is kept under ``<run>/parts``, and the
-    tables, ``summary.json`` and ``report.md`` are written only once everything has run, followed
-    by ``status.json`` = ``complete``. ``resume=True`` finishes an interrupted run in ``out``.
+    Every finished (scenario, method, seed) result and ablation is kept under ``<run>/parts``, and
+    the tables, ``summary.json`` and ``report.md`` are written only once everything has run,
+    followed by ``status.json`` = ``complete``. ``resume=True`` finishes an interrupted run in ``out``.
     ``scenes`` (scene files, e.g. imported ones) replace the benchmark's test days, for the
     scenarios they hold; learned methods train on the benchmark's training days, or on
-    ``train_scenes``, and are selected on its validation days.
+    ``train_scenes``, and are selected on its validation days. ``seeds``: training runs per learned
+    method (default: the config's ``seeds``), ``workers``: training runs at once (default: the
+    cores; :mod:`dtlab.parallel`).
     """
+    started = time.time()
     check_methods(cfg)
-    tests = trains = None
+    if seeds is not None:
+        if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
+            raise ConfigError(f"--seeds must be an integer >= 1, got {seeds!r}")
+        cfg.seeds = int(seeds)
+    tests = None
     extra = {}
     if scenes:
         if cfg.formations or cfg.variant is not None:
             raise ConfigError("--scenes runs the base problem's methods (configs/reproduce.yaml)")
         tests = scene_days(scenes, cfg.geometry)
-        trains = scene_days(train_scenes, cfg.geometry) if train_scenes else None
         cfg.scenarios = [s for s in cfg.scenarios if s in tests]
         cfg.ablations = {}
         extra = {"scenes": [str(Path(p).resolve()) for p in scenes],
@@ -132,43 +210,74 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
             from dtlab.formations import run_formations
 
             return run_formations(cfg, run_dir, quick, progress, echo)
-        return _reproduce(cfg, run_dir, quick, progress, echo, tests, trains)
+        return _reproduce(cfg, run_dir, quick, progress, echo, tests, scenes, train_scenes, workers, started)
 
 
-def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo, tests=None, trains=None) -> Path:
+def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo, tests=None, scenes=None,
+               train_scenes=None, workers: int | None = None, started: float | None = None) -> Path:
+    from dtlab.parallel import run_jobs
+    from dtlab.provenance import provenance, provenance_line
+
     parts = Parts(run_dir)
     methods = list(cfg.methods)
     if cfg.tuned:
         methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]
-    rows, summary, timings = [], {}, {}
-    tasks = [(s, m) for s in cfg.scenarios for m in methods]
-    bar = tqdm(total=len(tasks), desc="reproduce", disable=not progress)
-    for scen in cfg.scenarios:
+    seeds = {m: method_seeds(cfg, m, cfg.seeds) for m in methods}
+    seeded = {m: (not is_fixed(m)) and _uses_seed(cfg, m) for m in methods}
+    keys = {(s, m, k): part_key(s, m, k if seeded[m] else None) for s in cfg.scenarios for m in methods for k in seeds[m]}
+    results: dict = {key: parts.get(key) for key in keys.values()}
+    bar = tqdm(total=len(keys), initial=sum(v is not None for v in results.values()), desc="reproduce",
+               disable=not progress, dynamic_ncols=True)
+    for scen in cfg.scenarios:  # the methods without training, here and now (seconds)
         bench = None
+        for m in methods:
+            key = keys[(scen, m, seeds[m][0])]
+            if not is_fixed(m) or results[key] is not None:
+                continue
+            bar.set_postfix_str(f"{scen}:{m}")
+            bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
+            t0 = time.perf_counter()
+            planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
+            res = evaluate_planner(planner, bench.split("test") if tests is None else tests[scen], cfg.battery, cfg.variant)
+            for r in res:
+                r.method = m
+            results[key] = parts.put(key, {"rows": [{"scenario": scen, **r.as_row()} for r in res],
+                                           "summary": summarise(res), "seconds": round(time.perf_counter() - t0, 3)})
+            bar.update(1)
+    # the training runs (every learned method x scenario x seed), in parallel when cores allow;
+    # the slowest first so that the workers finish together
+    todo = [(s, m, k) for (s, m, k), key in keys.items() if results[key] is None]
+    todo.sort(key=lambda t: -_COST.get(t[1], 1))
+    for scen in {s for s, _, _ in todo}:
+        Benchmark(cfg.benchmark(scen, quick), progress=progress)  # generate missing days once, before the workers
+    jobs = [(cfg, s, m, k, seeded[m], str(run_dir), quick, scenes, train_scenes) for s, m, k in todo]
+    failed = []
+    for i, outcome in run_jobs(learned_job, jobs, "local", workers):
+        s, m, k = todo[i]
+        bar.set_postfix_str(f"{s}:{m}:seed {k}")
+        if outcome.ok:
+            results[keys[(s, m, k)]] = parts.put(keys[(s, m, k)], outcome.value)
+        else:
+            failed.append((keys[(s, m, k)], outcome))
+        bar.update(1)
+    bar.close()
+    if failed:
+        log = run_dir / "errors.log"
+        atomic_write_text(log, "".join(f"== {key}\n{o.traceback or o.error}\n" for key, o in failed))
+        raise ReproduceError(f"{len(failed)} training run(s) failed, first {failed[0][0]}: {failed[0][1].error} "
+                             f"(tracebacks in {log}; --resume --out {run_dir} reruns only those)")
+    rows, summary, timings = [], {}, {}
+    for scen in cfg.scenarios:
         summary[scen] = {}
         for m in methods:
-            bar.set_postfix_str(f"{scen}:{m}")
-            done = parts.get(f"{scen}-{m}")
-            if done is None:
-                bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
-                t0 = time.perf_counter()
-                if m == "dp" or m in HEURISTIC_NAMES or m.endswith("_tuned"):
-                    planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
-                else:
-                    own = None if trains is None else trains.get(scen)
-                    planner, _model_path = _train_learned(m, cfg, bench, run_dir, quick, progress, own)
-                test_days = bench.split("test") if tests is None else tests[scen]
-                results = evaluate_planner(planner, test_days, cfg.battery, cfg.variant)
-                for r in results:
-                    r.method = m
-                done = parts.put(f"{scen}-{m}", {"rows": [{"scenario": scen, **r.as_row()} for r in results],
-                                                 "summary": summarise(results),
-                                                 "seconds": round(time.perf_counter() - t0, 3)})
-            rows += done["rows"]
-            summary[scen][m] = done["summary"]
-            timings[f"{scen}:{m}"] = done["seconds"]
-            bar.update(1)
-    bar.close()
+            got = [results[keys[(scen, m, k)]] for k in seeds[m]]
+            for g in got:
+                rows += g["rows"]
+            summary[scen][m] = combine_seeds(got, seeds[m])
+            timings[f"{scen}:{m}"] = round(sum(g["seconds"] for g in got), 3)
+            if "seconds" in summary[scen][m]["stopped_by"]:
+                echo(f"note: {scen}:{m} stopped on its time cap (trainer.max_seconds), not its budget: "
+                     "its numbers depend on the machine's speed")
     if cfg.variant is not None:
         return _variant_report(cfg, run_dir, rows, summary, timings, methods, quick, progress, echo)
     figs = run_ablations(cfg, run_dir, quick, progress)
@@ -178,11 +287,15 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     atomic_write_text(run_dir / "table3.md", "# Table 3: percent of the DP optimum (test days)\n\n" + t3)
     atomic_write_text(run_dir / "table2.md", "# Table 2: percent of steps off / on each class (test days, pooled)\n\n" + t2)
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png", "Percent of DP optimum" + (" (quick)" if quick else ""))
-    atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": timings}, indent=2))
+    atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": timings, "seeds": cfg.seeds},
+                                                           indent=2))
+    prov = provenance(started or time.time())
+    atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
     atomic_write_text(
         run_dir / "report.md",
-        f"# dtlab reproduce{' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n"
+        f"# dtlab reproduce{' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n{provenance_line(prov)}\n\n"
         f"## Table 3: percent of the DP optimum on test days\n\n{t3}\n"
+        f"## Per seed\n\n{seeds_markdown(summary, methods)}\n"
         f"## Where and why we differ from the paper\n\n{comparison_markdown(summary, methods)}\n"
         f"## Table 2: percent of steps off / on each class (test days, pooled): ours (paper, difference)\n\n{t2}\n"
         "![percent of optimum](percent_of_optimum.png)\n",
@@ -195,6 +308,21 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
         echo(f"figure: {f}")
     echo(f"run folder: {run_dir}")
     return run_dir
+
+
+class ReproduceError(ValueError):
+    """A reproduction that could not finish (one line; the details are in the run folder)."""
+
+
+#: rough relative training cost, to start the slowest runs first
+_COST = {"dqn_image": 9, "ppo_image": 8, "ppo_features": 7, "dqn_features": 7, "bc_image": 6, "mpc": 5, "bc": 4,
+         "qlearning_egreedy": 3, "qlearning": 2}
+
+
+def _uses_seed(cfg: ReproduceConfig, method: str) -> bool:
+    from algos.registry import learner_uses_seed
+
+    return learner_uses_seed(method, cfg.learned[method])
 
 
 def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],

@@ -36,9 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--val-scenes", nargs="+", default=None, metavar="FILE", help="validation scene files (with --train-scenes; none: keep the last model)")
     parser.add_argument("--reproduce-config", default=str(DEFAULT_REPRODUCE), help="reproduce config giving battery, geometry and benchmark days")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from dtlab.options import add_variant_arguments
+    from dtlab.options import add_set_argument, add_variant_arguments
 
     add_variant_arguments(parser)
+    add_set_argument(parser, "the method config (params.*, trainer.*) or of --reproduce-config (any other key)")
 
 
 def _scene_days(paths: list[str], geometry) -> list:
@@ -58,8 +59,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``dtlab train``; returns the exit status (errors raise ``ValueError`` with one line)."""
     from algos.evaluate import evaluate_days, mean_percent
     from algos.registry import learner_names
-    from algos.schema import ConfigError
-    from algos.trainer import fit, split_config
+    from algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides, split_overrides
+    from algos.trainer import apply_quick, fit, split_config
     from dtlab.options import variant_from_args
     from dtlab.config import load_reproduce, load_yaml, resolve_config
     from envs.benchmark import Benchmark
@@ -71,6 +72,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.config}: missing 'method' (one of {learner_names()})")
     if method not in learner_names():
         raise ConfigError(f"{args.config}: unknown method {method!r}; trainable methods: {learner_names()}")
+    own, others = split_overrides(args.overrides, METHOD_CONFIG_KEYS)
+    if own:  # --set params.* / trainer.*: on top of the quick overrides, so they hold with --quick too
+        if args.quick:
+            mcfg = apply_quick(method, mcfg)
+        mcfg = apply_overrides(mcfg, own, str(args.config))
     try:
         split_config(method, mcfg)
     except ConfigError as exc:
@@ -81,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         mcfg = {**mcfg, "trainer": {**(mcfg.get("trainer") or {}), "max_seconds": float(args.budget_seconds)}}
         if mcfg.get("quick") and (mcfg["quick"].get("trainer") or {}).get("max_seconds") is not None:
             mcfg["quick"] = {**mcfg["quick"], "trainer": {**mcfg["quick"]["trainer"], "max_seconds": float(args.budget_seconds)}}
-    rcfg = load_reproduce(args.reproduce_config)
+    rcfg = load_reproduce(args.reproduce_config, others)
     variant = variant_from_args(args, rcfg)
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")

@@ -20,7 +20,7 @@ params:
   eval_seed: 0
 trainer:
   max_iterations: 4000     # minibatches (a count, not seconds, so a run is reproducible)
-  max_seconds: 120         # safety cap only
+  max_seconds: 900         # safety cap only
   eval_every: 1000         # minibatches between validation evaluations (the net at tie states is
                            # noisy from one checkpoint to the next: validation picks among them)
   log_every: 100

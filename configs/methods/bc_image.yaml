@@ -22,7 +22,7 @@ params:
   threads: 1
 trainer:
   max_iterations: 4000     # minibatches (a count: reproducible)
-  max_seconds: 300         # safety cap only
+  max_seconds: 900         # safety cap only
   eval_every: 1000
   log_every: 100
   select: best_val

@@ -30,11 +30,11 @@ params:
   threads: 1
 trainer:
   max_frames: 400000           # about 70-100 s on this 2-core CPU (shared)
-  max_seconds: 170             # safety cap (the frame budget is what makes runs reproducible)
+  max_seconds: 900              # safety cap only: the frame budget ends the run, so it is reproducible
   eval_every: null
   eval_every_frames: 50000
   log_every: 1
   select: best_val
 quick:
   params: {learning_starts: 2048, updates_per_batch: 16, n_steps: 4}
-  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 6}
+  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 60}

@@ -35,11 +35,11 @@ params:
   threads: 1
 trainer:
   max_frames: 300000           # 142-180 s per scenario on this shared 2-core CPU; val 82.3 % cloud / 62.4 % storm (full)
-  max_seconds: 200
+  max_seconds: 900              # safety cap only: the frame budget ends the run, so it is reproducible
   eval_every: null
   eval_every_frames: 50000
   log_every: 1
   select: best_val
 quick:
   params: {learning_starts: 1024, updates_per_batch: 4, n_steps: 4}
-  trainer: {max_frames: 2048, eval_every_frames: 2048, max_seconds: 5}
+  trainer: {max_frames: 2048, eval_every_frames: 2048, max_seconds: 60}

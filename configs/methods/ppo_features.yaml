@@ -27,10 +27,10 @@ params:
   threads: 1
 trainer:
   max_frames: 1500000          # about 2 min on this 2-core CPU (shared)
-  max_seconds: 170
+  max_seconds: 900              # safety cap only: the frame budget ends the run, so it is reproducible
   eval_every: null
   eval_every_frames: 375000
   log_every: 5
   select: best_val
 quick:
-  trainer: {max_frames: 32768, eval_every_frames: 32768, max_seconds: 5}
+  trainer: {max_frames: 32768, eval_every_frames: 32768, max_seconds: 60}

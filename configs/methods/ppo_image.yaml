@@ -25,11 +25,11 @@ params:
   threads: 1
 trainer:
   max_frames: 100000           # about 2 min on this 2-core CPU (shared); stays at always-sample (docs/deep.md)
-  max_seconds: 170
+  max_seconds: 900              # safety cap only: the frame budget ends the run, so it is reproducible
   eval_every: null
   eval_every_frames: 50000
   log_every: 5
   select: best_val
 quick:
   params: {epochs: 1}
-  trainer: {max_frames: 2048, eval_every_frames: 2048, max_seconds: 5}
+  trainer: {max_frames: 2048, eval_every_frames: 2048, max_seconds: 60}

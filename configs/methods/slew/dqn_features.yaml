@@ -35,4 +35,4 @@ trainer:
   select: best_val
 quick:
   params: {learning_starts: 2048, updates_per_batch: 16, n_steps: 4}
-  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 20}
+  trainer: {max_frames: 8192, eval_every_frames: 8192, max_seconds: 60}

@@ -32,4 +32,4 @@ trainer:
   log_every: 5
   select: best_val
 quick:
-  trainer: {max_frames: 32768, eval_every_frames: 32768, max_seconds: 20}
+  trainer: {max_frames: 32768, eval_every_frames: 32768, max_seconds: 60}

@@ -1,0 +1,74 @@
+"""Where a result came from: the commit, the command, the machine, the versions, the wall time.
+
+:func:`provenance` is written as ``provenance.json`` into every reproduction (and sweep) folder
+and summarised at the head of its ``report.md``; :mod:`dtlab.readme` puts the same line under the
+README's results table. docs/files.md lists the fields.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+_PACKAGES = ("torch", "torchrl", "tensordict", "numpy", "numba")
+
+
+def _git(*args: str) -> str | None:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip()
+
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux, else :func:`platform.processor`)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def provenance(started: float, command: list[str] | None = None) -> dict:
+    """The record of a run that began at ``started`` (``time.time()``) and ends now."""
+    commit = _git("rev-parse", "HEAD")
+    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    versions = {}
+    for p in _PACKAGES:
+        try:
+            versions[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            versions[p] = None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:
+        cores = os.cpu_count()
+    return {
+        "commit": commit,
+        "dirty": bool(dirty) if dirty is not None else None,
+        "command": "dtlab " + " ".join(command if command is not None else sys.argv[1:]),
+        "machine": {"cpu": cpu_model(), "cores": cores, "system": platform.platform()},
+        "python": platform.python_version(),
+        "versions": versions,
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(started)),
+        "wall_seconds": round(time.time() - started, 1),
+    }
+
+
+def provenance_line(p: dict) -> str:
+    """One Markdown line: commit, command, machine, versions, wall time."""
+    commit = (p.get("commit") or "unknown")[:12] + (" (uncommitted changes)" if p.get("dirty") else "")
+    m = p.get("machine", {})
+    v = p.get("versions", {})
+    minutes = float(p.get("wall_seconds", 0)) / 60
+    return (f"Commit `{commit}`, command `{p.get('command')}`, {m.get('cpu')} ({m.get('cores')} cores), "
+            f"torch {v.get('torch')}, numba {v.get('numba')}, wall time {minutes:.1f} min.")
