@@ -205,6 +205,14 @@ def method_list(text: str) -> list[str]:
     return names
 
 
+def cmd_sweep(args) -> int:
+    from dtlab.sweep import sweep
+
+    _, failed = sweep(args.file, args.out, backend=args.backend, workers=args.workers, address=args.address,
+                      resume=args.resume, progress=not args.no_progress)
+    return 1 if failed else 0
+
+
 def cmd_report(args) -> int:
     from dtlab.readme import readme_differs, update_readme
 
@@ -375,6 +383,23 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_arguments(rd)
     add_set_argument(rd)
     rd.set_defaults(func=render.run)
+
+    sw = sub.add_parser("sweep", help="run a sweep file: a grid of train + evaluate cells over config keys",
+                        description="Train and evaluate every cell of a sweep file (a grid over dotted config keys: "
+                                    "params.alpha, geometry.lookahead_radius, seed ...) on a process pool or on Ray; "
+                                    "results.csv (one row per cell and test day), summary.md and one plot per swept key "
+                                    "in one folder. See docs/sweeps.md.")
+    sw.add_argument("file", help="sweep file, or a shipped sweep name (smoke, lookahead, primary, battery, field_scale, "
+                                 "seeds, stepsize, ...)")
+    sw.add_argument("--backend", choices=["local", "ray", "serial"], default="local",
+                    help="local: a pool of processes (default); ray: Ray tasks (pip install 'dtlab[ray]'); serial: "
+                         "one cell after another in this process")
+    sw.add_argument("--address", default=None, help="with --backend ray: a running Ray cluster (e.g. auto, ray://host:10001)")
+    sw.add_argument("--workers", type=positive_int, default=None, help="cells at once (default: the cores, at most 8)")
+    sw.add_argument("--out", default=None, help="run folder (default runs/sweep-<name>-<time>); must be new unless --resume")
+    sw.add_argument("--resume", action="store_true", help="finish the sweep in --out: finished cells are kept, failed ones rerun")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.set_defaults(func=cmd_sweep)
 
     rep = sub.add_parser("report", help="put a reproduction's Table 3 into the README (or check that it is there)",
                          description="Replace the README's generated results block with RUN's Table 3 and provenance "

@@ -5,7 +5,10 @@ description: >-
   lambda 0.95), 4 epochs of 1024-frame minibatches per 4096-frame Collector batch over 64 rows of
   the training days (2000-step windows, random start SOC). The actor is a ProbabilisticActor with
   a MaskedCategorical (the env's action mask); greedy (argmax) at evaluation. Actor and critic:
-  MLP 13-32-32.
+  MLP 13-32-32. Rewards are shaped with the value of charge g(SOC) of the training days' DP
+  (r + gamma g(SOC') - g(SOC), potential-based, so the optimal policy is unchanged): without it some
+  seeds settle on "sample whenever allowed" on storm (validation 54 / 67 / 69 % for seeds 0-2); with
+  it seed 1 reaches 93 %, seed 0 still 63 % (docs/deep.md).
 params:
   hidden: [32, 32]
   features: rich               # 13 BC features + 5 look-ahead distances/shares (envs/features.py)
@@ -25,6 +28,7 @@ params:
   normalize_advantage: true
   max_grad_norm: 10.0
   threads: 1
+  shaping: value_of_charge
 trainer:
   max_frames: 1500000          # about 2 min on this 2-core CPU (shared)
   max_seconds: 900              # safety cap only: the frame budget ends the run, so it is reproducible

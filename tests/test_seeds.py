@@ -1,0 +1,169 @@
+"""Determinism and seeds: bit-identical trainings, ``dtlab reproduce --seeds``, the README's table."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dtlab.cli import main
+
+REPO = Path(__file__).resolve().parent.parent
+LEARNED = ("qlearning", "qlearning_egreedy", "bc", "bc_image", "mpc", "dqn_features", "dqn_image", "ppo_features",
+           "ppo_image")
+
+
+def _model_arrays(path: Path) -> dict:
+    """Every array of a model file (npz or torch), as numpy."""
+    if path.suffix == ".npz":
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    out = {}
+
+    def walk(x, key=""):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                walk(v, f"{key}.{k}")
+        elif isinstance(x, torch.Tensor):
+            out[key] = x.numpy()
+        elif isinstance(x, np.ndarray):
+            out[key] = x
+        elif isinstance(x, (list, tuple)):
+            for i, v in enumerate(x):
+                walk(v, f"{key}.{i}")
+        elif isinstance(x, (int, float, str, bool)):
+            out[key] = np.asarray(x)
+
+    walk(torch.load(path, weights_only=True, map_location="cpu"))
+    return out
+
+
+@pytest.fixture(scope="module")
+def quick_days():
+    from dtlab.config import load_reproduce
+    from envs.benchmark import Benchmark
+
+    cfg = load_reproduce()
+    b = Benchmark(cfg.benchmark("storm", quick=True), progress=False)
+    return cfg, b.split("train")[:1], b.split("val")
+
+
+@pytest.mark.parametrize("method", LEARNED)
+def test_two_trainings_give_bit_identical_models(method, quick_days, tmp_path):
+    """The same config and seed train the same model, bit for bit, whatever ran before in the process:
+    the global generators are scrambled between the two runs (algos.seeding seeds them all)."""
+    from algos.trainer import fit
+    from dtlab.config import load_yaml, resolve_config
+
+    cfg, train, val = quick_days
+    mcfg = load_yaml(resolve_config(method, "method"))
+    models = []
+    for k in range(2):
+        torch.manual_seed(1234 + k)
+        np.random.seed(99 + k)
+        torch.rand(5 + k)
+        _, path = fit(method, mcfg, train, val, tmp_path / f"run{k}", cfg.battery, seed=3, quick=True)
+        models.append(_model_arrays(path))
+    assert models[0].keys() == models[1].keys() and models[0]
+    for key in models[0]:
+        assert np.array_equal(models[0][key], models[1][key]), (method, key)
+
+
+def test_deterministic_run_restores_the_process_state():
+    from algos.seeding import deterministic_run
+
+    torch.set_num_threads(2)
+    before = torch.get_rng_state().clone()
+    with deterministic_run(7):
+        assert torch.get_num_threads() == 1 and torch.are_deterministic_algorithms_enabled()
+        a = torch.rand(3)
+    with deterministic_run(7):
+        assert torch.equal(a, torch.rand(3))
+    assert torch.get_num_threads() == 2 and not torch.are_deterministic_algorithms_enabled()
+    assert torch.equal(before, torch.get_rng_state())
+    with pytest.raises(ValueError, match="seed"):
+        with deterministic_run(-1):
+            pass
+
+
+def test_reproduce_trains_every_seed_and_reports_the_spread(tmp_path):
+    """--seeds 2: BC (seeded) twice, Q-learning (deterministic) once; per-seed rows in results.csv;
+    Table 3's mean is the mean over seeds of the per-seed mean over days and its sd over seeds is
+    the sd of those means; the per-seed runs equal a single training with that seed."""
+    out = tmp_path / "run"
+    rc = main(["reproduce", "--quick", "--out", str(out), "--no-progress", "--no-ablations", "--no-tuned",
+               "--methods", "qlearning,bc,dp", "--seeds", "2", "--workers", "2"])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    summary = json.loads((out / "summary.json").read_text())["summary"]
+    for scen in ("cloud", "storm"):
+        bc = [r for r in rows if r["scenario"] == scen and r["method"] == "bc"]
+        assert sorted({r["seed"] for r in bc}) == ["0", "1"] and len(bc) == 6
+        per_seed = [np.mean([float(r["percent_of_optimum"]) for r in bc if r["seed"] == s]) for s in ("0", "1")]
+        s = summary[scen]["bc"]
+        assert s["seeds"] == 2 and s["per_seed"] == pytest.approx(per_seed, abs=1e-3)
+        assert s["pct_mean"] == pytest.approx(np.mean(per_seed), abs=1e-3)
+        assert s["seed_std"] == pytest.approx(np.std(per_seed, ddof=1), abs=1e-3)
+        assert summary[scen]["qlearning"]["seeds"] == 1 and summary[scen]["qlearning"]["seed_std"] is None
+        assert summary[scen]["dp"]["seeds"] == 1
+    assert (out / "models" / "cloud-bc-seed1" / "model.pt").exists() and (out / "models" / "cloud-qlearning").is_dir()
+    t3 = (out / "table3.md").read_text()
+    assert "| Behavioural Cloning | 2 |" in t3 and "| Q-Learning (sweep) | 1 |" in t3
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["command"].startswith("dtlab reproduce") and prov["machine"]["cores"] >= 1 and prov["versions"]["torch"]
+    # the seed-1 run of the reproduction is the model a lone training with seed 1 gives
+    from algos.trainer import fit
+    from dtlab.config import load_reproduce
+    from envs.benchmark import Benchmark
+
+    cfg = load_reproduce()
+    b = Benchmark(cfg.benchmark("storm", quick=True), progress=False)
+    _, path = fit("bc", cfg.learned["bc"], b.split("train"), b.split("val"), tmp_path / "lone", cfg.battery, seed=1,
+                  quick=True)
+    a, c = _model_arrays(path), _model_arrays(out / "models" / "storm-bc-seed1" / "model.pt")
+    assert all(np.array_equal(a[k], c[k]) for k in a)
+
+
+def test_seeds_and_workers_are_validated(capsys):
+    assert main(["reproduce", "--quick", "--methods", "dp", "--seeds", "0"]) == 2
+    assert "--seeds must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_readme_table_is_the_committed_reproduction():
+    """The README's results block is what `dtlab report docs/results/paper --readme README.md` writes."""
+    from dtlab.readme import readme_differs
+
+    assert not readme_differs(REPO / "README.md", REPO / "docs" / "results" / "paper"), \
+        "README.md's results table differs from docs/results/paper: run dtlab report docs/results/paper --readme README.md"
+    assert main(["report", str(REPO / "docs" / "results" / "paper"), "--readme", str(REPO / "README.md"), "--check"]) == 0
+
+
+def test_report_refuses_an_unfinished_run(tmp_path, capsys):
+    (tmp_path / "status.json").write_text(json.dumps({"state": "running", "kind": "reproduce"}))
+    (tmp_path / "table3.md").write_text("x")
+    (tmp_path / "provenance.json").write_text("{}")
+    readme = tmp_path / "R.md"
+    from dtlab.readme import BEGIN, END
+
+    readme.write_text(f"a\n{BEGIN}\nold\n{END}\n")
+    assert main(["report", str(tmp_path), "--readme", str(readme)]) == 2
+    assert "did not finish" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "nope"), "--readme", str(readme)]) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", LEARNED)
+def test_full_budget_trainings_are_bit_identical(method, quick_days, tmp_path):
+    """As above with each method's full budget (its config without the quick overrides): minutes per method."""
+    from algos.trainer import fit
+    from dtlab.config import load_yaml, resolve_config
+
+    cfg, train, val = quick_days
+    mcfg = load_yaml(resolve_config(method, "method"))
+    models = [_model_arrays(fit(method, mcfg, train, val, tmp_path / f"run{k}", cfg.battery, seed=3)[1]) for k in range(2)]
+    assert models[0].keys() == models[1].keys() and models[0]
+    assert all(np.array_equal(models[0][k], models[1][k]) for k in models[0]), method
