@@ -338,6 +338,10 @@ COMMON_PARAMS: dict[str, Field] = {
     "reward_scale": Field(float, 0.01, min=0.0, doc="rewards are multiplied by this before the loss"),
     "max_grad_norm": Field(float, 10.0, min=0.0, doc="gradient norm clip"),
     "threads": Field(int, 1, nullable=True, min=1, doc="torch CPU threads while training (null: leave torch's setting)"),
+    "shaping": Field(str, "none", choices=("none", "value_of_charge"),
+                     doc="potential-based reward shaping with the value of charge g(SOC) of the training days' DP "
+                         "(r + gamma g(SOC') - g(SOC); the optimal policy is unchanged): a sample's cost in charge is "
+                         "seen at once instead of hundreds of steps later"),
 }
 
 
@@ -430,7 +434,35 @@ class DeepLearner(CollectorSource, Learner):
         self.n_out = self.arch["n_out"]
         self.pos = 0  # collector batches consumed
         self.frames_seen = 0
+        self.g = self._potential()
         self._build()
+
+    # -- reward shaping (params.shaping), shared by DQN and PPO --
+    def _potential(self) -> torch.Tensor | None:
+        """``(n_soc,) float32`` value of charge g(SOC) of the training days (``shaping: value_of_charge``)."""
+        if self.p["shaping"] == "none":
+            return None
+        if self.variant is not None:
+            from algos.schema import ConfigError
+
+            raise ConfigError(f"{self.name}.params.shaping: value_of_charge is for the base problem")
+        from algos.mpc import value_of_charge
+
+        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery), dtype=torch.float32)
+
+    def _soc_index(self, td) -> torch.Tensor:
+        """Integer SOC of every row of ``td`` (from ``soc`` or the first feature, both SOC / capacity)."""
+        x = td["soc"][..., 0] if "soc" in td.keys() else td["features"][..., 0]
+        return torch.round(x * self.battery.capacity).long().clamp(0, self.battery.capacity)
+
+    def _shape_rewards(self, batch) -> None:
+        """Potential-based shaping (Ng et al. 1999): reward += gamma g(SOC') - g(SOC), with
+        g(terminal) = 0 at the end of a day; in reward units, before ``reward_scale``."""
+        g = self.g
+        soc, nsoc = self._soc_index(batch), self._soc_index(batch["next"])
+        term = batch["next", "terminated"][..., 0] if "terminated" in batch["next"].keys() else torch.zeros_like(soc, dtype=torch.bool)
+        nxt = torch.where(term, torch.zeros(()), g[nsoc])
+        batch["next", "reward"] = batch["next", "reward"] + (self.p["gamma"] * nxt - g[soc]).unsqueeze(-1)
 
     # -- implemented by DQNLearner / PPOLearner --
     @abstractmethod

@@ -130,6 +130,8 @@ class DQNLearner(DeepLearner):
         p = self.p
         stats = self._batch_stats(batch)
         batch = batch.exclude("collector")
+        if self.g is not None:
+            self._shape_rewards(batch)
         batch["next", "reward"] = batch["next", "reward"] * p["reward_scale"]
         batch = n_step_returns(batch, p["gamma"], p["n_steps"]).reshape(-1)
         self.rb.extend(batch)

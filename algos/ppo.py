@@ -39,10 +39,6 @@ PPO_PARAMS: dict[str, Field] = {
     "normalize_advantage": Field(bool, True, doc="normalise advantages per minibatch"),
     "init_sample_prob": Field(float, None, nullable=True, min=1e-4, max=1 - 1e-4,
                               doc="initial policy: P(sample) everywhere (small last layer); null: default init"),
-    "shaping": Field(str, "none", choices=("none", "value_of_charge"),
-                     doc="potential-based reward shaping with the value of charge g(SOC) of the training days' DP "
-                         "(r + gamma g(SOC') - g(SOC); the optimal policy is unchanged): a sample's cost in charge is "
-                         "seen at once instead of hundreds of steps later"),
     "init_model": Field(str, None, nullable=True,
                         doc="start the actor (and the critic's encoder) from this bc_image / ppo model file "
                             "(same architecture): fine-tuning"),
@@ -74,32 +70,6 @@ class PPOLearner(DeepLearner):
         if hasattr(self.critic_net, "encoder"):
             self.critic_net.encoder.load_state_dict(pre.net.encoder.state_dict())
 
-    def _potential(self) -> torch.Tensor | None:
-        """``(n_soc,) float32`` value of charge g(SOC) of the training days (``shaping: value_of_charge``)."""
-        if self.p["shaping"] == "none":
-            return None
-        if self.variant is not None:
-            from algos.schema import ConfigError
-
-            raise ConfigError(f"{self.name}.params.shaping: value_of_charge is for the base problem")
-        from algos.mpc import value_of_charge
-
-        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery), dtype=torch.float32)
-
-    def _soc_index(self, td) -> torch.Tensor:
-        """Integer SOC of every row of ``td`` (from ``soc`` or the first feature, both SOC / capacity)."""
-        x = td["soc"][..., 0] if "soc" in td.keys() else td["features"][..., 0]
-        return torch.round(x * self.battery.capacity).long().clamp(0, self.battery.capacity)
-
-    def _shape_rewards(self, batch) -> None:
-        """Potential-based shaping (Ng et al. 1999): reward += gamma g(SOC') - g(SOC), with
-        g(terminal) = 0 at the end of a day; in reward units, before ``reward_scale``."""
-        g = self.g
-        soc, nsoc = self._soc_index(batch), self._soc_index(batch["next"])
-        term = batch["next", "terminated"][..., 0] if "terminated" in batch["next"].keys() else torch.zeros_like(soc, dtype=torch.bool)
-        nxt = torch.where(term, torch.zeros(()), g[nsoc])
-        batch["next", "reward"] = batch["next", "reward"] + (self.p["gamma"] * nxt - g[soc]).unsqueeze(-1)
-
     def _build(self) -> None:
         from tensordict.nn import TensorDictModule
         from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
@@ -107,7 +77,6 @@ class PPOLearner(DeepLearner):
         from torchrl.objectives.value import GAE
 
         p = self.p
-        self.g = self._potential()
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.ctx.seed)
             self.actor_net = self._net(self.n_out)

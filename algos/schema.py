@@ -141,6 +141,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = yaml.safe_load(raw) if raw.strip() else ""
     except yaml.YAMLError:
         raise ConfigError(f"--set {text!r}: the value is not valid YAML") from None
+    if isinstance(value, str):  # YAML 1.1 reads 1e-9 (no dot) as a string; a user means the number
+        try:
+            value = float(value) if value.strip().lower() not in ("", "nan", "inf", "-inf", "infinity") else value
+        except ValueError:
+            pass
     return [p.strip() for p in parts], value
 
 

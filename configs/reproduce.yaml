@@ -45,8 +45,9 @@ learned:
   ppo_features: methods/ppo_features.yaml
   ppo_image: methods/ppo_image.yaml
 
-# Figures 5 and 6 of the paper, and the Q-learning step-size ablation (docs/learners.md).
+# Figures 5 and 6 of the paper, and the Q-learning step-size ablation (docs/learners.md): sweep
+# files (docs/sweeps.md), run with this config's battery, geometry and days.
 ablations:
-  fig5: ablations/fig5_qlearning_n.yaml
-  fig6: ablations/fig6_bc_fraction.yaml
-  stepsize: ablations/qlearning_stepsize.yaml
+  fig5: sweeps/fig5_qlearning_n.yaml
+  fig6: sweeps/fig6_bc_fraction.yaml
+  stepsize: sweeps/qlearning_stepsize.yaml

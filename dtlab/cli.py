@@ -209,7 +209,7 @@ def cmd_sweep(args) -> int:
     from dtlab.sweep import sweep
 
     _, failed = sweep(args.file, args.out, backend=args.backend, workers=args.workers, address=args.address,
-                      resume=args.resume, progress=not args.no_progress)
+                      resume=args.resume, progress=not args.no_progress, quick=args.quick, overrides=args.overrides)
     return 1 if failed else 0
 
 
@@ -398,7 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=positive_int, default=None, help="cells at once (default: the cores, at most 8)")
     sw.add_argument("--out", default=None, help="run folder (default runs/sweep-<name>-<time>); must be new unless --resume")
     sw.add_argument("--resume", action="store_true", help="finish the sweep in --out: finished cells are kept, failed ones rerun")
+    sw.add_argument("--quick", action="store_true", default=None,
+                    help="the quick benchmark days, the methods' quick overrides and the file's quick_* entries")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_set_argument(sw, "the reproduce config of every cell")
     sw.set_defaults(func=cmd_sweep)
 
     rep = sub.add_parser("report", help="put a reproduction's Table 3 into the README (or check that it is there)",

@@ -27,11 +27,11 @@ from envs.synthetic import FieldSpec
 #: the shipped configs (package data of the ``configs`` package; the repo's ``configs/`` folder)
 CONFIG_DIR = Path(str(importlib.resources.files("configs")))
 DEFAULT_REPRODUCE = CONFIG_DIR / "reproduce.yaml"
-_KIND_FOLDERS = {"reproduce": ("",), "method": ("methods",), "ablation": ("ablations",)}
+_KIND_FOLDERS = {"reproduce": ("",), "method": ("methods",), "sweep": ("sweeps",)}
 
 
 def shipped_configs(kind: str = "reproduce") -> list[str]:
-    """Names of the shipped configs of ``kind`` (``reproduce`` | ``method`` | ``ablation``)."""
+    """Names of the shipped configs of ``kind`` (``reproduce`` | ``method`` | ``sweep``)."""
     names = []
     for folder in _KIND_FOLDERS[kind]:
         root = CONFIG_DIR / folder
@@ -129,6 +129,7 @@ class ReproduceConfig:
     agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
     formations: dict = field(default_factory=dict)  # constellation experiment: name -> Constellation options
     crosslinks: list = field(default_factory=list)  # constellation experiment: crosslink settings to run
+    overrides: list = field(default_factory=list)  # the --set KEY=VALUE strings it was loaded with
     seeds: int = 3  # training runs (seeds seed, seed + 1, ...) of every learned method whose training depends on it
 
     def benchmark(self, scenario: str, quick: bool) -> BenchmarkSpec:
@@ -271,7 +272,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
         if "extends" in parent:
             raise ConfigError(f"{path.parent / ref}: a config named by 'extends' cannot extend another")
         doc = {**parent, **doc}
-    sub = ("learned", "ablations")  # overrides inside the files these sections name: applied once they are read
+    sub = ("learned",)  # overrides inside the files this section names: applied once they are read
     late = [o for o in overrides if parse_override(o)[0][0] in sub and len(parse_override(o)[0]) > 2]
     doc = apply_overrides(doc, [o for o in overrides if o not in late], str(path))
     top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned",
@@ -326,11 +327,13 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
     for name, ref in (doc.get("learned") or {}).items():
         learned[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else check_keys(ref, set(ref), f"{path}: learned.{name}")
     ablations = {}
-    for name, ref in (doc.get("ablations") or {}).items():
-        ablations[name] = load_yaml(path.parent / ref) if isinstance(ref, str) else ref
+    for name, ref in (doc.get("ablations") or {}).items():  # sweep files (dtlab.sweep), checked when they run
+        if not isinstance(ref, str):
+            raise ConfigError(f"{path}: ablations.{name} must name a sweep file, got {ref!r}")
+        ablations[name] = str((path.parent / ref).resolve())
     for o in late:
         keys, _ = parse_override(o)
-        section = learned if keys[0] == "learned" else ablations
+        section = learned
         if keys[1] not in section:
             raise ConfigError(f"--set {o!r}: {path} has no {keys[0]} entry {keys[1]!r} (it has {sorted(section)})")
         section[keys[1]] = apply_overrides(section[keys[1]], [".".join(keys[2:]) + "=" + o.partition("=")[2]], str(path))
@@ -338,4 +341,4 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
     agility = _agility(doc.get("agility"), f"{path}: agility")
     formations, crosslinks = _formations(doc.get("formations"), doc.get("crosslink"), f"{path}: formations")
     return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods,
-                           learned, ablations, variant, agility, formations, crosslinks, n_seeds)
+                           learned, ablations, variant, agility, formations, crosslinks, list(overrides), n_seeds)

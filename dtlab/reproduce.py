@@ -28,7 +28,7 @@ from dtlab.report import (
     variant_table_markdown,
     write_csv,
 )
-from dtlab.runner import evaluate_planner, make_planner, summarise
+from dtlab.runner import evaluate_planner, is_fixed, make_planner, summarise
 from dtlab.runs import STATUS_LINE, Parts, check_resume, claim_run_dir, run_status
 from envs.benchmark import Benchmark
 from envs.files import atomic_write_text
@@ -71,11 +71,6 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
 
         plot_curves(model_dir)
     return out
-
-
-def is_fixed(method: str) -> bool:
-    """Whether ``method`` needs no training (the DP oracle and the heuristics, default or tuned)."""
-    return method == "dp" or method in HEURISTIC_NAMES or method.endswith("_tuned")
 
 
 def method_seeds(cfg: ReproduceConfig, method: str, n_seeds: int) -> list[int]:
@@ -280,7 +275,7 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
                      "its numbers depend on the machine's speed")
     if cfg.variant is not None:
         return _variant_report(cfg, run_dir, rows, summary, timings, methods, quick, progress, echo)
-    figs = run_ablations(cfg, run_dir, quick, progress)
+    figs = run_ablations(cfg, run_dir, quick, progress, workers)
     write_csv(rows, run_dir / "results.csv")
     t3 = table3_markdown(summary, methods)
     t2 = table2_markdown(summary, methods)
@@ -360,17 +355,12 @@ def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summa
     return run_dir
 
 
-def run_ablations(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool) -> list[Path]:
-    """Run the ablations named in ``cfg.ablations`` (Figures 5 and 6 ...); returns the figure paths."""
+def run_ablations(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, workers: int | None = None) -> list[Path]:
+    """Run the ablation sweeps named in ``cfg.ablations`` (Figures 5 and 6 ...); returns the figure paths."""
     if not cfg.ablations:
         return []
-    from dtlab import ablations
+    from dtlab.sweep import run_ablation
 
-    figs, parts = [], Parts(run_dir)
-    for name, acfg in cfg.ablations.items():
-        fn = getattr(ablations, f"run_{name}", None)
-        if fn is None:
-            raise ConfigError(f"{cfg.path}: unknown ablation {name!r}")
-        figs += [Path(f) for f in parts.run(f"ablation-{name}", lambda: [str(f) for f in fn(acfg, cfg, run_dir, quick=quick,
-                                                                                              progress=progress)])]
-    return figs
+    parts = Parts(run_dir)
+    return [Path(parts.run(f"ablation-{name}", lambda path=path: str(run_ablation(path, cfg, run_dir, quick, progress, workers))))
+            for name, path in cfg.ablations.items()]

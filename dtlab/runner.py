@@ -36,6 +36,11 @@ def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False, vari
     return rules
 
 
+def is_fixed(method: str) -> bool:
+    """Whether ``method`` needs no training (the DP oracle and the heuristics, default or tuned)."""
+    return method == "dp" or method in HEURISTIC_NAMES or method.endswith("_tuned")
+
+
 def make_planner(method: str, scenario: str, model=None, cfg=None, variant=None) -> Planner:
     """A planner by name with the thresholds of ``cfg`` (default ``configs/reproduce.yaml``) for ``scenario``.
 

@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from tqdm.auto import tqdm
 
@@ -36,7 +37,7 @@ from dtlab.config import CONFIG_DIR, load_reproduce, load_yaml, resolve_config
 from dtlab.runs import Parts, claim_run_dir, run_status
 from envs.files import atomic_write_text
 
-BASE_KEYS = {"config", "method", "scenario", "quick", "seed", "method_config"}
+BASE_KEYS = {"config", "method", "scenario", "quick", "seed", "method_config", "measure"}
 CELL_SPECIAL = ("method", "scenario", "seed", "label")
 SWEEP_DIR = CONFIG_DIR / "sweeps"
 
@@ -56,49 +57,74 @@ def resolve_sweep(arg: str | Path) -> Path:
     raise ConfigError(f"{arg}: no such sweep file, and no shipped sweep of that name (shipped: {', '.join(shipped_sweeps())})")
 
 
-def load_sweep(path: str | Path) -> dict:
-    """Read and check a sweep file: ``{path, description, base, cells: [cell dict, ...]}``."""
+SWEEP_KEYS = {"description", "base", "fixed", "grid", "cells", "quick_fixed", "quick_grid", "ablation"}
+MEASURES = ("candidates", "bc_acting")
+
+
+def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str] | tuple = ()) -> dict:
+    """Read and check a sweep file: ``{path, description, base, cells: [cell dict, ...], swept, ablation}``.
+
+    ``quick`` (default: the file's ``base.quick``) runs on the quick benchmark days, with the
+    method's quick overrides and the file's ``quick_fixed`` / ``quick_grid`` entries; ``overrides``
+    (``KEY=VALUE``) apply to the reproduce config of every cell, before the cell's own keys.
+    Every cell's config is loaded here, so a bad key fails before any work starts."""
     path = resolve_sweep(path).resolve()
     doc = load_yaml(path)
-    unknown = sorted(set(doc) - {"description", "base", "fixed", "grid", "cells"})
+    unknown = sorted(set(doc) - SWEEP_KEYS)
     if unknown:
-        raise ConfigError(f"{path}: unknown key {unknown[0]!r}; a sweep file has description, base, fixed, grid, cells")
-    fixed = doc.get("fixed") or {}
-    if not isinstance(fixed, dict):
-        raise ConfigError(f"{path}: fixed must be a mapping of dotted key -> value (set in every cell)")
+        raise ConfigError(f"{path}: unknown key {unknown[0]!r}; a sweep file has {', '.join(sorted(SWEEP_KEYS))}")
     base = doc.get("base")
-    if not isinstance(base, dict) or "method" not in base and not _names_method(doc):
-        raise ConfigError(f"{path}: base must be a mapping with at least 'method' (or sweep 'method' in the grid)")
+    if not isinstance(base, dict):
+        raise ConfigError(f"{path}: base must be a mapping (config, method, scenario, quick, ...)")
     bad = sorted(set(base) - BASE_KEYS)
     if bad:
         raise ConfigError(f"{path}: base: unknown key {bad[0]!r}; expected some of {sorted(BASE_KEYS)}")
-    base = {"config": "reproduce", "scenario": "cloud", "quick": False, "seed": None, **base}
+    base = {"config": "reproduce", "scenario": "cloud", "quick": False, "seed": None, "method_config": None,
+            "measure": [], **base}
     ref = Path(str(base["config"]))
     base["config"] = str(resolve_config(path.parent / ref if (path.parent / ref).exists() else base["config"]).resolve())
+    if quick is not None:
+        base["quick"] = bool(quick)
     if not isinstance(base["quick"], bool):
         raise ConfigError(f"{path}: base.quick must be true or false, got {base['quick']!r}")
-    grid = doc.get("grid") or {}
-    if not isinstance(grid, dict):
-        raise ConfigError(f"{path}: grid must be a mapping of dotted key -> list of values")
-    for k, v in grid.items():
-        if not isinstance(v, list) or not v:
-            raise ConfigError(f"{path}: grid.{k} must be a non-empty list of values, got {v!r}")
+    if not isinstance(base["measure"], list) or set(base["measure"]) - set(MEASURES):
+        raise ConfigError(f"{path}: base.measure must be a list of {list(MEASURES)}, got {base['measure']!r}")
+    base["overrides"] = [str(o) for o in overrides]
+    sections = {}
+    for key in ("fixed", "grid", "quick_fixed", "quick_grid"):
+        v = doc.get(key) or {}
+        if not isinstance(v, dict):
+            raise ConfigError(f"{path}: {key} must be a mapping of dotted key -> {'value' if 'fixed' in key else 'list of values'}")
+        if "grid" in key:
+            for k, vals in v.items():
+                if not isinstance(vals, list) or not vals:
+                    raise ConfigError(f"{path}: {key}.{k} must be a non-empty list of values, got {vals!r}")
+        sections[key] = v
+    fixed, grid = dict(sections["fixed"]), dict(sections["grid"])
+    if base["quick"]:
+        fixed.update(sections["quick_fixed"])
+        grid.update(sections["quick_grid"])
+    scen = base.pop("scenario")
+    if isinstance(scen, list) and "scenario" not in grid:
+        grid = {"scenario": scen, **grid}
+    else:
+        base["scenario"] = scen
     extra = doc.get("cells") or [{}]
     if not isinstance(extra, list) or not all(isinstance(c, dict) for c in extra):
         raise ConfigError(f"{path}: cells must be a list of mappings (dotted key -> value)")
     keys = list(grid)
     cells = []
-    for c in extra:
-        for values in itertools.product(*(grid[k] for k in keys)):
+    for values in itertools.product(*(grid[k] for k in keys)):
+        for c in extra:
             cell = {**fixed, **dict(zip(keys, values)), **c}
             if cell not in cells:
                 cells.append(cell)
-    if not cells:
-        raise ConfigError(f"{path}: the sweep has no cells")
     out = {"path": str(path), "description": str(doc.get("description", "")), "base": base, "cells": cells,
-           "swept": [k for k in dict.fromkeys(keys + [k for c in extra for k in c]) if k != "label"]}
-    for cell in cells:  # every cell's config must load before any work starts
-        cell_setup(out["base"], cell)
+           "ablation": doc.get("ablation"),
+           "swept": list(dict.fromkeys((["label"] if any("label" in c for c in extra) else []) + keys
+                                       + [k for c in extra for k in c if k != "label"]))}
+    for cell in cells:
+        cell_setup(base, cell)
     return out
 
 
@@ -107,17 +133,19 @@ def _names_method(doc: dict) -> bool:
 
 
 def _yaml_value(v: Any) -> str:
-    return json.dumps(v)  # JSON is YAML: numbers, strings, lists, null, true/false survive the round trip
+    """``v`` as YAML text that reads back as ``v`` (``1e-09`` would read as a string; ``1.0e-09`` does not)."""
+    text = yaml.safe_dump(v, default_flow_style=True, width=10**6).strip()
+    return text[: -len("...")].strip() if text.endswith("...") else text
 
 
 def cell_setup(base: dict, cell: dict):
     """``(reproduce config, method, scenario, seed, method config or None)`` of one cell (``ConfigError``)."""
     from algos.trainer import apply_quick
-    from dtlab.reproduce import is_fixed
+    from dtlab.runner import is_fixed
 
     method = cell.get("method", base.get("method"))
-    scen = cell.get("scenario", base["scenario"])
-    rc, mc = [], []
+    scen = cell.get("scenario", base.get("scenario"))
+    rc, mc = list(base.get("overrides", [])), []
     for k, v in cell.items():
         if k in CELL_SPECIAL:
             continue
@@ -146,9 +174,12 @@ def cell_setup(base: dict, cell: dict):
     if method not in learner_names():
         raise ConfigError(f"sweep cell {cell}: unknown method {method!r}")
     ref = base.get("method_config")
-    mcfg = load_yaml(resolve_config(ref, "method")) if ref else cfg.learned.get(method)
-    if mcfg is None:
-        mcfg = load_yaml(resolve_config(method, "method", None))
+    if isinstance(ref, dict):  # inline (``{}``: the method's code defaults)
+        mcfg = dict(ref)
+    elif ref:
+        mcfg = load_yaml(resolve_config(ref, "method"))
+    else:
+        mcfg = cfg.learned.get(method) or load_yaml(resolve_config(method, "method", None))
     if base["quick"]:
         mcfg = apply_quick(method, mcfg)
     mcfg = apply_overrides(mcfg, mc, f"{method} config")
@@ -173,34 +204,89 @@ def run_cell(base: dict, cell: dict, out_dir: str) -> dict:
     cfg, method, scen, seed, mcfg = cell_setup(base, cell)
     bench = Benchmark(cfg.benchmark(scen, base["quick"]), progress=False)
     val = None
-    summ = {}
+    summ, extra = {}, {}
+    test = bench.split("test")
     if mcfg is None:
         planner = make_planner(method, scen, cfg=cfg, variant=cfg.variant)
     else:
         model_dir = Path(out_dir)
+        on_eval = None
+        if "candidates" in base["measure"]:  # test % of every candidate the validation days chose among
+            extra["candidates"] = []
+
+            def on_eval(trainer, cand, score, _acc=extra["candidates"]):
+                _acc.append(float(np.mean([r.percent_of_optimum for r in
+                                           evaluate_planner(cand, test, cfg.battery, cfg.variant)])))
+
         planner, _ = fit(method, mcfg, bench.split("train"), bench.split("val"), model_dir, cfg.battery, seed=seed,
-                         variant=cfg.variant, resume=(model_dir / "checkpoint.pt").exists())
+                         variant=cfg.variant, on_eval=on_eval)
         summ = json.loads((model_dir / "summary.json").read_text())
         val = summ.get("best_val_percent")
-    results = evaluate_planner(planner, bench.split("test"), cfg.battery, cfg.variant)
+        extra["trained"] = {k: v for k, v in summ.items() if k.startswith("learner_") or k in ("iterations", "frames")}
+        extra["train_steps"] = int(min(getattr(d, "tables", d).T for d in bench.split("train")))
+        extra["planner_meta"] = dict(getattr(planner, "meta", None) or {})
+        if "bc_acting" in base["measure"]:
+            extra["acting"] = bc_acting(planner, test, cfg.battery)
+    results = evaluate_planner(planner, test, cfg.battery, cfg.variant)
     cols = {k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in cell.items()}
     rows = [{**cols, "method": method, "scenario": scen, "seed": seed, "day": r.day, "reward": int(r.total_reward),
-             "optimum": int(r.dp_optimum), "percent_of_optimum": round(r.percent_of_optimum, 4), "val_percent": val}
+             "optimum": int(r.dp_optimum), "percent_of_optimum": r.percent_of_optimum, "val_percent": val}
             for r in results]
     return {"rows": rows, "val_percent": val, "seconds": round(time.perf_counter() - t0, 3),
-            "stopped_by": summ.get("stopped_by", "")}
+            "stopped_by": summ.get("stopped_by", ""), **extra}
+
+
+def bc_acting(planner, days, battery) -> dict:
+    """Test % per day of a BC planner with deterministic (p >= 0.5) and with the paper's stochastic
+    acting (a ~ Bernoulli(p)), from one pass of the network per day."""
+    from algos.evaluate import day_input, day_optimum, play_action_table
+
+    out = {"deterministic": [], "stochastic": [], "selected": "stochastic" if planner.stochastic else "deterministic"}
+    for i, d in enumerate(days):
+        di = day_input(d, battery, i)
+        z = planner.logits(di.tables, battery.n_soc)
+        opt = day_optimum(di)
+        for mode in ("deterministic", "stochastic"):
+            total, _, _ = play_action_table(planner.table_from_logits(z, di.day_seed, mode == "stochastic"), di)
+            out[mode].append(100.0 * total / opt if opt > 0 else 100.0)
+    return out
+
+
+def run_cells(sw: dict, run_dir: Path, backend: str = "local", workers: int | None = None, address: str | None = None,
+              progress: bool = True, echo=print) -> tuple[list[str], list[dict]]:
+    """Run the cells of a loaded sweep not yet finished in ``run_dir/parts``: ``(keys, results)``
+    in cell order (a result is ``{"ok": False, "error", "traceback", "cell"}`` for a failed cell)."""
+    from dtlab.parallel import run_jobs
+
+    parts = Parts(run_dir)
+    keys = [cell_key(c) for c in sw["cells"]]
+    done = {k: parts.get(k) for k in keys}
+    todo = [i for i, k in enumerate(keys) if done[k] is None or not done[k].get("ok")]
+    bar = tqdm(total=len(keys), initial=len(keys) - len(todo), desc=f"sweep {Path(sw['path']).stem}", unit="cell",
+               disable=not progress, dynamic_ncols=True, leave=False)
+    jobs = [(sw["base"], sw["cells"][i], str(run_dir / "cells" / keys[i])) for i in todo]
+    for j, outcome in run_jobs(run_cell, jobs, backend, workers, address):
+        i = todo[j]
+        value = {"ok": True, **outcome.value} if outcome.ok else {"ok": False, "error": outcome.error,
+                                                                   "traceback": outcome.traceback}
+        done[keys[i]] = parts.put(keys[i], {"cell": sw["cells"][i], **value})
+        if not outcome.ok:
+            echo(f"cell {keys[i]} failed: {outcome.error}")
+        bar.update(1)
+    bar.close()
+    return keys, [done[k] for k in keys]
 
 
 def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local", workers: int | None = None,
-          address: str | None = None, resume: bool = False, progress: bool = True, echo=print) -> tuple[Path, int]:
+          address: str | None = None, resume: bool = False, progress: bool = True, echo=print,
+          quick: bool | None = None, overrides: list[str] | tuple = ()) -> tuple[Path, int]:
     """Run every cell of the sweep file ``path``; returns ``(run folder, number of failed cells)``."""
-    from dtlab.parallel import run_jobs
     from dtlab.provenance import provenance
 
     started = time.time()
-    sw = load_sweep(path)
+    sw = load_sweep(path, quick, overrides)
     run_dir = claim_run_dir(out, f"sweep-{Path(sw['path']).stem}", resume=resume)
-    record = {"sweep": {k: sw[k] for k in ("description", "base", "cells")}}
+    record = json.loads(json.dumps({"sweep": {k: sw[k] for k in ("description", "base", "cells")}}))
     rec_path = run_dir / "sweep.yaml"
     if resume:
         try:
@@ -211,24 +297,13 @@ def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local
     else:
         atomic_write_text(rec_path, yaml.safe_dump(record, sort_keys=False))
     with run_status(run_dir, "sweep", resume=resume):
-        parts = Parts(run_dir)
-        keys = [cell_key(c) for c in sw["cells"]]
-        done = {k: parts.get(k) for k in keys}
-        todo = [i for i, k in enumerate(keys) if done[k] is None or not done[k].get("ok")]
-        bar = tqdm(total=len(keys), initial=len(keys) - len(todo), desc=f"sweep {Path(sw['path']).stem}", unit="cell",
-                   disable=not progress, dynamic_ncols=True)
-        jobs = [(sw["base"], sw["cells"][i], str(run_dir / "cells" / keys[i])) for i in todo]
-        for j, outcome in run_jobs(run_cell, jobs, backend, workers, address):
-            i = todo[j]
-            value = {"ok": True, **outcome.value} if outcome.ok else {"ok": False, "error": outcome.error,
-                                                                       "traceback": outcome.traceback}
-            done[keys[i]] = parts.put(keys[i], {"cell": sw["cells"][i], **value})
-            if not outcome.ok:
-                echo(f"cell {keys[i]} failed: {outcome.error}")
-            bar.update(1)
-        bar.close()
-        failed = [(keys[i], done[keys[i]]) for i in range(len(keys)) if not done[keys[i]].get("ok")]
-        write_sweep_report(sw, run_dir, [done[k] for k in keys], keys, provenance(started))
+        keys, results = run_cells(sw, run_dir, backend, workers, address, progress, echo)
+        failed = [k for k, r in zip(keys, results) if not r.get("ok")]
+        write_sweep_report(sw, run_dir, results, keys, provenance(started))
+        if sw["ablation"] and not failed:
+            from dtlab.ablations import ablation_figure
+
+            echo(f"figure: {ablation_figure(sw, results, run_dir)}")
     echo(f"{len(keys) - len(failed)} of {len(keys)} cells done" + (f", {len(failed)} failed (see summary.md)" if failed else ""))
     echo(f"run folder: {run_dir}")
     return run_dir, len(failed)
@@ -270,8 +345,8 @@ def write_sweep_report(sw: dict, run_dir: Path, results: list[dict], keys: list[
         lines += ["", "## Failed cells", ""] + [f"- `{k}` {json.dumps(r['cell'])}: {r['error']}" for k, r in failed]
     figs = []
     for key in swept:
-        if key in ("method", "scenario"):
-            continue
+        if key in ("method", "scenario") or not all(key in r["cell"] for r in results if r.get("ok")):
+            continue  # one plot per key that every cell sets
         figs.append(plot_key(summary, key, swept, run_dir / f"{key.replace('.', '_')}.png", Path(sw["path"]).stem))
     lines += [""] + [f"![{f.stem}]({f.name})" for f in figs if f is not None]
     atomic_write_text(run_dir / "summary.md", "\n".join(lines) + "\n")
@@ -312,3 +387,24 @@ def plot_key(summary: list[dict], key: str, swept: list[str], path: Path, title:
         ax.legend(fontsize=7)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def run_ablation(path: str | Path, cfg, run_dir: str | Path, quick: bool = False, progress: bool = False,
+                 workers: int | None = None) -> Path:
+    """Run the ablation sweep file ``path`` with the reproduce config ``cfg`` (its file and its
+    ``--set`` overrides) into ``run_dir/ablations`` (cells under ``ablations/<name>/``, resumable);
+    returns the figure. ``ConfigError`` when a cell failed (its error in the message)."""
+    sw = load_sweep(path, quick, cfg.overrides)
+    if not sw["ablation"]:
+        raise ConfigError(f"{path}: not an ablation sweep (no 'ablation:' key)")
+    sw["base"]["config"] = str(Path(cfg.path).resolve())
+    for cell in sw["cells"]:
+        cell_setup(sw["base"], cell)
+    out = Path(run_dir) / "ablations"
+    keys, results = run_cells(sw, out / sw["ablation"], "local", workers, progress=progress)
+    failed = [(k, r) for k, r in zip(keys, results) if not r.get("ok")]
+    if failed:
+        raise ConfigError(f"ablation {sw['ablation']}: cell {failed[0][0]} failed: {failed[0][1]['error']}")
+    from dtlab.ablations import ablation_figure
+
+    return ablation_figure(sw, results, out)

@@ -127,6 +127,31 @@ def test_masked_actions_never_taken(days, method):
     assert low > 0  # the mask was exercised
 
 
+@pytest.mark.parametrize("method", ["dqn_features", "ppo_features"])
+def test_value_of_charge_shaping_is_the_potential_difference(days, method):
+    """shaping: value_of_charge adds gamma g(SOC') - g(SOC) to each collected reward (g from the DP
+    value tables of the training days, 0 after the day's last step), computed here from the world's
+    own SOC and the DP directly."""
+    from algos.dp import solve_dp
+
+    gamma = 0.99
+    L = make_learner(method, {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "gamma": gamma,
+                              "shaping": "value_of_charge"}, TrainContext([days[0]], [], B, seed=2))
+    V = solve_dp(days[0].tables.best_reward("disk"), B, values=True).value[:-1:16]
+    g = (V - V[:, :1]).mean(axis=0)
+    assert np.allclose(L.g.numpy(), g, rtol=1e-5) and g[-1] > g[10] > 0 == g[0]
+    b = next(iter(L.batches()))
+    L.close()
+    shaped = b.clone()
+    L._shape_rewards(shaped)
+    soc = np.rint(b["features"][..., 0].numpy() * B.capacity).astype(int)
+    nsoc = np.rint(b["next", "features"][..., 0].numpy() * B.capacity).astype(int)
+    term = b["next", "terminated"][..., 0].numpy()
+    want = b["next", "reward"][..., 0].numpy() + gamma * np.where(term, 0.0, g[nsoc]) - g[soc]
+    assert np.allclose(shaped["next", "reward"][..., 0].numpy(), want, rtol=1e-4, atol=1e-3)
+    assert not np.allclose(want, b["next", "reward"][..., 0].numpy())
+
+
 def test_save_load_and_solve_reproduce_evaluation(tmp_path, days):
     planner, model = fit("ppo_features", _cfg(8192, num_envs=16, steps_per_batch=64), [days[0]], [days[1]],
                          tmp_path / "run", B, seed=0)

@@ -263,26 +263,38 @@ class TinyBench:
         return self.splits[name]
 
 
-def test_ablations_write_rows_and_figures(tmp_path):
-    from dtlab import ablations
+def test_ablation_sweeps_write_rows_and_figures(tmp_path):
+    """The three ablation sweeps (cut down to a few quick cells) give the figures' rows and PNGs."""
+    from dtlab.sweep import run_ablation
+    from dtlab.config import load_reproduce
 
-    benches = {"cloud": TinyBench("cloud")}
-    figs = ablations.run_stepsize({"settings": [{"label": "paper", "params": {"alpha": 0.4}},
-                                                {"label": "1/n", "params": {"step_size": "1/n"}}]},
-                                  benches, tmp_path)
-    figs += ablations.run_fig5({"n_values": [300, 1500], "settings": [{"label": "a", "params": {"alpha": 0.1}}]},
-                               benches, tmp_path)
-    figs += ablations.run_fig6({"fractions": [0.01, 0.03], "trainer": {"max_iterations": 30, "eval_every": None}},
-                               benches, tmp_path)
+    cfg = load_reproduce()
+    files = {
+        "qlearning_stepsize": "ablation: qlearning_stepsize\nbase: {method: qlearning, scenario: cloud, method_config: {}}\n"
+                              "cells: [{label: paper, params.alpha: 0.4}, {label: 1/n, params.step_size: 1/n}]\n",
+        "fig5_qlearning_n": "ablation: fig5_qlearning_n\nbase: {method: qlearning, scenario: cloud, method_config: {}, "
+                            "measure: [candidates]}\nfixed: {trainer.eval_every: 1, params.alpha: 0.1}\n"
+                            "grid: {params.first_n: [300, 1500], params.mode: [per_day, pooled]}\ncells: [{label: a}]\n",
+        "fig6_bc_fraction": "ablation: fig6_bc_fraction\nbase: {method: bc, scenario: cloud, method_config: {}, "
+                            "measure: [bc_acting]}\nfixed: {trainer.max_iterations: 30, trainer.eval_every: null}\n"
+                            "grid: {params.fraction: [0.01, 0.03]}\n",
+    }
+    figs = []
+    for name, text in files.items():
+        (tmp_path / f"{name}.yaml").write_text(text)
+        figs.append(run_ablation(tmp_path / f"{name}.yaml", cfg, tmp_path, quick=True, workers=1))
     assert [f.name for f in figs] == ["qlearning_stepsize.png", "fig5_qlearning_n.png", "fig6_bc_fraction.png"]
     assert all(f.exists() and f.stat().st_size > 1000 for f in figs)
     fig5 = json.loads((tmp_path / "ablations" / "fig5_qlearning_n.json").read_text())
-    assert [r["n"] for r in fig5] == [300, 1500] and all(r["models"] == 2 for r in fig5)
+    assert [r["n"] for r in fig5] == [300, 1500] and all(r["models"] == 2 for r in fig5)  # one per training day
     assert all(r["per_day_min"] <= r["selected_test"] <= r["per_day_max"] for r in fig5)
     fig6 = json.loads((tmp_path / "ablations" / "fig6_bc_fraction.json").read_text())
     assert fig6[1]["demonstrations"] > fig6[0]["demonstrations"]
+    steps = json.loads((tmp_path / "ablations" / "qlearning_stepsize.json").read_text())
+    assert [r["step_size"] for r in steps] == ["constant", "1/n"]
+    (tmp_path / "bad.yaml").write_text("ablation: fig5_qlearning_n\nbase: {method: qlearning}\ngrid: {params.n_valuez: [1]}\n")
     with pytest.raises(ConfigError, match="unknown key"):
-        ablations.run_fig5({"n_valuez": [1]}, benches, tmp_path)
+        run_ablation(tmp_path / "bad.yaml", cfg, tmp_path, quick=True)
 
 
 def test_cli_train_on_scene_files_then_solve(tmp_path, capsys):

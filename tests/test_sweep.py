@@ -1,0 +1,116 @@
+"""`dtlab sweep`: grids over dotted keys on the serial, local and Ray backends; failures, resume; `--set`."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import pytest
+
+from dtlab.cli import main
+
+
+def _rows(run):
+    return list(csv.DictReader(open(run / "results.csv")))
+
+
+@pytest.fixture(scope="module")
+def smoke_serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "serial"
+    assert main(["sweep", "smoke", "--backend", "serial", "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_smoke_sweep_cells_rows_and_summary(smoke_serial):
+    rows = _rows(smoke_serial)
+    cells = {(r["params.alpha"], r["seed"]) for r in rows}
+    assert cells == {("0.4", "0"), ("0.4", "1"), ("0.1", "0"), ("0.1", "1")}
+    assert len(rows) == 4 * 3  # 4 cells x 3 quick test days
+    assert all(int(r["reward"]) <= int(r["optimum"]) for r in rows)  # nothing beats the DP optimum
+    summary = json.loads((smoke_serial / "summary.json").read_text())["groups"]
+    assert sorted(g["params.alpha"] for g in summary) == [0.1, 0.4] and all(g["cells"] == 2 for g in summary)
+    md = (smoke_serial / "summary.md").read_text()
+    assert "| params.alpha |" in md and "Commit `" in md
+    assert (smoke_serial / "params_alpha.png").stat().st_size > 1000
+    assert json.loads((smoke_serial / "status.json").read_text())["state"] == "complete"
+
+
+def test_local_pool_gives_the_serial_numbers(smoke_serial, tmp_path):
+    out = tmp_path / "local"
+    assert main(["sweep", "smoke", "--workers", "2", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "results.csv").read_bytes() == (smoke_serial / "results.csv").read_bytes()
+
+
+def test_ray_gives_the_serial_numbers(smoke_serial, tmp_path):
+    pytest.importorskip("ray")
+    out = tmp_path / "ray"
+    assert main(["sweep", "smoke", "--backend", "ray", "--workers", "2", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "results.csv").read_bytes() == (smoke_serial / "results.csv").read_bytes()
+
+
+def test_a_failed_cell_does_not_stop_the_others_and_resume_reruns_only_it(tmp_path, capsys):
+    f = tmp_path / "s.yaml"
+    f.write_text("base: {method: bc, scenario: cloud, quick: true}\n"
+                 "fixed: {trainer.max_iterations: 20, trainer.eval_every: null}\n"
+                 "grid: {params.fraction: [1.0e-9, 0.02]}\n")  # no demonstration at 1e-9: the learner refuses
+    out = tmp_path / "run"
+    assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--backend", "serial"]) == 1
+    assert "failed: ValueError: bc: the demonstration set is empty" in capsys.readouterr().out
+    rows = _rows(out)
+    assert {r["params.fraction"] for r in rows} == {"0.02"} and len(rows) == 3
+    assert "## Failed cells" in (out / "summary.md").read_text()
+    good = next(p for p in (out / "parts").iterdir() if "0.02" in p.name)
+    stamp = good.stat().st_mtime_ns
+    assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--backend", "serial", "--resume"]) == 1
+    assert good.stat().st_mtime_ns == stamp  # the finished cell was kept, only the failed one ran again
+    f.write_text(f.read_text().replace("0.02", "0.03"))
+    assert main(["sweep", str(f), "--out", str(out), "--resume", "--no-progress"]) == 2
+    assert "--resume" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text, msg", [
+    ("base: {method: qlearning}\ngrid: {params.alpha: 0.4}\n", "must be a non-empty list"),
+    ("base: {method: qlearning}\ngird: {params.alpha: [0.4]}\n", "unknown key 'gird'"),
+    ("base: {method: qlearning}\ngrid: {params.alpah: [0.4]}\n", "unknown key 'alpah'"),
+    ("base: {method: qlerning}\n", "unknown method 'qlerning'"),
+    ("base: {method: qlearning}\ngrid: {geometry.lookahead_radius: [-3]}\n", "geometry"),
+    ("base: {method: qlearning}\ngrid: {seed: [-1]}\n", "seed must be an integer >= 0"),
+    ("base: {method: dp}\ngrid: {params.alpha: [0.1]}\n", "has no params"),
+    ("[1, 2]\n", "expected a mapping"),
+])
+def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys, text, msg):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    assert main(["sweep", str(f), "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1 and not (tmp_path / "run").exists()
+
+
+def test_sweep_over_geometry_and_a_heuristic(tmp_path):
+    """Keys outside params/trainer go to the reproduce config: a smaller lookahead changes the days' tables."""
+    f = tmp_path / "g.yaml"
+    f.write_text("base: {method: greedy_window, scenario: storm, quick: true}\n"
+                 "grid: {geometry.lookahead_radius: [60, 100]}\n")
+    out = tmp_path / "run"
+    assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--backend", "serial"]) == 0
+    rows = _rows(out)
+    by = {r["geometry.lookahead_radius"]: [float(r["percent_of_optimum"]) for r in rows
+                                           if r["geometry.lookahead_radius"] == r["geometry.lookahead_radius"]] for r in rows}
+    assert set(by) == {"60", "100"} and by["60"] != by["100"]
+
+
+def test_set_overrides_reach_the_training_config(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--config", "qlearning", "--quick", "--out", str(out), "--no-progress",
+                 "--set", "params.alpha_grid=null", "--set", "params.alpha=0.1", "--set", "battery.sample_cost=8"]) == 0
+    rec = json.loads((out / "config.json").read_text())
+    assert rec["params"]["alpha"] == 0.1 and rec["params"]["alpha_grid"] is None
+    assert rec["battery"]["sample_cost"] == 8
+    for bad, msg in ((["--set", "params.alpah=1"], "unknown key 'alpah'"), (["--set", "params"], "expected KEY=VALUE"),
+                     (["--set", "battery.capacity=nan"], "battery")):
+        assert main(["train", "--config", "qlearning", "--quick", "--out", str(tmp_path / "x"), *bad]) == 2
+        assert msg in capsys.readouterr().err
+    assert main(["reproduce", "--quick", "--methods", "dp", "--set", "seeds=0"]) == 2
+    assert "seeds must be >= 1" in capsys.readouterr().err
+    assert os.path.exists(out / "model.npz")
