@@ -1,22 +1,22 @@
 # PPO on the 13-dim BC feature vector (beyond the paper: its future work). algos/ppo.py.
 method: ppo_features
 description: >-
-  torchrl ClipPPOLoss (clip 0.2, entropy bonus 0.01, smooth-L1 critic) with GAE (gamma 0.995,
-  lambda 0.95), 4 epochs of 1024-frame minibatches per 4096-frame Collector batch over 64 rows of
+  torchrl ClipPPOLoss (clip 0.2, entropy bonus 0.01, smooth-L1 critic) with GAE (gamma 0.99,
+  lambda 0.95), 4 epochs of 1024-frame minibatches per 8192-frame Collector batch over 128 rows of
   the training days (2000-step windows, random start SOC). The actor is a ProbabilisticActor with
   a MaskedCategorical (the env's action mask); greedy (argmax) at evaluation. Actor and critic:
   MLP 13-32-32. Rewards are shaped with the value of charge g(SOC) of the training days' DP
-  (r + gamma g(SOC') - g(SOC), potential-based, so the optimal policy is unchanged): without it some
-  seeds settle on "sample whenever allowed" on storm (validation 54 / 67 / 69 % for seeds 0-2); with
-  it seed 1 reaches 93 %, seed 0 still 63 % (docs/deep.md).
+  (r + gamma g(SOC') - g(SOC), potential-based, so the optimal policy is unchanged). Without the
+  shaping (gamma 0.995, 64 rows) storm seeds 0-2 settle on "sample whenever allowed" (validation
+  54 / 67 / 69 %); with it, gamma 0.99 and 128 rows: 96.8 / 94.3 / 96.5 (docs/deep.md).
 params:
   hidden: [32, 32]
   features: rich               # 13 BC features + 5 look-ahead distances/shares (envs/features.py)
-  num_envs: 64
+  num_envs: 128
   steps_per_batch: 64
   horizon: 2000
   start_soc: random
-  gamma: 0.995
+  gamma: 0.99
   lmbda: 0.95
   lr: 0.001
   reward_scale: 0.01
