@@ -29,6 +29,10 @@ def _tie_order(dt: np.ndarray, dj: np.ndarray) -> np.ndarray:
     return np.stack([dt[order], dj[order]], axis=1).astype(np.int64)
 
 
+#: the largest lookahead radius the per-step tables support (a view row of 2 R + 1 <= 255 pixels is counted in a byte)
+MAX_LOOKAHEAD = 127
+
+
 @dataclass(frozen=True)
 class Geometry:
     """Primary and lookahead radii in pixels (defaults: 15 deg and 45 deg off nadir at 705 km, 7 km/px)."""
@@ -39,6 +43,9 @@ class Geometry:
     def __post_init__(self) -> None:
         if self.primary_radius < 0 or self.lookahead_radius < 0:
             raise ValueError("radii must be >= 0")
+        if self.lookahead_radius > MAX_LOOKAHEAD:
+            raise ValueError(f"lookahead_radius ({self.lookahead_radius}) must be <= {MAX_LOOKAHEAD} px: the per-step "
+                             "tables count pixels of a view row in one byte (docs/model.md)")
         if self.lookahead_radius < self.primary_radius:
             raise ValueError(
                 f"lookahead_radius ({self.lookahead_radius}) must be >= primary_radius ({self.primary_radius})"
