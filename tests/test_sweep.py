@@ -55,7 +55,7 @@ def test_a_failed_cell_does_not_stop_the_others_and_resume_reruns_only_it(tmp_pa
                  "fixed: {trainer.max_iterations: 20, trainer.eval_every: null}\n"
                  "grid: {params.fraction: [1.0e-9, 0.02]}\n")  # no demonstration at 1e-9: the learner refuses
     out = tmp_path / "run"
-    assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--backend", "serial"]) == 1
+    assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--workers", "2"]) == 1  # a process pool
     assert "failed: ValueError: bc: the demonstration set is empty" in capsys.readouterr().out
     rows = _rows(out)
     assert {r["params.fraction"] for r in rows} == {"0.02"} and len(rows) == 3

@@ -28,6 +28,8 @@ params:
   loss: smooth_l1
   n_steps: 16                  # TD(0) learns the cost of a sample far too slowly
   threads: 1
+  shaping: value_of_charge     # r + gamma g(SOC') - g(SOC) (docs/deep.md): storm validation 95.6 / 95.2 / 93.0 for
+                               # seeds 0-2 (unshaped seeds 1-2: 94.5 / 92.8)
 trainer:
   max_frames: 400000           # about 70-100 s on this 2-core CPU (shared)
   max_seconds: 900              # safety cap only: the frame budget ends the run, so it is reproducible
