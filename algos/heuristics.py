@@ -110,7 +110,8 @@ class HeuristicRule:
         thresholds: SOC needed to sample class 0, 1, 2 (each clipped up to the battery's ``min_soc``).
         p: sampling probability of ``random``.
         seed: seed of ``random``.
-        visible_steps: look-ahead steps of ``window`` (``R_L - R_P`` = 73 by default).
+        visible_steps: look-ahead steps of ``window``; ``None`` (default): the tables' geometry's
+            ``R_L - R_P`` (73 with the paper's radii).
         price: slew variant only: reward units one percent of SOC is worth when the rule weighs
             a target against the charge it costs to point there (docs/slew.md).
     """
@@ -121,7 +122,7 @@ class HeuristicRule:
     thresholds: tuple[int, int, int] = (100, 5, 5)
     p: float = 0.2
     seed: int = 0
-    visible_steps: int = 73
+    visible_steps: int | None = None
     price: float = 2.0
     notes: str = field(default="", compare=False)
 
@@ -132,7 +133,7 @@ class HeuristicRule:
             raise ValueError(f"heuristic {self.name!r}: thresholds must have 3 entries (classes 0, 1, 2)")
         if not 0.0 <= self.p <= 1.0:
             raise ValueError(f"heuristic {self.name!r}: p must be in [0, 1], got {self.p}")
-        if self.visible_steps < 0:
+        if self.visible_steps is not None and self.visible_steps < 0:
             raise ValueError(f"heuristic {self.name!r}: visible_steps must be >= 0")
         if not (np.isfinite(self.price) and self.price >= 0):
             raise ValueError(f"heuristic {self.name!r}: price must be a finite number >= 0, got {self.price}")
@@ -157,9 +158,10 @@ class HeuristicRule:
         thr = np.maximum(np.asarray(self.thresholds, dtype=np.int64), battery.min_soc)
         need = np.where(cls >= 0, thr[np.maximum(cls, 0)], NEVER).astype(np.int64)
         if self.kind == "window":
-            key = ("next_better", self.capability, self.visible_steps)
+            vs = tables.visible_steps if self.visible_steps is None else self.visible_steps
+            key = ("next_better", self.capability, vs)
             if key not in tables._cache:
-                tables._cache[key] = _next_better(cls, self.visible_steps)
+                tables._cache[key] = _next_better(cls, vs)
             d, k2 = tables._cache[key]
             ahead = d > 0
             # can afford both: min(C, s - cost + r) + (d - 1) r >= thr[k'] <=> s >= thr[k'] - d r + cost

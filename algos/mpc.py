@@ -223,14 +223,13 @@ class MPCLearner(Learner):
     def __init__(self, params: dict, ctx: TrainContext):
         if ctx.variant is not None:
             raise ValueError("mpc plays the base problem only")
-        from envs.geometry import Geometry
-
         self.p, self.ctx, self.battery = dict(params), ctx, ctx.battery
         grid = self.p["scale_grid"]
         if not grid or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x >= 0
                                for x in grid):
             raise ValueError(f"mpc.params.scale_grid: expected a non-empty list of finite numbers >= 0, got {grid!r}")
-        self.horizon = self.p["horizon"] or Geometry().visible_steps
+        # null: what the lookahead view holds whole, R_L - R_P of the days' geometry (73 for the paper's)
+        self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
         self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"])
         self.total_batches = len(grid)
         self.pos, self.scale = 0, float(grid[0])

@@ -197,6 +197,7 @@ class _DayData:
 
     def __init__(self, rule: HeuristicRule, days: Sequence[DayInput]):
         sg = days[0].slew_geometry()
+        vs = days[0].tables.visible_steps if rule.visible_steps is None else rule.visible_steps
         Tm = max(d.T for d in days) + 1
         D, P = len(days), sg.n_cells
         self.lengths = np.array([d.T for d in days], dtype=np.int64)
@@ -205,7 +206,7 @@ class _DayData:
         self.u_rand = np.ones((D, Tm), dtype=np.float64)
         self.nbd = np.zeros((D, Tm, 3), dtype=np.int32)
         self.nbk = np.full((D, Tm, 3), -1, dtype=np.int8)
-        self.bestcell = np.full((D, Tm + rule.visible_steps + 1), sg.center, dtype=np.int64)
+        self.bestcell = np.full((D, Tm + vs + 1), sg.center, dtype=np.int64)
         for i, d in enumerate(days):
             T = d.T
             cc = d.cell_classes()
@@ -213,7 +214,7 @@ class _DayData:
             self.nadir[i, :T] = d.tables.best_class["nadir"]
             self.u_rand[i, :T] = _splitmix_uniform(rule.seed, d.day_seed, T)
             best = cc.max(axis=1).astype(np.int64)
-            self.nbd[i, :T], self.nbk[i, :T] = _next_better_all(best, rule.visible_steps)
+            self.nbd[i, :T], self.nbk[i, :T] = _next_better_all(best, vs)
             self.bestcell[i, :T] = _best_cells(cc, sg.cells)
         self.sg = sg
         self.rewards = np.asarray(days[0].tables.rewards, dtype=np.int64)

@@ -193,7 +193,10 @@ class Day:
     def tables(self) -> SceneTables:
         """The day's per-step tables (read from the cache, checked against the manifest)."""
         self.verify()
-        return SceneTables.load(self.tables_path)
+        tables = SceneTables.load(self.tables_path)
+        if self.bench is not None:  # files cached before tables recorded it: the spec's geometry is the truth
+            tables.visible_steps = self.bench.spec.geometry.visible_steps
+        return tables
 
     @property
     def name(self) -> str:

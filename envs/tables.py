@@ -131,6 +131,7 @@ class SceneTables:
     lookahead_counts: np.ndarray
     primary_size: int
     lookahead_size: int
+    visible_steps: int = 73  # R_L - R_P of the geometry: the future steps whose primary disk the view holds whole
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -197,6 +198,7 @@ class SceneTables:
             "lookahead_counts": self.lookahead_counts,
             "primary_size": np.asarray(self.primary_size),
             "lookahead_size": np.asarray(self.lookahead_size),
+            "visible_steps": np.asarray(self.visible_steps),
         }
         for cap in self.best_class:
             out[f"best_class_{cap}"] = self.best_class[cap]
@@ -216,6 +218,7 @@ class SceneTables:
             lookahead_counts=np.asarray(a["lookahead_counts"]),
             primary_size=int(a["primary_size"]),
             lookahead_size=int(a["lookahead_size"]),
+            visible_steps=int(a["visible_steps"]) if "visible_steps" in a else 73,
         )
 
     def save(self, path: str | Path) -> None:
@@ -280,4 +283,5 @@ def compute_tables(
         lookahead_counts=lc,
         primary_size=geometry.primary_size,
         lookahead_size=geometry.lookahead_size,
+        visible_steps=geometry.visible_steps,
     )

@@ -31,7 +31,8 @@ def plain_rule(rule: HeuristicRule, tables, battery: Battery, day_seed: int = 0)
             elif soc >= thr[k]:
                 a = 1
                 if rule.kind == "window":
-                    for d in range(1, rule.visible_steps + 1):
+                    horizon = tables.visible_steps if rule.visible_steps is None else rule.visible_steps
+                    for d in range(1, horizon + 1):
                         if t + d < T and cls[t + d] > k:
                             # after sampling now and idling d-1 steps, could it still take the better one?
                             s = min(battery.capacity, soc - battery.sample_cost + battery.recharge)
@@ -94,3 +95,30 @@ def test_bad_rules():
         HeuristicRule("x", "magic")
     with pytest.raises(ValueError, match="p must"):
         HeuristicRule("x", "random", p=1.5)
+
+
+def test_window_rule_and_mpc_plan_over_the_tables_geometry():
+    """The window heuristic looks R_L - R_P steps ahead of the geometry its tables were computed with
+    (a sweep over geometry.lookahead_radius changes what it knows), and MPC plans that far."""
+    from dataclasses import replace as dc_replace
+
+    from algos.heuristics import default_rules
+    from envs.geometry import Geometry
+    from envs.synthetic import generate_scene
+    from envs.tables import compute_tables
+
+    scene = generate_scene("storm", T=3000, seed=5)
+    small = compute_tables(scene, Geometry(primary_radius=10, lookahead_radius=12))
+    assert small.visible_steps == 2 and compute_tables(scene).visible_steps == 73
+    # (a better class d steps ahead changes the rule only while d < sample cost + its threshold:
+    # a few steps, so a view of 2 steps is where the difference shows)
+    rule = default_rules()["greedy_window"].with_thresholds((100, 5, 5))
+    b = Battery()
+    assert np.array_equal(rule.need(small, b), dc_replace(rule, visible_steps=2).need(small, b))
+    assert not np.array_equal(rule.need(small, b), dc_replace(rule, visible_steps=73).need(small, b))
+    from algos.base import TrainContext
+    from algos.evaluate import day_input
+    from algos.registry import make_learner
+
+    mpc = make_learner("mpc", {"scale_grid": [0.2]}, TrainContext([day_input(small, b, 0)], [], b, seed=0))
+    assert mpc.horizon == 2
