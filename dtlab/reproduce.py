@@ -13,7 +13,6 @@ import json
 import time
 from pathlib import Path
 
-import yaml
 from tqdm.auto import tqdm
 
 from algos.heuristics import HEURISTIC_NAMES
@@ -29,7 +28,7 @@ from dtlab.report import (
     write_csv,
 )
 from dtlab.runner import evaluate_planner, is_fixed, make_planner, summarise
-from dtlab.runs import STATUS_LINE, Parts, check_resume, claim_run_dir, run_status
+from dtlab.runs import STATUS_LINE, Parts, open_recorded_run, run_status
 from envs.benchmark import Benchmark
 from envs.files import atomic_write_text
 
@@ -141,17 +140,8 @@ def combine_seeds(parts: list[dict], seeds: list[int]) -> dict:
 def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: bool, extra: dict | None = None) -> Path:
     """The run folder of a reproduction: a new one (its ``config.yaml`` written), or with ``resume``
     the folder of an interrupted one whose ``config.yaml`` matches ``cfg`` (else ``ConfigError``)."""
-    run_dir = claim_run_dir(out, "reproduce-quick" if quick else "reproduce", resume=resume)
-    record = json.loads(json.dumps({**cfg.resolved(), "quick": quick, **(extra or {})}, default=str))
-    cfg_path = run_dir / "config.yaml"
-    if resume:
-        try:
-            old = yaml.safe_load(cfg_path.read_text())
-        except (OSError, yaml.YAMLError):
-            raise ConfigError(f"--resume: {run_dir} has no readable config.yaml (not a reproduce run folder)") from None
-        check_resume(old, record, cfg_path)
-    else:
-        atomic_write_text(cfg_path, yaml.safe_dump(record, sort_keys=False))
+    record = {**cfg.resolved(), "quick": quick, **(extra or {})}
+    run_dir = open_recorded_run(out, "reproduce-quick" if quick else "reproduce", record, "config.yaml", resume)
     return run_dir
 
 

@@ -132,6 +132,26 @@ def run_status(run_dir: str | Path, kind: str, resume: bool = False) -> Iterator
     _write_status(run_dir, {**record, "state": "complete", "updated": _now(), "finished": _now()})
 
 
+def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool) -> Path:
+    """Claim a run folder (:func:`claim_run_dir`) and write ``record`` (JSON-able settings) as YAML
+    into ``file_name`` there; with ``resume``, the folder's recorded settings must equal ``record``
+    (``ConfigError`` naming the first difference)."""
+    import yaml
+
+    run_dir = claim_run_dir(out, kind, resume=resume)
+    record = json.loads(json.dumps(record, default=str))
+    path = run_dir / file_name
+    if resume:
+        try:
+            old = yaml.safe_load(path.read_text())
+        except (OSError, yaml.YAMLError):
+            raise ConfigError(f"--resume: {run_dir} has no readable {file_name} (not a {kind.split('-')[0]} run folder)") from None
+        check_resume(old, record, path)
+    else:
+        atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))
+    return run_dir
+
+
 class Parts:
     """Finished pieces of a long run (``<run>/parts/<key>.json``), so ``--resume`` skips them."""
 

@@ -32,9 +32,9 @@ import numpy as np
 import yaml
 from tqdm.auto import tqdm
 
-from algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides, check_resume
+from algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides
 from dtlab.config import CONFIG_DIR, load_reproduce, load_yaml, resolve_config
-from dtlab.runs import Parts, claim_run_dir, run_status
+from dtlab.runs import Parts, open_recorded_run, run_status
 from envs.files import atomic_write_text
 
 BASE_KEYS = {"config", "method", "scenario", "quick", "seed", "method_config", "measure"}
@@ -285,17 +285,8 @@ def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local
 
     started = time.time()
     sw = load_sweep(path, quick, overrides)
-    run_dir = claim_run_dir(out, f"sweep-{Path(sw['path']).stem}", resume=resume)
-    record = json.loads(json.dumps({"sweep": {k: sw[k] for k in ("description", "base", "cells")}}))
-    rec_path = run_dir / "sweep.yaml"
-    if resume:
-        try:
-            old = yaml.safe_load(rec_path.read_text())
-        except (OSError, yaml.YAMLError):
-            raise ConfigError(f"--resume: {run_dir} has no readable sweep.yaml (not a sweep folder)") from None
-        check_resume(old, record, rec_path)
-    else:
-        atomic_write_text(rec_path, yaml.safe_dump(record, sort_keys=False))
+    record = {"sweep": {k: sw[k] for k in ("description", "base", "cells")}}
+    run_dir = open_recorded_run(out, f"sweep-{Path(sw['path']).stem}", record, "sweep.yaml", resume)
     with run_status(run_dir, "sweep", resume=resume):
         keys, results = run_cells(sw, run_dir, backend, workers, address, progress, echo)
         failed = [k for k, r in zip(keys, results) if not r.get("ok")]
