@@ -38,8 +38,9 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def provenance(started: float, command: list[str] | None = None) -> dict:
-    """The record of a run that began at ``started`` (``time.time()``) and ends now."""
+def provenance_start(command: list[str] | None = None) -> dict:
+    """What a run records when it starts: the checkout's commit and whether it had uncommitted
+    changes then (the code the run imports), the command, the machine and the versions."""
     commit = _git("rev-parse", "HEAD")
     dirty = _git("status", "--porcelain", "--untracked-files=no")
     versions = {}
@@ -59,9 +60,16 @@ def provenance(started: float, command: list[str] | None = None) -> dict:
         "machine": {"cpu": cpu_model(), "cores": cores, "system": platform.platform()},
         "python": platform.python_version(),
         "versions": versions,
-        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(started)),
-        "wall_seconds": round(time.time() - started, 1),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "_t0": time.time(),
     }
+
+
+def provenance(start: dict) -> dict:
+    """The record of a run that began with ``start`` (:func:`provenance_start`) and ends now."""
+    out = {k: v for k, v in start.items() if k != "_t0"}
+    out["wall_seconds"] = round(time.time() - start["_t0"], 1)
+    return out
 
 
 def provenance_line(p: dict) -> str:

@@ -171,7 +171,9 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     method (default: the config's ``seeds``), ``workers``: training runs at once (default: the
     cores; :mod:`dtlab.parallel`).
     """
-    started = time.time()
+    from dtlab.provenance import provenance_start
+
+    started = provenance_start()
     check_methods(cfg)
     if seeds is not None:
         if isinstance(seeds, bool) or int(seeds) != seeds or seeds < 1:
@@ -199,9 +201,9 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
 
 
 def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo, tests=None, scenes=None,
-               train_scenes=None, workers: int | None = None, started: float | None = None) -> Path:
+               train_scenes=None, workers: int | None = None, started: dict | None = None) -> Path:
     from dtlab.parallel import run_jobs
-    from dtlab.provenance import provenance, provenance_line
+    from dtlab.provenance import provenance, provenance_line, provenance_start
 
     parts = Parts(run_dir)
     methods = list(cfg.methods)
@@ -274,7 +276,7 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png", "Percent of DP optimum" + (" (quick)" if quick else ""))
     atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": timings, "seeds": cfg.seeds},
                                                            indent=2))
-    prov = provenance(started or time.time())
+    prov = provenance(started or provenance_start())
     atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
     atomic_write_text(
         run_dir / "report.md",

@@ -281,9 +281,9 @@ def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local
           address: str | None = None, resume: bool = False, progress: bool = True, echo=print,
           quick: bool | None = None, overrides: list[str] | tuple = ()) -> tuple[Path, int]:
     """Run every cell of the sweep file ``path``; returns ``(run folder, number of failed cells)``."""
-    from dtlab.provenance import provenance
+    from dtlab.provenance import provenance, provenance_start
 
-    started = time.time()
+    started = provenance_start()
     sw = load_sweep(path, quick, overrides)
     record = {"sweep": {k: sw[k] for k in ("description", "base", "cells")}}
     run_dir = open_recorded_run(out, f"sweep-{Path(sw['path']).stem}", record, "sweep.yaml", resume)
