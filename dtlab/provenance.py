@@ -16,6 +16,8 @@ from importlib import metadata
 from pathlib import Path
 
 _PACKAGES = ("torch", "torchrl", "tensordict", "numpy", "numba")
+#: what a run imports or reads as settings: changes elsewhere (docs/results, README) do not make it "dirty"
+CODE_PATHS = ("envs", "algos", "dtlab", "configs", "pyproject.toml")
 
 
 def _git(*args: str) -> str | None:
@@ -39,10 +41,10 @@ def cpu_model() -> str:
 
 
 def provenance_start(command: list[str] | None = None) -> dict:
-    """What a run records when it starts: the checkout's commit and whether it had uncommitted
-    changes then (the code the run imports), the command, the machine and the versions."""
+    """What a run records when it starts: the checkout's commit and whether the code it imports
+    (:data:`CODE_PATHS`) had uncommitted changes then, the command, the machine and the versions."""
     commit = _git("rev-parse", "HEAD")
-    dirty = _git("status", "--porcelain", "--untracked-files=no")
+    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS)
     versions = {}
     for p in _PACKAGES:
         try:
