@@ -33,6 +33,23 @@ class Outcome:
     seconds: float = 0.0
 
 
+def _die_with_parent() -> None:
+    """Pool initializer: on Linux, ask the kernel to end this worker when the process that started
+    it dies (killed, or stopped by a signal without cleanup), so no worker keeps training for a run
+    that is gone."""
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+        if os.getppid() == 1:  # the parent died before the request took effect
+            os._exit(1)
+
+
 def _limit_threads() -> None:
     """A worker's torch and numba run on one thread each (workers share the machine's cores)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -96,7 +113,7 @@ def run_jobs(fn: Callable, jobs: Sequence[tuple], backend: str = "local", worker
 def _run_local(fn: Callable, jobs: Sequence[tuple], workers: int) -> Iterator[tuple[int, Outcome]]:
     # spawn, not fork: a forked child of a process that already ran torch/OpenMP threads can hang
     ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_die_with_parent)
     try:
         pending = {pool.submit(call, fn, tuple(job)): i for i, job in enumerate(jobs)}
         while pending:

@@ -114,3 +114,44 @@ def test_set_overrides_reach_the_training_config(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--methods", "dp", "--set", "seeds=0"]) == 2
     assert "seeds must be >= 1" in capsys.readouterr().err
     assert os.path.exists(out / "model.npz")
+
+
+def test_pool_workers_end_when_the_run_is_killed(tmp_path):
+    """A killed sweep or reproduction leaves no worker behind still training (Linux)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the parent-death signal is Linux's")
+    code = ("import time\nfrom dtlab.parallel import run_jobs\n"
+            "for _ in run_jobs(time.sleep, [(60,), (60,)], 'local', 2): pass\n")
+    parent = subprocess.Popen([sys.executable, "-c", code])
+
+    def children():
+        out = []
+        for d in os.listdir("/proc"):
+            if d.isdigit():
+                try:
+                    stat = open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()
+                except OSError:
+                    continue
+                if int(stat[1]) == parent.pid:
+                    out.append(int(d))
+        return out
+
+    deadline = time.time() + 60
+    while len(children()) < 3 and time.time() < deadline:  # 2 workers (+ the resource tracker)
+        time.sleep(0.2)
+    kids = children()
+    assert len(kids) >= 2
+    time.sleep(3)  # the workers are importing dtlab / running their job
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    deadline = time.time() + 20
+    while any(os.path.exists(f"/proc/{k}") and "spawn_main" in open(f"/proc/{k}/cmdline").read() for k in kids
+              if os.path.exists(f"/proc/{k}")) and time.time() < deadline:
+        time.sleep(0.2)
+    alive = [k for k in kids if os.path.exists(f"/proc/{k}") and "spawn_main" in open(f"/proc/{k}/cmdline").read()]
+    assert not alive, f"workers {alive} outlived their killed parent"
