@@ -431,6 +431,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from algos.schema import ConfigError
+    from dtlab import provenance
+
+    provenance.COMMAND = list(sys.argv[1:] if argv is None else argv)  # what run records name as their command
     from envs.scene import SceneError
 
     try:

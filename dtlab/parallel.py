@@ -1,7 +1,7 @@
 """Run independent jobs (training runs of several seeds, sweep cells) on a backend.
 
-``serial`` runs them in this process; ``local`` on a pool of spawned processes (one torch and one
-numba thread each); ``ray`` as Ray tasks (``pip install dtlab[ray]``), on a Ray instance started
+``serial`` runs them in this process; ``local`` on a pool of processes forked from a forkserver
+(one torch and one numba thread each; they end when the run is killed); ``ray`` as Ray tasks (``pip install dtlab[ray]``), on a Ray instance started
 here or on a cluster (``address``). A job is ``fn(*args)`` with a module-level ``fn`` and
 picklable arguments; its result comes back in completion order as ``(index, Outcome)``. A job that
 raises becomes a failed :class:`Outcome` carrying the error: it never stops the others.
@@ -33,7 +33,7 @@ class Outcome:
     seconds: float = 0.0
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(exit_if_orphan: bool = True) -> None:
     """Pool initializer: on Linux, ask the kernel to end this worker when the process that started
     it dies (killed, or stopped by a signal without cleanup), so no worker keeps training for a run
     that is gone."""
@@ -46,7 +46,7 @@ def _die_with_parent() -> None:
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
         except OSError:
             pass
-        if os.getppid() == 1:  # the parent died before the request took effect
+        if exit_if_orphan and os.getppid() == 1:  # the parent died before the request took effect
             os._exit(1)
 
 
@@ -111,8 +111,12 @@ def run_jobs(fn: Callable, jobs: Sequence[tuple], backend: str = "local", worker
 
 
 def _run_local(fn: Callable, jobs: Sequence[tuple], workers: int) -> Iterator[tuple[int, Outcome]]:
-    # spawn, not fork: a forked child of a process that already ran torch/OpenMP threads can hang
-    ctx = multiprocessing.get_context("spawn")
+    # forkserver, not fork: a forked child of a process that already ran torch/OpenMP threads can
+    # hang; the server imports torch and dtlab once (before any thread starts), so each worker
+    # starts in milliseconds instead of the seconds a spawned one spends importing them
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["dtlab._pool_server", "torch", "numba", "torchrl", "dtlab.sweep", "dtlab.reproduce",
+                                "algos.trainer"])
     pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_die_with_parent)
     try:
         pending = {pool.submit(call, fn, tuple(job)): i for i, job in enumerate(jobs)}

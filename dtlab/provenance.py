@@ -15,6 +15,15 @@ import time
 from importlib import metadata
 from pathlib import Path
 
+#: the dtlab command line of this process (set by :func:`dtlab.cli.main`; ``None``: ``sys.argv``)
+COMMAND: list[str] | None = None
+
+
+def invocation() -> list[str]:
+    """The arguments of the ``dtlab`` command this process runs (``sys.argv[1:]`` outside the CLI)."""
+    return list(COMMAND) if COMMAND is not None else sys.argv[1:]
+
+
 _PACKAGES = ("torch", "torchrl", "tensordict", "numpy", "numba")
 #: what a run imports or reads as settings: changes elsewhere (docs/results, README) do not make it "dirty"
 CODE_PATHS = ("envs", "algos", "dtlab", "configs", "pyproject.toml")
@@ -58,7 +67,7 @@ def provenance_start(command: list[str] | None = None) -> dict:
     return {
         "commit": commit,
         "dirty": bool(dirty) if dirty is not None else None,
-        "command": "dtlab " + " ".join(command if command is not None else sys.argv[1:]),
+        "command": "dtlab " + " ".join(command if command is not None else invocation()),
         "machine": {"cpu": cpu_model(), "cores": cores, "system": platform.platform()},
         "python": platform.python_version(),
         "versions": versions,

@@ -109,7 +109,9 @@ def run_status(run_dir: str | Path, kind: str, resume: bool = False) -> Iterator
     ``interrupted`` (KeyboardInterrupt) or ``failed`` (any other error, message recorded)."""
     run_dir = Path(run_dir)
     old = read_status(run_dir) if resume else None
-    record = {"state": "running", "kind": kind, "command": sys.argv[1:] if sys.argv else [], "pid": os.getpid(),
+    from dtlab.provenance import invocation
+
+    record = {"state": "running", "kind": kind, "command": invocation(), "pid": os.getpid(),
               "host": socket.gethostname(), "started": (old or {}).get("started", _now()), "updated": _now(),
               "sessions": int((old or {}).get("sessions", 0)) + 1, "finished": None, "error": None}
     _write_status(run_dir, record)

@@ -277,6 +277,10 @@ def run_cells(sw: dict, run_dir: Path, backend: str = "local", workers: int | No
     return keys, [done[k] for k in keys]
 
 
+class CellsFailed(Exception):
+    """Some cells of a sweep raised (recorded in the run folder; the others finished)."""
+
+
 def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local", workers: int | None = None,
           address: str | None = None, resume: bool = False, progress: bool = True, echo=print,
           quick: bool | None = None, overrides: list[str] | tuple = ()) -> tuple[Path, int]:
@@ -287,14 +291,19 @@ def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local
     sw = load_sweep(path, quick, overrides)
     record = {"sweep": {k: sw[k] for k in ("description", "base", "cells")}}
     run_dir = open_recorded_run(out, f"sweep-{Path(sw['path']).stem}", record, "sweep.yaml", resume)
-    with run_status(run_dir, "sweep", resume=resume):
-        keys, results = run_cells(sw, run_dir, backend, workers, address, progress, echo)
-        failed = [k for k, r in zip(keys, results) if not r.get("ok")]
-        write_sweep_report(sw, run_dir, results, keys, provenance(started))
-        if sw["ablation"] and not failed:
-            from dtlab.ablations import ablation_figure
+    try:
+        with run_status(run_dir, "sweep", resume=resume):
+            keys, results = run_cells(sw, run_dir, backend, workers, address, progress, echo)
+            failed = [k for k, r in zip(keys, results) if not r.get("ok")]
+            write_sweep_report(sw, run_dir, results, keys, provenance(started))
+            if sw["ablation"] and not failed:
+                from dtlab.ablations import ablation_figure
 
-            echo(f"figure: {ablation_figure(sw, results, run_dir)}")
+                echo(f"figure: {ablation_figure(sw, results, run_dir)}")
+            if failed:  # the run is not complete: status.json says failed, and --resume reruns those cells
+                raise CellsFailed(f"{len(failed)} of {len(keys)} cells failed, first {failed[0]}")
+    except CellsFailed:
+        pass
     echo(f"{len(keys) - len(failed)} of {len(keys)} cells done" + (f", {len(failed)} failed (see summary.md)" if failed else ""))
     echo(f"run folder: {run_dir}")
     return run_dir, len(failed)

@@ -6,6 +6,7 @@ import csv
 import json
 import os
 
+import numpy as np
 import pytest
 
 from dtlab.cli import main
@@ -87,23 +88,27 @@ def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys, text, msg):
     assert msg in err and err.count("\n") == 1 and not (tmp_path / "run").exists()
 
 
-def test_sweep_over_geometry_and_a_heuristic(tmp_path):
-    """Keys outside params/trainer go to the reproduce config: a smaller lookahead changes the days' tables."""
+def test_sweep_over_geometry_reaches_the_planner(tmp_path):
+    """Keys outside params/trainer go to the reproduce config: a shorter lookahead view gives MPC a
+    shorter plan (R_L - R_P steps) and so another result."""
     f = tmp_path / "g.yaml"
-    f.write_text("base: {method: greedy_window, scenario: storm, quick: true}\n"
-                 "grid: {geometry.lookahead_radius: [60, 100]}\n")
+    f.write_text("base: {method: mpc, scenario: storm, quick: true}\n"
+                 "fixed: {params.scale_grid: [0.2]}\n"
+                 "grid: {geometry.lookahead_radius: [40, 100]}\n")
     out = tmp_path / "run"
     assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--backend", "serial"]) == 0
     rows = _rows(out)
-    by = {r["geometry.lookahead_radius"]: [float(r["percent_of_optimum"]) for r in rows
-                                           if r["geometry.lookahead_radius"] == r["geometry.lookahead_radius"]] for r in rows}
-    assert set(by) == {"60", "100"} and by["60"] != by["100"]
+    by = {}
+    for r in rows:
+        by.setdefault(r["geometry.lookahead_radius"], []).append(float(r["percent_of_optimum"]))
+    assert set(by) == {"40", "100"} and np.mean(by["40"]) < np.mean(by["100"]) - 1.0
 
 
 def test_set_overrides_reach_the_training_config(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--config", "qlearning", "--quick", "--out", str(out), "--no-progress",
-                 "--set", "params.alpha_grid=null", "--set", "params.alpha=0.1", "--set", "battery.sample_cost=8"]) == 0
+                 "--set", "params.alpha_grid=null", "--set", "params.alpha=0.1", "--set", "battery.sample_cost=8",
+                 "--set", "battery.min_soc=8"]) == 0
     rec = json.loads((out / "config.json").read_text())
     assert rec["params"]["alpha"] == 0.1 and rec["params"]["alpha_grid"] is None
     assert rec["battery"]["sample_cost"] == 8
@@ -117,7 +122,8 @@ def test_set_overrides_reach_the_training_config(tmp_path, capsys):
 
 
 def test_pool_workers_end_when_the_run_is_killed(tmp_path):
-    """A killed sweep or reproduction leaves no worker behind still training (Linux)."""
+    """A killed sweep or reproduction leaves no process behind (pool workers, their forkserver, the
+    resource tracker) still running its jobs (Linux)."""
     import signal
     import subprocess
     import sys
@@ -127,31 +133,32 @@ def test_pool_workers_end_when_the_run_is_killed(tmp_path):
         pytest.skip("the parent-death signal is Linux's")
     code = ("import time\nfrom dtlab.parallel import run_jobs\n"
             "for _ in run_jobs(time.sleep, [(60,), (60,)], 'local', 2): pass\n")
-    parent = subprocess.Popen([sys.executable, "-c", code])
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
-    def children():
-        out = []
-        for d in os.listdir("/proc"):
-            if d.isdigit():
-                try:
-                    stat = open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()
-                except OSError:
-                    continue
-                if int(stat[1]) == parent.pid:
-                    out.append(int(d))
+    def ppid(pid):
+        try:
+            return int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError):
+            return None
+
+    def descendants(root):
+        out, frontier = [], [root]
+        while frontier:
+            r = frontier.pop()
+            kids = [int(d) for d in os.listdir("/proc") if d.isdigit() and ppid(d) == r]
+            out += kids
+            frontier += kids
         return out
 
     deadline = time.time() + 60
-    while len(children()) < 3 and time.time() < deadline:  # 2 workers (+ the resource tracker)
+    while len(descendants(parent.pid)) < 4 and time.time() < deadline:  # tracker, forkserver, 2 workers
         time.sleep(0.2)
-    kids = children()
-    assert len(kids) >= 2
-    time.sleep(3)  # the workers are importing dtlab / running their job
+    kids = descendants(parent.pid)
+    assert len(kids) >= 4, kids
     parent.send_signal(signal.SIGKILL)
     parent.wait()
     deadline = time.time() + 20
-    while any(os.path.exists(f"/proc/{k}") and "spawn_main" in open(f"/proc/{k}/cmdline").read() for k in kids
-              if os.path.exists(f"/proc/{k}")) and time.time() < deadline:
+    while any(os.path.exists(f"/proc/{k}") for k in kids) and time.time() < deadline:
         time.sleep(0.2)
-    alive = [k for k in kids if os.path.exists(f"/proc/{k}") and "spawn_main" in open(f"/proc/{k}/cmdline").read()]
-    assert not alive, f"workers {alive} outlived their killed parent"
+    alive = [k for k in kids if os.path.exists(f"/proc/{k}") and ppid(k) not in (None, 0)]
+    assert not alive, f"processes {alive} outlived their killed run"
