@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -156,6 +157,7 @@ def test_report_refuses_an_unfinished_run(tmp_path, capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not os.environ.get("DTLAB_FULL_BUDGET"), reason="full budgets, about 15 minutes: DTLAB_FULL_BUDGET=1")
 @pytest.mark.parametrize("method", LEARNED)
 def test_full_budget_trainings_are_bit_identical(method, quick_days, tmp_path):
     """As above with each method's full budget (its config without the quick overrides): minutes per method."""
