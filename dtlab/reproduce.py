@@ -210,7 +210,7 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     if cfg.tuned:
         methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]
     seeds = {m: method_seeds(cfg, m, cfg.seeds) for m in methods}
-    seeded = {m: (not is_fixed(m)) and _uses_seed(cfg, m) for m in methods}
+    seeded = {m: not is_fixed(m) and method_seeds(cfg, m, 2) != [cfg.seed] for m in methods}  # its training uses the seed
     keys = {(s, m, k): part_key(s, m, k if seeded[m] else None) for s in cfg.scenarios for m in methods for k in seeds[m]}
     results: dict = {key: parts.get(key) for key in keys.values()}
     bar = tqdm(total=len(keys), initial=sum(v is not None for v in results.values()), desc="reproduce",
@@ -304,12 +304,6 @@ class ReproduceError(ValueError):
 #: rough relative training cost, to start the slowest runs first
 _COST = {"dqn_image": 9, "ppo_image": 8, "ppo_features": 7, "dqn_features": 7, "bc_image": 6, "mpc": 5, "bc": 4,
          "qlearning_egreedy": 3, "qlearning": 2}
-
-
-def _uses_seed(cfg: ReproduceConfig, method: str) -> bool:
-    from algos.registry import learner_uses_seed
-
-    return learner_uses_seed(method, cfg.learned[method])
 
 
 def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],

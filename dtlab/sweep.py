@@ -61,12 +61,14 @@ SWEEP_KEYS = {"description", "base", "fixed", "grid", "cells", "quick_fixed", "q
 MEASURES = ("candidates", "bc_acting")
 
 
-def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str] | tuple = ()) -> dict:
+def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str] | tuple = (),
+               config: str | Path | None = None) -> dict:
     """Read and check a sweep file: ``{path, description, base, cells: [cell dict, ...], swept, ablation}``.
 
     ``quick`` (default: the file's ``base.quick``) runs on the quick benchmark days, with the
     method's quick overrides and the file's ``quick_fixed`` / ``quick_grid`` entries; ``overrides``
-    (``KEY=VALUE``) apply to the reproduce config of every cell, before the cell's own keys.
+    (``KEY=VALUE``) apply to the reproduce config of every cell, before the cell's own keys;
+    ``config`` replaces the file's ``base.config``.
     Every cell's config is loaded here, so a bad key fails before any work starts."""
     path = resolve_sweep(path).resolve()
     doc = load_yaml(path)
@@ -82,7 +84,10 @@ def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str]
     base = {"config": "reproduce", "scenario": "cloud", "quick": False, "seed": None, "method_config": None,
             "measure": [], **base}
     ref = Path(str(base["config"]))
-    base["config"] = str(resolve_config(path.parent / ref if (path.parent / ref).exists() else base["config"]).resolve())
+    if config is not None:
+        base["config"] = str(Path(config).resolve())
+    else:
+        base["config"] = str(resolve_config(path.parent / ref if (path.parent / ref).exists() else base["config"]).resolve())
     if quick is not None:
         base["quick"] = bool(quick)
     if not isinstance(base["quick"], bool):
@@ -126,10 +131,6 @@ def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str]
     for cell in cells:
         cell_setup(base, cell)
     return out
-
-
-def _names_method(doc: dict) -> bool:
-    return "method" in (doc.get("grid") or {}) or all("method" in c for c in (doc.get("cells") or [{}]))
 
 
 def _yaml_value(v: Any) -> str:
@@ -394,12 +395,9 @@ def run_ablation(path: str | Path, cfg, run_dir: str | Path, quick: bool = False
     """Run the ablation sweep file ``path`` with the reproduce config ``cfg`` (its file and its
     ``--set`` overrides) into ``run_dir/ablations`` (cells under ``ablations/<name>/``, resumable);
     returns the figure. ``ConfigError`` when a cell failed (its error in the message)."""
-    sw = load_sweep(path, quick, cfg.overrides)
+    sw = load_sweep(path, quick, cfg.overrides, config=cfg.path)
     if not sw["ablation"]:
         raise ConfigError(f"{path}: not an ablation sweep (no 'ablation:' key)")
-    sw["base"]["config"] = str(Path(cfg.path).resolve())
-    for cell in sw["cells"]:
-        cell_setup(sw["base"], cell)
     out = Path(run_dir) / "ablations"
     keys, results = run_cells(sw, out / sw["ablation"], "local", workers, progress=progress)
     failed = [(k, r) for k, r in zip(keys, results) if not r.get("ok")]
