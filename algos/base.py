@@ -6,9 +6,9 @@ agent state is small (``t, SOC`` in the base problem, ``t, SOC, cell`` in the sl
 also give its decision at every state of a day as an *action table* (:meth:`Planner.action_table`)
 or play a day itself through the step rule (:meth:`Planner.play`): the exact, fast path that
 evaluation takes where it exists, with the same numbers as a rollout of :meth:`Planner.act`
-through the world (:mod:`algos.evaluate`).
+through the world (:mod:`dtlab.algos.evaluate`).
 
-Learner contract: see :mod:`algos.trainer` (the one trainer loop).
+Learner contract: see :mod:`dtlab.algos.trainer` (the one trainer loop).
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from envs.battery import Battery
-from envs.scene import Scene
-from envs.tables import SceneTables
+from dtlab.envs.battery import Battery
+from dtlab.envs.scene import Scene
+from dtlab.envs.tables import SceneTables
 
 
 def variant_name(variant) -> str:
@@ -41,7 +41,7 @@ class DayInput:
         day_seed: seed of stochastic planners for this day (e.g. random, stochastic BC).
         scene: the scene pixels (image inputs and the slew variant need them); may be ``None``.
         name: day label for reports.
-        variant: ``None`` (the base problem) or the variant's options (:class:`envs.slew.Slew`).
+        variant: ``None`` (the base problem) or the variant's options (:class:`dtlab.envs.slew.Slew`).
     """
 
     tables: SceneTables
@@ -57,12 +57,12 @@ class DayInput:
         return self.tables.T
 
     def slew_geometry(self):
-        """The :class:`envs.slew.SlewGeometry` of this day's slew options (shared per options)."""
+        """The :class:`dtlab.envs.slew.SlewGeometry` of this day's slew options (shared per options)."""
         return cached_slew_geometry(self.variant)
 
     def cell_classes(self) -> np.ndarray:
         """``(T, P) int8``: best class per pointing cell and step (slew variant; cached on the tables)."""
-        from envs.slew import day_cell_classes
+        from dtlab.envs.slew import day_cell_classes
 
         return day_cell_classes(self.scene, self.tables, self.slew_geometry())
 
@@ -76,7 +76,7 @@ _SG_CACHE: dict = {}
 
 
 def cached_slew_geometry(slew):
-    from envs.slew import SlewGeometry
+    from dtlab.envs.slew import SlewGeometry
 
     if slew not in _SG_CACHE:
         _SG_CACHE[slew] = SlewGeometry(slew)
@@ -158,14 +158,14 @@ class TrainContext:
 
     Attributes:
         train_days / val_days: day objects (benchmark ``Day``, ``DayInput`` or ``SceneTables``);
-            use :func:`algos.trainer.day_input` to read them uniformly. Never test days.
+            use :func:`dtlab.algos.trainer.day_input` to read them uniformly. Never test days.
         battery: the battery rule.
         seed: the run's seed (learners derive every RNG from it).
         run_dir: the run folder (learners may write scratch files there).
         device: torch device string for learners that use one.
         progress: whether progress bars are wanted.
         scenario: ``cloud`` | ``storm`` when known (label for envs built over the days).
-        variant: ``None`` (base) or the variant's options (:class:`envs.slew.Slew`).
+        variant: ``None`` (base) or the variant's options (:class:`dtlab.envs.slew.Slew`).
     """
 
     train_days: list
@@ -180,7 +180,7 @@ class TrainContext:
 
 
 class Learner(ABC):
-    """A trainable method (the contract: :mod:`algos.trainer`)."""
+    """A trainable method (the contract: :mod:`dtlab.algos.trainer`)."""
 
     #: method name (the config's ``method``)
     name: str = "learner"
@@ -191,7 +191,7 @@ class Learner(ABC):
 
     @property
     def planner_name(self) -> str:
-        """The :mod:`algos.registry` method that loads the model file (default: :attr:`name`)."""
+        """The :mod:`dtlab.algos.registry` method that loads the model file (default: :attr:`name`)."""
         return self.name
 
     @abstractmethod

@@ -2,7 +2,7 @@
 
 Demonstrations
 --------------
-For every training day the DP oracle (:func:`algos.dp.solve_dp`) gives the expert action
+For every training day the DP oracle (:func:`dtlab.algos.dp.solve_dp`) gives the expert action
 ``A*[t, SOC]``. Each ``(t, SOC)`` is kept with probability ε (``fraction``; the paper's Figure 6 spans
 0.34 % - 2.41 % of the ``T * 101`` states), balanced across the three classes: states are grouped by
 the best class in the primary disk, and each group ``k`` is kept with probability
@@ -16,7 +16,7 @@ binomial count per group and a uniform choice without replacement (the same dist
 Expert labels and ties. The label is ``argmax_a D(t, SOC, a)`` of Algorithm 1. With integer rewards
 both actions are very often exactly optimal (on the synthetic days ~77 % of cloud and ~85 % of storm
 states: the value of 5 % of charge equals the reward of the marginal sample it buys, and delaying a
-sample within a run of equal targets costs nothing). :func:`algos.dp.solve_dp` breaks ties to *off*,
+sample within a run of equal targets costs nothing). :func:`dtlab.algos.dp.solve_dp` breaks ties to *off*,
 which labels ~95 % of demonstrations *off* and leaves a reactive policy almost nothing to learn.
 ``ties`` chooses the label of a tied state: ``off`` (the DP table as it is), ``sample``, or ``soft``
 (0.5: either action is expert; the default, chosen on validation days). All three are optimal
@@ -54,15 +54,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.base import DayInput, Learner, Planner, TrainContext
-from algos.dp import solve_dp
-from algos.evaluate import day_input
-from algos.minibatches import DemonstrationMinibatches
-from algos.model_file import read_model, write_model
-from algos.registry import register_learned, register_learner
-from algos.schema import Field
-from algos.threads import torch_threads
-from envs.battery import Battery
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.dp import solve_dp
+from dtlab.algos.evaluate import day_input
+from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.model_file import read_model, write_model
+from dtlab.algos.registry import register_learned, register_learner
+from dtlab.algos.schema import Field
+from dtlab.algos.threads import torch_threads
+from dtlab.envs.battery import Battery
 
 FEATURE_SETS = {"default": 13, "presence": 7}
 TABLE1_HIDDEN = (32, 16, 8, 4)
@@ -106,7 +106,7 @@ def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng
 
     See the module docstring for the keep rule. ``label`` is the DP expert's action
     ``argmax_a D(t, SOC, a)``; where both actions are optimal (``D`` tied) it is 0 (``ties: off``,
-    the tie rule of :func:`algos.dp.solve_dp`), 1 (``sample``) or 0.5 (``soft``).
+    the tie rule of :func:`dtlab.algos.dp.solve_dp`), 1 (``sample``) or 0.5 (``soft``).
     """
     sol = solve_dp(tables.best_reward("disk"), battery, values=True)
     cls = tables.best_class["disk"]
@@ -255,7 +255,7 @@ class BCPlanner(Planner):
 
         def build(blob: dict) -> "BCPlanner":
             if blob.get("variant") == "slew":
-                from algos.slew_bc import SlewBCPlanner
+                from dtlab.algos.slew_bc import SlewBCPlanner
 
                 return SlewBCPlanner.from_blob(blob)
             net = make_mlp(int(blob["n_in"]), blob["hidden"])
@@ -369,7 +369,7 @@ class BCLearner(DemonstrationMinibatches, Learner):
 @register_learner("bc", params=BC_PARAMS)
 def _make_bc(params: dict, ctx: TrainContext) -> Learner:
     if ctx.variant is not None:  # the slew variant: the cell and per-cell features, a move and a sample out
-        from algos.slew_bc import SlewBCLearner
+        from dtlab.algos.slew_bc import SlewBCLearner
 
         return SlewBCLearner(params, ctx)
     return BCLearner(params, ctx)

@@ -3,10 +3,10 @@
 The paper's future work asks for full images instead of engineered state vectors; reinforcement
 learning on the image alone (``dqn_image``, ``ppo_image``) stays far below the feature rows
 (docs/deep.md). This learner gives the CNN the supervision first: the demonstrations of
-:func:`algos.bc.demonstrations` (DP labels, soft ties, class-balanced), each step's lookahead
-image pooled exactly as the env's image observation is (:func:`algos.deep_base.day_pooled_images`),
-and the same :class:`~algos.nets.ImageNet` (``pixels: both``: class fractions and presence per
-block) with two logits. Its model file is a :class:`~algos.deep_base.DeepPlanner` (greedy: sample
+:func:`dtlab.algos.bc.demonstrations` (DP labels, soft ties, class-balanced), each step's lookahead
+image pooled exactly as the env's image observation is (:func:`dtlab.algos.deep_base.day_pooled_images`),
+and the same :class:`~dtlab.algos.nets.ImageNet` (``pixels: both``: class fractions and presence per
+block) with two logits. Its model file is a :class:`~dtlab.algos.deep_base.DeepPlanner` (greedy: sample
 iff ``logit[1] > logit[0]``), and ``ppo_image``'s ``init_model`` starts PPO from it (fine-tuning).
 """
 
@@ -19,15 +19,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.base import Learner, TrainContext
-from algos.bc import demonstrations
-from algos.minibatches import DemonstrationMinibatches
-from algos.deep_base import IMAGE_SHAPE, DeepPlanner, day_pooled_images, int_list, register_loaders
-from algos.evaluate import day_input
-from algos.nets import build_net, pooled_shape
-from algos.registry import register_learner
-from algos.schema import Field
-from algos.threads import torch_threads
+from dtlab.algos.base import Learner, TrainContext
+from dtlab.algos.bc import demonstrations
+from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.deep_base import IMAGE_SHAPE, DeepPlanner, day_pooled_images, int_list, register_loaders
+from dtlab.algos.evaluate import day_input
+from dtlab.algos.nets import build_net, pooled_shape
+from dtlab.algos.registry import register_learner
+from dtlab.algos.schema import Field
+from dtlab.algos.threads import torch_threads
 
 BC_IMAGE_PARAMS: dict[str, Field] = {
     "fraction": Field(float, 0.01, min=0.0, max=1.0, doc="probability of keeping a (t, SOC) state"),

@@ -4,7 +4,7 @@ coordinated heuristics, and any single-satellite planner flown by every satellit
 
 A constellation planner acts on the world's per-agent observations (``[B, N, ...]``) and
 returns actions ``[B, N]``; where every satellite has an action table over its own
-``(step, SOC)`` the day is played exactly by :func:`algos.constellation_dp.play_plans`.
+``(step, SOC)`` the day is played exactly by :func:`dtlab.algos.constellation_dp.play_plans`.
 """
 
 from __future__ import annotations
@@ -14,13 +14,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from algos.base import DayInput, Planner
-from algos.constellation_dp import Bounds, DayFormation, constellation_bounds, play_plans
-from algos.heuristics import NEVER, HeuristicRule
+from dtlab.algos.base import DayInput, Planner
+from dtlab.algos.constellation_dp import Bounds, DayFormation, constellation_bounds, play_plans
+from dtlab.algos.heuristics import NEVER, HeuristicRule
 
 
 def formation_of(day: DayInput) -> DayFormation:
-    """The :class:`~algos.constellation_dp.DayFormation` of a day (cached on its tables)."""
+    """The :class:`~dtlab.algos.constellation_dp.DayFormation` of a day (cached on its tables)."""
     key = ("formation", day.variant)
     cache = day.tables._cache
     if key not in cache:
@@ -42,7 +42,7 @@ def day_bounds(day: DayInput) -> Bounds:
 def satellite_day(day: DayInput, i: int) -> DayInput:
     """What satellite ``i`` sees of a day in the base problem: the tables of its own track over
     the padded rows ``-R_L .. T + R_P - 1`` (and that padded scene)."""
-    from envs.constellation import padded_scene
+    from dtlab.envs.constellation import padded_scene
 
     df = formation_of(day)
     tb = df.tables[i]

@@ -24,9 +24,9 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from algos.dp import _dp_action_kernel, dp_optimum
-from envs.battery import Battery
-from envs.constellation import (
+from dtlab.algos.dp import _dp_action_kernel, dp_optimum
+from dtlab.envs.battery import Battery
+from dtlab.envs.constellation import (
     Constellation,
     ConstellationTables,
     _clear_row,
@@ -35,7 +35,7 @@ from envs.constellation import (
     sampled_by_others,
     take_sample,
 )
-from envs.rules import base_step
+from dtlab.envs.rules import base_step
 
 
 @nb.njit(cache=True)
@@ -85,7 +85,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
 class DayFormation:
     """One day seen by a formation: the per-satellite records on the global step axis."""
 
-    rec: np.ndarray  # (Tg, N, 18) int16 (envs.constellation.ConstellationTables)
+    rec: np.ndarray  # (Tg, N, 18) int16 (dtlab.envs.constellation.ConstellationTables)
     classes: np.ndarray  # (T, W) uint8
     Tg: int
     cols: np.ndarray
@@ -96,12 +96,12 @@ class DayFormation:
     offsets: np.ndarray
     rewards: np.ndarray
     geometry: object = None
-    top: int = 0  # padding rows before the day in the satellites' tables (envs.constellation.padding)
+    top: int = 0  # padding rows before the day in the satellites' tables (dtlab.envs.constellation.padding)
 
     @classmethod
     def of(cls, scene, tables, c: Constellation, geometry=None) -> "DayFormation":
-        from envs.constellation import padding
-        from envs.pool import build_pool
+        from dtlab.envs.constellation import padding
+        from dtlab.envs.pool import build_pool
 
         pool = build_pool([(scene, tables)], "disk", geometry)
         ct = ConstellationTables.of_pool(pool, c)

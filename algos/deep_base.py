@@ -1,8 +1,8 @@
 """What DQN and PPO share: the training env, the greedy planner of a network, the learner base.
 
-DQN (:mod:`algos.dqn`) and PPO (:mod:`algos.ppo`) are the paper's future work; four methods, all
-trained by the one trainer loop (:mod:`algos.trainer`) and evaluated by the one evaluation path
-(:mod:`algos.evaluate`); ``dqn_features`` and ``ppo_features`` also play the slew variant:
+DQN (:mod:`dtlab.algos.dqn`) and PPO (:mod:`dtlab.algos.ppo`) are the paper's future work; four methods, all
+trained by the one trainer loop (:mod:`dtlab.algos.trainer`) and evaluated by the one evaluation path
+(:mod:`dtlab.algos.evaluate`); ``dqn_features`` and ``ppo_features`` also play the slew variant:
 
 ==================  ======================================================================
 method              what it is
@@ -16,7 +16,7 @@ method              what it is
 Data source (both)
 ------------------
 A ``torchrl.collectors.Collector`` over the batched env of the training days
-(:func:`envs.make_env` with ``days=`` the training days, ``mode="train"``): ``num_envs`` rows,
+(:func:`dtlab.envs.make_env` with ``days=`` the training days, ``mode="train"``): ``num_envs`` rows,
 windows of ``horizon`` steps from random days and random start steps, start SOC uniform in
 ``0..capacity`` (``start_soc: random``, so every battery level is visited) or full. A window that
 ends before its day is *truncated* (the value bootstraps from the next state); the end of a day is
@@ -36,14 +36,14 @@ with the target network. PPO: the actor is a ``ProbabilisticActor`` with a ``Mas
 distribution (``mask = action_mask``), so masked actions have probability 0. Every batch logs
 ``masked_taken`` (count of ``action == 1`` where ``action_mask[1]`` is False); it is always 0.
 
-Networks (:mod:`algos.nets`)
+Networks (:mod:`dtlab.algos.nets`)
 ---------------------------------
 ``features``: MLP on ``[SOC / capacity, 12 scene features]`` (``features: default``) or on those
-plus the 5 rich look-ahead columns of :mod:`envs.features` (``features: rich``, appended by
+plus the 5 rich look-ahead columns of :mod:`dtlab.envs.features` (``features: rich``, appended by
 the ``RichFeatures`` env transform from ``(day, t)``) with widths ``hidden``.
 ``image``: the lookahead image ``(101, 201) uint8`` is pooled into per-class pixel counts on blocks
-of ``block`` pixels (:func:`algos.nets.pool_lookahead`, computed from ``(day, t)`` by the torchrl
-transform :class:`envs.transforms.PooledLookahead` with :func:`envs.features.pool_steps`, so the
+of ``block`` pixels (:func:`dtlab.algos.nets.pool_lookahead`, computed from ``(day, t)`` by the torchrl
+transform :class:`dtlab.envs.transforms.PooledLookahead` with :func:`dtlab.envs.features.pool_steps`, so the
 env never builds the 20 kB image and the replay buffer stores ``(3, 13, 26) uint8``), a CNN
 (``channels``, stride 2) embeds it into ``embed`` units, and an MLP of widths ``hidden`` reads
 ``[SOC / capacity, embedding]``. In the slew variant the feature input is the slew world's
@@ -57,7 +57,7 @@ problem ``action_table[t, s] = 1`` iff ``s >= min_soc`` and ``out(t, s)[1] > out
 off) is the exact fast path.
 It evaluates the network on all ``T * n_soc`` states of a day: the step part (features, or the CNN
 embedding of the image of step ``t``, computed once per step in chunks) is combined with all 101
-SOC levels in the split first layer (:class:`algos.nets.SplitHead`), so no state is
+SOC levels in the split first layer (:class:`dtlab.algos.nets.SplitHead`), so no state is
 evaluated twice. Image planners rebuild the exact env image of every step from the scene
 (``needs_scene = True``).
 
@@ -84,14 +84,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.base import DayInput, Learner, Planner, TrainContext, variant_name
-from algos.evaluate import day_input
-from algos.model_file import read_model, write_model
-from algos.nets import build_net, pooled_shape
-from algos.schema import Field
-from algos.threads import set_torch_threads
-from envs.battery import Battery
-from envs.features import FEATURE_SETS, n_features, pool_rich_table, pool_steps, step_features
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, variant_name
+from dtlab.algos.evaluate import day_input
+from dtlab.algos.model_file import read_model, write_model
+from dtlab.algos.nets import build_net, pooled_shape
+from dtlab.algos.schema import Field
+from dtlab.algos.threads import set_torch_threads
+from dtlab.envs.battery import Battery
+from dtlab.envs.features import FEATURE_SETS, n_features, pool_rich_table, pool_steps, step_features
 
 METHODS = ("dqn_features", "dqn_image", "ppo_features", "ppo_image", "bc_image")
 INPUTS = ("features", "image")
@@ -103,7 +103,7 @@ POOLED_KEY = "lookahead_pooled"
 # the training env
 # ----------------------------------------------------------------------------------------------
 def _scenario_of(days) -> str:
-    from envs.scene import Scene
+    from dtlab.envs.scene import Scene
 
     for d in days:
         sc = d if isinstance(d, Scene) else d[0] if isinstance(d, tuple) else getattr(d, "scene", None) if isinstance(d, DayInput) else None
@@ -116,7 +116,7 @@ def _scenario_of(days) -> str:
 
 
 def _env_days(days, need_scene: bool) -> list:
-    """Days in a form :func:`envs.make_env` accepts: benchmark ``Day`` / ``Scene`` / ``SceneTables`` /
+    """Days in a form :func:`dtlab.envs.make_env` accepts: benchmark ``Day`` / ``Scene`` / ``SceneTables`` /
     ``(Scene, SceneTables)`` pass unchanged; a :class:`DayInput` becomes ``(scene, tables)`` (or its
     tables when it has no scene and the input needs none)."""
     out = []
@@ -136,10 +136,10 @@ def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: B
 
     Observations: ``features`` (13, or 18 with ``feature_set="rich"``; slew: ``15 + 2 M``) +
     ``action_mask`` (feature input) or ``soc`` + ``lookahead_pooled`` + ``action_mask`` (image
-    input), plus the world's ``day`` and ``t`` (the transforms of :mod:`envs.transforms` read
+    input), plus the world's ``day`` and ``t`` (the transforms of :mod:`dtlab.envs.transforms` read
     them). ``horizon`` longer than the shortest day is cut to it.
     """
-    from envs import make_env
+    from dtlab.envs import make_env
 
     obs = ("features", "action_mask", "day", "t") if inp == "features" else ("soc", "action_mask", "day", "t")
     shortest = min(day_input(d, battery, i).tables.T for i, d in enumerate(days))
@@ -152,11 +152,11 @@ def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: B
                    check_actions=False, **opts)
     tfs = []
     if inp == "image":
-        from envs.transforms import PooledLookahead
+        from dtlab.envs.transforms import PooledLookahead
 
         tfs.append(PooledLookahead(env.pool, block))
     elif feature_set == "rich":
-        from envs.transforms import RichFeatures
+        from dtlab.envs.transforms import RichFeatures
 
         tfs.append(RichFeatures(env.pool))
     if tfs:
@@ -175,10 +175,10 @@ def day_pooled_images(day: DayInput, block) -> torch.Tensor:
     """``(T, 3, gh, gw) uint8``: the pooled lookahead image of every step of a day.
 
     Each image is exactly ``pool_lookahead`` of the world's ``lookahead`` observation at that step
-    (rebuilt from the scene's class rows, :meth:`envs.pool.ScenePool.image_rows`, disk mask
-    applied) computed without building the image (:func:`envs.features.pool_steps`).
+    (rebuilt from the scene's class rows, :meth:`dtlab.envs.pool.ScenePool.image_rows`, disk mask
+    applied) computed without building the image (:func:`dtlab.envs.features.pool_steps`).
     """
-    from envs.pool import build_pool
+    from dtlab.envs.pool import build_pool
 
     if day.scene is None:
         raise ValueError(f"day {day.name!r}: image-input planners need the scene pixels (DayInput.scene)")
@@ -194,7 +194,7 @@ class DeepPlanner(Planner):
     """Greedy masked policy of a DQN Q-network or a PPO actor (see the module docstring).
 
     Args:
-        arch: the network description (:func:`algos.nets.build_net`), with ``block`` for images
+        arch: the network description (:func:`dtlab.algos.nets.build_net`), with ``block`` for images
             and ``variant`` / ``slew`` for the slew variant.
         state_dict: the network's parameters.
         name: method name (one of :data:`METHODS`).
@@ -257,13 +257,13 @@ class DeepPlanner(Planner):
         self._rich = None
         self._rows = None
         if self.arch["input"] == "features" and self.arch.get("features", "default") == "rich":
-            from envs.pool import build_pool
+            from dtlab.envs.pool import build_pool
 
             pool = build_pool([d.tables for d in days], "disk")
             self._rich = torch.from_numpy(pool_rich_table(pool))
             self._stride = pool.stride
         if self.arch["input"] == "image":
-            from envs.pool import build_pool
+            from dtlab.envs.pool import build_pool
 
             pool = build_pool([(d.scene, d.tables) for d in days], "disk")
             self._rows, self._img_stride = pool.image_rows(), pool.image_stride
@@ -309,7 +309,7 @@ class DeepPlanner(Planner):
 
 def register_loaders(methods: Sequence[str]) -> None:
     """Register :meth:`DeepPlanner.load` as the model-file loader of ``methods``."""
-    from algos.registry import register_learned
+    from dtlab.algos.registry import register_learned
 
     for m in methods:
         register_learned(m)(lambda path, _m=m: DeepPlanner.load(path, expect=_m))
@@ -321,7 +321,7 @@ def register_loaders(methods: Sequence[str]) -> None:
 COMMON_PARAMS: dict[str, Field] = {
     "hidden": Field(list, [32, 32], doc="hidden widths of the MLP head"),
     "features": Field(str, "default", choices=FEATURE_SETS,
-                      doc="feature input: 'default' (13 BC features; slew: 15 + 2M) or 'rich' (+5, envs.features)"),
+                      doc="feature input: 'default' (13 BC features; slew: 15 + 2M) or 'rich' (+5, dtlab.envs.features)"),
     "channels": Field(list, [16, 32], doc="image input: CNN channels (3x3, stride 2)"),
     "embed": Field(int, 64, min=1, doc="image input: CNN embedding width"),
     "encoder": Field(str, "conv", choices=("conv", "linear"),
@@ -419,7 +419,7 @@ class DeepLearner(CollectorSource, Learner):
         if self.variant is not None:
             if self.inp != "features" or p["features"] != "default":
                 raise ValueError(f"{name}: the {variant_name(self.variant)} variant takes the default feature input only")
-            from envs.slew import SlewGeometry
+            from dtlab.envs.slew import SlewGeometry
 
             sg = SlewGeometry(self.variant)
             self.arch.update(variant=variant_name(self.variant), slew=dict(self.variant.__dict__), features="slew",
@@ -443,10 +443,10 @@ class DeepLearner(CollectorSource, Learner):
         if self.p["shaping"] == "none":
             return None
         if self.variant is not None:
-            from algos.schema import ConfigError
+            from dtlab.algos.schema import ConfigError
 
             raise ConfigError(f"{self.name}.params.shaping: value_of_charge is for the base problem")
-        from algos.mpc import value_of_charge
+        from dtlab.algos.mpc import value_of_charge
 
         return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery), dtype=torch.float32)
 

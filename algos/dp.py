@@ -2,7 +2,7 @@
 
 Base problem: ``V[T, s] = 0`` and, backwards in time,
 ``V[t, s] = max(V[t+1, charge(s, 0)], best[t] + V[t+1, charge(s, c)] if s >= m)`` with ``best[t]``
-the highest reward in the primary disk, ``charge`` the battery rule of :mod:`envs.rules`
+the highest reward in the primary disk, ``charge`` the battery rule of :mod:`dtlab.envs.rules`
 (``min(C, s - spend + r)``), ``c`` the sample cost and ``m`` the minimum SOC to sample. ``D(t, s, a)``
 of the paper is the bracket for each action; the action table ``argmax_a D`` is the behavioural
 cloning expert (ties go to *off*: the oracle never spends charge for nothing).
@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from envs.battery import Battery
-from envs.rules import charge
+from dtlab.envs.battery import Battery
+from dtlab.envs.rules import charge
 
 
 # ----------------------------------------------------------------------------------------------
@@ -42,7 +42,7 @@ def _interior(capacity, cost, recharge, min_soc):
 
 @nb.njit(cache=True, inline="always")
 def _boundary(nxt, b, s, capacity, cost, recharge, min_soc):
-    """``(value, action)`` of one boundary state by the plain rule (:func:`envs.rules.charge`)."""
+    """``(value, action)`` of one boundary state by the plain rule (:func:`dtlab.envs.rules.charge`)."""
     v = nxt[charge(s, 0, capacity, recharge)]
     a = 0
     if s >= min_soc:
@@ -157,7 +157,7 @@ class DPSolution:
 
         Steps with ``best_reward == 0`` count as nothing reachable (the oracle never samples them).
         """
-        from envs.world import play_rewards_trace
+        from dtlab.envs.world import play_rewards_trace
 
         b = self.battery
         s = b.start_soc if start_soc is None else int(start_soc)
@@ -457,7 +457,7 @@ class SlewDPSolution:
         action: ``(T, capacity + 1, P) int8`` action codes ``move * 2 + sample`` at ``(t, s, p)``
             (``None`` for :func:`slew_dp_optimum`).
         start_values: ``(P, capacity + 1) int64``: optimal totals from every start cell and SOC.
-        battery, geometry: the rules used (:class:`envs.slew.SlewGeometry`).
+        battery, geometry: the rules used (:class:`dtlab.envs.slew.SlewGeometry`).
     """
 
     action: np.ndarray | None
@@ -501,7 +501,7 @@ def solve_slew_dp(cell_reward: np.ndarray, sg, battery: Battery | None = None, k
     """Exact slew DP: the action table ``(T, S, P) int8`` and the start values.
 
     ``cell_reward`` ``(T, P)``: the reward of a sample at each cell and step (``-1``: only no
-    data); ``sg``: :class:`envs.slew.SlewGeometry`. With ``keep_t`` ``(T,) bool`` also returns
+    data); ``sg``: :class:`dtlab.envs.slew.SlewGeometry`. With ``keep_t`` ``(T,) bool`` also returns
     ``V[t + 1]`` for those steps as a second value ``(n_keep, P, S)`` (in decreasing ``t``).
     """
     battery = battery or Battery()

@@ -2,7 +2,7 @@
 
 ``dqn_features`` and ``dqn_image`` (base problem; ``dqn_features`` also in the slew variant),
 trained by the one trainer loop; what they share with PPO (the training env, the greedy planner,
-the learner base) is in :mod:`algos.deep_base`.
+the learner base) is in :mod:`dtlab.algos.deep_base`.
 
 DQN (torchrl ``DQNLoss(double_dqn=True, delay_value=True)``)
 ------------------------------------------------------------
@@ -28,9 +28,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, register_loaders
-from algos.registry import register_learner
-from algos.schema import Field
+from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, register_loaders
+from dtlab.algos.registry import register_learner
+from dtlab.algos.schema import Field
 
 METHODS = ("dqn_features", "dqn_image")
 

@@ -3,11 +3,11 @@
 :func:`evaluate_days` plays a planner on days in one of two ways, which give identical numbers
 where both exist (docs/learners.md):
 
-* ``play``: the planner's exact fast path (:meth:`~algos.base.Planner.play`; for a planner with
-  an action table, its replay through the step rule: :func:`envs.world.play_table`, or
-  :func:`envs.slew.play_slew_table` in the slew variant);
+* ``play``: the planner's exact fast path (:meth:`~dtlab.algos.base.Planner.play`; for a planner with
+  an action table, its replay through the step rule: :func:`dtlab.envs.world.play_table`, or
+  :func:`dtlab.envs.slew.play_slew_table` in the slew variant);
 * ``rollout``: a world in eval mode over the days (one row per day) stepped with the planner's
-  :meth:`~algos.base.Planner.act` on the world's observations.
+  :meth:`~dtlab.algos.base.Planner.act` on the world's observations.
 
 The DP optimum of a day (:func:`day_optimum`) is computed once and cached on its tables.
 """
@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from algos.base import DayInput, Planner, variant_name
-from envs.battery import Battery
+from dtlab.algos.base import DayInput, Planner, variant_name
+from dtlab.envs.battery import Battery
 
 PATHS = ("auto", "play", "rollout")
 
@@ -66,15 +66,15 @@ def day_optimum(day: DayInput) -> int:
     cache = day.tables._cache
     if key not in cache:
         if v is None:
-            from algos.dp import dp_optimum
+            from dtlab.algos.dp import dp_optimum
 
             cache[key] = int(dp_optimum(day.tables.best_reward("disk"), b)[b.start_soc])
         elif variant_name(v) == "slew":
-            from algos.dp import slew_dp_optimum
+            from dtlab.algos.dp import slew_dp_optimum
 
             cache[key] = slew_dp_optimum(day.cell_rewards(), day.slew_geometry(), b).optimum()
         else:  # the constellation: the upper bound (the joint optimum is not computed)
-            from algos.constellation import day_bounds
+            from dtlab.algos.constellation import day_bounds
 
             cache[key] = day_bounds(day).upper
     return cache[key]
@@ -84,7 +84,7 @@ def day_lower_bound(day: DayInput) -> float | None:
     """The constellation's lower bound of a day (``None`` in the other variants, whose DP is exact)."""
     if variant_name(day.variant) != "constellation":
         return None
-    from algos.constellation import day_bounds
+    from dtlab.algos.constellation import day_bounds
 
     return day_bounds(day).lower
 
@@ -157,7 +157,7 @@ def play_action_table(table: np.ndarray, day: DayInput, capability: str = "disk"
     """Replay an action table through the step rule: ``(total, mix (4,), cells moved)``."""
     b = day.battery
     if day.variant is None:
-        from envs.world import play_table
+        from dtlab.envs.world import play_table
 
         if table.shape != (day.T, b.n_soc):
             raise ValueError(f"action table must have shape (T, {b.n_soc}) = {(day.T, b.n_soc)}, got {table.shape}")
@@ -165,7 +165,7 @@ def play_action_table(table: np.ndarray, day: DayInput, capability: str = "disk"
         total, mix = play_table(np.ascontiguousarray(table, dtype=np.int8), cls, np.asarray(day.tables.rewards, np.int64),
                                 b.start_soc, b.capacity, b.sample_cost, b.recharge, b.min_soc)
         return int(total), mix, 0
-    from envs.slew import play_slew_table
+    from dtlab.envs.slew import play_slew_table
 
     sg = day.slew_geometry()
     if table.shape != (day.T, b.n_soc, sg.n_cells):
@@ -178,7 +178,7 @@ def play_action_table(table: np.ndarray, day: DayInput, capability: str = "disk"
 
 
 def exact_play(planner: Planner, day: DayInput):
-    """The planner's exact fast path on one day: its own :meth:`~algos.base.Planner.play`, else the
+    """The planner's exact fast path on one day: its own :meth:`~dtlab.algos.base.Planner.play`, else the
     replay of its action table; ``None`` when it has neither."""
     out = planner.play(day)
     if out is not None:
@@ -192,21 +192,21 @@ def exact_play(planner: Planner, day: DayInput):
 # ----------------------------------------------------------------------------------------------
 def eval_world(days: Sequence[DayInput], observations: Sequence[str], capability: str = "disk"):
     """A world in eval mode over ``days`` (row ``i`` plays day ``i``) producing ``observations``."""
-    from envs.pool import build_pool
+    from dtlab.envs.pool import build_pool
 
     first = days[0]
     entries = [(d.scene, d.tables) if d.scene is not None else d.tables for d in days]
     pool = build_pool(entries, capability)
     kw = dict(mode="eval", battery=first.battery, observations=tuple(observations), check_actions=True)
     if first.variant is None:
-        from envs.world import BaseWorld
+        from dtlab.envs.world import BaseWorld
 
         return BaseWorld(pool, len(days), **kw)
     if variant_name(first.variant) == "constellation":
-        from envs.constellation import ConstellationWorld
+        from dtlab.envs.constellation import ConstellationWorld
 
         return ConstellationWorld(pool, len(days), constellation=first.variant, **kw)
-    from envs.slew import SlewWorld
+    from dtlab.envs.slew import SlewWorld
 
     return SlewWorld(pool, len(days), slew=first.variant, **kw)
 
@@ -256,11 +256,11 @@ def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split
     """Play ``planner`` on each day; per-day :class:`DayResult` against the day's DP optimum.
 
     Args:
-        planner: any :class:`~algos.base.Planner` (its ``variant`` must match ``variant``).
+        planner: any :class:`~dtlab.algos.base.Planner` (its ``variant`` must match ``variant``).
         days: benchmark ``Day`` objects, ``DayInput``, ``(Scene, SceneTables)`` pairs or tables.
         battery: the battery rule.
         split: label of the days in the results.
-        variant: ``None`` (base) or the variant's options (:class:`envs.slew.Slew`).
+        variant: ``None`` (base) or the variant's options (:class:`dtlab.envs.slew.Slew`).
         path: ``auto`` (the exact fast path where the planner has one, else a rollout), ``play``
             or ``rollout`` (module docstring).
     """

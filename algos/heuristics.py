@@ -24,9 +24,9 @@ from dataclasses import dataclass, field, replace
 import numba as nb
 import numpy as np
 
-from envs.battery import Battery
-from envs.rules import base_step
-from envs.tables import SceneTables
+from dtlab.envs.battery import Battery
+from dtlab.envs.rules import base_step
+from dtlab.envs.tables import SceneTables
 
 NEVER = np.int16(32_000)  # a need above any SOC: never sample
 KINDS = ("random", "greedy", "window")
@@ -70,7 +70,7 @@ def _next_better(best_class, horizon):
 def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, min_soc, start_soc):
     """Run "sample iff SOC >= need[d, t]" on ``D`` days at once.
 
-    Every step goes through the step rule (:func:`envs.rules.base_step`).
+    Every step goes through the step rule (:func:`dtlab.envs.rules.base_step`).
 
     Args:
         need: ``(D, Tmax) int16`` per-step SOC needed to sample (``NEVER`` = never).

@@ -20,11 +20,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.base import Learner, Planner, TrainContext
-from algos.model_file import read_model, write_model
-from algos.registry import register_learned, register_learner
-from algos.schema import Field
-from algos.deep_base import CollectorSource, _env_days, _scenario_of
+from dtlab.algos.base import Learner, Planner, TrainContext
+from dtlab.algos.model_file import read_model, write_model
+from dtlab.algos.registry import register_learned, register_learner
+from dtlab.algos.schema import Field
+from dtlab.algos.deep_base import CollectorSource, _env_days, _scenario_of
 
 METHODS = ("ippo", "mappo")
 GROUP = "agents"
@@ -128,7 +128,7 @@ class MAPPOLearner(CollectorSource, Learner):
         self.c = ctx.variant
         if not ctx.train_days:
             raise ValueError(f"{name}: no training days")
-        from envs.constellation import N_OBS
+        from dtlab.envs.constellation import N_OBS
 
         self.arch = {"n_obs": N_OBS, "n_agents": self.c.n_satellites, "hidden": self.p["hidden"], "depth": self.p["depth"],
                      "centralised_critic": name == "mappo"}
@@ -166,8 +166,8 @@ class MAPPOLearner(CollectorSource, Learner):
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=p["lr"])
 
     def _train_env(self, seed: int):
-        from algos.evaluate import day_input
-        from envs import make_env
+        from dtlab.algos.evaluate import day_input
+        from dtlab.envs import make_env
 
         c = self.c
         shortest = min(day_input(d, self.battery, i).T for i, d in enumerate(self.ctx.train_days)) + c.max_lag

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.files import atomic_write
+from dtlab.envs.files import atomic_write
 
 
 class MetricsLog:

@@ -12,7 +12,7 @@ from typing import Any, Callable, TypeVar
 import numpy as np
 import torch
 
-from envs.files import atomic_write_bytes, check_regular_file
+from dtlab.envs.files import atomic_write_bytes, check_regular_file
 
 P = TypeVar("P")
 _NDARRAY = "__ndarray__"  # a numpy array, stored as a tensor under this one key

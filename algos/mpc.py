@@ -10,7 +10,7 @@ is chosen on the validation days from ``scale_grid``. At a day's end the window 
 terminal value is 0 (nothing follows). docs/learners.md.
 
 ``play(day)`` is an exact numba kernel of the whole day (one window DP per step, the step rule of
-:mod:`envs.rules`); ``act`` plans each row of a world batch in parallel (``prange``).
+:mod:`dtlab.envs.rules`); ``act`` plans each row of a world batch in parallel (``prange``).
 """
 
 from __future__ import annotations
@@ -22,14 +22,14 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from algos.base import DayInput, Learner, Planner, TrainContext
-from algos.dp import solve_dp
-from algos.evaluate import day_input
-from algos.registry import register_learned, register_learner
-from algos.schema import Field
-from envs.battery import Battery
-from envs.files import FileProblem, atomic_write_bytes, read_npz
-from envs.rules import base_step, charge
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.dp import solve_dp
+from dtlab.algos.evaluate import day_input
+from dtlab.algos.registry import register_learned, register_learner
+from dtlab.algos.schema import Field
+from dtlab.envs.battery import Battery
+from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
+from dtlab.envs.rules import base_step, charge
 
 NEG = -1e18
 

@@ -1,4 +1,4 @@
-"""Networks and observation pre-processing of the deep learners (:mod:`algos.dqn`, :mod:`algos.ppo`).
+"""Networks and observation pre-processing of the deep learners (:mod:`dtlab.algos.dqn`, :mod:`dtlab.algos.ppo`).
 
 Every network here has the same *split* shape, so that a planner can evaluate it on all
 ``T * n_soc`` states of a day cheaply (``T`` up to 86,400 steps, ``n_soc = 101``)::

@@ -1,4 +1,4 @@
-"""The DP oracles and the base heuristics as :class:`~algos.base.Planner` objects."""
+"""The DP oracles and the base heuristics as :class:`~dtlab.algos.base.Planner` objects."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from algos.base import DayInput, Planner
-from algos.dp import solve_dp, solve_slew_dp
-from algos.heuristics import NEVER, HeuristicRule
+from dtlab.algos.base import DayInput, Planner
+from dtlab.algos.dp import solve_dp, solve_slew_dp
+from dtlab.algos.heuristics import NEVER, HeuristicRule
 
 
 class DPPlanner(Planner):
@@ -32,7 +32,7 @@ class SlewDPPlanner(Planner):
 
 
 class HeuristicPlanner(Planner):
-    """A :class:`~algos.heuristics.HeuristicRule` as a planner: sample iff ``SOC >= need[t]``."""
+    """A :class:`~dtlab.algos.heuristics.HeuristicRule` as a planner: sample iff ``SOC >= need[t]``."""
 
     observations = ("soc_level",)
 

@@ -2,7 +2,7 @@
 
 ``ppo_features`` and ``ppo_image`` (base problem; ``ppo_features`` also in the slew variant),
 trained by the one trainer loop; what they share with DQN (the training env, the greedy planner,
-the learner base) is in :mod:`algos.deep_base`.
+the learner base) is in :mod:`dtlab.algos.deep_base`.
 
 PPO (torchrl ``ClipPPOLoss`` + ``GAE``)
 ---------------------------------------
@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, register_loaders
-from algos.registry import register_learner
-from algos.schema import Field
+from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, register_loaders
+from dtlab.algos.registry import register_learner
+from dtlab.algos.schema import Field
 
 METHODS = ("ppo_features", "ppo_image")
 
@@ -53,8 +53,8 @@ class PPOLearner(DeepLearner):
     def _init_from(self, path: str) -> None:
         """Load a pretrained actor (e.g. ``bc_image``'s CNN and head) and copy its image encoder
         into the critic; ``ConfigError`` when the file's architecture is not this learner's."""
-        from algos.deep_base import DeepPlanner
-        from algos.schema import ConfigError
+        from dtlab.algos.deep_base import DeepPlanner
+        from dtlab.algos.schema import ConfigError
 
         try:
             pre = DeepPlanner.load(path)

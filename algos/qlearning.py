@@ -7,7 +7,7 @@ The state is ``i = SOC * 64 + qbits[t]`` (``SOC in 0..capacity``, ``qbits`` = pr
 in the primary disk, bits 0-2, and in the lookahead view, bits 3-5): ``101 * 64 = 6464`` states.
 Actions are ``0`` off and ``1`` sample. The Q-table is ``(n_soc * 64, 2) float64``.
 
-Environment response (the same as :func:`algos.evaluate.replay`): a sample at step ``t`` is possible
+Environment response (the same as :func:`dtlab.algos.evaluate.replay`): a sample at step ``t`` is possible
 only when ``SOC >= min_soc``; it earns ``best_reward[t]`` (the best class in the primary disk) and
 ``SOC' = min(C, SOC - cost + recharge)``. Where nothing is reachable (``best_class[t] = -1``) the
 sample action acts as *off* (reward 0, ``SOC' = min(C, SOC + recharge)``), as in the replay. After a
@@ -53,14 +53,14 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from algos.base import DayInput, Learner, Planner, TrainContext
-from algos.evaluate import day_input
-from algos.registry import register_learned, register_learner
-from algos.schema import Field
-from algos.threads import torch_threads
-from envs.battery import Battery
-from envs.files import FileProblem, atomic_write_bytes, read_npz
-from envs.rules import base_step
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.evaluate import day_input
+from dtlab.algos.registry import register_learned, register_learner
+from dtlab.algos.schema import Field
+from dtlab.algos.threads import torch_threads
+from dtlab.envs.battery import Battery
+from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
+from dtlab.envs.rules import base_step
 
 N_BITS = 64
 STEP_SIZES = ("constant", "1/n")
@@ -305,7 +305,7 @@ class QTablePlanner(Planner):
             if z["battery"].shape != (5,) or (z["N"] < 0).any():
                 raise ValueError("battery must have 5 entries and visit counts must be >= 0")
             if "variant" in z and str(z["variant"]) == "slew":
-                from algos.slew_qlearning import SlewQTablePlanner
+                from dtlab.algos.slew_qlearning import SlewQTablePlanner
 
                 return SlewQTablePlanner.from_npz(z, name)
             Q, N, unv, bat, meta = z["Q"], z["N"], str(z["unvisited"]), z["battery"], json.loads(str(z["meta"]))
@@ -469,7 +469,7 @@ class SweepQLearner(_QBase):
 @register_learner("qlearning", params=SWEEP_PARAMS, seeded=lambda p: p["day_order"] == "shuffled")
 def _make_sweep(params: dict, ctx: TrainContext) -> Learner:
     if ctx.variant is not None:  # the slew variant: the state gains the pointing cell
-        from algos.slew_qlearning import SlewSweepQLearner
+        from dtlab.algos.slew_qlearning import SlewSweepQLearner
 
         return SlewSweepQLearner(params, ctx)
     return SweepQLearner(params, ctx)
@@ -528,7 +528,7 @@ class EGreedyQLearner(_QBase):
 
 
 class EnvEGreedyQLearner(_QBase):
-    """Algorithm 2 through the batched torchrl env (:func:`envs.make.make_env`).
+    """Algorithm 2 through the batched torchrl env (:func:`dtlab.envs.make.make_env`).
 
     A ``torchrl.collectors.Collector`` runs an ε-greedy policy over the Q-table (a torch view of
     the same memory) on ``num_envs`` rows of the env over the training days; each collected batch
@@ -575,7 +575,7 @@ class EnvEGreedyQLearner(_QBase):
         import torch
         from torchrl.collectors import Collector
 
-        from envs.make import make_env
+        from dtlab.envs.make import make_env
 
         if self.gen is None:
             self.gen = torch.Generator().manual_seed(int(self.ctx.seed) * 7919 + 17)
@@ -654,7 +654,7 @@ def _make_egreedy(params: dict, ctx: TrainContext) -> Learner:
         raise ValueError("qlearning_egreedy plays the base problem only; use qlearning (the backward sweep) in the slew variant")
     if params["driver"] == "env":
         try:
-            import envs.targeting_env  # noqa: F401  (the batched torchrl env)
+            import dtlab.envs.targeting_env  # noqa: F401  (the batched torchrl env)
         except ModuleNotFoundError:
             params = {**params, "driver": "tables"}
         else:

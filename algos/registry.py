@@ -3,7 +3,7 @@
 * Parameter-free methods (``dp`` and the five heuristics) are built from their config, in the
   base or the slew variant.
 * Learned methods register a *loader* (:func:`register_learned`: model file -> planner) and a
-  *learner factory* (:func:`register_learner`: params + context -> :class:`~algos.base.Learner`).
+  *learner factory* (:func:`register_learner`: params + context -> :class:`~dtlab.algos.base.Learner`).
 * ``dp`` and the heuristics also go through the trainer as :class:`StaticLearner`.
 """
 
@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from algos.base import Learner, Planner, TrainContext, variant_name
-from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
-from algos.schema import ConfigError, Field, check_section
-from envs.files import atomic_write_text
+from dtlab.algos.base import Learner, Planner, TrainContext, variant_name
+from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
+from dtlab.algos.schema import ConfigError, Field, check_section
+from dtlab.envs.files import atomic_write_text
 
 #: loaders of learned planners: name -> f(model_path) -> Planner
 LEARNED: dict[str, Callable[[Path], Planner]] = {}
@@ -27,7 +27,7 @@ LEARNED: dict[str, Callable[[Path], Planner]] = {}
 ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
 
 #: modules that register learned methods (imported lazily: they import torch)
-_LEARNED_MODULES = ("algos.qlearning", "algos.bc", "algos.bc_image", "algos.dqn", "algos.ppo", "algos.mappo", "algos.mpc")
+_LEARNED_MODULES = ("dtlab.algos.qlearning", "dtlab.algos.bc", "dtlab.algos.bc_image", "dtlab.algos.dqn", "dtlab.algos.ppo", "dtlab.algos.mappo", "dtlab.algos.mpc")
 
 
 @dataclass
@@ -101,8 +101,8 @@ def builtin_planner(name: str, variant=None, rules: dict[str, HeuristicRule] | N
     """``dp`` or a heuristic in the base problem (``variant=None``), the slew or the constellation variant."""
     v = variant_name(variant)
     if v == "constellation":
-        from algos.constellation import CoordinatedHeuristicPlanner, IndependentPlanner, SequentialDPPlanner
-        from algos.planners import HeuristicPlanner
+        from dtlab.algos.constellation import CoordinatedHeuristicPlanner, IndependentPlanner, SequentialDPPlanner
+        from dtlab.algos.planners import HeuristicPlanner
 
         rules = rules or default_rules()
         if name == "dp":
@@ -116,19 +116,19 @@ def builtin_planner(name: str, variant=None, rules: dict[str, HeuristicRule] | N
         raise ValueError(f"method {name!r} belongs to the constellation variant (--variant constellation)")
     if name == "dp":
         if v == "slew":
-            from algos.planners import SlewDPPlanner
+            from dtlab.algos.planners import SlewDPPlanner
 
             return SlewDPPlanner()
-        from algos.planners import DPPlanner
+        from dtlab.algos.planners import DPPlanner
 
         return DPPlanner()
     if name in HEURISTIC_NAMES:
         rules = rules or default_rules()
         if v == "slew":
-            from algos.slew_heuristics import SlewHeuristicPlanner
+            from dtlab.algos.slew_heuristics import SlewHeuristicPlanner
 
             return SlewHeuristicPlanner(rules[name])
-        from algos.planners import HeuristicPlanner
+        from dtlab.algos.planners import HeuristicPlanner
 
         return HeuristicPlanner(rules[name])
     raise ValueError(f"unknown built-in method {name!r}")
@@ -139,7 +139,7 @@ def get_planner(name: str, model: str | Path | None = None, rules: dict[str, Heu
     """The planner called ``name``; learned methods need ``model`` (a saved model file).
 
     In the constellation variant a single-satellite model (trained in the base problem) is flown
-    by every satellite on its own track (:class:`algos.constellation.IndependentPlanner`).
+    by every satellite on its own track (:class:`dtlab.algos.constellation.IndependentPlanner`).
     """
     if name == "dp" or name in HEURISTIC_NAMES or name in COORDINATED:
         return builtin_planner(name, variant, rules)
@@ -171,7 +171,7 @@ def _model_path(name: str, model) -> Path:
 
 def _checked(planner: Planner, variant, path: Path) -> Planner:
     if variant_name(variant) == "constellation" and planner.variant == "base":
-        from algos.constellation import IndependentPlanner
+        from dtlab.algos.constellation import IndependentPlanner
 
         return IndependentPlanner(planner)
     if planner.variant != variant_name(variant):

@@ -1,17 +1,17 @@
 """Behavioural cloning of the slew DP expert: the cell and per-cell features in, a move and a sample out.
 
 Demonstrations (docs/slew.md). On every training day the exact slew DP
-(:func:`algos.dp.solve_slew_dp`) is solved once, keeping the values ``V[t + 1]`` of a random set of
+(:func:`dtlab.algos.dp.solve_slew_dp`) is solved once, keeping the values ``V[t + 1]`` of a random set of
 steps (``fraction`` of the steps, balanced across the best class in the primary disk as in
-:mod:`algos.bc`); at each kept step ``states_per_step`` random states ``(SOC, cell)`` with
+:mod:`dtlab.algos.bc`); at each kept step ``states_per_step`` random states ``(SOC, cell)`` with
 ``SOC >= min_soc`` are demonstrations. For each, ``D(t, s, p, action)`` of every feasible action
-(``move * 2 + sample``) follows from the step rule (:func:`envs.rules.slew_step`) and ``V[t + 1]``;
+(``move * 2 + sample``) follows from the step rule (:func:`dtlab.envs.rules.slew_step`) and ``V[t + 1]``;
 the label is the set of optimal actions, as a soft target (``ties: soft``, the default: uniform over
 the optimal actions) or the oracle's own choice (``ties: hard``: hold, then shorter moves, then off).
 
-Input: the slew world's ``features`` of the state (:class:`envs.slew.SlewWorld`: SOC, the cell, the
+Input: the slew world's ``features`` of the state (:class:`dtlab.envs.slew.SlewWorld`: SOC, the cell, the
 12 base scene features, the class now and ahead of the cell each move leads to), computed by the
-world's own observation kernel (:meth:`envs.slew.SlewWorld.observe_at`). Network: an MLP of widths
+world's own observation kernel (:meth:`dtlab.envs.slew.SlewWorld.observe_at`). Network: an MLP of widths
 ``hidden`` with ``2 M`` logits; loss: cross-entropy of the soft target against the softmax over the
 feasible actions (the world's ``action_mask``). Acting (:meth:`SlewBCPlanner.act`): the best
 feasible logit (``stochastic: false``, the default) or a draw from the masked softmax.
@@ -28,14 +28,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
-from algos.minibatches import DemonstrationMinibatches
-from algos.dp import slew_move_order, solve_slew_dp
-from algos.evaluate import day_input, eval_world
-from algos.model_file import read_model, write_model
-from algos.threads import torch_threads
-from envs.rules import slew_feasible, slew_step
-from envs.slew import Slew
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.dp import slew_move_order, solve_slew_dp
+from dtlab.algos.evaluate import day_input, eval_world
+from dtlab.algos.model_file import read_model, write_model
+from dtlab.algos.threads import torch_threads
+from dtlab.envs.rules import slew_feasible, slew_step
+from dtlab.envs.slew import Slew
 
 NEG = -1e9
 

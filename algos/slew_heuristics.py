@@ -1,6 +1,6 @@
 """The heuristics in the slew variant: where to point, and when to sample (docs/slew.md).
 
-Each base heuristic (:class:`~algos.heuristics.HeuristicRule`) has a slew form. At step ``t`` in
+Each base heuristic (:class:`~dtlab.algos.heuristics.HeuristicRule`) has a slew form. At step ``t`` in
 cell ``p`` with SOC ``s``, a rule scores each cell ``q`` it may point at this step (``d = |q - p|``
 cells, ``d <= rate``) by the reward of the best class ``k_q`` it sees there *net of a slew price*:
 ``reward[k_q] - price * cost * d``; the best score wins (ties: hold, then shorter moves). It then
@@ -19,7 +19,7 @@ otherwise it holds and idles. By kind:
 
 The decision is one numba function, :func:`_decide`; the day rollout kernel (the exact fast path,
 used for evaluation and threshold tuning) and :meth:`SlewHeuristicPlanner.act` (the policy over
-world observations) both call it, and every step goes through :func:`envs.rules.slew_step`.
+world observations) both call it, and every step goes through :func:`dtlab.envs.rules.slew_step`.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ from dataclasses import replace
 import numba as nb
 import numpy as np
 
-from algos.base import DayInput, Planner
-from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, _splitmix_uniform
-from envs.rules import resolve_move, slew_feasible, slew_step
+from dtlab.algos.base import DayInput, Planner
+from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, _splitmix_uniform
+from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
 
 KIND_CODES = {"random": 0, "greedy_nadir": 1, "greedy_lateral": 2, "greedy_radar": 3, "greedy_window": 4}
 
@@ -221,7 +221,7 @@ class _DayData:
 
 
 class SlewHeuristicPlanner(Planner):
-    """A :class:`~algos.heuristics.HeuristicRule` in its slew form (module docstring)."""
+    """A :class:`~dtlab.algos.heuristics.HeuristicRule` in its slew form (module docstring)."""
 
     variant = "slew"
     observations = ("soc_level", "cell")
@@ -235,7 +235,7 @@ class SlewHeuristicPlanner(Planner):
 
     def _args(self, data: _DayData, battery):
         sg, r = data.sg, self.rule
-        from algos.dp import slew_move_order
+        from dtlab.algos.dp import slew_move_order
 
         thr = np.maximum(np.asarray(r.thresholds, dtype=np.int64), battery.min_soc)
         return (data.rewards, thr, float(r.price), float(r.p), sg.move_target, sg.move_dist, slew_move_order(sg), sg.cells,

@@ -3,7 +3,7 @@
 State ``(qbits[t], SOC, cell)`` (the 6 presence bits of the base problem, ``P`` cells; the world's
 ``qstate`` observation is ``(qbits * n_soc + SOC) * P + cell``), actions the ``2 M`` codes
 ``move * 2 + sample`` of the slew world; the Q-table is ``(64, n_soc, P, 2 M) float64``, one
-contiguous block per bit pattern. Transitions go through :func:`envs.rules.slew_step`.
+contiguous block per bit pattern. Transitions go through :func:`dtlab.envs.rules.slew_step`.
 
 Sweep (Algorithm 3 in slew form, :func:`sweep_day_slew`): for ``t = T-1 .. 0``, for every SOC,
 every cell and every feasible action (the move leads to a cell and the battery allows it), one
@@ -29,13 +29,13 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
-from algos.dp import slew_move_order
-from algos.evaluate import day_input
-from envs.battery import Battery
-from envs.files import atomic_write_bytes
-from envs.rules import resolve_move, slew_feasible, slew_step
-from envs.slew import Slew
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from dtlab.algos.dp import slew_move_order
+from dtlab.algos.evaluate import day_input
+from dtlab.envs.battery import Battery
+from dtlab.envs.files import atomic_write_bytes
+from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
+from dtlab.envs.slew import Slew
 
 N_BITS = 64
 
@@ -143,7 +143,7 @@ def greedy_policy_slew(Q, counts, target, mdist, order, kappa, cost, min_soc):
 @nb.njit(cache=True)
 def _play_policy(pol, qbits, ccls, rewards, T, P, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
                  kappa):  # fmt: skip
-    """Play ``pol[(qbits[t] * n_soc + SOC) * P + cell]`` on one day through :func:`envs.rules.slew_step`."""
+    """Play ``pol[(qbits[t] * n_soc + SOC) * P + cell]`` on one day through :func:`dtlab.envs.rules.slew_step`."""
     S = capacity + 1
     s = start_soc
     p = start_cell

@@ -16,14 +16,14 @@ Every method is trained, checkpointed, resumed, evaluated, selected and saved by
 The Learner interface
 ---------------------
 A learner is built by a factory registered under its method name with
-:func:`algos.registry.register_learner`::
+:func:`dtlab.algos.registry.register_learner`::
 
     @register_learner("dqn_features", params=DQN_PARAMS)   # schema of the config's ``params``
     def make(params: dict, ctx: TrainContext) -> Learner: ...
 
 ``params`` has been checked against the schema (unknown keys and wrong types are rejected) and
 filled with defaults; ``ctx`` holds the training and validation days, the battery, the variant, the
-seed, the run folder and the device. The learner (:class:`algos.base.Learner`) implements
+seed, the run folder and the device. The learner (:class:`dtlab.algos.base.Learner`) implements
 
 * ``batches() -> Iterator``: its data source, **starting from its current position** (after
   :meth:`Learner.load_state_dict` on resume). A backward sweep yields one unit of work per day, a
@@ -41,7 +41,7 @@ seed, the run folder and the device. The learner (:class:`algos.base.Learner`) i
   replay buffer or its position, RNG states, position in the data source); saved with
   ``torch.save``.
 * optional: ``total_batches`` (length of a finite source, for the progress bar), ``model_suffix``
-  (model file extension), ``planner_name`` (the :mod:`algos.registry` loader that reads the model
+  (model file extension), ``planner_name`` (the :mod:`dtlab.algos.registry` loader that reads the model
   file back), ``summary()`` (extra facts for ``summary.json``), ``close()`` (release collectors).
 
 DQN and PPO therefore plug in unchanged: ``batches()`` iterates a ``torchrl.collectors.Collector``
@@ -56,7 +56,7 @@ model file ``model<suffix>`` (the best planner on validation, or the last one wi
 ``select: last``) and ``summary.json``. :func:`fit` is the single entry the CLI and the reproduce
 runner call for every method.
 
-Trainer options (the ``trainer:`` section of a method config, see :data:`algos.schema.TRAINER_FIELDS`):
+Trainer options (the ``trainer:`` section of a method config, see :data:`dtlab.algos.schema.TRAINER_FIELDS`):
 ``max_iterations``, ``max_frames``, ``max_seconds`` (budget; the first reached stops the run),
 ``eval_every``, ``eval_every_frames``, ``eval_every_seconds`` (evaluation schedule; the loop also
 evaluates once at the end), ``checkpoint_every`` (iterations; default: at every evaluation),
@@ -75,14 +75,14 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from algos.base import DayInput, Learner, Planner, TrainContext, variant_name
-from algos.evaluate import day_input, evaluate_days, mean_percent
-from algos.metrics import MetricsLog
-from algos.registry import LEARNERS, get_planner, learner_params
-from algos.seeding import deterministic_run
-from algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_resume, check_section
-from envs.battery import Battery
-from envs.files import atomic_write_text
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, variant_name
+from dtlab.algos.evaluate import day_input, evaluate_days, mean_percent
+from dtlab.algos.metrics import MetricsLog
+from dtlab.algos.registry import LEARNERS, get_planner, learner_params
+from dtlab.algos.seeding import deterministic_run
+from dtlab.algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_resume, check_section
+from dtlab.envs.battery import Battery
+from dtlab.envs.files import atomic_write_text
 
 __all__ = ["fit", "Trainer", "apply_quick", "split_config", "infer_scenario", "day_input", "evaluate_days",
            "mean_percent", "ConfigError"]
@@ -90,7 +90,7 @@ __all__ = ["fit", "Trainer", "apply_quick", "split_config", "infer_scenario", "d
 
 def infer_scenario(days: Sequence[Any]) -> str | None:
     """``cloud`` | ``storm`` from the days' scenes or names (benchmark days are ``cloud-d07`` ...)."""
-    from envs.scenarios import SCENARIOS
+    from dtlab.envs.scenarios import SCENARIOS
 
     for d in days:
         sc = getattr(getattr(d, "scene", None), "scenario", None) if isinstance(d, DayInput) else None
@@ -180,7 +180,7 @@ class Trainer:
 
     # -- persistence --
     def save_checkpoint(self) -> None:
-        from algos.model_file import write_checkpoint
+        from dtlab.algos.model_file import write_checkpoint
 
         blob = {"trainer": self.state.__dict__, "learner": self.learner.state_dict(), "method": self.learner.name,
                 "meta": self.meta}
@@ -190,7 +190,7 @@ class Trainer:
     def load_checkpoint(self) -> bool:
         """Restore from ``checkpoint.pt`` when it exists; returns whether it did (``ConfigError``
         when the file is damaged or is not a checkpoint: it is read as data only)."""
-        from algos.model_file import read_checkpoint
+        from dtlab.algos.model_file import read_checkpoint
 
         if not self.checkpoint_path.exists():
             return False
@@ -205,7 +205,7 @@ class Trainer:
         return True
 
     def _save_model(self, planner: Planner) -> None:
-        planner.save(self.model_path)  # every planner's save is atomic (envs.files)
+        planner.save(self.model_path)  # every planner's save is atomic (dtlab.envs.files)
 
     # -- schedule --
     def _budget_hit(self) -> str:
@@ -400,7 +400,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     """Train ``method_name`` with ``config`` on ``train_days``, selecting on ``val_days``.
 
     Args:
-        method_name: a name of :func:`algos.registry.learner_names` (``qlearning``,
+        method_name: a name of :func:`dtlab.algos.registry.learner_names` (``qlearning``,
             ``qlearning_egreedy``, ``bc``, ``dqn_features`` ..., and the parameter-free ``dp`` and
             heuristics).
         config: the method config ``{method?, params?, trainer?, description?}`` (e.g. a parsed
@@ -410,7 +410,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         run_dir: run folder (created); holds the config, metrics, checkpoint, model and summary.
         battery: battery rule (default :class:`Battery()`).
         seed: seed of every random choice of the learner; the run is deterministic given it
-            (:func:`algos.seeding.deterministic_run` seeds the global generators and runs torch on
+            (:func:`dtlab.algos.seeding.deterministic_run` seeds the global generators and runs torch on
             one thread unless the method's ``params.threads`` says otherwise).
         progress: show a tqdm progress bar.
         resume: continue from ``run_dir/checkpoint.pt`` when it exists; every setting but the
@@ -422,7 +422,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         scenario: ``cloud`` | ``storm`` (default: inferred from the days' names or scenes).
         on_eval: called as ``on_eval(trainer, planner, val_score)`` after every validation
             evaluation (ablations record each candidate model; it must not influence selection).
-        variant: ``None`` (the base problem) or the variant's options (:class:`envs.slew.Slew`).
+        variant: ``None`` (the base problem) or the variant's options (:class:`dtlab.envs.slew.Slew`).
 
     Returns:
         ``(planner, model_path)``: the selected planner (best on validation, read back from the
@@ -453,7 +453,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
             atomic_write_text(cfg_path, json.dumps(current, indent=2) + "\n")
     else:
         atomic_write_text(cfg_path, json.dumps(resolved, indent=2, default=_jsonable) + "\n")
-    with deterministic_run(int(seed), threads=1):  # every global RNG seeded, torch on one thread (algos.seeding)
+    with deterministic_run(int(seed), threads=1):  # every global RNG seeded, torch on one thread (dtlab.algos.seeding)
         learner = LEARNERS[method_name].fn(params, ctx)
         trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)},
                           on_eval=on_eval, variant=variant)

@@ -1,7 +1,7 @@
 """Env-steps per second of the batched torchrl env next to a plain per-row Python loop.
 
 Both play the same world (the same scene pool tables, the same step rule — the loop calls the
-plain-Python form of :func:`envs.rules.base_step` — and the same observations: ``soc``,
+plain-Python form of :func:`dtlab.envs.rules.base_step` — and the same observations: ``soc``,
 ``features``, ``qstate``, ``action_mask``, ``day``, ``t`` by default) with random actions,
 resetting finished passes to new random training windows. The env is driven the way a torchrl
 collector drives it (``env.step_and_maybe_reset``); a step of ``B`` rows counts ``B`` env-steps.
@@ -27,10 +27,10 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from envs.battery import Battery  # noqa: E402
-from envs.pool import N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
-from envs.rules import base_step  # noqa: E402
-from envs.world import BASE_DEFAULT_OBSERVATIONS  # noqa: E402
+from dtlab.envs.battery import Battery  # noqa: E402
+from dtlab.envs.pool import N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
+from dtlab.envs.rules import base_step  # noqa: E402
+from dtlab.envs.world import BASE_DEFAULT_OBSERVATIONS  # noqa: E402
 
 _base_step = base_step.py_func  # the rule itself, run by the Python interpreter
 
@@ -91,13 +91,13 @@ class LoopEnv:
 class SlewLoopEnv(LoopEnv):
     """The slew world stepped one row at a time in plain Python (the slew baseline).
 
-    The same cell tables as the slew world, the plain-Python form of :func:`envs.rules.slew_step`,
+    The same cell tables as the slew world, the plain-Python form of :func:`dtlab.envs.rules.slew_step`,
     and the same observations per row (the ``15 + 2 M`` features, the action mask, the cell,
     qstate, day, t).
     """
 
     def __init__(self, pool: ScenePool, B: int, horizon: int, battery: Battery, seed: int = 0):
-        from envs.slew import SlewGeometry, SlewTables
+        from dtlab.envs.slew import SlewGeometry, SlewTables
 
         self.sg = SlewGeometry(geometry=pool.geometry)
         tb = SlewTables.of_pool(pool, self.sg)
@@ -114,7 +114,7 @@ class SlewLoopEnv(LoopEnv):
         self.cell[i] = self.sg.center
 
     def step(self, actions) -> list:
-        from envs.rules import slew_feasible, slew_step
+        from dtlab.envs.rules import slew_feasible, slew_step
 
         feasible, step = slew_feasible.py_func, slew_step.py_func
         p, b, M, P = self.pool, self.b, self.sg.n_moves, self.sg.n_cells
@@ -230,8 +230,8 @@ class ConstellationLoopEnv:
 
 def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int, N: int = 2):
     """Agent-steps/s of the multi-agent torchrl env and of :class:`ConstellationLoopEnv` at ``B`` rows."""
-    from envs.make import make_world
-    from envs.multiagent_env import ConstellationEnv
+    from dtlab.envs.make import make_world
+    from dtlab.envs.multiagent_env import ConstellationEnv
 
     opts = dict(n_satellites=N, lags=[40 * k for k in range(N)], offsets=[0] * N)
     world = make_world("cloud", B, variant="constellation", days=pool_days, horizon=horizon, seed=0,
@@ -261,14 +261,14 @@ def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int
 
 def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, variant: str = "base") -> float:
     """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
-    from envs.targeting_env import DynamicTargetingEnv
+    from dtlab.envs.targeting_env import DynamicTargetingEnv
 
     if variant == "slew":
-        from envs.slew import SlewWorld
+        from dtlab.envs.slew import SlewWorld
 
         world = SlewWorld(pool, B, horizon=horizon, observations=observations or None, seed=0)
     else:
-        from envs.world import BaseWorld
+        from dtlab.envs.world import BaseWorld
 
         world = BaseWorld(pool, B, horizon=horizon, observations=observations, seed=0)
     env = DynamicTargetingEnv(world, seed=0)
@@ -320,7 +320,7 @@ def main(argv=None) -> int:
         if args.threads < 1:
             print("bench_env: --threads must be >= 1", file=sys.stderr)
             return 2
-        from algos.threads import set_torch_threads
+        from dtlab.algos.threads import set_torch_threads
 
         set_torch_threads(args.threads)
     try:

@@ -21,7 +21,7 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from dtlab.sweep import cell_setup, load_sweep, sweep  # noqa: E402
-from envs.benchmark import Benchmark  # noqa: E402
+from dtlab.envs.benchmark import Benchmark  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -3,7 +3,7 @@ Figure 6 (BC vs fraction of demonstrations), and the Q-learning step-size ablati
 
 Each is a sweep file (``configs/sweeps/fig5_qlearning_n.yaml``, ``fig6_bc_fraction.yaml``,
 ``qlearning_stepsize.yaml``) run by :mod:`dtlab.sweep`, from ``dtlab sweep FILE`` or from
-``dtlab reproduce``. Every model is trained through :func:`algos.trainer.fit` on the training days
+``dtlab reproduce``. Every model is trained through :func:`dtlab.algos.trainer.fit` on the training days
 with the trainer's selection on the validation days; the figure values are test-day performance
 (the paper's figures show test performance): test days are only *measured*, never used to choose.
 This module turns a sweep's cell results into the figure's rows (``<name>.csv`` / ``.json``) and
@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from algos.schema import ConfigError
+from dtlab.algos.schema import ConfigError
 from dtlab.report import save_figure, write_csv
-from envs.files import atomic_write_text
+from dtlab.envs.files import atomic_write_text
 
 NAMES = ("fig5_qlearning_n", "fig6_bc_fraction", "qlearning_stepsize")
 

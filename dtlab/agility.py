@@ -1,7 +1,7 @@
 """The price of agility: slew DP optimum / base DP optimum over a grid of slew rates and costs.
 
 For each scenario, on the first ``days`` test days of the benchmark, the exact slew optimum
-(:func:`algos.dp.slew_dp_optimum`) at every ``(rate, cost)`` of the grid is divided by the base
+(:func:`dtlab.algos.dp.slew_dp_optimum`) at every ``(rate, cost)`` of the grid is divided by the base
 DP optimum of the same day (the free-pointing primary of the paper). Writes ``agility.csv`` (one
 row per scenario, day and grid point), ``agility.md`` (the mean ratio per grid point) and
 ``agility.png`` (one heat map per scenario). See docs/slew.md.
@@ -18,17 +18,17 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from dtlab.report import save_figure
-from envs.files import atomic_write_text
+from dtlab.envs.files import atomic_write_text
 
 
 def _day_ratios(task):
     """Worker: ``[(rate, cost, slew optimum, base optimum), ...]`` of one day over the grid."""
     (index, name, scene_path, tables_path), battery, slew, rates, costs = task
-    from algos.base import DayInput, cached_slew_geometry
-    from algos.dp import slew_dp_optimum
-    from algos.evaluate import day_optimum
-    from envs.scene import load_scene
-    from envs.tables import SceneTables
+    from dtlab.algos.base import DayInput, cached_slew_geometry
+    from dtlab.algos.dp import slew_dp_optimum
+    from dtlab.algos.evaluate import day_optimum
+    from dtlab.envs.scene import load_scene
+    from dtlab.envs.tables import SceneTables
 
     tables, scene = SceneTables.load(tables_path), load_scene(scene_path)
     opt = day_optimum(DayInput(tables, battery, index, None, name))
@@ -44,7 +44,7 @@ def _day_ratios(task):
 
 def agility_rows(cfg, quick: bool = False, progress: bool = False, workers: int = 2) -> list[dict]:
     """The rows of ``agility.csv`` for a reproduce config with an ``agility`` section."""
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     grid = cfg.agility
     n = grid["quick_days"] if quick else grid["days"]

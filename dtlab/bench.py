@@ -48,11 +48,11 @@ def numpy_primary_counts(classes: np.ndarray, radius: int, track_col: int) -> np
 
 def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     """Run the benchmarks, print and return a Markdown report."""
-    from algos.dp import dp_numpy, dp_optimum, solve_dp
-    from algos.heuristics import default_rules, run_rule
-    from envs.battery import Battery
-    from envs.synthetic import DAY_STEPS, generate_scene
-    from envs.tables import compute_tables
+    from dtlab.algos.dp import dp_numpy, dp_optimum, solve_dp
+    from dtlab.algos.heuristics import default_rules, run_rule
+    from dtlab.envs.battery import Battery
+    from dtlab.envs.synthetic import DAY_STEPS, generate_scene
+    from dtlab.envs.tables import compute_tables
 
     T = 20_000 if quick else DAY_STEPS
     rep = 2 if quick else 3
@@ -79,9 +79,9 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     lines.append(f"| DP oracle, value + action tables (T x 101) | {t_dp * 1e3:.1f} ms | numpy DP: {t_np * 1e3:.0f} ms | {t_np / t_dp:.0f}x |")
     lines.append(f"| DP oracle, optimum only | {t_dpv * 1e3:.1f} ms | numpy DP: {t_np * 1e3:.0f} ms | {t_np / t_dpv:.0f}x |")
 
-    from algos.base import DayInput
-    from algos.dp import slew_dp_numpy, slew_dp_optimum, solve_slew_dp
-    from envs.slew import Slew, SlewGeometry
+    from dtlab.algos.base import DayInput
+    from dtlab.algos.dp import slew_dp_numpy, slew_dp_optimum, solve_slew_dp
+    from dtlab.envs.slew import Slew, SlewGeometry
 
     sg = SlewGeometry(Slew(9, 1, 1))
     R = DayInput(tables, battery, 0, scene, "bench", sg.slew).cell_rewards()
@@ -93,7 +93,7 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     lines.append(f"| slew DP (g 9, rate 1, cost 1), action table (T x 101 x 45) | {t_sdp:.2f} s | numpy slew DP: {t_snp:.1f} s | {t_snp / t_sdp:.0f}x |")
     lines.append(f"| slew DP, optimum only | {t_sdv:.2f} s | numpy slew DP: {t_snp:.1f} s | {t_snp / t_sdv:.0f}x |")
 
-    from algos.mpc import MPCPlanner, window_action_numpy
+    from dtlab.algos.mpc import MPCPlanner, window_action_numpy
 
     g = np.linspace(0.0, 330.0, battery.n_soc)  # a value of charge of the fitted size (about 0.2 x the mean DP's)
     mpc = MPCPlanner(g, 73, battery)
@@ -115,7 +115,7 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     report = "\n".join(lines) + "\n"
     print(report)
     if out:
-        from envs.files import atomic_write_text
+        from dtlab.envs.files import atomic_write_text
 
         atomic_write_text(out, report)
     return report

@@ -14,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from algos.dp import dp_optimum
-from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, run_rule, tune_thresholds
+from dtlab.algos.dp import dp_optimum
+from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, run_rule, tune_thresholds
 from dtlab.config import load_yaml
 from dtlab.paper import TABLE3
-from envs.battery import Battery
-from envs.files import atomic_write_text
-from envs.tables import SceneTables
+from dtlab.envs.battery import Battery
+from dtlab.envs.files import atomic_write_text
+from dtlab.envs.tables import SceneTables
 
 
 def fit_to_paper(rule: HeuristicRule, tables: list[SceneTables], battery: Battery, scenario: str) -> tuple[HeuristicRule, float]:
@@ -52,8 +52,8 @@ def calibrate_slew(rules: dict[str, HeuristicRule], days: list, scenario: str, p
     Returns ``{name: {"thresholds": [t0, t1, t2], "price": p}}``."""
     from tqdm.auto import tqdm
 
-    from algos.evaluate import day_optimum
-    from algos.slew_heuristics import tune_slew_rule
+    from dtlab.algos.evaluate import day_optimum
+    from dtlab.algos.slew_heuristics import tune_slew_rule
 
     opt = np.array([day_optimum(d) for d in days], dtype=np.float64)
     out = {}

@@ -19,10 +19,10 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
 # ---------------------------------------------------------------- scenes
 def cmd_scenes_make(args) -> int:
-    from algos.schema import ConfigError
+    from dtlab.algos.schema import ConfigError
     from dtlab.config import load_reproduce
-    from envs.scene import save_scene
-    from envs.synthetic import FieldSpec, generate_scene
+    from dtlab.envs.scene import save_scene
+    from dtlab.envs.synthetic import FieldSpec, generate_scene
     from tqdm.auto import tqdm
 
     cfg = load_reproduce(args.config, args.overrides)
@@ -49,7 +49,7 @@ def cmd_scenes_make(args) -> int:
 def cmd_scenes_info(args) -> int:
     import numpy as np
 
-    from envs.scene import load_scene
+    from dtlab.envs.scene import load_scene
 
     scene = load_scene(args.scene)
     counts = np.bincount(scene.classes.ravel(), minlength=256)
@@ -69,12 +69,12 @@ def cmd_scenes_info(args) -> int:
 
 # ---------------------------------------------------------------- solve
 def cmd_solve(args) -> int:
-    from algos.base import variant_name
-    from algos.evaluate import evaluate_days
+    from dtlab.algos.base import variant_name
+    from dtlab.algos.evaluate import evaluate_days
     from dtlab.config import load_reproduce
     from dtlab.runner import make_planner
-    from envs.scene import load_scene
-    from envs.tables import compute_tables
+    from dtlab.envs.scene import load_scene
+    from dtlab.envs.tables import compute_tables
 
     cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
@@ -88,7 +88,7 @@ def cmd_solve(args) -> int:
             raise ValueError(f"--start-soc must be in [0, {battery.capacity}], got {args.start_soc}")
         battery = replace(battery, start_soc=args.start_soc)
     tables = compute_tables(scene, cfg.geometry)
-    from algos.base import DayInput
+    from dtlab.algos.base import DayInput
 
     day = DayInput(tables, battery, args.seed, scene, scene.name, variant)
     res = evaluate_days(planner, [day], battery, "", variant)[0]
@@ -140,7 +140,7 @@ def cmd_solve(args) -> int:
 def cmd_evaluate(args) -> int:
     from dtlab.config import load_reproduce
     from dtlab.runner import evaluate_planner, make_planner, summarise
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
@@ -181,7 +181,7 @@ def cmd_reproduce(args) -> int:
 
 def _scene_files(arg: str | None, flag: str) -> list[str] | None:
     """``--scenes DIR`` (every ``*.npz`` in it) or a single file, as a sorted list; ``None`` if unset."""
-    from algos.schema import ConfigError
+    from dtlab.algos.schema import ConfigError
 
     if arg is None:
         return None
@@ -194,7 +194,7 @@ def _scene_files(arg: str | None, flag: str) -> list[str] | None:
 
 def method_list(text: str) -> list[str]:
     """``--methods a,b,c`` as a list: no empty entry, no duplicate (``ConfigError`` naming it)."""
-    from algos.schema import ConfigError
+    from dtlab.algos.schema import ConfigError
 
     names = [m.strip() for m in text.split(",")]
     if not text.strip() or any(not m for m in names):
@@ -229,15 +229,15 @@ def cmd_report(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from algos.heuristics import default_rules
+    from dtlab.algos.heuristics import default_rules
     from dtlab.calibrate import calibrate, write_heuristics_yaml
     from dtlab.config import load_reproduce
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
     if variant is not None:
-        from algos.evaluate import day_input
+        from dtlab.algos.evaluate import day_input
         from dtlab.calibrate import calibrate_slew, write_slew_tuned
         from dtlab.runner import rules_from_config
 
@@ -430,11 +430,11 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dtlab`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from algos.schema import ConfigError
+    from dtlab.algos.schema import ConfigError
     from dtlab import provenance
 
     provenance.COMMAND = list(sys.argv[1:] if argv is None else argv)  # what run records name as their command
-    from envs.scene import SceneError
+    from dtlab.envs.scene import SceneError
 
     try:
         return int(args.func(args) or 0)

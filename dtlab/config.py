@@ -16,16 +16,16 @@ from typing import Any
 
 import yaml
 
-from algos.schema import ConfigError, apply_overrides, parse_override
-from envs.battery import Battery
-from envs.benchmark import BenchmarkSpec
-from envs.files import FileProblem, read_text_file
-from envs.geometry import Geometry
-from envs.scenarios import SCENARIOS
-from envs.synthetic import FieldSpec
+from dtlab.algos.schema import ConfigError, apply_overrides, parse_override
+from dtlab.envs.battery import Battery
+from dtlab.envs.benchmark import BenchmarkSpec
+from dtlab.envs.files import FileProblem, read_text_file
+from dtlab.envs.geometry import Geometry
+from dtlab.envs.scenarios import SCENARIOS
+from dtlab.envs.synthetic import FieldSpec
 
 #: the shipped configs (package data of the ``configs`` package; the repo's ``configs/`` folder)
-CONFIG_DIR = Path(str(importlib.resources.files("configs")))
+CONFIG_DIR = Path(str(importlib.resources.files("dtlab.configs")))
 DEFAULT_REPRODUCE = CONFIG_DIR / "reproduce.yaml"
 _KIND_FOLDERS = {"reproduce": ("",), "method": ("methods",), "sweep": ("sweeps",)}
 
@@ -125,7 +125,7 @@ class ReproduceConfig:
     methods: list[str]
     learned: dict[str, dict]
     ablations: dict[str, dict] = field(default_factory=dict)
-    variant: Any = None  # None (base) or the variant's options (envs.slew.Slew, envs.constellation.Constellation)
+    variant: Any = None  # None (base) or the variant's options (dtlab.envs.slew.Slew, dtlab.envs.constellation.Constellation)
     agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
     formations: dict = field(default_factory=dict)  # constellation experiment: name -> Constellation options
     crosslinks: list = field(default_factory=list)  # constellation experiment: crosslink settings to run
@@ -202,7 +202,7 @@ def _variant(doc: Any, where: str):
     opts = {k: v for k, v in doc.items() if k != "name"}
     if name == "base":
         return None
-    from envs.slew import Slew
+    from dtlab.envs.slew import Slew
 
     try:
         return Slew(**opts) if name == "slew" else _constellation(opts)
@@ -211,7 +211,7 @@ def _variant(doc: Any, where: str):
 
 
 def _constellation(opts: dict):
-    from envs.constellation import Constellation
+    from dtlab.envs.constellation import Constellation
 
     opts = dict(opts)
     if "n_satellites" not in opts and (opts.get("lags") or opts.get("offsets")):

@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from algos.evaluate import evaluate_days
-from algos.registry import COORDINATED, builtin_planner
+from dtlab.algos.evaluate import evaluate_days
+from dtlab.algos.registry import COORDINATED, builtin_planner
 from dtlab.report import display, save_figure, write_csv
 from dtlab.runs import STATUS_LINE, Parts
-from envs.benchmark import Benchmark
-from envs.files import atomic_write_text
+from dtlab.envs.benchmark import Benchmark
+from dtlab.envs.files import atomic_write_text
 
 MULTI_AGENT = ("ippo", "mappo")
 
@@ -36,7 +36,7 @@ def _needs_crosslink(method: str) -> bool:
 
 def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = True, echo=print) -> Path:
     """Run the experiment of a reproduce config with ``formations`` (module docstring)."""
-    from algos.trainer import fit
+    from dtlab.algos.trainer import fit
     from dtlab.runner import rules_from_config
 
     rows, summary, seconds, parts = [], {}, {}, Parts(run_dir)
@@ -69,7 +69,7 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
                             mdir = run_dir / "models" / f"{scen}-{m}"
                             single[m], _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
                                                progress=False, quick=quick, resume=(mdir / "checkpoint.pt").exists())
-                        from algos.constellation import IndependentPlanner
+                        from dtlab.algos.constellation import IndependentPlanner
 
                         planner = IndependentPlanner(single[m], m)
                     else:

@@ -6,7 +6,7 @@
     dtlab scenes import --format gpm-dpr 2A.GPM.DPR.*.HDF5 --out scenes/
     dtlab scenes import --format imerg 3B-HHR.MS.MRG.3IMERG.*.HDF5 --out scenes/ [--tle-file iss.tle] [--seconds 1800]
 
-The conversions (and their defaults) are in docs/data.md; :mod:`envs.importers` does the work.
+The conversions (and their defaults) are in docs/data.md; :mod:`dtlab.envs.importers` does the work.
 """
 
 from __future__ import annotations
@@ -42,11 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``dtlab scenes import``; prints the scene files written."""
-    from algos.schema import ConfigError
-    from envs.files import read_text_file
-    from envs.importers import Mod35Rule, RainRule, import_dpr, import_imerg, import_mod35
-    from envs.orbit import utc
-    from envs.scene import save_scene
+    from dtlab.algos.schema import ConfigError
+    from dtlab.envs.files import read_text_file
+    from dtlab.envs.importers import Mod35Rule, RainRule, import_dpr, import_imerg, import_mod35
+    from dtlab.envs.orbit import utc
+    from dtlab.envs.scene import save_scene
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():

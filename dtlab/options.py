@@ -68,8 +68,8 @@ def add_variant_arguments(parser: argparse.ArgumentParser) -> None:
 
 def variant_from_args(args, cfg):
     """The variant options from ``--variant`` and its options on top of the config's ``variant``."""
-    from envs.constellation import Constellation
-    from envs.slew import Slew
+    from dtlab.envs.constellation import Constellation
+    from dtlab.envs.slew import Slew
 
     slew = {k[5:]: getattr(args, k, None) for k in SLEW_ARGS}
     slew = {k: v for k, v in slew.items() if v is not None}

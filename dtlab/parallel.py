@@ -116,7 +116,7 @@ def _run_local(fn: Callable, jobs: Sequence[tuple], workers: int) -> Iterator[tu
     # starts in milliseconds instead of the seconds a spawned one spends importing them
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["dtlab._pool_server", "torch", "numba", "torchrl", "dtlab.sweep", "dtlab.reproduce",
-                                "algos.trainer"])
+                                "dtlab.algos.trainer"])
     pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_die_with_parent)
     try:
         pending = {pool.submit(call, fn, tuple(job)): i for i, job in enumerate(jobs)}

@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def samples_of(action: np.ndarray, tables, battery) -> np.ndarray:
     """Steps at which following ``action[t, soc]`` from the start SOC takes a sample ``(n,) int64``."""
-    from envs.world import play_rewards_trace
+    from dtlab.envs.world import play_rewards_trace
 
     best = tables.best_reward("disk")
     reward = np.where(best > 0, best, -1)
@@ -56,15 +56,15 @@ def run(args: argparse.Namespace) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from algos.base import DayInput
-    from algos.dp import solve_dp
-    from algos.schema import ConfigError
+    from dtlab.algos.base import DayInput
+    from dtlab.algos.dp import solve_dp
+    from dtlab.algos.schema import ConfigError
     from dtlab.config import load_reproduce
     from dtlab.report import save_figure
     from dtlab.runner import make_planner
-    from envs.render import PALETTES
-    from envs.scene import load_scene
-    from envs.tables import compute_tables
+    from dtlab.envs.render import PALETTES
+    from dtlab.envs.scene import load_scene
+    from dtlab.envs.tables import compute_tables
 
     cfg = load_reproduce(args.config, args.overrides)
     scene = load_scene(args.scene)

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from dtlab.paper import DISPLAY, TABLE2, TABLE3
-from envs.files import atomic_write
-from envs.scenarios import get_scenario
+from dtlab.envs.files import atomic_write
+from dtlab.envs.scenarios import get_scenario
 
 
 #: Methods beyond the paper (marked with a dagger in the tables).

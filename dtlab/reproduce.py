@@ -2,7 +2,7 @@
 
 For each scenario: generate (or read from the cache) the benchmark days; fit the ``*_tuned``
 heuristics' thresholds on the training days; train each learned method on the training days with
-model selection on the validation days (:func:`algos.trainer.fit`); evaluate every method on the
+model selection on the validation days (:func:`dtlab.algos.trainer.fit`); evaluate every method on the
 test days; write into one run folder the resolved config, per-day results, Table 2 and Table 3 in
 Markdown beside the paper's numbers, a bar chart, and the ablation figures.
 """
@@ -15,8 +15,8 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
-from algos.heuristics import HEURISTIC_NAMES
-from algos.registry import COORDINATED, method_names
+from dtlab.algos.heuristics import HEURISTIC_NAMES
+from dtlab.algos.registry import COORDINATED, method_names
 from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.report import (
     bar_chart,
@@ -29,8 +29,8 @@ from dtlab.report import (
 )
 from dtlab.runner import evaluate_planner, is_fixed, make_planner, summarise
 from dtlab.runs import STATUS_LINE, Parts, open_recorded_run, run_status
-from envs.benchmark import Benchmark
-from envs.files import atomic_write_text
+from dtlab.envs.benchmark import Benchmark
+from dtlab.envs.files import atomic_write_text
 
 
 def check_methods(cfg: ReproduceConfig) -> None:
@@ -48,7 +48,7 @@ def check_methods(cfg: ReproduceConfig) -> None:
 
 def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: Path, quick: bool, progress: bool,
                    train_days=None, seed: int | None = None, model_dir: Path | None = None):
-    from algos.trainer import fit
+    from dtlab.algos.trainer import fit
 
     mcfg = dict(cfg.learned[name])
     model_dir = model_dir or run_dir / "models" / f"{bench.spec.scenario}-{name}"
@@ -75,7 +75,7 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
 def method_seeds(cfg: ReproduceConfig, method: str, n_seeds: int) -> list[int]:
     """The training seeds of ``method``: ``cfg.seed, cfg.seed + 1, ...`` (``n_seeds`` of them) for a
     learner whose training depends on its seed, else ``[cfg.seed]`` (one run says it all)."""
-    from algos.registry import learner_uses_seed
+    from dtlab.algos.registry import learner_uses_seed
 
     if is_fixed(method) or not learner_uses_seed(method, cfg.learned[method]):
         return [cfg.seed]
@@ -147,8 +147,8 @@ def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: 
 
 def scene_days(paths, geometry) -> dict[str, list]:
     """Scene files as ``(Scene, SceneTables)`` days grouped by scenario (``ConfigError`` for none)."""
-    from envs.scene import load_scene
-    from envs.tables import compute_tables
+    from dtlab.envs.scene import load_scene
+    from dtlab.envs.tables import compute_tables
 
     out: dict[str, list] = {}
     for p in paths:
@@ -309,7 +309,7 @@ _COST = {"dqn_image": 9, "ppo_image": 8, "ppo_features": 7, "dqn_features": 7, "
 def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],
                     quick: bool, progress: bool, echo) -> Path:
     """Tables and figures of a variant's reproduction (no paper columns: the paper has no variants)."""
-    from algos.base import variant_name
+    from dtlab.algos.base import variant_name
     from dtlab.agility import run_agility
 
     name = variant_name(cfg.variant)

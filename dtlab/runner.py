@@ -1,6 +1,6 @@
 """Planners by name with the configured thresholds, and the summaries every report prints.
 
-Evaluation itself is :func:`algos.evaluate.evaluate_days` (the one evaluation path); this module
+Evaluation itself is :func:`dtlab.algos.evaluate.evaluate_days` (the one evaluation path); this module
 resolves a method name into a planner for a scenario and a variant, and summarises results.
 """
 
@@ -10,10 +10,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from algos.base import Planner
-from algos.evaluate import DayResult, evaluate_days
-from algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
-from envs.battery import Battery
+from dtlab.algos.base import Planner
+from dtlab.algos.evaluate import DayResult, evaluate_days
+from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
+from dtlab.envs.battery import Battery
 
 
 def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False, variant: str = "base") -> dict[str, HeuristicRule]:
@@ -46,10 +46,10 @@ def make_planner(method: str, scenario: str, model=None, cfg=None, variant=None)
 
     Heuristics (and ``greedy_*_tuned``) take the calibrated thresholds of the scenario; learned
     methods need ``model`` (a saved model file); ``dp`` needs nothing. ``variant``: ``None``
-    (base) or the variant's options (:class:`envs.slew.Slew`).
+    (base) or the variant's options (:class:`dtlab.envs.slew.Slew`).
     """
-    from algos.base import variant_name
-    from algos.registry import builtin_planner, get_planner, method_names
+    from dtlab.algos.base import variant_name
+    from dtlab.algos.registry import builtin_planner, get_planner, method_names
 
     if cfg is None:
         from dtlab.config import load_reproduce
@@ -70,7 +70,7 @@ def make_planner(method: str, scenario: str, model=None, cfg=None, variant=None)
 
 
 def evaluate_planner(planner: Planner, days, battery: Battery, variant=None, split: str = "test") -> list[DayResult]:
-    """Evaluate ``planner`` on test days (the one evaluation path, :func:`algos.evaluate.evaluate_days`)."""
+    """Evaluate ``planner`` on test days (the one evaluation path, :func:`dtlab.algos.evaluate.evaluate_days`)."""
     return evaluate_days(planner, days, battery, split=split, variant=variant)
 
 

@@ -18,8 +18,8 @@ import time
 from pathlib import Path
 from typing import Any, Iterator
 
-from algos.schema import ConfigError, check_resume, first_difference  # noqa: F401 - re-exported
-from envs.files import atomic_write_text
+from dtlab.algos.schema import ConfigError, check_resume, first_difference  # noqa: F401 - re-exported
+from dtlab.envs.files import atomic_write_text
 
 STATUS_FILE = "status.json"
 STATES = ("running", "complete", "interrupted", "failed")

@@ -32,10 +32,10 @@ import numpy as np
 import yaml
 from tqdm.auto import tqdm
 
-from algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides
+from dtlab.algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides
 from dtlab.config import CONFIG_DIR, load_reproduce, load_yaml, resolve_config
 from dtlab.runs import Parts, open_recorded_run, run_status
-from envs.files import atomic_write_text
+from dtlab.envs.files import atomic_write_text
 
 BASE_KEYS = {"config", "method", "scenario", "quick", "seed", "method_config", "measure"}
 CELL_SPECIAL = ("method", "scenario", "seed", "label")
@@ -141,7 +141,7 @@ def _yaml_value(v: Any) -> str:
 
 def cell_setup(base: dict, cell: dict):
     """``(reproduce config, method, scenario, seed, method config or None)`` of one cell (``ConfigError``)."""
-    from algos.trainer import apply_quick
+    from dtlab.algos.trainer import apply_quick
     from dtlab.runner import is_fixed
 
     method = cell.get("method", base.get("method"))
@@ -169,8 +169,8 @@ def cell_setup(base: dict, cell: dict):
         if mc:
             raise ConfigError(f"sweep cell {cell}: {method} has no params or trainer to set")
         return cfg, method, scen, seed, None
-    from algos.registry import learner_names
-    from algos.trainer import split_config
+    from dtlab.algos.registry import learner_names
+    from dtlab.algos.trainer import split_config
 
     if method not in learner_names():
         raise ConfigError(f"sweep cell {cell}: unknown method {method!r}")
@@ -197,9 +197,9 @@ def cell_key(cell: dict) -> str:
 
 def run_cell(base: dict, cell: dict, out_dir: str) -> dict:
     """Train + evaluate one cell; ``{"rows", "val_percent", "seconds", "stopped_by"}`` (runs in a worker)."""
-    from algos.trainer import fit
+    from dtlab.algos.trainer import fit
     from dtlab.runner import evaluate_planner, make_planner
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     t0 = time.perf_counter()
     cfg, method, scen, seed, mcfg = cell_setup(base, cell)
@@ -240,7 +240,7 @@ def run_cell(base: dict, cell: dict, out_dir: str) -> dict:
 def bc_acting(planner, days, battery) -> dict:
     """Test % per day of a BC planner with deterministic (p >= 0.5) and with the paper's stochastic
     acting (a ~ Bernoulli(p)), from one pass of the network per day."""
-    from algos.evaluate import day_input, day_optimum, play_action_table
+    from dtlab.algos.evaluate import day_input, day_optimum, play_action_table
 
     out = {"deterministic": [], "stochastic": [], "selected": "stochastic" if planner.stochastic else "deterministic"}
     for i, d in enumerate(days):

@@ -43,10 +43,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _scene_days(paths: list[str], geometry) -> list:
-    from algos.base import DayInput
-    from envs.battery import Battery
-    from envs.scene import load_scene
-    from envs.tables import compute_tables
+    from dtlab.algos.base import DayInput
+    from dtlab.envs.battery import Battery
+    from dtlab.envs.scene import load_scene
+    from dtlab.envs.tables import compute_tables
 
     days = []
     for p in paths:
@@ -57,13 +57,13 @@ def _scene_days(paths: list[str], geometry) -> list:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``dtlab train``; returns the exit status (errors raise ``ValueError`` with one line)."""
-    from algos.evaluate import evaluate_days, mean_percent
-    from algos.registry import learner_names
-    from algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides, split_overrides
-    from algos.trainer import apply_quick, fit, split_config
+    from dtlab.algos.evaluate import evaluate_days, mean_percent
+    from dtlab.algos.registry import learner_names
+    from dtlab.algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides, split_overrides
+    from dtlab.algos.trainer import apply_quick, fit, split_config
     from dtlab.options import variant_from_args
     from dtlab.config import load_reproduce, load_yaml, resolve_config
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     args.config = resolve_config(args.config, "method", args.variant)
     mcfg = load_yaml(args.config)

@@ -15,9 +15,9 @@ if "NUMBA_THREADING_LAYER" not in _os.environ:
 
 
 def __getattr__(name: str):
-    """Lazy exports: ``envs.make_env`` imports the torchrl env only when first used."""
+    """Lazy exports: ``dtlab.envs.make_env`` imports the torchrl env only when first used."""
     if name == "make_env":
-        from envs.make import make_env
+        from dtlab.envs.make import make_env
 
         return make_env
     raise AttributeError(f"module 'envs' has no attribute {name!r}")

@@ -30,11 +30,11 @@ from dataclasses import field as dc_field
 from functools import cached_property
 from pathlib import Path
 
-from envs.files import atomic_write, atomic_write_text, sha256_file
-from envs.geometry import Geometry
-from envs.scene import Scene, load_scene, save_scene
-from envs.synthetic import DAY_STEPS, SWATH_WIDTH, FieldSpec, generate_scene
-from envs.tables import SceneTables, compute_tables
+from dtlab.envs.files import atomic_write, atomic_write_text, sha256_file
+from dtlab.envs.geometry import Geometry
+from dtlab.envs.scene import Scene, load_scene, save_scene
+from dtlab.envs.synthetic import DAY_STEPS, SWATH_WIDTH, FieldSpec, generate_scene
+from dtlab.envs.tables import SceneTables, compute_tables
 
 SPLITS = ("train", "val", "test")
 

@@ -11,7 +11,7 @@ scored as in the base problem, so one satellite, or ``rho = 1``, is the base pro
 within a step the satellites act in index order. With
 ``crosslink`` (default on) a satellite knows what was sampled and its sample takes the pixel of
 highest *remaining* value in reach (the base tie rule); without it, it takes the base choice (the
-highest class) and earns what remains of it. The battery rule is :func:`envs.rules.base_step`;
+highest class) and earns what remains of it. The battery rule is :func:`dtlab.envs.rules.base_step`;
 the choice of pixel and its remaining value is :func:`take_sample` — together the step rule.
 
 Memory. Which pixels each satellite sampled is kept per row in a ring of bitmaps over the rows
@@ -27,10 +27,10 @@ from typing import ClassVar
 import numba as nb
 import numpy as np
 
-from envs.pool import N_QBITS, ScenePool
-from envs.rules import base_step
-from envs.tables import SceneTables, compute_tables
-from envs.world import Spec, World
+from dtlab.envs.pool import N_QBITS, ScenePool
+from dtlab.envs.rules import base_step
+from dtlab.envs.tables import SceneTables, compute_tables
+from dtlab.envs.world import Spec, World
 
 CONSTELLATION_OBSERVATIONS = ("observation", "features", "soc", "soc_level", "qstate", "action_mask", "local_t", "day", "t")
 """Every observation of the constellation world (per agent unless ``day`` / ``t``; docs/constellation.md)."""
@@ -118,7 +118,7 @@ def padding(geometry) -> tuple[int, int]:
 
 def padded_scene(scene, geometry):
     """The scene with :func:`padding` rows of no data before and after (rows ``-R_L .. T + R_P - 1``)."""
-    from envs.scene import Scene
+    from dtlab.envs.scene import Scene
 
     top, bottom = padding(geometry)
     W = scene.W
@@ -232,7 +232,7 @@ def top_candidates(tables: SceneTables, geometry) -> np.ndarray:
     if key not in tables._cache:
         scene = tables._cache.get(("padded_scene_of_tables",))
         if scene is None:
-            raise ValueError("top candidates need the tables of a padded scene (envs.constellation.satellite_tables)")
+            raise ValueError("top candidates need the tables of a padded scene (dtlab.envs.constellation.satellite_tables)")
         out = np.full((tables.T, K_TOP), -1, dtype=np.int16)
         _top_kernel(scene.classes, tables.track_col, geometry.offsets("disk"),
                     np.ascontiguousarray(tables.best_class["disk"]), K_TOP, out)
@@ -395,7 +395,7 @@ def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, W
                                offsets, halfw, rewards, rho, crosslink, cap, cost, recharge, min_soc, t_out, soc_out, reward, done,
                                terminated, truncated):  # fmt: skip
     """One step of every row of the constellation world: the satellites in index order (the rule:
-    :func:`envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
+    :func:`dtlab.envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
     ``loc`` ``(B, N, 18)``: each row's records of its step (:func:`_gather_records`)."""
     B = t.shape[0]
     N = cols.shape[0]

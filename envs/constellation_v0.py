@@ -2,7 +2,7 @@
 
 ::
 
-    from envs import constellation_v0
+    from dtlab.envs import constellation_v0
 
     env = constellation_v0.parallel_env(scenario="storm", quick=True, n_satellites=2, lags=[0, 40])
     observations, infos = env.reset(seed=0)
@@ -13,7 +13,7 @@
 ``parallel_env(**options)`` is the parallel API, ``env(**options)`` the AEC API (the parallel env
 through PettingZoo's ``parallel_to_aec`` and its order-enforcing wrapper), ``raw_env(**options)``
 the AEC env without that wrapper. A thin adapter over a one-row
-:class:`~envs.constellation.ConstellationWorld` (the same world and step rule as the torchrl
+:class:`~dtlab.envs.constellation.ConstellationWorld` (the same world and step rule as the torchrl
 env; numpy only, no torch).
 
 * observation per agent: ``Dict(observation=Box(-1, 1, (16,), float32),
@@ -27,7 +27,7 @@ env; numpy only, no torch).
 * ``infos[agent]``: ``day``, ``t`` (the global step), ``local_t`` (the agent's own row),
   ``soc_level``.
 
-Options: those of :func:`envs.make.make_world` for the constellation (``scenario``, ``quick``,
+Options: those of :func:`dtlab.envs.make.make_world` for the constellation (``scenario``, ``quick``,
 ``split``, ``days``, ``horizon``, ``start_soc``, ``battery``, ``n_satellites``, ``lags``,
 ``offsets``, ``revisit_value``, ``crosslink``), plus ``mode``, ``shared_reward``, ``max_cycles``.
 """
@@ -41,9 +41,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import conversions, wrappers
 
-from envs.constellation import N_OBS
-from envs.make import make_world
-from envs.pool import MODES, check_horizon, check_start_soc, plan_pass
+from dtlab.envs.constellation import N_OBS
+from dtlab.envs.make import make_world
+from dtlab.envs.pool import MODES, check_horizon, check_start_soc, plan_pass
 
 __all__ = ["ConstellationParallelEnv", "parallel_env", "env", "raw_env"]
 

@@ -1,13 +1,13 @@
 """Per-day observation tables beyond the world's own: fast pooled lookahead images and rich features.
 
 Both are computed once per day (numba) and *gathered by* ``(day, t)`` (the world's ``day`` and
-``t`` observations) by the torchrl transforms of :mod:`envs.transforms` and by the planners, so
+``t`` observations) by the torchrl transforms of :mod:`dtlab.envs.transforms` and by the planners, so
 the world itself needs no change and the raw ``(101, 201)`` lookahead image is never
 materialised.
 
 Pooled lookahead image
 ----------------------
-:func:`pool_steps` gives exactly :func:`algos.nets.pool_lookahead` of the env's ``lookahead``
+:func:`pool_steps` gives exactly :func:`dtlab.algos.nets.pool_lookahead` of the env's ``lookahead``
 observation (rows ``t .. t + R_L`` of the pool's re-centred class rows, pixels outside the view
 disk = no data), without building the image: the view disk row ``dt`` spans the contiguous columns
 ``|dj| <= floor(sqrt(R_L**2 - dt**2))``, so each ``block`` cell is a few column ranges of scene
@@ -85,7 +85,7 @@ def _rich_kernel(best, H):
 
 def rich_features(tables, horizon: int | None = None) -> np.ndarray:
     """``(T, 5) float32`` rich columns of a day (module docstring), cached in the tables."""
-    from envs.geometry import Geometry
+    from dtlab.envs.geometry import Geometry
 
     g = Geometry()
     H = int(horizon) if horizon is not None else g.lookahead_radius - g.primary_radius
@@ -221,7 +221,7 @@ def _pool_box_kernel(rows, box, base, lo, hi, full, bt, out):
 
 def pool_steps(rows: np.ndarray, base: np.ndarray, radius: int, block, box: bool | None = None) -> np.ndarray:
     """Pooled lookahead images ``(N, 3, gh, gw) uint8`` of the steps whose view starts at flat row
-    ``base[n]`` of ``rows`` (:meth:`envs.pool.ScenePool.image_rows`): the same numbers as
+    ``base[n]`` of ``rows`` (:meth:`dtlab.envs.pool.ScenePool.image_rows`): the same numbers as
     ``pool_lookahead(env lookahead image)``.
 
     ``box`` (default: when ``N >= 2048``, e.g. a planner's whole day): first sum every ``block`` of

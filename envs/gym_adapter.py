@@ -10,7 +10,7 @@ A process that has not imported dtlab (a vector-env worker started by another li
 id as ``gym.make("dtlab:dtlab/DynamicTargeting-v0")`` (Gymnasium imports the module named before
 the colon); ``gym.make_vec`` and workers of scripts that import dtlab need nothing extra.
 
-A thin adapter over a one-row :class:`~envs.world.World` (the same world and step rule as the
+A thin adapter over a one-row :class:`~dtlab.envs.world.World` (the same world and step rule as the
 torchrl env; this module does not import torchrl).
 
 * ``observation="features"``: ``Box(.., (F,), float32)``, the world's ``features`` (base: the 13 BC
@@ -44,9 +44,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.battery import Battery
-from envs.make import make_world
-from envs.pool import MODES, plan_pass
+from dtlab.envs.battery import Battery
+from dtlab.envs.make import make_world
+from dtlab.envs.pool import MODES, plan_pass
 
 ENV_ID = "dtlab/DynamicTargeting-v0"  # dtlab.GYM_ID
 OBSERVATIONS = ("features", "image", "pixels")
@@ -63,7 +63,7 @@ class DynamicTargetingGym(gym.Env):
         scenario: ``"cloud"`` | ``"storm"``.
         observation: ``"features"`` | ``"image"`` | ``"pixels"``.
         mode: ``"train"`` | ``"eval"``.
-        split, quick, days, cache_dir: the pool, as in :func:`envs.make.make_env`.
+        split, quick, days, cache_dir: the pool, as in :func:`dtlab.envs.make.make_env`.
         horizon: train-mode window length; ``"auto"`` (default) = min(1000, shortest day); ``None`` = whole days.
         start_soc: train-mode start SOC (``None``, int, ``"random"`` or ``(lo, hi)``).
         capability: ``disk`` | ``lateral`` | ``nadir`` (base variant).
@@ -116,7 +116,7 @@ class DynamicTargetingGym(gym.Env):
                                 quick=quick, days=days, horizon=None, observations=keys, capability=capability,
                                 battery=battery, cache_dir=cache_dir, **options)
         self.pool, self.battery = self.world.pool, self.world.battery
-        from envs.pool import check_horizon, check_start_soc
+        from dtlab.envs.pool import check_horizon, check_start_soc
 
         self.mode, self.observation, self.scenario, self.variant = mode, observation, scenario, variant
         self.horizon = check_horizon(self.pool, mode, horizon)
@@ -180,10 +180,10 @@ class DynamicTargetingGym(gym.Env):
         """``render_mode="rgb_array"``: the view at the current step as ``(H, W, 3) uint8``: the
         scene from ``R_P`` rows behind nadir to ``R_L`` ahead in the scenario's colours, dimmed
         outside the lookahead view, the primary disk's outline (yellow), nadir (white), the pixel a
-        sample would take now (magenta) and the last samples (dark); :func:`envs.render.render_view`."""
+        sample would take now (magenta) and the last samples (dark); :func:`dtlab.envs.render.render_view`."""
         if self.render_mode is None:
             return None
-        from envs.render import render_view
+        from dtlab.envs.render import render_view
 
         o = self._last
         day, t = (int(o["day"][0]), int(o["t"][0])) if o is not None else (0, 0)
@@ -230,7 +230,7 @@ class DynamicTargetingGym(gym.Env):
 def register() -> None:
     """Register :data:`ENV_ID` with Gymnasium (idempotent; ``import dtlab`` calls it too)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="envs.gym_adapter:DynamicTargetingGym")
+        gym.register(id=ENV_ID, entry_point="dtlab.envs.gym_adapter:DynamicTargetingGym")
 
 
 register()

@@ -1,7 +1,7 @@
 """Real data into scenes: MODIS cloud masks (MOD35_L2 / MYD35_L2), GPM DPR precipitation types
 (2A-DPR) and IMERG rain rates along an orbit's ground track (docs/data.md).
 
-Every importer returns :class:`~envs.scene.Scene` objects of the scene contract (7 km pixels,
+Every importer returns :class:`~dtlab.envs.scene.Scene` objects of the scene contract (7 km pixels,
 ``W = 201`` columns with the track at column 100, no data = 255) with ``source``, ``lat`` and
 ``lon`` (the ground track, one value per row) in their metadata. A file of the wrong format, or a
 damaged one, raises :class:`DataFormatError` (one line naming the file). The readers need the
@@ -17,9 +17,9 @@ from typing import Sequence
 
 import numpy as np
 
-from envs.files import check_regular_file
-from envs.scenarios import NO_DATA
-from envs.scene import Scene, SceneError
+from dtlab.envs.files import check_regular_file
+from dtlab.envs.scenarios import NO_DATA
+from dtlab.envs.scene import Scene, SceneError
 
 SWATH = 201
 FORMATS = ("mod35", "gpm-dpr", "imerg")
@@ -216,7 +216,7 @@ def import_imerg(path: str | Path, rule: RainRule = RainRule(), seconds: int = 1
     of the default orbit (705 km sun-synchronous, ascending node at 0° longitude at ``start``) or of
     ``tle``; each pixel takes the class of the 0.1° cell it falls in (no data off the grid: a cut
     or regional file gives no data wherever the track leaves it)."""
-    from envs.orbit import cross_track_points, default_satellite, nadir_track, tle_satellite
+    from dtlab.envs.orbit import cross_track_points, default_satellite, nadir_track, tle_satellite
 
     path = check_regular_file(path, "IMERG 3B-HHR (HDF5)")
     with _h5(path, "an IMERG 3B-HHR file") as h:

@@ -10,8 +10,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from envs.battery import Battery
-from envs.pool import build_pool, resolve_days
+from dtlab.envs.battery import Battery
+from dtlab.envs.pool import build_pool, resolve_days
 
 VARIANTS = ("base", "slew", "constellation")
 #: options that only one variant takes: option -> variant
@@ -53,21 +53,21 @@ def make_world(
     cache_dir=None,
     **options,
 ):
-    """Build the :class:`~envs.world.World` of ``variant`` over a scene pool (see :func:`make_env`)."""
+    """Build the :class:`~dtlab.envs.world.World` of ``variant`` over a scene pool (see :func:`make_env`)."""
     check_variant_options(variant, options)
     pool_days, geometry = resolve_days(scenario, days, split, mode, quick, cache_dir)
     pool = build_pool(pool_days, capability, geometry)
     kw = dict(mode=mode, horizon=horizon, start_soc=start_soc, battery=battery, seed=seed, observations=observations,
               check_actions=check_actions)
     if variant == "base":
-        from envs.world import BaseWorld
+        from dtlab.envs.world import BaseWorld
 
         return BaseWorld(pool, batch_size, **kw)
     if variant == "slew":
-        from envs.slew import Slew, SlewWorld
+        from dtlab.envs.slew import Slew, SlewWorld
 
         return SlewWorld(pool, batch_size, slew=Slew(**options), **kw)
-    from envs.constellation import Constellation, ConstellationWorld
+    from dtlab.envs.constellation import Constellation, ConstellationWorld
 
     return ConstellationWorld(pool, batch_size, constellation=Constellation(**options), **kw)
 
@@ -123,13 +123,13 @@ def make_env(
         raise ValueError("batch_size=() (an unbatched env) is for single-satellite variants; the constellation env "
                          "is batched: batch_size=B")
     if variant == "constellation":
-        from envs.multiagent_env import ConstellationEnv
+        from dtlab.envs.multiagent_env import ConstellationEnv
 
         return ConstellationEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale,
                                 shared_reward=shared_reward)
     if shared_reward is not True:
         raise ValueError("option 'shared_reward' belongs to the 'constellation' variant")
-    from envs.targeting_env import DynamicTargetingEnv
+    from dtlab.envs.targeting_env import DynamicTargetingEnv
 
     return DynamicTargetingEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale,
                                unbatched=unbatched)

@@ -1,6 +1,6 @@
 """Scene pools: the days a world plays, with their per-step tables stacked into padded arrays.
 
-A *scene pool* is the list of days a world (:mod:`envs.world`) plays, with every per-step table
+A *scene pool* is the list of days a world (:mod:`dtlab.envs.world`) plays, with every per-step table
 it needs stacked into padded flat numpy arrays. It also holds the validators of the options every
 world and env shares (observations, horizon, start SOC).
 
@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from envs.battery import Battery
-from envs.geometry import CAPABILITIES, Geometry
-from envs.scene import Scene
-from envs.tables import SceneTables, compute_tables
+from dtlab.envs.battery import Battery
+from dtlab.envs.geometry import CAPABILITIES, Geometry
+from dtlab.envs.scene import Scene
+from dtlab.envs.tables import SceneTables, compute_tables
 
 MODES = ("train", "eval")
 N_QBITS = 64  # 6 presence bits: 3 classes in the primary disk, 3 in the lookahead view
@@ -169,7 +169,7 @@ class ScenePool:
 
 
 def _as_scene(obj) -> Scene:
-    """The scene of a pool entry (loads a benchmark :class:`~envs.benchmark.Day` lazily)."""
+    """The scene of a pool entry (loads a benchmark :class:`~dtlab.envs.benchmark.Day` lazily)."""
     return obj if isinstance(obj, Scene) else obj.scene
 
 
@@ -183,7 +183,7 @@ def _entry(item, geometry: Geometry, i: int) -> tuple[str, SceneTables, Any]:
         if item[0].T != item[1].T:
             raise ValueError(f"day {i}: scene has {item[0].T} steps but its tables have {item[1].T}")
         return item[0].name, item[1], item[0]
-    if hasattr(item, "tables") and hasattr(item, "scene_path"):  # envs.benchmark.Day (scene loaded lazily)
+    if hasattr(item, "tables") and hasattr(item, "scene_path"):  # dtlab.envs.benchmark.Day (scene loaded lazily)
         return item.name, item.tables, item
     raise ValueError(
         f"day {i}: expected a Scene, SceneTables, (Scene, SceneTables) or benchmark Day, got {type(item).__name__}"
@@ -196,7 +196,7 @@ def build_pool(days: Sequence, capability: str = "disk", geometry: Geometry | No
     Args:
         days: non-empty sequence of :class:`Scene` (tables computed here with ``geometry``),
             :class:`SceneTables` (no lookahead image then), ``(Scene, SceneTables)`` pairs, or
-            benchmark :class:`~envs.benchmark.Day` objects.
+            benchmark :class:`~dtlab.envs.benchmark.Day` objects.
         capability: ``"disk"`` (default, the primary reach), ``"lateral"`` or ``"nadir"``: which
             ``best_class`` table decides what a sample takes and earns.
         geometry: sensor radii (default :class:`Geometry()`).
@@ -268,7 +268,7 @@ def resolve_days(scenario: str, days=None, split: str | None = None, mode: str =
             if isinstance(sc, Scene) and sc.scenario != scenario:
                 raise ValueError(f"day {i} ({sc.name!r}) is a {sc.scenario!r} scene but scenario={scenario!r}")
         return days, Geometry()
-    from envs.benchmark import SPLITS, load_benchmark
+    from dtlab.envs.benchmark import SPLITS, load_benchmark
 
     split = split or ("train" if mode == "train" else "test")
     if split not in SPLITS:

@@ -11,7 +11,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from envs.scenarios import NO_DATA
+from dtlab.envs.scenarios import NO_DATA
 
 #: RGB of classes 0, 1, 2 per scenario; no data is black
 PALETTES = {

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from envs.files import FileProblem, atomic_write, read_npz
-from envs.scenarios import NO_DATA, SCENARIOS, Scenario, get_scenario
+from dtlab.envs.files import FileProblem, atomic_write, read_npz
+from dtlab.envs.scenarios import NO_DATA, SCENARIOS, Scenario, get_scenario
 
 OPTIONAL_KEYS = ("pixel_km", "source", "seed", "lat", "lon")
 
@@ -63,7 +63,7 @@ class Scene:
 
     @property
     def spec(self) -> Scenario:
-        """The :class:`~envs.scenarios.Scenario` of this scene."""
+        """The :class:`~dtlab.envs.scenarios.Scenario` of this scene."""
         return get_scenario(self.scenario)
 
     def window(self, start: int, stop: int) -> "Scene":
@@ -90,7 +90,7 @@ def validate_classes(classes: Any, where: str = "scene") -> None:
 def load_scene(path: str | os.PathLike) -> Scene:
     """Load and validate a scene file; raise :class:`SceneError` with a one-line reason.
 
-    The file is read by :func:`envs.files.read_npz`: a regular file only, under the size cap of
+    The file is read by :func:`dtlab.envs.files.read_npz`: a regular file only, under the size cap of
     docs/files.md, no pickled objects, no keys beyond ``classes``, ``scenario`` and the metadata.
     """
     path = Path(path)

@@ -6,7 +6,7 @@ across) of a grid of odd size ``g`` pixels. The cell's *footprint* is the pixels
 allowed cells are those whose footprint is not empty (45 for ``g = 9`` and ``R_P = 27``). The
 boresight is fixed relative to nadir: holding a cell sweeps its footprint along the ground.
 
-Step (the rule: :func:`envs.rules.slew_step`). State ``(t, SOC, cell)``, start ``(0, 100, (0, 0))``.
+Step (the rule: :func:`dtlab.envs.rules.slew_step`). State ``(t, SOC, cell)``, start ``(0, 100, (0, 0))``.
 An action is a *move* ``(du, dv)`` with ``|du|, |dv| <= rate`` and a sample flag ``a``, encoded
 ``move * 2 + a``; moves are numbered row-major over ``du, dv in -rate .. rate`` (so the hold move
 is ``M // 2``). The move costs ``cost * d`` SOC (``d`` = Chebyshev distance in cells); the sample
@@ -25,10 +25,10 @@ from typing import ClassVar
 import numba as nb
 import numpy as np
 
-from envs.geometry import Geometry
-from envs.pool import N_QBITS, ScenePool
-from envs.rules import resolve_move, slew_feasible, slew_step
-from envs.world import Spec, World, base_records
+from dtlab.envs.geometry import Geometry
+from dtlab.envs.pool import N_QBITS, ScenePool
+from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
+from dtlab.envs.world import Spec, World, base_records
 
 SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
 """Every observation the slew world can produce (docs/env.md)."""
@@ -65,7 +65,7 @@ class Slew:
 
 
 class SlewGeometry:
-    """Cells, footprints and moves of a :class:`Slew` over a :class:`~envs.geometry.Geometry`.
+    """Cells, footprints and moves of a :class:`Slew` over a :class:`~dtlab.envs.geometry.Geometry`.
 
     Attributes:
         cells: ``(P, 2) int64`` allowed cells ``(u, v)``, sorted by ``u`` then ``v``.
@@ -201,7 +201,7 @@ def cell_ahead(cls: np.ndarray, horizon: int) -> np.ndarray:
 
 
 def day_cell_classes(scene_or_day, tables, sg: SlewGeometry) -> np.ndarray:
-    """Cell classes of a day (cached on its tables), from a :class:`~envs.scene.Scene` or a benchmark day."""
+    """Cell classes of a day (cached on its tables), from a :class:`~dtlab.envs.scene.Scene` or a benchmark day."""
     key = ("cell_classes", sg.slew.cell, sg.geometry)
     cache = tables._cache
     if key not in cache:
@@ -217,7 +217,7 @@ class SlewTables:
     """The per-step cell tables of a pool, flat like its other tables (row ``d * S + t``).
 
     ``cls`` and ``ahead`` are ``(D * S, P) int8`` (padding rows: ``-1``). ``records`` packs, per
-    row, the base record (:func:`envs.world.base_records`, 16 bytes) and one byte per cell,
+    row, the base record (:func:`dtlab.envs.world.base_records`, 16 bytes) and one byte per cell,
     ``(cls + 1) | (ahead + 1) << 4``, into ``(D * S, K) uint8`` with ``K`` a multiple of 64 bytes
     (one cache line for ``P <= 48``), so that the step of a row reads two adjacent records
     (steps ``t`` and ``t + 1``) and nothing else.
@@ -271,7 +271,7 @@ def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, mdist, width
 def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act, target, mdist, feas, cap, cost,
                       recharge, min_soc, kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated,
                       truncated, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
-    """One step of every row of the slew world (the rule: :func:`envs.rules.slew_step`).
+    """One step of every row of the slew world (the rule: :func:`dtlab.envs.rules.slew_step`).
 
     ``L`` / ``L16``: each row's gathered record of step ``t + 1`` (int8 / int16 views),
     ``loc_cls`` the class at the cell it moves to (:func:`_slew_gather_kernel`).
@@ -364,7 +364,7 @@ class SlewWorld(World):
     Args:
         pool: the days (needs their scene pixels).
         slew: the :class:`Slew` options.
-        other arguments: as :class:`~envs.world.World`.
+        other arguments: as :class:`~dtlab.envs.world.World`.
     """
 
     variant = "slew"
@@ -395,7 +395,7 @@ class SlewWorld(World):
         self._want = {k: k in self.observations for k in SLEW_OBSERVATIONS}
         b = self.battery
         dmax = int(self.sg.move_dist.max())
-        #: (SOC, move length, sample) -> feasible, from the rule (envs.rules.slew_feasible)
+        #: (SOC, move length, sample) -> feasible, from the rule (dtlab.envs.rules.slew_feasible)
         self.feas = np.array([[[slew_feasible.py_func(s, d, a, self.slew.cost, b.sample_cost, b.min_soc) for a in (0, 1)]
                                for d in range(dmax + 1)] for s in range(b.n_soc)], dtype=np.bool_)
 
@@ -512,7 +512,7 @@ class SlewWorld(World):
 @nb.njit(cache=True)
 def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
                     kappa):
-    """Follow ``action[t, soc, cell]`` (codes ``move * 2 + sample``) through :func:`envs.rules.slew_step`.
+    """Follow ``action[t, soc, cell]`` (codes ``move * 2 + sample``) through :func:`dtlab.envs.rules.slew_step`.
 
     ``ccls`` ``(T, P) int8``: best class per cell and step. Returns ``(total, mix (4,), cells moved)``.
     """

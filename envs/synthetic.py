@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.fft as sfft
 
-from envs.scenarios import get_scenario
-from envs.scene import Scene
+from dtlab.envs.scenarios import get_scenario
+from dtlab.envs.scene import Scene
 
 DAY_STEPS = 86_400
 SWATH_WIDTH = 201

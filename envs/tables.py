@@ -22,10 +22,10 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from envs.files import FileProblem, read_npz
-from envs.geometry import CAPABILITIES, Geometry
-from envs.scenarios import N_CLASSES
-from envs.scene import Scene
+from dtlab.envs.files import FileProblem, read_npz
+from dtlab.envs.geometry import CAPABILITIES, Geometry
+from dtlab.envs.scenarios import N_CLASSES
+from dtlab.envs.scene import Scene
 
 
 @nb.njit(cache=True, parallel=True)
@@ -227,7 +227,7 @@ class SceneTables:
 
     @classmethod
     def load(cls, path: str | Path) -> "SceneTables":
-        """Read tables written by :meth:`save` (:class:`envs.files.FileProblem` when damaged)."""
+        """Read tables written by :meth:`save` (:class:`dtlab.envs.files.FileProblem` when damaged)."""
         a = read_npz(path, "tables", required=("track_col", "rewards", "primary_counts", "lookahead_counts",
                                                "primary_size", "lookahead_size"))
         try:

@@ -1,10 +1,10 @@
 """The TensorDict-native batched torchrl environment of one satellite per row (base and slew).
 
-A thin adapter over a :class:`~envs.world.World` (:class:`~envs.world.BaseWorld` or
-:class:`~envs.slew.SlewWorld`): the world holds the state and steps every row with one compiled
-kernel of the one step rule (:mod:`envs.rules`); this class declares the torchrl specs once,
+A thin adapter over a :class:`~dtlab.envs.world.World` (:class:`~dtlab.envs.world.BaseWorld` or
+:class:`~dtlab.envs.slew.SlewWorld`): the world holds the state and steps every row with one compiled
+kernel of the one step rule (:mod:`dtlab.envs.rules`); this class declares the torchrl specs once,
 turns the world's numpy outputs into TensorDicts (zero-copy on CPU) and its actions back into
-numpy. Semantics of a step, modes and resets: :mod:`envs.world` and docs/env.md.
+numpy. Semantics of a step, modes and resets: :mod:`dtlab.envs.world` and docs/env.md.
 """
 
 from __future__ import annotations
@@ -18,14 +18,14 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from envs.world import Spec, World
+from dtlab.envs.world import Spec, World
 
 _DTYPES = {"float32": torch.float32, "int64": torch.int64, "uint8": torch.uint8, "bool": torch.bool, "int16": torch.int16,
            "int8": torch.int8}
 
 
 def torch_spec(spec: Spec, batch: tuple[int, ...], device):
-    """The torchrl spec of a world :class:`~envs.world.Spec` with leading ``batch`` dimensions."""
+    """The torchrl spec of a world :class:`~dtlab.envs.world.Spec` with leading ``batch`` dimensions."""
     shape = (*batch, *spec.shape)
     dtype = _DTYPES[spec.dtype]
     if spec.kind == "categorical":
@@ -132,7 +132,7 @@ class DynamicTargetingEnv(WorldEnv):
                  reward_scale: float = 1.0, unbatched: bool = False):
         if world.n_agents != 1:
             raise ValueError(f"DynamicTargetingEnv adapts single-satellite worlds; this one has {world.n_agents} "
-                             "satellites per row (use envs.multiagent_env.ConstellationEnv)")
+                             "satellites per row (use dtlab.envs.multiagent_env.ConstellationEnv)")
         if unbatched and world.B != 1:
             raise ValueError(f"an unbatched env adapts a one-row world; this one has {world.B} rows")
         super().__init__(world, device, reward_scale, unbatched)

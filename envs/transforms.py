@@ -1,9 +1,9 @@
-"""torchrl transforms that add observation tables gathered by ``(day, t)`` (:mod:`envs.features`).
+"""torchrl transforms that add observation tables gathered by ``(day, t)`` (:mod:`dtlab.envs.features`).
 
 * :class:`PooledLookahead` writes ``lookahead_pooled`` ``(B, 3, gh, gw) uint8``: exactly
-  :func:`algos.nets.pool_lookahead` of the world's ``lookahead`` image, computed from the pool's
-  class rows (:func:`envs.features.pool_steps`), so the env never builds the 20 kB image.
-* :class:`RichFeatures` appends the 5 rich look-ahead columns of :mod:`envs.features` to
+  :func:`dtlab.algos.nets.pool_lookahead` of the world's ``lookahead`` image, computed from the pool's
+  class rows (:func:`dtlab.envs.features.pool_steps`), so the env never builds the 20 kB image.
+* :class:`RichFeatures` appends the 5 rich look-ahead columns of :mod:`dtlab.envs.features` to
   ``features`` (13 -> 18).
 
 Both read only the ``day`` and ``t`` observations; they hold no dynamics.
@@ -15,7 +15,7 @@ import torch
 from torchrl.data import Bounded, Unbounded
 from torchrl.envs.transforms import Transform
 
-from envs.features import N_RICH, pool_rich_table, pool_steps
+from dtlab.envs.features import N_RICH, pool_rich_table, pool_steps
 
 POOLED_KEY = "lookahead_pooled"
 
@@ -31,7 +31,7 @@ class PooledLookahead(Transform):
     """``(day, t) -> lookahead_pooled``: the pooled lookahead image of the step (module docstring).
 
     Args:
-        pool: the env's scene pool (:attr:`envs.targeting_env.DynamicTargetingEnv.pool`).
+        pool: the env's scene pool (:attr:`dtlab.envs.targeting_env.DynamicTargetingEnv.pool`).
         block: ``(rows, columns)`` of a pooling block in pixels.
     """
 

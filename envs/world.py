@@ -1,15 +1,15 @@
 """The world core: rows of satellite passes over a scene pool, their state, resets and the step.
 
 A :class:`World` holds ``B`` rows. Each row is one pass over one day of a
-:class:`~envs.pool.ScenePool`: its day, current step ``t``, end step, whether that end is the end
+:class:`~dtlab.envs.pool.ScenePool`: its day, current step ``t``, end step, whether that end is the end
 of the day, and the state of each of its satellites (SOC, and in the variants a pointing cell or
 shared-target memory). Everything is numpy; the step of all rows is one compiled numba kernel that
-applies the rule of :mod:`envs.rules`. The env adapters (torchrl, Gymnasium, PettingZoo) only
+applies the rule of :mod:`dtlab.envs.rules`. The env adapters (torchrl, Gymnasium, PettingZoo) only
 translate a world's numpy dictionaries into their own types; they hold no dynamics.
 
 Semantics of one step of a row at step ``t`` (docs/world.md):
 
-* the satellites act (:mod:`envs.rules`); the row earns the sum of their rewards;
+* the satellites act (:mod:`dtlab.envs.rules`); the row earns the sum of their rewards;
 * ``t <- t + 1``; the row is done when ``t`` reaches its end: ``terminated`` when that is the end
   of the day (eval mode, whole-day windows, or a window that ends with its day), ``truncated``
   when a train-mode window ends inside its day (the day goes on: bootstrap from it);
@@ -22,8 +22,8 @@ equals the number of days; every eval episode lasts ``T_max`` steps, so a shorte
 data, earns 0, and all rows end together).
 
 This module also defines the base variant (:class:`BaseWorld`, the paper's problem) and the exact
-table rollout of the base problem (:func:`play_table`); :mod:`envs.slew` and
-:mod:`envs.constellation` define the other variants on the same core.
+table rollout of the base problem (:func:`play_table`); :mod:`dtlab.envs.slew` and
+:mod:`dtlab.envs.constellation` define the other variants on the same core.
 """
 
 from __future__ import annotations
@@ -36,9 +36,9 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from envs.battery import Battery
-from envs.pool import MODES, N_QBITS, NO_DATA, ScenePool, check_horizon, check_observations, check_start_soc
-from envs.rules import base_step
+from dtlab.envs.battery import Battery
+from dtlab.envs.pool import MODES, N_QBITS, NO_DATA, ScenePool, check_horizon, check_observations, check_start_soc
+from dtlab.envs.rules import base_step
 
 BASE_OBSERVATIONS = ("soc", "soc_level", "features", "qstate", "lookahead", "action_mask", "day", "t")
 """Every observation the base world can produce (docs/env.md)."""
@@ -128,7 +128,7 @@ class World(ABC):
     """Rows of passes over a scene pool (module docstring). Subclasses are the variants.
 
     Args:
-        pool: the days (:func:`envs.pool.build_pool`).
+        pool: the days (:func:`dtlab.envs.pool.build_pool`).
         batch_size: ``B``; train default 1, eval must equal (default) the number of days ``D``.
         mode: ``"train"`` | ``"eval"``.
         horizon: train-mode window length in steps; ``"auto"`` = min(1000, shortest day); ``None`` = whole days.
@@ -362,7 +362,7 @@ def _gather_kernel(rec64, base, t, end, loc):
 def _base_step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc, sizes,
                       t_out, soc_out, reward, done, terminated, truncated, socf, feats, qstate, mask,
                       want_soc, want_f, want_q, want_m):  # fmt: skip
-    """One step of every row of the base world (the rule: :func:`envs.rules.base_step`).
+    """One step of every row of the base world (the rule: :func:`dtlab.envs.rules.base_step`).
 
     ``rec`` holds each row's record ``(B, 8) int16`` (from :func:`_gather_kernel`, fields of
     :func:`base_records`); ``t, end, soc`` ``(B,) int64`` and ``term`` ``(B,) bool`` the row state;
@@ -540,7 +540,7 @@ class BaseWorld(World):
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True)
 def play_table(action, cls, rewards, start_soc, capacity, cost, recharge, min_soc):
-    """Follow ``action[t, soc]`` from ``start_soc`` through :func:`envs.rules.base_step`.
+    """Follow ``action[t, soc]`` from ``start_soc`` through :func:`dtlab.envs.rules.base_step`.
 
     ``cls`` ``(T,) int8`` is the class a sample takes at each step (``-1``: nothing reachable),
     ``rewards`` ``(3,)`` the class rewards. Returns ``(total int64, mix (4,) int64)`` with ``mix``

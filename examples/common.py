@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from envs import make_env
+from dtlab.envs import make_env
 
 
 def example_parser(doc: str, frames: int, curve_every: int, curve_help: str = "frames between two points of the curve"):

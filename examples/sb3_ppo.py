@@ -28,7 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 import dtlab  # noqa: E402  (registers dtlab/DynamicTargeting-v0)
-from algos.dp import dp_optimum  # noqa: E402  (the oracle: what 100 % means)
+from dtlab.algos.dp import dp_optimum  # noqa: E402  (the oracle: what 100 % means)
 from common import Curve, example_parser, mean_percent, report  # noqa: E402  (examples/common.py)
 
 

@@ -33,8 +33,8 @@ from torchrl.modules import EGreedyModule, QValueActor  # noqa: E402
 from torchrl.objectives import DQNLoss, SoftUpdate  # noqa: E402
 
 from common import Curve, evaluate, example_parser, mean_percent, report  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
-from envs import make_env  # noqa: E402
-from envs.transforms import RichFeatures  # noqa: E402
+from dtlab.envs import make_env  # noqa: E402
+from dtlab.envs.transforms import RichFeatures  # noqa: E402
 
 
 def main() -> None:

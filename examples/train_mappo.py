@@ -1,11 +1,11 @@
 """Train MAPPO on the constellation env with plain torchrl, the way torchrl's multi-agent PPO tutorial does.
 
-A stand-alone torchrl client: the env comes from ``envs.make_env(..., variant="constellation")``
+A stand-alone torchrl client: the env comes from ``dtlab.envs.make_env(..., variant="constellation")``
 and the training uses only torchrl's pieces (``Collector``, ``MultiAgentMLP`` actor with shared
 parameters and a centralised critic, ``ProbabilisticActor`` with a ``MaskedCategorical``,
 ``ClipPPOLoss`` with ``("agents", ...)`` keys and GAE). The last line printed is
 ``percent_of_upper_bound: XX.XX`` on the evaluation days (the oracle's upper bound: the sum of each
-satellite's single-satellite DP optimum, from ``algos.constellation_dp``).
+satellite's single-satellite DP optimum, from ``dtlab.algos.constellation_dp``).
 
     python examples/train_mappo.py --frames 200000 --scenario storm
     python examples/train_mappo.py --frames 4096 --quick            # smoke test
@@ -27,7 +27,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E4
 from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor  # noqa: E402
 from torchrl.objectives import ClipPPOLoss, ValueEstimators  # noqa: E402
 
-from envs import make_env  # noqa: E402
+from dtlab.envs import make_env  # noqa: E402
 
 
 def main() -> None:
@@ -82,9 +82,9 @@ def main() -> None:
     collector.shutdown()
 
     # evaluation: the greedy policy on every evaluation day, whole, against the oracle's upper bound
-    from algos.constellation_dp import DayFormation, single_optima
-    from envs.benchmark import load_benchmark
-    from envs.constellation import Constellation
+    from dtlab.algos.constellation_dp import DayFormation, single_optima
+    from dtlab.envs.benchmark import load_benchmark
+    from dtlab.envs.constellation import Constellation
 
     ev = make_env(args.scenario, mode="eval", split=args.eval_split, quick=args.quick, **formation)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):

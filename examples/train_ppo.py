@@ -1,6 +1,6 @@
 """Train PPO on the dynamic-targeting env with plain torchrl, then evaluate it against the DP optimum.
 
-A stand-alone torchrl client: it uses only the public env factory ``envs.make_env``, dtlab's
+A stand-alone torchrl client: it uses only the public env factory ``dtlab.envs.make_env``, dtlab's
 ``RichFeatures`` transform and torchrl's own pieces (``Collector``, ``ProbabilisticActor`` with a
 ``MaskedCategorical`` policy, ``ValueOperator``, ``GAE``, ``ClipPPOLoss``). Nothing from dtlab's
 ``algos`` package is used.
@@ -35,8 +35,8 @@ from torchrl.objectives import ClipPPOLoss  # noqa: E402
 from torchrl.objectives.value import GAE  # noqa: E402
 
 from common import Curve, evaluate, example_parser, mean_percent, report  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
-from envs import make_env  # noqa: E402
-from envs.transforms import RichFeatures  # noqa: E402
+from dtlab.envs import make_env  # noqa: E402
+from dtlab.envs.transforms import RichFeatures  # noqa: E402
 
 
 def mlp(n_in: int, n_out: int, width: int = 64) -> nn.Module:

@@ -11,7 +11,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from envs.scene import Scene  # noqa: E402
+from dtlab.envs.scene import Scene  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 

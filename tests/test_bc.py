@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-from algos.base import DayInput
-from algos.bc import BCPlanner, demonstrations, make_mlp
-from algos.dp import solve_dp
-from algos.registry import get_planner
-from algos.trainer import evaluate_days, fit, mean_percent
-from envs.battery import Battery
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.base import DayInput
+from dtlab.algos.bc import BCPlanner, demonstrations, make_mlp
+from dtlab.algos.dp import solve_dp
+from dtlab.algos.registry import get_planner
+from dtlab.algos.trainer import evaluate_days, fit, mean_percent
+from dtlab.envs.battery import Battery
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 
 @pytest.fixture(scope="module")

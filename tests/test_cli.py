@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from algos.dp import dp_optimum
+from dtlab.algos.dp import dp_optimum
 from dtlab.cli import main
-from envs.scene import Scene, SceneError, load_scene, save_scene
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.envs.scene import Scene, SceneError, load_scene, save_scene
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 
 @pytest.fixture

@@ -32,7 +32,7 @@ def test_torchrl_tutorial_transforms_pass_check_env_specs():
     from torchrl.envs import Compose, DoubleToFloat, ObservationNorm, RewardScaling, RewardSum, StepCounter, TransformedEnv
     from torchrl.envs.utils import check_env_specs
 
-    from envs.make import make_env
+    from dtlab.envs.make import make_env
 
     env = TransformedEnv(make_env("cloud", batch_size=(), quick=True, seed=0),
                          Compose(ObservationNorm(in_keys=["features"]), DoubleToFloat(), StepCounter(), RewardSum()))
@@ -50,7 +50,7 @@ def test_torchrl_tutorial_transforms_pass_check_env_specs():
 def test_reward_scale_scales_every_reward():
     import torch
 
-    from envs.make import make_env
+    from dtlab.envs.make import make_env
 
     def total(scale):
         env = make_env("cloud", batch_size=8, quick=True, seed=3, reward_scale=scale)
@@ -81,7 +81,7 @@ def test_gymnasium_checker(observation):
 def test_render_draws_the_view():
     import gymnasium as gym
 
-    from envs.render import POINTING, TRACK
+    from dtlab.envs.render import POINTING, TRACK
 
     env = gym.make(GYM_ID, quick=True, render_mode="rgb_array", horizon=400)
     env.reset(seed=1)
@@ -92,7 +92,7 @@ def test_render_draws_the_view():
     colours = {tuple(c) for c in img.reshape(-1, 3)}
     assert tuple(TRACK) in colours and tuple(POINTING) in colours
     assert len(colours) > 6  # classes, dimmed classes, the disk, marks
-    from envs.gym_adapter import DynamicTargetingGym
+    from dtlab.envs.gym_adapter import DynamicTargetingGym
 
     with pytest.raises(ValueError, match="render_mode"):
         DynamicTargetingGym(quick=True, render_mode="ansi")
@@ -207,8 +207,16 @@ def test_wheel_install_works_from_any_directory(tmp_path):
         return subprocess.run([sys.executable, "-c", "import sys, dtlab.cli; sys.exit(dtlab.cli.main())", *args], cwd=work,
                               env=env, capture_output=True, text=True, timeout=600)
 
-    where = subprocess.run([sys.executable, "-c", "import dtlab, configs, envs; print(dtlab.__file__, configs.__file__)"],
+    # only dtlab is installed: no top-level envs / algos / configs beside it
+    assert sorted(p.name for p in site.iterdir() if p.is_dir() and not p.name.endswith(("-info", "__pycache__"))) == ["dtlab"]
+    # the folder it runs from has its own envs and algos packages (a common RL project layout)
+    for own in ("envs", "algos"):
+        (work / own).mkdir()
+        (work / own / "__init__.py").write_text("raise ImportError('the user\'s own package was imported')\n")
+    where = subprocess.run([sys.executable, "-c", "import dtlab.envs.world, dtlab.algos.dp, dtlab.configs; "
+                            "print(dtlab.__file__, dtlab.envs.world.__file__, dtlab.algos.dp.__file__, dtlab.configs.__file__)"],
                            cwd=work, env=env, capture_output=True, text=True)
+    assert where.returncode == 0 and len(where.stdout.split()) == 4, where.stdout + where.stderr
     assert all(p.startswith(str(site)) for p in where.stdout.split()), where.stdout + where.stderr
     r = dtlab_cli("scenes", "make", "--scenario", "cloud", "--steps", "2000", "--out", str(work))
     assert r.returncode == 0, r.stderr

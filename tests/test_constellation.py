@@ -18,19 +18,19 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
-from algos.base import DayInput  # noqa: E402
-from algos.constellation_dp import DayFormation, constellation_bounds, play_plans  # noqa: E402
-from algos.evaluate import evaluate_days  # noqa: E402
-from algos.registry import get_planner  # noqa: E402
-from algos.trainer import fit  # noqa: E402
-from envs import make_env  # noqa: E402
-from envs.battery import Battery  # noqa: E402
-from envs.constellation import Constellation  # noqa: E402
-from envs.geometry import Geometry  # noqa: E402
-from envs.make import make_world  # noqa: E402
-from envs.scene import Scene  # noqa: E402
-from envs.synthetic import FieldSpec, generate_scene  # noqa: E402
-from envs.tables import compute_tables  # noqa: E402
+from dtlab.algos.base import DayInput  # noqa: E402
+from dtlab.algos.constellation_dp import DayFormation, constellation_bounds, play_plans  # noqa: E402
+from dtlab.algos.evaluate import evaluate_days  # noqa: E402
+from dtlab.algos.registry import get_planner  # noqa: E402
+from dtlab.algos.trainer import fit  # noqa: E402
+from dtlab.envs import make_env  # noqa: E402
+from dtlab.envs.battery import Battery  # noqa: E402
+from dtlab.envs.constellation import Constellation  # noqa: E402
+from dtlab.envs.geometry import Geometry  # noqa: E402
+from dtlab.envs.make import make_world  # noqa: E402
+from dtlab.envs.scene import Scene  # noqa: E402
+from dtlab.envs.synthetic import FieldSpec, generate_scene  # noqa: E402
+from dtlab.envs.tables import compute_tables  # noqa: E402
 
 SPEC = FieldSpec(scale_along=40.0, scale_cross=40.0)
 PAIR = Constellation(2, (0, 40), (0, 0))
@@ -251,7 +251,7 @@ def test_pettingzoo_api_seed_and_torchrl_wrapper(days):
     from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
     from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-    from envs import constellation_v0
+    from dtlab.envs import constellation_v0
 
     kw = dict(days=[s for s, _ in days], n_satellites=3, lags=[0, 10, 20], offsets=[0, 0, 30], horizon=200)
     parallel_api_test(constellation_v0.parallel_env(**kw), num_cycles=250)

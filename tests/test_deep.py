@@ -1,4 +1,4 @@
-"""DQN / PPO (algos.deep): learning on a tiny scene, the action mask, save/load, seeding, image
+"""DQN / PPO (dtlab.algos.deep): learning on a tiny scene, the action mask, save/load, seeding, image
 input consistency, and the stand-alone torchrl example script."""
 
 from __future__ import annotations
@@ -14,16 +14,16 @@ import torch
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
-from algos.base import DayInput  # noqa: E402
-from algos.deep_base import METHODS, DeepPlanner, day_pooled_images, make_train_env  # noqa: E402
-from algos.registry import get_planner, method_names  # noqa: E402
-from algos.base import TrainContext  # noqa: E402
-from algos.evaluate import evaluate_days, mean_percent  # noqa: E402
-from algos.registry import make_learner  # noqa: E402
-from algos.trainer import fit  # noqa: E402
-from envs.battery import Battery  # noqa: E402
-from envs.synthetic import generate_scene  # noqa: E402
-from envs.tables import compute_tables  # noqa: E402
+from dtlab.algos.base import DayInput  # noqa: E402
+from dtlab.algos.deep_base import METHODS, DeepPlanner, day_pooled_images, make_train_env  # noqa: E402
+from dtlab.algos.registry import get_planner, method_names  # noqa: E402
+from dtlab.algos.base import TrainContext  # noqa: E402
+from dtlab.algos.evaluate import evaluate_days, mean_percent  # noqa: E402
+from dtlab.algos.registry import make_learner  # noqa: E402
+from dtlab.algos.trainer import fit  # noqa: E402
+from dtlab.envs.battery import Battery  # noqa: E402
+from dtlab.envs.synthetic import generate_scene  # noqa: E402
+from dtlab.envs.tables import compute_tables  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 B = Battery()
@@ -40,7 +40,7 @@ def _patch_day(seed: int, T: int = 3000) -> DayInput:
     Sampling whenever allowed wastes the battery on class 0; the optimum keeps charge for the
     patches, which the features show (class 2 present in the primary disk / lookahead view).
     """
-    from envs.scene import Scene
+    from dtlab.envs.scene import Scene
 
     rng = np.random.default_rng(seed)
     classes = np.zeros((T, 201), dtype=np.uint8)
@@ -132,7 +132,7 @@ def test_value_of_charge_shaping_is_the_potential_difference(days, method):
     """shaping: value_of_charge adds gamma g(SOC') - g(SOC) to each collected reward (g from the DP
     value tables of the training days, 0 after the day's last step), computed here from the world's
     own SOC and the DP directly."""
-    from algos.dp import solve_dp
+    from dtlab.algos.dp import solve_dp
 
     gamma = 0.99
     L = make_learner(method, {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "gamma": gamma,
@@ -202,8 +202,8 @@ def test_resume_continues(tmp_path, days):
 
 def test_image_planner_sees_the_env_image(days):
     """The planner's pooled image of step t is exactly the env observation at step t."""
-    from algos.nets import pool_lookahead
-    from envs import make_env
+    from dtlab.algos.nets import pool_lookahead
+    from dtlab.envs import make_env
 
     d = days[0]
     env = make_env("cloud", days=[(d.scene, d.tables)], mode="eval", observations=("lookahead", "t"))
@@ -251,9 +251,9 @@ def test_example_script_runs(tmp_path):
 
 def test_pool_steps_matches_pool_lookahead(days):
     """The numba pooled image (direct and box paths) equals pool_lookahead of the env image, any block."""
-    from envs.features import pool_steps
-    from algos.nets import pool_lookahead
-    from envs.pool import build_pool
+    from dtlab.envs.features import pool_steps
+    from dtlab.algos.nets import pool_lookahead
+    from dtlab.envs.pool import build_pool
 
     d = days[0]
     pool = build_pool([(d.scene, d.tables)], "disk")
@@ -270,7 +270,7 @@ def test_pool_steps_matches_pool_lookahead(days):
 
 def test_rich_features_definition_and_env_transform(days):
     """Rich columns follow their definition, and the training env's features carry them at (day, t)."""
-    from envs.features import rich_features
+    from dtlab.envs.features import rich_features
 
     d = days[0]
     rf = rich_features(d.tables)
@@ -294,7 +294,7 @@ def test_rich_features_definition_and_env_transform(days):
 def test_n_step_returns():
     from tensordict import TensorDict
 
-    from algos.dqn import n_step_returns
+    from dtlab.algos.dqn import n_step_returns
 
     Bn, T = 2, 6
     nxt = TensorDict({"obs": torch.arange(Bn * T).view(Bn, T, 1).float() + 1, "reward": torch.ones(Bn, T, 1),
@@ -314,7 +314,7 @@ def test_bc_image_learns_the_patches_and_starts_ppo(patch_days, tmp_path):
     """bc_image on the patch days (DP labels, image input) beats sampling whenever allowed; its
     model file loads through the registry with the same totals; ppo_image's init_model starts the
     actor at exactly its weights, and a file of another architecture is refused naming the key."""
-    from algos.schema import ConfigError
+    from dtlab.algos.schema import ConfigError
 
     params = {"fraction": 0.05, "epochs": 4, "batch_size": 256}
     init = make_learner("bc_image", params, TrainContext(list(patch_days), [], B, seed=0)).planner()

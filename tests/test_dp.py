@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from algos.dp import dp_numpy, dp_optimum, solve_dp
-from envs.battery import Battery
+from dtlab.algos.dp import dp_numpy, dp_optimum, solve_dp
+from dtlab.envs.battery import Battery
 
 
 def brute_force(best: np.ndarray, battery: Battery, start: int) -> int:

@@ -16,16 +16,16 @@ from torchrl.envs import Compose, StepCounter, TransformedEnv
 from torchrl.envs.transforms import ActionMask, RewardSum
 from torchrl.envs.utils import check_env_specs
 
-from algos.dp import solve_dp
-from algos.base import DayInput
-from algos.evaluate import play_action_table
-from algos.heuristics import NEVER, default_rules, run_rule
-from envs import make_env
-from envs.battery import Battery
-from envs.world import BASE_OBSERVATIONS as OBSERVATION_KEYS
-from envs.scene import Scene
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.dp import solve_dp
+from dtlab.algos.base import DayInput
+from dtlab.algos.evaluate import play_action_table
+from dtlab.algos.heuristics import NEVER, default_rules, run_rule
+from dtlab.envs import make_env
+from dtlab.envs.battery import Battery
+from dtlab.envs.world import BASE_OBSERVATIONS as OBSERVATION_KEYS
+from dtlab.envs.scene import Scene
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 R_P, R_L = 27, 100
 
@@ -87,11 +87,11 @@ def reference(scene: Scene, t: int, soc: int):
 
 # ---------------------------------------------------------------- import hygiene
 def test_world_core_and_envs_import_without_torchrl():
-    code = "import sys, envs, envs.tables, envs.make, envs.gym_adapter; f = envs.make_env; assert 'torchrl' not in sys.modules, 'torchrl imported'"
+    code = "import sys, dtlab.envs, dtlab.envs.tables, dtlab.envs.make, dtlab.envs.gym_adapter; f = dtlab.envs.make_env; assert 'torchrl' not in sys.modules, 'torchrl imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
     # the world core itself is numpy + numba only (no torch at all)
-    code = ("import sys, envs.rules, envs.world, envs.slew, envs.pool, envs.make; "
-            "w = envs.make.make_world; assert 'torch' not in sys.modules, 'torch imported'")
+    code = ("import sys, dtlab.envs.rules, dtlab.envs.world, dtlab.envs.slew, dtlab.envs.pool, dtlab.envs.make; "
+            "w = dtlab.envs.make.make_world; assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
 
 
@@ -221,7 +221,7 @@ def test_eval_mode_covers_every_day_once_from_full_charge(days):
 
 def test_torchrl_env_is_the_world(tiny):
     """The env adds nothing to the world: the same seed and actions give the same numbers."""
-    from envs.make import make_world
+    from dtlab.envs.make import make_world
 
     kw = dict(batch_size=16, days=tiny, horizon=100, start_soc="random", seed=3, observations=OBSERVATION_KEYS)
     env = make_env("cloud", **kw)
@@ -347,7 +347,7 @@ def test_cuda_env_specs_and_dp_replay(tiny):
 
 
 def test_defaults_on_the_quick_benchmark():
-    from envs.benchmark import load_benchmark
+    from dtlab.envs.benchmark import load_benchmark
 
     bench = load_benchmark("storm", quick=True)
     env = make_env("storm", batch_size=4, quick=True, seed=0)

@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algos.trainer import fit
+from dtlab.algos.trainer import fit
 from dtlab.cli import main
-from envs.battery import Battery
-from envs.benchmark import Benchmark, BenchmarkSpec
-from envs.files import FileProblem, read_npz
-from envs.scene import SceneError, load_scene, save_scene
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.envs.battery import Battery
+from dtlab.envs.benchmark import Benchmark, BenchmarkSpec
+from dtlab.envs.files import FileProblem, read_npz
+from dtlab.envs.scene import SceneError, load_scene, save_scene
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 ROOT = Path(__file__).resolve().parent.parent
 FORK = multiprocessing.get_context("fork")
@@ -49,7 +49,7 @@ def _kill_points(kill_at: int | None, seen: list) -> None:
     """Count the run's file events (every atomic rename, every metrics row) in ``seen``; at the
     ``kill_at``-th, die like SIGKILL (``os._exit``: no cleanup, no flush), half-way through it:
     the temporary file written but not renamed, or half a metrics row appended."""
-    from algos.metrics import MetricsLog
+    from dtlab.algos.metrics import MetricsLog
 
     real_replace, real_log = os.replace, MetricsLog.log
 
@@ -86,7 +86,7 @@ def _train_rows(run: Path) -> list[tuple]:
 def test_killed_training_resumes_bit_identically(days, tmp_path):
     """10 runs killed at a random write (checkpoint, metrics, model, summary) each resume to the
     same Q-table, visit counts, selected model and metrics rows as a run never killed."""
-    from algos.metrics import MetricsLog
+    from dtlab.algos.metrics import MetricsLog
 
     seen: list = []
     real = os.replace, MetricsLog.log
@@ -112,7 +112,7 @@ def test_killed_training_resumes_bit_identically(days, tmp_path):
 
 
 def test_resume_refuses_other_settings(days, tmp_path):
-    from algos.schema import ConfigError
+    from dtlab.algos.schema import ConfigError
 
     cfg = {"params": {"alpha": 0.2}, "trainer": {"max_iterations": 1, "tensorboard": False}}
     fit("qlearning", cfg, days[:2], [], tmp_path / "r", Battery(), seed=0)
@@ -152,7 +152,7 @@ def test_train_run_folders_status_and_unique_names(tmp_path, capsys, monkeypatch
 
 
 def test_train_interrupted_status(tmp_path, capsys, monkeypatch):
-    import algos.trainer as trainer
+    import dtlab.algos.trainer as trainer
 
     monkeypatch.setattr(trainer.Trainer, "_budget_hit", lambda self: (_ for _ in ()).throw(KeyboardInterrupt()))
     out = tmp_path / "run"
@@ -405,7 +405,7 @@ def test_non_finite_numbers_are_refused(tmp_path, capsys):
 
 
 def test_hostile_q_model_files(tmp_path):
-    from algos.qlearning import QTablePlanner
+    from dtlab.algos.qlearning import QTablePlanner
 
     cfg = {"params": {"alpha": 0.2}, "trainer": {"max_iterations": 1, "tensorboard": False}}
     _, model = fit("qlearning", cfg, [compute_tables(generate_scene("cloud", T=500, seed=1))], [], tmp_path / "r", Battery())
@@ -424,7 +424,7 @@ def test_env_step_says_what_it_expects():
     import torch
     from tensordict import TensorDict
 
-    from envs.make import make_env
+    from dtlab.envs.make import make_env
 
     env = make_env(days=[generate_scene("cloud", 300, 201, 0)], batch_size=4, seed=2**70)  # any size of seed
     env.reset()

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from algos.dp import solve_dp
-from algos.heuristics import default_rules, run_rule
-from envs.battery import Battery
-from envs.gym_adapter import ENV_ID, DynamicTargetingGym
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.dp import solve_dp
+from dtlab.algos.heuristics import default_rules, run_rule
+from dtlab.envs.battery import Battery
+from dtlab.envs.gym_adapter import ENV_ID, DynamicTargetingGym
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +79,7 @@ def test_eval_resets_cycle_through_days_and_train_windows_truncate(scenes):
 def test_gym_observations_equal_torchrl_env(scenes):
     import torch
 
-    from envs import make_env
+    from dtlab.envs import make_env
 
     genv = DynamicTargetingGym("storm", days=scenes, mode="eval", observation="image")
     fenv = DynamicTargetingGym("storm", days=scenes, mode="eval")

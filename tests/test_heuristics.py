@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from algos.dp import dp_optimum
-from algos.heuristics import HeuristicRule, _splitmix_uniform, default_rules, run_rule, tune_thresholds
-from envs.battery import Battery
-from envs.synthetic import FieldSpec, generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.dp import dp_optimum
+from dtlab.algos.heuristics import HeuristicRule, _splitmix_uniform, default_rules, run_rule, tune_thresholds
+from dtlab.envs.battery import Battery
+from dtlab.envs.synthetic import FieldSpec, generate_scene
+from dtlab.envs.tables import compute_tables
 
 B = Battery()
 
@@ -102,10 +102,10 @@ def test_window_rule_and_mpc_plan_over_the_tables_geometry():
     (a sweep over geometry.lookahead_radius changes what it knows), and MPC plans that far."""
     from dataclasses import replace as dc_replace
 
-    from algos.heuristics import default_rules
-    from envs.geometry import Geometry
-    from envs.synthetic import generate_scene
-    from envs.tables import compute_tables
+    from dtlab.algos.heuristics import default_rules
+    from dtlab.envs.geometry import Geometry
+    from dtlab.envs.synthetic import generate_scene
+    from dtlab.envs.tables import compute_tables
 
     scene = generate_scene("storm", T=3000, seed=5)
     small = compute_tables(scene, Geometry(primary_radius=10, lookahead_radius=12))
@@ -116,9 +116,9 @@ def test_window_rule_and_mpc_plan_over_the_tables_geometry():
     b = Battery()
     assert np.array_equal(rule.need(small, b), dc_replace(rule, visible_steps=2).need(small, b))
     assert not np.array_equal(rule.need(small, b), dc_replace(rule, visible_steps=73).need(small, b))
-    from algos.base import TrainContext
-    from algos.evaluate import day_input
-    from algos.registry import make_learner
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.evaluate import day_input
+    from dtlab.algos.registry import make_learner
 
     mpc = make_learner("mpc", {"scale_grid": [0.2]}, TrainContext([day_input(small, b, 0)], [], b, seed=0))
     assert mpc.horizon == 2

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dtlab.cli import main
-from envs.scene import load_scene
+from dtlab.envs.scene import load_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared" / "data" / "gpm"
@@ -93,7 +93,7 @@ def _dpr_granule(path: Path, type_precip: np.ndarray, anvil: np.ndarray) -> None
 
 def test_dpr_types_to_exact_classes(tmp_path, capsys):
     pytest.importorskip("h5py")
-    from envs.importers import dpr_classes
+    from dtlab.envs.importers import dpr_classes
 
     tp = np.array([[20_000_000, 10_000_000, 30_000_000, -1111, -9999, 21_000_123]])
     anvil = np.array([[0, 0, 0, 1, 0, 0]])
@@ -114,7 +114,7 @@ def test_dpr_types_to_exact_classes(tmp_path, capsys):
 # ---------------------------------------------------------------- the orbit and IMERG
 def test_default_orbit():
     pytest.importorskip("sgp4")
-    from envs.orbit import default_satellite, nadir_track, period_minutes
+    from dtlab.envs.orbit import default_satellite, nadir_track, period_minutes
 
     t0 = datetime(2000, 6, 1, tzinfo=timezone.utc)
     sat = default_satellite(t0)
@@ -131,7 +131,7 @@ def test_imerg_along_the_track(tmp_path, capsys):
     pytest.importorskip("sgp4")
     import h5py
 
-    from envs.orbit import default_satellite, nadir_track
+    from dtlab.envs.orbit import default_satellite, nadir_track
 
     t0 = datetime(2000, 6, 1, tzinfo=timezone.utc)
     lat, lon = nadir_track(default_satellite(t0), t0, 100)
@@ -195,8 +195,8 @@ def test_wrong_format_and_damaged_files(tmp_path, capsys):
 
 # ---------------------------------------------------------------- render and reproduce on scene files
 def test_render_and_reproduce_on_scene_files(tmp_path, capsys):
-    from envs.scene import save_scene
-    from envs.synthetic import generate_scene
+    from dtlab.envs.scene import save_scene
+    from dtlab.envs.synthetic import generate_scene
 
     folder = tmp_path / "scenes"
     for seed in (3, 4):
@@ -217,7 +217,7 @@ def test_render_and_reproduce_on_scene_files(tmp_path, capsys):
 
 def test_tle_orbit_and_bad_tle(tmp_path, capsys):
     pytest.importorskip("sgp4")
-    from envs.orbit import OrbitError, nadir_track, tle_satellite
+    from dtlab.envs.orbit import OrbitError, nadir_track, tle_satellite
 
     # the ISS element set printed as the example of the TLE format (inclination 51.64 degrees)
     l1 = "1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927"

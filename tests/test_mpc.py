@@ -1,4 +1,4 @@
-"""MPC (algos.mpc): the window DP against a plain numpy one, a window as long as the day is the
+"""MPC (dtlab.algos.mpc): the window DP against a plain numpy one, a window as long as the day is the
 exact DP optimum, the exact and the rollout paths agree, the trainer picks a scale on validation,
 model files round-trip and bad ones are refused."""
 
@@ -7,15 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from algos.base import DayInput
-from algos.dp import dp_optimum
-from algos.evaluate import day_optimum, evaluate_days
-from algos.mpc import MPCPlanner, _window_action, value_of_charge, window_action_numpy
-from algos.registry import get_planner
-from algos.trainer import fit
-from envs.battery import Battery
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.base import DayInput
+from dtlab.algos.dp import dp_optimum
+from dtlab.algos.evaluate import day_optimum, evaluate_days
+from dtlab.algos.mpc import MPCPlanner, _window_action, value_of_charge, window_action_numpy
+from dtlab.algos.registry import get_planner
+from dtlab.algos.trainer import fit
+from dtlab.envs.battery import Battery
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 B = Battery()
 

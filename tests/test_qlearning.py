@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from algos.base import DayInput
-from algos.dp import dp_optimum
-from algos.evaluate import play_action_table
-from algos.qlearning import N_BITS, QTablePlanner, egreedy_episode, greedy_policy, sweep_day
-from algos.registry import get_planner
-from algos.trainer import evaluate_days, fit, mean_percent
-from envs.battery import Battery
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.base import DayInput
+from dtlab.algos.dp import dp_optimum
+from dtlab.algos.evaluate import play_action_table
+from dtlab.algos.qlearning import N_BITS, QTablePlanner, egreedy_episode, greedy_policy, sweep_day
+from dtlab.algos.registry import get_planner
+from dtlab.algos.trainer import evaluate_days, fit, mean_percent
+from dtlab.envs.battery import Battery
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 
 @pytest.fixture(scope="module")
@@ -176,8 +176,8 @@ def test_egreedy_through_env_applies_rule_2_to_what_the_env_did():
     """ε = 0.5 through the torchrl env (one row, one step per batch): every transition the env
     produced obeys the base rule on the day's tables, and the learner's table is rule (2) applied
     to those transitions in order, written out in plain Python (non-zero: samples were taken)."""
-    from algos.base import TrainContext
-    from algos.registry import make_learner
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.registry import make_learner
 
     b = Battery()
     day = compute_tables(generate_scene("cloud", T=400, seed=9))

@@ -50,10 +50,10 @@ def test_existing_out_folder_refused(quick_run, capsys):
 
 
 def test_config_benchmark_is_the_env_default():
-    """configs/reproduce.yaml and envs.benchmark.default_spec describe the same days (same cache key),
+    """configs/reproduce.yaml and dtlab.envs.benchmark.default_spec describe the same days (same cache key),
     so `make_env()`'s default days are the days the tables are reproduced on."""
     from dtlab.config import load_reproduce
-    from envs.benchmark import default_spec
+    from dtlab.envs.benchmark import default_spec
 
     cfg = load_reproduce()
     for scen in cfg.scenarios:

@@ -46,7 +46,7 @@ def _model_arrays(path: Path) -> dict:
 @pytest.fixture(scope="module")
 def quick_days():
     from dtlab.config import load_reproduce
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     cfg = load_reproduce()
     b = Benchmark(cfg.benchmark("storm", quick=True), progress=False)
@@ -56,8 +56,8 @@ def quick_days():
 @pytest.mark.parametrize("method", LEARNED)
 def test_two_trainings_give_bit_identical_models(method, quick_days, tmp_path):
     """The same config and seed train the same model, bit for bit, whatever ran before in the process:
-    the global generators are scrambled between the two runs (algos.seeding seeds them all)."""
-    from algos.trainer import fit
+    the global generators are scrambled between the two runs (dtlab.algos.seeding seeds them all)."""
+    from dtlab.algos.trainer import fit
     from dtlab.config import load_yaml, resolve_config
 
     cfg, train, val = quick_days
@@ -75,7 +75,7 @@ def test_two_trainings_give_bit_identical_models(method, quick_days, tmp_path):
 
 
 def test_deterministic_run_restores_the_process_state():
-    from algos.seeding import deterministic_run
+    from dtlab.algos.seeding import deterministic_run
 
     torch.set_num_threads(2)
     before = torch.get_rng_state().clone()
@@ -117,9 +117,9 @@ def test_reproduce_trains_every_seed_and_reports_the_spread(tmp_path):
     prov = json.loads((out / "provenance.json").read_text())
     assert prov["command"].startswith("dtlab reproduce") and prov["machine"]["cores"] >= 1 and prov["versions"]["torch"]
     # the seed-1 run of the reproduction is the model a lone training with seed 1 gives
-    from algos.trainer import fit
+    from dtlab.algos.trainer import fit
     from dtlab.config import load_reproduce
-    from envs.benchmark import Benchmark
+    from dtlab.envs.benchmark import Benchmark
 
     cfg = load_reproduce()
     b = Benchmark(cfg.benchmark("storm", quick=True), progress=False)
@@ -161,7 +161,7 @@ def test_report_refuses_an_unfinished_run(tmp_path, capsys):
 @pytest.mark.parametrize("method", LEARNED)
 def test_full_budget_trainings_are_bit_identical(method, quick_days, tmp_path):
     """As above with each method's full budget (its config without the quick overrides): minutes per method."""
-    from algos.trainer import fit
+    from dtlab.algos.trainer import fit
     from dtlab.config import load_yaml, resolve_config
 
     cfg, train, val = quick_days

@@ -15,19 +15,19 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
-from algos.base import DayInput  # noqa: E402
-from algos.dp import dp_optimum, slew_dp_numpy, slew_dp_optimum, solve_slew_dp  # noqa: E402
-from algos.evaluate import evaluate_days  # noqa: E402
-from algos.registry import get_planner  # noqa: E402
-from algos.trainer import fit  # noqa: E402
-from envs import make_env  # noqa: E402
-from envs.battery import Battery  # noqa: E402
-from envs.geometry import Geometry  # noqa: E402
-from envs.make import make_world  # noqa: E402
-from envs.scene import Scene  # noqa: E402
-from envs.slew import Slew, SlewGeometry, cell_classes  # noqa: E402
-from envs.synthetic import FieldSpec, generate_scene  # noqa: E402
-from envs.tables import compute_tables  # noqa: E402
+from dtlab.algos.base import DayInput  # noqa: E402
+from dtlab.algos.dp import dp_optimum, slew_dp_numpy, slew_dp_optimum, solve_slew_dp  # noqa: E402
+from dtlab.algos.evaluate import evaluate_days  # noqa: E402
+from dtlab.algos.registry import get_planner  # noqa: E402
+from dtlab.algos.trainer import fit  # noqa: E402
+from dtlab.envs import make_env  # noqa: E402
+from dtlab.envs.battery import Battery  # noqa: E402
+from dtlab.envs.geometry import Geometry  # noqa: E402
+from dtlab.envs.make import make_world  # noqa: E402
+from dtlab.envs.scene import Scene  # noqa: E402
+from dtlab.envs.slew import Slew, SlewGeometry, cell_classes  # noqa: E402
+from dtlab.envs.synthetic import FieldSpec, generate_scene  # noqa: E402
+from dtlab.envs.tables import compute_tables  # noqa: E402
 
 SLEW = Slew(9, 1, 1)
 SPEC = FieldSpec(scale_along=40.0, scale_cross=40.0)  # structure a pointing policy can use
@@ -96,7 +96,7 @@ def test_bad_slew_options():
 
 # ---------------------------------------------------------------- the DP against exhaustive search
 def _rule(soc, d, a, reward, b: Battery, kappa):
-    """The step rule of docs/slew.md, written out literally (independent of envs.rules)."""
+    """The step rule of docs/slew.md, written out literally (independent of dtlab.envs.rules)."""
     if a and not (soc >= b.min_soc and soc - kappa * d - b.sample_cost >= 0):
         a = 0
     if soc - kappa * d < 0:
@@ -225,7 +225,7 @@ def test_env_specs_gym_and_rollout(days):
     import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
 
-    import envs.gym_adapter  # noqa: F401
+    import dtlab.envs.gym_adapter  # noqa: F401
 
     g = gym.make("dtlab/DynamicTargeting-v0", days=[d[0] for d in days], variant="slew", horizon=100)
     check_env(g.unwrapped)
@@ -305,7 +305,7 @@ def test_slew_models_round_trip_and_refuse_the_base_problem(tmp_path, days, trai
 
 def test_cli_solve_and_train_slew(tmp_path, capsys, days):
     from dtlab.cli import main
-    from envs.scene import save_scene
+    from dtlab.envs.scene import save_scene
 
     path = save_scene(days[0][0], tmp_path / "a.npz")
     assert main(["solve", "--scene", str(path), "--method", "dp", "--variant", "slew", "--slew-cell", "9",
@@ -341,7 +341,7 @@ def test_torch_free_world_core():
     import subprocess
     import sys
 
-    code = "import sys, envs.slew, algos.dp; assert 'torch' not in sys.modules"
+    code = "import sys, dtlab.envs.slew, dtlab.algos.dp; assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
 
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.benchmark import Benchmark, BenchmarkSpec
-from envs.scenarios import SCENARIOS
-from envs.synthetic import FieldSpec, generate_scene
+from dtlab.envs.benchmark import Benchmark, BenchmarkSpec
+from dtlab.envs.scenarios import SCENARIOS
+from dtlab.envs.synthetic import FieldSpec, generate_scene
 
 
 @pytest.mark.parametrize("scenario", ["cloud", "storm"])

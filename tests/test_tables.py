@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.geometry import Geometry
-from envs.scene import Scene
-from envs.tables import compute_tables
+from dtlab.envs.geometry import Geometry
+from dtlab.envs.scene import Scene
+from dtlab.envs.tables import compute_tables
 from tests.conftest import random_scene
 
 

@@ -10,14 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from algos.base import DayInput, Learner, Planner, TrainContext
-from algos.evaluate import evaluate_days
-from algos.registry import get_planner, learner_names, register_learner
-from algos.schema import ConfigError
-from algos.trainer import Trainer, fit, split_config
-from envs.battery import Battery
-from envs.synthetic import generate_scene
-from envs.tables import compute_tables
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.evaluate import evaluate_days
+from dtlab.algos.registry import get_planner, learner_names, register_learner
+from dtlab.algos.schema import ConfigError
+from dtlab.algos.trainer import Trainer, fit, split_config
+from dtlab.envs.battery import Battery
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
 
 
 @pytest.fixture(scope="module")
@@ -160,7 +160,7 @@ def test_checkpoint_is_data_only(days, tmp_path):
     would run code on load, or a damaged one, is refused with a one-line ConfigError naming it."""
     import torch
 
-    from algos.model_file import read_checkpoint, write_checkpoint
+    from dtlab.algos.model_file import read_checkpoint, write_checkpoint
 
     Q = np.arange(12, dtype=np.float64).reshape(3, 4)
     write_checkpoint({"learner": {"Q": Q, "n": np.int64(3), "rows": [np.float32(1.5)]}}, tmp_path / "c.pt")
@@ -299,7 +299,7 @@ def test_ablation_sweeps_write_rows_and_figures(tmp_path):
 
 def test_cli_train_on_scene_files_then_solve(tmp_path, capsys):
     from dtlab.cli import main
-    from envs.scene import save_scene
+    from dtlab.envs.scene import save_scene
 
     files = []
     for s in (41, 42):

@@ -1,5 +1,5 @@
 # Lookahead range: how far ahead the lookahead sensor sees (R_L, pixels of 7 km), 40 - 127 px (the
-# largest the per-step tables count: envs.geometry.MAX_LOOKAHEAD),
+# largest the per-step tables count: dtlab.envs.geometry.MAX_LOOKAHEAD),
 # against the methods that use it (greedy window, MPC: it plans over the R_L - R_P steps the view
 # holds whole) and those that do not need it to be long (Q-learning's state, the DP oracle's
 # optimum moves with the tables). Quick days; docs/results/sweeps/lookahead.
