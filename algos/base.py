@@ -21,14 +21,16 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 from dtlab.envs.scene import Scene
 from dtlab.envs.tables import SceneTables
+from dtlab.envs.timeline import Timeline
 
 
 def variant_name(variant) -> str:
-    """``"base"`` for ``None``, else the variant's ``name`` (``"slew"``, ``"constellation"``)."""
-    return "base" if variant is None else str(getattr(variant, "name", variant))
+    """The name of a variant's options object (``None``: ``"base"``)."""
+    return variants.name_of(variant)
 
 
 @dataclass
@@ -39,9 +41,9 @@ class DayInput:
         tables: the per-step tables (ground track at ``tables.track_col``).
         battery: the battery rule.
         day_seed: seed of stochastic planners for this day (e.g. random, stochastic BC).
-        scene: the scene pixels (image inputs and the slew variant need them); may be ``None``.
+        scene: the scene pixels (image inputs and variants that need them); may be ``None``.
         name: day label for reports.
-        variant: ``None`` (the base problem) or the variant's options (:class:`dtlab.envs.slew.Slew`).
+        variant: the variant's options (:mod:`dtlab.envs.variants`; ``None`` is the base problem).
     """
 
     tables: SceneTables
@@ -51,36 +53,30 @@ class DayInput:
     name: str = "day"
     variant: Any = None
 
+    def __post_init__(self) -> None:
+        self.variant = variants.coerce(self.variant)
+
     @property
     def T(self) -> int:
         """Steps in the day."""
         return self.tables.T
 
-    def slew_geometry(self):
-        """The :class:`dtlab.envs.slew.SlewGeometry` of this day's slew options (shared per options)."""
-        return cached_slew_geometry(self.variant)
-
-    def cell_classes(self) -> np.ndarray:
-        """``(T, P) int8``: best class per pointing cell and step (slew variant; cached on the tables)."""
-        from dtlab.envs.slew import day_cell_classes
-
-        return day_cell_classes(self.scene, self.tables, self.slew_geometry())
-
-    def cell_rewards(self) -> np.ndarray:
-        """``(T, P) int64``: the reward a sample earns per cell and step (``-1``: only no data)."""
-        cc = self.cell_classes()
-        return np.where(cc >= 0, self.tables.rewards[np.maximum(cc, 0)], -1)
+    def timeline(self, lag: int = 0) -> Timeline:
+        """The :class:`~dtlab.envs.timeline.Timeline` of this day's pass (``timeline`` variants;
+        cached on the tables). ``lag``: the pass starts ``lag`` steps later on the orbit."""
+        key = ("timeline", self.variant, self.battery, int(lag))
+        cache = self.tables._cache
+        if key not in cache:
+            cache[key] = variants.of(self.variant).timeline(self.tables, self.battery, self.variant, int(lag))
+        return cache[key]
 
 
-_SG_CACHE: dict = {}
-
-
-def cached_slew_geometry(slew):
-    from dtlab.envs.slew import SlewGeometry
-
-    if slew not in _SG_CACHE:
-        _SG_CACHE[slew] = SlewGeometry(slew)
-    return _SG_CACHE[slew]
+def as_day(day, battery: Battery, variant=None) -> DayInput:
+    """``day`` as a :class:`DayInput`: a ``DayInput`` passes unchanged; bare ``SceneTables`` (or a
+    benchmark ``Day``) become a day of ``variant`` (default: the base problem) with ``battery``."""
+    if isinstance(day, DayInput):
+        return day
+    return DayInput(getattr(day, "tables", day), battery, 0, getattr(day, "scene", None), getattr(day, "name", "day"), variant)
 
 
 class Planner(ABC):
@@ -96,15 +92,18 @@ class Planner(ABC):
     capability: str = "disk"
     #: whether the planner needs ``DayInput.scene`` (image inputs)
     needs_scene: bool = False
-    #: which variant's decisions it makes: ``base`` | ``slew``
+    #: the name of the variant whose decisions it makes (:mod:`dtlab.envs.variants`)
     variant: str = "base"
     #: world observations :meth:`act` reads (``day`` and ``t`` are always produced)
     observations: tuple[str, ...] = ("soc_level",)
+    #: the observations that index an action table after ``(day, t)`` (a slew table also takes ``cell``)
+    table_keys: tuple[str, ...] = ("soc_level",)
 
     # ---- exact fast paths
     def action_table(self, day: DayInput) -> np.ndarray | None:
-        """The decision at every state of ``day``: base ``(T, n_soc) int8`` (1 = sample); slew
-        ``(T, n_soc, P) int8`` codes ``move * 2 + sample``. ``None``: this planner has no table."""
+        """The decision at every state of ``day``: ``(T, n_soc, ...) int8`` indexed by
+        :attr:`table_keys` (base: ``(T, n_soc)``, 1 = sample; slew: ``(T, n_soc, P)`` codes
+        ``move * 2 + sample``). ``None``: this planner has no table."""
         return None
 
     def play(self, day: DayInput):
@@ -130,18 +129,15 @@ class Planner(ABC):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Actions ``(B,) int64`` for a batch of observations (after :meth:`bind`).
 
-        The default reads the bound action tables at ``(day, t, soc_level[, cell])``.
+        The default reads the bound action tables at ``(day, t, *table_keys)``.
         """
-        A = self._bound_tables
-        if A.ndim == 4:
-            return A[obs["day"], obs["t"], obs["soc_level"], obs["cell"]].astype(np.int64)
-        return A[obs["day"], obs["t"], obs["soc_level"]].astype(np.int64)
+        return self._bound_tables[(obs["day"], obs["t"], *(obs[k] for k in self.table_keys))].astype(np.int64)
 
     def required_observations(self) -> tuple[str, ...]:
         """Observations a world must produce for :meth:`act`."""
         keys = ("day", "t", *self.observations)
-        if self.variant == "slew" and "cell" not in keys and type(self).act is Planner.act:
-            keys += ("cell",)
+        if type(self).act is Planner.act:
+            keys += self.table_keys
         return tuple(dict.fromkeys(keys))
 
     def save(self, path: str | Path) -> None:  # pragma: no cover - overridden by learned planners
@@ -165,7 +161,7 @@ class TrainContext:
         device: torch device string for learners that use one.
         progress: whether progress bars are wanted.
         scenario: ``cloud`` | ``storm`` when known (label for envs built over the days).
-        variant: ``None`` (base) or the variant's options (:class:`dtlab.envs.slew.Slew`).
+        variant: the variant's options (:mod:`dtlab.envs.variants`; ``None``: the base problem).
     """
 
     train_days: list
@@ -177,6 +173,9 @@ class TrainContext:
     progress: bool = False
     scenario: str | None = None
     variant: Any = None
+
+    def __post_init__(self) -> None:
+        self.variant = variants.coerce(self.variant)
 
 
 class Learner(ABC):

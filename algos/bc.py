@@ -24,7 +24,9 @@ experts; they differ only in which optimal action is shown.
 
 Features (``features``): ``default`` = ``[SOC / capacity, *SceneTables.scene_features()[t]]``
 (13: SOC, presence of each class in the primary disk and in the lookahead view, fraction of each
-class in both; docs/model.md); ``presence`` = ``SOC / capacity`` and the 6 presence bits (7).
+class in both; docs/model.md); ``presence`` = ``SOC / capacity`` and the 6 presence bits (7). In a
+variant that extends the base problem the extra features of the day's timeline follow
+(docs/variants.md; ``eclipse``: illumination and the steps to the next transition).
 
 Network and training
 --------------------
@@ -54,7 +56,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, as_day
 from dtlab.algos.dp import solve_dp
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.minibatches import DemonstrationMinibatches
@@ -62,6 +64,7 @@ from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 
 FEATURE_SETS = {"default": 13, "presence": 7}
@@ -91,24 +94,34 @@ def make_mlp(n_in: int, hidden=TABLE1_HIDDEN, init: str = "torch") -> nn.Sequent
     return nn.Sequential(*layers)
 
 
-def step_features(tables, features: str) -> np.ndarray:
-    """``(T, F - 1) float32``: the SOC-free part of the feature vector at every step."""
+def step_features(day: DayInput, features: str) -> np.ndarray:
+    """``(T, F - 1) float32``: the SOC-free part of the feature vector at every step of ``day``
+    (the feature set, then the extra features of the day's timeline: none in the base problem)."""
+    day = as_day(day, Battery())
+    tables = day.tables
     if features == "default":
-        return tables.scene_features()
-    if features == "presence":
-        return np.concatenate([tables.primary_presence, tables.lookahead_presence], axis=1).astype(np.float32)
-    raise ValueError(f"unknown feature set {features!r}; expected one of {sorted(FEATURE_SETS)}")
+        f = tables.scene_features()
+    elif features == "presence":
+        f = np.concatenate([tables.primary_presence, tables.lookahead_presence], axis=1).astype(np.float32)
+    else:
+        raise ValueError(f"unknown feature set {features!r}; expected one of {sorted(FEATURE_SETS)}")
+    tl = day.timeline()
+    return np.concatenate([f, tl.extras], axis=1) if tl.n_extras else f
 
 
-def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng: np.random.Generator,
+def demonstrations(day: DayInput, battery: Battery, fraction: float, balance: bool, rng: np.random.Generator,
                    ties: str = "soft", return_regret: bool = False):
     """Algorithm 4's dataset for one day: ``(t (M,) int64, soc (M,) int64, label (M,) float32)``.
 
     See the module docstring for the keep rule. ``label`` is the DP expert's action
     ``argmax_a D(t, SOC, a)``; where both actions are optimal (``D`` tied) it is 0 (``ties: off``,
-    the tie rule of :func:`dtlab.algos.dp.solve_dp`), 1 (``sample``) or 0.5 (``soft``).
+    the tie rule of :func:`dtlab.algos.dp.solve_dp`), 1 (``sample``) or 0.5 (``soft``). The
+    battery recharges by the day's timeline (``day``: a ``DayInput``, or bare tables of the base problem).
     """
-    sol = solve_dp(tables.best_reward("disk"), battery, values=True)
+    day = as_day(day, battery)
+    tables = day.tables
+    r = day.timeline().recharge
+    sol = solve_dp(tables.best_reward("disk"), battery, values=True, recharge=r)
     cls = tables.best_class["disk"]
     T, n_soc = sol.action.shape
     n_allowed = n_soc - battery.min_soc
@@ -130,8 +143,8 @@ def demonstrations(tables, battery: Battery, fraction: float, balance: bool, rng
     t = (np.concatenate(ts) if ts else np.zeros(0, np.int64)).astype(np.int64)
     s = (np.concatenate(ss) if ss else np.zeros(0, np.int64)).astype(np.int64)
     V, b = sol.value, battery
-    d_off = V[t + 1, np.minimum(b.capacity, s + b.recharge)]
-    d_on = sol.best_reward[t] + V[t + 1, np.minimum(b.capacity, s - b.sample_cost + b.recharge)]
+    d_off = V[t + 1, np.minimum(b.capacity, s + r[t])]
+    d_on = sol.best_reward[t] + V[t + 1, np.minimum(b.capacity, s - b.sample_cost + r[t])]
     if ties == "drop":
         keep = d_on != d_off
         t, s, d_on, d_off = t[keep], s[keep], d_on[keep], d_off[keep]
@@ -156,8 +169,10 @@ class BCPlanner(Planner):
     observations = ("features",)
 
     def __init__(self, net: nn.Sequential, features: str = "default", stochastic: bool = True, eval_seed: int = 0,
-                 capacity: int = 100, chunk: int = 256, meta: dict | None = None, threads: int | None = 1):
+                 capacity: int = 100, chunk: int = 256, meta: dict | None = None, threads: int | None = 1,
+                 variant: str = "base"):
         self.net = net.eval()
+        self.variant = variant
         self.features = features
         self.stochastic = bool(stochastic)
         self.eval_seed = int(eval_seed)
@@ -168,13 +183,14 @@ class BCPlanner(Planner):
         self._lin = [m for m in net if isinstance(m, nn.Linear)]
 
     @torch.no_grad()
-    def logits(self, tables, n_soc: int) -> np.ndarray:
-        """``(T, n_soc) float32``: the net's logit at every ``(t, SOC)``."""
+    def logits(self, day, n_soc: int) -> np.ndarray:
+        """``(T, n_soc) float32``: the net's logit at every ``(t, SOC)`` of ``day`` (a ``DayInput``, or
+        bare tables of the base problem)."""
         with torch_threads(self.threads):
-            return self._logits(tables, n_soc)
+            return self._logits(day, n_soc)
 
-    def _logits(self, tables, n_soc: int) -> np.ndarray:
-        f = torch.from_numpy(np.ascontiguousarray(step_features(tables, self.features)))
+    def _logits(self, day: DayInput, n_soc: int) -> np.ndarray:
+        f = torch.from_numpy(np.ascontiguousarray(step_features(day, self.features)))
         lin = [(m.weight.detach().float().T.contiguous(), m.bias.detach().float()) for m in self._lin]
         W1, b1 = lin[0]
         A = torch.addmm(b1, f, W1[1:])  # (T, H1): per-step part of layer 1
@@ -192,11 +208,12 @@ class BCPlanner(Planner):
 
     @torch.no_grad()
     def logits_of(self, features: np.ndarray) -> np.ndarray:
-        """``(N,) float32`` logits of observed 13-dim feature rows, computed exactly as :meth:`logits`
-        computes each table entry (a per-step part, a per-SOC part, then the rest of the net)."""
+        """``(N,) float32`` logits of observed feature rows (the world's ``features``: SOC, the 12
+        scene features, the timeline's extras), computed exactly as :meth:`logits` computes each
+        table entry (a per-step part, a per-SOC part, then the rest of the net)."""
         with torch_threads(self.threads):
             f = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
-            steps = f[:, 1:] if self.features == "default" else f[:, 1:7]
+            steps = f[:, 1:] if self.features == "default" else torch.cat([f[:, 1:7], f[:, 13:]], dim=1)
             lin = [(m.weight.detach().float().T.contiguous(), m.bias.detach().float()) for m in self._lin]
             W1, b1 = lin[0]
             h = (torch.addmm(b1, steps, W1[1:]) + f[:, :1] * W1[0]).clamp_(min=0)
@@ -222,15 +239,15 @@ class BCPlanner(Planner):
             return (z >= 0).astype(np.int64)
         return (z > self._thr[obs["day"], obs["t"]]).astype(np.int64)
 
-    def probabilities(self, tables, n_soc: int) -> np.ndarray:
+    def probabilities(self, day: DayInput, n_soc: int) -> np.ndarray:
         """``(T, n_soc) float32``: ``p(sample)`` at every state."""
-        z = self.logits(tables, n_soc)
+        z = self.logits(day, n_soc)
         return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
 
     def action_table(self, day: DayInput) -> np.ndarray:
         if day.battery.capacity != self.capacity:
             raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {day.battery.capacity}")
-        return self.table_from_logits(self.logits(day.tables, day.battery.n_soc), day.day_seed, self.stochastic)
+        return self.table_from_logits(self.logits(day, day.battery.n_soc), day.day_seed, self.stochastic)
 
     def table_from_logits(self, z: np.ndarray, day_seed: int, stochastic: bool) -> np.ndarray:
         """Action table ``(T, n_soc) int8`` from logits ``z``: ``u[t] < p`` or ``p >= 0.5``."""
@@ -246,7 +263,7 @@ class BCPlanner(Planner):
         hidden = [m.out_features for m in self._lin[:-1]]
         blob = {"method": "bc", "state_dict": self.net.state_dict(), "n_in": self._lin[0].in_features, "hidden": hidden,
                 "features": self.features, "stochastic": self.stochastic, "eval_seed": self.eval_seed,
-                "capacity": self.capacity, "meta": self.meta}
+                "capacity": self.capacity, "meta": self.meta, "variant": self.variant}
         write_model(blob, path)
 
     @classmethod
@@ -254,14 +271,13 @@ class BCPlanner(Planner):
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
 
         def build(blob: dict) -> "BCPlanner":
-            if blob.get("variant") == "slew":
-                from dtlab.algos.slew_bc import SlewBCPlanner
-
-                return SlewBCPlanner.from_blob(blob)
+            variant = str(blob.get("variant", "base"))
+            if "base" not in variants.get(variant).lineage():
+                raise ValueError(f"this model plays the {variant!r} variant (a network of another input)")
             net = make_mlp(int(blob["n_in"]), blob["hidden"])
             net.load_state_dict(blob["state_dict"])
             st = blob["stochastic"] if stochastic is None else stochastic
-            return cls(net, blob["features"], st, blob["eval_seed"], blob["capacity"], meta=blob.get("meta"))
+            return cls(net, blob["features"], st, blob["eval_seed"], blob["capacity"], meta=blob.get("meta"), variant=variant)
 
         return read_model(path, ("bc",), "BC", build)
 
@@ -323,9 +339,10 @@ class BCLearner(DemonstrationMinibatches, Learner):
         counts = np.zeros(3, dtype=np.int64)
         total_states = 0
         for i, d in enumerate(ctx.train_days):
-            tb = day_input(d, b, i).tables
-            t, s, a, reg = demonstrations(tb, b, p["fraction"], p["balance"], rng, p["ties"], return_regret=True)
-            f = step_features(tb, p["features"])[t]
+            di = day_input(d, b, i, variant=ctx.variant)
+            tb = di.tables
+            t, s, a, reg = demonstrations(di, b, p["fraction"], p["balance"], rng, p["ties"], return_regret=True)
+            f = step_features(di, p["features"])[t]
             Xs.append(np.concatenate([(s / b.capacity).astype(np.float32)[:, None], f], axis=1))
             ys.append(a.astype(np.float32))
             ws.append(reg)
@@ -359,17 +376,14 @@ class BCLearner(DemonstrationMinibatches, Learner):
     def planner(self) -> BCPlanner:
         net = copy.deepcopy(self.net).eval()
         return BCPlanner(net, self.p["features"], self.p["stochastic"], self.p["eval_seed"], self.battery.capacity,
-                         meta={**self.p, "pos": self.pos, **self.stats}, threads=self.p["threads"])
+                         meta={**self.p, "pos": self.pos, **self.stats}, threads=self.p["threads"],
+                         variant=self.ctx.variant.variant)
 
     def summary(self) -> dict:
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "epochs": self.p["epochs"],
                 "minibatches_per_epoch": self.per_epoch}
 
 
-@register_learner("bc", params=BC_PARAMS)
+@register_learner("bc", params=BC_PARAMS, cost=4, display="Behavioural Cloning")
 def _make_bc(params: dict, ctx: TrainContext) -> Learner:
-    if ctx.variant is not None:  # the slew variant: the cell and per-cell features, a move and a sample out
-        from dtlab.algos.slew_bc import SlewBCLearner
-
-        return SlewBCLearner(params, ctx)
     return BCLearner(params, ctx)

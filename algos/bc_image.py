@@ -55,15 +55,14 @@ class BCImageLearner(DemonstrationMinibatches, Learner):
     model_suffix = ".pt"
 
     def __init__(self, params: dict, ctx: TrainContext):
-        if ctx.variant is not None:
-            raise ValueError("bc_image plays the base problem only")
         p = self.p = dict(params)
         self.ctx, self.battery = ctx, ctx.battery
         block = int_list(p, "block", "bc_image", 2)
         self.arch = {"input": "image", "hidden": int_list(p, "hidden", "bc_image"), "n_out": 2, "block": block,
                      "block_area": block[0] * block[1], "pooled": list(pooled_shape(IMAGE_SHAPE, block)),
                      "channels": int_list(p, "channels", "bc_image"), "embed": int(p["embed"]), "encoder": p["encoder"],
-                     "pixels": p["pixels"]}
+                     "pixels": p["pixels"], "variant": ctx.variant.variant, "variant_options": ctx.variant.as_dict(),
+                     "timeline": True}
         t0 = time.perf_counter()
         self.images, self.step_of, self.soc, self.y, self.stats = self._dataset(ctx)
         self.dataset_s = time.perf_counter() - t0
@@ -83,8 +82,8 @@ class BCImageLearner(DemonstrationMinibatches, Learner):
         imgs, steps, socs, ys = [], [], [], []
         n_img = 0
         for i, d in enumerate(ctx.train_days):
-            di = day_input(d, b, i, with_scene=True)
-            t, s, a = demonstrations(di.tables, b, p["fraction"], p["balance"], rng, p["ties"])
+            di = day_input(d, b, i, with_scene=True, variant=ctx.variant)
+            t, s, a = demonstrations(di, b, p["fraction"], p["balance"], rng, p["ties"])
             uniq, inv = np.unique(t, return_inverse=True)
             pooled = day_pooled_images(di, self.arch["block"])
             imgs.append(pooled[torch.from_numpy(uniq)])
@@ -122,6 +121,6 @@ class BCImageLearner(DemonstrationMinibatches, Learner):
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "minibatches_per_epoch": self.per_epoch}
 
 
-@register_learner("bc_image", params=BC_IMAGE_PARAMS)
+@register_learner("bc_image", params=BC_IMAGE_PARAMS, cost=6, display="BC (image)")
 def _make_bc_image(params: dict, ctx: TrainContext) -> Learner:
     return BCImageLearner(params, ctx)

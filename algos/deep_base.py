@@ -84,14 +84,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, variant_name
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.nets import build_net, pooled_shape
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import set_torch_threads
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
-from dtlab.envs.features import FEATURE_SETS, n_features, pool_rich_table, pool_steps, step_features
+from dtlab.envs.features import FEATURE_SETS, n_features, pool_rich_table, pool_steps, rich_features
 
 METHODS = ("dqn_features", "dqn_image", "ppo_features", "ppo_image", "bc_image")
 INPUTS = ("features", "image")
@@ -132,24 +133,24 @@ def _env_days(days, need_scene: bool) -> list:
 
 def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: Battery, seed: int, block=(8, 8),
                    feature_set: str = "default", variant=None):
-    """The batched training env of ``days`` for input ``inp`` (``features`` | ``image``).
+    """The batched training env of ``days`` for input ``inp`` (``features`` | ``image``) in ``variant``.
 
-    Observations: ``features`` (13, or 18 with ``feature_set="rich"``; slew: ``15 + 2 M``) +
-    ``action_mask`` (feature input) or ``soc`` + ``lookahead_pooled`` + ``action_mask`` (image
-    input), plus the world's ``day`` and ``t`` (the transforms of :mod:`dtlab.envs.transforms` read
-    them). ``horizon`` longer than the shortest day is cut to it.
+    Observations: the world's ``features`` (base: 13; more in variants, e.g. slew ``15 + 2 M``),
+    with 5 more columns for ``feature_set="rich"``, + ``action_mask`` (feature input) or ``soc``
+    + ``lookahead_pooled`` + ``action_mask`` (image input), plus the world's ``day`` and ``t``
+    (the transforms of :mod:`dtlab.envs.transforms` read them). ``horizon`` longer than the
+    shortest day is cut to it.
     """
     from dtlab.envs import make_env
 
+    opts = variants.coerce(variant)
     obs = ("features", "action_mask", "day", "t") if inp == "features" else ("soc", "action_mask", "day", "t")
     shortest = min(day_input(d, battery, i).tables.T for i, d in enumerate(days))
     h = None if horizon is None else min(int(horizon), shortest)
-    opts = {}
-    if variant is not None:
-        opts = dict(variant=variant_name(variant), cell=variant.cell, rate=variant.rate, cost=variant.cost)
-    env = make_env(_scenario_of(days), batch_size=num_envs, days=_env_days(days, inp == "image" or variant is not None),
-                   mode="train", horizon=h, start_soc=start_soc, observations=obs, battery=battery, seed=int(seed),
-                   check_actions=False, **opts)
+    need_scene = inp == "image" or variants.of(opts).needs_scene
+    env = make_env(_scenario_of(days), batch_size=num_envs, days=_env_days(days, need_scene), mode="train", horizon=h,
+                   start_soc=start_soc, observations=obs, battery=battery, seed=int(seed), check_actions=False,
+                   variant=opts)
     tfs = []
     if inp == "image":
         from dtlab.envs.transforms import PooledLookahead
@@ -164,6 +165,29 @@ def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: B
 
         env = TransformedEnv(env, Compose(*tfs))
     return env
+
+
+def world_io(days, variant, battery: Battery) -> tuple[int, int, tuple[str, ...]]:
+    """``(width of features, number of actions, every observation key)`` of ``variant``'s world over
+    ``days`` (a one-row probe world: what a network reads and outputs there)."""
+    from dtlab.envs.make import make_world
+
+    opts = variants.coerce(variant)
+    world = make_world(_scenario_of(days), 1, days=_env_days(days[:1], variants.of(opts).needs_scene), mode="eval",
+                       observations=("features", "action_mask"), battery=battery, variant=opts)
+    return (int(world.observation_specs()["features"].shape[0]), int(world.action_spec().n), tuple(world.observation_keys))
+
+
+def day_step_features(day: DayInput, feature_set: str) -> np.ndarray:
+    """``(T, F - 1) float32``: the SOC-free network input of every step of ``day``, in the order the
+    env gives it: the 12 scene features, the timeline's extra features, then (``rich``) the 5
+    look-ahead columns of :mod:`dtlab.envs.features`."""
+    parts = [day.tables.scene_features(), day.timeline().extras]
+    if feature_set == "rich":
+        parts.append(rich_features(day.tables))
+    elif feature_set not in FEATURE_SETS:
+        raise ValueError(f"unknown feature set {feature_set!r}; expected one of {FEATURE_SETS}")
+    return np.ascontiguousarray(np.concatenate(parts, axis=1), dtype=np.float32)
 
 
 def in_keys_of(inp: str) -> list[str]:
@@ -194,8 +218,9 @@ class DeepPlanner(Planner):
     """Greedy masked policy of a DQN Q-network or a PPO actor (see the module docstring).
 
     Args:
-        arch: the network description (:func:`dtlab.algos.nets.build_net`), with ``block`` for images
-            and ``variant`` / ``slew`` for the slew variant.
+        arch: the network description (:func:`dtlab.algos.nets.build_net`), with ``block`` for images,
+            ``variant`` / ``variant_options`` (the variant it was trained in) and ``timeline`` (its
+            agent state is ``(t, SOC)``: the policy has an action table).
         state_dict: the network's parameters.
         name: method name (one of :data:`METHODS`).
         capacity, min_soc: the battery it was trained for.
@@ -214,7 +239,9 @@ class DeepPlanner(Planner):
         self.capacity, self.min_soc = int(capacity), int(min_soc)
         self.meta = dict(meta or {})
         self.chunk = int(chunk)
-        self.variant = self.arch.get("variant", "base")
+        self.variant = str(self.arch.get("variant", "base"))
+        #: whether the variant's agent state is (t, SOC), so that the policy has an action table
+        self.timeline = bool(self.arch.get("timeline", self.arch["n_out"] == 2))
         self.needs_scene = self.arch["input"] == "image"
         if self.arch["input"] == "image":
             self.observations = ("soc", "action_mask")
@@ -231,7 +258,7 @@ class DeepPlanner(Planner):
     def step_embeddings(self, day: DayInput) -> torch.Tensor:
         """``(T, E) float32``: the SOC-free part of the input of every step."""
         if self.arch["input"] == "features":
-            return torch.from_numpy(step_features(day.tables, self.arch.get("features", "default")))
+            return torch.from_numpy(day_step_features(day, self.arch.get("features", "default")))
         pooled = day_pooled_images(day, self.arch["block"])
         return torch.cat([self.net.embed(pooled[i : i + 1024]) for i in range(0, pooled.shape[0], 1024)])
 
@@ -242,8 +269,8 @@ class DeepPlanner(Planner):
         return self.net.head.table(self.step_embeddings(day), soc, self.chunk)
 
     def action_table(self, day: DayInput) -> np.ndarray | None:
-        if self.variant != "base":
-            return None  # the slew state (t, SOC, cell) is played by act()
+        if not self.timeline:
+            return None  # a larger agent state (a pointing cell ...) is played by act()
         b = day.battery
         self._check_battery(b)
         out = self.outputs(day)
@@ -307,12 +334,22 @@ class DeepPlanner(Planner):
         return planner
 
 
+#: what the networks read of a world, per input (the methods play every variant whose worlds offer it)
+NEEDS = {"features": ("features", "action_mask"), "image": ("lookahead", "soc", "action_mask")}
+
+
+def needs_of(method: str) -> tuple[str, ...]:
+    """The world observations method ``method`` (``dqn_features``, ``ppo_image`` ...) reads."""
+    return NEEDS[method.split("_", 1)[1]]
+
+
 def register_loaders(methods: Sequence[str]) -> None:
-    """Register :meth:`DeepPlanner.load` as the model-file loader of ``methods``."""
-    from dtlab.algos.registry import register_learned
+    """Register :meth:`DeepPlanner.load` as the model-file loader of ``methods`` (every variant whose
+    worlds offer what they read; the file names the variant it was trained in)."""
+    from dtlab.algos.registry import ANY, register_learned
 
     for m in methods:
-        register_learned(m)(lambda path, _m=m: DeepPlanner.load(path, expect=_m))
+        register_learned(m, ANY, needs_of(m))(lambda path, _m=m: DeepPlanner.load(path, expect=_m))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -415,22 +452,23 @@ class DeepLearner(CollectorSource, Learner):
         if not ctx.train_days:
             raise ValueError(f"{name}: no training days")
         hidden = int_list(p, "hidden", name)
-        self.arch: dict = {"input": self.inp, "hidden": hidden, "n_out": 2}
-        if self.variant is not None:
-            if self.inp != "features" or p["features"] != "default":
-                raise ValueError(f"{name}: the {variant_name(self.variant)} variant takes the default feature input only")
-            from dtlab.envs.slew import SlewGeometry
-
-            sg = SlewGeometry(self.variant)
-            self.arch.update(variant=variant_name(self.variant), slew=dict(self.variant.__dict__), features="slew",
-                             n_features=15 + 2 * sg.n_moves, n_out=sg.n_actions)
-        elif self.inp == "image":
+        n_feat, n_out, keys = world_io(ctx.train_days, self.variant, self.battery)
+        provides = variants.of(self.variant).provides
+        self.arch: dict = {"input": self.inp, "hidden": hidden, "n_out": n_out}
+        if self.inp == "image":
+            if "lookahead" not in keys or n_out != 2:
+                raise ValueError(f"{name}: the {self.variant.variant} variant's world has no lookahead image for a "
+                                 "two-action policy (take the feature input)")
             block = int_list(p, "block", name, 2)
             self.arch.update(block=block, block_area=block[0] * block[1], pooled=list(pooled_shape(IMAGE_SHAPE, block)),
                              channels=int_list(p, "channels", name), embed=int(p["embed"]), encoder=p["encoder"],
                              pixels=p["pixels"])
         else:
-            self.arch.update(features=p["features"], n_features=n_features(p["features"]))
+            if p["features"] == "rich" and "timeline" not in provides:
+                raise ValueError(f"{name}: the rich look-ahead columns need a variant whose agent state is (t, SOC), "
+                                 f"not {self.variant.variant} (take features: default)")
+            self.arch.update(features=p["features"], n_features=n_feat + n_features(p["features"]) - n_features("default"))
+        self.arch.update(variant=self.variant.variant, variant_options=self.variant.as_dict(), timeline="timeline" in provides)
         self.n_out = self.arch["n_out"]
         self.pos = 0  # collector batches consumed
         self.frames_seen = 0
@@ -442,13 +480,14 @@ class DeepLearner(CollectorSource, Learner):
         """``(n_soc,) float32`` value of charge g(SOC) of the training days (``shaping: value_of_charge``)."""
         if self.p["shaping"] == "none":
             return None
-        if self.variant is not None:
+        if "timeline" not in variants.of(self.variant).provides:
             from dtlab.algos.schema import ConfigError
 
-            raise ConfigError(f"{self.name}.params.shaping: value_of_charge is for the base problem")
+            raise ConfigError(f"{self.name}.params.shaping: value_of_charge needs the DP value of (t, SOC), which the "
+                              f"{self.variant.variant} variant's state does not have")
         from dtlab.algos.mpc import value_of_charge
 
-        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery), dtype=torch.float32)
+        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery, variant=self.variant), dtype=torch.float32)
 
     def _soc_index(self, td) -> torch.Tensor:
         """Integer SOC of every row of ``td`` (from ``soc`` or the first feature, both SOC / capacity)."""
@@ -508,8 +547,3 @@ class DeepLearner(CollectorSource, Learner):
 
     def _net(self, n_out: int) -> nn.Module:
         return build_net({**self.arch, "n_out": n_out})
-
-    def _module(self, n_out: int, out_key: str):
-        from tensordict.nn import TensorDictModule
-
-        return TensorDictModule(self._net(n_out), in_keys=in_keys_of(self.inp), out_keys=[out_key])

@@ -3,13 +3,15 @@
 Base problem: ``V[T, s] = 0`` and, backwards in time,
 ``V[t, s] = max(V[t+1, charge(s, 0)], best[t] + V[t+1, charge(s, c)] if s >= m)`` with ``best[t]``
 the highest reward in the primary disk, ``charge`` the battery rule of :mod:`dtlab.envs.rules`
-(``min(C, s - spend + r)``), ``c`` the sample cost and ``m`` the minimum SOC to sample. ``D(t, s, a)``
+(``min(C, s - spend + r[t])``, ``r[t]`` the recharge of step ``t``: the battery's in the paper,
+a timeline's in variants that change the battery profile, :mod:`dtlab.envs.timeline`), ``c`` the
+sample cost and ``m`` the minimum SOC to sample. ``D(t, s, a)``
 of the paper is the bracket for each action; the action table ``argmax_a D`` is the behavioural
 cloning expert (ties go to *off*: the oracle never spends charge for nothing).
 
 Slew variant (docs/slew.md): state ``(t, s, p)`` with ``p`` the pointing cell;
-``V[t, s, p] = max over moves to q (d = |q - p|_inf <= rate, s - kappa d >= 0) and a of
-R[t, q, a] + V[t+1, s', q]``. The kernels loop over arrival SOC ``e = s - kappa d`` so that the
+``V[t, s, p] = max over moves to q (d = |q - p|_inf <= rate, s - slew_cost d >= 0) and a of
+R[t, q, a] + V[t+1, s', q]``. The kernels loop over arrival SOC ``e = s - slew_cost d`` so that the
 inner loops are contiguous in SOC. Ties go to *hold*, then shorter moves, then *off*.
 
 Both kernels keep two rolling value rows and store the action table as int8 only.
@@ -45,7 +47,7 @@ def _boundary(nxt, b, s, capacity, cost, recharge, min_soc):
     """``(value, action)`` of one boundary state by the plain rule (:func:`dtlab.envs.rules.charge`)."""
     v = nxt[charge(s, 0, capacity, recharge)]
     a = 0
-    if s >= min_soc:
+    if s >= min_soc and s - cost + recharge >= 0:
         von = b + nxt[charge(s, cost, capacity, recharge)]
         if von > v:
             v = von
@@ -53,75 +55,79 @@ def _boundary(nxt, b, s, capacity, cost, recharge, min_soc):
     return v, a
 
 
-@nb.njit(cache=True)
-def _dp_optimum_kernel(best, capacity, cost, recharge, min_soc):
-    """Backward DP over ``(t, s)`` with two rolling value rows; returns ``V[0, :]`` in the dtype
-    of ``best`` (int32 when every total fits: half the memory traffic, twice the SIMD lanes).
+@nb.njit(cache=True, inline="always")
+def _dp_step(nxt, cur, At, b, r, capacity, cost, min_soc, want_actions):
+    """One backward step of the DP: ``cur[s]`` (and ``At[s]``) from the next step's values ``nxt``,
+    the step's reward ``b`` and recharge ``r``.
 
     The SOC range is split where the battery rule's successors change form (the head below
     ``min_soc``: off only; the capped tail), so that the inner loop over the interior is a
     branch-free max over two shifted rows that the compiler vectorises.
     """
-    T = best.shape[0]
     S = capacity + 1
-    nxt = np.zeros(S, dtype=best.dtype)
-    cur = np.zeros(S, dtype=best.dtype)
-    lo, n, tail = _interior(capacity, cost, recharge, min_soc)
-    head_shift = lo - 1 + recharge <= capacity and lo <= min_soc  # head states: off only, uncapped
-    for t in range(T - 1, -1, -1):
-        b = best[t]
-        if head_shift:
-            src = nxt[recharge : recharge + lo]
-            for s in range(lo):
-                cur[s] = src[s]
-        else:
-            for s in range(lo):
-                cur[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)[0]
-        for s in range(tail, S):
-            cur[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)[0]
-        src_off = nxt[lo + recharge : lo + recharge + n]
-        src_on = nxt[lo - cost + recharge : lo - cost + recharge + n]
-        dst = cur[lo : lo + n]
-        for i in range(n):
-            x = src_off[i]
-            y = b + src_on[i]
-            dst[i] = x if x >= y else y
-        nxt, cur = cur, nxt
-    return nxt.copy()
-
-
-@nb.njit(cache=True)
-def _dp_action_kernel(best, capacity, cost, recharge, min_soc, A, V_all, want_values):
-    """:func:`_dp_optimum_kernel` that also writes the action table ``A`` ``(T, S) int8`` (ties:
-    off) and, when ``want_values``, every value row into ``V_all`` ``(T + 1, S)``."""
-    T = best.shape[0]
-    S = capacity + 1
-    nxt = np.zeros(S, dtype=best.dtype)
-    cur = np.zeros(S, dtype=best.dtype)
-    lo, n, tail = _interior(capacity, cost, recharge, min_soc)
-    head_shift = lo - 1 + recharge <= capacity and lo <= min_soc
-    for t in range(T - 1, -1, -1):
-        b = best[t]
-        At = A[t]
-        if head_shift:
-            src = nxt[recharge : recharge + lo]
-            for s in range(lo):
-                cur[s] = src[s]
+    lo, n, tail = _interior(capacity, cost, r, min_soc)
+    if lo - 1 + r <= capacity and lo <= min_soc:  # head states: off only, uncapped
+        src = nxt[r : r + lo]
+        for s in range(lo):
+            cur[s] = src[s]
+            if want_actions:
                 At[s] = 0
-        else:
-            for s in range(lo):
-                cur[s], At[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)
-        for s in range(tail, S):
-            cur[s], At[s] = _boundary(nxt, b, s, capacity, cost, recharge, min_soc)
-        src_off = nxt[lo + recharge : lo + recharge + n]
-        src_on = nxt[lo - cost + recharge : lo - cost + recharge + n]
-        dst = cur[lo : lo + n]
+    else:
+        for s in range(lo):
+            v, a = _boundary(nxt, b, s, capacity, cost, r, min_soc)
+            cur[s] = v
+            if want_actions:
+                At[s] = a
+    for s in range(tail, S):
+        v, a = _boundary(nxt, b, s, capacity, cost, r, min_soc)
+        cur[s] = v
+        if want_actions:
+            At[s] = a
+    src_off = nxt[lo + r : lo + r + n]
+    src_on = nxt[lo - cost + r : lo - cost + r + n]
+    dst = cur[lo : lo + n]
+    if want_actions:
         act = At[lo : lo + n]
         for i in range(n):
             x = src_off[i]
             y = b + src_on[i]
             dst[i] = x if x >= y else y
             act[i] = np.int8(1) if y > x else np.int8(0)
+    else:
+        for i in range(n):
+            x = src_off[i]
+            y = b + src_on[i]
+            dst[i] = x if x >= y else y
+
+
+@nb.njit(cache=True)
+def _dp_optimum_kernel(best, recharge, bat):
+    """Backward DP over ``(t, s)`` with two rolling value rows; returns ``V[0, :]`` in the dtype
+    of ``best`` (int32 when every total fits: half the memory traffic, twice the SIMD lanes).
+    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``."""
+    capacity, cost, min_soc = bat
+    T = best.shape[0]
+    S = capacity + 1
+    nxt = np.zeros(S, dtype=best.dtype)
+    cur = np.zeros(S, dtype=best.dtype)
+    no_actions = np.zeros(0, dtype=np.int8)
+    for t in range(T - 1, -1, -1):
+        _dp_step(nxt, cur, no_actions, best[t], recharge[t], capacity, cost, min_soc, False)
+        nxt, cur = cur, nxt
+    return nxt.copy()
+
+
+@nb.njit(cache=True)
+def _dp_action_kernel(best, recharge, bat, A, V_all, want_values):
+    """:func:`_dp_optimum_kernel` that also writes the action table ``A`` ``(T, S) int8`` (ties:
+    off) and, when ``want_values``, every value row into ``V_all`` ``(T + 1, S)``."""
+    capacity, cost, min_soc = bat
+    T = best.shape[0]
+    S = capacity + 1
+    nxt = np.zeros(S, dtype=best.dtype)
+    cur = np.zeros(S, dtype=best.dtype)
+    for t in range(T - 1, -1, -1):
+        _dp_step(nxt, cur, A[t], best[t], recharge[t], capacity, cost, min_soc, True)
         if want_values:
             V_all[t, :] = cur
         nxt, cur = cur, nxt
@@ -139,6 +145,7 @@ class DPSolution:
         start_values: ``(capacity + 1,) int64`` optimal totals from every start SOC.
         value: ``(T + 1, capacity + 1)`` int32 (int64 if totals could overflow int32) value table;
             only with ``solve_dp(..., values=True)`` (else ``None``).
+        recharge: ``(T,) int64`` the recharge of every step (the timeline's).
     """
 
     action: np.ndarray
@@ -146,6 +153,7 @@ class DPSolution:
     battery: Battery
     start_values: np.ndarray
     value: np.ndarray | None = None
+    recharge: np.ndarray | None = None
 
     def optimum(self, start_soc: int | None = None) -> int:
         """The optimal total reward from ``start_soc`` (default the battery's start SOC)."""
@@ -157,12 +165,12 @@ class DPSolution:
 
         Steps with ``best_reward == 0`` count as nothing reachable (the oracle never samples them).
         """
-        from dtlab.envs.world import play_rewards_trace
+        from dtlab.envs.variants.base import play_rewards_trace
 
         b = self.battery
         s = b.start_soc if start_soc is None else int(start_soc)
         reward = np.where(self.best_reward > 0, self.best_reward, -1)
-        total, acts, socs = play_rewards_trace(self.action, reward, s, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+        total, acts, socs = play_rewards_trace(self.action, reward, self.recharge, s, b.rule)
         return int(total), acts, socs
 
 
@@ -173,20 +181,32 @@ def _check(best_reward: np.ndarray) -> np.ndarray:
     return best
 
 
-def solve_dp(best_reward: np.ndarray, battery: Battery | None = None, values: bool = False) -> DPSolution:
+def recharge_of(T: int, battery: Battery, recharge: np.ndarray | None) -> np.ndarray:
+    """The per-step recharge ``(T,) int64``: ``recharge`` (a timeline's), or the battery's at every step."""
+    if recharge is None:
+        return np.full(T, battery.recharge, dtype=np.int64)
+    r = np.ascontiguousarray(recharge, dtype=np.int64)
+    if r.shape != (T,):
+        raise ValueError(f"recharge must be ({T},) like the rewards, got shape {r.shape}")
+    return r
+
+
+def solve_dp(best_reward: np.ndarray, battery: Battery | None = None, values: bool = False,
+             recharge: np.ndarray | None = None) -> DPSolution:
     """Exact DP over ``(t, SOC)``: the action table (and with ``values`` the value table).
 
-    ``best_reward`` is ``(T,)`` integer rewards (0 where nothing can be sampled).
+    ``best_reward`` is ``(T,)`` integer rewards (0 where nothing can be sampled); ``recharge``
+    ``(T,)`` the recharge of every step (default: the battery's; a timeline's in other variants).
     """
     battery = battery or Battery()
     best = _check(best_reward)
     T, S = best.shape[0], battery.n_soc
+    r = recharge_of(T, battery, recharge)
     A = np.empty((T, S), dtype=np.int8)
     dt = _value_dtype(best)
     V = np.zeros((T + 1, S) if values else (0, S), dtype=dt)
-    v0 = _dp_action_kernel(best.astype(dt), battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc,
-                           A, V, values)
-    return DPSolution(A, best, battery, v0.astype(np.int64), V if values else None)
+    v0 = _dp_action_kernel(best.astype(dt), r, battery.rule, A, V, values)
+    return DPSolution(A, best, battery, v0.astype(np.int64), V if values else None, r)
 
 
 def _value_dtype(best: np.ndarray):
@@ -195,28 +215,28 @@ def _value_dtype(best: np.ndarray):
     return np.int32 if bound < 2**31 - 1 else np.int64
 
 
-def dp_optimum(best_reward: np.ndarray, battery: Battery | None = None) -> np.ndarray:
+def dp_optimum(best_reward: np.ndarray, battery: Battery | None = None, recharge: np.ndarray | None = None) -> np.ndarray:
     """Optimal totals from every start SOC, ``(capacity + 1,) int64``, without building the tables."""
     battery = battery or Battery()
     best = _check(best_reward)
     dt = _value_dtype(best)
-    v0 = _dp_optimum_kernel(best.astype(dt), battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc)
+    v0 = _dp_optimum_kernel(best.astype(dt), recharge_of(best.shape[0], battery, recharge), battery.rule)
     return v0.astype(np.int64)
 
 
-def dp_numpy(best_reward: np.ndarray, battery: Battery | None = None) -> np.ndarray:
-    """Plain vectorised-numpy DP (a Python loop over ``t``, numpy over SOC): the benchmark baseline.
-
-    Returns ``V[0, :]``, identical to :func:`dp_optimum`.
+def dp_numpy(best_reward: np.ndarray, battery: Battery | None = None, recharge: np.ndarray | None = None) -> np.ndarray:
+    """Plain vectorised-numpy DP (a Python loop over ``t``, numpy over SOC): the benchmark baseline
+    and the kernels' test oracle. Returns ``V[0, :]``, identical to :func:`dp_optimum`.
     """
     battery = battery or Battery()
     best = _check(best_reward)
+    r = recharge_of(best.shape[0], battery, recharge)
     s = np.arange(battery.n_soc)
-    s_off = np.minimum(battery.capacity, s + battery.recharge)
-    s_on = np.clip(s - battery.sample_cost + battery.recharge, 0, battery.capacity)
     allowed = s >= battery.min_soc
     V = np.zeros(battery.n_soc, dtype=np.int64)
     for t in range(best.shape[0] - 1, -1, -1):
+        s_off = np.minimum(battery.capacity, s + r[t])
+        s_on = np.clip(s - battery.sample_cost + r[t], 0, battery.capacity)
         V = np.maximum(V[s_off], np.where(allowed, best[t] + V[s_on], -1))
     return V
 
@@ -232,7 +252,7 @@ def _slew_dp_kernel(R, gidx, G, W, PAD, deltas, codes, capacity, cost, recharge,
     Layout: the values of every cell live in one flat row of a padded rectangular grid of ``G``
     cell positions, ``W = S + PAD`` entries each (``PAD`` leading entries of ``-1`` absorb the
     SOC shift of a move; grid positions without a cell stay ``-1``). A move ``m`` is then one
-    constant offset ``deltas[k]`` in that row, so ``V[p, s] = max over moves of U[q, s - kappa d]``
+    constant offset ``deltas[k]`` in that row, so ``V[p, s] = max over moves of U[q, s - slew_cost d]``
     is ``len(deltas)`` long contiguous max passes that the compiler vectorises.
 
     Args:
@@ -372,12 +392,12 @@ def _box1(src, dst, GU, GV, S):
 
 
 @nb.njit(cache=True)
-def _slew_dp_values_kernel(R, gpos, GU, GV, rate, kappa, capacity, cost, recharge, min_soc):
+def _slew_dp_values_kernel(R, gpos, GU, GV, rate, slew_cost, capacity, cost, recharge, min_soc):
     """Start values ``V[0]`` ``(P, S)`` of the slew DP by Chebyshev dilation (no action table).
 
     The value is nondecreasing in SOC, so the best move of length exactly ``d`` is also the best
-    within the box of radius ``d`` at the SOC shift ``kappa * d``: ``V = max over d of
-    box_d(U)[s - kappa d]``, and ``box_{d+1} = box_1(box_d)`` (separable). That costs about
+    within the box of radius ``d`` at the SOC shift ``slew_cost * d``: ``V = max over d of
+    box_d(U)[s - slew_cost d]``, and ``box_{d+1} = box_1(box_d)`` (separable). That costs about
     ``7 rate`` passes over the cells instead of one per move; large rates are capped at the
     grid's span (where every cell is within reach).
     """
@@ -422,7 +442,7 @@ def _slew_dp_values_kernel(R, gpos, GU, GV, rate, kappa, capacity, cost, recharg
             if general:
                 _box1(Bo, B2, GU, GV, S)
                 Bo, B2 = B2, Bo
-            sh = kappa * d
+            sh = slew_cost * d
             if sh >= S:
                 break
             for g in range(G):
@@ -457,7 +477,7 @@ class SlewDPSolution:
         action: ``(T, capacity + 1, P) int8`` action codes ``move * 2 + sample`` at ``(t, s, p)``
             (``None`` for :func:`slew_dp_optimum`).
         start_values: ``(P, capacity + 1) int64``: optimal totals from every start cell and SOC.
-        battery, geometry: the rules used (:class:`dtlab.envs.slew.SlewGeometry`).
+        battery, geometry: the rules used (:class:`dtlab.envs.variants.slew.SlewGeometry`).
     """
 
     action: np.ndarray | None
@@ -484,15 +504,15 @@ def _slew_args(cell_reward: np.ndarray, sg, battery: Battery):
         raise ValueError(f"cell rewards must be (T, {sg.n_cells}), got shape {R.shape}")
     bound = int(np.maximum(R, 0).max(axis=1).sum()) if R.size else 0
     R = np.ascontiguousarray(R, dtype=np.int32 if bound < 2**31 - 1 else np.int64)
-    b, kappa, w = battery, int(sg.slew.cost), int(sg.slew.rate)
+    b, slew_cost, w = battery, int(sg.slew.slew_cost), sg.rate
     lo = sg.cells.min(axis=0) - w
     hi = sg.cells.max(axis=0) + w
     GU, GV = (hi - lo + 1).tolist()
     gidx = ((sg.cells[:, 0] - lo[0]) * GV + (sg.cells[:, 1] - lo[1])).astype(np.int64)
-    order = [m for m in slew_move_order(sg) if kappa * sg.move_dist[m] <= b.capacity]  # longer moves never fit
-    PAD = max(kappa * int(sg.move_dist[m]) for m in order)
+    order = [m for m in slew_move_order(sg) if slew_cost * sg.move_dist[m] <= b.capacity]  # longer moves never fit
+    PAD = max(slew_cost * int(sg.move_dist[m]) for m in order)
     W = b.n_soc + PAD
-    deltas = np.array([(sg.moves[m, 0] * GV + sg.moves[m, 1]) * W - kappa * sg.move_dist[m] for m in order], dtype=np.int64)
+    deltas = np.array([(sg.moves[m, 0] * GV + sg.moves[m, 1]) * W - slew_cost * sg.move_dist[m] for m in order], dtype=np.int64)
     codes = np.array([2 * m for m in order], dtype=R.dtype)
     return (R, gidx, GU * GV, W, PAD, deltas, codes, b.capacity, b.sample_cost, b.recharge, b.min_soc)
 
@@ -501,7 +521,7 @@ def solve_slew_dp(cell_reward: np.ndarray, sg, battery: Battery | None = None, k
     """Exact slew DP: the action table ``(T, S, P) int8`` and the start values.
 
     ``cell_reward`` ``(T, P)``: the reward of a sample at each cell and step (``-1``: only no
-    data); ``sg``: :class:`dtlab.envs.slew.SlewGeometry`. With ``keep_t`` ``(T,) bool`` also returns
+    data); ``sg``: :class:`dtlab.envs.variants.slew.SlewGeometry`. With ``keep_t`` ``(T,) bool`` also returns
     ``V[t + 1]`` for those steps as a second value ``(n_keep, P, S)`` (in decreasing ``t``).
     """
     battery = battery or Battery()
@@ -527,7 +547,7 @@ def slew_dp_optimum(cell_reward: np.ndarray, sg, battery: Battery | None = None)
     GU, GV = (sg.cells.max(axis=0) - lo + 1).tolist()
     gpos = ((sg.cells[:, 0] - lo[0]) * GV + (sg.cells[:, 1] - lo[1])).astype(np.int64)
     b = battery
-    v0 = _slew_dp_values_kernel(R, gpos, GU, GV, int(sg.slew.rate), int(sg.slew.cost), b.capacity, b.sample_cost,
+    v0 = _slew_dp_values_kernel(R, gpos, GU, GV, sg.rate, int(sg.slew.slew_cost), b.capacity, b.sample_cost,
                                 b.recharge, b.min_soc)
     return SlewDPSolution(None, v0.astype(np.int64), battery, sg)
 
@@ -543,8 +563,8 @@ def slew_dp_numpy(cell_reward: np.ndarray, sg, battery: Battery | None = None) -
     e_on = np.clip(e - b.sample_cost + b.recharge, 0, b.capacity)
     on_ok = (e >= b.sample_cost)[None, :]
     s_ok = (e >= b.min_soc)[None, :]
-    kappa = int(sg.slew.cost)
-    moves = [(m, sg.move_target[:, m], kappa * int(sg.move_dist[m])) for m in range(sg.n_moves)]
+    slew_cost = int(sg.slew.slew_cost)
+    moves = [(m, sg.move_target[:, m], slew_cost * int(sg.move_dist[m])) for m in range(sg.n_moves)]
     V = np.zeros((P, S), dtype=np.int64)
     NEG = np.int64(-(2**62))
     for t in range(R.shape[0] - 1, -1, -1):

@@ -28,8 +28,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, register_loaders
-from dtlab.algos.registry import register_learner
+from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, needs_of, register_loaders
+from dtlab.algos.registry import ANY, register_learner
 from dtlab.algos.schema import Field
 
 METHODS = ("dqn_features", "dqn_image")
@@ -181,5 +181,7 @@ class DQNLearner(DeepLearner):
 
 
 for _m in METHODS:
-    register_learner(_m, params=DQN_PARAMS)(lambda params, ctx, _m=_m: DQNLearner(_m, params, ctx))
+    register_learner(_m, params=DQN_PARAMS, variant=ANY, needs=needs_of(_m), cost=9 if _m.endswith("image") else 7,
+                     curves=True, display=f"DQN ({_m.split('_', 1)[1]})")(
+        lambda params, ctx, _m=_m: DQNLearner(_m, params, ctx))
 register_loaders(METHODS)

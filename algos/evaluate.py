@@ -4,12 +4,13 @@
 where both exist (docs/learners.md):
 
 * ``play``: the planner's exact fast path (:meth:`~dtlab.algos.base.Planner.play`; for a planner with
-  an action table, its replay through the step rule: :func:`dtlab.envs.world.play_table`, or
-  :func:`dtlab.envs.slew.play_slew_table` in the slew variant);
+  an action table, its replay through the step rule by the variant's problem,
+  :meth:`dtlab.algos.variants.Problem.play_table`);
 * ``rollout``: a world in eval mode over the days (one row per day) stepped with the planner's
   :meth:`~dtlab.algos.base.Planner.act` on the world's observations.
 
-The DP optimum of a day (:func:`day_optimum`) is computed once and cached on its tables.
+The oracle of a day (:func:`day_optimum`, the variant's :meth:`~dtlab.algos.variants.Problem.optimum`)
+is computed once and cached on its tables.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from typing import Any
 import numpy as np
 
 from dtlab.algos.base import DayInput, Planner, variant_name
+from dtlab.algos.variants import problem_of
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 
 PATHS = ("auto", "play", "rollout")
@@ -42,9 +45,10 @@ def day_input(day: Any, battery: Battery, index: int = 0, with_scene: bool = Fal
     """A :class:`DayInput` from a benchmark ``Day``, a ``DayInput``, a ``(Scene, SceneTables)``
     pair or bare ``SceneTables``.
 
-    The scene (large) is attached only when ``with_scene`` or a variant needs it (slew).
+    The scene (large) is attached only when ``with_scene`` or the variant needs it.
     """
-    need_scene = with_scene or variant is not None
+    variant = variants.coerce(variant)
+    need_scene = with_scene or variants.of(variant).needs_scene
     if isinstance(day, DayInput):
         if day.battery == battery and day.variant == variant and (day.scene is not None or not need_scene):
             return day
@@ -59,34 +63,15 @@ def day_input(day: Any, battery: Battery, index: int = 0, with_scene: bool = Fal
     return DayInput(tables, battery, day_seed_of(day, index), scene, name, variant)
 
 
-def day_optimum(day: DayInput) -> int:
-    """The DP optimum of a day from the battery's start SOC (and cell (0, 0)); cached on its tables."""
-    b, v = day.battery, day.variant
-    key = ("dp_optimum", b, v)
-    cache = day.tables._cache
-    if key not in cache:
-        if v is None:
-            from dtlab.algos.dp import dp_optimum
-
-            cache[key] = int(dp_optimum(day.tables.best_reward("disk"), b)[b.start_soc])
-        elif variant_name(v) == "slew":
-            from dtlab.algos.dp import slew_dp_optimum
-
-            cache[key] = slew_dp_optimum(day.cell_rewards(), day.slew_geometry(), b).optimum()
-        else:  # the constellation: the upper bound (the joint optimum is not computed)
-            from dtlab.algos.constellation import day_bounds
-
-            cache[key] = day_bounds(day).upper
-    return cache[key]
+def day_optimum(day: DayInput):
+    """The oracle's value of a day from the battery's start state (its variant's
+    :meth:`~dtlab.algos.variants.Problem.optimum`: the DP optimum, or the upper bound)."""
+    return problem_of(day.variant).optimum(day)
 
 
 def day_lower_bound(day: DayInput) -> float | None:
-    """The constellation's lower bound of a day (``None`` in the other variants, whose DP is exact)."""
-    if variant_name(day.variant) != "constellation":
-        return None
-    from dtlab.algos.constellation import day_bounds
-
-    return day_bounds(day).lower
+    """The oracle's lower bound of a day where the oracle gives bounds (else ``None``)."""
+    return problem_of(day.variant).lower_bound(day)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -155,26 +140,7 @@ def mean_percent(results: Sequence[DayResult]) -> float:
 # ----------------------------------------------------------------------------------------------
 def play_action_table(table: np.ndarray, day: DayInput, capability: str = "disk"):
     """Replay an action table through the step rule: ``(total, mix (4,), cells moved)``."""
-    b = day.battery
-    if day.variant is None:
-        from dtlab.envs.world import play_table
-
-        if table.shape != (day.T, b.n_soc):
-            raise ValueError(f"action table must have shape (T, {b.n_soc}) = {(day.T, b.n_soc)}, got {table.shape}")
-        cls = np.ascontiguousarray(day.tables.best_class[capability], dtype=np.int8)
-        total, mix = play_table(np.ascontiguousarray(table, dtype=np.int8), cls, np.asarray(day.tables.rewards, np.int64),
-                                b.start_soc, b.capacity, b.sample_cost, b.recharge, b.min_soc)
-        return int(total), mix, 0
-    from dtlab.envs.slew import play_slew_table
-
-    sg = day.slew_geometry()
-    if table.shape != (day.T, b.n_soc, sg.n_cells):
-        raise ValueError(f"slew action table must have shape {(day.T, b.n_soc, sg.n_cells)}, got {table.shape}")
-    total, mix, moved = play_slew_table(np.ascontiguousarray(table, dtype=np.int8), day.cell_classes(),
-                                        np.asarray(day.tables.rewards, np.int64), sg.move_target, sg.move_dist,
-                                        b.start_soc, sg.center, b.capacity, b.sample_cost, b.recharge, b.min_soc,
-                                        int(sg.slew.cost))
-    return int(total), mix, int(moved)
+    return problem_of(day.variant).play_table(table, day, capability)
 
 
 def exact_play(planner: Planner, day: DayInput):
@@ -192,23 +158,7 @@ def exact_play(planner: Planner, day: DayInput):
 # ----------------------------------------------------------------------------------------------
 def eval_world(days: Sequence[DayInput], observations: Sequence[str], capability: str = "disk"):
     """A world in eval mode over ``days`` (row ``i`` plays day ``i``) producing ``observations``."""
-    from dtlab.envs.pool import build_pool
-
-    first = days[0]
-    entries = [(d.scene, d.tables) if d.scene is not None else d.tables for d in days]
-    pool = build_pool(entries, capability)
-    kw = dict(mode="eval", battery=first.battery, observations=tuple(observations), check_actions=True)
-    if first.variant is None:
-        from dtlab.envs.world import BaseWorld
-
-        return BaseWorld(pool, len(days), **kw)
-    if variant_name(first.variant) == "constellation":
-        from dtlab.envs.constellation import ConstellationWorld
-
-        return ConstellationWorld(pool, len(days), constellation=first.variant, **kw)
-    from dtlab.envs.slew import SlewWorld
-
-    return SlewWorld(pool, len(days), slew=first.variant, **kw)
+    return problem_of(days[0].variant).eval_world(days, observations, capability)
 
 
 def rollout(planner: Planner, days: Sequence[DayInput]) -> list[tuple[int, np.ndarray, int]]:
@@ -224,16 +174,14 @@ def rollout(planner: Planner, days: Sequence[DayInput]) -> list[tuple[int, np.nd
     trace = None  # (steps, D, satellites) rewards, booked after the loop
     for step in range(world.max_steps):
         a = planner.act(obs)
-        cell_before = getattr(world, "cell", None)
-        cell_before = None if cell_before is None else cell_before.copy()
+        before = world.pointing()
         obs = world.step(a)
         r = obs["reward"].reshape(D, -1)
         if trace is None:
             trace = np.zeros((world.max_steps, *r.shape), dtype=r.dtype)
         trace[step] = r
-        if cell_before is not None:
-            sg = world.sg
-            moved += np.abs(sg.cells[world.cell] - sg.cells[cell_before]).max(axis=1)
+        if before is not None:  # a pointing state: cells moved (Chebyshev)
+            moved += np.abs(world.pointing() - before).max(axis=1)
     if trace is None:
         trace = np.zeros((0, D, 1), dtype=np.float32)
     totals = trace.sum(axis=(0, 2), dtype=np.float64)
@@ -260,12 +208,13 @@ def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split
         days: benchmark ``Day`` objects, ``DayInput``, ``(Scene, SceneTables)`` pairs or tables.
         battery: the battery rule.
         split: label of the days in the results.
-        variant: ``None`` (base) or the variant's options (:class:`dtlab.envs.slew.Slew`).
+        variant: the variant's options (:mod:`dtlab.envs.variants`; ``None``: the base problem).
         path: ``auto`` (the exact fast path where the planner has one, else a rollout), ``play``
             or ``rollout`` (module docstring).
     """
     if path not in PATHS:
         raise ValueError(f"unknown evaluation path {path!r}; expected one of {PATHS}")
+    variant = variants.coerce(variant)
     if planner.variant != variant_name(variant):
         raise ValueError(f"planner {planner.name!r} plays the {planner.variant!r} variant, not {variant_name(variant)!r}")
     dis = [day_input(d, battery, i, with_scene=planner.needs_scene, variant=variant) for i, d in enumerate(days)]

@@ -27,6 +27,7 @@ import numpy as np
 from dtlab.envs.battery import Battery
 from dtlab.envs.rules import base_step
 from dtlab.envs.tables import SceneTables
+from dtlab.envs.timeline import cumulative_recharge
 
 NEVER = np.int16(32_000)  # a need above any SOC: never sample
 KINDS = ("random", "greedy", "window")
@@ -67,7 +68,7 @@ def _next_better(best_class, horizon):
 
 
 @nb.njit(cache=True, parallel=True)
-def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, min_soc, start_soc):
+def simulate_need(need, cls, recharge, lengths, rewards, bat, start_soc):
     """Run "sample iff SOC >= need[d, t]" on ``D`` days at once.
 
     Every step goes through the step rule (:func:`dtlab.envs.rules.base_step`).
@@ -75,11 +76,14 @@ def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, min_soc
     Args:
         need: ``(D, Tmax) int16`` per-step SOC needed to sample (``NEVER`` = never).
         cls: ``(D, Tmax) int8`` class a sample takes at each step (``-1`` = nothing reachable).
+        recharge: ``(D, Tmax) int64`` the days' timelines' recharge per step.
         lengths: ``(D,)`` steps of each day (padding beyond is ignored).
         rewards: ``(3,) int64`` class rewards.
+        bat: ``(capacity, sample cost, min_soc)`` (:attr:`dtlab.envs.battery.Battery.rule`).
     Returns:
         ``(totals (D,) int64, mix (D, 4) int64)`` with ``mix`` = steps off, on class 0, 1, 2.
     """
+    capacity, cost, min_soc = bat
     D = need.shape[0]
     totals = np.zeros(D, dtype=np.int64)
     mix = np.zeros((D, 4), dtype=np.int64)
@@ -89,7 +93,7 @@ def simulate_need(need, cls, lengths, rewards, capacity, cost, recharge, min_soc
         for t in range(lengths[d]):
             k = cls[d, t]
             a = 1 if soc >= need[d, t] else 0
-            soc, got, on = base_step(soc, a, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc)
+            soc, got, on = base_step(soc, a, rewards[k] if k >= 0 else -1, capacity, cost, recharge[d, t], min_soc)
             if on:
                 total += got
                 mix[d, 1 + k] += 1
@@ -147,8 +151,11 @@ class HeuristicRule:
         cap = "nadir" if self.kind == "random" else self.capability
         return tables.best_class[cap]
 
-    def need(self, tables: SceneTables, battery: Battery, day_seed: int = 0) -> np.ndarray:
-        """``(T,) int16``: the SOC this rule needs to sample at each step of ``tables``' scene."""
+    def need(self, tables: SceneTables, battery: Battery, day_seed: int = 0, recharge: np.ndarray | None = None) -> np.ndarray:
+        """``(T,) int16``: the SOC this rule needs to sample at each step of ``tables``' scene.
+
+        ``recharge`` ``(T,)``: the recharge of every step (a timeline's; default the battery's).
+        """
         cls = self.sample_class(tables)
         T = cls.shape[0]
         if self.kind == "random":
@@ -164,8 +171,15 @@ class HeuristicRule:
                 tables._cache[key] = _next_better(cls, vs)
             d, k2 = tables._cache[key]
             ahead = d > 0
-            # can afford both: min(C, s - cost + r) + (d - 1) r >= thr[k'] <=> s >= thr[k'] - d r + cost
-            afford = thr[np.maximum(k2, 0)] - d * battery.recharge + battery.sample_cost
+            # can afford both: sampling now and idling d - 1 steps still leaves thr[k'], i.e.
+            # s - cost + (r[t] + ... + r[t + d - 1]) >= thr[k'] (with a constant r: s >= thr[k'] - d r + cost)
+            if recharge is None:
+                gained = d * battery.recharge
+            else:
+                cum = cumulative_recharge(recharge)
+                t = np.arange(T)
+                gained = cum[np.minimum(t + d, T)] - cum[t]
+            afford = thr[np.maximum(k2, 0)] - gained + battery.sample_cost
             need = np.where(ahead, np.maximum(need, afford), need)
         return np.minimum(need, NEVER).astype(np.int16)
 
@@ -191,15 +205,21 @@ def pack_days(arrays: list[np.ndarray], fill, dtype) -> tuple[np.ndarray, np.nda
 
 
 def run_rule(
-    rule: HeuristicRule, tables: list[SceneTables], battery: Battery, day_seeds: list[int] | None = None
+    rule: HeuristicRule, tables: list[SceneTables], battery: Battery, day_seeds: list[int] | None = None,
+    recharges: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Evaluate ``rule`` on several days at once: ``(totals (D,), mix (D, 4))`` (mix: off, class 0, 1, 2)."""
+    """Evaluate ``rule`` on several days at once: ``(totals (D,), mix (D, 4))`` (mix: off, class 0, 1, 2).
+
+    ``recharges``: each day's recharge per step (its timeline's; default the battery's).
+    """
     day_seeds = list(range(len(tables))) if day_seeds is None else day_seeds
-    need, lengths = pack_days([rule.need(tb, battery, s) for tb, s in zip(tables, day_seeds)], NEVER, np.int16)
+    rch = [None] * len(tables) if recharges is None else recharges
+    need, lengths = pack_days([rule.need(tb, battery, s, r) for tb, s, r in zip(tables, day_seeds, rch)], NEVER, np.int16)
     cls, _ = pack_days([rule.sample_class(tb) for tb in tables], -1, np.int8)
+    recharge, _ = pack_days([np.full(tb.T, battery.recharge, np.int64) if r is None else np.asarray(r, np.int64)
+                             for tb, r in zip(tables, rch)], battery.recharge, np.int64)
     rewards = tables[0].rewards
-    return simulate_need(need, cls, lengths, rewards, battery.capacity, battery.sample_cost, battery.recharge,
-                         battery.min_soc, battery.start_soc)
+    return simulate_need(need, cls, recharge, lengths, rewards, battery.rule, battery.start_soc)
 
 
 def tune_thresholds(
@@ -208,6 +228,7 @@ def tune_thresholds(
     battery: Battery,
     grid: tuple[int, ...] = tuple(range(5, 101, 5)),
     objective=None,
+    recharges: list[np.ndarray] | None = None,
 ) -> tuple[HeuristicRule, float]:
     """Fit ``thresholds`` of a greedy/window rule on ``tables`` (training days) by grid search.
 
@@ -226,7 +247,7 @@ def tune_thresholds(
             if t0 < t1:
                 continue
             cand = rule.with_thresholds((t0, t1, battery.min_soc))
-            totals, _ = run_rule(cand, tables, battery)
+            totals, _ = run_rule(cand, tables, battery, recharges=recharges)
             score = objective(totals)
             if score > best_score:
                 best, best_score = cand, score

@@ -27,6 +27,7 @@ from dtlab.algos.dp import solve_dp
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
 from dtlab.envs.rules import base_step, charge
@@ -35,9 +36,11 @@ NEG = -1e18
 
 
 @nb.njit(cache=True, inline="always")
-def _window_action(reward, t0, T, H, soc, g, V, W, capacity, cost, recharge, min_soc):
+def _window_action(reward, recharge, t0, T, H, soc, g, V, W, bat):
     """The first action of the DP over steps ``t0 .. min(t0 + H, T) - 1`` from ``soc``; ``V``/``W``
-    are ``(n_soc,)`` scratch rows. Terminal value ``g`` at ``t0 + H`` (0 at the day's end)."""
+    are ``(n_soc,)`` scratch rows. Terminal value ``g`` at ``t0 + H`` (0 at the day's end);
+    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``."""
+    capacity, cost, min_soc = bat
     end = t0 + H
     if end >= T:
         end = T
@@ -48,10 +51,11 @@ def _window_action(reward, t0, T, H, soc, g, V, W, capacity, cost, recharge, min
             V[s] = g[s]
     for t in range(end - 1, t0, -1):  # back to t0 + 1
         r = reward[t]
+        rc = recharge[t]
         for s in range(V.shape[0]):
-            off = V[charge(s, 0, capacity, recharge)]
+            off = V[charge(s, 0, capacity, rc)]
             if r >= 0 and s >= min_soc:
-                on = r + V[charge(s, cost, capacity, recharge)]
+                on = r + V[charge(s, cost, capacity, rc)]
                 W[s] = on if on > off else off
             else:
                 W[s] = off
@@ -60,12 +64,14 @@ def _window_action(reward, t0, T, H, soc, g, V, W, capacity, cost, recharge, min
     r = reward[t0]
     if r < 0 or soc < min_soc:
         return 0
-    return 1 if r + V[charge(soc, cost, capacity, recharge)] > V[charge(soc, 0, capacity, recharge)] else 0
+    rc = recharge[t0]
+    return 1 if r + V[charge(soc, cost, capacity, rc)] > V[charge(soc, 0, capacity, rc)] else 0
 
 
 @nb.njit(cache=True)
-def _mpc_play(reward, cls, H, start_soc, g, capacity, cost, recharge, min_soc):
+def _mpc_play(reward, cls, recharge, H, start_soc, g, bat):
     """Play a day with MPC: ``(total, mix (4,))`` (steps off, on class 0, 1, 2)."""
+    capacity, cost, min_soc = bat
     T = reward.shape[0]
     V = np.empty(capacity + 1)
     W = np.empty(capacity + 1)
@@ -73,8 +79,8 @@ def _mpc_play(reward, cls, H, start_soc, g, capacity, cost, recharge, min_soc):
     total = 0
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
-        a = _window_action(reward, t, T, H, soc, g, V, W, capacity, cost, recharge, min_soc)
-        soc, got, on = base_step(soc, a, reward[t], capacity, cost, recharge, min_soc)
+        a = _window_action(reward, recharge, t, T, H, soc, g, V, W, bat)
+        soc, got, on = base_step(soc, a, reward[t], capacity, cost, recharge[t], min_soc)
         if on:
             total += got
             mix[cls[t] + 1] += 1
@@ -84,29 +90,36 @@ def _mpc_play(reward, cls, H, start_soc, g, capacity, cost, recharge, min_soc):
 
 
 @nb.njit(cache=True, parallel=True)
-def _mpc_act(reward_flat, stride, lengths, day, t, soc, H, g, capacity, cost, recharge, min_soc, out):
+def _mpc_act(flat, stride, lengths, day, t, soc, H, g, bat, out):
+    """The MPC action of every row ``(day[i], t[i], soc[i])``; ``flat`` = ``(reward, recharge)`` of
+    the bound days, flat with ``stride`` rows per day."""
+    reward_flat, recharge_flat = flat
     for i in nb.prange(day.shape[0]):
         d = day[i]
-        V = np.empty(capacity + 1)
-        W = np.empty(capacity + 1)
+        V = np.empty(bat[0] + 1)
+        W = np.empty(bat[0] + 1)
         base = d * stride
-        out[i] = _window_action(reward_flat[base: base + lengths[d]], t[i], lengths[d], H, soc[i], g, V, W, capacity,
-                                cost, recharge, min_soc) if t[i] < lengths[d] else 0
+        n = lengths[d]
+        out[i] = _window_action(reward_flat[base: base + n], recharge_flat[base: base + n], t[i], n, H, soc[i], g, V, W,
+                                bat) if t[i] < n else 0
 
 
-def window_action_numpy(reward: np.ndarray, t0: int, H: int, soc: int, g: np.ndarray, battery: Battery) -> int:
+def window_action_numpy(reward: np.ndarray, t0: int, H: int, soc: int, g: np.ndarray, battery: Battery,
+                        recharge: np.ndarray | None = None) -> int:
     """The MPC decision at ``(t0, soc)`` written plainly in numpy (the kernel's test oracle and the
     benchmark's baseline): the DP of the window over all SOC levels at once."""
     b, T = battery, reward.shape[0]
+    rc = np.full(T, b.recharge) if recharge is None else np.asarray(recharge)
     s = np.arange(b.n_soc)
-    up, down = np.minimum(b.capacity, s + b.recharge), np.minimum(b.capacity, s - b.sample_cost + b.recharge)
     end = min(t0 + H, T)
     V = np.zeros(b.n_soc) if end == T else np.asarray(g, dtype=np.float64).copy()
     for t in range(end - 1, t0, -1):
+        up, down = np.minimum(b.capacity, s + rc[t]), np.minimum(b.capacity, s - b.sample_cost + rc[t])
         on = np.where((s >= b.min_soc) & (reward[t] >= 0), reward[t] + V[np.maximum(down, 0)], NEG)
         V = np.maximum(V[up], on)
     if reward[t0] < 0 or soc < b.min_soc:
         return 0
+    up, down = np.minimum(b.capacity, s + rc[t0]), np.minimum(b.capacity, s - b.sample_cost + rc[t0])
     return int(reward[t0] + V[down[soc]] > V[up[soc]])
 
 
@@ -128,7 +141,8 @@ class MPCPlanner(Planner):
     name = "mpc"
     observations = ("soc_level",)
 
-    def __init__(self, g: np.ndarray, horizon: int, battery: Battery, meta: dict | None = None):
+    def __init__(self, g: np.ndarray, horizon: int, battery: Battery, meta: dict | None = None, variant: str = "base"):
+        self.variant = variant
         self.g = np.ascontiguousarray(g, dtype=np.float64)
         self.horizon = int(horizon)
         self.battery = battery
@@ -144,8 +158,8 @@ class MPCPlanner(Planner):
     def play(self, day: DayInput):
         b = day.battery
         self._check(b)
-        total, mix = _mpc_play(_rewards(day), day.tables.best_class["disk"].astype(np.int64), self.horizon, b.start_soc,
-                               self.g, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+        total, mix = _mpc_play(_rewards(day), day.tables.best_class["disk"].astype(np.int64), day.timeline().recharge,
+                               self.horizon, b.start_soc, self.g, b.rule)
         return int(total), mix, 0
 
     def bind(self, days) -> None:
@@ -155,16 +169,18 @@ class MPCPlanner(Planner):
         self._lengths = np.array([len(r) for r in rows], dtype=np.int64)
         self._stride = int(self._lengths.max()) + 1
         self._flat = np.full(len(rows) * self._stride, -1.0)
-        for i, r in enumerate(rows):
+        self._recharge = np.zeros(len(rows) * self._stride, dtype=np.int64)
+        for i, (r, d) in enumerate(zip(rows, days)):
             self._flat[i * self._stride: i * self._stride + len(r)] = r
+            self._recharge[i * self._stride: i * self._stride + len(r)] = d.timeline().recharge
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         b = self._b
         day = np.ascontiguousarray(obs["day"], dtype=np.int64)
         out = np.zeros(day.shape[0], dtype=np.int64)
-        _mpc_act(self._flat, self._stride, self._lengths, day, np.ascontiguousarray(obs["t"], dtype=np.int64),
-                 np.ascontiguousarray(obs["soc_level"], dtype=np.int64), self.horizon, self.g, b.capacity, b.sample_cost,
-                 b.recharge, b.min_soc, out)
+        _mpc_act((self._flat, self._recharge), self._stride, self._lengths, day,
+                 np.ascontiguousarray(obs["t"], dtype=np.int64), np.ascontiguousarray(obs["soc_level"], dtype=np.int64),
+                 self.horizon, self.g, b.rule, out)
         return out
 
     def save(self, path: str | Path) -> None:
@@ -172,7 +188,7 @@ class MPCPlanner(Planner):
         buf = io.BytesIO()
         np.savez(buf, method=np.asarray("mpc"), g=self.g, horizon=np.asarray(self.horizon),
                  battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
-                 meta=np.asarray(json.dumps(self.meta)))
+                 meta=np.asarray(json.dumps(self.meta)), variant=np.asarray(self.variant))
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
@@ -180,10 +196,14 @@ class MPCPlanner(Planner):
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
         try:
             z = read_npz(path, "MPC model", required=("method", "g", "horizon", "battery", "meta"),
-                         allowed=("method", "g", "horizon", "battery", "meta"))
+                         allowed=("method", "g", "horizon", "battery", "meta", "variant"))
             if str(z["method"]) != "mpc" or z["battery"].shape != (5,):
                 raise ValueError("not an MPC model (method / battery)")
-            return cls(z["g"], int(z["horizon"]), Battery(*(int(x) for x in z["battery"])), json.loads(str(z["meta"])))
+            variant = str(z["variant"]) if "variant" in z else "base"
+            if "base" not in variants.get(variant).lineage():
+                raise ValueError(f"this model plays the {variant!r} variant")
+            return cls(z["g"], int(z["horizon"]), Battery(*(int(x) for x in z["battery"])), json.loads(str(z["meta"])),
+                       variant)
         except FileProblem:
             raise
         except Exception as exc:  # noqa: BLE001 - one clear line
@@ -195,12 +215,13 @@ def _load_mpc(path: Path) -> Planner:
     return MPCPlanner.load(path)
 
 
-def value_of_charge(days, battery: Battery, every: int = 16) -> np.ndarray:
+def value_of_charge(days, battery: Battery, every: int = 16, variant=None) -> np.ndarray:
     """``(n_soc,)``: the mean over ``days`` and every ``every``-th step of ``V(t, SOC) - V(t, 0)``
-    of each day's exact DP value table."""
+    of each day's exact DP value table (with the recharge of the day's timeline in ``variant``)."""
     acc, n = np.zeros(battery.n_soc), 0
     for i, d in enumerate(days):
-        V = solve_dp(day_input(d, battery, i).tables.best_reward("disk"), battery, values=True).value[:-1:every]
+        di = day_input(d, battery, i, variant=variant)
+        V = solve_dp(di.tables.best_reward("disk"), battery, values=True, recharge=di.timeline().recharge).value[:-1:every]
         acc += (V - V[:, :1]).sum(axis=0)
         n += V.shape[0]
     return acc / max(n, 1)
@@ -221,8 +242,6 @@ class MPCLearner(Learner):
     model_suffix = ".npz"
 
     def __init__(self, params: dict, ctx: TrainContext):
-        if ctx.variant is not None:
-            raise ValueError("mpc plays the base problem only")
         self.p, self.ctx, self.battery = dict(params), ctx, ctx.battery
         grid = self.p["scale_grid"]
         if not grid or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x >= 0
@@ -230,7 +249,7 @@ class MPCLearner(Learner):
             raise ValueError(f"mpc.params.scale_grid: expected a non-empty list of finite numbers >= 0, got {grid!r}")
         # null: what the lookahead view holds whole, R_L - R_P of the days' geometry (73 for the paper's)
         self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
-        self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"])
+        self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"], ctx.variant)
         self.total_batches = len(grid)
         self.pos, self.scale = 0, float(grid[0])
 
@@ -248,7 +267,8 @@ class MPCLearner(Learner):
 
     def planner(self) -> MPCPlanner:
         return MPCPlanner(self.base_g * self.scale, self.horizon, self.battery,
-                          {"terminal_scale": self.scale, "horizon": self.horizon, "every": self.p["every"]})
+                          {"terminal_scale": self.scale, "horizon": self.horizon, "every": self.p["every"]},
+                          self.ctx.variant.variant)
 
     def state_dict(self) -> dict:
         return {"pos": self.pos, "scale": self.scale}
@@ -257,6 +277,6 @@ class MPCLearner(Learner):
         self.pos, self.scale = int(state["pos"]), float(state["scale"])
 
 
-@register_learner("mpc", params=MPC_PARAMS, seeded=False)
+@register_learner("mpc", params=MPC_PARAMS, seeded=False, cost=5, display="MPC (73-step window DP)")
 def _make_mpc(params: dict, ctx: TrainContext) -> Learner:
     return MPCLearner(params, ctx)

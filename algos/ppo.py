@@ -22,8 +22,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, register_loaders
-from dtlab.algos.registry import register_learner
+from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, needs_of, register_loaders
+from dtlab.algos.registry import ANY, register_learner
 from dtlab.algos.schema import Field
 
 METHODS = ("ppo_features", "ppo_image")
@@ -155,5 +155,7 @@ class PPOLearner(DeepLearner):
 
 
 for _m in METHODS:
-    register_learner(_m, params=PPO_PARAMS)(lambda params, ctx, _m=_m: PPOLearner(_m, params, ctx))
+    register_learner(_m, params=PPO_PARAMS, variant=ANY, needs=needs_of(_m), cost=9 if _m.endswith("image") else 7,
+                     curves=True, display=f"PPO ({_m.split('_', 1)[1]})")(
+        lambda params, ctx, _m=_m: PPOLearner(_m, params, ctx))
 register_loaders(METHODS)

@@ -5,7 +5,11 @@ State and actions
 -----------------
 The state is ``i = SOC * 64 + qbits[t]`` (``SOC in 0..capacity``, ``qbits`` = presence of each class
 in the primary disk, bits 0-2, and in the lookahead view, bits 3-5): ``101 * 64 = 6464`` states.
-Actions are ``0`` off and ``1`` sample. The Q-table is ``(n_soc * 64, 2) float64``.
+Actions are ``0`` off and ``1`` sample. The Q-table is ``(n_soc * 64, 2) float64``. Over a day's
+:class:`~dtlab.envs.timeline.Timeline` (variants that extend the base problem, docs/variants.md)
+the state gains the timeline's context ``c[t]`` (``n_context`` values):
+``i = (SOC * n_context + c[t]) * 64 + qbits[t]``, the table ``(n_soc * n_context * 64, 2)``, and
+the battery recharges by the timeline's ``recharge[t]``; the base problem has one context.
 
 Environment response (the same as :func:`dtlab.algos.evaluate.replay`): a sample at step ``t`` is possible
 only when ``SOC >= min_soc``; it earns ``best_reward[t]`` (the best class in the primary disk) and
@@ -53,11 +57,12 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, as_day
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
 from dtlab.envs.rules import base_step
@@ -93,65 +98,75 @@ def _td_update(Q, N, i, a, r, j, s2, last, min_soc, alpha, gamma, harmonic):
 
 
 @nb.njit(cache=True)
-def sweep_day(Q, N, qbits, cls, rewards, T, capacity, cost, recharge, min_soc, alpha, gamma, harmonic):
+def sweep_day(Q, N, day, rewards, T, bat, n_ctx, alpha, gamma, harmonic):
     """Algorithm 3 over steps ``T-1 .. 0`` of one day, in place on ``Q`` and ``N``.
 
     Args:
-        Q: ``(n_soc * 64, 2) float64`` Q-table.
-        N: ``(n_soc * 64, 2) int64`` update counts.
-        qbits: ``(>= T,) int64`` state bits per step.
-        cls: ``(>= T,) int8`` class a sample takes (``-1``: nothing reachable).
+        Q: ``(n_soc * n_ctx * 64, 2) float64`` Q-table.
+        N: ``(n_soc * n_ctx * 64, 2) int64`` update counts.
+        day: ``(qbits, cls, recharge, context)``, each ``(>= T,)``: the state bits, the class a
+            sample takes (``-1``: nothing reachable), the recharge and the context of every step.
         rewards: ``(3,) int64`` class rewards.
         T: steps swept (the episode ends after step ``T - 1``).
+        bat: ``(capacity, sample cost, min_soc)``.
+        n_ctx: contexts of the timeline (1 in the base problem).
         alpha, gamma: step size (when not ``harmonic``) and discount.
         harmonic: use ``1/n`` step sizes.
     Returns:
         ``(updates, mean |TD error|)``.
     """
+    qbits, cls, recharge, context = day
+    capacity, cost, min_soc = bat
     S = capacity + 1
     updates = 0
     td_sum = 0.0
     for t in range(T - 1, -1, -1):
-        b = qbits[t]
+        b = context[t] * N_BITS + qbits[t]
         last = t == T - 1
-        bn = 0 if last else qbits[t + 1]
+        bn = 0 if last else context[t + 1] * N_BITS + qbits[t + 1]
         k = cls[t]
         rt = rewards[k] if k >= 0 else -1
+        r_t = recharge[t]
         for s in range(S):
-            i = s * N_BITS + b
+            i = s * n_ctx * N_BITS + b
             for a in range(2):
                 if a == 1 and s < min_soc:
                     continue
-                s2, r, _on = base_step(s, a, rt, capacity, cost, recharge, min_soc)
-                d = _td_update(Q, N, i, a, r, s2 * N_BITS + bn, s2, last, min_soc, alpha, gamma, harmonic)
+                s2, r, _on = base_step(s, a, rt, capacity, cost, r_t, min_soc)
+                d = _td_update(Q, N, i, a, r, s2 * n_ctx * N_BITS + bn, s2, last, min_soc, alpha, gamma, harmonic)
                 td_sum += abs(d)
                 updates += 1
     return updates, td_sum / max(updates, 1)
 
 
 @nb.njit(cache=True)
-def egreedy_episode(Q, N, qbits, cls, rewards, T, start_soc, capacity, cost, recharge, min_soc, alpha, gamma,
-                    harmonic, epsilon, u_explore, u_action):
+def egreedy_episode(Q, N, day, rewards, T, start_soc, bat, n_ctx, learn, u):
     """Algorithm 2 over one day, forward from ``start_soc``, in place on ``Q`` and ``N``.
 
-    ``u_explore`` and ``u_action`` are ``(T,)`` uniforms: explore at ``t`` iff ``u_explore[t] < ε``,
-    then sample iff ``u_action[t] < 0.5`` (where sampling is allowed). Greedy ties go to *off*.
+    ``day`` as :func:`sweep_day`; ``learn`` = ``(alpha, gamma, harmonic, epsilon)``; ``u`` =
+    ``(u_explore, u_action)``, ``(T,)`` uniforms: explore at ``t`` iff ``u_explore[t] < ε``, then
+    sample iff ``u_action[t] < 0.5`` (where sampling is allowed). Greedy ties go to *off*.
     Returns ``(total reward collected, mean |TD error|)``.
     """
+    qbits, cls, recharge, context = day
+    capacity, cost, min_soc = bat
+    alpha, gamma, harmonic, epsilon = learn
+    u_explore, u_action = u
+    P = n_ctx * N_BITS
     soc = start_soc
     total = 0
     td_sum = 0.0
     for t in range(T):
-        i = soc * N_BITS + qbits[t]
+        i = soc * P + context[t] * N_BITS + qbits[t]
         allowed = soc >= min_soc
         if u_explore[t] < epsilon:
             a = 1 if (allowed and u_action[t] < 0.5) else 0
         else:
             a = 1 if (allowed and Q[i, 1] > Q[i, 0]) else 0
         k = cls[t]
-        s2, r, _on = base_step(soc, a, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc)
+        s2, r, _on = base_step(soc, a, rewards[k] if k >= 0 else -1, capacity, cost, recharge[t], min_soc)
         last = t == T - 1
-        j = s2 * N_BITS + (0 if last else qbits[t + 1])
+        j = s2 * P + (0 if last else context[t + 1] * N_BITS + qbits[t + 1])
         d = _td_update(Q, N, i, a, r, j, s2, last, min_soc, alpha, gamma, harmonic)
         td_sum += abs(d)
         total += r
@@ -190,65 +205,86 @@ def apply_transitions(Q, N, state, action, reward, next_state, next_allowed, don
 
 @nb.njit(cache=True)
 def greedy_policy(Q, N, n_soc, min_soc, nearest):
-    """Per-state decision ``(n_soc * 64,) int8`` and visited mask ``(n_soc * 64,) bool``.
+    """Per-state decision ``(n_states,) int8`` and visited mask ``(n_states,) bool``.
 
-    Visited: every allowed action updated at least once. Unvisited states follow the ``nearest``
-    rule of the module docstring (or *off* when ``nearest`` is false).
+    A state is ``SOC * P + pattern`` with ``P = n_states / n_soc`` patterns (``64`` bit patterns
+    times the contexts). Visited: every allowed action updated at least once. Unvisited states
+    follow the ``nearest`` rule of the module docstring (or *off* when ``nearest`` is false).
     """
-    n_states = n_soc * N_BITS
+    n_states = Q.shape[0]
+    P = n_states // n_soc
     pol = np.zeros(n_states, dtype=np.int8)
     vis = np.zeros(n_states, dtype=np.bool_)
     for s in range(n_soc):
-        for b in range(N_BITS):
-            i = s * N_BITS + b
+        for b in range(P):
+            i = s * P + b
             v = N[i, 0] > 0 and (s < min_soc or N[i, 1] > 0)
             vis[i] = v
             if v and s >= min_soc and Q[i, 1] > Q[i, 0]:
                 pol[i] = 1
     if nearest:
-        for b in range(N_BITS):
+        for b in range(P):
             for s in range(min_soc, n_soc):
-                i = s * N_BITS + b
+                i = s * P + b
                 if vis[i]:
                     continue
                 best = -1
                 for d in range(1, n_soc):
                     lo = s - d
                     hi = s + d
-                    if lo >= min_soc and vis[lo * N_BITS + b]:
+                    if lo >= min_soc and vis[lo * P + b]:
                         best = lo
                         break
-                    if hi < n_soc and vis[hi * N_BITS + b]:
+                    if hi < n_soc and vis[hi * P + b]:
                         best = hi
                         break
                 if best >= 0:
-                    pol[i] = pol[best * N_BITS + b]
+                    pol[i] = pol[best * P + b]
                 else:
-                    pol[i] = 1 if (b & 4) else 0
+                    pol[i] = 1 if (b & 4) else 0  # the high class in the primary disk (bit 2 of the pattern's qbits)
     return pol, vis
+
+
+def day_arrays(day: DayInput, T: int | None = None) -> tuple:
+    """``(qbits, cls, recharge, context)`` of a day (the ``day`` argument of the kernels)."""
+    tb, tl = day.tables, day.timeline()
+    return (tb.qbits(), np.ascontiguousarray(tb.best_class["disk"]), tl.recharge, tl.context)
 
 
 # ----------------------------------------------------------------------------------------------
 # planner
 # ----------------------------------------------------------------------------------------------
 class QTablePlanner(Planner):
-    """Greedy policy of a Q-table: ``act = policy[qstate]``; ``action_table[t, s] = policy[s * 64 + qbits[t]]``."""
+    """Greedy policy of a Q-table: ``act = policy[qstate]``; ``action_table[t, s] = policy[s * P + pattern[t]]``
+    with ``pattern[t] = context[t] * 64 + qbits[t]`` and ``P = n_context * 64`` (module docstring).
+
+    Args:
+        Q, N: the table and its visit counts ``(n_soc * n_context * 64, 2)``.
+        battery: the battery it was trained for.
+        unvisited: the rule at states never visited.
+        name: method name.
+        meta: training facts stored in the model file.
+        variant: the name of the variant it was trained in (one extending the base problem).
+    """
 
     capability = "disk"
     observations = ("qstate",)
 
     def __init__(self, Q: np.ndarray, N: np.ndarray, battery: Battery, unvisited: str = "nearest",
-                 name: str = "qlearning", meta: dict | None = None):
+                 name: str = "qlearning", meta: dict | None = None, variant: str = "base"):
         if unvisited not in UNVISITED:
             raise ValueError(f"unvisited must be one of {UNVISITED}, got {unvisited!r}")
-        if Q.shape != (battery.n_soc * N_BITS, 2) or N.shape != Q.shape:
-            raise ValueError(f"Q-table must have shape ({battery.n_soc * N_BITS}, 2), got {Q.shape} / {N.shape}")
+        rows = battery.n_soc * N_BITS
+        if Q.ndim != 2 or Q.shape[1] != 2 or Q.shape[0] % rows or not Q.shape[0] or N.shape != Q.shape:
+            raise ValueError(f"Q-table must have shape ({rows} * n_context, 2), got {Q.shape} / {N.shape}")
         self.Q = np.array(Q, dtype=np.float64)
         self.N = np.array(N, dtype=np.int64)
         self.battery = battery
         self.unvisited = unvisited
         self.name = name
         self.meta = dict(meta or {})
+        self.variant = variant
+        self.n_context = Q.shape[0] // rows
         self.policy, self.visited = greedy_policy(self.Q, self.N, battery.n_soc, battery.min_soc, unvisited == "nearest")
 
     def _check_battery(self, battery: Battery) -> None:
@@ -256,10 +292,17 @@ class QTablePlanner(Planner):
             raise ValueError(f"this Q-table was trained for {self.battery.n_soc} SOC levels and min_soc "
                              f"{self.battery.min_soc}; the day's battery has {battery.n_soc} / {battery.min_soc}")
 
+    def _patterns(self, day: DayInput) -> np.ndarray:
+        tl = day.timeline()
+        if tl.n_context != self.n_context:
+            raise ValueError(f"this Q-table has {self.n_context} timeline contexts; the {day.variant.variant} day has "
+                             f"{tl.n_context}")
+        return tl.context * N_BITS + day.tables.qbits()
+
     def action_table(self, day: DayInput) -> np.ndarray:
         self._check_battery(day.battery)
-        by_bits = np.ascontiguousarray(self.policy.reshape(self.battery.n_soc, N_BITS).T)  # (64, n_soc)
-        return by_bits[day.tables.qbits()]  # row gather: (T, n_soc) int8
+        by_pattern = np.ascontiguousarray(self.policy.reshape(self.battery.n_soc, -1).T)  # (P, n_soc)
+        return by_pattern[self._patterns(day)]  # row gather: (T, n_soc) int8
 
     def bind(self, days) -> None:
         self._check_battery(days[0].battery)
@@ -267,28 +310,28 @@ class QTablePlanner(Planner):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self.policy[obs["qstate"]].astype(np.int64)
 
-    def coverage(self, tables) -> dict:
-        """Visited states of the table, and the share of a day's ``(t, SOC)`` grid that is unvisited."""
-        n_soc = self.battery.n_soc
-        vis = self.visited.reshape(n_soc, N_BITS)
-        bits = tables.qbits()
-        seen_bits = vis.any(axis=0)
-        grid_unvisited = 1.0 - vis[:, bits].mean()
+    def coverage(self, day) -> dict:
+        """Visited states of the table, and the share of a day's ``(t, SOC)`` grid that is unvisited
+        (``day``: a ``DayInput``, or bare tables of the base problem)."""
+        day = as_day(day, self.battery)
+        vis = self.visited.reshape(self.battery.n_soc, -1)
+        pat = self._patterns(day)
+        seen = vis.any(axis=0)
         return {
             "visited_states": int(self.visited.sum()),
             "states": int(self.visited.size),
-            "visited_patterns": int(seen_bits.sum()),
-            "steps_unseen_pattern": float((~seen_bits[bits]).mean()),
-            "grid_unvisited_share": float(grid_unvisited),
+            "visited_patterns": int(seen.sum()),
+            "steps_unseen_pattern": float((~seen[pat]).mean()),
+            "grid_unvisited_share": float(1.0 - vis[:, pat].mean()),
         }
 
     def save(self, path: str | Path) -> None:
-        """Write ``.npz``: Q, N, battery, unvisited rule, training metadata."""
+        """Write ``.npz``: Q, N, battery, unvisited rule, variant, training metadata."""
         b = self.battery
         buf = io.BytesIO()
         np.savez(buf, method=np.asarray(self.name), Q=self.Q, N=self.N, unvisited=np.asarray(self.unvisited),
                  battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
-                 meta=np.asarray(json.dumps(self.meta)))
+                 meta=np.asarray(json.dumps(self.meta)), variant=np.asarray(self.variant))
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
@@ -304,13 +347,12 @@ class QTablePlanner(Planner):
                 raise ValueError("the Q-table holds non-finite values")
             if z["battery"].shape != (5,) or (z["N"] < 0).any():
                 raise ValueError("battery must have 5 entries and visit counts must be >= 0")
-            if "variant" in z and str(z["variant"]) == "slew":
-                from dtlab.algos.slew_qlearning import SlewQTablePlanner
-
-                return SlewQTablePlanner.from_npz(z, name)
+            variant = str(z["variant"]) if "variant" in z else "base"
+            if "base" not in variants.get(variant).lineage():
+                raise ValueError(f"this model plays the {variant!r} variant (a table of another state)")
             Q, N, unv, bat, meta = z["Q"], z["N"], str(z["unvisited"]), z["battery"], json.loads(str(z["meta"]))
             battery = Battery(*(int(x) for x in bat))
-            return cls(Q, N, battery, unv, name, meta)
+            return cls(Q, N, battery, unv, name, meta, variant)
         except FileProblem:
             raise
         except Exception as exc:  # noqa: BLE001 - any unreadable file gets one clear line
@@ -352,17 +394,18 @@ class _QBase(Learner):
         self.p = dict(params)
         self.ctx = ctx
         self.battery = ctx.battery
-        self.days = [day_input(d, ctx.battery, i) for i, d in enumerate(ctx.train_days)]
+        self.days = [day_input(d, ctx.battery, i, variant=ctx.variant) for i, d in enumerate(ctx.train_days)]
         if not self.days:
             raise ValueError(f"{self.name}: no training days")
         self.harmonic = self.p["step_size"] == "1/n"
-        self.Q = np.zeros((self.battery.n_soc * N_BITS, 2))
+        self.n_ctx = self.days[0].timeline().n_context
+        self.Q = np.zeros((self.battery.n_soc * self.n_ctx * N_BITS, 2))
         self.N = np.zeros(self.Q.shape, dtype=np.int64)
         self.pos = 0  # batches consumed
 
     def planner(self) -> QTablePlanner:
         return QTablePlanner(self.Q, self.N, self.battery, self.p["unvisited"], self.name,
-                             meta={k: v for k, v in self.p.items()})
+                             meta={k: v for k, v in self.p.items()}, variant=self.ctx.variant.variant)
 
     def state_dict(self) -> dict:
         return {"Q": self.Q.copy(), "N": self.N.copy(), "pos": self.pos, "params": dict(self.p)}
@@ -376,14 +419,16 @@ class _QBase(Learner):
         pl = self.planner()
         out = {"visited_states": int(pl.visited.sum()), "states": int(pl.visited.size)}
         if self.ctx.val_days:
-            cov = [pl.coverage(day_input(d, self.battery, i).tables) for i, d in enumerate(self.ctx.val_days)]
+            cov = [pl.coverage(day_input(d, self.battery, i, variant=self.ctx.variant))
+                   for i, d in enumerate(self.ctx.val_days)]
             out["val_steps_unseen_pattern"] = float(np.mean([c["steps_unseen_pattern"] for c in cov]))
             out["val_grid_unvisited_share"] = float(np.mean([c["grid_unvisited_share"] for c in cov]))
         return out
 
     def _day_arrays(self, d: int):
-        tb = self.days[d].tables
-        return tb.qbits(), np.ascontiguousarray(tb.best_class["disk"]), np.asarray(tb.rewards, dtype=np.int64), tb.T
+        """``(day tuple, class rewards, T)`` of training day ``d`` (the kernels' arguments)."""
+        di = self.days[d]
+        return day_arrays(di), np.asarray(di.tables.rewards, dtype=np.int64), di.T
 
 
 class SweepQLearner(_QBase):
@@ -427,12 +472,11 @@ class SweepQLearner(_QBase):
                 yield {"unit": k, "candidate": c, "sweep": 0, "day": j, "reset": True}
 
     def _sweep(self, d: int) -> tuple[int, float]:
-        qbits, cls, rewards, T = self._day_arrays(d)
+        day, rewards, T = self._day_arrays(d)
         if self.p["first_n"] is not None:
             T = min(T, self.p["first_n"])
-        b = self.battery
-        return sweep_day(self.Q, self.N, qbits, cls, rewards, T, b.capacity, b.sample_cost, b.recharge, b.min_soc,
-                         self.alpha, self.p["gamma"], self.harmonic)
+        return sweep_day(self.Q, self.N, day, rewards, T, self.battery.rule, self.n_ctx, self.alpha, self.p["gamma"],
+                         self.harmonic)
 
     def update(self, batch) -> dict:
         t0 = time.perf_counter()
@@ -453,7 +497,8 @@ class SweepQLearner(_QBase):
 
     def planner(self) -> QTablePlanner:
         meta = {**self.p, "alpha": self.alpha, "pos": self.pos}
-        return QTablePlanner(self.Q, self.N, self.battery, self.p["unvisited"], self.name, meta=meta)
+        return QTablePlanner(self.Q, self.N, self.battery, self.p["unvisited"], self.name, meta=meta,
+                             variant=self.ctx.variant.variant)
 
     def state_dict(self) -> dict:
         return {**super().state_dict(), "alpha": self.alpha}
@@ -466,12 +511,9 @@ class SweepQLearner(_QBase):
         return int(batch.get("frames", 0))
 
 
-@register_learner("qlearning", params=SWEEP_PARAMS, seeded=lambda p: p["day_order"] == "shuffled")
+@register_learner("qlearning", params=SWEEP_PARAMS, seeded=lambda p: p["day_order"] == "shuffled", cost=2,
+                  display="Q-Learning (sweep)")
 def _make_sweep(params: dict, ctx: TrainContext) -> Learner:
-    if ctx.variant is not None:  # the slew variant: the state gains the pointing cell
-        from dtlab.algos.slew_qlearning import SlewSweepQLearner
-
-        return SlewSweepQLearner(params, ctx)
     return SweepQLearner(params, ctx)
 
 
@@ -511,13 +553,12 @@ class EGreedyQLearner(_QBase):
     def update(self, batch) -> dict:
         t0 = time.perf_counter()
         d = batch["day"]
-        qbits, cls, rewards, T = self._day_arrays(d)
+        day, rewards, T = self._day_arrays(d)
         rng = np.random.default_rng([self.ctx.seed, batch["unit"], 11])
         u1, u2 = rng.random(T), rng.random(T)
         b = self.battery
-        total, td = egreedy_episode(self.Q, self.N, qbits, cls, rewards, T, b.start_soc, b.capacity, b.sample_cost,
-                                    b.recharge, b.min_soc, self.p["alpha"], self.p["gamma"], self.harmonic,
-                                    self.p["epsilon"], u1, u2)
+        total, td = egreedy_episode(self.Q, self.N, day, rewards, T, b.start_soc, b.rule, self.n_ctx,
+                                    (self.p["alpha"], self.p["gamma"], self.harmonic, self.p["epsilon"]), (u1, u2))
         batch["frames"] = int(T)
         self.pos = batch["unit"] + 1
         return {"day": d, "episode": batch["episode"], "episode_reward": total, "mean_abs_td": td,
@@ -584,7 +625,7 @@ class EnvEGreedyQLearner(_QBase):
             self.ctx.scenario or "cloud", batch_size=self.B, device="cpu", mode="train", days=[d.tables for d in self.days],
             horizon=p["horizon"], start_soc="random" if p["start_soc"] == "random" else None,
             observations=("qstate", "action_mask"), battery=self.battery,
-            seed=int(self.ctx.seed) * 1_000_003 + self.pos, check_actions=False,
+            seed=int(self.ctx.seed) * 1_000_003 + self.pos, check_actions=False, variant=self.ctx.variant,
         )
         remaining = (self.total_batches - self.pos) * self.frames_per_batch
         if remaining <= 0:
@@ -648,10 +689,8 @@ class EnvEGreedyQLearner(_QBase):
             self.collector = None
 
 
-@register_learner("qlearning_egreedy", params=EGREEDY_PARAMS)
+@register_learner("qlearning_egreedy", params=EGREEDY_PARAMS, cost=3, display="Q-Learning (ε-greedy, Alg. 2)")
 def _make_egreedy(params: dict, ctx: TrainContext) -> Learner:
-    if ctx.variant is not None:
-        raise ValueError("qlearning_egreedy plays the base problem only; use qlearning (the backward sweep) in the slew variant")
     if params["driver"] == "env":
         try:
             import dtlab.envs.targeting_env  # noqa: F401  (the batched torchrl env)

@@ -1,86 +1,206 @@
-"""The one registry of methods: names -> planners (``dtlab solve``) and names -> learners (``dtlab train``).
+"""The one registry of methods: names -> traits, planners, learners and model loaders, per variant.
 
-* Parameter-free methods (``dp`` and the five heuristics) are built from their config, in the
-  base or the slew variant.
-* Learned methods register a *loader* (:func:`register_learned`: model file -> planner) and a
-  *learner factory* (:func:`register_learner`: params + context -> :class:`~dtlab.algos.base.Learner`).
-* ``dp`` and the heuristics also go through the trainer as :class:`StaticLearner`.
+A :class:`Method` holds what the rest of dtlab needs to know of a method (its traits: kind,
+whether its training depends on the seed, whether it is multi-agent, its rough cost, its display
+name) and its implementations, each registered for a variant by the module that writes it:
+
+* ``register_builtin(name, variant)``: a parameter-free planner (the DP oracle, the heuristics);
+* ``register_learner(name, variant, params=...)``: a learner factory (params + context -> :class:`~dtlab.algos.base.Learner`);
+* ``register_learned(name, variant)``: a model-file loader (path -> :class:`~dtlab.algos.base.Planner`).
+
+Lookups go through a variant's *lineage* (the variant, then those it extends,
+:meth:`dtlab.envs.variants.Variant.lineage`), so a method written for ``base`` over timelines plays
+every variant that extends it; a variant may also *lift* a method of another variant
+(:meth:`dtlab.algos.variants.Problem.lift`: the constellation flies a single-satellite planner on
+every satellite). Where the maths really differs by variant, the method registers its own
+implementation for that variant (``qlearning`` for ``slew``). Nothing here asks which variant
+it is: a method plays a variant iff an implementation is found for it.
 """
 
 from __future__ import annotations
 
 import importlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 from dtlab.algos.base import Learner, Planner, TrainContext, variant_name
 from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
 from dtlab.algos.schema import ConfigError, Field, check_section
+from dtlab.envs import variants
 from dtlab.envs.files import atomic_write_text
 
-#: loaders of learned planners: name -> f(model_path) -> Planner
-LEARNED: dict[str, Callable[[Path], Planner]] = {}
-
-#: short names that stand for whichever variant the model file holds (``--method dqn --model F``)
-ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
-
-#: modules that register learned methods (imported lazily: they import torch)
-_LEARNED_MODULES = ("dtlab.algos.qlearning", "dtlab.algos.bc", "dtlab.algos.bc_image", "dtlab.algos.dqn", "dtlab.algos.ppo", "dtlab.algos.mappo", "dtlab.algos.mpc")
+KINDS = ("oracle", "heuristic", "learned")
 
 
 @dataclass
-class _Factory:
-    fn: Callable[[dict, TrainContext], Learner]
-    params: dict[str, Field] | None
+class Method:
+    """A method and its implementations per variant (module docstring).
+
+    Attributes:
+        name: ``--method`` name.
+        kind: ``oracle`` | ``heuristic`` | ``learned``.
+        display: name in reports (default: the name).
+        seeded: whether the seed changes what the learner trains (``False`` for a deterministic
+            learner such as the Q-learning sweep over days in their given order), or a function of
+            the validated params saying so; ``dtlab reproduce --seeds N`` trains an unseeded learner once.
+        multi_agent: a joint policy over a formation (trained in a multi-agent world).
+        cost: rough relative training cost (the runner starts the slowest first).
+        curves: its trainer records learning curves worth a plot (collector-driven learners).
+        params: schema of the config's ``params:`` section (``None``: the factory validates).
+    """
+
+    name: str
+    kind: str = "learned"
+    display: str = ""
     seeded: bool | Callable[[dict], bool] = True
+    multi_agent: bool = False
+    cost: int = 1
+    curves: bool = False
+    params: dict[str, Field] | None = None
+    builders: dict = field(default_factory=dict)
+    learners: dict = field(default_factory=dict)
+    loaders: dict = field(default_factory=dict)
+
+    @property
+    def learned(self) -> bool:
+        return self.kind == "learned"
+
+    def uses_seed(self, config: dict | None) -> bool:
+        """Whether training with method config ``config`` depends on the seed."""
+        if not self.learned:
+            return False
+        if callable(self.seeded):
+            p = (config or {}).get("params")
+            return bool(self.seeded(check_section(p, self.params, f"{self.name}.params") if self.params is not None
+                                    else dict(p or {})))
+        return bool(self.seeded)
+
+    def variants(self) -> list[str]:
+        """The variants it plays (directly, through a variant it extends, or lifted)."""
+        kind = "learner" if self.learned else "builder"
+        return [v for v in variants.names() if _find(self, self.learners if self.learned else self.builders, v, kind) is not None]
 
 
-#: learner factories: method name -> factory
-LEARNERS: dict[str, _Factory] = {}
+#: every method by name
+METHODS: dict[str, Method] = {}
+
+#: short names that stand for whichever method the model file holds (``--method dqn --model F``)
+ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "ppo": ("ppo_features", "ppo_image")}
+
+#: modules that register learned methods (imported lazily: they import torch)
+_LEARNED_MODULES = ("dtlab.algos.qlearning", "dtlab.algos.bc", "dtlab.algos.bc_image", "dtlab.algos.dqn",
+                    "dtlab.algos.ppo", "dtlab.algos.mpc", "dtlab.algos.variants.constellation.mappo")
 
 
-def register_learned(name: str):
-    """Decorator: register ``f(path) -> Planner`` as the loader of learned method ``name``."""
+def register_method(name: str, kind: str = "learned", **traits) -> Method:
+    """Create (or update the traits of) the :class:`Method` called ``name``."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown method kind {kind!r}")
+    m = METHODS.get(name)
+    if m is None:
+        m = METHODS[name] = Method(name, kind)
+    m.kind = kind
+    for k, v in traits.items():
+        if not hasattr(m, k):
+            raise TypeError(f"unknown method trait {k!r}")
+        setattr(m, k, v)
+    return m
+
+
+def register_builtin(name: str, variant: str = "base", kind: str = "heuristic", **traits):
+    """Decorator: ``f(rules, options) -> Planner`` builds the parameter-free method ``name`` in ``variant``."""
 
     def deco(fn):
-        LEARNED[name] = fn
+        register_method(name, kind, **traits).builders[variant] = fn
         return fn
 
     return deco
 
 
-def register_learner(name: str, params: dict[str, Field] | None = None, seeded: bool | Callable[[dict], bool] = True):
-    """Decorator: register ``f(params, ctx) -> Learner`` as the learner of method ``name``.
+_UNSET = object()
+ANY = "*"
+"""The variant of an implementation written over what a world offers (its observations), not
+over one variant: it plays every single-satellite variant whose worlds offer its ``needs``."""
 
-    ``params`` is the schema of the config's ``params:`` section; when given, the trainer validates
-    and fills it before calling ``f``. When ``None``, ``f`` receives the raw dict and must validate.
-    ``seeded``: whether the seed changes what the learner trains (``False`` for a deterministic
-    learner such as the Q-learning sweep over days in their given order), or a function of the
-    validated params saying so; ``dtlab reproduce --seeds N`` trains an unseeded learner once.
+
+def _put(table: dict, variant: str, fn, needs: tuple[str, ...]) -> None:
+    table[variant] = (tuple(needs), fn) if variant == ANY else fn
+
+
+def register_learner(name: str, params: dict[str, Field] | None = None, seeded=_UNSET, variant: str = "base",
+                     needs: tuple[str, ...] = (), **traits):
+    """Decorator: register ``f(params, ctx) -> Learner`` as the learner of method ``name`` in ``variant``
+    (:data:`ANY` with ``needs``: in every single-satellite variant whose worlds produce those observations).
+
+    ``params`` is the schema of the config's ``params:`` section (one per method, shared by its
+    variants); when given, the trainer validates and fills it before calling ``f``. When ``None``,
+    ``f`` receives the raw dict and must validate. Traits (``seeded`` ...) given here set the
+    method's (:class:`Method`); the first registration of a method sets them, later ones for other
+    variants usually give none.
     """
 
     def deco(fn):
-        LEARNERS[name] = _Factory(fn, params, seeded)
+        if seeded is not _UNSET:
+            traits["seeded"] = seeded
+        m = register_method(name, "learned", **traits)
+        if params is not None or m.params is None:
+            m.params = params if params is not None else m.params
+        _put(m.learners, variant, fn, needs)
         return fn
 
     return deco
 
 
-def learner_uses_seed(name: str, config: dict | None) -> bool:
-    """Whether training ``name`` with method config ``config`` depends on the seed (see :func:`register_learner`)."""
-    _import_learned()
-    f = LEARNERS[name]
-    if callable(f.seeded):
-        params = (config or {}).get("params")
-        return bool(f.seeded(check_section(params, f.params, f"{name}.params") if f.params is not None else dict(params or {})))
-    return bool(f.seeded)
+def register_learned(name: str, variant: str = "base", needs: tuple[str, ...] = ()):
+    """Decorator: register ``f(path) -> Planner`` as the model loader of method ``name`` in ``variant``
+    (:data:`ANY`: as :func:`register_learner`)."""
+
+    def deco(fn):
+        _put(register_method(name, METHODS[name].kind if name in METHODS else "learned").loaders, variant, fn, needs)
+        return fn
+
+    return deco
 
 
-def _import_learned() -> None:
+def _import_all() -> None:
+    from dtlab.algos.variants import import_all
+
     for mod in _LEARNED_MODULES:
         importlib.import_module(mod)
+    import_all()
+
+
+def _find(method: Method, table: dict, options, kind: str = "learner"):
+    """The implementation of ``method`` in ``table`` for a variant (options or name): its own, the
+    nearest variant's it extends, or one its problem lifts from another variant; else ``None``."""
+    from dtlab.algos.variants import problem_of
+
+    v = variants.of(options) if not isinstance(options, str) else variants.get(options)
+    for name in v.lineage():
+        if name in table:
+            return table[name]
+    if ANY in table:
+        needs, fn = table[ANY]
+        if not v.multi_agent and set(needs) <= set(v.observations):
+            return fn
+    return problem_of(v).lift(method, kind)
+
+
+def get_method(name: str) -> Method:
+    """The :class:`Method` called ``name`` (``ValueError`` naming the known ones)."""
+    _import_all()
+    base = name[: -len("_tuned")] if name.endswith("_tuned") else name
+    if base not in METHODS:
+        raise ValueError(f"unknown method {name!r}; expected one of {method_names()}")
+    return METHODS[base]
+
+
+def _refuse(method: Method, options) -> ValueError:
+    plays = method.variants()
+    return ValueError(f"method {method.name!r} does not play the {variant_name(options)} variant (it plays "
+                      f"{', '.join(plays) if plays else 'none'})")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -88,76 +208,53 @@ def _import_learned() -> None:
 # ----------------------------------------------------------------------------------------------
 def method_names() -> list[str]:
     """All method names the CLI accepts."""
-    _import_learned()
-    return ["dp", *HEURISTIC_NAMES, *COORDINATED, *LEARNED,
-            *(a for a, c in ALIASES.items() if all(m in LEARNED for m in c))]
-
-
-#: coordinated heuristics of the constellation variant (they skip what another satellite took)
-COORDINATED = tuple(f"{n}_coord" for n in HEURISTIC_NAMES if n != "random")
+    _import_all()
+    return [*METHODS, *(a for a, c in ALIASES.items() if all(m in METHODS for m in c))]
 
 
 def builtin_planner(name: str, variant=None, rules: dict[str, HeuristicRule] | None = None) -> Planner:
-    """``dp`` or a heuristic in the base problem (``variant=None``), the slew or the constellation variant."""
-    v = variant_name(variant)
-    if v == "constellation":
-        from dtlab.algos.constellation import CoordinatedHeuristicPlanner, IndependentPlanner, SequentialDPPlanner
-        from dtlab.algos.planners import HeuristicPlanner
-
-        rules = rules or default_rules()
-        if name == "dp":
-            return SequentialDPPlanner()
-        if name in COORDINATED:
-            return CoordinatedHeuristicPlanner(rules[name.removesuffix("_coord")], name)
-        if name in HEURISTIC_NAMES:
-            return IndependentPlanner(HeuristicPlanner(rules[name]), name)
+    """``dp`` or a heuristic (``greedy_radar``, ``greedy_radar_coord`` ...) in ``variant``, with ``rules``."""
+    _import_all()
+    m = METHODS.get(name)
+    if m is None or m.learned:
         raise ValueError(f"unknown built-in method {name!r}")
-    if name in COORDINATED:
-        raise ValueError(f"method {name!r} belongs to the constellation variant (--variant constellation)")
-    if name == "dp":
-        if v == "slew":
-            from dtlab.algos.planners import SlewDPPlanner
-
-            return SlewDPPlanner()
-        from dtlab.algos.planners import DPPlanner
-
-        return DPPlanner()
-    if name in HEURISTIC_NAMES:
-        rules = rules or default_rules()
-        if v == "slew":
-            from dtlab.algos.slew_heuristics import SlewHeuristicPlanner
-
-            return SlewHeuristicPlanner(rules[name])
-        from dtlab.algos.planners import HeuristicPlanner
-
-        return HeuristicPlanner(rules[name])
-    raise ValueError(f"unknown built-in method {name!r}")
+    opts = variants.coerce(variant)
+    fn = _find(m, m.builders, opts, "builder")
+    if fn is None:
+        raise _refuse(m, opts)
+    return fn(rules or default_rules(), opts)
 
 
 def get_planner(name: str, model: str | Path | None = None, rules: dict[str, HeuristicRule] | None = None,
                 variant=None) -> Planner:
-    """The planner called ``name``; learned methods need ``model`` (a saved model file).
-
-    In the constellation variant a single-satellite model (trained in the base problem) is flown
-    by every satellite on its own track (:class:`dtlab.algos.constellation.IndependentPlanner`).
-    """
-    if name == "dp" or name in HEURISTIC_NAMES or name in COORDINATED:
-        return builtin_planner(name, variant, rules)
-    _import_learned()
-    if name in ALIASES and all(m in LEARNED for m in ALIASES[name]):
+    """The planner called ``name`` in ``variant``; learned methods need ``model`` (a saved model file)."""
+    _import_all()
+    opts = variants.coerce(variant)
+    if name in METHODS and not METHODS[name].learned:
+        return builtin_planner(name, opts, rules)
+    if name in ALIASES and all(m in METHODS for m in ALIASES[name]):
         path = _model_path(name, model)
         for cand in ALIASES[name]:
             try:
-                return _checked(LEARNED[cand](path), variant, path)
+                return _load(METHODS[cand], path, opts)
             except ValueError as exc:
                 if "variant" in str(exc):
                     raise
                 continue
         raise ValueError(f"{path} is not a model of any of {list(ALIASES[name])}")
-    if name in LEARNED:
-        path = _model_path(name, model)
-        return _checked(LEARNED[name](path), variant, path)
+    if name in METHODS:
+        return _load(METHODS[name], _model_path(name, model), opts)
     raise ValueError(f"unknown method {name!r}; expected one of {method_names()}")
+
+
+def _load(m: Method, path: Path, opts) -> Planner:
+    fn = _find(m, m.loaders, opts, "loader")
+    if fn is None:
+        raise _refuse(m, opts)
+    planner = fn(path)
+    if planner.variant != opts.variant:
+        raise ValueError(f"{path}: this model plays the {planner.variant!r} variant, not {opts.variant!r}")
+    return planner
 
 
 def _model_path(name: str, model) -> Path:
@@ -169,38 +266,41 @@ def _model_path(name: str, model) -> Path:
     return path
 
 
-def _checked(planner: Planner, variant, path: Path) -> Planner:
-    if variant_name(variant) == "constellation" and planner.variant == "base":
-        from dtlab.algos.constellation import IndependentPlanner
-
-        return IndependentPlanner(planner)
-    if planner.variant != variant_name(variant):
-        raise ValueError(f"{path}: this model plays the {planner.variant!r} variant, not {variant_name(variant)!r}")
-    return planner
-
-
 # ----------------------------------------------------------------------------------------------
 # learners
 # ----------------------------------------------------------------------------------------------
 def learner_names() -> list[str]:
     """Every method the trainer can train (learned methods, and ``dp`` / heuristics as static)."""
-    _import_learned()
-    return sorted(LEARNERS)
+    _import_all()
+    return sorted(METHODS)
 
 
 def learner_params(name: str) -> dict[str, Field] | None:
     """The params schema of method ``name``."""
-    _import_learned()
-    if name not in LEARNERS:
-        raise ConfigError(f"unknown method {name!r}; trainable methods: {sorted(LEARNERS)}")
-    return LEARNERS[name].params
+    _import_all()
+    if name not in METHODS:
+        raise ConfigError(f"unknown method {name!r}; trainable methods: {sorted(METHODS)}")
+    m = METHODS[name]
+    return m.params if m.learned else {}
+
+
+def learner_uses_seed(name: str, config: dict | None) -> bool:
+    """Whether training ``name`` with method config ``config`` depends on the seed."""
+    return get_method(name).uses_seed(config)
 
 
 def make_learner(name: str, params: dict | None, ctx: TrainContext) -> Learner:
-    """Build the learner of method ``name`` from (unvalidated) ``params``."""
+    """Build the learner of method ``name`` in ``ctx.variant`` from (unvalidated) ``params``."""
     schema = learner_params(name)
+    m = METHODS[name]
     p = check_section(params, schema, f"{name}.params") if schema is not None else dict(params or {})
-    return LEARNERS[name].fn(p, ctx)
+    if not m.learned:
+        builtin_planner(name, ctx.variant)  # refuses a variant the method does not play
+        return StaticLearner(name, ctx.variant)
+    fn = _find(m, m.learners, ctx.variant, "learner")
+    if fn is None:
+        raise _refuse(m, ctx.variant)
+    return fn(p, ctx)
 
 
 class StaticLearner(Learner):
@@ -243,9 +343,24 @@ class StaticLearner(Learner):
         return self.planner()
 
 
-def _register_static() -> None:
-    for m in ("dp", *HEURISTIC_NAMES, *COORDINATED):
-        LEARNERS.setdefault(m, _Factory(lambda params, ctx, _m=m: StaticLearner(_m, ctx.variant), {}))
+# ----------------------------------------------------------------------------------------------
+# the base problem's built-in methods (they play every variant that extends it)
+# ----------------------------------------------------------------------------------------------
+@register_builtin("dp", "base", kind="oracle", display="Oracle (DP)")
+def _dp(rules, options) -> Planner:
+    from dtlab.algos.planners import DPPlanner
+
+    return DPPlanner(options.variant)
 
 
-_register_static()
+def _heuristic_builder(n: str):
+    def build(rules, options) -> Planner:
+        from dtlab.algos.planners import HeuristicPlanner
+
+        return HeuristicPlanner(rules[n], options.variant)
+
+    return build
+
+
+for _n in HEURISTIC_NAMES:
+    register_builtin(_n, "base", display=_n.replace("_", " ").title())(_heuristic_builder(_n))

@@ -23,12 +23,6 @@ def _seed_numba(seed: int) -> None:  # numba keeps its own generator state, sepa
     np.random.seed(seed)
 
 
-def derive_seed(seed: int, *salt: int) -> int:
-    """A 32-bit seed from ``seed`` and ``salt`` integers (``numpy.random.SeedSequence``): the seed of
-    the ``k``-th of several runs, the seed of a sweep cell ... without overlapping streams."""
-    return int(np.random.SeedSequence([int(seed), *map(int, salt)]).generate_state(1)[0])
-
-
 @contextlib.contextmanager
 def deterministic_run(seed: int, threads: int | None = 1, numba_threads: int | None = None):
     """Run the block with every global random source seeded from ``seed`` and threads pinned.

@@ -78,7 +78,7 @@ import numpy as np
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, variant_name
 from dtlab.algos.evaluate import day_input, evaluate_days, mean_percent
 from dtlab.algos.metrics import MetricsLog
-from dtlab.algos.registry import LEARNERS, get_planner, learner_params
+from dtlab.algos.registry import get_planner, learner_params, make_learner
 from dtlab.algos.seeding import deterministic_run
 from dtlab.algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, check_resume, check_section
 from dtlab.envs.battery import Battery
@@ -422,7 +422,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         scenario: ``cloud`` | ``storm`` (default: inferred from the days' names or scenes).
         on_eval: called as ``on_eval(trainer, planner, val_score)`` after every validation
             evaluation (ablations record each candidate model; it must not influence selection).
-        variant: ``None`` (the base problem) or the variant's options (:class:`dtlab.envs.slew.Slew`).
+        variant: the variant's options (:mod:`dtlab.envs.variants`; ``None``: the base problem).
 
     Returns:
         ``(planner, model_path)``: the selected planner (best on validation, read back from the
@@ -434,9 +434,9 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     run_dir.mkdir(parents=True, exist_ok=True)
     scenario = scenario or infer_scenario(list(train_days) + list(val_days))
     ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress, scenario, variant)
+    variant = ctx.variant
     resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
-                "scenario": scenario, "variant": variant_name(variant),
-                "variant_options": dict(variant.__dict__) if variant is not None else {},
+                "scenario": scenario, "variant": variant_name(variant), "variant_options": variant.as_dict(),
                 "battery": battery.__dict__, "train_days": _day_records(train_days, battery),
                 "val_days": _day_records(val_days, battery)}
     cfg_path = run_dir / "config.json"
@@ -454,7 +454,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     else:
         atomic_write_text(cfg_path, json.dumps(resolved, indent=2, default=_jsonable) + "\n")
     with deterministic_run(int(seed), threads=1):  # every global RNG seeded, torch on one thread (dtlab.algos.seeding)
-        learner = LEARNERS[method_name].fn(params, ctx)
+        learner = make_learner(method_name, params, ctx)
         trainer = Trainer(learner, val_days, battery, run_dir, tcfg, progress, resume, meta={"seed": int(seed)},
                           on_eval=on_eval, variant=variant)
         model_path = trainer.run()

@@ -30,7 +30,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from dtlab.envs.battery import Battery  # noqa: E402
 from dtlab.envs.pool import N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
 from dtlab.envs.rules import base_step  # noqa: E402
-from dtlab.envs.world import BASE_DEFAULT_OBSERVATIONS  # noqa: E402
+from dtlab.envs.variants.base import BASE_DEFAULT_OBSERVATIONS  # noqa: E402
 
 _base_step = base_step.py_func  # the rule itself, run by the Python interpreter
 
@@ -97,7 +97,7 @@ class SlewLoopEnv(LoopEnv):
     """
 
     def __init__(self, pool: ScenePool, B: int, horizon: int, battery: Battery, seed: int = 0):
-        from dtlab.envs.slew import SlewGeometry, SlewTables
+        from dtlab.envs.variants.slew import SlewGeometry, SlewTables
 
         self.sg = SlewGeometry(geometry=pool.geometry)
         tb = SlewTables.of_pool(pool, self.sg)
@@ -264,11 +264,11 @@ def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, v
     from dtlab.envs.targeting_env import DynamicTargetingEnv
 
     if variant == "slew":
-        from dtlab.envs.slew import SlewWorld
+        from dtlab.envs.variants.slew import SlewWorld
 
         world = SlewWorld(pool, B, horizon=horizon, observations=observations or None, seed=0)
     else:
-        from dtlab.envs.world import BaseWorld
+        from dtlab.envs.variants.base import BaseWorld
 
         world = BaseWorld(pool, B, horizon=horizon, observations=observations, seed=0)
     env = DynamicTargetingEnv(world, seed=0)

@@ -2,7 +2,7 @@
 # agility (slew optimum / base optimum over a grid of slew rates and costs). docs/slew.md.
 # The days, battery, geometry and heuristic thresholds are those of reproduce.yaml.
 extends: reproduce.yaml
-variant: {name: slew, cell: 9, rate: 1, cost: 1}
+variant: {name: slew, cell: 9, rate: 1, slew_cost: 1}
 tuned: true                      # also the *_tuned heuristics: thresholds and slew price fitted on training days
 methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, dqn_features, ppo_features, dp]
 learned:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,20 +23,21 @@ from dtlab.envs.files import atomic_write_text
 def _day_ratios(task):
     """Worker: ``[(rate, cost, slew optimum, base optimum), ...]`` of one day over the grid."""
     (index, name, scene_path, tables_path), battery, slew, rates, costs = task
-    from dtlab.algos.base import DayInput, cached_slew_geometry
+    from dtlab.algos.base import DayInput
     from dtlab.algos.dp import slew_dp_optimum
     from dtlab.algos.evaluate import day_optimum
+    from dtlab.algos.variants.slew.days import cell_rewards, slew_geometry
     from dtlab.envs.scene import load_scene
     from dtlab.envs.tables import SceneTables
 
     tables, scene = SceneTables.load(tables_path), load_scene(scene_path)
     opt = day_optimum(DayInput(tables, battery, index, None, name))
     di = DayInput(tables, battery, index, scene, name, slew)
-    R = di.cell_rewards()
+    R = cell_rewards(di)
     out = []
     for rate in rates:
         for cost in costs:
-            sg = cached_slew_geometry(replace(slew, rate=int(rate), cost=int(cost)))
+            sg = slew_geometry(slew.replace(rate=int(rate), slew_cost=int(cost)))
             out.append((int(rate), int(cost), slew_dp_optimum(R, sg, battery).optimum(), opt))
     return name, out
 

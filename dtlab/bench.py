@@ -81,10 +81,11 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
 
     from dtlab.algos.base import DayInput
     from dtlab.algos.dp import slew_dp_numpy, slew_dp_optimum, solve_slew_dp
-    from dtlab.envs.slew import Slew, SlewGeometry
+    from dtlab.algos.variants.slew.days import cell_rewards
+    from dtlab.envs.variants.slew import SlewGeometry, SlewOptions
 
-    sg = SlewGeometry(Slew(9, 1, 1))
-    R = DayInput(tables, battery, 0, scene, "bench", sg.slew).cell_rewards()
+    sg = SlewGeometry(SlewOptions(9, 1, 1))
+    R = cell_rewards(DayInput(tables, battery, 0, scene, "bench", sg.slew))
     solve_slew_dp(R[:200], sg, battery)
     slew_dp_optimum(R[:200], sg, battery)
     t_sdp = best_of(lambda: solve_slew_dp(R, sg, battery), 1 if not quick else 2)

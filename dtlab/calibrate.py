@@ -14,34 +14,45 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from dtlab.algos.dp import dp_optimum
 from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, run_rule, tune_thresholds
 from dtlab.config import load_yaml
 from dtlab.paper import TABLE3
-from dtlab.envs.battery import Battery
 from dtlab.envs.files import atomic_write_text
-from dtlab.envs.tables import SceneTables
 
 
-def fit_to_paper(rule: HeuristicRule, tables: list[SceneTables], battery: Battery, scenario: str) -> tuple[HeuristicRule, float]:
-    """Thresholds whose mean percent of optimum on ``tables`` is closest to the paper's; returns (rule, pct)."""
-    opt = np.array([dp_optimum(t.best_reward("disk"), battery)[battery.start_soc] for t in tables], dtype=np.float64)
+def _optima_and_recharges(days: list) -> tuple[np.ndarray, list | None]:
+    from dtlab.algos.evaluate import day_optimum
+
+    opt = np.array([day_optimum(d) for d in days], dtype=np.float64)
+    lines = [d.timeline() for d in days]
+    return opt, None if all(tl.uniform for tl in lines) else [tl.recharge for tl in lines]
+
+
+def fit_to_paper(rule: HeuristicRule, days: list, scenario: str) -> tuple[HeuristicRule, float]:
+    """Thresholds whose mean percent of optimum on ``days`` (``DayInput``) is closest to the paper's;
+    returns (rule, pct)."""
+    opt, rch = _optima_and_recharges(days)
+    tables, battery = [d.tables for d in days], days[0].battery
     target = TABLE3[rule.name][scenario]
-    fitted, _ = tune_thresholds(rule, tables, battery, objective=lambda tot: -abs(100 * np.mean(tot / opt) - target))
-    totals, _ = run_rule(fitted, tables, battery)
+    fitted, _ = tune_thresholds(rule, tables, battery, objective=lambda tot: -abs(100 * np.mean(tot / opt) - target),
+                                recharges=rch)
+    totals, _ = run_rule(fitted, tables, battery, recharges=rch)
     return fitted, float(100 * np.mean(totals / opt))
 
 
-def calibrate(rules: dict[str, HeuristicRule], tables: list[SceneTables], battery: Battery, scenario: str, progress: bool = True) -> dict[str, dict]:
-    """Fitted thresholds per heuristic: ``{name: {"paper": [t0, t1, t2], "tuned": [...]}}``."""
+def calibrate(rules: dict[str, HeuristicRule], days: list, scenario: str, progress: bool = True) -> dict[str, dict]:
+    """Fitted thresholds per heuristic on training ``days`` (``DayInput``): ``{name: {"paper":
+    [t0, t1, t2], "tuned": [...]}}``."""
     from tqdm.auto import tqdm
 
     out = {}
-    opt = np.array([dp_optimum(t.best_reward("disk"), battery)[battery.start_soc] for t in tables], dtype=np.float64)
+    opt, rch = _optima_and_recharges(days)
+    tables, battery = [d.tables for d in days], days[0].battery
     names = [n for n in HEURISTIC_NAMES if rules[n].kind != "random"]
     for name in tqdm(names, desc=f"calibrating {scenario}", disable=not progress, leave=False):
-        paper_rule, _ = fit_to_paper(rules[name], tables, battery, scenario)
-        tuned_rule, _ = tune_thresholds(rules[name], tables, battery, objective=lambda tot: float(np.mean(tot / opt)))
+        paper_rule, _ = fit_to_paper(rules[name], days, scenario)
+        tuned_rule, _ = tune_thresholds(rules[name], tables, battery, objective=lambda tot: float(np.mean(tot / opt)),
+                                        recharges=rch)
         out[name] = {"paper": list(paper_rule.thresholds), "tuned": list(tuned_rule.thresholds)}
     return out
 
@@ -53,7 +64,7 @@ def calibrate_slew(rules: dict[str, HeuristicRule], days: list, scenario: str, p
     from tqdm.auto import tqdm
 
     from dtlab.algos.evaluate import day_optimum
-    from dtlab.algos.slew_heuristics import tune_slew_rule
+    from dtlab.algos.variants.slew.heuristics import tune_slew_rule
 
     opt = np.array([day_optimum(d) for d in days], dtype=np.float64)
     out = {}
@@ -74,7 +85,7 @@ HEADER = (
 )
 
 
-def write_slew_tuned(result: dict[str, dict[str, dict]], path: str | Path) -> Path:
+def write_slew_tuned(result: dict[str, dict[str, dict]], path: str | Path, p_random: float = 0.2) -> Path:
     """Add (or replace) the ``slew_tuned`` block of a heuristics file, keeping every other key."""
     path = Path(path)
     doc = (load_yaml(path) if path.exists() else {}) or {}
@@ -96,3 +107,8 @@ def write_heuristics_yaml(result: dict[str, dict[str, dict]], path: str | Path, 
         doc["tuned_thresholds"][scen] = {n: r["tuned"] for n, r in res.items()}
     atomic_write_text(path, HEADER + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     return path
+
+
+#: what ``dtlab calibrate`` fits, by the variant problem's :attr:`~dtlab.algos.variants.Problem.tuning`:
+#: ``(fit(rules, days, scenario) -> result, write(results, path, p_random) -> path)``
+CALIBRATIONS = {"thresholds": (calibrate, write_heuristics_yaml), "slew": (calibrate_slew, write_slew_tuned)}

@@ -71,6 +71,7 @@ def cmd_scenes_info(args) -> int:
 def cmd_solve(args) -> int:
     from dtlab.algos.base import variant_name
     from dtlab.algos.evaluate import evaluate_days
+    from dtlab.algos.variants import problem_of
     from dtlab.config import load_reproduce
     from dtlab.runner import make_planner
     from dtlab.envs.scene import load_scene
@@ -107,23 +108,11 @@ def cmd_solve(args) -> int:
         "samples": int(res.mix[1:].sum()),
         "mix": {"off": float(shares[0]), **{names[k]: float(shares[1 + k]) for k in range(3)}},
     }
-    if variant_name(variant) == "slew":
-        out["slew"] = dict(variant.__dict__)
-        out["cells_moved"] = res.moved
-    if variant_name(variant) == "constellation":
-        out["constellation"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in variant.__dict__.items()}
-        out["agent_steps"] = out.pop("steps")  # summed over satellites; the episode is T + max lag steps
-        out["steps"] = scene.T + max(variant.lags)
-        out["upper_bound"] = res.dp_optimum
-        out["lower_bound"] = res.lower_bound
-        out["percent_of_upper"] = out.pop("percent_of_optimum")
-        out["percent_of_lower"] = round(100.0 * res.total_reward / res.lower_bound, 4) if res.lower_bound else 100.0
-        del out["dp_optimum"]
+    out = problem_of(variant).report(res, variant, out)  # the variant's own keys
     if args.json:
         print(json.dumps(out))
     else:
-        extra = f" x {variant.n_satellites} satellites" if "upper_bound" in out else ""
-        print(f"{args.method} on {args.scene} ({scene.scenario}, {out['steps']} steps{extra}, variant {variant_name(variant)})")
+        print(f"{args.method} on {args.scene} ({scene.scenario}, {out['steps']} steps, variant {variant.describe()})")
         print(f"  total reward      {res.total_reward}")
         if "upper_bound" in out:
             print(f"  upper bound       {out['upper_bound']}  ({out['percent_of_upper']:.2f} %)")
@@ -132,7 +121,7 @@ def cmd_solve(args) -> int:
             print(f"  DP optimum        {res.dp_optimum}")
             print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
         print("  mix               " + ", ".join(f"{k} {100 * v:.2f} %" for k, v in out["mix"].items()))
-        if variant_name(variant) == "slew":
+        if "cells_moved" in out:
             print(f"  cells moved       {res.moved}")
     return 0
 
@@ -229,33 +218,25 @@ def cmd_report(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from dtlab.algos.heuristics import default_rules
-    from dtlab.calibrate import calibrate, write_heuristics_yaml
+    from dtlab.algos.evaluate import day_input
+    from dtlab.algos.variants import problem_of
+    from dtlab.calibrate import CALIBRATIONS
     from dtlab.config import load_reproduce
     from dtlab.envs.benchmark import Benchmark
+    from dtlab.runner import rules_from_config
 
     cfg = load_reproduce(args.config, args.overrides)
     variant = variant_from_args(args, cfg)
-    if variant is not None:
-        from dtlab.algos.evaluate import day_input
-        from dtlab.calibrate import calibrate_slew, write_slew_tuned
-        from dtlab.runner import rules_from_config
-
-        result = {}
-        for scen in cfg.scenarios:
-            bench = Benchmark(cfg.benchmark(scen, args.quick), progress=True)
-            days = [day_input(d, cfg.battery, i, variant=variant) for i, d in enumerate(bench.split("train"))]
-            rules = rules_from_config(cfg.heuristics, scen, variant="slew")
-            result[scen] = calibrate_slew(rules, days, scen)
-        path = write_slew_tuned(result, args.out)
-        print(Path(path).read_text())
-        print(f"wrote {path}")
-        return 0
+    tuning = problem_of(variant).tuning
+    if tuning not in CALIBRATIONS:
+        raise ValueError(f"the {variant.variant} variant has no heuristic thresholds to calibrate")
+    fit, write = CALIBRATIONS[tuning]
     result = {}
     for scen in cfg.scenarios:
         bench = Benchmark(cfg.benchmark(scen, args.quick), progress=True)
-        result[scen] = calibrate(default_rules(), [d.tables for d in bench.split("train")], cfg.battery, scen)
-    path = write_heuristics_yaml(result, args.out, float(cfg.heuristics.get("random_p", 0.2)))
+        days = [day_input(d, cfg.battery, i, variant=variant) for i, d in enumerate(bench.split("train"))]
+        result[scen] = fit(rules_from_config(cfg.heuristics, scen, variant=variant), days, scen)
+    path = write(result, args.out, float(cfg.heuristics.get("random_p", 0.2)))
     print(Path(path).read_text())
     print(f"wrote {path}")
     return 0

@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from dtlab.algos.schema import ConfigError, apply_overrides, parse_override
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 from dtlab.envs.benchmark import BenchmarkSpec
 from dtlab.envs.files import FileProblem, read_text_file
@@ -51,7 +52,7 @@ def resolve_config(arg: str | Path, kind: str = "reproduce", variant: str | None
     if p.exists() or p.suffix in (".yaml", ".yml"):
         return p
     folders = _KIND_FOLDERS[kind]
-    if kind == "method" and variant not in (None, "base"):
+    if kind == "method" and variant:  # a variant's own form of a method first (configs/methods/slew/bc.yaml)
         folders = (f"methods/{variant}", *folders)
     for folder in folders:
         cand = CONFIG_DIR / folder / f"{arg}.yaml"
@@ -125,12 +126,13 @@ class ReproduceConfig:
     methods: list[str]
     learned: dict[str, dict]
     ablations: dict[str, dict] = field(default_factory=dict)
-    variant: Any = None  # None (base) or the variant's options (dtlab.envs.slew.Slew, dtlab.envs.constellation.Constellation)
+    variant: Any = None  # the variant's options (dtlab.envs.variants; the base problem's when the config has none)
     agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
     formations: dict = field(default_factory=dict)  # constellation experiment: name -> Constellation options
     crosslinks: list = field(default_factory=list)  # constellation experiment: crosslink settings to run
     overrides: list = field(default_factory=list)  # the --set KEY=VALUE strings it was loaded with
     seeds: int = 3  # training runs (seeds seed, seed + 1, ...) of every learned method whose training depends on it
+    report: str = "paper"  # the report template: paper (Tables 2 and 3), variant (one variant's table), formations
 
     def benchmark(self, scenario: str, quick: bool) -> BenchmarkSpec:
         """Benchmark spec of ``scenario`` (full or quick)."""
@@ -147,8 +149,7 @@ class ReproduceConfig:
         out["config_file"] = str(self.path)
         out["seeds"] = int(self.seeds)
         if self.formations:
-            out["formations"] = {k: {kk: (list(vv) if isinstance(vv, tuple) else vv) for kk, vv in v.__dict__.items()}
-                                 for k, v in self.formations.items()}
+            out["formations"] = {k: v.as_dict() for k, v in self.formations.items()}
         return out
 
 
@@ -185,38 +186,12 @@ def _thresholds(doc: dict, where: str, scenarios: list[str]) -> dict:
     return doc
 
 
-VARIANT_KEYS = {"base": set(), "slew": {"cell", "rate", "cost"},
-                "constellation": {"n_satellites", "lags", "offsets", "revisit_value", "crosslink"}}
-
-
 def _variant(doc: Any, where: str):
-    """The variant options of a config's ``variant:`` section (``None`` or ``{name: base}``: the base problem)."""
-    if doc is None:
-        return None
-    if not isinstance(doc, dict) or "name" not in doc:
-        raise ConfigError(f"{where}: expected a mapping with 'name' (base | slew | constellation)")
-    name = doc["name"]
-    if name not in VARIANT_KEYS:
-        raise ConfigError(f"{where}: unknown variant {name!r}; expected one of {sorted(VARIANT_KEYS)}")
-    check_keys(doc, {"name"} | VARIANT_KEYS[name], where, {"name"})
-    opts = {k: v for k, v in doc.items() if k != "name"}
-    if name == "base":
-        return None
-    from dtlab.envs.slew import Slew
-
+    """The variant options of a config's ``variant:`` section (``None``: the base problem)."""
     try:
-        return Slew(**opts) if name == "slew" else _constellation(opts)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
-
-
-def _constellation(opts: dict):
-    from dtlab.envs.constellation import Constellation
-
-    opts = dict(opts)
-    if "n_satellites" not in opts and (opts.get("lags") or opts.get("offsets")):
-        opts["n_satellites"] = len(opts.get("lags") or opts.get("offsets"))
-    return Constellation(**opts)
+        return variants.from_section(doc, where)
+    except variants.OptionError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _formations(doc: Any, crosslink: Any, where: str) -> tuple[dict, list]:
@@ -226,11 +201,12 @@ def _formations(doc: Any, crosslink: Any, where: str) -> tuple[dict, list]:
     if not isinstance(doc, dict) or not doc:
         raise ConfigError(f"{where}: formations must be a non-empty mapping of name -> options")
     out = {}
+    cls = variants.get("constellation").Options
     for name, opts in doc.items():
-        check_keys(opts, VARIANT_KEYS["constellation"] - {"crosslink"}, f"{where}.{name}")
+        check_keys(opts, set(cls.option_names()) - {"crosslink"}, f"{where}.{name}")
         try:
-            out[name] = _constellation(opts)
-        except (TypeError, ValueError) as exc:
+            out[name] = cls.from_mapping(opts)
+        except variants.OptionError as exc:
             raise ConfigError(f"{where}.{name}: {exc}") from None
     cl = [True] if crosslink is None else crosslink
     if not (isinstance(cl, list) and cl and all(isinstance(x, bool) for x in cl)):
@@ -276,7 +252,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
     late = [o for o in overrides if parse_override(o)[0][0] in sub and len(parse_override(o)[0]) > 2]
     doc = apply_overrides(doc, [o for o in overrides if o not in late], str(path))
     top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned",
-           "ablations", "variant", "agility", "formations", "crosslink", "seeds"}
+           "ablations", "variant", "agility", "formations", "crosslink", "seeds", "report"}
     check_keys(doc, top, str(path), {"scenarios", "benchmark", "heuristics", "methods"})
     seed = _typed(doc.get("seed", 0), int, f"{path}: seed")
     if seed < 0:
@@ -340,5 +316,20 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
     variant = _variant(doc.get("variant"), f"{path}: variant")
     agility = _agility(doc.get("agility"), f"{path}: agility")
     formations, crosslinks = _formations(doc.get("formations"), doc.get("crosslink"), f"{path}: formations")
+    report = doc.get("report", "formations" if formations else "variant" if doc.get("variant") is not None else "paper")
+    if report not in REPORTS:
+        raise ConfigError(f"{path}: report must be one of {list(REPORTS)}, got {report!r}")
+    if report == "formations" and not formations:
+        raise ConfigError(f"{path}: report 'formations' needs a formations section")
+    try:
+        variant.check_battery(battery)
+        for f in formations.values():
+            f.check_battery(battery)
+    except variants.OptionError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
     return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods,
-                           learned, ablations, variant, agility, formations, crosslinks, list(overrides), n_seeds)
+                           learned, ablations, variant, agility, formations, crosslinks, list(overrides), n_seeds, report)
+
+
+#: the report templates of a reproduction (``report:`` in its config)
+REPORTS = ("paper", "variant", "formations")

@@ -21,14 +21,12 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from dtlab.algos.evaluate import evaluate_days
-from dtlab.algos.registry import COORDINATED, builtin_planner
+from dtlab.algos.registry import builtin_planner, get_method
+from dtlab.algos.variants.constellation import COORDINATED
 from dtlab.report import display, save_figure, write_csv
 from dtlab.runs import STATUS_LINE, Parts
 from dtlab.envs.benchmark import Benchmark
 from dtlab.envs.files import atomic_write_text
-
-MULTI_AGENT = ("ippo", "mappo")
-
 
 def _needs_crosslink(method: str) -> bool:
     return method in COORDINATED
@@ -60,7 +58,7 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
                     t0 = time.perf_counter()
                     bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
                     train, val, test = bench.split("train"), bench.split("val"), bench.split("test")
-                    if m in MULTI_AGENT:
+                    if get_method(m).multi_agent:
                         mdir = run_dir / "models" / f"{scen}-{f}-{xl}-{m}"
                         planner, _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
                                          progress=False, quick=quick, variant=c, resume=(mdir / "checkpoint.pt").exists())
@@ -69,11 +67,11 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
                             mdir = run_dir / "models" / f"{scen}-{m}"
                             single[m], _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
                                                progress=False, quick=quick, resume=(mdir / "checkpoint.pt").exists())
-                        from dtlab.algos.constellation import IndependentPlanner
+                        from dtlab.algos.variants.constellation.planners import IndependentPlanner
 
                         planner = IndependentPlanner(single[m], m)
                     else:
-                        planner = builtin_planner(m, c, rules_from_config(cfg.heuristics, scen))
+                        planner = builtin_planner(m, c, rules_from_config(cfg.heuristics, scen, variant=c))
                     res = evaluate_days(planner, test, cfg.battery, "test", c)
                     pct = np.array([r.percent_of_optimum for r in res])
                     low = np.array([100.0 * r.lower_bound / r.dp_optimum if r.dp_optimum > 0 else 100.0 for r in res])
@@ -93,7 +91,7 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
     value_md, fig = value_figure(summary, cfg, run_dir / "value.png")
     atomic_write_text(run_dir / "value.md", value_md)
     atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": seconds, "formations": {
-        k: dict(v.__dict__) for k, v in cfg.formations.items()}}, indent=2, default=list))
+        k: v.as_dict() for k, v in cfg.formations.items()}}, indent=2, default=list))
     atomic_write_text(run_dir / "report.md", f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n"
                                              f"{STATUS_LINE}\n\n{table}\n"
                                              f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")

@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def samples_of(action: np.ndarray, tables, battery) -> np.ndarray:
     """Steps at which following ``action[t, soc]`` from the start SOC takes a sample ``(n,) int64``."""
-    from dtlab.envs.world import play_rewards_trace
+    from dtlab.envs.variants.base import play_rewards_trace
 
     best = tables.best_reward("disk")
     reward = np.where(best > 0, best, -1)

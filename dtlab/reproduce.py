@@ -16,7 +16,7 @@ from pathlib import Path
 from tqdm.auto import tqdm
 
 from dtlab.algos.heuristics import HEURISTIC_NAMES
-from dtlab.algos.registry import COORDINATED, method_names
+from dtlab.algos.registry import get_method, method_names
 from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.report import (
     bar_chart,
@@ -34,15 +34,19 @@ from dtlab.envs.files import atomic_write_text
 
 
 def check_methods(cfg: ReproduceConfig) -> None:
-    """Refuse unknown methods and learned methods without a config, before any work starts."""
+    """Refuse unknown methods, methods that do not play the config's variant and learned methods
+    without a config, before any work starts."""
     known = method_names()
+    where = next(iter(cfg.formations.values())) if cfg.formations else cfg.variant
     for m in cfg.methods:
         base = m[: -len("_tuned")] if m.endswith("_tuned") else m
         if base not in known:
             raise ConfigError(f"{cfg.path}: unknown method {m!r}; known: {known}")
-        if base in COORDINATED and not cfg.formations:
-            raise ConfigError(f"{cfg.path}: method {m!r} belongs to the constellation variant (a config with formations)")
-        if base not in ("dp", *HEURISTIC_NAMES, *COORDINATED) and base not in cfg.learned:
+        info = get_method(base)
+        if where.variant not in info.variants():
+            raise ConfigError(f"{cfg.path}: method {m!r} does not play the {where.variant} variant (it plays "
+                              f"{', '.join(info.variants())})")
+        if info.learned and base not in cfg.learned:
             raise ConfigError(f"{cfg.path}: learned method {m!r} has no entry under 'learned'")
 
 
@@ -65,7 +69,7 @@ def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: P
         variant=cfg.variant,
         resume=(model_dir / "checkpoint.pt").exists(),  # an interrupted reproduction continues its training
     )
-    if name.startswith(("dqn", "ppo")):  # training curves of the collector-driven methods
+    if get_method(name).curves:  # training curves of the collector-driven methods
         from dtlab.plots import plot_curves
 
         plot_curves(model_dir)
@@ -182,8 +186,8 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     tests = None
     extra = {}
     if scenes:
-        if cfg.formations or cfg.variant is not None:
-            raise ConfigError("--scenes runs the base problem's methods (configs/reproduce.yaml)")
+        if cfg.report != "paper":
+            raise ConfigError("--scenes runs the paper's tables (configs/reproduce.yaml)")
         tests = scene_days(scenes, cfg.geometry)
         cfg.scenarios = [s for s in cfg.scenarios if s in tests]
         cfg.ablations = {}
@@ -193,7 +197,7 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
         raise ConfigError("--train-scenes needs --scenes")
     run_dir = open_run(cfg, out, quick, resume, extra)
     with run_status(run_dir, "reproduce", resume=resume):
-        if cfg.formations:  # the constellation experiment
+        if cfg.report == "formations":  # the constellation experiment
             from dtlab.formations import run_formations
 
             return run_formations(cfg, run_dir, quick, progress, echo)
@@ -234,7 +238,7 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     # the training runs (every learned method x scenario x seed), in parallel when cores allow;
     # the slowest first so that the workers finish together
     todo = [(s, m, k) for (s, m, k), key in keys.items() if results[key] is None]
-    todo.sort(key=lambda t: -_COST.get(t[1], 1))
+    todo.sort(key=lambda t: -get_method(t[1]).cost)
     for scen in {s for s, _, _ in todo}:
         Benchmark(cfg.benchmark(scen, quick), progress=progress)  # generate missing days once, before the workers
     jobs = [(cfg, s, m, k, seeded[m], str(run_dir), quick, scenes, train_scenes) for s, m, k in todo]
@@ -265,7 +269,7 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
             if "seconds" in summary[scen][m]["stopped_by"]:
                 echo(f"note: {scen}:{m} stopped on its time cap (trainer.max_seconds), not its budget: "
                      "its numbers depend on the machine's speed")
-    if cfg.variant is not None:
+    if cfg.report == "variant":
         return _variant_report(cfg, run_dir, rows, summary, timings, methods, quick, progress, echo)
     figs = run_ablations(cfg, run_dir, quick, progress, workers)
     write_csv(rows, run_dir / "results.csv")
@@ -301,20 +305,15 @@ class ReproduceError(ValueError):
     """A reproduction that could not finish (one line; the details are in the run folder)."""
 
 
-#: rough relative training cost, to start the slowest runs first
-_COST = {"dqn_image": 9, "ppo_image": 8, "ppo_features": 7, "dqn_features": 7, "bc_image": 6, "mpc": 5, "bc": 4,
-         "qlearning_egreedy": 3, "qlearning": 2}
-
-
 def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],
                     quick: bool, progress: bool, echo) -> Path:
     """Tables and figures of a variant's reproduction (no paper columns: the paper has no variants)."""
-    from dtlab.algos.base import variant_name
     from dtlab.agility import run_agility
+    from dtlab.algos.variants import problem_of
 
-    name = variant_name(cfg.variant)
-    opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.__dict__.items())
-    optimum = f"{name} DP optimum"
+    name = cfg.variant.variant
+    opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.as_dict().items())
+    optimum = problem_of(cfg.variant).optimum_label(cfg.variant)
     figs = Parts(run_dir).run("agility", lambda: [str(f) for f in run_agility(cfg, run_dir, quick, progress)]) \
         if cfg.agility else []
     write_csv(rows, run_dir / "results.csv")
@@ -331,7 +330,7 @@ def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summa
         run_dir / "report.md",
         f"# dtlab reproduce, {name} variant ({opts}){' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n"
         f"## Percent of the {optimum} on test days\n\n{table}\n![percent of optimum](percent_of_optimum.png)\n\n{agility}")
-    atomic_write_text(run_dir / "summary.json", json.dumps({"variant": name, "options": dict(cfg.variant.__dict__),
+    atomic_write_text(run_dir / "summary.json", json.dumps({"variant": name, "options": cfg.variant.as_dict(),
                                                             "summary": summary, "seconds": timings}, indent=2))
     echo(f"\nPercent of the {optimum} on test days ({opts})\n")
     echo(table)

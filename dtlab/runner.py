@@ -6,62 +6,56 @@ resolves a method name into a planner for a scenario and a variant, and summaris
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from dtlab.algos.base import Planner
 from dtlab.algos.evaluate import DayResult, evaluate_days
-from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, default_rules
+from dtlab.algos.heuristics import HeuristicRule
+from dtlab.algos.variants import problem_of
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 
 
-def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False, variant: str = "base") -> dict[str, HeuristicRule]:
-    """Heuristic rules with the thresholds of ``heuristics`` (a validated heuristics.yaml) for ``scenario``.
-
-    In the slew variant the ``slew_tuned`` block (thresholds and price) gives the tuned rules.
-    """
-    rules = default_rules()
-    rules["random"] = HeuristicRule("random", "random", "nadir", p=float(heuristics.get("random_p", 0.2)))
-    if variant == "slew" and tuned:
-        for name, spec in heuristics.get("slew_tuned", {}).get(scenario, {}).items():
-            rules[name] = replace(rules[name].with_thresholds(spec["thresholds"]), price=float(spec["price"]))
-        return rules
-    block = heuristics.get("tuned_thresholds" if tuned else "thresholds", {}).get(scenario, {})
-    for name, thr in block.items():
-        rules[name] = rules[name].with_thresholds(thr)
-    if variant == "slew":
-        price = float(heuristics.get("slew_price", 2.0))
-        rules = {n: replace(r, price=price) for n, r in rules.items()}
-    return rules
+def rules_from_config(heuristics: dict, scenario: str, tuned: bool = False, variant=None) -> dict[str, HeuristicRule]:
+    """Heuristic rules with the thresholds of ``heuristics`` (a validated heuristics.yaml) for
+    ``scenario`` in ``variant`` (its problem's :meth:`~dtlab.algos.variants.Problem.heuristic_rules`)."""
+    return problem_of(variants.coerce(variant)).heuristic_rules(heuristics, scenario, tuned)
 
 
 def is_fixed(method: str) -> bool:
     """Whether ``method`` needs no training (the DP oracle and the heuristics, default or tuned)."""
-    return method == "dp" or method in HEURISTIC_NAMES or method.endswith("_tuned")
+    from dtlab.algos.registry import get_method
+
+    try:
+        return not get_method(method).learned
+    except ValueError:
+        return False
 
 
 def make_planner(method: str, scenario: str, model=None, cfg=None, variant=None) -> Planner:
     """A planner by name with the thresholds of ``cfg`` (default ``configs/reproduce.yaml``) for ``scenario``.
 
     Heuristics (and ``greedy_*_tuned``) take the calibrated thresholds of the scenario; learned
-    methods need ``model`` (a saved model file); ``dp`` needs nothing. ``variant``: ``None``
-    (base) or the variant's options (:class:`dtlab.envs.slew.Slew`).
+    methods need ``model`` (a saved model file); ``dp`` needs nothing. ``variant``: the variant's
+    options (:mod:`dtlab.envs.variants`; ``None``: the base problem).
     """
-    from dtlab.algos.base import variant_name
-    from dtlab.algos.registry import builtin_planner, get_planner, method_names
+    from dtlab.algos.registry import builtin_planner, get_method, get_planner, method_names
 
     if cfg is None:
         from dtlab.config import load_reproduce
 
         cfg = load_reproduce()
+    variant = variants.coerce(variant)
     tuned = method.endswith("_tuned")
     base = method[: -len("_tuned")] if tuned else method
-    if base in HEURISTIC_NAMES and scenario in cfg.scenarios:
-        if tuned and variant is not None and scenario not in cfg.heuristics.get("slew_tuned", {}):
-            raise ValueError(f"no tuned slew thresholds for {scenario!r} in the heuristics config (run `dtlab calibrate --variant slew`)")
-        rules = rules_from_config(cfg.heuristics, scenario, tuned=tuned, variant=variant_name(variant))
-        planner = builtin_planner(base, variant, rules)
+    try:
+        m = get_method(base)
+    except ValueError:
+        m = None
+    if m is not None and not m.learned and scenario in cfg.scenarios:
+        if tuned and m.kind != "heuristic":
+            raise ValueError(f"unknown method {method!r}: only heuristics have tuned thresholds")
+        planner = builtin_planner(base, variant, rules_from_config(cfg.heuristics, scenario, tuned, variant))
         planner.name = method
         return planner
     if tuned:

@@ -245,7 +245,7 @@ def bc_acting(planner, days, battery) -> dict:
     out = {"deterministic": [], "stochastic": [], "selected": "stochastic" if planner.stochastic else "deterministic"}
     for i, d in enumerate(days):
         di = day_input(d, battery, i)
-        z = planner.logits(di.tables, battery.n_soc)
+        z = planner.logits(di, battery.n_soc)
         opt = day_optimum(di)
         for mode in ("deterministic", "stochastic"):
             total, _, _ = play_action_table(planner.table_from_logits(z, di.day_seed, mode == "stochastic"), di)

@@ -2,7 +2,8 @@
 
 ``SOC`` lives in ``{0, ..., capacity}`` and starts at ``start_soc``. A sample is allowed only when
 ``SOC >= min_soc``. Each step ``SOC <- min(capacity, SOC - sample_cost * a + recharge)`` with
-``a in {0, 1}``; with the defaults a sample nets -4 and an idle step +1, so at most about one step
+``a in {0, 1}`` (``recharge`` per step in variants that change the battery profile,
+:mod:`dtlab.envs.timeline`); with the defaults a sample nets -4 and an idle step +1, so at most about one step
 in five can be a sample.
 """
 
@@ -46,15 +47,8 @@ class Battery:
         """Number of SOC levels (``capacity + 1``)."""
         return self.capacity + 1
 
-    def can_sample(self, soc):
-        """Whether a sample is allowed at ``soc`` (scalar or array)."""
-        return soc >= self.min_soc
-
-    def step(self, soc, action):
-        """Next SOC after ``action`` (0 off, 1 sample); works on scalars, numpy arrays and torch tensors."""
-        nxt = soc - self.sample_cost * action + self.recharge
-        if hasattr(nxt, "clamp"):  # torch tensor
-            return nxt.clamp(max=self.capacity)
-        if isinstance(nxt, np.ndarray):
-            return np.minimum(nxt, self.capacity)
-        return min(self.capacity, int(nxt))
+    @property
+    def rule(self) -> tuple[int, int, int]:
+        """``(capacity, sample_cost, min_soc)``: the battery rule as the kernels take it (the
+        recharge is the timeline's, per step: :mod:`dtlab.envs.timeline`)."""
+        return (self.capacity, self.sample_cost, self.min_soc)

@@ -13,7 +13,7 @@
 ``parallel_env(**options)`` is the parallel API, ``env(**options)`` the AEC API (the parallel env
 through PettingZoo's ``parallel_to_aec`` and its order-enforcing wrapper), ``raw_env(**options)``
 the AEC env without that wrapper. A thin adapter over a one-row
-:class:`~dtlab.envs.constellation.ConstellationWorld` (the same world and step rule as the torchrl
+:class:`~dtlab.envs.variants.constellation.ConstellationWorld` (the same world and step rule as the torchrl
 env; numpy only, no torch).
 
 * observation per agent: ``Dict(observation=Box(-1, 1, (16,), float32),
@@ -41,7 +41,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils import conversions, wrappers
 
-from dtlab.envs.constellation import N_OBS
+from dtlab.envs.variants.constellation import N_OBS
 from dtlab.envs.make import make_world
 from dtlab.envs.pool import MODES, check_horizon, check_start_soc, plan_pass
 

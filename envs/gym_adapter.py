@@ -45,7 +45,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dtlab.envs.battery import Battery
-from dtlab.envs.make import make_world
+from dtlab.envs.make import make_world, resolve_variant
 from dtlab.envs.pool import MODES, plan_pass
 
 ENV_ID = "dtlab/DynamicTargeting-v0"  # dtlab.GYM_ID
@@ -68,7 +68,9 @@ class DynamicTargetingGym(gym.Env):
         start_soc: train-mode start SOC (``None``, int, ``"random"`` or ``(lo, hi)``).
         capability: ``disk`` | ``lateral`` | ``nadir`` (base variant).
         battery: battery rule (default :class:`Battery()`).
-        variant: ``"base"`` | ``"slew"``; slew options ``cell``, ``rate``, ``cost``.
+        variant: a single-satellite variant (``"base"``, ``"slew"``, ``"eclipse"`` ...; docs/variants.md),
+            its options as further keyword arguments (slew: ``cell``, ``rate``, ``slew_cost``);
+            an unknown keyword is a ``TypeError`` (torchrl's ``GymEnv`` relies on it).
         render_mode: ``None`` | ``"rgb_array"``.
         reward_scale: factor on every reward (default 1: the paper's 1 / 10 / 100).
     """
@@ -104,21 +106,25 @@ class DynamicTargetingGym(gym.Env):
         self.reward_scale = float(reward_scale)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
-        if variant not in ("base", "slew"):
-            raise ValueError(f"the Gymnasium env plays one satellite: variant must be 'base' or 'slew', got {variant!r}")
-        if observation in ("image", "pixels") and variant != "base":
-            raise ValueError(f"observation={observation!r} is available in the base variant only")
-        keys = ("features", "action_mask", "day", "t", "soc_level") + (("cell",) if variant == "slew" else ())
+        v, opts = resolve_variant(variant, options)
+        if v.multi_agent:
+            raise ValueError(f"the Gymnasium env plays one satellite; the {v.name} variant is multi-agent "
+                             "(use dtlab.envs.constellation_v0, PettingZoo)")
+        if observation in ("image", "pixels") and "lookahead" not in v.observations:
+            raise ValueError(f"observation={observation!r} needs the lookahead image, which the {v.name} variant's world "
+                             "does not have")
+        keys = ("features", "action_mask", "day", "t", "soc_level") + v.info_keys
         if observation in ("image", "pixels"):
             keys = ("soc", "lookahead", "action_mask", "day", "t", "soc_level")
         # the world draws nothing itself: every reset is told its day, window and SOC (from np_random)
-        self.world = make_world(scenario, 1, variant=variant, mode="train", split=split or ("test" if mode == "eval" else None),
+        self.world = make_world(scenario, 1, variant=opts, mode="train", split=split or ("test" if mode == "eval" else None),
                                 quick=quick, days=days, horizon=None, observations=keys, capability=capability,
-                                battery=battery, cache_dir=cache_dir, **options)
+                                battery=battery, cache_dir=cache_dir)
+        self.info_keys = v.info_keys
         self.pool, self.battery = self.world.pool, self.world.battery
         from dtlab.envs.pool import check_horizon, check_start_soc
 
-        self.mode, self.observation, self.scenario, self.variant = mode, observation, scenario, variant
+        self.mode, self.observation, self.scenario, self.variant = mode, observation, scenario, v.name
         self.horizon = check_horizon(self.pool, mode, horizon)
         self._soc_lo, self._soc_hi = check_start_soc(self.battery, mode, start_soc)
         n_actions = self.world.action_spec().n
@@ -172,7 +178,7 @@ class DynamicTargetingGym(gym.Env):
         out = self.world.step(a.reshape(1).astype(np.int64))
         self._last = out
         reward = float(out["reward"][0, 0])
-        if reward > 0 and self.variant == "base":  # every class earns > 0: a positive reward is a sample
+        if reward > 0 and self.world.pointing() is None:  # every class earns > 0: a positive reward is a sample
             self._samples.append(self._pointing(day, t))
         return self._obs(), reward * self.reward_scale, bool(out["terminated"][0, 0]), bool(out["truncated"][0, 0]), self._info()
 
@@ -192,7 +198,7 @@ class DynamicTargetingGym(gym.Env):
             scene = scene.scene  # a benchmark Day
         classes = None if scene is None else scene.classes
         g = self.pool.geometry
-        pointing = self._pointing(day, t) if self.variant == "base" and t < int(self.pool.lengths[day]) else None
+        pointing = (self._pointing(day, t) if self.world.pointing() is None and t < int(self.pool.lengths[day]) else None)
         return render_view(classes, self.scenario, t, int(self.pool.track_cols[day]), g.primary_radius, g.lookahead_radius,
                            pointing, self._samples)
 
@@ -222,8 +228,8 @@ class DynamicTargetingGym(gym.Env):
         o = self._last
         info = {"day": int(o["day"][0]), "t": int(o["t"][0]), "soc_level": int(o["soc_level"][0]),
                 "action_mask": o["action_mask"][0].astype(np.int8)}
-        if "cell" in o:
-            info["cell"] = int(o["cell"][0])
+        for k in self.info_keys:  # the variant's own per-row state (slew: the pointing cell)
+            info[k] = int(o[k][0])
         return info
 
 

@@ -10,29 +10,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from dtlab.envs import variants
 from dtlab.envs.battery import Battery
 from dtlab.envs.pool import build_pool, resolve_days
-
-VARIANTS = ("base", "slew", "constellation")
-#: options that only one variant takes: option -> variant
-VARIANT_OPTIONS = {
-    "cell": "slew", "rate": "slew", "cost": "slew",
-    "n_satellites": "constellation", "lags": "constellation", "offsets": "constellation",
-    "revisit_value": "constellation", "crosslink": "constellation",
-}
-
-
-def check_variant_options(variant: str, options: dict) -> None:
-    """Refuse an unknown variant, an unknown option, or an option of another variant (one-line ValueError)."""
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown variant {variant!r}; expected one of {VARIANTS}")
-    for key in options:
-        owner = VARIANT_OPTIONS.get(key)
-        if owner is None:
-            raise ValueError(f"unknown option {key!r}; variant options are {sorted(VARIANT_OPTIONS)}")
-        if owner != variant:
-            raise ValueError(f"option {key!r} belongs to the {owner!r} variant, not to variant={variant!r}")
-
 
 def make_world(
     scenario: str = "cloud",
@@ -53,23 +33,28 @@ def make_world(
     cache_dir=None,
     **options,
 ):
-    """Build the :class:`~dtlab.envs.world.World` of ``variant`` over a scene pool (see :func:`make_env`)."""
-    check_variant_options(variant, options)
+    """Build the :class:`~dtlab.envs.world.World` of ``variant`` over a scene pool (see :func:`make_env`).
+
+    ``variant`` is a variant's name (its ``options`` as keyword arguments) or its options object
+    (:mod:`dtlab.envs.variants`); an unknown option is a ``TypeError`` naming the variant's options.
+    """
+    v, opts = resolve_variant(variant, options)
     pool_days, geometry = resolve_days(scenario, days, split, mode, quick, cache_dir)
     pool = build_pool(pool_days, capability, geometry)
-    kw = dict(mode=mode, horizon=horizon, start_soc=start_soc, battery=battery, seed=seed, observations=observations,
-              check_actions=check_actions)
-    if variant == "base":
-        from dtlab.envs.world import BaseWorld
+    opts.check_battery(battery or Battery())
+    return v.make_world(pool, batch_size, opts, mode=mode, horizon=horizon, start_soc=start_soc, battery=battery, seed=seed,
+                        observations=observations, check_actions=check_actions)
 
-        return BaseWorld(pool, batch_size, **kw)
-    if variant == "slew":
-        from dtlab.envs.slew import Slew, SlewWorld
 
-        return SlewWorld(pool, batch_size, slew=Slew(**options), **kw)
-    from dtlab.envs.constellation import Constellation, ConstellationWorld
-
-    return ConstellationWorld(pool, batch_size, constellation=Constellation(**options), **kw)
+def resolve_variant(variant, options: dict):
+    """``(Variant, options)`` from a variant name and keyword options, or an options object."""
+    if isinstance(variant, variants.VariantOptions):
+        if options:
+            raise variants.OptionError(f"got an unexpected keyword argument {next(iter(options))!r}: the variant's options "
+                                       "are already given as an options object")
+        return variants.of(variant), variant
+    v = variants.get(variant)
+    return v, v.Options.from_mapping(options)
 
 
 def make_env(
@@ -93,10 +78,13 @@ def make_env(
             pass, ``batch_size=[]``, every tensor without the leading ``B``: the shape of
             torchrl's tutorials and ``GymEnv``).
         device: torch device of every output tensor (the world steps on the CPU).
-        variant: ``"base"`` (the paper), ``"slew"`` (a pointing cell that costs charge to move;
-            options ``cell``, ``rate``, ``cost``) or ``"constellation"`` (N satellites sharing
-            targets; options ``n_satellites``, ``lags``, ``offsets``, ``revisit_value``,
-            ``crosslink``; a multi-agent env). See docs/env.md.
+        variant: a variant's name with its options as keyword arguments, or its options object
+            (:mod:`dtlab.envs.variants`, docs/variants.md): ``"base"`` (the paper), ``"slew"`` (a
+            pointing cell that costs charge to move; options ``cell``, ``rate``, ``slew_cost``),
+            ``"constellation"`` (N satellites sharing targets; options ``n_satellites``, ``lags``,
+            ``offsets``, ``revisit_value``, ``crosslink``; a multi-agent env), ``"eclipse"`` (no
+            charging in Earth's shadow; options ``eclipse_fraction``, ``orbit_steps``,
+            ``eclipse_phase``, ``eclipse_recharge``). See docs/env.md.
         mode: ``"train"`` (random windows of ``horizon`` steps from random days, optional random
             start SOC) or ``"eval"`` (whole days, each day of the pool exactly once).
         split: benchmark split ``train`` | ``val`` | ``test`` (default ``train`` in train mode,
@@ -118,18 +106,25 @@ def make_env(
         shared_reward: constellation only: every agent gets the team reward (default) or its own.
     """
     unbatched = batch_size is not None and not isinstance(batch_size, (int, np.integer)) and len(batch_size) == 0
-    world = make_world(scenario, 1 if unbatched else batch_size, variant=variant, seed=seed, **kw)
-    if unbatched and variant == "constellation":
-        raise ValueError("batch_size=() (an unbatched env) is for single-satellite variants; the constellation env "
-                         "is batched: batch_size=B")
-    if variant == "constellation":
+    v, opts = resolve_variant(variant, {k: kw.pop(k) for k in list(kw) if k not in _WORLD_KEYS})
+    world = make_world(scenario, 1 if unbatched else batch_size, variant=opts, seed=seed, **kw)
+    if world.multi_agent:
+        if unbatched:
+            raise ValueError(f"batch_size=() (an unbatched env) is for single-satellite variants; the {v.name} env is "
+                             "batched: batch_size=B")
         from dtlab.envs.multiagent_env import ConstellationEnv
 
         return ConstellationEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale,
                                 shared_reward=shared_reward)
     if shared_reward is not True:
-        raise ValueError("option 'shared_reward' belongs to the 'constellation' variant")
+        raise variants.OptionError("got an unexpected keyword argument 'shared_reward': it is for multi-agent variants "
+                                   f"(constellation), not {v.name}")
     from dtlab.envs.targeting_env import DynamicTargetingEnv
 
     return DynamicTargetingEnv(world, device=device, seed=seed, scenario=scenario, reward_scale=reward_scale,
                                unbatched=unbatched)
+
+
+#: keyword arguments of :func:`make_world` that are not variant options
+_WORLD_KEYS = ("mode", "split", "quick", "days", "horizon", "start_soc", "observations", "capability", "battery",
+               "check_actions", "cache_dir")

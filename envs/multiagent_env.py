@@ -1,6 +1,6 @@
 """The torchrl multi-agent env of the constellation: group ``"agents"`` with ``[B, N, ...]`` leaves.
 
-A thin adapter over a :class:`~dtlab.envs.constellation.ConstellationWorld` (the world steps every row
+A thin adapter over a :class:`~dtlab.envs.variants.constellation.ConstellationWorld` (the world steps every row
 with its one compiled kernel; this class only declares specs and wraps arrays), written to the
 conventions of torchrl's multi-agent tools (``MultiAgentMLP``, ``ClipPPOLoss`` with
 ``("agents", ...)`` keys, VMAS-style groups):
@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Categorical, Composite, Unbounded
-from dtlab.envs.constellation import ConstellationWorld
+from dtlab.envs.variants.constellation import ConstellationWorld
 from dtlab.envs.targeting_env import WorldEnv, torch_spec
 
 GROUP = "agents"
@@ -30,7 +30,7 @@ class ConstellationEnv(WorldEnv):
     """Batched multi-agent env (torchrl ``EnvBase``, ``batch_size=[B]``) over a constellation world.
 
     Args:
-        world: the :class:`~dtlab.envs.constellation.ConstellationWorld`.
+        world: the :class:`~dtlab.envs.variants.constellation.ConstellationWorld`.
         device: torch device of every output (the world steps on the CPU).
         seed: reset generator seed (default drawn from torch's global RNG).
         scenario: label only.
@@ -42,8 +42,8 @@ class ConstellationEnv(WorldEnv):
 
     def __init__(self, world: ConstellationWorld, *, device="cpu", seed: int | None = None, scenario: str | None = None,
                  reward_scale: float = 1.0, shared_reward: bool = True):
-        if not isinstance(world, ConstellationWorld):
-            raise ValueError("ConstellationEnv adapts a ConstellationWorld (dtlab.envs.make_env(..., variant='constellation'))")
+        if not world.multi_agent:
+            raise ValueError("ConstellationEnv adapts a multi-agent world (dtlab.envs.make_env(..., variant='constellation'))")
         super().__init__(world, device, reward_scale)
         B, N = world.B, world.n_agents
         self.scenario, self.shared_reward = scenario, bool(shared_reward)

@@ -1,7 +1,7 @@
 """The one step rule of every variant: battery, sample, reward and pointing (docs/world.md).
 
 Each function here is a small numba kernel inlined into its callers: the batched world kernels
-(:mod:`dtlab.envs.world`, :mod:`dtlab.envs.slew`, :mod:`dtlab.envs.constellation`), the table rollouts that
+(:mod:`dtlab.envs.world`, :mod:`dtlab.envs.variants.slew`, :mod:`dtlab.envs.variants.constellation`), the table rollouts that
 evaluate planners, the heuristics' simulation and the Q-learning sweeps all step through them, so
 the rule exists once. The plain-Python form of each (``fn.py_func``) is what the per-row baseline
 of ``benchmarks/bench_env.py`` runs.

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 
 NO_DATA = 255
 N_CLASSES = 3
@@ -28,11 +27,6 @@ class Scenario:
     rewards: tuple[int, int, int]
     shares: tuple[float, float, float]
 
-    def reward_lut(self) -> np.ndarray:
-        """Reward per pixel value, shape ``(256,)`` int64; ``NO_DATA`` (and any unused value) maps to 0."""
-        lut = np.zeros(256, dtype=np.int64)
-        lut[:N_CLASSES] = self.rewards
-        return lut
 
 
 SCENARIOS: dict[str, Scenario] = {

@@ -1,7 +1,7 @@
 """The TensorDict-native batched torchrl environment of one satellite per row (base and slew).
 
 A thin adapter over a :class:`~dtlab.envs.world.World` (:class:`~dtlab.envs.world.BaseWorld` or
-:class:`~dtlab.envs.slew.SlewWorld`): the world holds the state and steps every row with one compiled
+:class:`~dtlab.envs.variants.slew.SlewWorld`): the world holds the state and steps every row with one compiled
 kernel of the one step rule (:mod:`dtlab.envs.rules`); this class declares the torchrl specs once,
 turns the world's numpy outputs into TensorDicts (zero-copy on CPU) and its actions back into
 numpy. Semantics of a step, modes and resets: :mod:`dtlab.envs.world` and docs/env.md.

@@ -21,9 +21,8 @@ generator) and ``eval`` (row ``i`` plays day ``i`` from step 0 at the battery's 
 equals the number of days; every eval episode lasts ``T_max`` steps, so a shorter day's tail is no
 data, earns 0, and all rows end together).
 
-This module also defines the base variant (:class:`BaseWorld`, the paper's problem) and the exact
-table rollout of the base problem (:func:`play_table`); :mod:`dtlab.envs.slew` and
-:mod:`dtlab.envs.constellation` define the other variants on the same core.
+The variants define their worlds on this core, each in its own module of
+:mod:`dtlab.envs.variants` (the base problem: :mod:`dtlab.envs.variants.base`).
 """
 
 from __future__ import annotations
@@ -33,17 +32,11 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
 from dtlab.envs.battery import Battery
-from dtlab.envs.pool import MODES, N_QBITS, NO_DATA, ScenePool, check_horizon, check_observations, check_start_soc
-from dtlab.envs.rules import base_step
+from dtlab.envs.pool import MODES, ScenePool, check_horizon, check_observations, check_start_soc
 
-BASE_OBSERVATIONS = ("soc", "soc_level", "features", "qstate", "lookahead", "action_mask", "day", "t")
-"""Every observation the base world can produce (docs/env.md)."""
-BASE_DEFAULT_OBSERVATIONS = ("soc", "features", "qstate", "action_mask", "day", "t")
-"""Observations produced when ``observations`` is not given (everything but the costly image)."""
 DONE_KEYS = ("done", "terminated", "truncated")
 
 
@@ -143,11 +136,16 @@ class World(ABC):
     n_agents: int = 1
     #: per-agent outputs (``[B, N, ...]``, even for one satellite)
     multi_agent: bool = False
-    #: variant name (``base`` | ``slew`` | ``constellation``)
-    variant: str = "base"
     #: every observation key this world can produce, and the default subset
-    observation_keys: tuple[str, ...] = BASE_OBSERVATIONS
-    default_observations: tuple[str, ...] = BASE_DEFAULT_OBSERVATIONS
+    observation_keys: tuple[str, ...] = ()
+    default_observations: tuple[str, ...] = ()
+    #: the variant's options (:class:`dtlab.envs.variants.VariantOptions`), set by the variant's world
+    options = None
+
+    @property
+    def variant(self) -> str:
+        """The name of the variant this world plays."""
+        return str(getattr(self.options, "variant", "base"))
 
     def __init__(self, pool: ScenePool, batch_size=None, *, mode: str = "train", horizon="auto", start_soc=None,
                  battery: Battery | None = None, seed: int | None = None, observations: Sequence[str] | None = None,
@@ -318,6 +316,11 @@ class World(ABC):
         """Largest reward one step of one row can earn."""
         return max(self.pool.max_reward, 1.0) * self.n_agents
 
+    def pointing(self) -> np.ndarray | None:
+        """``(B, 2) int64`` where each row's primary points (a variant with a pointing state: its
+        cell ``(u, v)``), or ``None`` when the primary has no pointing state (it reaches its whole disk)."""
+        return None
+
     def done_rows(self) -> np.ndarray:
         """``(B,) bool``: rows whose pass has ended."""
         return self.t >= self.end
@@ -338,245 +341,3 @@ class World(ABC):
                 bad = a[(a < 0) | (a >= n)].ravel()[:3].tolist()
                 raise ValueError(f"action out of range: expected 0 .. {n - 1}, got {bad}")
         return a
-
-
-# ----------------------------------------------------------------------------------------------
-# the base variant
-# ----------------------------------------------------------------------------------------------
-@nb.njit(cache=True, nogil=True)
-def _gather_kernel(rec64, base, t, end, loc):
-    """Copy the record of each row's next step into ``loc`` ``(B, 2) int64`` (16 bytes per row).
-
-    A tight loop of independent loads, so that the CPU keeps many cache misses in flight; the
-    arithmetic then runs on ``loc`` in :func:`_base_step_kernel` (about 2.5x faster than one loop
-    doing both once the pool outgrows the caches).
-    """
-    for i in range(t.shape[0]):
-        ti = t[i]
-        row = base[i] + ti + (1 if ti < end[i] else 0)  # record of step t + 1 (stays at t when frozen)
-        loc[i, 0] = rec64[row, 0]
-        loc[i, 1] = rec64[row, 1]
-
-
-@nb.njit(cache=True, nogil=True)
-def _base_step_kernel(rec, t, end, soc, term, act, cap, cost, recharge, min_soc, sizes,
-                      t_out, soc_out, reward, done, terminated, truncated, socf, feats, qstate, mask,
-                      want_soc, want_f, want_q, want_m):  # fmt: skip
-    """One step of every row of the base world (the rule: :func:`dtlab.envs.rules.base_step`).
-
-    ``rec`` holds each row's record ``(B, 8) int16`` (from :func:`_gather_kernel`, fields of
-    :func:`base_records`); ``t, end, soc`` ``(B,) int64`` and ``term`` ``(B,) bool`` the row state;
-    ``act`` ``(B,)`` integer actions (non-zero = sample). Writes the next ``t``/``soc``, the reward,
-    the done flags and the wanted observations into the output arrays.
-    """
-    for i in range(t.shape[0]):
-        ti = t[i]
-        s = soc[i]
-        r = 0
-        if ti < end[i]:
-            s, r, _on = base_step(s, act[i], rec[i, 0], cap, cost, recharge, min_soc)
-            ti += 1
-        reward[i] = np.float32(r)
-        t_out[i] = ti
-        soc_out[i] = s
-        d = ti >= end[i]
-        done[i] = d
-        terminated[i] = d and term[i]
-        truncated[i] = d and not term[i]
-        sf = np.float32(s) / np.float32(cap)
-        if want_soc:
-            socf[i] = sf
-        if want_f:
-            feats[i, 0] = sf
-            for k in range(6):
-                c = rec[i, 2 + k]
-                feats[i, 1 + k] = np.float32(1.0) if c > 0 else np.float32(0.0)
-                feats[i, 7 + k] = np.float32(c) / sizes[k]
-        if want_q:
-            qstate[i] = s * N_QBITS + rec[i, 1]
-        if want_m:
-            mask[i, 0] = True
-            mask[i, 1] = s >= min_soc
-
-
-@nb.njit(cache=True, nogil=True)
-def _base_observe_kernel(rec, soc, cap, min_soc, sizes, socf, feats, qstate, mask, want_soc, want_f, want_q, want_m):
-    """The wanted observations of every row from its current record and SOC (resets).
-
-    The same observation code stands in :func:`_base_step_kernel` on purpose: moved into a shared
-    row function (inlined or not) the step ran at 6-9 M instead of 18 M env-steps/s at B = 65,536
-    (``benchmarks/bench_env.py``), the compiler no longer hoisting the ``want_*`` tests out of the loop.
-    """
-    for i in range(soc.shape[0]):
-        s = soc[i]
-        sf = np.float32(s) / np.float32(cap)
-        if want_soc:
-            socf[i] = sf
-        if want_f:
-            feats[i, 0] = sf
-            for k in range(6):
-                c = rec[i, 2 + k]
-                feats[i, 1 + k] = np.float32(1.0) if c > 0 else np.float32(0.0)
-                feats[i, 7 + k] = np.float32(c) / sizes[k]
-        if want_q:
-            qstate[i] = s * N_QBITS + rec[i, 1]
-        if want_m:
-            mask[i, 0] = True
-            mask[i, 1] = s >= min_soc
-
-
-def base_records(pool: ScenePool) -> np.ndarray:
-    """The packed per-step records the base world gathers from: ``(D * S, 8) int16``.
-
-    Record ``d * S + j`` holds what a step *into* step ``j`` needs: field 0 the reward of step
-    ``j - 1`` (``-1`` where nothing was reachable, 0 for ``j = 0``), field 1 the Q-bits of step
-    ``j``, fields 2..7 the class counts of step ``j`` (primary disk 0, 1, 2, lookahead 0, 1, 2).
-    A step of a row at ``t`` gathers record ``t + 1``; a reset gathers record ``start``. Each
-    record is 16 bytes (a quarter of a cache line: rows stepping through time reuse lines).
-    """
-    D, S = pool.n_days, pool.stride
-    if pool.max_reward > np.iinfo(np.int16).max:
-        raise ValueError(f"class rewards up to {np.iinfo(np.int16).max} are supported, got {pool.max_reward:g}")
-    rec = np.zeros((D, S, 8), dtype=np.int16)
-    prev = np.where(pool.reachable, pool.reward, -1).reshape(D, S)
-    rec[:, 1:, 0] = prev[:, :-1]
-    rec[:, :, 1] = pool.qbits.reshape(D, S)
-    rec[:, :, 2:] = pool.counts.reshape(D, S, 6)
-    return rec.reshape(D * S, 8)
-
-
-class BaseWorld(World):
-    """The paper's problem: one satellite per row, action ``0`` off / ``1`` sample.
-
-    Observations (shapes per row): ``soc`` ``(1,) float32`` SOC / capacity; ``soc_level`` ``()``
-    integer SOC; ``features`` ``(13,) float32`` [SOC / capacity, presence of each class in the
-    primary disk (3) and in the lookahead view (3), fraction of each class in both (3 + 3)];
-    ``qstate`` ``()`` ``SOC * 64 + qbits``; ``lookahead`` ``(R_L + 1, 2 R_L + 1) uint8`` class image
-    of the lookahead view (255 outside the view or the scene); ``action_mask`` ``(2,) bool``
-    ``[True, SOC >= min_soc]``; ``day`` and ``t``. See docs/env.md.
-    """
-
-    variant = "base"
-
-    def __init__(self, pool: ScenePool, batch_size=None, **kw):
-        super().__init__(pool, batch_size, **kw)
-        if "lookahead" in self.observations:
-            pool.image_rows()  # fail now (tables-only days) rather than at the first reset
-        self._rec = base_records(pool)
-        self._rec64 = self._rec.view(np.int64).reshape(-1, 2)
-        self._loc = np.empty((self.B, 2), dtype=np.int64)
-        self._loc16 = self._loc.view(np.int16)
-        p, l_ = pool.region_sizes
-        self._sizes = np.array([p] * 3 + [l_] * 3, dtype=np.float32)
-        self._want = {k: k in self.observations for k in BASE_OBSERVATIONS}
-
-    # ------------------------------------------------------------------ specs
-    def observation_specs(self) -> dict[str, Spec]:
-        C, pool = self.battery.capacity, self.pool
-        all_specs = {
-            "soc": Spec("box", (1,), "float32", 0.0, 1.0),
-            "soc_level": Spec("box", (), "int64", 0, C),
-            "features": Spec("box", (13,), "float32", 0.0, 1.0),
-            "qstate": Spec("categorical", (), "int64", n=(C + 1) * N_QBITS),
-            "lookahead": Spec("box", pool.image_shape, "uint8", 0, NO_DATA),
-            "action_mask": Spec("binary", (2,), "bool"),
-            "day": Spec("categorical", (), "int64", n=pool.n_days),
-            "t": Spec("box", (), "int64", 0, pool.max_len),
-        }
-        return {k: all_specs[k] for k in self.observations}
-
-    def action_spec(self) -> Spec:
-        return Spec("categorical", (), "int64", n=2)
-
-    # ------------------------------------------------------------------ observe / step
-    def _outputs(self) -> dict[str, np.ndarray]:
-        B, w, e = self.B, self._want, self._empty
-        return {
-            "socf": e("soc", (B if w["soc"] else 0, 1), np.float32),
-            "feats": e("features", (B if w["features"] else 0, 13), np.float32),
-            "qstate": e("qstate", (B if w["qstate"] else 0,), np.int64),
-            "mask": e("action_mask", (B if w["action_mask"] else 0, 2), np.bool_),
-        }
-
-    def _pack(self, o: dict, t: np.ndarray, soc: np.ndarray) -> dict[str, np.ndarray]:
-        w, out = self._want, {}
-        if w["soc"]:
-            out["soc"] = o["socf"]
-        if w["features"]:
-            out["features"] = o["feats"]
-        if w["qstate"]:
-            out["qstate"] = o["qstate"]
-        if w["lookahead"]:
-            out["lookahead"] = self.pool.lookahead_images(self.day, t)
-        if w["action_mask"]:
-            out["action_mask"] = o["mask"]
-        return self._pack_state(out, t, soc)
-
-    def observe(self) -> dict[str, np.ndarray]:
-        o, w, b = self._outputs(), self._want, self.battery
-        rec = self._rec[self.day * self.pool.stride + self.t]
-        _base_observe_kernel(rec, self.soc, b.capacity, b.min_soc, self._sizes, o["socf"][:, 0], o["feats"], o["qstate"],
-                             o["mask"], w["soc"], w["features"], w["qstate"], w["action_mask"])
-        return self._pack(o, self.t, self.soc)
-
-    def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
-        a = self.check_action_array(action, 2)
-        w, b = self._want, self.battery
-        o = self._outputs()
-        t_out, soc_out, reward, done, terminated, truncated = self._step_arrays()
-        _gather_kernel(self._rec64, self.day * self.pool.stride, self.t, end, self._loc)
-        _base_step_kernel(self._loc16, self.t, end, self.soc, self.term, a, b.capacity, b.sample_cost, b.recharge,
-                          b.min_soc, self._sizes, t_out, soc_out, reward[:, 0], done[:, 0], terminated[:, 0],
-                          truncated[:, 0], o["socf"][:, 0], o["feats"], o["qstate"], o["mask"],
-                          w["soc"], w["features"], w["qstate"], w["action_mask"])  # fmt: skip
-        self.t, self.soc = t_out, soc_out
-        out = self._pack(o, t_out, soc_out)
-        out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
-        return out
-
-
-# ----------------------------------------------------------------------------------------------
-# exact table rollouts of the base problem (evaluation)
-# ----------------------------------------------------------------------------------------------
-@nb.njit(cache=True)
-def play_table(action, cls, rewards, start_soc, capacity, cost, recharge, min_soc):
-    """Follow ``action[t, soc]`` from ``start_soc`` through :func:`dtlab.envs.rules.base_step`.
-
-    ``cls`` ``(T,) int8`` is the class a sample takes at each step (``-1``: nothing reachable),
-    ``rewards`` ``(3,)`` the class rewards. Returns ``(total int64, mix (4,) int64)`` with ``mix``
-    = steps off, on class 0, on class 1, on class 2.
-    """
-    T = action.shape[0]
-    soc = start_soc
-    total = 0
-    mix = np.zeros(4, dtype=np.int64)
-    for t in range(T):
-        k = cls[t]
-        r = rewards[k] if k >= 0 else -1
-        soc, got, on = base_step(soc, action[t, soc], r, capacity, cost, recharge, min_soc)
-        if on:
-            total += got
-            mix[1 + k] += 1
-        else:
-            mix[0] += 1
-    return total, mix
-
-
-@nb.njit(cache=True)
-def play_rewards_trace(action, reward, start_soc, capacity, cost, recharge, min_soc):
-    """Follow ``action[t, soc]`` with per-step rewards ``reward`` ``(T,)`` (``-1``: nothing reachable).
-
-    Returns the trajectory: ``(total, sampled (T,) int8, soc before each step (T,) int16)``.
-    """
-    T = action.shape[0]
-    soc = start_soc
-    total = 0
-    acts = np.zeros(T, dtype=np.int8)
-    socs = np.zeros(T, dtype=np.int16)
-    for t in range(T):
-        socs[t] = soc
-        soc, got, on = base_step(soc, action[t, soc], reward[t], capacity, cost, recharge, min_soc)
-        if on:
-            total += got
-            acts[t] = 1
-    return total, acts, socs

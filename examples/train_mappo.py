@@ -5,7 +5,7 @@ and the training uses only torchrl's pieces (``Collector``, ``MultiAgentMLP`` ac
 parameters and a centralised critic, ``ProbabilisticActor`` with a ``MaskedCategorical``,
 ``ClipPPOLoss`` with ``("agents", ...)`` keys and GAE). The last line printed is
 ``percent_of_upper_bound: XX.XX`` on the evaluation days (the oracle's upper bound: the sum of each
-satellite's single-satellite DP optimum, from ``dtlab.algos.constellation_dp``).
+satellite's single-satellite DP optimum, from ``dtlab.algos.variants.constellation.bounds``).
 
     python examples/train_mappo.py --frames 200000 --scenario storm
     python examples/train_mappo.py --frames 4096 --quick            # smoke test
@@ -82,15 +82,15 @@ def main() -> None:
     collector.shutdown()
 
     # evaluation: the greedy policy on every evaluation day, whole, against the oracle's upper bound
-    from dtlab.algos.constellation_dp import DayFormation, single_optima
+    from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
     from dtlab.envs.benchmark import load_benchmark
-    from dtlab.envs.constellation import Constellation
+    from dtlab.envs.variants.constellation import ConstellationOptions
 
     ev = make_env(args.scenario, mode="eval", split=args.eval_split, quick=args.quick, **formation)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         td = ev.rollout(ev.max_steps, policy, break_when_any_done=False)
     team = td["next", "agents", "reward"][..., 0, 0].sum(-1).double()  # the team reward (every agent holds it)
-    c = Constellation(len(lags), tuple(lags), tuple([0] * len(lags)))
+    c = ConstellationOptions(len(lags), tuple(lags), tuple([0] * len(lags)))
     bench = load_benchmark(args.scenario, quick=args.quick)
     days = bench.split(args.eval_split)
     upper = np.array([sum(single_optima(DayFormation.of(d.scene, d.tables, c))) for d in days])

@@ -19,13 +19,13 @@ import torch  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 from dtlab.algos.base import DayInput  # noqa: E402
-from dtlab.algos.constellation_dp import DayFormation, constellation_bounds, play_plans  # noqa: E402
+from dtlab.algos.variants.constellation.bounds import DayFormation, constellation_bounds, play_plans  # noqa: E402
 from dtlab.algos.evaluate import evaluate_days  # noqa: E402
 from dtlab.algos.registry import get_planner  # noqa: E402
 from dtlab.algos.trainer import fit  # noqa: E402
 from dtlab.envs import make_env  # noqa: E402
 from dtlab.envs.battery import Battery  # noqa: E402
-from dtlab.envs.constellation import Constellation  # noqa: E402
+from dtlab.envs.variants.constellation import ConstellationOptions  # noqa: E402
 from dtlab.envs.geometry import Geometry  # noqa: E402
 from dtlab.envs.make import make_world  # noqa: E402
 from dtlab.envs.scene import Scene  # noqa: E402
@@ -33,7 +33,7 @@ from dtlab.envs.synthetic import FieldSpec, generate_scene  # noqa: E402
 from dtlab.envs.tables import compute_tables  # noqa: E402
 
 SPEC = FieldSpec(scale_along=40.0, scale_cross=40.0)
-PAIR = Constellation(2, (0, 40), (0, 0))
+PAIR = ConstellationOptions(2, (0, 40), (0, 0))
 
 
 @pytest.fixture(scope="module")
@@ -42,9 +42,11 @@ def days():
 
 
 # ---------------------------------------------------------------- the rule, written out literally
-def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray, geometry: Geometry):
+def literal_run(scene: Scene, c: ConstellationOptions, b: Battery, actions: np.ndarray, geometry: Geometry):
     """Plain-Python simulation of docs/constellation.md: ``(per-satellite totals, SOC trace (Tg, N),
-    best remaining value in reach at the start of each step (Tg, N), -1 where nothing is in reach)``."""
+    best remaining value in reach at the start of each step (Tg, N), -1 where nothing is in reach)``.
+    A satellite flies exactly the scene's rows: over a row outside them it reaches nothing and does
+    not charge."""
     T, W = scene.classes.shape
     R = geometry.primary_radius
     rewards = scene.spec.rewards
@@ -55,8 +57,13 @@ def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray,
     totals = [0.0] * c.n_satellites
     trace, seen = [], []
 
+    def active(g, i):
+        return 0 <= g - c.lags[i] < T
+
     def reach_of(g, i):
         t, col = g - c.lags[i], W // 2 + c.offsets[i]
+        if not active(g, i):
+            return []
         return [(t + dt, col + dj) for dt, dj in disk if 0 <= t + dt < T and 0 <= col + dj < W
                 and scene.classes[t + dt, col + dj] < 3]
 
@@ -78,18 +85,18 @@ def literal_run(scene: Scene, c: Constellation, b: Battery, actions: np.ndarray,
                 totals[i] += value(px)
                 sampled.setdefault(px, set()).add(i)
                 soc[i] = min(b.capacity, soc[i] - b.sample_cost + b.recharge)
-            else:
+            elif active(g, i):
                 soc[i] = min(b.capacity, soc[i] + b.recharge)
         trace.append(list(soc))
     return np.array(totals), np.array(trace), np.array(seen)
 
 
 @pytest.mark.parametrize("c,top_share", [
-    (PAIR, 0.3), (Constellation(3, (0, 10, 20), (0, 0, 5), 0.0, True), 0.3),
-    (Constellation(2, (0, 30), (0, 0), 0.0, False), 0.3), (Constellation(2, (0, 0), (-20, 20), 0.5, True), 0.3),
-    (Constellation(2, (0, 15), (0, 0), 0.3, False), 0.3),
+    (PAIR, 0.3), (ConstellationOptions(3, (0, 10, 20), (0, 0, 5), 0.0, True), 0.3),
+    (ConstellationOptions(2, (0, 30), (0, 0), 0.0, False), 0.3), (ConstellationOptions(2, (0, 0), (-20, 20), 0.5, True), 0.3),
+    (ConstellationOptions(2, (0, 15), (0, 0), 0.3, False), 0.3),
     # a rare top class: the satellites exhaust it, and the disk is searched for what remains
-    (Constellation(3, (0, 2, 4), (0, 0, 0), 0.0, True), 0.0005), (Constellation(2, (0, 3), (0, 1), 0.6, True), 0.0005)])
+    (ConstellationOptions(3, (0, 2, 4), (0, 0, 0), 0.0, True), 0.0005), (ConstellationOptions(2, (0, 3), (0, 1), 0.6, True), 0.0005)])
 def test_world_and_replay_match_the_literal_rule(c, top_share):
     rng = np.random.default_rng(sum(c.lags) + int(10 * c.revisit_value) + c.crosslink)
     scene = generate_scene("storm", 160, 201, 7, SPEC, "s")
@@ -140,8 +147,8 @@ def test_bounds_bracket_the_exact_joint_optimum():
     for trial in range(12):
         scene = Scene(rng.choice([0, 1, 2], size=(4, 5), p=[0.5, 0.3, 0.2]).astype(np.uint8), "cloud", name="tiny")
         tb = compute_tables(scene, g)
-        for c in (Constellation(2, (0, 1), (0, 0), 0.0, True), Constellation(2, (0, 1), (0, 0), 0.0, False),
-                  Constellation(2, (0, 2), (0, 1), 0.5, True)):
+        for c in (ConstellationOptions(2, (0, 1), (0, 0), 0.0, True), ConstellationOptions(2, (0, 1), (0, 0), 0.0, False),
+                  ConstellationOptions(2, (0, 2), (0, 1), 0.5, True)):
             df = DayFormation.of(scene, tb, c, g)
             bd = constellation_bounds(df, b)
             exact = max(play_plans(df, np.repeat(np.array(seq).reshape(2, df.Tg)[:, :, None], b.n_soc, 2).astype(np.int8),
@@ -150,14 +157,14 @@ def test_bounds_bracket_the_exact_joint_optimum():
             assert bd.lower >= max(bd.singles) - 1e-9
             strict += bd.upper > exact + 1e-9
         # rho = 1: sampling takes nothing away, lower = upper
-        bd = constellation_bounds(DayFormation.of(scene, tb, Constellation(2, (0, 1), (0, 0), 1.0, True), g), b)
+        bd = constellation_bounds(DayFormation.of(scene, tb, ConstellationOptions(2, (0, 1), (0, 0), 1.0, True), g), b)
         assert bd.lower == pytest.approx(bd.upper)
     assert strict > 0  # the upper bound is not always reached: the test can fail
 
 
 def test_disjoint_reach_gives_lower_equal_upper(days):
     scene, tb = days[0]
-    c = Constellation(2, (0, 0), (-60, 60), 0.0, True)  # tracks 120 px apart: the disks (R 27) never meet
+    c = ConstellationOptions(2, (0, 0), (-60, 60), 0.0, True)  # tracks 120 px apart: the disks (R 27) never meet
     bd = constellation_bounds(DayFormation.of(scene, tb, c), Battery())
     assert bd.lower == pytest.approx(bd.upper) and bd.gap == pytest.approx(0.0)
 
@@ -286,9 +293,9 @@ def test_wide_scenes_and_cli(tmp_path, capsys):
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["lower_bound"] == out["upper_bound"] == out["total_reward"]  # 600 px apart: disjoint reach
-    for bad, msg in ((["--lags", "0,40", "--offsets", "0"], "one per satellite"), (["--lags", "0,-1"], "lags must be >= 0"),
+    for bad, msg in ((["--lags", "0,40", "--offsets", "0"], "one per satellite"), (["--lags", "0,-1"], "integers >= 0"),
                      (["--lags", "0,0", "--offsets", "0,600"], "outside the scene"),
-                     (["--revisit-value", "2"], "[0, 1]"), (["--n-satellites", "0"], "positive integer")):
+                     (["--revisit-value", "2"], "[0, 1]"), (["--n-satellites", "0"], "integer >= 1")):
         code = None
         try:
             code = main(["solve", "--scene", path, "--variant", "constellation", "--method", "dp", *bad])

@@ -22,7 +22,7 @@ from dtlab.algos.evaluate import play_action_table
 from dtlab.algos.heuristics import NEVER, default_rules, run_rule
 from dtlab.envs import make_env
 from dtlab.envs.battery import Battery
-from dtlab.envs.world import BASE_OBSERVATIONS as OBSERVATION_KEYS
+from dtlab.envs.variants.base import BASE_OBSERVATIONS as OBSERVATION_KEYS
 from dtlab.envs.scene import Scene
 from dtlab.envs.synthetic import generate_scene
 from dtlab.envs.tables import compute_tables
@@ -90,7 +90,7 @@ def test_world_core_and_envs_import_without_torchrl():
     code = "import sys, dtlab.envs, dtlab.envs.tables, dtlab.envs.make, dtlab.envs.gym_adapter; f = dtlab.envs.make_env; assert 'torchrl' not in sys.modules, 'torchrl imported'"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
     # the world core itself is numpy + numba only (no torch at all)
-    code = ("import sys, dtlab.envs.rules, dtlab.envs.world, dtlab.envs.slew, dtlab.envs.pool, dtlab.envs.make; "
+    code = ("import sys, dtlab.envs.rules, dtlab.envs.world, dtlab.envs.variants.slew, dtlab.envs.pool, dtlab.envs.make; "
             "w = dtlab.envs.make.make_world; assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
 
@@ -387,7 +387,7 @@ def test_bad_input_other_cases(tiny):
         make_env("cloud", days=tables, observations=("lookahead",))
     with pytest.raises(ValueError, match="unknown split"):
         make_env("cloud", split="holdout", quick=True)
-    with pytest.raises(ValueError, match="unknown option 'backend'"):
+    with pytest.raises(ValueError, match="unexpected keyword argument 'backend'"):
         make_env("cloud", days=tables, backend="jax")
     env = make_env("cloud", batch_size=3, days=tables)
     td = env.reset()

@@ -26,16 +26,20 @@ def days():
             for sc, s in (("cloud", 1), ("storm", 2), ("cloud", 3))]
 
 
-def test_window_decisions_equal_numpy(days):
+@pytest.mark.parametrize("profile", [False, True])
+def test_window_decisions_equal_numpy(days, profile):
+    """The kernel's window DP against the plain numpy one, with the battery's recharge and with a
+    per-step recharge profile (a timeline that sometimes does not charge)."""
     rng = np.random.default_rng(0)
     best = days[1].tables.best_reward("disk")
     reward = np.where(best > 0, best, -1).astype(np.float64)
+    recharge = (rng.random(len(reward)) < 0.6).astype(np.int64) if profile else np.full(len(reward), B.recharge)
     g = np.cumsum(rng.uniform(0, 30, B.n_soc))
     V, W = np.empty(B.n_soc), np.empty(B.n_soc)
     for _ in range(300):
         t, soc, H = int(rng.integers(0, len(reward))), int(rng.integers(0, 101)), int(rng.integers(1, 120))
-        want = window_action_numpy(reward, t, H, soc, g, B)
-        got = _window_action(reward, t, len(reward), H, soc, g, V, W, B.capacity, B.sample_cost, B.recharge, B.min_soc)
+        want = window_action_numpy(reward, t, H, soc, g, B, recharge if profile else None)
+        got = _window_action(reward, recharge, t, len(reward), H, soc, g, V, W, B.rule)
         assert got == want, (t, soc, H)
 
 

@@ -45,6 +45,12 @@ def reference_sweep(Q, N, qbits, cls, rewards, T, b: Battery, alpha, gamma, harm
                 Q[s][a] = Q[s][a] + step * (r + gamma * future - Q[s][a])
 
 
+def _day(qbits, cls, b):
+    """The kernels' day tuple of the base problem: the battery's recharge at every step, context 0."""
+    T = len(qbits)
+    return (np.asarray(qbits, np.int64), np.ascontiguousarray(cls), np.full(T, b.recharge, np.int64), np.zeros(T, np.int64))
+
+
 @pytest.mark.parametrize("harmonic", [False, True])
 def test_sweep_equals_plain_python_rule(harmonic):
     rng = np.random.default_rng(7)
@@ -57,7 +63,7 @@ def test_sweep_equals_plain_python_rule(harmonic):
     Q = np.zeros((b.n_soc * N_BITS, 2))
     N = np.zeros(Q.shape, dtype=np.int64)
     for _ in range(2):  # two sweeps: the second starts from a non-zero table
-        sweep_day(Q, N, qbits, cls, rewards, T, b.capacity, b.sample_cost, b.recharge, b.min_soc, 0.4, 0.99, harmonic)
+        sweep_day(Q, N, _day(qbits, cls, b), rewards, T, b.rule, 1, 0.4, 0.99, harmonic)
     Qr = [[0.0, 0.0] for _ in range(b.n_soc * 64)]
     Nr = [[0, 0] for _ in range(b.n_soc * 64)]
     for _ in range(2):
@@ -72,7 +78,7 @@ def test_sweep_on_a_scene_equals_plain_python():
     args = (tb.qbits(), tb.best_class["disk"], tb.rewards, tb.T, b)
     Q = np.zeros((b.n_soc * N_BITS, 2))
     N = np.zeros(Q.shape, dtype=np.int64)
-    sweep_day(Q, N, *args[:4], b.capacity, b.sample_cost, b.recharge, b.min_soc, 0.4, 0.99, False)
+    sweep_day(Q, N, _day(*args[:2], b), args[2], args[3], b.rule, 1, 0.4, 0.99, False)
     Qr = [[0.0, 0.0] for _ in range(b.n_soc * 64)]
     Nr = [[0, 0] for _ in range(b.n_soc * 64)]
     reference_sweep(Qr, Nr, *args, 0.4, 0.99, False)
@@ -106,8 +112,8 @@ def test_first_n_trains_on_a_prefix_only(days, tmp_path):
     assert head.N.sum() == 300 * (b.n_soc + b.n_soc - b.min_soc)
     assert full.N.sum() == 2500 * (b.n_soc + b.n_soc - b.min_soc)
     ref = np.zeros_like(head.Q)
-    sweep_day(ref, np.zeros(ref.shape, np.int64), days[0].qbits(), days[0].best_class["disk"], days[0].rewards, 300,
-              b.capacity, b.sample_cost, b.recharge, b.min_soc, 0.4, 0.99, False)
+    sweep_day(ref, np.zeros(ref.shape, np.int64), _day(days[0].qbits(), days[0].best_class["disk"], b), days[0].rewards,
+              300, b.rule, 1, 0.4, 0.99, False)
     np.testing.assert_array_equal(head.Q, ref)
 
 
@@ -151,8 +157,8 @@ def test_egreedy_kernel_matches_plain_python():
     u1, u2 = rng.random(T), rng.random(T)
     Q = np.zeros((b.n_soc * N_BITS, 2))
     N = np.zeros(Q.shape, dtype=np.int64)
-    total, _ = egreedy_episode(Q, N, qbits, cls, rewards, T, b.start_soc, b.capacity, b.sample_cost, b.recharge,
-                               b.min_soc, 0.4, 0.99, False, 0.3, u1, u2)
+    total, _ = egreedy_episode(Q, N, _day(qbits, cls, b), rewards, T, b.start_soc, b.rule, 1, (0.4, 0.99, False, 0.3),
+                               (u1, u2))
     Qr = np.zeros_like(Q)
     soc, tot = b.start_soc, 0
     for t in range(T):

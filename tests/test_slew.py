@@ -25,11 +25,12 @@ from dtlab.envs.battery import Battery  # noqa: E402
 from dtlab.envs.geometry import Geometry  # noqa: E402
 from dtlab.envs.make import make_world  # noqa: E402
 from dtlab.envs.scene import Scene  # noqa: E402
-from dtlab.envs.slew import Slew, SlewGeometry, cell_classes  # noqa: E402
+from dtlab.algos.variants.slew.days import cell_rewards, slew_geometry  # noqa: E402
+from dtlab.envs.variants.slew import SlewOptions, SlewGeometry, cell_classes  # noqa: E402
 from dtlab.envs.synthetic import FieldSpec, generate_scene  # noqa: E402
 from dtlab.envs.tables import compute_tables  # noqa: E402
 
-SLEW = Slew(9, 1, 1)
+SLEW = SlewOptions(9, 1, 1)
 SPEC = FieldSpec(scale_along=40.0, scale_cross=40.0)  # structure a pointing policy can use
 
 
@@ -82,34 +83,34 @@ def test_cell_classes_from_pixels(days):
 
 
 def test_bad_slew_options():
-    for bad in (dict(cell=8), dict(cell=0), dict(cell=-3), dict(rate=-1), dict(cost=-1), dict(cell=9.0)):
+    for bad in (dict(cell=8), dict(cell=0), dict(cell=-3), dict(rate=-1), dict(slew_cost=-1), dict(cell=9.0)):
         with pytest.raises(ValueError):
-            Slew(**bad)
+            SlewOptions(**bad)
     s = generate_scene("cloud", 300, 201, 1)
     with pytest.raises(ValueError, match="belongs to the 'slew' variant"):
         make_env("cloud", days=[s], cell=9)
-    with pytest.raises(ValueError, match="unknown option"):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'celll'.*cell, rate, slew_cost"):
         make_env("cloud", days=[s], variant="slew", celll=9)
     with pytest.raises(ValueError, match="capability"):
         make_env("cloud", days=[s], variant="slew", capability="nadir")
 
 
 # ---------------------------------------------------------------- the DP against exhaustive search
-def _rule(soc, d, a, reward, b: Battery, kappa):
+def _rule(soc, d, a, reward, b: Battery, slew_cost):
     """The step rule of docs/slew.md, written out literally (independent of dtlab.envs.rules)."""
-    if a and not (soc >= b.min_soc and soc - kappa * d - b.sample_cost >= 0):
+    if a and not (soc >= b.min_soc and soc - slew_cost * d - b.sample_cost >= 0):
         a = 0
-    if soc - kappa * d < 0:
+    if soc - slew_cost * d < 0:
         d = 0
     taken = a == 1 and reward >= 0
-    soc2 = min(b.capacity, soc - kappa * d - (b.sample_cost if taken else 0) + b.recharge)
+    soc2 = min(b.capacity, soc - slew_cost * d - (b.sample_cost if taken else 0) + b.recharge)
     return soc2, (reward if taken else 0), d
 
 
 def brute_force(R, sg, b: Battery, start_soc, start_cell):
     """Best total over every sequence of (move, sample) actions, by plain recursion."""
     T = R.shape[0]
-    kappa = sg.slew.cost
+    slew_cost = sg.slew.slew_cost
 
     def go(t, soc, p):
         if t == T:
@@ -121,8 +122,8 @@ def brute_force(R, sg, b: Battery, start_soc, start_cell):
                 continue
             d = int(sg.move_dist[m])
             for a in (0, 1):
-                soc2, r, dd = _rule(soc, d, a, int(R[t, q]), b, kappa)
-                if dd != d or (a and r == 0 and R[t, q] >= 0 and soc - kappa * d - b.sample_cost < 0):
+                soc2, r, dd = _rule(soc, d, a, int(R[t, q]), b, slew_cost)
+                if dd != d or (a and r == 0 and R[t, q] >= 0 and soc - slew_cost * d - b.sample_cost < 0):
                     continue  # an infeasible request: the rule would reduce it to another action
                 best = max(best, r + go(t + 1, soc2, q if dd == d else p))
         return best
@@ -130,10 +131,10 @@ def brute_force(R, sg, b: Battery, start_soc, start_cell):
     return go(0, start_soc, start_cell)
 
 
-@pytest.mark.parametrize("kappa, rate", [(1, 1), (2, 1), (3, 2), (0, 1)])
-def test_slew_dp_equals_exhaustive_search(kappa, rate):
-    rng = np.random.default_rng(kappa * 10 + rate)
-    sg = SlewGeometry(Slew(3, rate, kappa), Geometry(primary_radius=4, lookahead_radius=6))
+@pytest.mark.parametrize("slew_cost, rate", [(1, 1), (2, 1), (3, 2), (0, 1)])
+def test_slew_dp_equals_exhaustive_search(slew_cost, rate):
+    rng = np.random.default_rng(slew_cost * 10 + rate)
+    sg = SlewGeometry(SlewOptions(3, rate, slew_cost), Geometry(primary_radius=4, lookahead_radius=6))
     assert sg.n_cells == 9
     b = Battery(capacity=12, sample_cost=5, recharge=1, min_soc=5, start_soc=12)
     for trial in range(3):
@@ -150,7 +151,7 @@ def test_slew_dp_equals_exhaustive_search(kappa, rate):
 def test_slew_dp_general_battery_matches_numpy():
     """min_soc above the sample cost (the DP's general branch) and a recharge above 1."""
     rng = np.random.default_rng(5)
-    sg = SlewGeometry(Slew(9, 2, 2))
+    sg = SlewGeometry(SlewOptions(9, 2, 2))
     R = rng.choice([-1, 1, 10, 100], size=(400, sg.n_cells), p=[0.1, 0.6, 0.25, 0.05])
     for b in (Battery(capacity=40, sample_cost=3, recharge=2, min_soc=6, start_soc=40),
               Battery(capacity=100, sample_cost=8, recharge=1, min_soc=7, start_soc=100)):
@@ -161,14 +162,19 @@ def test_slew_dp_general_battery_matches_numpy():
 
 def test_free_slewing_equals_the_base_dp(days):
     """cost 0 and a rate of at least the grid's span: the footprints tile the disk, so the base optimum."""
-    sg0 = SlewGeometry(Slew(9, 1, 0))
+    sg0 = SlewGeometry(SlewOptions(9, 1, 0))
     for scene, tables in days:
         base = dp_optimum(tables.best_reward("disk"))
-        di = DayInput(tables, Battery(), 0, scene, scene.name, Slew(9, sg0.span, 0))
-        assert slew_dp_optimum(di.cell_rewards(), di.slew_geometry()).optimum() == base[100]
+        di = DayInput(tables, Battery(), 0, scene, scene.name, SlewOptions(9, sg0.span, 0))
+        assert slew_dp_optimum(cell_rewards(di), slew_geometry(di.variant)).optimum() == base[100]
+        # a rate beyond the span moves as the span does: the same moves, the same optimum
+        fast = SlewOptions(9, 50, 0)
+        assert slew_geometry(fast).n_moves == slew_geometry(di.variant).n_moves
+        di50 = DayInput(tables, Battery(), 0, scene, scene.name, fast)
+        assert slew_dp_optimum(cell_rewards(di50), slew_geometry(fast)).optimum() == base[100]
         # any rate with cost 0 is as good in one step (moves are free), and cost > 0 never helps
         di1 = DayInput(tables, Battery(), 0, scene, scene.name, SLEW)
-        assert slew_dp_optimum(di1.cell_rewards(), di1.slew_geometry()).optimum() <= base[100]
+        assert slew_dp_optimum(cell_rewards(di1), slew_geometry(di1.variant)).optimum() <= base[100]
 
 
 # ---------------------------------------------------------------- the world and the env
@@ -312,7 +318,7 @@ def test_cli_solve_and_train_slew(tmp_path, capsys, days):
                  "--slew-rate", "1", "--slew-cost", "1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["variant"] == "slew" and out["total_reward"] == out["dp_optimum"] > 0
-    assert out["dp_optimum"] == slew_dp_optimum(_di(days[0]).cell_rewards(), SlewGeometry(SLEW)).optimum()
+    assert out["dp_optimum"] == slew_dp_optimum(cell_rewards(_di(days[0])), SlewGeometry(SLEW)).optimum()
     assert main(["solve", "--scene", str(path), "--method", "greedy_window", "--variant", "slew", "--json"]) == 0
     win = json.loads(capsys.readouterr().out)
     assert 0 < win["total_reward"] <= out["dp_optimum"] and win["cells_moved"] > 0
@@ -321,7 +327,7 @@ def test_cli_solve_and_train_slew(tmp_path, capsys, days):
         args = ["solve", "--scene", str(path), "--method", "dp", *bad]
         if "--variant" not in bad:
             args += ["--variant", "slew"]
-        with pytest.raises(SystemExit) if "integer" in msg else _no_raise():
+        with pytest.raises(SystemExit) if msg in ("odd", "integer >= 0") else _no_raise():  # argparse: exit status 2
             code = main(args)
             assert code == 2
         err = capsys.readouterr().err
@@ -341,7 +347,7 @@ def test_torch_free_world_core():
     import subprocess
     import sys
 
-    code = "import sys, dtlab.envs.slew, dtlab.algos.dp; assert 'torch' not in sys.modules"
+    code = "import sys, dtlab.envs.variants.slew, dtlab.algos.dp; assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=os.path.dirname(os.path.dirname(__file__)))
 
 

@@ -29,19 +29,20 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from dtlab.algos.variants.slew.days import cell_classes, cell_rewards, slew_geometry
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
 from dtlab.algos.dp import slew_move_order
 from dtlab.algos.evaluate import day_input
 from dtlab.envs.battery import Battery
-from dtlab.envs.files import atomic_write_bytes
+from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
 from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
-from dtlab.envs.slew import Slew
+from dtlab.envs.variants.slew import SlewOptions
 
 N_BITS = 64
 
 
 @nb.njit(cache=True, parallel=True)
-def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, cost, recharge, min_soc, kappa, alpha,
+def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, cost, recharge, min_soc, slew_cost, alpha,
                    gamma, harmonic):  # fmt: skip
     """Algorithm 3 in slew form over steps ``T-1 .. 0`` of one day, in place on ``Q`` ``(64, S, P, 2 M)``
     and ``counts`` ``(64,)`` (sweeps of each bit pattern).
@@ -59,8 +60,8 @@ def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, 
     for s in range(S):
         for d in range(dmax + 1):
             for a in range(2):
-                feas[s, d, a] = slew_feasible(s, d, a, kappa, cost, min_soc)
-                succ[s, d, a] = slew_step(s, d, a, 0, capacity, cost, recharge, min_soc, kappa)[0]
+                feas[s, d, a] = slew_feasible(s, d, a, slew_cost, cost, min_soc)
+                succ[s, d, a] = slew_step(s, d, a, 0, capacity, cost, recharge, min_soc, slew_cost)[0]
     nmax = np.zeros((S, P), dtype=np.float64)
     updates = 0
     td_sum = 0.0
@@ -109,7 +110,7 @@ def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, 
 
 
 @nb.njit(cache=True)
-def greedy_policy_slew(Q, counts, target, mdist, order, kappa, cost, min_soc):
+def greedy_policy_slew(Q, counts, target, mdist, order, slew_cost, cost, min_soc):
     """Per-state action code ``(64 * n_soc * P,) int8`` (index = the ``qstate`` observation) and
     the visited mask (the state's bit pattern was swept)."""
     NB, S, P, A = Q.shape
@@ -131,18 +132,18 @@ def greedy_policy_slew(Q, counts, target, mdist, order, kappa, cost, min_soc):
                         if target[p, m] < 0:
                             continue
                         for a in range(2):
-                            if slew_feasible(s, mdist[m], a, kappa, cost, min_soc) and Q[b, s, p, 2 * m + a] > best:
+                            if slew_feasible(s, mdist[m], a, slew_cost, cost, min_soc) and Q[b, s, p, 2 * m + a] > best:
                                 best = Q[b, s, p, 2 * m + a]
                                 code = 2 * m + a
                     pol[i] = code
-                elif (b & 4) and slew_feasible(s, 0, 1, kappa, cost, min_soc):
+                elif (b & 4) and slew_feasible(s, 0, 1, slew_cost, cost, min_soc):
                     pol[i] = hold * 2 + 1  # unseen pattern: hold, sample iff the high class is in the disk
     return pol, vis
 
 
 @nb.njit(cache=True)
 def _play_policy(pol, qbits, ccls, rewards, T, P, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
-                 kappa):  # fmt: skip
+                 slew_cost):  # fmt: skip
     """Play ``pol[(qbits[t] * n_soc + SOC) * P + cell]`` on one day through :func:`dtlab.envs.rules.slew_step`."""
     S = capacity + 1
     s = start_soc
@@ -154,7 +155,7 @@ def _play_policy(pol, qbits, ccls, rewards, T, P, target, mdist, start_soc, star
         code = pol[(qbits[t] * S + s) * P + p]
         q, d = resolve_move(p, code >> 1, target, mdist)
         k = ccls[t, q]
-        s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc, kappa)
+        s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc, slew_cost)
         if dd == d:
             p = q
             moved += dd
@@ -173,10 +174,10 @@ class SlewQTablePlanner(Planner):
     variant = "slew"
     observations = ("qstate",)
 
-    def __init__(self, Q: np.ndarray, counts: np.ndarray, battery: Battery, slew: Slew, name: str = "qlearning",
+    def __init__(self, Q: np.ndarray, counts: np.ndarray, battery: Battery, slew: SlewOptions, name: str = "qlearning",
                  meta: dict | None = None):
         self.slew = slew
-        self.sg = cached_slew_geometry(slew)
+        self.sg = slew_geometry(slew)
         P, M = self.sg.n_cells, self.sg.n_moves
         shape = (N_BITS, battery.n_soc, P, 2 * M)
         if Q.shape != shape or counts.shape != (N_BITS,):
@@ -186,7 +187,7 @@ class SlewQTablePlanner(Planner):
         self.battery, self.name, self.meta = battery, name, dict(meta or {})
         b = battery
         self.policy, self.visited = greedy_policy_slew(self.Q, self.counts, self.sg.move_target, self.sg.move_dist,
-                                                       slew_move_order(self.sg), int(slew.cost), b.sample_cost, b.min_soc)
+                                                       slew_move_order(self.sg), int(slew.slew_cost), b.sample_cost, b.min_soc)
 
     def _check(self, day: DayInput) -> None:
         b = day.battery
@@ -197,10 +198,10 @@ class SlewQTablePlanner(Planner):
     def play(self, day: DayInput):
         self._check(day)
         b, sg = day.battery, self.sg
-        total, mix, moved = _play_policy(self.policy, day.tables.qbits(), day.cell_classes(),
+        total, mix, moved = _play_policy(self.policy, day.tables.qbits(), cell_classes(day),
                                          np.asarray(day.tables.rewards, np.int64), day.T, sg.n_cells, sg.move_target,
                                          sg.move_dist, b.start_soc, sg.center, b.capacity, b.sample_cost, b.recharge,
-                                         b.min_soc, int(self.slew.cost))
+                                         b.min_soc, int(self.slew.slew_cost))
         return int(total), mix, int(moved)
 
     def bind(self, days) -> None:
@@ -214,16 +215,36 @@ class SlewQTablePlanner(Planner):
         b = self.battery
         buf = io.BytesIO()
         np.savez(buf, method=np.asarray(self.name), variant=np.asarray("slew"), Q=self.Q, N=self.counts,
-                 slew=np.asarray([self.slew.cell, self.slew.rate, self.slew.cost]),
+                 slew=np.asarray([self.slew.cell, self.slew.rate, self.slew.slew_cost]),
                  battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
                  meta=np.asarray(json.dumps(self.meta, default=str)))
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
+    def load(cls, path: str | Path, expect: tuple[str, ...] = ("qlearning",)) -> "SlewQTablePlanner":
+        """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
+        path = Path(path)
+        try:
+            z = read_npz(path, "slew Q-learning model", required=("method", "Q", "N", "battery", "meta"))
+            name = str(z["method"])
+            if name not in expect:
+                raise ValueError(f"model file is for method {name!r}, expected one of {list(expect)}")
+            variant = str(z["variant"]) if "variant" in z else "base"
+            if variant != "slew" or "slew" not in z:
+                raise ValueError(f"this model plays the {variant!r} variant, not 'slew'")
+            if not np.isfinite(z["Q"]).all() or z["battery"].shape != (5,) or (z["N"] < 0).any():
+                raise ValueError("the Q-table holds non-finite values, or bad battery / counts")
+            return cls.from_npz(z, name)
+        except FileProblem:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any unreadable file gets one clear line
+            raise ValueError(f"{path}: not a usable slew Q-learning model file ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
     def from_npz(cls, z, name: str) -> "SlewQTablePlanner":
         """Build from an open ``.npz`` written by :meth:`save` (validation by the caller's ``ValueError``)."""
         battery = Battery(*(int(x) for x in z["battery"]))
-        slew = Slew(*(int(x) for x in z["slew"]))
+        slew = SlewOptions(*(int(x) for x in z["slew"]))
         return cls(z["Q"], z["N"], battery, slew, name, json.loads(str(z["meta"])))
 
 
@@ -241,7 +262,7 @@ class SlewSweepQLearner(Learner):
         self.days = [day_input(d, ctx.battery, i, variant=ctx.variant) for i, d in enumerate(ctx.train_days)]
         if not self.days:
             raise ValueError("qlearning: no training days")
-        self.sg = cached_slew_geometry(self.slew)
+        self.sg = slew_geometry(self.slew)
         grid = self.p["alpha_grid"]
         self.alphas = [float(a) for a in grid] if grid else [float(self.p["alpha"])]
         self.harmonic = self.p["step_size"] == "1/n"
@@ -269,9 +290,9 @@ class SlewSweepQLearner(Learner):
         d = self.days[batch["day"]]
         T = d.T if self.p["first_n"] is None else min(d.T, self.p["first_n"])
         b, sg = self.battery, self.sg
-        upd, td = sweep_day_slew(self.Q, self.N, d.tables.qbits(), d.cell_classes(), np.asarray(d.tables.rewards, np.int64),
+        upd, td = sweep_day_slew(self.Q, self.N, d.tables.qbits(), cell_classes(d), np.asarray(d.tables.rewards, np.int64),
                                  T, sg.move_target, sg.move_dist, b.capacity, b.sample_cost, b.recharge, b.min_soc,
-                                 int(self.slew.cost), self.alpha, self.p["gamma"], self.harmonic)
+                                 int(self.slew.slew_cost), self.alpha, self.p["gamma"], self.harmonic)
         batch["frames"] = int(upd)
         self.pos = batch["unit"] + 1
         return {"day": batch["day"], "sweep": batch["sweep"], "alpha": self.alpha, "updates": upd, "mean_abs_td": td,

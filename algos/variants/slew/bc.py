@@ -9,9 +9,9 @@ steps (``fraction`` of the steps, balanced across the best class in the primary 
 the label is the set of optimal actions, as a soft target (``ties: soft``, the default: uniform over
 the optimal actions) or the oracle's own choice (``ties: hard``: hold, then shorter moves, then off).
 
-Input: the slew world's ``features`` of the state (:class:`dtlab.envs.slew.SlewWorld`: SOC, the cell, the
+Input: the slew world's ``features`` of the state (:class:`dtlab.envs.variants.slew.SlewWorld`: SOC, the cell, the
 12 base scene features, the class now and ahead of the cell each move leads to), computed by the
-world's own observation kernel (:meth:`dtlab.envs.slew.SlewWorld.observe_at`). Network: an MLP of widths
+world's own observation kernel (:meth:`dtlab.envs.variants.slew.SlewWorld.observe_at`). Network: an MLP of widths
 ``hidden`` with ``2 M`` logits; loss: cross-entropy of the soft target against the softmax over the
 feasible actions (the world's ``action_mask``). Acting (:meth:`SlewBCPlanner.act`): the best
 feasible logit (``stochastic: false``, the default) or a draw from the masked softmax.
@@ -28,35 +28,36 @@ import numpy as np
 import torch
 from torch import nn
 
-from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, cached_slew_geometry
+from dtlab.algos.variants.slew.days import cell_classes, cell_rewards, slew_geometry
+from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
 from dtlab.algos.minibatches import DemonstrationMinibatches
 from dtlab.algos.dp import slew_move_order, solve_slew_dp
 from dtlab.algos.evaluate import day_input, eval_world
 from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.threads import torch_threads
 from dtlab.envs.rules import slew_feasible, slew_step
-from dtlab.envs.slew import Slew
+from dtlab.envs.variants.slew import SlewOptions
 
 NEG = -1e9
 
 
 @nb.njit(cache=True)
-def _action_values(V_next, R_t, s, p, target, mdist, capacity, cost, recharge, min_soc, kappa, out):
+def _action_values(V_next, R_t, s, p, target, mdist, capacity, cost, recharge, min_soc, slew_cost, out):
     """``out[c]`` = ``D(t, s, p, c)`` for every action code (``-inf``-like ``NEG`` where infeasible)."""
     M = mdist.shape[0]
     for m in range(M):
         q = target[p, m]
         for a in range(2):
             c = 2 * m + a
-            if q < 0 or not slew_feasible(s, mdist[m], a, kappa, cost, min_soc):
+            if q < 0 or not slew_feasible(s, mdist[m], a, slew_cost, cost, min_soc):
                 out[c] = NEG
                 continue
-            s2, r, _on, _d = slew_step(s, mdist[m], a, R_t[q], capacity, cost, recharge, min_soc, kappa)
+            s2, r, _on, _d = slew_step(s, mdist[m], a, R_t[q], capacity, cost, recharge, min_soc, slew_cost)
             out[c] = r + V_next[q, s2]
 
 
 @nb.njit(cache=True)
-def _labels(V_keep, R, steps, kidx, socs, cells, target, mdist, order, capacity, cost, recharge, min_soc, kappa, soft):
+def _labels(V_keep, R, steps, kidx, socs, cells, target, mdist, order, capacity, cost, recharge, min_soc, slew_cost, soft):
     """Soft (uniform over optimal actions) or hard (oracle tie order) targets ``(N, 2 M) float32``."""
     N = steps.shape[0]
     A = 2 * mdist.shape[0]
@@ -64,7 +65,7 @@ def _labels(V_keep, R, steps, kidx, socs, cells, target, mdist, order, capacity,
     vals = np.empty(A, dtype=np.float64)
     for n in range(N):
         _action_values(V_keep[kidx[n]], R[steps[n]], socs[n], cells[n], target, mdist, capacity, cost, recharge, min_soc,
-                       kappa, vals)
+                       slew_cost, vals)
         best = vals.max()
         if soft:
             k = 0
@@ -89,7 +90,7 @@ def _labels(V_keep, R, steps, kidx, socs, cells, target, mdist, order, capacity,
 def slew_demonstrations(day: DayInput, fraction: float, states_per_step: int, balance: bool, rng: np.random.Generator,
                         soft: bool = True):
     """``(t, soc, cell, target (N, 2 M))`` demonstrations of one day (module docstring)."""
-    sg, b = day.slew_geometry(), day.battery
+    sg, b = slew_geometry(day.variant), day.battery
     T = day.T
     cls = day.tables.best_class["disk"]
     want = max(1, int(round(fraction * T)))
@@ -103,7 +104,7 @@ def slew_demonstrations(day: DayInput, fraction: float, states_per_step: int, ba
                                    [np.zeros(0, np.int64)])).astype(np.int64)
     keep = np.zeros(T, dtype=np.bool_)
     keep[steps] = True
-    R = day.cell_rewards()
+    R = cell_rewards(day)
     sol, V_keep = solve_slew_dp(R, sg, b, keep_t=keep)
     del sol  # the action table is not needed here
     # V_keep[j] holds V[t + 1] of the j-th kept step in decreasing t
@@ -114,7 +115,7 @@ def slew_demonstrations(day: DayInput, fraction: float, states_per_step: int, ba
     soc = rng.integers(b.min_soc, b.capacity + 1, size=t.shape[0]).astype(np.int64)
     cell = rng.integers(0, sg.n_cells, size=t.shape[0]).astype(np.int64)
     tgt = _labels(V_keep, R, t, kidx, soc, cell, sg.move_target, sg.move_dist, slew_move_order(sg), b.capacity,
-                  b.sample_cost, b.recharge, b.min_soc, int(sg.slew.cost), soft)
+                  b.sample_cost, b.recharge, b.min_soc, int(sg.slew.slew_cost), soft)
     return t, soc, cell, tgt
 
 
@@ -135,7 +136,7 @@ class SlewBCPlanner(Planner):
     variant = "slew"
     observations = ("features", "action_mask")
 
-    def __init__(self, net: nn.Sequential, slew: Slew, capacity: int, min_soc: int, stochastic: bool = False,
+    def __init__(self, net: nn.Sequential, slew: SlewOptions, capacity: int, min_soc: int, stochastic: bool = False,
                  eval_seed: int = 0, meta: dict | None = None, threads: int | None = 1):
         self.net = net.eval()
         self.slew = slew
@@ -166,7 +167,7 @@ class SlewBCPlanner(Planner):
 
     def save(self, path: str | Path) -> None:
         lin = [m for m in self.net if isinstance(m, nn.Linear)]
-        blob = {"method": "bc", "variant": "slew", "slew": [self.slew.cell, self.slew.rate, self.slew.cost],
+        blob = {"method": "bc", "variant": "slew", "slew": [self.slew.cell, self.slew.rate, self.slew.slew_cost],
                 "state_dict": self.net.state_dict(), "n_in": lin[0].in_features,
                 "hidden": [m.out_features for m in lin[:-1]], "n_out": lin[-1].out_features, "capacity": self.capacity,
                 "min_soc": self.min_soc, "stochastic": self.stochastic, "eval_seed": self.eval_seed, "meta": self.meta}
@@ -174,9 +175,11 @@ class SlewBCPlanner(Planner):
 
     @classmethod
     def from_blob(cls, blob: dict) -> "SlewBCPlanner":
+        if blob.get("variant") != "slew":
+            raise ValueError(f"this model plays the {blob.get('variant', 'base')!r} variant, not 'slew'")
         net = _mlp(int(blob["n_in"]), blob["hidden"], int(blob["n_out"]))
         net.load_state_dict(blob["state_dict"])
-        return cls(net, Slew(*(int(x) for x in blob["slew"])), blob["capacity"], blob["min_soc"], blob["stochastic"],
+        return cls(net, SlewOptions(*(int(x) for x in blob["slew"])), blob["capacity"], blob["min_soc"], blob["stochastic"],
                    blob["eval_seed"], blob.get("meta"))
 
 
@@ -189,7 +192,7 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
     def __init__(self, params: dict, ctx: TrainContext):
         p = self.p = dict(params)
         self.ctx, self.battery, self.slew = ctx, ctx.battery, ctx.variant
-        self.sg = cached_slew_geometry(self.slew)
+        self.sg = slew_geometry(self.slew)
         hidden = p["slew_hidden"]
         if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
             raise ValueError(f"bc.params.slew_hidden: expected a non-empty list of positive ints, got {hidden!r}")
@@ -247,8 +250,4 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
     def summary(self) -> dict:
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "minibatches_per_epoch": self.per_epoch}
 
-
-def load_slew_bc(path) -> SlewBCPlanner:
-    """Read a slew BC model file; ``ValueError`` (one line) for anything else."""
-    return read_model(path, ("bc",), "slew BC", SlewBCPlanner.from_blob)
 

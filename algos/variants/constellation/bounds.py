@@ -26,8 +26,8 @@ import numpy as np
 
 from dtlab.algos.dp import _dp_action_kernel, dp_optimum
 from dtlab.envs.battery import Battery
-from dtlab.envs.constellation import (
-    Constellation,
+from dtlab.envs.variants.constellation import (
+    ConstellationOptions,
     ConstellationTables,
     _clear_row,
     best_remaining,
@@ -40,7 +40,7 @@ from dtlab.envs.rules import base_step
 
 @nb.njit(cache=True)
 def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, lags, offsets, halfw, rewards, rho, crosslink,
-                 start_soc, cap, cost, recharge, min_soc):  # fmt: skip
+                 start_soc, cap, cost, min_soc):  # fmt: skip
     """Replay per-satellite plans ``plans[i, g, soc]`` of one day through the step rule.
 
     Returns ``(per-satellite totals (N,), per-satellite mix (N, 4), probe values (Tg,))``; the probe
@@ -70,7 +70,7 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
                         v *= rho
                 pv[g] = v
             a = 0 if idle[i] else plans[i, g, soc[i]]
-            s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, recharge, min_soc)
+            s2, _got, on = base_step(soc[i], a, ri[0], cap, cost, ri[18], min_soc)
             soc[i] = s2
             if on:
                 v = take_sample(mem, i, WN, col0, classes, T, W, trow, cols[i], offsets, halfw, ri, rewards, rho, crosslink)
@@ -85,30 +85,30 @@ def _play_kernel(rec, classes, Tg, plans, idle, probe, WN, min_lag, R_P, cols, l
 class DayFormation:
     """One day seen by a formation: the per-satellite records on the global step axis."""
 
-    rec: np.ndarray  # (Tg, N, 18) int16 (dtlab.envs.constellation.ConstellationTables)
+    rec: np.ndarray  # (Tg, N, 19) int16 (dtlab.envs.variants.constellation.ConstellationTables)
     classes: np.ndarray  # (T, W) uint8
     Tg: int
     cols: np.ndarray
     lags: np.ndarray
     tables: list  # per-satellite SceneTables
-    constellation: Constellation
+    constellation: ConstellationOptions
     R_P: int
     offsets: np.ndarray
     rewards: np.ndarray
     geometry: object = None
-    top: int = 0  # padding rows before the day in the satellites' tables (dtlab.envs.constellation.padding)
 
     @classmethod
-    def of(cls, scene, tables, c: Constellation, geometry=None) -> "DayFormation":
-        from dtlab.envs.constellation import padding
+    def of(cls, scene, tables, c: ConstellationOptions, geometry=None, battery: Battery | None = None,
+           recharge_of=None) -> "DayFormation":
+        """The formation's records of one day (``recharge_of(i) -> (T,)``: satellite ``i``'s recharge
+        per step of its pass; default the battery's)."""
         from dtlab.envs.pool import build_pool
 
         pool = build_pool([(scene, tables)], "disk", geometry)
-        ct = ConstellationTables.of_pool(pool, c)
+        ct = ConstellationTables.of_pool(pool, c, battery, None if recharge_of is None else (lambda d, i: recharge_of(i)))
         Tg = int(tables.T + c.max_lag)
         return cls(ct.rec[:Tg].copy(), ct.classes[0], Tg, ct.cols, ct.lags, ct.tables[0], c, pool.geometry.primary_radius,
-                   pool.geometry.offsets("disk"), np.asarray(tables.rewards, np.int64), pool.geometry,
-                   padding(pool.geometry)[0])
+                   pool.geometry.offsets("disk"), np.asarray(tables.rewards, np.int64), pool.geometry)
 
     @property
     def WN(self) -> int:
@@ -119,6 +119,10 @@ class DayFormation:
         """``(Tg,)``: satellite ``i``'s base best reward at each global step (0 where nothing is in reach)."""
         return np.maximum(self.rec[:, i, 0].astype(np.int64), 0)
 
+    def recharge(self, i: int) -> np.ndarray:
+        """``(Tg,) int64``: satellite ``i``'s recharge at each global step (0 while it is not over the scene)."""
+        return self.rec[:, i, 18].astype(np.int64)
+
 
 def play_plans(df: DayFormation, plans: np.ndarray, battery: Battery, idle=None, probe: int = -1):
     """Replay plans ``(N, Tg, n_soc) int8`` on one day: ``(totals (N,), mix (N, 4), probe values (Tg,))``."""
@@ -128,15 +132,16 @@ def play_plans(df: DayFormation, plans: np.ndarray, battery: Battery, idle=None,
     return _play_kernel(df.rec, df.classes, df.Tg, np.ascontiguousarray(plans, dtype=np.int8), idle, int(probe), df.WN,
                         min(c.lags), df.R_P, df.cols, df.lags, df.offsets, disk_half_widths(df.geometry), df.rewards,
                         c.revisit_value, c.crosslink,
-                        b.start_soc, b.capacity, b.sample_cost, b.recharge, b.min_soc)
+                        b.start_soc, b.capacity, b.sample_cost, b.min_soc)
 
 
-def plan_on(values: np.ndarray, battery: Battery) -> np.ndarray:
-    """The single-satellite DP plan ``(Tg, n_soc) int8`` on per-step values (``< 0``: nothing in reach)."""
+def plan_on(values: np.ndarray, battery: Battery, recharge: np.ndarray) -> np.ndarray:
+    """The single-satellite DP plan ``(Tg, n_soc) int8`` on per-step values (``< 0``: nothing in
+    reach) with the satellite's recharge per step."""
     best = np.ascontiguousarray(np.maximum(values, 0.0), dtype=np.float64)
     A = np.empty((best.shape[0], battery.n_soc), dtype=np.int8)
-    _dp_action_kernel(best, battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc, A,
-                      np.zeros((0, battery.n_soc)), False)
+    _dp_action_kernel(best, np.ascontiguousarray(recharge, dtype=np.int64), battery.rule, A, np.zeros((0, battery.n_soc)),
+                      False)
     return A
 
 
@@ -167,7 +172,7 @@ class Bounds:
 def single_optima(df: DayFormation, battery: Battery | None = None) -> list[float]:
     """Each satellite's single-satellite DP optimum on its own track (their sum is ``upper_bound``)."""
     b = battery or Battery()
-    return [float(dp_optimum(df.single_rewards(i), b)[b.start_soc]) for i in range(df.constellation.n_satellites)]
+    return [float(dp_optimum(df.single_rewards(i), b, df.recharge(i))[b.start_soc]) for i in range(df.constellation.n_satellites)]
 
 
 def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2) -> Bounds:
@@ -181,7 +186,7 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
     # each satellite optimal alone, the others idle
     for i in range(N):
         p = zero.copy()
-        p[i] = plan_on(df.single_rewards(i).astype(np.float64), b)
+        p[i] = plan_on(df.single_rewards(i).astype(np.float64), b, df.recharge(i))
         idle = np.ones(N, dtype=np.bool_)
         idle[i] = False
         tot = float(play_plans(df, p, b, idle)[0].sum())
@@ -193,7 +198,7 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
         idle = np.zeros(N, dtype=np.bool_)
         idle[i:] = True
         vals = play_plans(df, plans, b, idle, probe=i)[2]
-        plans[i] = plan_on(vals, b)
+        plans[i] = plan_on(vals, b, df.recharge(i))
     seq = float(play_plans(df, plans, b)[0].sum())
     if seq > best_total:
         best_total, best_plans = seq, plans.copy()
@@ -204,7 +209,7 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
         improved = False
         for i in range(N):
             cand = cur.copy()
-            cand[i] = plan_on(probe_values(df, cur, i, b), b)
+            cand[i] = plan_on(probe_values(df, cur, i, b), b, df.recharge(i))
             tot = float(play_plans(df, cand, b)[0].sum())
             if tot > cur_total + 1e-9:
                 cur, cur_total, improved = cand, tot, True

@@ -2,8 +2,9 @@
 
 Formation. Satellite ``i`` has an along-track lag ``L_i >= 0`` steps and a cross-track offset
 ``o_i`` pixels (its ground track is column ``W // 2 + o_i``). At global step ``g`` it is over row
-``g - L_i``; rows outside the scene are no data. Each satellite has the base geometry and its own
-battery; an episode of a whole day lasts ``T + max L`` steps.
+``g - L_i``; it flies exactly the scene's ``T`` rows (active at ``L_i .. L_i + T - 1``; before and
+after it reaches nothing and does not charge), so one satellite alone is the base problem. Each
+satellite has the base geometry and its own battery; an episode of a whole day lasts ``T + max L`` steps.
 
 Shared targets. A pixel sampled by one satellite is worth ``revisit_value`` (``rho``, default 0)
 times its class reward to every *other* satellite afterwards (a satellite's own revisits are
@@ -22,7 +23,6 @@ any satellite can reach (55 for one track): bounded by the reach window, never b
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import numba as nb
 import numpy as np
@@ -30,59 +30,65 @@ import numpy as np
 from dtlab.envs.pool import N_QBITS, ScenePool
 from dtlab.envs.rules import base_step
 from dtlab.envs.tables import SceneTables, compute_tables
+from dtlab.envs.variants import OptionError, Variant, VariantOptions, option
 from dtlab.envs.world import Spec, World
 
 CONSTELLATION_OBSERVATIONS = ("observation", "features", "soc", "soc_level", "qstate", "action_mask", "local_t", "day", "t")
 """Every observation of the constellation world (per agent unless ``day`` / ``t``; docs/constellation.md)."""
 CONSTELLATION_DEFAULT_OBSERVATIONS = ("observation", "action_mask", "day", "t")
 N_OBS = 16  # width of the per-agent "observation" vector
-REC = 18  # int16 fields per satellite and global step (see ConstellationTables)
+REC = 19  # int16 fields per satellite and global step (see ConstellationTables)
 K_TOP = 8  # top-class candidates per record (the first K pixels of the top class in tie order)
 
 
 @dataclass(frozen=True)
-class Constellation:
+class ConstellationOptions(VariantOptions):
     """Constellation options (docs/constellation.md).
 
     Attributes:
-        n_satellites: ``N >= 1``.
+        n_satellites: ``N >= 1`` (default: one per entry of ``lags`` or ``offsets`` when given, else 2).
         lags: ``N`` along-track lags in steps (``>= 0``); default ``0, 40, 80, ...``.
         offsets: ``N`` cross-track offsets in pixels; default all 0 (one track).
         revisit_value: ``rho`` in ``[0, 1]``: a sampled pixel is worth ``rho`` times its reward afterwards.
         crosslink: satellites know which pixels were sampled (and pick the best remaining one).
     """
 
-    name: ClassVar[str] = "constellation"
-    n_satellites: int = 2
-    lags: tuple | None = None
-    offsets: tuple | None = None
-    revisit_value: float = 0.0
-    crosslink: bool = True
+    variant = "constellation"
+    n_satellites: int = option(2, "int", "N satellites (default: the number of --lags)", low=1)
+    lags: tuple | None = option(None, "ints", "along-track lags in steps behind the leader, e.g. 0,40 (default 0,40,80,...)",
+                                low=0)
+    offsets: tuple | None = option(None, "ints", "cross-track offsets in px, e.g. 0,0 (negative first: --offsets=-60,60; "
+                                   "default all 0)")
+    revisit_value: float = option(0.0, "float", "a sampled pixel is worth this times its reward afterwards", low=0.0, high=1.0)
+    crosslink: bool = option(True, "bool", "satellites do not know what the others sampled", flag="--no-crosslink")
 
-    def __post_init__(self) -> None:
+    def check(self) -> None:
         n = self.n_satellites
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n_satellites must be an integer >= 1, got {n!r}")
         lags = tuple(40 * i for i in range(n)) if self.lags is None else self.lags
         offsets = tuple(0 for _ in range(n)) if self.offsets is None else self.offsets
         for name, v in (("lags", lags), ("offsets", offsets)):
-            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
-                raise ValueError(f"{name} must be a list of {n} integers, got {v!r}")
             if len(v) != n:
-                raise ValueError(f"{name} has {len(v)} entries but n_satellites is {n} (lags and offsets need one per satellite)")
-            if not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in v):
-                raise ValueError(f"{name} must be integers, got {list(v)!r}")
-        if min(lags) < 0:
-            raise ValueError(f"lags must be >= 0 steps behind the leader, got {list(lags)!r}")
-        rho = self.revisit_value
-        if isinstance(rho, bool) or not isinstance(rho, (int, float)) or not (0.0 <= float(rho) <= 1.0):
-            raise ValueError(f"revisit_value must be a number in [0, 1], got {rho!r}")
-        if not isinstance(self.crosslink, (bool, np.bool_)):
-            raise ValueError(f"crosslink must be true or false, got {self.crosslink!r}")
-        object.__setattr__(self, "lags", tuple(int(x) for x in lags))
-        object.__setattr__(self, "offsets", tuple(int(x) for x in offsets))
-        object.__setattr__(self, "revisit_value", float(rho))
-        object.__setattr__(self, "crosslink", bool(self.crosslink))
+                raise OptionError(f"constellation option {name} has {len(v)} entries but n_satellites is {n} (lags and "
+                                  "offsets need one per satellite)")
+        object.__setattr__(self, "lags", lags)
+        object.__setattr__(self, "offsets", offsets)
+
+    @classmethod
+    def complete(cls, values: dict, given: dict) -> dict:
+        if "n_satellites" not in given and (given.get("lags") or given.get("offsets")):
+            values = {**values, "n_satellites": len(given.get("lags") or given.get("offsets"))}
+            for k in ("lags", "offsets"):  # the config's list of another length does not carry over
+                if k not in given and values.get(k) is not None and len(values[k]) != values["n_satellites"]:
+                    values[k] = None
+        return values
+
+    @classmethod
+    def from_mapping(cls, values: dict, where: str = "") -> "ConstellationOptions":
+        if "n_satellites" not in values and (values.get("lags") or values.get("offsets")):
+            given = values.get("lags") or values.get("offsets")
+            if hasattr(given, "__len__") and not isinstance(given, (str, bytes)):
+                values = {**values, "n_satellites": len(given)}
+        return super().from_mapping(values, where)
 
     @property
     def max_lag(self) -> int:
@@ -110,33 +116,18 @@ def disk_half_widths(geometry) -> np.ndarray:
     return h
 
 
-def padding(geometry) -> tuple[int, int]:
-    """Rows of no data added before and after a day so that a satellite over a row outside the
-    scene still sees (``R_L`` ahead) and reaches (``R_P`` behind) the scene rows near its edges."""
-    return int(geometry.lookahead_radius), int(geometry.primary_radius)
-
-
-def padded_scene(scene, geometry):
-    """The scene with :func:`padding` rows of no data before and after (rows ``-R_L .. T + R_P - 1``)."""
-    from dtlab.envs.scene import Scene
-
-    top, bottom = padding(geometry)
-    W = scene.W
-    classes = np.concatenate([np.full((top, W), 255, np.uint8), scene.classes, np.full((bottom, W), 255, np.uint8)])
-    return Scene(classes, scene.scenario, dict(scene.meta), f"{scene.name}-padded")
-
-
 def satellite_tables(scene, tables: SceneTables, offset: int, geometry) -> SceneTables:
-    """The per-step tables of a day seen from the track of a satellite at cross-track ``offset``,
-    over the rows ``-R_L .. T + R_P - 1`` (:func:`padding`): index ``j`` is row ``j - R_L``.
+    """The per-step tables of a day seen from the track of a satellite at cross-track ``offset``
+    (the day's own tables for the centre track): exactly the base problem's tables of that track.
     Computed once per track and cached on the day's tables."""
     col = scene.W // 2 + offset
+    same = (tables.primary_size, tables.lookahead_size, tables.visible_steps) == (
+        geometry.primary_size, geometry.lookahead_size, geometry.visible_steps)
+    if col == tables.track_col and same:
+        return tables
     key = ("constellation_track", col, geometry)
     if key not in tables._cache:
-        padded = padded_scene(scene, geometry)
-        st = compute_tables(padded, geometry, col)
-        st._cache[("padded_scene_of_tables",)] = padded
-        tables._cache[key] = st
+        tables._cache[key] = compute_tables(scene, geometry, col)
     return tables._cache[key]
 
 
@@ -144,11 +135,13 @@ def satellite_tables(scene, tables: SceneTables, offset: int, geometry) -> Scene
 class ConstellationTables:
     """Per-satellite records on the global step axis, flat over days (row ``d * S + g``).
 
-    ``rec`` ``(D * S, N, 18) int16`` holds for satellite ``i`` at global step ``g`` (its row
-    ``g - L_i``, which may lie outside the scene while its reach or view does not): 0 the best
-    reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts (primary disk 0, 1, 2,
-    lookahead 0, 1, 2), 8 the index of the base choice in the tie-ordered disk offsets, 9 its
-    class, 10..17 the indices of the first 8 pixels of that class in tie order (``-1``: fewer).
+    ``rec`` ``(D * S, N, 19) int16`` holds for satellite ``i`` at global step ``g`` (its row
+    ``g - L_i``): 0 the best reward in reach (``-1``: nothing), 1 the Q-bits, 2..7 the class counts
+    (primary disk 0, 1, 2, lookahead 0, 1, 2), 8 the index of the base choice in the tie-ordered
+    disk offsets, 9 its class, 10..17 the indices of the first 8 pixels of that class in tie order
+    (``-1``: fewer), 18 the recharge of its step. A satellite flies exactly its own ``T`` scene rows
+    (active at ``L_i .. L_i + T - 1``, docs/constellation.md): before and after, nothing is in
+    reach and it does not charge (recharge 0), so each satellite alone is the base problem.
     ``classes`` ``(D, T_max, W) uint8`` are the pixels (crosslink scans).
     """
 
@@ -161,7 +154,12 @@ class ConstellationTables:
     tables: list = field(default_factory=list)  # [day][satellite] SceneTables
 
     @classmethod
-    def of_pool(cls, pool: ScenePool, c: Constellation) -> "ConstellationTables":
+    def of_pool(cls, pool: ScenePool, c: ConstellationOptions, battery=None, recharge_of=None) -> "ConstellationTables":
+        """The records of a pool's days; ``recharge_of(d, i) -> (T,)``: the recharge of satellite
+        ``i``'s pass over day ``d`` (default: the battery's at every step)."""
+        from dtlab.envs.battery import Battery
+
+        battery = battery or Battery()
         D, N, maxL = pool.n_days, c.n_satellites, c.max_lag
         S = pool.max_len + maxL + 1
         W = {(_scene(x)).W for x in pool.scenes}
@@ -173,9 +171,9 @@ class ConstellationTables:
         rec[..., 0] = -1
         rec[..., 8] = -1
         rec[..., 9] = -1
+        rec[..., 10:18] = -1
         classes = np.full((D, pool.max_len, W), 255, dtype=np.uint8)
         per_day = []
-        top, _bottom = padding(pool.geometry)
         for d, (item, tb) in enumerate(zip(pool.scenes, pool.tables)):
             scene = _scene(item)
             T = tb.T
@@ -184,18 +182,20 @@ class ConstellationTables:
             for i, (lag, off) in enumerate(zip(c.lags, c.offsets)):
                 st = satellite_tables(scene, tb, off, pool.geometry)
                 sats.append(st)
-                # global step g is row g - lag, padded index j = g - lag + top
-                g = np.arange(T + maxL)
-                j = g - lag + top
-                ok = (j >= 0) & (j < st.T)
-                g, j = g[ok], j[ok]
+                # active at global steps lag .. lag + T - 1 (its row j = g - lag of the scene)
+                j = np.arange(T)
+                g = j + lag
                 rec[d, g, i, 0] = np.where(st.best_class["disk"][j] >= 0, st.best_reward("disk")[j], -1)
                 rec[d, g, i, 1] = st.qbits()[j]
                 rec[d, g, i, 2:5] = st.primary_counts[j]
                 rec[d, g, i, 5:8] = st.lookahead_counts[j]
                 rec[d, g, i, 8] = st.best_pixel["disk"][j]
                 rec[d, g, i, 9] = st.best_class["disk"][j]
-                rec[d, g, i, 10:] = top_candidates(st, pool.geometry)[j]
+                rec[d, g, i, 10:18] = top_candidates(st, scene, pool.geometry)[j]
+                r = np.full(T, battery.recharge, np.int64) if recharge_of is None else np.asarray(recharge_of(d, i))
+                if r.shape != (T,) or r.min(initial=0) < 0 or r.max(initial=0) > np.iinfo(np.int16).max:
+                    raise ValueError(f"recharge of satellite {i} on day {d}: expected ({T},) values in 0..32767")
+                rec[d, g, i, 18] = r
             per_day.append(sats)
         cols = np.array([W // 2 + o for o in c.offsets], dtype=np.int64)
         return cls(rec.reshape(D * S, N, REC), classes, S, pool.lengths + maxL, cols, np.array(c.lags, np.int64), per_day)
@@ -225,14 +225,11 @@ def _top_kernel(classes, track_col, offsets, best, K, out):
                     break
 
 
-def top_candidates(tables: SceneTables, geometry) -> np.ndarray:
+def top_candidates(tables: SceneTables, scene, geometry) -> np.ndarray:
     """``(T, 8) int16``: per step, the tie-order indices of the first 8 pixels of the top class in
-    the primary disk (``-1``: fewer), from the padded scene the tables were computed on (cached)."""
-    key = ("top_candidates", K_TOP)
+    the primary disk (``-1``: fewer), of the scene the tables were computed on (cached)."""
+    key = ("top_candidates", K_TOP, tables.track_col)
     if key not in tables._cache:
-        scene = tables._cache.get(("padded_scene_of_tables",))
-        if scene is None:
-            raise ValueError("top candidates need the tables of a padded scene (dtlab.envs.constellation.satellite_tables)")
         out = np.full((tables.T, K_TOP), -1, dtype=np.int16)
         _top_kernel(scene.classes, tables.track_col, geometry.offsets("disk"),
                     np.ascontiguousarray(tables.best_class["disk"]), K_TOP, out)
@@ -379,7 +376,7 @@ def _clear_row(mem, r, WN):
 
 @nb.njit(cache=True, nogil=True)
 def _gather_records(rec, stride, day, t, out):
-    """Copy each row's records of its step into ``out`` ``(B, N, 18)``: independent loads, so the
+    """Copy each row's records of its step into ``out`` ``(B, N, 19)``: independent loads, so the
     CPU keeps many cache misses in flight (the kernels then read a contiguous scratch)."""
     N = rec.shape[1]
     F = rec.shape[2]
@@ -392,11 +389,11 @@ def _gather_records(rec, stride, day, t, out):
 
 @nb.njit(cache=True, nogil=True)
 def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, WN, col0, min_lag, R_P, cols, lags,
-                               offsets, halfw, rewards, rho, crosslink, cap, cost, recharge, min_soc, t_out, soc_out, reward, done,
+                               offsets, halfw, rewards, rho, crosslink, cap, cost, min_soc, t_out, soc_out, reward, done,
                                terminated, truncated):  # fmt: skip
     """One step of every row of the constellation world: the satellites in index order (the rule:
     :func:`dtlab.envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
-    ``loc`` ``(B, N, 18)``: each row's records of its step (:func:`_gather_records`)."""
+    ``loc`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`)."""
     B = t.shape[0]
     N = cols.shape[0]
     T_all = classes.shape[1]
@@ -410,7 +407,7 @@ def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, W
             s = soc[b * N + i]
             r = 0.0
             if active:
-                s, _got, on = base_step(s, act[b * N + i], loc[b, i, 0], cap, cost, recharge, min_soc)
+                s, _got, on = base_step(s, act[b * N + i], loc[b, i, 0], cap, cost, loc[b, i, 18], min_soc)
                 if on:
                     r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, halfw, loc[b, i],
                                     rewards, rho, crosslink)
@@ -431,7 +428,7 @@ def _constellation_observe_kernel(rec, classes, day, t, soc, mem, WN, col0, cols
                                   crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats, socf, soclvl,
                                   qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
     """The per-agent observations of every row at its current state (docs/constellation.md);
-    ``rec`` ``(B, N, 18)``: each row's records of its step (:func:`_gather_records`)."""
+    ``rec`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`)."""
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
@@ -495,20 +492,21 @@ class ConstellationWorld(World):
     ``g - L_i``). Action ``[B, N]`` in ``{0, 1}``; reward ``[B, N, 1]`` (what each satellite earned).
     """
 
-    variant = "constellation"
     multi_agent = True
     observation_keys = CONSTELLATION_OBSERVATIONS
     default_observations = CONSTELLATION_DEFAULT_OBSERVATIONS
 
-    def __init__(self, pool: ScenePool, batch_size=None, *, constellation: Constellation | None = None, **kw):
-        c = constellation or Constellation()
+    def __init__(self, pool: ScenePool, batch_size=None, *, options: ConstellationOptions | None = None, recharge_of=None,
+                 **kw):
+        c = options or ConstellationOptions()
+        self.options = c
         self.n_agents = c.n_satellites
         self.constellation = c
         if pool.capability != "disk":
             raise ValueError(f"the constellation samples with the primary disk; capability {pool.capability!r} is not used")
         self._extend_pool_lengths(pool, c)
         super().__init__(pool, batch_size, **kw)
-        self.tables = ConstellationTables.of_pool(pool, c)
+        self.tables = ConstellationTables.of_pool(pool, c, self.battery, recharge_of)
         self.max_steps = pool.max_len if (self.mode == "eval" or self.horizon is None) else self.horizon
         R_P = pool.geometry.primary_radius
         self.R_P = R_P
@@ -531,7 +529,7 @@ class ConstellationWorld(World):
         self._want = {k: k in self.observations for k in CONSTELLATION_OBSERVATIONS}
 
     @staticmethod
-    def _extend_pool_lengths(pool: ScenePool, c: Constellation) -> None:
+    def _extend_pool_lengths(pool: ScenePool, c: ConstellationOptions) -> None:
         """A day lasts ``T + max L`` global steps: the pool's lengths and padding grow by ``max L``."""
         if getattr(pool, "_constellation_extension", None) is not None:
             if pool._constellation_extension != c.max_lag:
@@ -627,10 +625,28 @@ class ConstellationWorld(World):
         _constellation_step_kernel(self._loc, tb.classes, self.day, self.t, end, self.soc, self.term, a, self.mem,
                                    self.WN, self.col0, self.min_lag, self.R_P, cols, lags, offsets, halfw, rewards, rho, xl,
                                    b.capacity,
-                                   b.sample_cost, b.recharge, b.min_soc, t_out, soc_out, reward, done, terminated,
+                                   b.sample_cost, b.min_soc, t_out, soc_out, reward, done, terminated,
                                    truncated)  # fmt: skip
         self.t, self.soc = t_out, soc_out
         self._observe_into(o, t_out, soc_out)
         out = self._pack(o, t_out)
         out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
         return out
+
+
+class ConstellationVariant(Variant):
+    """N satellites over one scene, sharing its targets (module docstring)."""
+
+    name = "constellation"
+    Options = ConstellationOptions
+    summary = "N satellites share one scene's targets (oracle bounds, a multi-agent env)"
+    provides = ("formation",)
+    multi_agent = True
+    needs_scene = True
+    observations = CONSTELLATION_OBSERVATIONS
+
+    def make_world(self, pool, batch_size, options, **kw) -> ConstellationWorld:
+        return ConstellationWorld(pool, batch_size, options=options, **kw)
+
+
+VARIANT = ConstellationVariant()

@@ -4,7 +4,7 @@ coordinated heuristics, and any single-satellite planner flown by every satellit
 
 A constellation planner acts on the world's per-agent observations (``[B, N, ...]``) and
 returns actions ``[B, N]``; where every satellite has an action table over its own
-``(step, SOC)`` the day is played exactly by :func:`dtlab.algos.constellation_dp.play_plans`.
+``(step, SOC)`` the day is played exactly by :func:`dtlab.algos.variants.constellation.bounds.play_plans`.
 """
 
 from __future__ import annotations
@@ -15,18 +15,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from dtlab.algos.base import DayInput, Planner
-from dtlab.algos.constellation_dp import Bounds, DayFormation, constellation_bounds, play_plans
+from dtlab.algos.variants.constellation.bounds import Bounds, DayFormation, constellation_bounds, play_plans
 from dtlab.algos.heuristics import NEVER, HeuristicRule
 
 
 def formation_of(day: DayInput) -> DayFormation:
-    """The :class:`~dtlab.algos.constellation_dp.DayFormation` of a day (cached on its tables)."""
-    key = ("formation", day.variant)
+    """The :class:`~dtlab.algos.variants.constellation.bounds.DayFormation` of a day (cached on its tables)."""
+    key = ("formation", day.variant, day.battery)
     cache = day.tables._cache
     if key not in cache:
         if day.scene is None:
             raise ValueError(f"day {day.name!r}: the constellation needs the scene pixels")
-        cache[key] = DayFormation.of(day.scene, day.tables, day.variant)
+        cache[key] = DayFormation.of(day.scene, day.tables, day.variant, battery=day.battery)
     return cache[key]
 
 
@@ -40,26 +40,17 @@ def day_bounds(day: DayInput) -> Bounds:
 
 
 def satellite_day(day: DayInput, i: int) -> DayInput:
-    """What satellite ``i`` sees of a day in the base problem: the tables of its own track over
-    the padded rows ``-R_L .. T + R_P - 1`` (and that padded scene)."""
-    from dtlab.envs.constellation import padded_scene
-
+    """What satellite ``i`` flies of a day: the base problem on its own track (its tables and the scene)."""
     df = formation_of(day)
-    tb = df.tables[i]
-    key = ("padded_scene",)
-    if key not in tb._cache:
-        tb._cache[key] = padded_scene(day.scene, df.geometry)
-    return DayInput(tb, day.battery, day.day_seed, tb._cache[key], f"{day.name}-sat{i}", None)
+    return DayInput(df.tables[i], day.battery, day.day_seed, day.scene, f"{day.name}-sat{i}", None)
 
 
-def to_global(table: np.ndarray, lag: int, Tg: int, top: int) -> np.ndarray:
-    """A satellite's action table over its padded rows ``(T + R_L + R_P, n_soc)`` on the global
-    step axis ``(Tg, n_soc)`` (global step ``g`` is padded row ``g - lag + top``)."""
+def to_global(table: np.ndarray, lag: int, Tg: int) -> np.ndarray:
+    """A satellite's action table over its rows ``(T, n_soc)`` on the global step axis ``(Tg, n_soc)``
+    (global step ``g`` is row ``g - lag``; off while it is not over the scene)."""
     out = np.zeros((Tg, table.shape[1]), dtype=np.int8)
-    g = np.arange(Tg)
-    j = g - lag + top
-    ok = (j >= 0) & (j < table.shape[0])
-    out[g[ok]] = table[j[ok]]
+    T = min(table.shape[0], Tg - lag)
+    out[lag: lag + T] = table[:T]
     return out
 
 
@@ -140,14 +131,14 @@ class IndependentPlanner(ConstellationPlanner):
             tab = self.base.action_table(satellite_day(day, i))
             if tab is None:
                 return None
-            out.append(to_global(tab, int(lag), df.Tg, df.top))
+            out.append(to_global(tab, int(lag), df.Tg))
         return np.stack(out)
 
     def bind(self, days: Sequence[DayInput]) -> None:
         if self.plans(days[0]) is not None:
             return super().bind(days)
         N = formation_of(days[0]).constellation.n_satellites
-        self._top = formation_of(days[0]).top
+        self._last_row = max(d.T for d in days)  # a satellite not over the scene reads a row its tables have
         self._per_agent = []
         for i in range(N):
             p = copy.copy(self.base)
@@ -163,7 +154,7 @@ class IndependentPlanner(ConstellationPlanner):
         for i, p in enumerate(self._per_agent):
             o = {k: _flat(v[:, i]) for k, v in obs.items() if k not in ("day", "t") and v.ndim >= 2}
             o["day"] = obs["day"]
-            o["t"] = obs["local_t"][:, i] + self._top  # the padded row of the satellite's own tables
+            o["t"] = np.clip(obs["local_t"][:, i], 0, self._last_row)  # its own row (nothing is in reach off the scene)
             out[:, i] = p.act(o)
         return out
 
@@ -201,10 +192,8 @@ class CoordinatedHeuristicPlanner(ConstellationPlanner):
                 cls = df.tables[i].best_class[self.rule.capability]
                 own = np.where(cls >= 0, thr[np.maximum(cls, 0)], need)
                 res = np.where(need < NEVER, need - own, 0)
-                g = np.arange(df.Tg)
-                j = g - df.lags[i] + df.top
-                ok = (j >= 0) & (j < res.shape[0])
-                self._reserve[k, i, g[ok]] = res[j[ok]]
+                lag = int(df.lags[i])
+                self._reserve[k, i, lag: lag + res.shape[0]] = res
         rw = np.asarray(days[0].tables.rewards, dtype=np.float64)
         self._rewards, self._rmax = rw, float(max(rw.max(), 1))
 

@@ -30,6 +30,7 @@ from dataclasses import replace
 import numba as nb
 import numpy as np
 
+from dtlab.algos.variants.slew.days import cell_classes, cell_rewards, slew_geometry
 from dtlab.algos.base import DayInput, Planner
 from dtlab.algos.heuristics import HEURISTIC_NAMES, HeuristicRule, _splitmix_uniform
 from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
@@ -78,7 +79,7 @@ def _best_cells(ccls: np.ndarray, cells: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True, inline="always")
 def _decide(kind, t, s, p, ccls, nadir, u_rand, nbd, nbk, bestcell, rewards, thr, price, p_rand, target, mdist, order,
-            cells, rate, kappa, cost, recharge, capacity, min_soc):  # fmt: skip
+            cells, rate, slew_cost, cost, recharge, capacity, min_soc):  # fmt: skip
     """The action code ``move * 2 + sample`` of a slew heuristic at ``(t, s, p)`` (module docstring).
 
     ``ccls`` ``(T, P)``: best class per cell; ``nadir`` ``(T,)``: the nadir pixel's class;
@@ -109,17 +110,17 @@ def _decide(kind, t, s, p, ccls, nadir, u_rand, nbd, nbk, bestcell, rewards, thr
         if k < 0:
             continue
         d = mdist[m]
-        if not slew_feasible(s, d, 0, kappa, cost, min_soc):
+        if not slew_feasible(s, d, 0, slew_cost, cost, min_soc):
             continue
-        score = rewards[k] - price * kappa * d
+        score = rewards[k] - price * slew_cost * d
         if score > best_score:
             best_score = score
             best_m = m
             best_k = k
     if best_k >= 0:
         d = mdist[best_m]
-        left = s - kappa * d
-        ok = left >= thr[best_k] and slew_feasible(s, d, 1, kappa, cost, min_soc)
+        left = s - slew_cost * d
+        ok = left >= thr[best_k] and slew_feasible(s, d, 1, slew_cost, cost, min_soc)
         if ok and kind == 4 and best_k < 2:
             D = nbd[t, best_k + 1]
             if D > 0:  # a strictly better class ahead: sample now only if both fit
@@ -127,7 +128,7 @@ def _decide(kind, t, s, p, ccls, nadir, u_rand, nbd, nbk, bestcell, rewards, thr
                 c = bestcell[t + D]
                 q = target[p, best_m]
                 dist = max(abs(cells[c, 0] - cells[q, 0]), abs(cells[c, 1] - cells[q, 1]))
-                after = min(capacity, left - cost + recharge) + (D - 1) * recharge - kappa * dist
+                after = min(capacity, left - cost + recharge) + (D - 1) * recharge - slew_cost * dist
                 ok = after >= thr[k2]
         if ok:
             return best_m * 2 + 1
@@ -143,14 +144,14 @@ def _decide(kind, t, s, p, ccls, nadir, u_rand, nbd, nbk, bestcell, rewards, thr
                 su = min(max(du, -rate), rate)
                 sv = min(max(dv, -rate), rate)
                 m = (su + rate) * (2 * rate + 1) + (sv + rate)
-                if target[p, m] >= 0 and slew_feasible(s, mdist[m], 0, kappa, cost, min_soc):
+                if target[p, m] >= 0 and slew_feasible(s, mdist[m], 0, slew_cost, cost, min_soc):
                     return m * 2
     return hold * 2
 
 
 @nb.njit(cache=True, parallel=True)
 def _rollout_kernel(kind, ccls, nadir, u_rand, nbd, nbk, bestcell, lengths, rewards, thr, price, p_rand, target, mdist,
-                    order, cells, rate, kappa, cost, recharge, capacity, min_soc, start_soc, start_cell):  # fmt: skip
+                    order, cells, rate, slew_cost, cost, recharge, capacity, min_soc, start_soc, start_cell):  # fmt: skip
     """Play a slew heuristic on ``D`` days at once: ``(totals (D,), mix (D, 4), moved (D,))``."""
     D = ccls.shape[0]
     totals = np.zeros(D, dtype=np.int64)
@@ -163,11 +164,11 @@ def _rollout_kernel(kind, ccls, nadir, u_rand, nbd, nbk, bestcell, lengths, rewa
         mv = 0
         for t in range(lengths[di]):
             code = _decide(kind, t, s, p, ccls[di], nadir[di], u_rand[di], nbd[di], nbk[di], bestcell[di], rewards, thr,
-                           price, p_rand, target, mdist, order, cells, rate, kappa, cost, recharge, capacity, min_soc)
+                           price, p_rand, target, mdist, order, cells, rate, slew_cost, cost, recharge, capacity, min_soc)
             q, d = resolve_move(p, code >> 1, target, mdist)
             k = ccls[di, t, q]
             s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc,
-                                       kappa)
+                                       slew_cost)
             if dd == d:
                 p = q
                 mv += dd
@@ -183,12 +184,12 @@ def _rollout_kernel(kind, ccls, nadir, u_rand, nbd, nbk, bestcell, lengths, rewa
 
 @nb.njit(cache=True)
 def _act_kernel(kind, day, t, soc, cell, ccls, nadir, u_rand, nbd, nbk, bestcell, rewards, thr, price, p_rand, target,
-                mdist, order, cells, rate, kappa, cost, recharge, capacity, min_soc):  # fmt: skip
+                mdist, order, cells, rate, slew_cost, cost, recharge, capacity, min_soc):  # fmt: skip
     out = np.empty(t.shape[0], dtype=np.int64)
     for i in range(t.shape[0]):
         d = day[i]
         out[i] = _decide(kind, t[i], soc[i], cell[i], ccls[d], nadir[d], u_rand[d], nbd[d], nbk[d], bestcell[d], rewards,
-                         thr, price, p_rand, target, mdist, order, cells, rate, kappa, cost, recharge, capacity, min_soc)
+                         thr, price, p_rand, target, mdist, order, cells, rate, slew_cost, cost, recharge, capacity, min_soc)
     return out
 
 
@@ -196,7 +197,7 @@ class _DayData:
     """The per-day tables a slew heuristic reads, padded over days (``(D, T_max + 1, ...)``)."""
 
     def __init__(self, rule: HeuristicRule, days: Sequence[DayInput]):
-        sg = days[0].slew_geometry()
+        sg = slew_geometry(days[0].variant)
         vs = days[0].tables.visible_steps if rule.visible_steps is None else rule.visible_steps
         Tm = max(d.T for d in days) + 1
         D, P = len(days), sg.n_cells
@@ -209,7 +210,7 @@ class _DayData:
         self.bestcell = np.full((D, Tm + vs + 1), sg.center, dtype=np.int64)
         for i, d in enumerate(days):
             T = d.T
-            cc = d.cell_classes()
+            cc = cell_classes(d)
             self.ccls[i, :T] = cc
             self.nadir[i, :T] = d.tables.best_class["nadir"]
             self.u_rand[i, :T] = _splitmix_uniform(rule.seed, d.day_seed, T)
@@ -239,7 +240,7 @@ class SlewHeuristicPlanner(Planner):
 
         thr = np.maximum(np.asarray(r.thresholds, dtype=np.int64), battery.min_soc)
         return (data.rewards, thr, float(r.price), float(r.p), sg.move_target, sg.move_dist, slew_move_order(sg), sg.cells,
-                int(sg.slew.rate), int(sg.slew.cost), battery.sample_cost, battery.recharge, battery.capacity,
+                sg.rate, int(sg.slew.slew_cost), battery.sample_cost, battery.recharge, battery.capacity,
                 battery.min_soc)
 
     def play_days(self, days: Sequence[DayInput]):

@@ -20,15 +20,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import ClassVar
-
 import numba as nb
 import numpy as np
 
 from dtlab.envs.geometry import Geometry
 from dtlab.envs.pool import N_QBITS, ScenePool
 from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
-from dtlab.envs.world import Spec, World, base_records
+from dtlab.envs.variants import Variant, VariantOptions, option
+from dtlab.envs.variants.base import base_records
+from dtlab.envs.world import Spec, World
 
 SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
 """Every observation the slew world can produce (docs/env.md)."""
@@ -37,46 +37,37 @@ _THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)
 
 
 @dataclass(frozen=True)
-class Slew:
+class SlewOptions(VariantOptions):
     """Slew-cost options (docs/slew.md).
 
     Attributes:
         cell: pointing-cell size ``g`` in pixels (odd, >= 1).
-        rate: largest move per step, in cells (Chebyshev), ``>= 0``.
-        cost: SOC (percent) per cell moved, ``>= 0``.
+        rate: largest move per step, in cells (Chebyshev), ``>= 0``; a rate beyond the grid's span
+            moves as the span does (every cell is within one step).
+        slew_cost: SOC (percent) per cell moved, ``>= 0`` (the sample's own cost is the battery's
+            ``sample_cost``).
     """
 
-    name: ClassVar[str] = "slew"
-    cell: int = 9
-    rate: int = 1
-    cost: int = 1
-
-    def __post_init__(self) -> None:
-        for name in ("cell", "rate", "cost"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-                raise ValueError(f"slew {name} must be an integer, got {v!r}")
-        if self.cell < 1 or self.cell % 2 == 0:
-            raise ValueError(f"slew cell size must be a positive odd number of pixels, got {self.cell}")
-        if self.rate < 0:
-            raise ValueError(f"slew rate must be >= 0 cells per step, got {self.rate}")
-        if self.cost < 0:
-            raise ValueError(f"slew cost must be >= 0 percent SOC per cell, got {self.cost}")
+    variant = "slew"
+    cell: int = option(9, "int", "pointing-cell size g, odd pixels", flag="--slew-cell", low=1, odd=True, unit="px")
+    rate: int = option(1, "int", "largest move per step, cells (Chebyshev)", flag="--slew-rate", low=0)
+    slew_cost: int = option(1, "int", "SOC percent per cell moved", flag="--slew-cost", low=0, unit="% SOC")
 
 
 class SlewGeometry:
-    """Cells, footprints and moves of a :class:`Slew` over a :class:`~dtlab.envs.geometry.Geometry`.
+    """Cells, footprints and moves of a :class:`SlewOptions` over a :class:`~dtlab.envs.geometry.Geometry`.
 
     Attributes:
         cells: ``(P, 2) int64`` allowed cells ``(u, v)``, sorted by ``u`` then ``v``.
         center: index of cell ``(0, 0)``.
-        moves: ``(M, 2) int64`` moves ``(du, dv)``, row-major; ``hold`` is the index of ``(0, 0)``.
+        moves: ``(M, 2) int64`` moves ``(du, dv)``, row-major over ``-w .. w`` with ``w`` the rate,
+            or the grid's span when the rate exceeds it; ``hold`` is the index of ``(0, 0)``.
         move_dist: ``(M,) int64`` Chebyshev length of each move.
         move_target: ``(P, M) int64`` cell reached by move ``m`` from cell ``p`` (``-1``: not allowed).
     """
 
-    def __init__(self, slew: Slew | None = None, geometry: Geometry | None = None):
-        self.slew = slew or Slew()
+    def __init__(self, slew: SlewOptions | None = None, geometry: Geometry | None = None):
+        self.slew = slew or SlewOptions()
         self.geometry = geometry or Geometry()
         g, R = self.slew.cell, self.geometry.primary_radius
         h = (g - 1) // 2
@@ -89,7 +80,9 @@ class SlewGeometry:
         self.cells = np.array(cells, dtype=np.int64).reshape(-1, 2)
         index = {(int(u), int(v)): i for i, (u, v) in enumerate(self.cells)}
         self.center = index[(0, 0)]
-        w = self.slew.rate
+        span = int(np.abs(self.cells[:, None, :] - self.cells[None, :, :]).max()) if len(self.cells) else 0
+        w = min(self.slew.rate, span)  # a longer move leaves the grid from every cell: the span moves anywhere
+        self.rate = w
         du, dv = np.meshgrid(np.arange(-w, w + 1), np.arange(-w, w + 1), indexing="ij")
         self.moves = np.stack([du.ravel(), dv.ravel()], axis=1).astype(np.int64)
         self.hold = int(len(self.moves) // 2)
@@ -269,7 +262,7 @@ def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, mdist, width
 
 @nb.njit(cache=True, nogil=True)
 def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act, target, mdist, feas, cap, cost,
-                      recharge, min_soc, kappa, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated,
+                      recharge, min_soc, slew_cost, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated,
                       truncated, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
     """One step of every row of the slew world (the rule: :func:`dtlab.envs.rules.slew_step`).
 
@@ -285,7 +278,7 @@ def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act,
             q, d = resolve_move(p, act[i] >> 1, target, mdist)
             k = loc_cls[i]
             rew = rewards[k] if k >= 0 else -1
-            s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, kappa)
+            s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, slew_cost)
             if dd == d:
                 p = q
             ti += 1
@@ -363,19 +356,18 @@ class SlewWorld(World):
 
     Args:
         pool: the days (needs their scene pixels).
-        slew: the :class:`Slew` options.
+        options: the :class:`SlewOptions`.
         other arguments: as :class:`~dtlab.envs.world.World`.
     """
 
-    variant = "slew"
     observation_keys = SLEW_OBSERVATIONS
     default_observations = SLEW_DEFAULT_OBSERVATIONS
 
-    def __init__(self, pool: ScenePool, batch_size=None, *, slew: Slew | None = None, **kw):
+    def __init__(self, pool: ScenePool, batch_size=None, *, options: SlewOptions | None = None, **kw):
         super().__init__(pool, batch_size, **kw)
         if pool.capability != "disk":
             raise ValueError(f"the slew variant samples with the primary disk; capability {pool.capability!r} is not used by it")
-        self.slew = slew or Slew()
+        self.slew = self.options = options or SlewOptions()
         self.sg = SlewGeometry(self.slew, pool.geometry)
         self.tables = SlewTables.of_pool(pool, self.sg)
         self.tables.pack(base_records(pool))
@@ -396,13 +388,17 @@ class SlewWorld(World):
         b = self.battery
         dmax = int(self.sg.move_dist.max())
         #: (SOC, move length, sample) -> feasible, from the rule (dtlab.envs.rules.slew_feasible)
-        self.feas = np.array([[[slew_feasible.py_func(s, d, a, self.slew.cost, b.sample_cost, b.min_soc) for a in (0, 1)]
+        self.feas = np.array([[[slew_feasible.py_func(s, d, a, self.slew.slew_cost, b.sample_cost, b.min_soc) for a in (0, 1)]
                                for d in range(dmax + 1)] for s in range(b.n_soc)], dtype=np.bool_)
 
     @property
     def n_features(self) -> int:
         """Width of the ``features`` observation: ``15 + 2 M``."""
         return 15 + 2 * self.sg.n_moves
+
+    def pointing(self) -> np.ndarray:
+        """``(B, 2) int64``: the cell ``(u, v)`` each row points at."""
+        return self.sg.cells[self.cell]
 
     def _reset_agents(self, soc: np.ndarray, mask: np.ndarray | None) -> None:
         super()._reset_agents(soc, mask)
@@ -497,7 +493,7 @@ class SlewWorld(World):
                             self._width, self._loc, self._loc_cls)
         _slew_step_kernel(self._loc8, self._loc16, self._loc_cls, P, self._rewards,
                           self.t, end, self.soc, self.cell, self.term, a, target, mdist, feas, cap, b.sample_cost,
-                          b.recharge, b.min_soc, self.slew.cost, sizes, cells, scale, t_out, soc_out, cell_out, reward[:, 0], done[:, 0],
+                          b.recharge, b.min_soc, self.slew.slew_cost, sizes, cells, scale, t_out, soc_out, cell_out, reward[:, 0], done[:, 0],
                           terminated[:, 0], truncated[:, 0], o["socf"][:, 0], o["feats"], o["qstate"], o["mask"],
                           o["ccls"], *self._flags())  # fmt: skip
         self.t, self.soc, self.cell = t_out, soc_out, cell_out
@@ -506,12 +502,30 @@ class SlewWorld(World):
         return out
 
 
+class SlewVariant(Variant):
+    """The slew-cost variant (module docstring)."""
+
+    name = "slew"
+    Options = SlewOptions
+    summary = "the radar points at cells of a grid; moving it costs charge and time"
+    provides = ("cells",)
+    needs_scene = True
+    observations = SLEW_OBSERVATIONS
+    info_keys = ("cell",)
+
+    def make_world(self, pool, batch_size, options, **kw) -> SlewWorld:
+        return SlewWorld(pool, batch_size, options=options, **kw)
+
+
+VARIANT = SlewVariant()
+
+
 # ----------------------------------------------------------------------------------------------
 # exact table rollout (evaluation)
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True)
 def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
-                    kappa):
+                    slew_cost):
     """Follow ``action[t, soc, cell]`` (codes ``move * 2 + sample``) through :func:`dtlab.envs.rules.slew_step`.
 
     ``ccls`` ``(T, P) int8``: best class per cell and step. Returns ``(total, mix (4,), cells moved)``.
@@ -527,7 +541,7 @@ def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell,
         q, d = resolve_move(p, code >> 1, target, mdist)
         k = ccls[t, q]
         rew = rewards[k] if k >= 0 else -1
-        soc, got, on, dd = slew_step(soc, d, code & 1, rew, capacity, cost, recharge, min_soc, kappa)
+        soc, got, on, dd = slew_step(soc, d, code & 1, rew, capacity, cost, recharge, min_soc, slew_cost)
         if dd == d:
             p = q
             moved += dd

@@ -122,13 +122,11 @@ class MAPPOLearner(CollectorSource, Learner):
     model_suffix = ".pt"
 
     def __init__(self, name: str, params: dict, ctx: TrainContext):
-        if ctx.variant is None or getattr(ctx.variant, "name", "") != "constellation":
-            raise ValueError(f"{name} trains the constellation variant (--variant constellation)")
         self.name, self.p, self.ctx, self.battery = name, dict(params), ctx, ctx.battery
         self.c = ctx.variant
         if not ctx.train_days:
             raise ValueError(f"{name}: no training days")
-        from dtlab.envs.constellation import N_OBS
+        from dtlab.envs.variants.constellation import N_OBS
 
         self.arch = {"n_obs": N_OBS, "n_agents": self.c.n_satellites, "hidden": self.p["hidden"], "depth": self.p["depth"],
                      "centralised_critic": name == "mappo"}
@@ -176,8 +174,7 @@ class MAPPOLearner(CollectorSource, Learner):
                         days=_env_days(self.ctx.train_days, True), mode="train", horizon=h,
                         start_soc="random" if self.p["start_soc"] == "random" else None,
                         observations=("observation", "action_mask", "day", "t"), battery=self.battery, seed=seed,
-                        check_actions=False, variant="constellation", n_satellites=c.n_satellites, lags=list(c.lags),
-                        offsets=list(c.offsets), revisit_value=c.revisit_value, crosslink=c.crosslink)
+                        check_actions=False, variant=c)
 
     def _collector_policy(self):
         return self.actor
@@ -232,5 +229,6 @@ class MAPPOLearner(CollectorSource, Learner):
 
 
 for _m in METHODS:
-    register_learner(_m, params=PARAMS)(lambda params, ctx, _m=_m: MAPPOLearner(_m, params, ctx))
-    register_learned(_m)(lambda path, _m=_m: MAPPOPlanner.load(path, _m))
+    register_learner(_m, params=PARAMS, variant="constellation", multi_agent=True, cost=8, curves=True,
+                     display=_m.upper())(lambda params, ctx, _m=_m: MAPPOLearner(_m, params, ctx))
+    register_learned(_m, variant="constellation")(lambda path, _m=_m: MAPPOPlanner.load(path, _m))

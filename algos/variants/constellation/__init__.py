@@ -1,0 +1,155 @@
+"""The constellation variant's algorithms side: oracle bounds, the methods of a formation, and lifts.
+
+The joint DP is exponential in the number of satellites, so the oracle gives bounds
+(:mod:`.bounds`): the upper bound is the variant's "optimum" in every percentage, the lower bound
+is reported beside it. Its own methods are the oracle's best joint plan (``dp``), the coordinated
+heuristics (``greedy_*_coord``: they skip what another satellite took) and IPPO / MAPPO
+(:mod:`.mappo`). Every single-satellite method of the base problem is *lifted*: each satellite
+flies it on its own track (:class:`~dtlab.algos.variants.constellation.planners.IndependentPlanner`),
+trained, where it learns, in the base problem (docs/constellation.md).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+from dtlab.algos.base import Learner, Planner, TrainContext
+from dtlab.algos.heuristics import HEURISTIC_NAMES
+from dtlab.algos.registry import register_builtin
+from dtlab.algos.variants import Problem
+from dtlab.envs import variants
+
+#: coordinated heuristics of the constellation variant (they skip what another satellite took)
+COORDINATED = tuple(f"{n}_coord" for n in HEURISTIC_NAMES if n != "random")
+
+
+class ConstellationProblem(Problem):
+    """The constellation's bounds and report columns; it lifts single-satellite methods."""
+
+    def optimum(self, day) -> float:
+        from dtlab.algos.variants.constellation.planners import day_bounds
+
+        return day_bounds(day).upper
+
+    def lower_bound(self, day) -> float:
+        from dtlab.algos.variants.constellation.planners import day_bounds
+
+        return day_bounds(day).lower
+
+    def optimum_label(self, options) -> str:
+        return "upper bound"
+
+    def report(self, result, options, out: dict) -> dict:
+        """The bounds instead of one optimum; ``steps`` of the episode (``T + max lag``) and
+        ``agent_steps`` summed over the satellites."""
+        low = result.lower_bound
+        out = {k: v for k, v in out.items() if k not in ("dp_optimum", "percent_of_optimum")}
+        return {**out, "constellation": options.as_dict(), "agent_steps": out["steps"],
+                "steps": out["steps"] // options.n_satellites, "upper_bound": result.dp_optimum, "lower_bound": low,
+                "percent_of_upper": round(result.percent_of_optimum, 4),
+                "percent_of_lower": round(100.0 * result.total_reward / low, 4) if low else 100.0}
+
+    def lift(self, method, kind: str):
+        """A base method flown by every satellite on its own track (module docstring)."""
+        from dtlab.algos.registry import _find
+
+        base = variants.get("base").Options()
+        table = {"learner": method.learners, "loader": method.loaders, "builder": method.builders}[kind]
+        fn = _find(method, table, base, kind)
+        if fn is None:
+            return None
+        from dtlab.algos.variants.constellation.planners import IndependentPlanner
+
+        if kind == "builder":
+            return lambda rules, options: IndependentPlanner(fn(rules, base), method.name)
+        if kind == "loader":
+            return lambda path: IndependentPlanner(fn(path), method.name)
+        return lambda params, ctx: LiftedLearner(fn(params, _in_base(ctx)), method.name)
+
+
+PROBLEM = ConstellationProblem(variants.get("constellation"))
+
+
+def _in_base(ctx: TrainContext) -> TrainContext:
+    c = copy.copy(ctx)
+    c.variant = variants.get("base").Options()
+    return c
+
+
+class LiftedLearner(Learner):
+    """A base learner trained in the base problem whose planners every satellite flies (module docstring).
+
+    Everything but the planner is the base learner's; its planners (and the model file read back)
+    are wrapped in :class:`~dtlab.algos.variants.constellation.planners.IndependentPlanner`, so the
+    trainer selects on the constellation's validation days.
+    """
+
+    def __init__(self, base: Learner, name: str):
+        self.base = base
+        self.name = name
+        self.model_suffix = base.model_suffix
+        self.total_batches = base.total_batches
+
+    @property
+    def planner_name(self) -> str:
+        return self.base.planner_name
+
+    def batches(self):
+        return self.base.batches()
+
+    def update(self, batch):
+        return self.base.update(batch)
+
+    def frames(self, batch) -> int:
+        return self.base.frames(batch)
+
+    def planner(self) -> Planner:
+        from dtlab.algos.variants.constellation.planners import IndependentPlanner
+
+        p = self.base.planner()
+        out = IndependentPlanner(p, self.name)
+        out.save = p.save
+        return out
+
+    def state_dict(self) -> dict:
+        return self.base.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        self.base.load_state_dict(state)
+
+    def load_planner(self, path: Path, variant=None) -> Planner | None:
+        from dtlab.algos.variants.constellation.planners import IndependentPlanner
+
+        p = self.base.load_planner(path, variants.get("base").Options())
+        return None if p is None else IndependentPlanner(p, self.name)
+
+    def summary(self) -> dict:
+        return self.base.summary()
+
+    def close(self) -> None:
+        self.base.close()
+
+
+# ----------------------------------------------------------------------------------------------
+# the methods of a formation
+# ----------------------------------------------------------------------------------------------
+@register_builtin("dp", "constellation", kind="oracle")
+def _dp(rules, options) -> Planner:
+    from dtlab.algos.variants.constellation.planners import SequentialDPPlanner
+
+    return SequentialDPPlanner()
+
+
+def _coordinated(name: str):
+    def build(rules, options) -> Planner:
+        from dtlab.algos.variants.constellation.planners import CoordinatedHeuristicPlanner
+
+        return CoordinatedHeuristicPlanner(rules[name.removesuffix("_coord")], name)
+
+    return build
+
+
+for _n in COORDINATED:
+    register_builtin(_n, "constellation", display=f"{_n.removesuffix('_coord').replace('_', ' ').title()} (coordinated)")(
+        _coordinated(_n))

@@ -1,0 +1,406 @@
+"""Problem variants as plug-ins: the registry and the options every variant declares (docs/variants.md).
+
+A variant is one module of this package that defines ``VARIANT``, a :class:`Variant`: its name,
+its options (one :class:`VariantOptions` dataclass, from which the CLI flags, the YAML keys, the
+keyword arguments of :func:`dtlab.envs.make_env`, the defaults and the one-line validation errors
+all come), its world (state and step through the one rule of :mod:`dtlab.envs.rules`) and, for
+single-satellite variants whose agent state is ``(t, SOC)``, its :class:`~dtlab.envs.timeline.Timeline`
+(the per-step data of the battery rule and of the observations). The modules are found here by
+name; :func:`register` adds one defined elsewhere. This registry is the only place that maps a
+variant's name to its module: everything else asks a variant what it *provides*
+(:attr:`Variant.provides`), never which one it is.
+
+The algorithms' side of a variant (its oracle, evaluation and the learners written for it) is
+:mod:`dtlab.algos.variants`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import pkgutil
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+
+class OptionError(TypeError, ValueError):
+    """A bad variant option (one line). A ``TypeError`` too: an unknown keyword argument of an env
+    constructor must be one (torchrl's ``GymEnv`` drops ``frameskip`` only on a ``TypeError``)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# options
+# ----------------------------------------------------------------------------------------------
+KINDS = ("int", "float", "bool", "ints")
+
+
+@dataclass(frozen=True)
+class Opt:
+    """What one option is: its type, help, CLI flag and bounds (``option()`` builds it)."""
+
+    kind: str
+    help: str
+    flag: str | None = None
+    low: float | None = None
+    high: float | None = None
+    high_open: bool = False
+    odd: bool = False
+    unit: str = ""
+
+    def describe(self) -> str:
+        """The allowed values in words: ``an integer >= 1``, ``a number in [0, 1)`` ..."""
+        what = {"int": "an integer", "float": "a number", "bool": "true or false", "ints": "a list of integers"}[self.kind]
+        if self.odd:
+            what = "an odd integer"
+        if self.low is not None and self.high is not None:
+            return f"{what} in [{_g(self.low)}, {_g(self.high)}{')' if self.high_open else ']'}"
+        if self.low is not None:
+            return f"{what} >= {_g(self.low)}"
+        if self.high is not None:
+            return f"{what} {'<' if self.high_open else '<='} {_g(self.high)}"
+        return what
+
+
+def _g(x: float) -> str:
+    return f"{x:g}"
+
+
+def option(default: Any, kind: str, help: str, **kw) -> Any:  # noqa: A002 - argparse's word
+    """A dataclass field of a :class:`VariantOptions`: ``default``, its :class:`Opt` (``kind`` one of
+    :data:`KINDS`; ``flag``: the CLI flag, default ``--`` + the name with dashes; ``low`` /
+    ``high`` / ``high_open`` / ``odd``: the allowed values)."""
+    if kind not in KINDS:
+        raise ValueError(f"unknown option kind {kind!r}")
+    return field(default=default, metadata={"opt": Opt(kind, help, **kw)})
+
+
+@dataclass(frozen=True)
+class VariantOptions:
+    """Base of a variant's options: a frozen dataclass whose fields are made by :func:`option`.
+
+    The field names are the YAML keys (``variant: {name: slew, rate: 2}``) and the keyword
+    arguments (``make_env(variant="slew", rate=2)``); each field's flag is its CLI option.
+    Construction checks every value (:class:`OptionError`, one line naming the option, what it
+    must be and the value given), then :meth:`check` the values together.
+    """
+
+    variant: ClassVar[str] = "?"
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            opt = f.metadata.get("opt")
+            if opt is not None:
+                object.__setattr__(self, f.name, self._coerce(f.name, opt, getattr(self, f.name)))
+        self.check()
+
+    def _coerce(self, name: str, opt: Opt, v: Any) -> Any:
+        bad = OptionError(f"{self.variant} option {name} must be {opt.describe()}, got {v!r}")
+        if v is None:
+            if self._default(name) is None:
+                return None
+            raise bad
+        if opt.kind == "bool":
+            if not isinstance(v, (bool, np.bool_)):
+                raise bad
+            return bool(v)
+        if opt.kind == "ints":
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__"):
+                raise bad
+            if not all(isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) for x in v):
+                raise bad
+            vals = tuple(int(x) for x in v)
+            if any(not self._in_range(opt, x) for x in vals):
+                raise bad
+            return vals
+        if isinstance(v, (bool, np.bool_)):
+            raise bad
+        if opt.kind == "int":
+            if not isinstance(v, (int, np.integer)):
+                raise bad
+            v = int(v)
+            if opt.odd and v % 2 == 0:
+                raise bad
+        else:
+            if not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v):
+                raise bad
+            v = float(v)
+        if not self._in_range(opt, v):
+            raise bad
+        return v
+
+    @staticmethod
+    def _in_range(opt: Opt, v) -> bool:
+        if opt.low is not None and v < opt.low:
+            return False
+        if opt.high is not None and (v >= opt.high if opt.high_open else v > opt.high):
+            return False
+        return True
+
+    @classmethod
+    def _default(cls, name: str):
+        return {f.name: f.default for f in dataclasses.fields(cls)}[name]
+
+    def check(self) -> None:
+        """Checks of several options together (subclasses raise :class:`OptionError`)."""
+
+    def check_battery(self, battery) -> None:
+        """Checks of the options against the battery rule (subclasses raise :class:`OptionError`)."""
+
+    # ---- the option list, as the CLI, the configs and the errors name it
+    @classmethod
+    def option_fields(cls) -> list[tuple[str, Opt, Any]]:
+        """``(name, Opt, default)`` of every option, in declaration order."""
+        return [(f.name, f.metadata["opt"], f.default) for f in dataclasses.fields(cls) if "opt" in f.metadata]
+
+    @classmethod
+    def option_names(cls) -> list[str]:
+        return [n for n, _, _ in cls.option_fields()]
+
+    @classmethod
+    def allowed(cls) -> str:
+        """The option names in words, for error messages: ``options of the slew variant: cell, rate, slew_cost``."""
+        names = cls.option_names()
+        return f"options of the {cls.variant} variant: {', '.join(names) if names else 'none'}"
+
+    @classmethod
+    def from_mapping(cls, values: dict, where: str = "") -> "VariantOptions":
+        """Options from a mapping of keyword arguments, or of a config's section (``where`` names
+        it); unknown keys are refused naming the variant's options."""
+        names = set(cls.option_names())
+        for key in values:
+            if key not in names:
+                what = f"{where}: unknown option {key!r}" if where else f"got an unexpected keyword argument {key!r}"
+                raise OptionError(f"{what} ({cls.allowed()})" + _owner_hint(key, cls.variant))
+        return cls(**values)
+
+    @classmethod
+    def complete(cls, values: dict, given: dict) -> dict:
+        """Fill options that follow from the ones ``given`` on the command line (a constellation's
+        ``n_satellites`` from ``--lags``); the default returns ``values`` unchanged."""
+        return values
+
+    def as_dict(self) -> dict:
+        """``{name: value}`` of every option (lists for tuples: YAML and JSON ready)."""
+        return {n: (list(v) if isinstance(v, tuple) else v) for n, v in ((n, getattr(self, n)) for n in self.option_names())}
+
+    def replace(self, **changes) -> "VariantOptions":
+        """A copy with other option values (checked)."""
+        return dataclasses.replace(self, **changes)
+
+    def describe(self) -> str:
+        """``slew (cell 9, rate 1, slew_cost 1)``: the variant and its options, for titles."""
+        d = self.as_dict()
+        return self.variant + (" (" + ", ".join(f"{k} {_fmt(v)}" for k, v in d.items()) + ")" if d else "")
+
+
+def _fmt(v) -> str:
+    return ",".join(str(x) for x in v) if isinstance(v, list) else str(v)
+
+
+def _owner_hint(key: str, variant: str) -> str:
+    owners = [n for n in names() if n != variant and key in get(n).Options.option_names()]
+    return f"; {key!r} belongs to the {owners[0]!r} variant" if owners else ""
+
+
+# ----------------------------------------------------------------------------------------------
+# variants
+# ----------------------------------------------------------------------------------------------
+class Variant:
+    """A problem variant (docs/variants.md); subclasses set the class attributes and :meth:`make_world`.
+
+    Attributes:
+        name: the variant's name (``--variant NAME``, ``variant: {name: NAME}``).
+        Options: its :class:`VariantOptions` dataclass.
+        summary: one line for ``--help`` and the docs.
+        provides: what the algorithms can use of its worlds and days: ``timeline`` (one satellite
+            whose agent state is ``(t, SOC)``, with a per-step :class:`~dtlab.envs.timeline.Timeline`),
+            ``cells`` (a pointing state), ``formation`` (several satellites per row).
+        multi_agent: its worlds have several satellites per row (``[B, N, ...]`` outputs).
+        needs_scene: its days need their scene pixels, not only their per-step tables.
+        extends: the variant whose methods it plays when it has none of its own for a method
+            (``eclipse`` extends ``base``: every base method plays it).
+        observations: every observation key its worlds can produce (what methods written over a
+            world's observations check for).
+        info_keys: its own per-row state observations, reported in a Gymnasium env's ``info``
+            (slew: ``cell``).
+    """
+
+    name: ClassVar[str] = "?"
+    Options: ClassVar[type[VariantOptions]] = VariantOptions
+    summary: ClassVar[str] = ""
+    provides: ClassVar[tuple[str, ...]] = ()
+    multi_agent: ClassVar[bool] = False
+    needs_scene: ClassVar[bool] = False
+    extends: ClassVar[str | None] = None
+    observations: ClassVar[tuple[str, ...]] = ()
+    info_keys: ClassVar[tuple[str, ...]] = ()
+
+    def make_world(self, pool, batch_size, options: VariantOptions, **kw):
+        """The variant's :class:`~dtlab.envs.world.World` of ``batch_size`` rows over ``pool``."""
+        raise NotImplementedError
+
+    def timeline(self, tables, battery, options: VariantOptions, lag: int = 0):
+        """``timeline`` variants: the :class:`~dtlab.envs.timeline.Timeline` of one day's pass
+        (``lag``: the pass starts ``lag`` steps later on the orbit, as a constellation's follower)."""
+        raise NotImplementedError(f"the {self.name} variant has no timeline")
+
+    def lineage(self) -> tuple[str, ...]:
+        """This variant's name, then those it extends (nearest first)."""
+        out, v = [self.name], self
+        while v.extends is not None:
+            out.append(v.extends)
+            v = get(v.extends)
+        return tuple(out)
+
+    def __repr__(self) -> str:
+        return f"<variant {self.name}>"
+
+
+_REGISTRY: dict[str, Variant] = {}
+_DISCOVERED = False
+#: the variants in the order the CLI and the docs list them (others follow, sorted)
+ORDER = ("base", "slew", "constellation", "eclipse")
+
+
+def register(variant: Variant) -> Variant:
+    """Add a variant defined outside this package (``ValueError`` when its name is taken)."""
+    _discover()
+    if variant.name in _REGISTRY and _REGISTRY[variant.name] is not variant:
+        raise ValueError(f"a variant named {variant.name!r} is already registered")
+    _REGISTRY[variant.name] = variant
+    return variant
+
+
+def _discover() -> None:
+    global _DISCOVERED
+    if _DISCOVERED:
+        return
+    _DISCOVERED = True
+    for mod in pkgutil.iter_modules(__path__):
+        if mod.name.startswith("_"):
+            continue
+        v = getattr(importlib.import_module(f"{__name__}.{mod.name}"), "VARIANT", None)
+        if isinstance(v, Variant):
+            _REGISTRY.setdefault(v.name, v)
+
+
+def names() -> list[str]:
+    """Every registered variant's name (``base`` first)."""
+    _discover()
+    return [n for n in ORDER if n in _REGISTRY] + sorted(n for n in _REGISTRY if n not in ORDER)
+
+
+def get(name: str) -> Variant:
+    """The variant called ``name`` (:class:`OptionError` naming the known ones)."""
+    _discover()
+    try:
+        return _REGISTRY[name]
+    except (KeyError, TypeError):
+        raise OptionError(f"unknown variant {name!r}; expected one of {names()}") from None
+
+
+def options(name: str = "base", **values) -> VariantOptions:
+    """The options of variant ``name`` from keyword values (checked; unknown keys refused)."""
+    return get(name).Options.from_mapping(values)
+
+
+def of(opts) -> Variant:
+    """The :class:`Variant` of an options object (``None``: the base problem)."""
+    return get(name_of(opts))
+
+
+def name_of(opts) -> str:
+    """The variant name of an options object (``None``: ``base``)."""
+    return "base" if opts is None else str(getattr(opts, "variant", opts))
+
+
+def coerce(opts) -> VariantOptions:
+    """``None`` or a variant name -> that variant's default options; options pass unchanged."""
+    if isinstance(opts, VariantOptions):
+        return opts
+    return get(name_of(opts)).Options()
+
+
+def from_section(doc: Any, where: str) -> VariantOptions:
+    """The options of a config's ``variant:`` section (``None``: the base problem)."""
+    if doc is None:
+        return get("base").Options()
+    if not isinstance(doc, dict) or "name" not in doc:
+        raise OptionError(f"{where}: expected a mapping with 'name' (one of {', '.join(names())}) and the variant's options")
+    opts = {k: v for k, v in doc.items() if k != "name"}
+    try:
+        return get(doc["name"]).Options.from_mapping(opts, where)
+    except OptionError as exc:
+        raise OptionError(exc if str(exc).startswith(where) else f"{where}: {exc}") from None
+
+
+# ----------------------------------------------------------------------------------------------
+# the command line
+# ----------------------------------------------------------------------------------------------
+def _flag(name: str, opt: Opt) -> str:
+    return opt.flag or "--" + name.replace("_", "-")
+
+
+def _arg_type(variant: str, name: str, opt: Opt):
+    def parse(text: str):
+        try:
+            if opt.kind == "ints":
+                v = [int(x) for x in text.split(",")]
+            elif opt.kind == "int":
+                v = int(text)
+            else:
+                v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {opt.describe()}, got {text!r}") from None
+        probe = VariantOptions._in_range(opt, v) if opt.kind != "ints" else all(VariantOptions._in_range(opt, x) for x in v)
+        if (opt.kind == "float" and not np.isfinite(v)) or not probe or (opt.odd and v % 2 == 0):
+            raise argparse.ArgumentTypeError(f"expected {opt.describe()}, got {text!r}")
+        return v
+
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--variant`` and every variant's option flags (their help and types from the dataclasses)."""
+    parser.add_argument("--variant", choices=names(), default=None,
+                        help="problem variant (default: the config's; base for configs/reproduce.yaml): "
+                             + "; ".join(f"{n}: {get(n).summary}" for n in names()))
+    for n in names():
+        fields = get(n).Options.option_fields()
+        if not fields:
+            continue
+        group = parser.add_argument_group(f"{n} variant options")
+        for name, opt, default in fields:
+            dest = f"variant_{n}_{name}"
+            shown = _fmt(list(default)) if isinstance(default, tuple) else default
+            help_ = f"{opt.help} (default {shown})" if default is not None else opt.help
+            if opt.kind == "bool":
+                group.add_argument(opt.flag or f"--no-{name.replace('_', '-')}", dest=dest, action="store_false", default=None,
+                                   help=help_)
+            else:
+                group.add_argument(_flag(name, opt), dest=dest, type=_arg_type(n, name, opt), default=None, help=help_,
+                                   metavar={"int": "N", "float": "X", "ints": "A,B,..."}[opt.kind])
+
+
+def from_arguments(args: argparse.Namespace, default: VariantOptions | None = None) -> VariantOptions:
+    """The options ``--variant`` and the option flags give, on top of ``default`` (the config's)
+    when it is of the same variant; a flag of another variant is an :class:`OptionError`."""
+    default = coerce(default)
+    name = getattr(args, "variant", None) or default.variant
+    given = {}
+    for n in names():
+        for opt_name, opt, _ in get(n).Options.option_fields():
+            v = getattr(args, f"variant_{n}_{opt_name}", None)
+            if v is None:
+                continue
+            if n != name:
+                flag = _flag(opt_name, opt) if opt.kind != "bool" else (opt.flag or "--no-" + opt_name.replace("_", "-"))
+                raise OptionError(f"{flag} is an option of another variant ({n}), not of --variant {name} "
+                                  f"({get(name).Options.allowed()})")
+            given[opt_name] = v
+    base = default.as_dict() if default.variant == name else {}
+    return get(name).Options.from_mapping(get(name).Options.complete({**base, **given}, given))
+
