@@ -38,8 +38,9 @@ def samples_of(action: np.ndarray, tables, battery) -> np.ndarray:
 
     best = tables.best_reward("disk")
     reward = np.where(best > 0, best, -1)
-    _, sampled, _ = play_rewards_trace(np.ascontiguousarray(action, dtype=np.int8), reward, battery.start_soc,
-                                       battery.capacity, battery.sample_cost, battery.recharge, battery.min_soc)
+    recharge = np.full(tables.T, battery.recharge, dtype=np.int64)  # render draws the base problem
+    _, sampled, _ = play_rewards_trace(np.ascontiguousarray(action, dtype=np.int8), reward, recharge, battery.start_soc,
+                                       battery.rule)
     return np.flatnonzero(sampled)
 
 

@@ -208,7 +208,13 @@ def test_wheel_install_works_from_any_directory(tmp_path):
                               env=env, capture_output=True, text=True, timeout=600)
 
     # only dtlab is installed: no top-level envs / algos / configs beside it
-    assert sorted(p.name for p in site.iterdir() if p.is_dir() and not p.name.endswith(("-info", "__pycache__"))) == ["dtlab"]
+    top = sorted(p.name for p in site.iterdir() if p.is_dir() and not p.name.endswith(("-info", "__pycache__")))
+    assert top in (["dtlab"], ["bin", "dtlab"]), top  # bin: the console script
+    # every package of the source tree is in the wheel (pyproject's list of packages is complete)
+    for pkg in (ROOT / "envs", ROOT / "algos"):
+        for init in pkg.rglob("__init__.py"):
+            rel = init.parent.relative_to(ROOT)
+            assert (site / "dtlab" / rel / "__init__.py").is_file(), f"{rel} is not in the wheel (pyproject.toml packages)"
     # the folder it runs from has its own envs and algos packages (a common RL project layout)
     for own in ("envs", "algos"):
         (work / own).mkdir()
