@@ -55,6 +55,7 @@ class DayInput:
 
     def __post_init__(self) -> None:
         self.variant = variants.coerce(self.variant)
+        self.variant.check_battery(self.battery)
 
     @property
     def T(self) -> int:
@@ -176,6 +177,7 @@ class TrainContext:
 
     def __post_init__(self) -> None:
         self.variant = variants.coerce(self.variant)
+        self.variant.check_battery(self.battery)
 
 
 class Learner(ABC):

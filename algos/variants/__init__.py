@@ -76,8 +76,9 @@ class Problem:
 
     def report(self, result, options, out: dict) -> dict:
         """``dtlab solve --json``'s object ``out`` for one :class:`~dtlab.algos.evaluate.DayResult`
-        with the variant's own keys (the default: ``out`` as it is)."""
-        return out
+        with the variant's own keys (the default: its options under its name, when it has any)."""
+        opts = options.as_dict()
+        return {**out, self.name: opts} if opts else out
 
     def heuristic_rules(self, heuristics: dict, scenario: str, tuned: bool = False) -> dict:
         """The heuristic rules of this variant with the thresholds of ``heuristics`` (a validated
