@@ -30,7 +30,6 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from dtlab.envs.battery import Battery  # noqa: E402
 from dtlab.envs.pool import N_QBITS, ScenePool, build_pool, resolve_days  # noqa: E402
 from dtlab.envs.rules import base_step  # noqa: E402
-from dtlab.envs.variants.base import BASE_DEFAULT_OBSERVATIONS  # noqa: E402
 
 _base_step = base_step.py_func  # the rule itself, run by the Python interpreter
 
@@ -42,6 +41,8 @@ class LoopEnv:
     rule with Python scalars and builds the same observations (13-feature vector, qstate,
     action mask, day, t) for that row.
     """
+
+    n_actions = 2
 
     def __init__(self, pool: ScenePool, B: int, horizon: int, battery: Battery, seed: int = 0):
         self.pool, self.B, self.H, self.b = pool, B, horizon, battery
@@ -95,6 +96,8 @@ class SlewLoopEnv(LoopEnv):
     and the same observations per row (the ``15 + 2 M`` features, the action mask, the cell,
     qstate, day, t).
     """
+
+    n_actions = 18  # 9 moves (rate 1) x sample
 
     def __init__(self, pool: ScenePool, B: int, horizon: int, battery: Battery, seed: int = 0):
         from dtlab.envs.variants.slew import SlewGeometry, SlewTables
@@ -261,23 +264,15 @@ def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int
 
 def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, variant: str = "base") -> float:
     """Env-steps/s of the torchrl env at batch ``B`` (``steps`` timed steps after a warm-up)."""
+    from dtlab.envs import variants
     from dtlab.envs.targeting_env import DynamicTargetingEnv
 
-    if variant == "slew":
-        from dtlab.envs.variants.slew import SlewWorld
-
-        world = SlewWorld(pool, B, horizon=horizon, observations=observations or None, seed=0)
-    else:
-        from dtlab.envs.variants.base import BaseWorld
-
-        world = BaseWorld(pool, B, horizon=horizon, observations=observations, seed=0)
+    world = variants.get(variant).make_world(pool, B, variants.options(variant), horizon=horizon,
+                                             observations=observations or None, seed=0)
     env = DynamicTargetingEnv(world, seed=0)
     g = torch.Generator().manual_seed(0)
-    n = world.action_spec().n
-    if variant == "slew":  # random samples on the hold move and on random moves
-        bank = [torch.randint(0, n, (B,), generator=g) for _ in range(8)]
-    else:
-        bank = [torch.randint(0, 2, (B,), generator=g) for _ in range(8)]
+    n = world.action_spec().n  # random actions (slew: random moves, with and without a sample)
+    bank = [torch.randint(0, n, (B,), generator=g) for _ in range(8)]
     td = env.reset()
     for k in range(10):
         td["action"] = bank[k % 8]
@@ -290,15 +285,20 @@ def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, v
 
 
 def bench_loop(pool: ScenePool, B: int, steps: int, horizon: int, budget: int, variant: str = "base") -> float:
-    """Row-steps/s of :class:`LoopEnv` / :class:`SlewLoopEnv` (at most ``budget`` row-steps, at least one full step)."""
-    env = (SlewLoopEnv if variant == "slew" else LoopEnv)(pool, B, horizon, Battery())
+    """Row-steps/s of the variant's plain-Python loop (:data:`LOOPS`; at most ``budget`` row-steps, at least one full step)."""
+    cls = LOOPS[variant]
+    env = cls(pool, B, horizon, Battery())
     n = max(1, min(steps, budget // B))
     rng = np.random.default_rng(0)
-    acts = rng.integers(0, 18 if variant == "slew" else 2, size=(n, B)).tolist()
+    acts = rng.integers(0, cls.n_actions, size=(n, B)).tolist()
     t0 = time.perf_counter()
     for k in range(n):
         env.step(acts[k])
     return B * n / (time.perf_counter() - t0)
+
+
+#: the plain-Python loop of each single-satellite variant: the same rule, interpreted
+LOOPS = {"base": LoopEnv, "slew": SlewLoopEnv}
 
 
 def main(argv=None) -> int:
@@ -310,7 +310,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="use the quick benchmark days instead of the full ones")
     ap.add_argument("--horizon", type=int, default=1000, help="train window length in steps (default 1000)")
     ap.add_argument("--observations", default=None, help="comma-separated observation keys (default: the variant's defaults)")
-    ap.add_argument("--variant", default="base", choices=("base", "slew", "constellation"),
+    ap.add_argument("--variant", default="base", choices=(*LOOPS, "constellation"),
                     help="which world (default base; constellation: B rows of N satellites, agent-steps/s)")
     ap.add_argument("--satellites", type=int, default=2, help="constellation: satellites per row (lags 0, 40, ...)")
     ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's choice); "
@@ -328,7 +328,7 @@ def main(argv=None) -> int:
         if not sizes or min(sizes) < 1 or args.steps < 1:
             raise ValueError("batch sizes and --steps must be positive")
         if args.observations is None:
-            observations = BASE_DEFAULT_OBSERVATIONS if args.variant == "base" else None
+            observations = None  # the variant's defaults (base: BASE_DEFAULT_OBSERVATIONS)
         else:
             observations = tuple(k for k in args.observations.split(",") if k)
         days, geometry = resolve_days(args.scenario, split="train", mode="train", quick=args.quick)
@@ -341,7 +341,9 @@ def main(argv=None) -> int:
         f"horizon {args.horizon}, variant {args.variant}, observations {','.join(observations or ('default',))}, torch {torch.__version__}, "
         f"{torch.get_num_threads()} threads\n"
     )
-    if args.variant == "constellation":
+    from dtlab.envs import variants
+
+    if variants.get(args.variant).multi_agent:
         print(f"{args.satellites} satellites per row, same track, lags 0, 40, ...; crosslink; agent-steps/s\n")
         print("| B x N | torchrl multi-agent env (agent-steps/s) | Python loop (agent-steps/s) | ratio |")
         print("|---:|---:|---:|---:|")
