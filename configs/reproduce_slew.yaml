@@ -11,8 +11,10 @@ learned:
   dqn_features: methods/slew/dqn_features.yaml
   ppo_features: methods/slew/ppo_features.yaml
 ablations: {}
-agility:
-  rates: [1, 2, 3, 6]            # cells per step (6 = the grid's span: anywhere in one step)
-  costs: [0, 1, 2, 4]            # percent SOC per cell
+price:                           # the price of agility: slew optimum / base optimum (dtlab/price.py)
+  title: Price of agility (cell 9 px)
+  grid:
+    slew_cost: [0, 1, 2, 4]      # percent SOC per cell (the table's rows)
+    rate: [1, 2, 3, 6]           # cells per step (6 = the grid's span: anywhere in one step)
   days: 3                        # test days per scenario
   quick_days: 1

@@ -127,7 +127,7 @@ class ReproduceConfig:
     learned: dict[str, dict]
     ablations: dict[str, dict] = field(default_factory=dict)
     variant: Any = None  # the variant's options (dtlab.envs.variants; the base problem's when the config has none)
-    agility: dict = field(default_factory=dict)  # slew: the price-of-agility grid
+    price: dict = field(default_factory=dict)  # the price-of-X grid over the variant's options (dtlab.price)
     formations: dict = field(default_factory=dict)  # constellation experiment: name -> Constellation options
     crosslinks: list = field(default_factory=list)  # constellation experiment: crosslink settings to run
     overrides: list = field(default_factory=list)  # the --set KEY=VALUE strings it was loaded with
@@ -214,20 +214,33 @@ def _formations(doc: Any, crosslink: Any, where: str) -> tuple[dict, list]:
     return out, list(dict.fromkeys(cl))
 
 
-def _agility(doc: Any, where: str) -> dict:
+def _price(doc: Any, where: str, variant) -> dict:
+    """A ``price`` section (:mod:`dtlab.price`): a grid over the variant's options, the days, a title."""
     if doc is None:
         return {}
-    check_keys(doc, {"rates", "costs", "days", "quick_days"}, where, {"rates", "costs"})
-    for key in ("rates", "costs"):
-        v = doc[key]
-        if not (isinstance(v, list) and v and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)):
-            raise ConfigError(f"{where}.{key}: expected a non-empty list of integers >= 0, got {v!r}")
+    check_keys(doc, {"grid", "days", "quick_days", "title"}, where, {"grid"})
+    grid = doc["grid"]
+    if not isinstance(grid, dict) or not grid or len(grid) > 2:
+        raise ConfigError(f"{where}.grid: expected a mapping of one or two {variant.variant} options to lists of values")
+    for key, vals in grid.items():
+        if not isinstance(vals, list) or not vals:
+            raise ConfigError(f"{where}.grid.{key}: expected a non-empty list of values, got {vals!r}")
     for key in ("days", "quick_days"):
-        v = doc.get(key, 5)
+        v = doc.get(key, 5 if key == "days" else 2)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ConfigError(f"{where}.{key}: expected a positive integer, got {v!r}")
-    return {"rates": list(doc["rates"]), "costs": list(doc["costs"]), "days": doc.get("days", 5),
-            "quick_days": doc.get("quick_days", 2)}
+    title = doc.get("title", "")
+    if not isinstance(title, str):
+        raise ConfigError(f"{where}.title: expected text, got {title!r}")
+    import itertools
+
+    for vals in itertools.product(*grid.values()):  # every grid point must be valid options of the variant
+        try:
+            variant.replace(**dict(zip(grid, vals)))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}.grid: {exc}") from None
+    return {"grid": {k: list(v) for k, v in grid.items()}, "days": doc.get("days", 5), "quick_days": doc.get("quick_days", 2),
+            "title": title}
 
 
 def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | tuple = ()) -> ReproduceConfig:
@@ -252,7 +265,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
     late = [o for o in overrides if parse_override(o)[0][0] in sub and len(parse_override(o)[0]) > 2]
     doc = apply_overrides(doc, [o for o in overrides if o not in late], str(path))
     top = {"seed", "scenarios", "battery", "geometry", "benchmark", "quick", "heuristics", "tuned", "methods", "learned",
-           "ablations", "variant", "agility", "formations", "crosslink", "seeds", "report"}
+           "ablations", "variant", "price", "formations", "crosslink", "seeds", "report"}
     check_keys(doc, top, str(path), {"scenarios", "benchmark", "heuristics", "methods"})
     seed = _typed(doc.get("seed", 0), int, f"{path}: seed")
     if seed < 0:
@@ -314,7 +327,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
             raise ConfigError(f"--set {o!r}: {path} has no {keys[0]} entry {keys[1]!r} (it has {sorted(section)})")
         section[keys[1]] = apply_overrides(section[keys[1]], [".".join(keys[2:]) + "=" + o.partition("=")[2]], str(path))
     variant = _variant(doc.get("variant"), f"{path}: variant")
-    agility = _agility(doc.get("agility"), f"{path}: agility")
+    price = _price(doc.get("price"), f"{path}: price", variant)
     formations, crosslinks = _formations(doc.get("formations"), doc.get("crosslink"), f"{path}: formations")
     report = doc.get("report", "formations" if formations else "variant" if doc.get("variant") is not None else "paper")
     if report not in REPORTS:
@@ -328,7 +341,7 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
     except variants.OptionError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     return ReproduceConfig(path, doc, seed, scenarios, battery, geometry, benchmarks, quicks, heuristics, tuned, methods,
-                           learned, ablations, variant, agility, formations, crosslinks, list(overrides), n_seeds, report)
+                           learned, ablations, variant, price, formations, crosslinks, list(overrides), n_seeds, report)
 
 
 #: the report templates of a reproduction (``report:`` in its config)

@@ -1,9 +1,9 @@
 """The constellation experiment: formations x crosslink x scenario, every method against the oracle bounds.
 
-For each formation of the config, each crosslink setting and each scenario, every method plays
-the test days (learned methods are trained on the training days and selected on the validation
-days of that setting; a single-satellite model is trained once per scenario in the base problem
-and flown by every satellite). Writes into the run folder ``results.csv`` (one row per setting,
+Cells (:mod:`dtlab.cells`): for each formation of the config, each crosslink setting and each
+scenario, every method plays the test days (a multi-agent method is trained on the training
+days and selected on the validation days of that setting; a single-satellite model is trained
+once per scenario in the base problem and flown by every satellite). Writes into the run folder ``results.csv`` (one row per setting,
 method and day), ``table.md`` (percent of the upper bound, mean ± sd over days, the lower bound
 beside it), ``value.png`` and ``value.md`` (the value of coordination: coordinated minus
 independent; and of crosslink: on minus off), ``summary.json`` and ``report.md``. See
@@ -13,18 +13,15 @@ docs/constellation.md.
 from __future__ import annotations
 
 import json
-import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from tqdm.auto import tqdm
 
-from dtlab.algos.evaluate import evaluate_days
-from dtlab.algos.registry import builtin_planner, get_method
+from dtlab.algos.registry import get_method
 from dtlab.algos.variants.constellation import COORDINATED
+from dtlab.cells import Cell, run_cells, variant_section
 from dtlab.report import display, save_figure, write_csv
-from dtlab.runs import STATUS_LINE, Parts
+from dtlab.runs import STATUS_LINE
 from dtlab.envs.benchmark import Benchmark
 from dtlab.envs.files import atomic_write_text
 
@@ -32,59 +29,57 @@ def _needs_crosslink(method: str) -> bool:
     return method in COORDINATED
 
 
-def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = True, echo=print) -> Path:
-    """Run the experiment of a reproduce config with ``formations`` (module docstring)."""
-    from dtlab.algos.trainer import fit
-    from dtlab.runner import rules_from_config
+def setting_key(scen: str, formation: str, crosslink: bool) -> str:
+    """``cloud/pair_lag40/crosslink``: one column of the formations table."""
+    return f"{scen}/{formation}/{'crosslink' if crosslink else 'no-crosslink'}"
 
-    rows, summary, seconds, parts = [], {}, {}, Parts(run_dir)
-    settings = [(f, xl) for f in cfg.formations for xl in cfg.crosslinks]
-    tasks = [(s, f, xl, m) for s in cfg.scenarios for f, xl in settings for m in cfg.methods]
-    bar = tqdm(total=len(tasks), desc="constellation", disable=not progress)
+
+def formation_cells(cfg) -> list[Cell]:
+    """The experiment's cells: per scenario, each single-satellite learned method trained once in the
+    base problem (a ``train`` cell every satellite's planner comes from), then every method in every
+    formation and crosslink setting (a multi-agent method trained in that formation)."""
+    cells = []
     for scen in cfg.scenarios:
-        bench = None
-        single = {}  # single-satellite models, trained once per scenario in the base problem
-        for f, xl in settings:
-            c = replace(cfg.formations[f], crosslink=xl)
-            key = f"{scen}/{f}/{'crosslink' if xl else 'no-crosslink'}"
-            summary[key] = {}
-            for m in cfg.methods:
-                bar.set_postfix_str(f"{key}:{m}")
-                if _needs_crosslink(m) and not xl:
-                    bar.update(1)
-                    continue
-                done = parts.get(f"{key}:{m}")
-                if done is None:
-                    t0 = time.perf_counter()
-                    bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
-                    train, val, test = bench.split("train"), bench.split("val"), bench.split("test")
-                    if get_method(m).multi_agent:
-                        mdir = run_dir / "models" / f"{scen}-{f}-{xl}-{m}"
-                        planner, _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
-                                         progress=False, quick=quick, variant=c, resume=(mdir / "checkpoint.pt").exists())
-                    elif m in cfg.learned:
-                        if m not in single:
-                            mdir = run_dir / "models" / f"{scen}-{m}"
-                            single[m], _ = fit(m, dict(cfg.learned[m]), train, val, mdir, cfg.battery, seed=cfg.seed,
-                                               progress=False, quick=quick, resume=(mdir / "checkpoint.pt").exists())
-                        from dtlab.algos.variants.constellation.planners import IndependentPlanner
+        for m in cfg.methods:
+            if m in cfg.learned and not get_method(m).multi_agent:
+                cells.append(Cell(f"{scen}-{m}", scen, m, cfg.seed, kind="train"))
+        for f in cfg.formations:
+            for xl in cfg.crosslinks:
+                c = cfg.formations[f].replace(crosslink=xl)
+                key = setting_key(scen, f, xl)
+                for m in cfg.methods:
+                    if _needs_crosslink(m) and not xl:
+                        continue
+                    single = m in cfg.learned and not get_method(m).multi_agent
+                    cells.append(Cell(f"{key}:{m}", scen, m, cfg.seed, variant_section(c), model_of=f"{scen}-{m}" if single
+                                      else None, tags={"formation": f, "crosslink": xl}))
+    return cells
 
-                        planner = IndependentPlanner(single[m], m)
-                    else:
-                        planner = builtin_planner(m, c, rules_from_config(cfg.heuristics, scen, variant=c))
-                    res = evaluate_days(planner, test, cfg.battery, "test", c)
-                    pct = np.array([r.percent_of_optimum for r in res])
-                    low = np.array([100.0 * r.lower_bound / r.dp_optimum if r.dp_optimum > 0 else 100.0 for r in res])
-                    done = parts.put(f"{key}:{m}", {
-                        "rows": [{"scenario": scen, "formation": f, "crosslink": xl, **r.as_row(), "method": m} for r in res],
-                        "summary": {"pct_mean": float(pct.mean()), "pct_std": float(pct.std(ddof=1)) if len(pct) > 1 else 0.0,
-                                    "lower_pct_mean": float(low.mean()), "days": len(res)},
-                        "seconds": round(time.perf_counter() - t0, 2)})
-                rows += done["rows"]
-                summary[key][m] = done["summary"]
-                seconds[f"{key}:{m}"] = done["seconds"]
-                bar.update(1)
-    bar.close()
+
+def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = True, echo=print, workers: int | None = None,
+                   started: dict | None = None) -> Path:
+    """Run the experiment of a reproduce config with ``formations`` (module docstring)."""
+    from dtlab.provenance import provenance_line
+    from dtlab.reproduce import raise_failed, write_provenance
+
+    for scen in cfg.scenarios:  # generate missing days once, before the workers read them
+        Benchmark(cfg.benchmark(scen, quick), progress=progress)
+    cells = formation_cells(cfg)
+    results = run_cells(cfg, cells, run_dir, quick, "local", workers, progress=progress, desc="constellation")
+    raise_failed(results, run_dir)
+    rows, summary, seconds = [], {}, {}
+    for c in cells:
+        if c.kind != "evaluate":
+            continue
+        res = results[c.key]
+        key, m = c.key.rsplit(":", 1)
+        pct = np.array([r["percent_of_optimum"] for r in res["rows"]])
+        low = np.array([100.0 * r["lower_bound"] / r["dp_optimum"] if r["dp_optimum"] > 0 else 100.0 for r in res["rows"]])
+        summary.setdefault(key, {})[m] = {"pct_mean": float(pct.mean()),
+                                          "pct_std": float(pct.std(ddof=1)) if len(pct) > 1 else 0.0,
+                                          "lower_pct_mean": float(low.mean()), "days": len(pct)}
+        rows += res["rows"]
+        seconds[c.key] = res["seconds"]
     write_csv(rows, run_dir / "results.csv")
     table = formations_table(summary, cfg)
     atomic_write_text(run_dir / "table.md", "# Constellation: percent of the upper bound (test days)\n\n" + table)
@@ -92,8 +87,9 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
     atomic_write_text(run_dir / "value.md", value_md)
     atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": seconds, "formations": {
         k: v.as_dict() for k, v in cfg.formations.items()}}, indent=2, default=list))
+    prov = write_provenance(run_dir, started)
     atomic_write_text(run_dir / "report.md", f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n"
-                                             f"{STATUS_LINE}\n\n{table}\n"
+                                             f"{STATUS_LINE}\n\n{provenance_line(prov)}\n\n{table}\n"
                                              f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")
     echo(table)
     echo(value_md)

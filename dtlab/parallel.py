@@ -115,7 +115,7 @@ def _run_local(fn: Callable, jobs: Sequence[tuple], workers: int) -> Iterator[tu
     # hang; the server imports torch and dtlab once (before any thread starts), so each worker
     # starts in milliseconds instead of the seconds a spawned one spends importing them
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["dtlab._pool_server", "torch", "numba", "torchrl", "dtlab.sweep", "dtlab.reproduce",
+    ctx.set_forkserver_preload(["dtlab._pool_server", "torch", "numba", "torchrl", "dtlab.cells", "dtlab.sweep", "dtlab.reproduce",
                                 "dtlab.algos.trainer"])
     pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx, initializer=_die_with_parent)
     try:

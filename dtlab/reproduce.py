@@ -1,23 +1,24 @@
 """``dtlab reproduce``: every method on the benchmark of both scenarios, tables beside the paper's.
 
-For each scenario: generate (or read from the cache) the benchmark days; fit the ``*_tuned``
-heuristics' thresholds on the training days; train each learned method on the training days with
-model selection on the validation days (:func:`dtlab.algos.trainer.fit`); evaluate every method on the
-test days; write into one run folder the resolved config, per-day results, Table 2 and Table 3 in
-Markdown beside the paper's numbers, a bar chart, and the ablation figures.
+A reproduction is cells (:mod:`dtlab.cells`): for each scenario, method and training seed one
+cell (a learned method is trained on the training days with model selection on the validation
+days, :func:`dtlab.algos.trainer.fit`; every method then plays the test days), and the cells of
+the config's ``price`` grid. They run on one pool; a report template then writes, into one run
+folder, the resolved config, per-day results, the tables and figures: ``paper`` (Table 2 and
+Table 3 beside the paper's numbers, the ablation figures), ``variant`` (one variant's table and
+its price figure) or ``formations`` (:mod:`dtlab.formations`).
 """
 
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
-
-from tqdm.auto import tqdm
 
 from dtlab.algos.heuristics import HEURISTIC_NAMES
 from dtlab.algos.registry import get_method, method_names
+from dtlab.cells import Cell, failed_cells, run_cells, variant_section
 from dtlab.config import ConfigError, ReproduceConfig
+from dtlab.price import price_cells
 from dtlab.report import (
     bar_chart,
     comparison_markdown,
@@ -27,7 +28,8 @@ from dtlab.report import (
     variant_table_markdown,
     write_csv,
 )
-from dtlab.runner import evaluate_planner, is_fixed, make_planner, summarise
+from dtlab.provenance import provenance_line
+from dtlab.runner import is_fixed
 from dtlab.runs import STATUS_LINE, Parts, open_recorded_run, run_status
 from dtlab.envs.benchmark import Benchmark
 from dtlab.envs.files import atomic_write_text
@@ -50,32 +52,6 @@ def check_methods(cfg: ReproduceConfig) -> None:
             raise ConfigError(f"{cfg.path}: learned method {m!r} has no entry under 'learned'")
 
 
-def _train_learned(name: str, cfg: ReproduceConfig, bench: Benchmark, run_dir: Path, quick: bool, progress: bool,
-                   train_days=None, seed: int | None = None, model_dir: Path | None = None):
-    from dtlab.algos.trainer import fit
-
-    mcfg = dict(cfg.learned[name])
-    model_dir = model_dir or run_dir / "models" / f"{bench.spec.scenario}-{name}"
-    out = fit(
-        name,
-        mcfg,
-        bench.split("train") if train_days is None else train_days,
-        bench.split("val"),
-        model_dir,
-        cfg.battery,
-        seed=cfg.seed if seed is None else seed,
-        progress=progress,
-        quick=quick,
-        variant=cfg.variant,
-        resume=(model_dir / "checkpoint.pt").exists(),  # an interrupted reproduction continues its training
-    )
-    if get_method(name).curves:  # training curves of the collector-driven methods
-        from dtlab.plots import plot_curves
-
-        plot_curves(model_dir)
-    return out
-
-
 def method_seeds(cfg: ReproduceConfig, method: str, n_seeds: int) -> list[int]:
     """The training seeds of ``method``: ``cfg.seed, cfg.seed + 1, ...`` (``n_seeds`` of them) for a
     learner whose training depends on its seed, else ``[cfg.seed]`` (one run says it all)."""
@@ -89,30 +65,6 @@ def method_seeds(cfg: ReproduceConfig, method: str, n_seeds: int) -> list[int]:
 def part_key(scen: str, method: str, seed: int | None) -> str:
     """Key of one (scenario, method[, seed]) result under ``<run>/parts`` (and its model folder name)."""
     return f"{scen}-{method}" if seed is None else f"{scen}-{method}-seed{seed}"
-
-
-def learned_job(cfg: ReproduceConfig, scen: str, method: str, seed: int, seeded: bool, run_dir: str, quick: bool,
-                test_scenes: list | None = None, train_scenes: list | None = None) -> dict:
-    """Train ``method`` with ``seed`` on the training days of ``scen``, evaluate it on the test days:
-    ``{"rows", "summary", "seconds", "stopped_by"}``. Runs in a worker process (:mod:`dtlab.parallel`),
-    so it reads the benchmark (and scene files) itself."""
-    t0 = time.perf_counter()
-    bench = Benchmark(cfg.benchmark(scen, quick), progress=False)
-    tests = scene_days(test_scenes, cfg.geometry)[scen] if test_scenes else bench.split("test")
-    trains = scene_days(train_scenes, cfg.geometry).get(scen) if train_scenes else None
-    model_dir = Path(run_dir) / "models" / part_key(scen, method, seed if seeded else None)
-    planner, _ = _train_learned(method, cfg, bench, Path(run_dir), quick, False, trains, seed, model_dir)
-    results = evaluate_planner(planner, tests, cfg.battery, cfg.variant)
-    try:
-        trained = json.loads((model_dir / "summary.json").read_text())
-    except (OSError, ValueError):
-        trained = {}
-    rows = []
-    for r in results:
-        r.method = method
-        rows.append({"scenario": scen, "seed": seed, **r.as_row()})
-    return {"rows": rows, "summary": summarise(results), "seconds": round(time.perf_counter() - t0, 3),
-            "stopped_by": trained.get("stopped_by", ""), "frames": trained.get("frames")}
 
 
 def combine_seeds(parts: list[dict], seeds: list[int]) -> dict:
@@ -200,77 +152,49 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
         if cfg.report == "formations":  # the constellation experiment
             from dtlab.formations import run_formations
 
-            return run_formations(cfg, run_dir, quick, progress, echo)
+            return run_formations(cfg, run_dir, quick, progress, echo, workers, started)
         return _reproduce(cfg, run_dir, quick, progress, echo, tests, scenes, train_scenes, workers, started)
+
+
+def table_cells(cfg: ReproduceConfig, methods: list[str]) -> list[Cell]:
+    """The cells of a method table: every (scenario, method, seed) on the config's variant."""
+    cells = []
+    section = variant_section(cfg.variant)
+    for scen in cfg.scenarios:
+        for m in methods:
+            seeds = method_seeds(cfg, m, cfg.seeds)
+            seeded = not is_fixed(m) and method_seeds(cfg, m, 2) != [cfg.seed]  # its training uses the seed
+            for k in seeds:
+                cells.append(Cell(part_key(scen, m, k if seeded else None), scen, m, k, section))
+    return cells
 
 
 def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo, tests=None, scenes=None,
                train_scenes=None, workers: int | None = None, started: dict | None = None) -> Path:
-    from dtlab.parallel import run_jobs
-    from dtlab.provenance import provenance, provenance_line, provenance_start
-
-    parts = Parts(run_dir)
     methods = list(cfg.methods)
     if cfg.tuned:
         methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]
-    seeds = {m: method_seeds(cfg, m, cfg.seeds) for m in methods}
-    seeded = {m: not is_fixed(m) and method_seeds(cfg, m, 2) != [cfg.seed] for m in methods}  # its training uses the seed
-    keys = {(s, m, k): part_key(s, m, k if seeded[m] else None) for s in cfg.scenarios for m in methods for k in seeds[m]}
-    results: dict = {key: parts.get(key) for key in keys.values()}
-    bar = tqdm(total=len(keys), initial=sum(v is not None for v in results.values()), desc="reproduce",
-               disable=not progress, dynamic_ncols=True)
-    for scen in cfg.scenarios:  # the methods without training, here and now (seconds)
-        bench = None
-        for m in methods:
-            key = keys[(scen, m, seeds[m][0])]
-            if not is_fixed(m) or results[key] is not None:
-                continue
-            bar.set_postfix_str(f"{scen}:{m}")
-            bench = bench or Benchmark(cfg.benchmark(scen, quick), progress=progress)
-            t0 = time.perf_counter()
-            planner = make_planner(m, scen, cfg=cfg, variant=cfg.variant)
-            res = evaluate_planner(planner, bench.split("test") if tests is None else tests[scen], cfg.battery, cfg.variant)
-            for r in res:
-                r.method = m
-            results[key] = parts.put(key, {"rows": [{"scenario": scen, **r.as_row()} for r in res],
-                                           "summary": summarise(res), "seconds": round(time.perf_counter() - t0, 3)})
-            bar.update(1)
-    # the training runs (every learned method x scenario x seed), in parallel when cores allow;
-    # the slowest first so that the workers finish together
-    todo = [(s, m, k) for (s, m, k), key in keys.items() if results[key] is None]
-    todo.sort(key=lambda t: -get_method(t[1]).cost)
-    for scen in {s for s, _, _ in todo}:
-        Benchmark(cfg.benchmark(scen, quick), progress=progress)  # generate missing days once, before the workers
-    jobs = [(cfg, s, m, k, seeded[m], str(run_dir), quick, scenes, train_scenes) for s, m, k in todo]
-    failed = []
-    for i, outcome in run_jobs(learned_job, jobs, "local", workers):
-        s, m, k = todo[i]
-        bar.set_postfix_str(f"{s}:{m}:seed {k}")
-        if outcome.ok:
-            results[keys[(s, m, k)]] = parts.put(keys[(s, m, k)], outcome.value)
-        else:
-            failed.append((keys[(s, m, k)], outcome))
-        bar.update(1)
-    bar.close()
-    if failed:
-        log = run_dir / "errors.log"
-        atomic_write_text(log, "".join(f"== {key}\n{o.traceback or o.error}\n" for key, o in failed))
-        raise ReproduceError(f"{len(failed)} training run(s) failed, first {failed[0][0]}: {failed[0][1].error} "
-                             f"(tracebacks in {log}; --resume --out {run_dir} reruns only those)")
+    cells = table_cells(cfg, methods) + (price_cells(cfg, quick) if cfg.price else [])
+    for scen in cfg.scenarios:  # generate missing days once, before the workers read them
+        Benchmark(cfg.benchmark(scen, quick), progress=progress)
+    results = run_cells(cfg, cells, run_dir, quick, "local", workers, progress=progress, desc="reproduce",
+                        test_scenes=scenes, train_scenes=train_scenes)
+    raise_failed(results, run_dir)
     rows, summary, timings = [], {}, {}
     for scen in cfg.scenarios:
         summary[scen] = {}
         for m in methods:
-            got = [results[keys[(scen, m, k)]] for k in seeds[m]]
+            seeds = method_seeds(cfg, m, cfg.seeds)
+            got = [results[c.key] for c in cells if c.scenario == scen and c.method == m and c.kind == "evaluate"]
             for g in got:
                 rows += g["rows"]
-            summary[scen][m] = combine_seeds(got, seeds[m])
+            summary[scen][m] = combine_seeds(got, seeds)
             timings[f"{scen}:{m}"] = round(sum(g["seconds"] for g in got), 3)
             if "seconds" in summary[scen][m]["stopped_by"]:
                 echo(f"note: {scen}:{m} stopped on its time cap (trainer.max_seconds), not its budget: "
                      "its numbers depend on the machine's speed")
     if cfg.report == "variant":
-        return _variant_report(cfg, run_dir, rows, summary, timings, methods, quick, progress, echo)
+        return _variant_report(cfg, run_dir, rows, summary, timings, methods, quick, echo, results, started)
     figs = run_ablations(cfg, run_dir, quick, progress, workers)
     write_csv(rows, run_dir / "results.csv")
     t3 = table3_markdown(summary, methods)
@@ -280,8 +204,7 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png", "Percent of DP optimum" + (" (quick)" if quick else ""))
     atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": timings, "seeds": cfg.seeds},
                                                            indent=2))
-    prov = provenance(started or provenance_start())
-    atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
+    prov = write_provenance(run_dir, started)
     atomic_write_text(
         run_dir / "report.md",
         f"# dtlab reproduce{' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n{provenance_line(prov)}\n\n"
@@ -301,37 +224,62 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     return run_dir
 
 
+def write_provenance(run_dir: Path, started: dict | None) -> dict:
+    """``provenance.json`` of a finished run (commit, command, machine, versions, wall time)."""
+    from dtlab.provenance import provenance, provenance_start
+
+    prov = provenance(started or provenance_start())
+    atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
+    return prov
+
+
+def raise_failed(results: dict, run_dir: Path) -> None:
+    """``ReproduceError`` naming the first failed cell (tracebacks in ``errors.log``) when any failed."""
+    failed = failed_cells(results)
+    if failed:
+        log = run_dir / "errors.log"
+        atomic_write_text(log, "".join(f"== {key}\n{r.get('traceback') or r.get('error')}\n" for key, r in failed))
+        raise ReproduceError(f"{len(failed)} cell(s) failed, first {failed[0][0]}: {failed[0][1]['error']} "
+                             f"(tracebacks in {log}; --resume --out {run_dir} reruns only those)")
+
+
 class ReproduceError(ValueError):
     """A reproduction that could not finish (one line; the details are in the run folder)."""
 
 
 def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],
-                    quick: bool, progress: bool, echo) -> Path:
+                    quick: bool, echo, results: dict, started: dict | None = None) -> Path:
     """Tables and figures of a variant's reproduction (no paper columns: the paper has no variants)."""
-    from dtlab.agility import run_agility
     from dtlab.algos.variants import problem_of
+    from dtlab.price import write_price
+    from dtlab.provenance import provenance_line
 
     name = cfg.variant.variant
     opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.as_dict().items())
     optimum = problem_of(cfg.variant).optimum_label(cfg.variant)
-    figs = Parts(run_dir).run("agility", lambda: [str(f) for f in run_agility(cfg, run_dir, quick, progress)]) \
-        if cfg.agility else []
     write_csv(rows, run_dir / "results.csv")
     table = variant_table_markdown(summary, methods, optimum)
     atomic_write_text(run_dir / "table.md", f"# Percent of the {optimum} ({opts}; test days)\n\n" + table)
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png",
               f"Percent of the {optimum} ({opts})" + (" (quick)" if quick else ""), paper=False,
               ylabel=f"percent of the {optimum} (test days)")
-    agility = ""
-    if figs:
-        agility = (f"## Price of agility\n\n{(run_dir / 'agility.md').read_text()}\n"
-                   "![price of agility](agility.png)\n")
+    price, figs = "", []
+    if cfg.price:
+        md, fig = write_price(cfg, results, run_dir)
+        figs.append(fig)
+        title = cfg.price.get("title") or f"Price of {name}"
+        price = f"## {title}\n\n{md}\n![{title.lower()}]({fig.name})\n"
+    atomic_write_text(run_dir / "summary.json", json.dumps({"variant": name, "options": cfg.variant.as_dict(),
+                                                            "summary": summary, "seconds": timings, "seeds": cfg.seeds},
+                                                           indent=2))
+    prov = write_provenance(run_dir, started)
     atomic_write_text(
         run_dir / "report.md",
         f"# dtlab reproduce, {name} variant ({opts}){' (quick)' if quick else ''}\n\n{STATUS_LINE}\n\n"
-        f"## Percent of the {optimum} on test days\n\n{table}\n![percent of optimum](percent_of_optimum.png)\n\n{agility}")
-    atomic_write_text(run_dir / "summary.json", json.dumps({"variant": name, "options": cfg.variant.as_dict(),
-                                                            "summary": summary, "seconds": timings}, indent=2))
+        f"{provenance_line(prov)}\n\n"
+        f"## Percent of the {optimum} on test days\n\n{table}\n"
+        f"## Per seed\n\n{seeds_markdown(summary, methods)}\n"
+        f"![percent of optimum](percent_of_optimum.png)\n\n{price}")
     echo(f"\nPercent of the {optimum} on test days ({opts})\n")
     echo(table)
     for f in figs:

@@ -196,45 +196,40 @@ def cell_key(cell: dict) -> str:
 
 
 def run_cell(base: dict, cell: dict, out_dir: str) -> dict:
-    """Train + evaluate one cell; ``{"rows", "val_percent", "seconds", "stopped_by"}`` (runs in a worker)."""
-    from dtlab.algos.trainer import fit
-    from dtlab.runner import evaluate_planner, make_planner
+    """Train + evaluate one sweep cell through the one runner (:func:`dtlab.cells.run_cell`):
+    ``{"rows", "val_percent", "seconds", "stopped_by", ...}`` (runs in a worker)."""
+    from dtlab.algos.evaluate import evaluate_days
+    from dtlab.cells import Cell, run_cell_with_planner, variant_section
     from dtlab.envs.benchmark import Benchmark
 
-    t0 = time.perf_counter()
     cfg, method, scen, seed, mcfg = cell_setup(base, cell)
-    bench = Benchmark(cfg.benchmark(scen, base["quick"]), progress=False)
-    val = None
-    summ, extra = {}, {}
-    test = bench.split("test")
-    if mcfg is None:
-        planner = make_planner(method, scen, cfg=cfg, variant=cfg.variant)
-    else:
-        model_dir = Path(out_dir)
-        on_eval = None
-        if "candidates" in base["measure"]:  # test % of every candidate the validation days chose among
-            extra["candidates"] = []
+    test = Benchmark(cfg.benchmark(scen, base["quick"]), progress=False).split("test")
+    extra: dict = {}
+    on_eval = None
+    if "candidates" in base["measure"] and mcfg is not None:  # test % of every candidate the validation days chose among
+        extra["candidates"] = []
 
-            def on_eval(trainer, cand, score, _acc=extra["candidates"]):
-                _acc.append(float(np.mean([r.percent_of_optimum for r in
-                                           evaluate_planner(cand, test, cfg.battery, cfg.variant)])))
+        def on_eval(trainer, cand, score, _acc=extra["candidates"]):
+            _acc.append(float(np.mean([r.percent_of_optimum for r in
+                                       evaluate_days(cand, test, cfg.battery, split="test", variant=cfg.variant)])))
 
-        planner, _ = fit(method, mcfg, bench.split("train"), bench.split("val"), model_dir, cfg.battery, seed=seed,
-                         variant=cfg.variant, on_eval=on_eval)
-        summ = json.loads((model_dir / "summary.json").read_text())
-        val = summ.get("best_val_percent")
+    c = Cell(cell_key(cell), scen, method, seed, variant_section(cfg.variant), method_config=mcfg)
+    res, planner = run_cell_with_planner(cfg, c, out_dir, base["quick"], on_eval=on_eval, model_dir=out_dir)
+    val = res.get("val_percent")
+    if mcfg is not None:
+        summ = json.loads((Path(out_dir) / "summary.json").read_text())
         extra["trained"] = {k: v for k, v in summ.items() if k.startswith("learner_") or k in ("iterations", "frames")}
-        extra["train_steps"] = int(min(getattr(d, "tables", d).T for d in bench.split("train")))
-        extra["planner_meta"] = dict(getattr(planner, "meta", None) or {})
+        extra["train_steps"] = int(min(getattr(d, "tables", d).T
+                                       for d in Benchmark(cfg.benchmark(scen, base["quick"]), progress=False).split("train")))
+        extra["planner_meta"] = res.get("planner_meta", {})
         if "bc_acting" in base["measure"]:
             extra["acting"] = bc_acting(planner, test, cfg.battery)
-    results = evaluate_planner(planner, test, cfg.battery, cfg.variant)
     cols = {k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in cell.items()}
-    rows = [{**cols, "method": method, "scenario": scen, "seed": seed, "day": r.day, "reward": int(r.total_reward),
-             "optimum": int(r.dp_optimum), "percent_of_optimum": r.percent_of_optimum, "val_percent": val}
-            for r in results]
-    return {"rows": rows, "val_percent": val, "seconds": round(time.perf_counter() - t0, 3),
-            "stopped_by": summ.get("stopped_by", ""), **extra}
+    rows = [{**cols, "method": method, "scenario": scen, "seed": seed, "day": r["day"], "reward": int(r["total_reward"]),
+             "optimum": int(r["dp_optimum"]), "val_percent": val,
+             "percent_of_optimum": 100.0 * r["total_reward"] / r["dp_optimum"] if r["dp_optimum"] > 0 else 100.0}
+            for r in res["rows"]]
+    return {"rows": rows, "val_percent": val, "seconds": res["seconds"], "stopped_by": res.get("stopped_by", ""), **extra}
 
 
 def bc_acting(planner, days, battery) -> dict:

@@ -179,7 +179,7 @@ def _reproduce(out, *extra):
 
 
 def test_interrupted_reproduce_resumes_to_the_same_results(tmp_path, capsys, monkeypatch):
-    import dtlab.reproduce as rep
+    import dtlab.runner as rep  # every cell evaluates through it (dtlab.cells.run_cell)
 
     assert _reproduce(tmp_path / "straight") == 0
     real, calls = rep.evaluate_planner, [0]
@@ -192,7 +192,7 @@ def test_interrupted_reproduce_resumes_to_the_same_results(tmp_path, capsys, mon
 
     monkeypatch.setattr(rep, "evaluate_planner", dying)
     out = tmp_path / "cut"
-    assert _reproduce(out) == 130
+    assert _reproduce(out, "--workers", "1") == 130  # one worker: the cells run here, where the patch is
     assert json.loads((out / "status.json").read_text())["state"] == "interrupted"
     for name in ("report.md", "summary.json", "table3.md", "table2.md", "results.csv"):
         assert not (out / name).exists(), name  # nothing that looks finished

@@ -1,0 +1,222 @@
+"""The one experiment runner: every table, ablation, formation and price-of-X figure is cells.
+
+A :class:`Cell` is one unit of work: a method, a scenario, a seed and a variant (its options), on a
+reproduce config with ``--set`` overrides. :func:`run_cell` does what a cell asks (``evaluate``:
+train a learned method on the training days with selection on the validation days, then play the
+test days; ``train``: only train, for a model other cells fly; ``optimum``: the oracle's value of
+the first test days, for price-of-X figures) and :func:`run_cells` runs a list of them on one
+pool (:mod:`dtlab.parallel`: local processes or Ray), the slowest first, cells that fly another
+cell's model after it, each result kept under ``<run>/parts`` so an interrupted run resumes.
+``dtlab reproduce`` (:mod:`dtlab.reproduce`) builds its cells from the config and hands the
+results to a report template; ``dtlab sweep`` (:mod:`dtlab.sweep`) builds its cells from a grid.
+See docs/sweeps.md.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from dtlab.envs import variants
+from dtlab.runs import Parts
+
+KINDS = ("evaluate", "train", "optimum")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One unit of an experiment (module docstring).
+
+    Attributes:
+        key: its name (the key of its result under ``parts/`` and its model folder ``models/<key>``).
+        scenario: ``cloud`` | ``storm``.
+        method: a method name (``greedy_window_tuned`` for the tuned thresholds).
+        seed: the training seed.
+        variant: the variant's options as a config section (``{"name": "slew", "rate": 2}``).
+        kind: ``evaluate`` | ``train`` | ``optimum`` (module docstring).
+        method_config: the learned method's config (``None``: the reproduce config's ``learned`` entry).
+        days: ``optimum`` cells: the first ``days`` test days (``None``: all).
+        model_of: fly the model trained by the cell of this key (a single-satellite method in a formation).
+        measure: extra measures (sweeps: ``candidates``, ``bc_acting``).
+        tags: labels the reports group by (``formation``, ``crosslink`` ...), copied into every row.
+    """
+
+    key: str
+    scenario: str
+    method: str
+    seed: int = 0
+    variant: dict = field(default_factory=lambda: {"name": "base"})
+    kind: str = "evaluate"
+    method_config: dict | None = None
+    days: int | None = None
+    model_of: str | None = None
+    measure: tuple = ()
+    tags: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"cell {self.key}: unknown kind {self.kind!r}; expected one of {KINDS}")
+
+    @property
+    def options(self) -> variants.VariantOptions:
+        """The cell's variant options."""
+        return variants.from_section(self.variant, f"cell {self.key}: variant")
+
+    @property
+    def cost(self) -> int:
+        """Rough relative cost (:attr:`dtlab.algos.registry.Method.cost`; the runner starts the slowest first)."""
+        if self.kind == "optimum":
+            return 1
+        from dtlab.algos.registry import get_method
+
+        m = get_method(self.method)
+        return m.cost if (m.learned and self.model_of is None) else 0
+
+
+def variant_section(options) -> dict:
+    """A variant's options as a config section (what a :class:`Cell` holds)."""
+    opts = variants.coerce(options)
+    return {"name": opts.variant, **opts.as_dict()}
+
+
+def safe_name(key: str) -> str:
+    """A cell key as a file name (its model folder under ``models/``)."""
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
+
+
+def model_file(model_dir: Path) -> Path:
+    """The model file a training run wrote into ``model_dir`` (``model.pt``, ``model.npz`` ...)."""
+    found = sorted(p for p in Path(model_dir).glob("model.*") if p.suffix in (".pt", ".npz", ".json"))
+    if not found:
+        raise FileNotFoundError(f"no model file in {model_dir}")
+    return found[0]
+
+
+def run_cell(cfg, cell: Cell, run_dir: str, quick: bool = False, test_scenes: list | None = None,
+             train_scenes: list | None = None, on_eval=None, model_dir: str | None = None) -> dict:
+    """Do what ``cell`` asks (module docstring) with the reproduce config ``cfg``; runs in a worker.
+
+    Returns ``{"rows", "summary", "seconds", ...}``: one row per test day (``optimum`` cells: the
+    oracle's value per day), the summary over days (:func:`dtlab.runner.summarise`), the training
+    facts of a learned method (``stopped_by``, ``frames``, ``val_percent``, ``model``).
+    ``model_dir``: where a learned method's run goes (default ``<run_dir>/models/<key>``);
+    ``on_eval``: called after every validation evaluation of its training (:func:`dtlab.algos.trainer.fit`).
+    """
+    return run_cell_with_planner(cfg, cell, run_dir, quick, test_scenes, train_scenes, on_eval, model_dir)[0]
+
+
+def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, test_scenes: list | None = None,
+                          train_scenes: list | None = None, on_eval=None, model_dir: str | None = None):
+    """:func:`run_cell`, returning ``(result, planner)`` (the planner is ``None`` for ``optimum`` cells)."""
+    from dtlab.algos.evaluate import day_input, day_optimum
+    from dtlab.algos.registry import get_method, get_planner
+    from dtlab.envs.benchmark import Benchmark
+    from dtlab.runner import evaluate_planner, make_planner, summarise
+
+    t0 = time.perf_counter()
+    opts = cell.options
+    bench = Benchmark(cfg.benchmark(cell.scenario, quick), progress=False)
+    if test_scenes:
+        from dtlab.reproduce import scene_days
+
+        tests = scene_days(test_scenes, cfg.geometry)[cell.scenario]
+    else:
+        tests = bench.split("test")
+    if cell.days is not None:
+        tests = tests[: cell.days]
+    out: dict[str, Any] = {}
+    if cell.kind == "optimum":
+        rows = []
+        for i, d in enumerate(tests):
+            di = day_input(d, cfg.battery, i, variant=opts)
+            rows.append({"scenario": cell.scenario, "day": di.name, "optimum": day_optimum(di), **cell.tags})
+        return {"rows": rows, "seconds": round(time.perf_counter() - t0, 3)}, None
+    run_dir = Path(run_dir)
+    method = get_method(cell.method)
+    if cell.model_of is not None:
+        planner = get_planner(cell.method, model_file(run_dir / "models" / safe_name(cell.model_of)), variant=opts)
+    elif not method.learned:
+        planner = make_planner(cell.method, cell.scenario, cfg=cfg, variant=opts)
+    else:
+        from dtlab.algos.trainer import fit
+
+        model_dir = Path(model_dir) if model_dir is not None else run_dir / "models" / safe_name(cell.key)
+        mcfg = dict(cell.method_config if cell.method_config is not None else cfg.learned[cell.method])
+        trains = None
+        if train_scenes:
+            from dtlab.reproduce import scene_days
+
+            trains = scene_days(train_scenes, cfg.geometry).get(cell.scenario)
+        planner, path = fit(cell.method, mcfg, bench.split("train") if trains is None else trains, bench.split("val"),
+                            model_dir, cfg.battery, seed=cell.seed, quick=quick, variant=opts, on_eval=on_eval,
+                            resume=(model_dir / "checkpoint.pt").exists())  # an interrupted run continues its training
+        try:
+            trained = json.loads((model_dir / "summary.json").read_text())
+        except (OSError, ValueError):
+            trained = {}
+        out.update(stopped_by=trained.get("stopped_by", ""), frames=trained.get("frames"),
+                   val_percent=trained.get("best_val_percent"), model=str(path))
+        if method.curves:  # training curves of the collector-driven methods
+            from dtlab.plots import plot_curves
+
+            plot_curves(model_dir)
+        if cell.kind == "train":
+            return {"rows": [], **out, "seconds": round(time.perf_counter() - t0, 3)}, planner
+    results = evaluate_planner(planner, tests, cfg.battery, opts)
+    rows = []
+    for r in results:
+        r.method = cell.method
+        rows.append({"scenario": cell.scenario, "seed": cell.seed, **cell.tags, **r.as_row()})
+    out["planner_meta"] = dict(getattr(planner, "meta", None) or {})
+    return {"rows": rows, "summary": summarise(results), **out, "seconds": round(time.perf_counter() - t0, 3)}, planner
+
+
+def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backend: str = "local", workers: int | None = None,
+              address: str | None = None, progress: bool = True, desc: str = "cells", test_scenes=None,
+              train_scenes=None) -> dict[str, dict]:
+    """Run every cell not yet finished in ``run_dir/parts`` (module docstring); returns ``{key: result}``
+    of every cell. A failed cell's result is ``{"ok": False, "error", "traceback"}``."""
+    from dtlab.parallel import run_jobs
+
+    parts = Parts(run_dir)
+    keys = [c.key for c in cells]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"two cells share a key: {sorted(k for k in keys if keys.count(k) > 1)[0]!r}")
+    done: dict[str, dict] = {}
+    for c in cells:
+        got = parts.get(c.key)
+        if got is not None and got.get("ok", True):
+            done[c.key] = got
+    bar = tqdm(total=len(cells), initial=len(done), desc=desc, disable=not progress, dynamic_ncols=True, leave=False)
+    while len(done) < len(cells):
+        ready = [c for c in cells if c.key not in done and (c.model_of is None or c.model_of in done)]
+        if not ready:
+            missing = next(c for c in cells if c.key not in done)
+            raise ValueError(f"cell {missing.key} flies the model of cell {missing.model_of!r}, which is not in the run")
+        blocked = [c for c in ready if c.model_of is not None and not done[c.model_of].get("ok", True)]
+        for c in blocked:  # the model it would fly failed: so does it
+            done[c.key] = {"ok": False, "error": f"the cell it flies the model of ({c.model_of}) failed", "traceback": ""}
+            bar.update(1)
+        ready = [c for c in ready if c not in blocked]
+        ready.sort(key=lambda c: -c.cost)  # the slowest first, so that the workers finish together
+        jobs = [(cfg, c, str(run_dir), quick, test_scenes, train_scenes) for c in ready]
+        for i, outcome in run_jobs(run_cell, jobs, backend, workers, address):
+            c = ready[i]
+            bar.set_postfix_str(c.key)
+            if outcome.ok:
+                done[c.key] = parts.put(c.key, {"ok": True, **outcome.value})
+            else:
+                done[c.key] = {"ok": False, "error": outcome.error, "traceback": outcome.traceback}
+            bar.update(1)
+    bar.close()
+    return {k: done[k] for k in keys}
+
+
+def failed_cells(results: dict[str, dict]) -> list[tuple[str, dict]]:
+    """``[(key, result)]`` of the cells that failed."""
+    return [(k, r) for k, r in results.items() if not r.get("ok", True)]
