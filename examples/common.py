@@ -1,6 +1,7 @@
-"""What the examples share: their common options, the DP optimum of a day (the paper's Algorithm 1,
-written plainly), the evaluation of a greedy torchrl policy on whole days of the env's eval mode
-against it, the report they print, and the learning curve / best-on-validation selection."""
+"""What the examples share: their common options, the shipped method config their hyperparameters
+come from, the DP optimum of a day (the paper's Algorithm 1, written plainly), the evaluation of a
+greedy torchrl policy on whole days of the env's eval mode against it, the report they print, and
+the learning curve / best-on-validation selection."""
 
 from __future__ import annotations
 
@@ -9,6 +10,18 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from dtlab.envs import make_env
+
+
+def shipped_config(method: str) -> tuple[dict, dict]:
+    """``(params, trainer)`` of dtlab's shipped method config ``configs/methods/<method>.yaml``
+    (package data of ``dtlab.configs``, read as YAML): the examples take their hyperparameters
+    from it, so that they train what ``dtlab train --config <method>`` trains; flags override them."""
+    from importlib.resources import files
+
+    import yaml
+
+    doc = yaml.safe_load(files("dtlab.configs").joinpath("methods", f"{method}.yaml").read_text())
+    return dict(doc.get("params") or {}), dict(doc.get("trainer") or {})
 
 
 def example_parser(doc: str, frames: int, curve_every: int, curve_help: str = "frames between two points of the curve"):

@@ -7,9 +7,12 @@ against the DP optimum. Nothing from dtlab's ``algos`` is used for training.
     python examples/sb3_ppo.py --quick                 # the default budget on the quick days
     python examples/sb3_ppo.py --frames 20000 --quick  # smoke run
 
-Choices (docs/training.md explains each): the 13 ``features`` observation; rewards scaled by
-0.01 (1 / 10 / 100 become 0.01 / 0.1 / 1); training windows of 2,000 steps from random start
-SOCs; gamma 0.995 (a sample's battery cost is paid back over ~20 steps). The last line printed is
+Hyperparameters: SB3's PPO with those of dtlab's shipped ``configs/methods/ppo_features.yaml``
+(gamma, GAE lambda, learning rate, epochs, minibatch, clip, entropy and value coefficients, gradient
+clip, hidden widths, training windows, reward scale; flags override some), on the 13 ``features``
+observation (without the config's rich look-ahead columns and its value-of-charge shaping, which
+are dtlab's own): rewards scaled by 0.01 (1 / 10 / 100 become 0.01 / 0.1 / 1); training windows
+of 2,000 steps from random start SOCs. The last line printed is
 ``percent_of_dp_optimum: XX.XX`` (mean over the evaluation days).
 """
 
@@ -29,7 +32,7 @@ from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 
 import dtlab  # noqa: E402  (registers dtlab/DynamicTargeting-v0)
 from dtlab.algos.dp import dp_optimum  # noqa: E402  (the oracle: what 100 % means)
-from common import Curve, example_parser, mean_percent, report  # noqa: E402  (examples/common.py)
+from common import Curve, example_parser, mean_percent, report, shipped_config  # noqa: E402  (examples/common.py)
 
 
 class Progress(BaseCallback):
@@ -70,16 +73,23 @@ def evaluate(model, scenario: str, quick: bool, split: str) -> list[tuple[str, f
 
 
 def main() -> None:
+    P, _ = shipped_config("ppo_features")  # dtlab's PPO hyperparameters, for SB3's PPO (flags override them)
     ap = example_parser(__doc__, 1_000_000, 100_000)
     ap.add_argument("--n-envs", type=int, default=8)
+    ap.add_argument("--n-steps", type=int, default=512, help="SB3's rollout length per env")
+    ap.add_argument("--lr", type=float, default=P["lr"])
+    ap.add_argument("--gamma", type=float, default=P["gamma"])
     args = ap.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(P["threads"])
 
     venv = make_vec_env(dtlab.GYM_ID, n_envs=args.n_envs, seed=args.seed,
-                        env_kwargs={"scenario": args.scenario, "quick": args.quick, "horizon": 2000,
-                                    "start_soc": "random", "reward_scale": 0.01})
-    model = PPO("MlpPolicy", venv, n_steps=512, batch_size=512, n_epochs=4, gamma=0.995, gae_lambda=0.95,
-                learning_rate=1e-3, ent_coef=0.01, seed=args.seed, device="cpu", verbose=0)
+                        env_kwargs={"scenario": args.scenario, "quick": args.quick, "horizon": P["horizon"],
+                                    "start_soc": P["start_soc"], "reward_scale": P["reward_scale"]})
+    model = PPO("MlpPolicy", venv, n_steps=args.n_steps, batch_size=min(P["minibatch_size"], args.n_steps * args.n_envs),
+                n_epochs=P["epochs"], gamma=args.gamma, gae_lambda=P["lmbda"], learning_rate=args.lr,
+                ent_coef=P["entropy_coeff"], clip_range=P["clip_epsilon"], vf_coef=P["critic_coeff"],
+                max_grad_norm=P["max_grad_norm"], policy_kwargs={"net_arch": list(P["hidden"])}, seed=args.seed,
+                device="cpu", verbose=0)
     curve = Curve(args.curve, args.curve_every if args.curve else None,
                   lambda: mean_percent(evaluate(model, args.scenario, args.quick, "val")))
     t0 = time.perf_counter()

@@ -8,11 +8,16 @@ A stand-alone torchrl client: it uses only the public env factory ``dtlab.envs.m
     python examples/train_ppo.py --quick                        # the default budget on the quick days
     python examples/train_ppo.py --frames 4096 --quick          # smoke test (CI)
 
+Hyperparameters: those of the shipped ``configs/methods/ppo_features.yaml`` (what ``dtlab train
+--config ppo_features`` trains; each has a flag to override it), except its reward shaping with
+the value of charge, which needs the DP value tables of dtlab's ``algos`` (not used here).
+
 Observation: the 13-dim ``features`` vector ([SOC/100, class presence and fractions in the primary
-disk and in the lookahead view]) plus, with ``--features rich`` (default), 5 look-ahead columns
+disk and in the lookahead view]) plus, with ``--features rich`` (the config's), 5 look-ahead columns
 (how many steps to the next sample of each class, shares of the good ones; docs/deep.md); the
-``action_mask`` ([True, SOC >= 5]) masks the *sample* action. Rewards are scaled by 0.01. Training: random windows of ``--horizon`` steps of the training days from random start
-SOCs. Evaluation: the greedy (mode) policy plays every evaluation day whole from SOC 100 in the
+``action_mask`` ([True, SOC >= 5]) masks the *sample* action. Rewards are scaled by the config's
+``reward_scale`` (0.01). Training: random windows of ``--horizon`` steps of the training days from
+random start SOCs. Evaluation: the greedy (mode) policy plays every evaluation day whole from SOC 100 in the
 env's eval mode; its total reward per day is divided by that day's DP optimum (Algorithm 1 of the
 paper, computed here from the env's per-step reward table). The last line printed is
 ``percent_of_dp_optimum: XX.XX`` (mean over the evaluation days).
@@ -34,23 +39,33 @@ from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss  # noqa: E402
 from torchrl.objectives.value import GAE  # noqa: E402
 
-from common import Curve, evaluate, example_parser, mean_percent, report  # noqa: E402  (examples/common.py: greedy play of whole days vs the DP optimum)
+from common import Curve, evaluate, example_parser, mean_percent, report, shipped_config  # noqa: E402  (examples/common.py)
 from dtlab.envs import make_env  # noqa: E402
 from dtlab.envs.transforms import RichFeatures  # noqa: E402
 
 
-def mlp(n_in: int, n_out: int, width: int = 64) -> nn.Module:
-    return nn.Sequential(nn.Linear(n_in, width), nn.Tanh(), nn.Linear(width, width), nn.Tanh(), nn.Linear(width, n_out))
+def mlp(n_in: int, n_out: int, hidden) -> nn.Module:
+    layers, d = [], n_in
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.Tanh()]
+        d = h
+    return nn.Sequential(*layers, nn.Linear(d, n_out))
 
 
 def main() -> None:
-    ap = example_parser(__doc__, 2_000_000, 250_000)
-    ap.add_argument("--num-envs", type=int, default=64)
-    ap.add_argument("--steps", type=int, default=64, help="env steps per collected batch")
-    ap.add_argument("--horizon", type=int, default=2000, help="training window in steps")
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    ap.add_argument("--features", choices=("rich", "default"), default="rich",
+    P, TR = shipped_config("ppo_features")
+    ap = example_parser(__doc__, TR["max_frames"], TR["eval_every_frames"])
+    ap.add_argument("--num-envs", type=int, default=P["num_envs"])
+    ap.add_argument("--steps", type=int, default=P["steps_per_batch"], help="env steps per collected batch")
+    ap.add_argument("--horizon", type=int, default=P["horizon"], help="training window in steps")
+    ap.add_argument("--lr", type=float, default=P["lr"])
+    ap.add_argument("--gamma", type=float, default=P["gamma"])
+    ap.add_argument("--epochs", type=int, default=P["epochs"], help="passes over each collected batch")
+    ap.add_argument("--minibatch", type=int, default=P["minibatch_size"])
+    ap.add_argument("--hidden", type=lambda t: [int(x) for x in t.split(",")], default=P["hidden"],
+                    help="hidden widths, comma-separated")
+    ap.add_argument("--threads", type=int, default=P["threads"], help="torch CPU threads")
+    ap.add_argument("--features", choices=("rich", "default"), default=P["features"],
                     help="rich: dtlab's RichFeatures transform appends 5 look-ahead columns to the 13 features")
     args = ap.parse_args()
 
@@ -63,13 +78,14 @@ def main() -> None:
     n_obs = env.observation_spec["features"].shape[-1]
 
     actor = ProbabilisticActor(
-        TensorDictModule(mlp(n_obs, 2), in_keys=["features"], out_keys=["logits"]),
+        TensorDictModule(mlp(n_obs, 2, args.hidden), in_keys=["features"], out_keys=["logits"]),
         in_keys={"logits": "logits", "mask": "action_mask"}, out_keys=["action"],
         distribution_class=MaskedCategorical, return_log_prob=True)
-    critic = ValueOperator(mlp(n_obs, 1), in_keys=["features"])
-    advantage = GAE(gamma=0.995, lmbda=0.95, value_network=critic)
-    loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=0.2, entropy_coeff=0.01, critic_coeff=0.5,
-                          loss_critic_type="smooth_l1", normalize_advantage=True)
+    critic = ValueOperator(mlp(n_obs, 1, args.hidden), in_keys=["features"])
+    advantage = GAE(gamma=args.gamma, lmbda=P["lmbda"], value_network=critic)
+    loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=P["clip_epsilon"], entropy_coeff=P["entropy_coeff"],
+                          critic_coeff=P["critic_coeff"], loss_critic_type="smooth_l1",
+                          normalize_advantage=P["normalize_advantage"])
     opt = torch.optim.Adam(loss_fn.parameters(), lr=args.lr)
 
     fpb = args.num_envs * args.steps
@@ -81,22 +97,22 @@ def main() -> None:
     t0, frames = time.perf_counter(), 0
     for i, batch in enumerate(collector):
         batch = batch.exclude("collector")
-        batch["next", "reward"] = batch["next", "reward"] / 100.0  # rewards 1/10/100 -> 0.01/0.1/1
+        batch["next", "reward"] = batch["next", "reward"] * P["reward_scale"]  # rewards 1/10/100 -> 0.01/0.1/1
         with torch.no_grad():
             advantage(batch)
         flat = batch.reshape(-1)
-        for _ in range(4):
-            for idx in torch.randperm(flat.numel()).split(1024):
+        for _ in range(args.epochs):
+            for idx in torch.randperm(flat.numel()).split(args.minibatch):
                 ltd = loss_fn(flat[idx])
                 loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
                 opt.zero_grad()
                 loss.backward()
-                nn.utils.clip_grad_norm_(loss_fn.parameters(), 1.0)
+                nn.utils.clip_grad_norm_(loss_fn.parameters(), P["max_grad_norm"])
                 opt.step()
         frames += batch.numel()
         curve.update(frames, time.perf_counter() - t0)
         if i % 20 == 0:
-            print(f"frames {frames:>9d}  reward/step {100 * float(batch['next', 'reward'].mean()):6.2f}  "
+            print(f"frames {frames:>9d}  reward/step {float(batch['next', 'reward'].mean()) / P['reward_scale']:6.2f}  "
                   f"sample share {float(batch['action'].float().mean()):.3f}  {time.perf_counter() - t0:6.1f}s", flush=True)
     collector.shutdown()
     train_s = time.perf_counter() - t0 - curve.eval_seconds
