@@ -42,6 +42,8 @@ class Cell:
         method_config: the learned method's config (``None``: the reproduce config's ``learned`` entry).
         days: ``optimum`` cells: the first ``days`` test days (``None``: all).
         model_of: fly the model trained by the cell of this key (a single-satellite method in a formation).
+        oracle: read the test days' oracle values from the ``optimum`` cell of this key instead of
+            computing them (one process computes a variant's oracle once for every cell).
         measure: extra measures (sweeps: ``candidates``, ``bc_acting``).
         tags: labels the reports group by (``formation``, ``crosslink`` ...), copied into every row.
     """
@@ -55,12 +57,22 @@ class Cell:
     method_config: dict | None = None
     days: int | None = None
     model_of: str | None = None
+    oracle: str | None = None
     measure: tuple = ()
     tags: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"cell {self.key}: unknown kind {self.kind!r}; expected one of {KINDS}")
+
+    @property
+    def after(self) -> tuple[str, ...]:
+        """The keys of the cells that must finish before this one starts (a learned method trains
+        while the oracle cell runs, and reads its values, if they are there, before it evaluates)."""
+        from dtlab.algos.registry import get_method
+
+        wait_oracle = self.oracle is not None and (self.model_of is not None or not get_method(self.method).learned)
+        return tuple(k for k in (self.model_of, self.oracle if wait_oracle else None) if k is not None)
 
     @property
     def options(self) -> variants.VariantOptions:
@@ -71,7 +83,7 @@ class Cell:
     def cost(self) -> int:
         """Rough relative cost (:attr:`dtlab.algos.registry.Method.cost`; the runner starts the slowest first)."""
         if self.kind == "optimum":
-            return 1
+            return 10
         from dtlab.algos.registry import get_method
 
         m = get_method(self.method)
@@ -113,8 +125,9 @@ def run_cell(cfg, cell: Cell, run_dir: str, quick: bool = False, test_scenes: li
 def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, test_scenes: list | None = None,
                           train_scenes: list | None = None, on_eval=None, model_dir: str | None = None):
     """:func:`run_cell`, returning ``(result, planner)`` (the planner is ``None`` for ``optimum`` cells)."""
-    from dtlab.algos.evaluate import day_input, day_optimum
+    from dtlab.algos.evaluate import day_input
     from dtlab.algos.registry import get_method, get_planner
+    from dtlab.algos.variants import problem_of
     from dtlab.envs.benchmark import Benchmark
     from dtlab.runner import evaluate_planner, make_planner, summarise
 
@@ -130,11 +143,12 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
     if cell.days is not None:
         tests = tests[: cell.days]
     out: dict[str, Any] = {}
+    problem = problem_of(opts)
     if cell.kind == "optimum":
         rows = []
         for i, d in enumerate(tests):
             di = day_input(d, cfg.battery, i, variant=opts)
-            rows.append({"scenario": cell.scenario, "day": di.name, "optimum": day_optimum(di), **cell.tags})
+            rows.append({"scenario": cell.scenario, "day": di.name, **problem.oracle_values(di), **cell.tags})
         return {"rows": rows, "seconds": round(time.perf_counter() - t0, 3)}, None
     run_dir = Path(run_dir)
     method = get_method(cell.method)
@@ -167,6 +181,12 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
             plot_curves(model_dir)
         if cell.kind == "train":
             return {"rows": [], **out, "seconds": round(time.perf_counter() - t0, 3)}, planner
+    if cell.oracle is not None:  # the oracle's values of these days, computed once by the oracle cell
+        values = {r["day"]: r for r in (Parts(run_dir).get(cell.oracle) or {}).get("rows", [])}
+        for i, d in enumerate(tests):
+            di = day_input(d, cfg.battery, i, variant=opts)
+            if di.name in values:
+                problem.seed_oracle(di, values[di.name])
     results = evaluate_planner(planner, tests, cfg.battery, opts)
     rows = []
     for r in results:
@@ -194,13 +214,13 @@ def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backen
             done[c.key] = got
     bar = tqdm(total=len(cells), initial=len(done), desc=desc, disable=not progress, dynamic_ncols=True, leave=False)
     while len(done) < len(cells):
-        ready = [c for c in cells if c.key not in done and (c.model_of is None or c.model_of in done)]
+        ready = [c for c in cells if c.key not in done and all(k in done for k in c.after)]
         if not ready:
             missing = next(c for c in cells if c.key not in done)
-            raise ValueError(f"cell {missing.key} flies the model of cell {missing.model_of!r}, which is not in the run")
-        blocked = [c for c in ready if c.model_of is not None and not done[c.model_of].get("ok", True)]
-        for c in blocked:  # the model it would fly failed: so does it
-            done[c.key] = {"ok": False, "error": f"the cell it flies the model of ({c.model_of}) failed", "traceback": ""}
+            raise ValueError(f"cell {missing.key} waits for cells {list(missing.after)}, not all of which are in the run")
+        blocked = [c for c in ready if any(not done[k].get("ok", True) for k in c.after)]
+        for c in blocked:  # a cell it needs failed: so does it
+            done[c.key] = {"ok": False, "error": f"a cell it needs ({', '.join(c.after)}) failed", "traceback": ""}
             bar.update(1)
         ready = [c for c in ready if c not in blocked]
         ready.sort(key=lambda c: -c.cost)  # the slowest first, so that the workers finish together

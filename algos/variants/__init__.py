@@ -55,6 +55,23 @@ class Problem:
         """The oracle's lower bound of a day, where the oracle gives bounds (else ``None``)."""
         return None
 
+    def oracle_key(self, day) -> tuple:
+        """The key under which a day's oracle values are cached on its tables."""
+        return ("oracle", self.name, day.battery, day.variant)
+
+    def oracle_values(self, day) -> dict:
+        """``{"optimum", "lower_bound"}`` of a day (what one process computes once and every cell of
+        an experiment reads, :mod:`dtlab.cells`)."""
+        return {"optimum": self.optimum(day), "lower_bound": self.lower_bound(day)}
+
+    def seed_oracle(self, day, values: dict) -> None:
+        """Take a day's oracle values computed elsewhere (:meth:`oracle_values`) instead of computing them."""
+        day.tables._cache[self.oracle_key(day)] = dict(values)
+
+    def _seeded(self, day, name: str):
+        got = day.tables._cache.get(self.oracle_key(day))
+        return None if got is None else got.get(name)
+
     def play_table(self, table, day, capability: str = "disk"):
         """Replay an action table through the step rule: ``(total, mix (4,), cells moved)``."""
         raise NotImplementedError(f"the {self.name} variant has no action tables")

@@ -28,11 +28,17 @@ class ConstellationProblem(Problem):
     """The constellation's bounds and report columns; it lifts single-satellite methods."""
 
     def optimum(self, day) -> float:
+        seeded = self._seeded(day, "optimum")
+        if seeded is not None:
+            return seeded
         from dtlab.algos.variants.constellation.planners import day_bounds
 
         return day_bounds(day).upper
 
     def lower_bound(self, day) -> float:
+        seeded = self._seeded(day, "lower_bound")
+        if seeded is not None:
+            return seeded
         from dtlab.algos.variants.constellation.planners import day_bounds
 
         return day_bounds(day).lower

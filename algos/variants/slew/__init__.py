@@ -27,6 +27,9 @@ class SlewProblem(Problem):
     tuning = "slew"
 
     def optimum(self, day) -> int:
+        seeded = self._seeded(day, "optimum")
+        if seeded is not None:
+            return seeded
         b = day.battery
         key = ("dp_optimum", b, day.variant)
         cache = day.tables._cache
