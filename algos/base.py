@@ -99,6 +99,14 @@ class Planner(ABC):
     observations: tuple[str, ...] = ("soc_level",)
     #: the observations that index an action table after ``(day, t)`` (a slew table also takes ``cell``)
     table_keys: tuple[str, ...] = ("soc_level",)
+    #: it also plays every variant that extends its own (it reads all it needs from the days)
+    plays_extensions: bool = False
+
+    def plays(self, options) -> bool:
+        """Whether it makes the decisions of the variant of ``options`` (its own, or one that extends
+        its own when :attr:`plays_extensions`)."""
+        name = variants.name_of(options)
+        return self.variant == name or (self.plays_extensions and self.variant in variants.get(name).lineage())
 
     # ---- exact fast paths
     def action_table(self, day: DayInput) -> np.ndarray | None:

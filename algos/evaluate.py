@@ -215,7 +215,7 @@ def evaluate_days(planner: Planner, days: Sequence[Any], battery: Battery, split
     if path not in PATHS:
         raise ValueError(f"unknown evaluation path {path!r}; expected one of {PATHS}")
     variant = variants.coerce(variant)
-    if planner.variant != variant_name(variant):
+    if not planner.plays(variant):
         raise ValueError(f"planner {planner.name!r} plays the {planner.variant!r} variant, not {variant_name(variant)!r}")
     dis = [day_input(d, battery, i, with_scene=planner.needs_scene, variant=variant) for i, d in enumerate(days)]
     if not dis:

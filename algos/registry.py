@@ -252,7 +252,7 @@ def _load(m: Method, path: Path, opts) -> Planner:
     if fn is None:
         raise _refuse(m, opts)
     planner = fn(path)
-    if planner.variant != opts.variant:
+    if not planner.plays(opts):
         raise ValueError(f"{path}: this model plays the {planner.variant!r} variant, not {opts.variant!r}")
     return planner
 

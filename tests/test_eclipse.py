@@ -173,3 +173,45 @@ def test_cli_solve_eclipse(tmp_path, capsys, days):
     assert "option of another variant (eclipse)" in err and err.count("\n") == 1
     assert main(["solve", "--scene", str(path), "--method", "dp", "--variant", "eclipse", "--set", "battery.min_soc=4"]) == 2
     assert "min_soc" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- composed with a constellation
+def test_constellation_over_an_eclipse(days, capsys, tmp_path):
+    """``constellation+eclipse``: satellite i crosses the shadow L_i steps later. Its bounds are
+    those of the satellites' own eclipse problems, the world charges each by its own phase, and
+    the single-satellite methods fly each satellite in its own eclipse."""
+    b = Battery()
+    scene, tables = days[1]
+    lags = (0, 150)
+    opts = variants.options("constellation+eclipse", lags=list(lags), revisit_value=1.0, **ECL.as_dict())
+    day = DayInput(tables, b, 0, scene, scene.name, opts)
+    # rho = 1: nothing is shared, the bounds meet at the sum of each satellite's eclipse optimum
+    singles = [day_optimum(_day(days[1], ECL.replace(eclipse_phase=ECL.eclipse_phase + lag))) for lag in lags]
+    assert day_optimum(day) == pytest.approx(sum(singles))
+    res = evaluate_days(builtin_planner("dp", opts), [day], b, variant=opts)[0]
+    assert res.lower_bound == pytest.approx(sum(singles)) and res.total_reward == pytest.approx(sum(singles))
+    # each satellite charges by its own phase in the world
+    w = make_world("storm", 1, variant="constellation+eclipse", days=[scene], horizon=None, observations=("soc_level",),
+                   lags=list(lags), **ECL.as_dict())
+    w.start_row(0, 0, 0, tables.T + max(lags), b.start_soc)
+    soc = [b.start_soc] * 2
+    rch = [literal_recharge(ECL.replace(eclipse_phase=ECL.eclipse_phase + lag), b, tables.T) for lag in lags]
+    for g in range(tables.T + max(lags)):
+        out = w.step(np.zeros((1, 2), np.int64))
+        for i, lag in enumerate(lags):
+            if 0 <= g - lag < tables.T:
+                soc[i] = min(b.capacity, soc[i] + rch[i][g - lag])
+        assert out["soc_level"][0].tolist() == soc, g
+    # a heuristic flown by each satellite reads its own eclipse: the same as each eclipse day alone
+    heur = evaluate_days(builtin_planner("greedy_window", opts), [day], b, variant=opts)[0]
+    shifted = [ECL.replace(eclipse_phase=ECL.eclipse_phase + lag) for lag in lags]
+    alone = [evaluate_days(builtin_planner("greedy_window", o), [_day(days[1], o)], b, variant=o)[0].total_reward
+             for o in shifted]
+    assert heur.total_reward == pytest.approx(sum(alone))
+    path = tmp_path / "s.npz"
+    save_scene(scene, path)
+    assert main(["solve", "--scene", str(path), "--variant", "constellation+eclipse", "--lags", "0,150",
+                 "--eclipse-fraction", "0.36", "--orbit-steps", "600", "--eclipse-phase", "100", "--method", "dp",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["variant"] == "constellation+eclipse" and out["lower_bound"] <= out["upper_bound"]

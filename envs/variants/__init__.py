@@ -174,7 +174,13 @@ class VariantOptions:
             if key not in names:
                 what = f"{where}: unknown option {key!r}" if where else f"got an unexpected keyword argument {key!r}"
                 raise OptionError(f"{what} ({cls.allowed()})" + _owner_hint(key, cls.variant))
-        return cls(**values)
+        return cls(**cls.infer(dict(values)))
+
+    @classmethod
+    def infer(cls, values: dict) -> dict:
+        """Options that follow from the others in a mapping (a constellation's ``n_satellites`` from
+        its ``lags``); the default returns ``values``."""
+        return values
 
     @classmethod
     def complete(cls, values: dict, given: dict) -> dict:
@@ -226,6 +232,9 @@ class Variant:
             world's observations check for).
         info_keys: its own per-row state observations, reported in a Gymnasium env's ``info``
             (slew: ``cell``).
+        formation: several satellites per row that a profile variant composes with
+            (``constellation``; :class:`ComposedVariant`).
+        profile: a timeline over the base problem that composes with a formation (``eclipse``).
     """
 
     name: ClassVar[str] = "?"
@@ -237,6 +246,8 @@ class Variant:
     extends: ClassVar[str | None] = None
     observations: ClassVar[tuple[str, ...]] = ()
     info_keys: ClassVar[tuple[str, ...]] = ()
+    formation: ClassVar[bool] = False
+    profile: ClassVar[bool] = False
 
     def make_world(self, pool, batch_size, options: VariantOptions, **kw):
         """The variant's :class:`~dtlab.envs.world.World` of ``batch_size`` rows over ``pool``."""
@@ -246,6 +257,20 @@ class Variant:
         """``timeline`` variants: the :class:`~dtlab.envs.timeline.Timeline` of one day's pass
         (``lag``: the pass starts ``lag`` steps later on the orbit, as a constellation's follower)."""
         raise NotImplementedError(f"the {self.name} variant has no timeline")
+
+    def shifted(self, options: VariantOptions, lag: int) -> VariantOptions:
+        """Profile variants: the options of a pass that starts ``lag`` steps later on the orbit
+        (the default: ``options``, a timeline that does not depend on when the pass starts)."""
+        return options
+
+    def satellite_options(self, options: VariantOptions, i: int) -> VariantOptions:
+        """Formation variants: the single-satellite variant's options satellite ``i`` flies
+        (the default: the base problem's)."""
+        return get("base").Options()
+
+    def satellite_recharge(self, tables, battery, options: VariantOptions, i: int):
+        """Formation variants: satellite ``i``'s recharge per step of its pass (``None``: the battery's)."""
+        return None
 
     def lineage(self) -> tuple[str, ...]:
         """This variant's name, then those it extends (nearest first)."""
@@ -257,6 +282,102 @@ class Variant:
 
     def __repr__(self) -> str:
         return f"<variant {self.name}>"
+
+
+class ComposedOptions(VariantOptions):
+    """Options of a composed variant (:class:`ComposedVariant`): every field of its two parts.
+
+    :meth:`parts` gives the two parts' own options; an attribute neither dataclass has is looked
+    up on the parts (a formation's ``max_lag``)."""
+
+    part_classes: ClassVar[tuple] = ()
+
+    def check(self) -> None:
+        values = {n: getattr(self, n) for n in self.option_names()}
+        parts = tuple(cls(**{n: values[n] for n in cls.option_names()}) for cls in self.part_classes)
+        object.__setattr__(self, "_parts", parts)
+        for part in parts:  # values a part completed (a formation's default lags) are the composed ones
+            for n in part.option_names():
+                object.__setattr__(self, n, getattr(part, n))
+
+    def parts(self) -> tuple:
+        """The options of the formation and of the profile."""
+        return self.__dict__["_parts"]
+
+    def check_battery(self, battery) -> None:
+        for part in self.parts():
+            part.check_battery(battery)
+
+    @classmethod
+    def infer(cls, values: dict) -> dict:
+        for part in cls.part_classes:
+            values = part.infer(values)
+        return values
+
+    @classmethod
+    def complete(cls, values: dict, given: dict) -> dict:
+        for part in cls.part_classes:
+            values = part.complete(values, given)
+        return values
+
+    def __getattr__(self, name: str):
+        parts = self.__dict__.get("_parts")
+        if parts is None or name.startswith("__"):
+            raise AttributeError(name)
+        for part in parts:
+            if hasattr(part, name):
+                return getattr(part, name)
+        raise AttributeError(f"{type(self).__name__!r} has no attribute {name!r}")
+
+
+class ComposedVariant(Variant):
+    """A formation variant flown over a profile variant: ``constellation+eclipse`` (docs/variants.md).
+
+    The formation (``Variant.formation``: several satellites per row) takes from the profile
+    (``Variant.profile``: a timeline over the base problem) each satellite's timeline, shifted by
+    its lag (:meth:`Variant.shifted`): satellite ``i`` of a constellation crosses the eclipse
+    ``L_i`` steps later. Everything else is the formation's.
+    """
+
+    def __init__(self, formation: Variant, profile: Variant):
+        if not formation.formation or not profile.profile:
+            raise OptionError(f"variant {formation.name}+{profile.name}: a composed variant is a formation variant "
+                              f"(constellation) over a profile variant (eclipse)")
+        clash = set(formation.Options.option_names()) & set(profile.Options.option_names())
+        if clash:
+            raise OptionError(f"variants {formation.name} and {profile.name} share options {sorted(clash)}")
+        self.formation_variant, self.profile_variant = formation, profile
+        self.name = f"{formation.name}+{profile.name}"
+        fields_ = [(f.name, f.type, field(default=f.default, metadata=f.metadata))
+                   for cls in (formation.Options, profile.Options) for f in dataclasses.fields(cls)]
+        opts = dataclasses.make_dataclass(f"{formation.Options.__name__}{profile.Options.__name__}", fields_,
+                                          bases=(ComposedOptions,), frozen=True)
+        opts.variant = self.name
+        opts.part_classes = (formation.Options, profile.Options)
+        self.Options = opts
+        self.summary = f"{formation.summary}, {profile.summary}"
+        self.provides = formation.provides
+        self.multi_agent = formation.multi_agent
+        self.needs_scene = True
+        self.extends = formation.name
+        self.observations = formation.observations
+        self.info_keys = formation.info_keys
+
+    def satellite_options(self, options, i: int):
+        f, p = options.parts()
+        return self.profile_variant.shifted(p, int(f.lags[i]))
+
+    def satellite_recharge(self, tables, battery, options, i: int):
+        f, p = options.parts()
+        return self.profile_variant.timeline(tables, battery, p, int(f.lags[i])).recharge
+
+    def make_world(self, pool, batch_size, options, **kw):
+        from dtlab.envs.battery import Battery
+
+        battery = kw.get("battery") or Battery()
+        return self.formation_variant.make_world(
+            pool, batch_size, options, recharge_of=lambda d, i: self.satellite_recharge(pool.tables[d], battery, options, i),
+            **kw)
 
 
 _REGISTRY: dict[str, Variant] = {}
@@ -288,18 +409,29 @@ def _discover() -> None:
 
 
 def names() -> list[str]:
-    """Every registered variant's name (``base`` first)."""
+    """Every registered variant's name (``base`` first; composed ones are made on demand, :func:`get`)."""
     _discover()
-    return [n for n in ORDER if n in _REGISTRY] + sorted(n for n in _REGISTRY if n not in ORDER)
+    own = [n for n in _REGISTRY if "+" not in n]
+    return [n for n in ORDER if n in own] + sorted(n for n in own if n not in ORDER)
 
 
 def get(name: str) -> Variant:
-    """The variant called ``name`` (:class:`OptionError` naming the known ones)."""
+    """The variant called ``name`` (:class:`OptionError` naming the known ones); ``A+B`` composes
+    the formation variant ``A`` with the profile variant ``B`` (:class:`ComposedVariant`)."""
     _discover()
+    if isinstance(name, str) and "+" in name and name not in _REGISTRY:
+        a, _, b = name.partition("+")
+        _REGISTRY[name] = ComposedVariant(get(a), get(b))
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
-        raise OptionError(f"unknown variant {name!r}; expected one of {names()}") from None
+        raise OptionError(f"unknown variant {name!r}; expected one of {names()} (or formation+profile: "
+                          f"{', '.join(composable())})") from None
+
+
+def composable() -> list[str]:
+    """The composed variants the registered ones make (``constellation+eclipse``)."""
+    return [f"{a}+{b}" for a in names() if get(a).formation for b in names() if get(b).profile]
 
 
 def options(name: str = "base", **values) -> VariantOptions:
@@ -365,7 +497,7 @@ def _arg_type(variant: str, name: str, opt: Opt):
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """``--variant`` and every variant's option flags (their help and types from the dataclasses)."""
-    parser.add_argument("--variant", choices=names(), default=None,
+    parser.add_argument("--variant", choices=[*names(), *composable()], default=None,
                         help="problem variant (default: the config's; base for configs/reproduce.yaml): "
                              + "; ".join(f"{n}: {get(n).summary}" for n in names()))
     for n in names():
@@ -396,7 +528,7 @@ def from_arguments(args: argparse.Namespace, default: VariantOptions | None = No
             v = getattr(args, f"variant_{n}_{opt_name}", None)
             if v is None:
                 continue
-            if n != name:
+            if n not in name.split("+"):  # a composed variant takes the options of its parts
                 flag = _flag(opt_name, opt) if opt.kind != "bool" else (opt.flag or "--no-" + opt_name.replace("_", "-"))
                 raise OptionError(f"{flag} is an option of another variant ({n}), not of --variant {name} "
                                   f"({get(name).Options.allowed()})")

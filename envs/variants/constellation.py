@@ -83,12 +83,13 @@ class ConstellationOptions(VariantOptions):
         return values
 
     @classmethod
-    def from_mapping(cls, values: dict, where: str = "") -> "ConstellationOptions":
+    def infer(cls, values: dict) -> dict:
+        """``n_satellites`` from ``lags`` or ``offsets`` when it is not given."""
         if "n_satellites" not in values and (values.get("lags") or values.get("offsets")):
             given = values.get("lags") or values.get("offsets")
             if hasattr(given, "__len__") and not isinstance(given, (str, bytes)):
                 values = {**values, "n_satellites": len(given)}
-        return super().from_mapping(values, where)
+        return values
 
     @property
     def max_lag(self) -> int:
@@ -156,7 +157,7 @@ class ConstellationTables:
     @classmethod
     def of_pool(cls, pool: ScenePool, c: ConstellationOptions, battery=None, recharge_of=None) -> "ConstellationTables":
         """The records of a pool's days; ``recharge_of(d, i) -> (T,)``: the recharge of satellite
-        ``i``'s pass over day ``d`` (default: the battery's at every step)."""
+        ``i``'s pass over day ``d`` (default, or ``None`` from it: the battery's at every step)."""
         from dtlab.envs.battery import Battery
 
         battery = battery or Battery()
@@ -192,7 +193,8 @@ class ConstellationTables:
                 rec[d, g, i, 8] = st.best_pixel["disk"][j]
                 rec[d, g, i, 9] = st.best_class["disk"][j]
                 rec[d, g, i, 10:18] = top_candidates(st, scene, pool.geometry)[j]
-                r = np.full(T, battery.recharge, np.int64) if recharge_of is None else np.asarray(recharge_of(d, i))
+                r = None if recharge_of is None else recharge_of(d, i)
+                r = np.full(T, battery.recharge, np.int64) if r is None else np.asarray(r)
                 if r.shape != (T,) or r.min(initial=0) < 0 or r.max(initial=0) > np.iinfo(np.int16).max:
                     raise ValueError(f"recharge of satellite {i} on day {d}: expected ({T},) values in 0..32767")
                 rec[d, g, i, 18] = r
@@ -644,6 +646,7 @@ class ConstellationVariant(Variant):
     multi_agent = True
     needs_scene = True
     observations = CONSTELLATION_OBSERVATIONS
+    formation = True
 
     def make_world(self, pool, batch_size, options, **kw) -> ConstellationWorld:
         return ConstellationWorld(pool, batch_size, options=options, **kw)

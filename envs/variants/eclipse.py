@@ -65,6 +65,11 @@ class EclipseVariant(BaseVariant):
     Options = EclipseOptions
     summary = "the battery does not charge in Earth's shadow (an orbit's eclipse)"
     extends = "base"
+    profile = True
+
+    def shifted(self, options: EclipseOptions, lag: int) -> EclipseOptions:
+        """A pass ``lag`` steps later crosses the shadow ``lag`` steps later: phase ``phi + lag``."""
+        return options.replace(eclipse_phase=options.eclipse_phase + int(lag))
 
     def timeline(self, tables, battery, options: EclipseOptions, lag: int = 0) -> Timeline:
         T, P, E = tables.T, options.orbit_steps, options.eclipse_steps

@@ -57,29 +57,36 @@ class ConstellationProblem(Problem):
                 "percent_of_lower": round(100.0 * result.total_reward / low, 4) if low else 100.0}
 
     def lift(self, method, kind: str):
-        """A base method flown by every satellite on its own track (module docstring)."""
+        """A single-satellite method flown by every satellite on its own track (module docstring),
+        in the single-satellite variant each satellite flies (the base problem, or the profile of a
+        composed variant: :meth:`dtlab.envs.variants.Variant.satellite_options`)."""
         from dtlab.algos.registry import _find
 
-        base = variants.get("base").Options()
         table = {"learner": method.learners, "loader": method.loaders, "builder": method.builders}[kind]
-        fn = _find(method, table, base, kind)
-        if fn is None:
+        if _find(method, table, variants.get("base").Options(), kind) is None:
             return None
         from dtlab.algos.variants.constellation.planners import IndependentPlanner
 
+        def single(options):
+            return variants.of(options).satellite_options(options, 0)
+
         if kind == "builder":
-            return lambda rules, options: IndependentPlanner(fn(rules, base), method.name)
+            return lambda rules, options: IndependentPlanner(_find(method, table, single(options), kind)(rules, single(options)),
+                                                             method.name)
         if kind == "loader":
-            return lambda path: IndependentPlanner(fn(path), method.name)
-        return lambda params, ctx: LiftedLearner(fn(params, _in_base(ctx)), method.name)
+            return lambda path: IndependentPlanner(_find(method, table, variants.get("base").Options(), kind)(path),
+                                                   method.name)
+        return lambda params, ctx: LiftedLearner(_find(method, table, single(ctx.variant), kind)(params, _single(ctx)),
+                                                 method.name)
 
 
 PROBLEM = ConstellationProblem(variants.get("constellation"))
 
 
-def _in_base(ctx: TrainContext) -> TrainContext:
+def _single(ctx: TrainContext) -> TrainContext:
+    """The context of a lifted learner: the days of the single-satellite variant its satellites fly."""
     c = copy.copy(ctx)
-    c.variant = variants.get("base").Options()
+    c.variant = variants.of(ctx.variant).satellite_options(ctx.variant, 0)
     return c
 
 
@@ -127,7 +134,7 @@ class LiftedLearner(Learner):
     def load_planner(self, path: Path, variant=None) -> Planner | None:
         from dtlab.algos.variants.constellation.planners import IndependentPlanner
 
-        p = self.base.load_planner(path, variants.get("base").Options())
+        p = self.base.load_planner(path)
         return None if p is None else IndependentPlanner(p, self.name)
 
     def summary(self) -> dict:

@@ -63,6 +63,7 @@ class MAPPOPlanner(Planner):
     """The greedy masked policy of a shared multi-agent actor (acts on ``[B, N]`` observations)."""
 
     variant = "constellation"
+    plays_extensions = True  # it reads only the world's observations
     observations = ("observation", "action_mask")
     needs_scene = True
 

@@ -17,6 +17,7 @@ import numpy as np
 from dtlab.algos.base import DayInput, Planner
 from dtlab.algos.variants.constellation.bounds import Bounds, DayFormation, constellation_bounds, play_plans
 from dtlab.algos.heuristics import NEVER, HeuristicRule
+from dtlab.envs import variants
 
 
 def formation_of(day: DayInput) -> DayFormation:
@@ -26,7 +27,9 @@ def formation_of(day: DayInput) -> DayFormation:
     if key not in cache:
         if day.scene is None:
             raise ValueError(f"day {day.name!r}: the constellation needs the scene pixels")
-        cache[key] = DayFormation.of(day.scene, day.tables, day.variant, battery=day.battery)
+        v = variants.of(day.variant)
+        cache[key] = DayFormation.of(day.scene, day.tables, day.variant, battery=day.battery,
+                                     recharge_of=lambda i: v.satellite_recharge(day.tables, day.battery, day.variant, i))
     return cache[key]
 
 
@@ -40,9 +43,11 @@ def day_bounds(day: DayInput) -> Bounds:
 
 
 def satellite_day(day: DayInput, i: int) -> DayInput:
-    """What satellite ``i`` flies of a day: the base problem on its own track (its tables and the scene)."""
+    """What satellite ``i`` flies of a day: the single-satellite problem on its own track (its
+    tables and the scene; the base problem, or the profile of a composed variant with its lag)."""
     df = formation_of(day)
-    return DayInput(df.tables[i], day.battery, day.day_seed, day.scene, f"{day.name}-sat{i}", None)
+    opts = variants.of(day.variant).satellite_options(day.variant, i)
+    return DayInput(df.tables[i], day.battery, day.day_seed, day.scene, f"{day.name}-sat{i}", opts)
 
 
 def to_global(table: np.ndarray, lag: int, Tg: int) -> np.ndarray:
@@ -59,9 +64,11 @@ def _flat(x: np.ndarray) -> np.ndarray:
 
 
 class ConstellationPlanner(Planner):
-    """Base class: plays the constellation variant (``act`` takes and returns ``[B, N]``)."""
+    """Base class: plays the constellation variant (``act`` takes and returns ``[B, N]``), and every
+    variant that extends it (a constellation over an eclipse profile: the days say so)."""
 
     variant = "constellation"
+    plays_extensions = True
 
     def plans(self, day: DayInput) -> np.ndarray | None:
         """Per-satellite action tables ``(N, Tg, n_soc) int8`` over the global step, or ``None``."""
@@ -116,8 +123,9 @@ class IndependentPlanner(ConstellationPlanner):
     """
 
     def __init__(self, base: Planner, name: str | None = None):
-        if base.variant != "base":
-            raise ValueError(f"planner {base.name!r} plays the {base.variant!r} variant; an independent satellite flies a base planner")
+        if "timeline" not in variants.get(base.variant).provides:
+            raise ValueError(f"planner {base.name!r} plays the {base.variant!r} variant; an independent satellite flies a "
+                             "single-satellite planner whose state is (t, SOC)")
         self.base = base
         self.name = name or base.name
         self.needs_scene = True
