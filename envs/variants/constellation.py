@@ -390,12 +390,19 @@ def _gather_records(rec, stride, day, t, out):
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, WN, col0, min_lag, R_P, cols, lags,
-                               offsets, halfw, rewards, rho, crosslink, cap, cost, min_soc, t_out, soc_out, reward, done,
-                               terminated, truncated):  # fmt: skip
+def _constellation_step_kernel(loc, classes, rows, act, mem, form, bat, state_out):
     """One step of every row of the constellation world: the satellites in index order (the rule:
     :func:`dtlab.envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
-    ``loc`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`)."""
+
+    ``loc`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`); ``classes``
+    the days' pixels; ``rows`` = ``(day, t, end, soc, term)``; ``act`` ``(B * N,)``; ``mem`` the
+    rows' sample bitmaps; ``form`` = the formation's constants (:meth:`ConstellationWorld._form`);
+    ``bat`` = ``(capacity, sample cost, min_soc)``; ``state_out`` = ``(t, soc, reward, done,
+    terminated, truncated)``."""
+    day, t, end, soc, term = rows
+    WN, col0, min_lag, R_P, cols, lags, _offs, offsets, halfw, rewards, rho, crosslink = form
+    cap, cost, min_soc = bat
+    t_out, soc_out, reward, done, terminated, truncated = state_out
     B = t.shape[0]
     N = cols.shape[0]
     T_all = classes.shape[1]
@@ -426,11 +433,19 @@ def _constellation_step_kernel(loc, classes, day, t, end, soc, term, act, mem, W
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_observe_kernel(rec, classes, day, t, soc, mem, WN, col0, cols, lags, offs, offsets, halfw, rewards, rho,
-                                  crosslink, cap, min_soc, sizes, rmax, lag_scale, off_scale, obs, feats, socf, soclvl,
-                                  qstate, mask, local_t, want_o, want_f, want_s, want_l, want_q, want_m, want_t):  # fmt: skip
-    """The per-agent observations of every row at its current state (docs/constellation.md);
-    ``rec`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`)."""
+def _constellation_observe_kernel(rec, classes, rows, mem, form, bat, scales, obs_out, want):
+    """The per-agent observations of every row at its current state (docs/constellation.md).
+
+    ``rec`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`); ``rows`` =
+    ``(day, t, soc)``; ``form``, ``bat`` as :func:`_constellation_step_kernel`; ``scales`` =
+    ``(region sizes, top reward, lag scale, offset scale)``; ``obs_out`` = ``(observation, features,
+    soc, soc_level, qstate, action_mask, local_t)`` and ``want`` which of them."""
+    day, t, soc = rows
+    WN, col0, _min_lag, _R_P, cols, lags, offs, offsets, halfw, rewards, rho, crosslink = form
+    cap, _cost, min_soc = bat
+    sizes, rmax, lag_scale, off_scale = scales
+    obs, feats, socf, soclvl, qstate, mask, local_t = obs_out
+    want_o, want_f, want_s, want_l, want_q, want_m, want_t = want
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
@@ -594,23 +609,24 @@ class ConstellationWorld(World):
         w = self._want
         return (w["observation"], w["features"], w["soc"], w["soc_level"], w["qstate"], w["action_mask"], w["local_t"])
 
-    def _common(self):
+    def _form(self) -> tuple:
+        """The formation's constants the kernels read: ``(ring rows WN, first bitmap column, min
+        lag, R_P, track columns, lags, offsets, the disk's offsets, its half widths, class rewards,
+        rho, crosslink)``."""
         c, tb = self.constellation, self.tables
-        return (tb.cols, tb.lags, np.array(c.offsets, np.int64), self._offsets, self._halfw, self._rewards,
-                c.revisit_value, c.crosslink)
+        return (self.WN, self.col0, self.min_lag, self.R_P, tb.cols, tb.lags, np.array(c.offsets, np.int64), self._offsets,
+                self._halfw, self._rewards, float(c.revisit_value), bool(c.crosslink))
 
     def _pack(self, o: dict, t: np.ndarray) -> dict[str, np.ndarray]:
         return self._pack_state({k: v for k, v in o.items() if self._want[k]}, t)
 
     def _observe_into(self, o: dict, t: np.ndarray, soc: np.ndarray) -> None:
-        b, tb = self.battery, self.tables
-        cols, lags, offs, offsets, halfw, rewards, rho, xl = self._common()
+        tb = self.tables
         _gather_records(tb.rec, tb.stride, self.day, t, self._loc)
-        _constellation_observe_kernel(self._loc, tb.classes, self.day, t, soc, self.mem, self.WN, self.col0, cols,
-                                      lags, offs,
-                                      offsets, halfw, rewards, rho, xl, b.capacity, b.min_soc, self._sizes, self._rmax,
-                                      self._lag_scale, self._off_scale, o["observation"], o["features"], o["soc"],
-                                      o["soc_level"], o["qstate"], o["action_mask"], o["local_t"], *self._flags())
+        _constellation_observe_kernel(self._loc, tb.classes, (self.day, t, soc), self.mem, self._form(), self.battery.rule,
+                                      (self._sizes, self._rmax, self._lag_scale, self._off_scale),
+                                      (o["observation"], o["features"], o["soc"], o["soc_level"], o["qstate"],
+                                       o["action_mask"], o["local_t"]), self._flags())
 
     def observe(self) -> dict[str, np.ndarray]:
         o = self._outputs()
@@ -619,16 +635,12 @@ class ConstellationWorld(World):
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, 2, (self.n_agents,)).reshape(-1)
-        b, tb = self.battery, self.tables
+        tb = self.tables
         o = self._outputs()
         t_out, soc_out, reward, done, terminated, truncated = self._step_arrays()
-        cols, lags, offs, offsets, halfw, rewards, rho, xl = self._common()
         _gather_records(tb.rec, tb.stride, self.day, self.t, self._loc)
-        _constellation_step_kernel(self._loc, tb.classes, self.day, self.t, end, self.soc, self.term, a, self.mem,
-                                   self.WN, self.col0, self.min_lag, self.R_P, cols, lags, offsets, halfw, rewards, rho, xl,
-                                   b.capacity,
-                                   b.sample_cost, b.min_soc, t_out, soc_out, reward, done, terminated,
-                                   truncated)  # fmt: skip
+        _constellation_step_kernel(self._loc, tb.classes, (self.day, self.t, end, self.soc, self.term), a, self.mem,
+                                   self._form(), self.battery.rule, (t_out, soc_out, reward, done, terminated, truncated))
         self.t, self.soc = t_out, soc_out
         self._observe_into(o, t_out, soc_out)
         out = self._pack(o, t_out)

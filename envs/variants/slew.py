@@ -246,10 +246,17 @@ class SlewTables:
 # the world
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True, nogil=True)
-def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, mdist, width, loc, loc_cls):
+def _slew_gather_kernel(rec, rows, act, moves, width, out):
     """Copy what each row's step reads into scratch: the first ``width`` int64 words of its record
     of step ``t + 1`` into ``loc`` and the class of the cell it points at (after its move) at step
-    ``t`` into ``loc_cls``. Independent loads, so the CPU keeps many cache misses in flight."""
+    ``t`` into ``loc_cls``. Independent loads, so the CPU keeps many cache misses in flight.
+
+    ``rec`` = ``(records uint8, their int64 view)``, ``rows`` = ``(base, t, end, cell)`` per row,
+    ``moves`` = ``(target, mdist)`` (:class:`SlewGeometry`), ``out`` = ``(loc, loc_cls)``."""
+    R, R64 = rec
+    base, t, end, cell = rows
+    target, mdist = moves
+    loc, loc_cls = out
     for i in range(t.shape[0]):
         ti = t[i]
         row = base[i] + ti
@@ -261,14 +268,23 @@ def _slew_gather_kernel(R, R64, P, base, t, end, cell, act, target, mdist, width
 
 
 @nb.njit(cache=True, nogil=True)
-def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act, target, mdist, feas, cap, cost,
-                      recharge, min_soc, slew_cost, sizes, cells, scale, t_out, soc_out, cell_out, reward, done, terminated,
-                      truncated, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+def _slew_step_kernel(rec, state, act, moves, rule, consts, state_out, obs_out, want):
     """One step of every row of the slew world (the rule: :func:`dtlab.envs.rules.slew_step`).
 
-    ``L`` / ``L16``: each row's gathered record of step ``t + 1`` (int8 / int16 views),
-    ``loc_cls`` the class at the cell it moves to (:func:`_slew_gather_kernel`).
+    ``rec`` = ``(L, L16, loc_cls)``: each row's gathered record of step ``t + 1`` (int8 / int16
+    views) and the class at the cell it moves to (:func:`_slew_gather_kernel`); ``state`` =
+    ``(t, end, soc, cell, term)``; ``act`` the actions ``move * 2 + sample``; ``moves`` =
+    ``(target, mdist, feas)``; ``rule`` = ``(P, capacity, sample cost, recharge, min_soc, slew
+    cost)``; ``consts`` = ``(class rewards, region sizes, cells, cell scale)``; ``state_out`` =
+    ``(t, soc, cell, reward, done, terminated, truncated)``; ``obs_out`` and ``want``: the
+    observations (:func:`_slew_obs_row`).
     """
+    L, L16, loc_cls = rec
+    t, end, soc, cell, term = state
+    target, mdist, _feas = moves
+    _P, cap, cost, recharge, min_soc, slew_cost = rule
+    rewards = consts[0]
+    t_out, soc_out, cell_out, reward, done, terminated, truncated = state_out
     for i in range(t.shape[0]):
         ti = t[i]
         s = soc[i]
@@ -290,13 +306,20 @@ def _slew_step_kernel(L, L16, loc_cls, P, rewards, t, end, soc, cell, term, act,
         done[i] = dn
         terminated[i] = dn and term[i]
         truncated[i] = dn and not term[i]
-        _slew_obs_row(i, i, s, p, L, L16, P, target, mdist, feas, cap, sizes, cells, scale,
-                      socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c)
+        _slew_obs_row(i, i, s, p, (L, L16), moves, rule, consts, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, feas, cap, sizes, cells, scale,
-                  socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+def _slew_obs_row(i, row, s, p, rec, moves, rule, consts, obs_out, want):
+    """The observations of row ``i`` in state ``(s, p)`` from record ``row`` of ``rec`` = ``(R, R16)``
+    (``moves``, ``rule``, ``consts`` as :func:`_slew_step_kernel`); ``obs_out`` = ``(socf, feats,
+    qstate, mask, cell_map)``, ``want`` = which of them ``(soc, features, qstate, mask, cell_map)``."""
+    R, R16 = rec
+    target, mdist, feas = moves
+    P, cap = rule[0], rule[1]
+    _rewards, sizes, cells, scale = consts
+    socf, feats, qstate, mask, ccls_out = obs_out
+    want_soc, want_f, want_q, want_m, want_c = want
     M = mdist.shape[0]
     sf = np.float32(s) / np.float32(cap)
     if want_soc:
@@ -334,11 +357,11 @@ def _slew_obs_row(i, row, s, p, R, R16, P, target, mdist, feas, cap, sizes, cell
 
 
 @nb.njit(cache=True, nogil=True)
-def _slew_observe_kernel(R, R16, P, base, t, soc, cell, target, mdist, feas, cap, sizes, cells, scale,
-                         socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c):  # fmt: skip
+def _slew_observe_kernel(rec, rows, moves, rule, consts, obs_out, want):
+    """The observations of rows in states ``rows`` = ``(base, t, soc, cell)`` (resets, :meth:`SlewWorld.observe_at`)."""
+    base, t, soc, cell = rows
     for i in range(t.shape[0]):
-        _slew_obs_row(i, base[i] + t[i], soc[i], cell[i], R, R16, P, target, mdist, feas, cap, sizes,
-                      cells, scale, socf, feats, qstate, mask, ccls_out, want_soc, want_f, want_q, want_m, want_c)
+        _slew_obs_row(i, base[i] + t[i], soc[i], cell[i], rec, moves, rule, consts, obs_out, want)
 
 
 class SlewWorld(World):
@@ -436,8 +459,14 @@ class SlewWorld(World):
         }
 
     def _args(self):
-        sg = self.sg
-        return sg.move_target, sg.move_dist, self.feas, self.battery.capacity, self._sizes, sg.cells, sg.cell_scale
+        """``(moves, rule, consts)`` of the kernels (:func:`_slew_step_kernel`)."""
+        sg, b = self.sg, self.battery
+        return ((sg.move_target, sg.move_dist, self.feas),
+                (sg.n_cells, b.capacity, b.sample_cost, b.recharge, b.min_soc, int(self.slew.slew_cost)),
+                (self._rewards, self._sizes, sg.cells, sg.cell_scale))
+
+    def _obs_out(self, o: dict) -> tuple:
+        return o["socf"][:, 0], o["feats"], o["qstate"], o["mask"], o["ccls"]
 
     def _pack(self, o: dict, t: np.ndarray, soc: np.ndarray, cell: np.ndarray) -> dict[str, np.ndarray]:
         w, out = self._want, {}
@@ -461,10 +490,8 @@ class SlewWorld(World):
 
     def observe(self) -> dict[str, np.ndarray]:
         o = self._outputs()
-        target, mdist, feas, cap, sizes, cells, scale = self._args()
-        _slew_observe_kernel(self._R, self._R16, self.sg.n_cells, self.day * self.pool.stride, self.t, self.soc,
-                             self.cell, target, mdist, feas, cap, sizes, cells, scale, o["socf"][:, 0],
-                             o["feats"], o["qstate"], o["mask"], o["ccls"], *self._flags())
+        _slew_observe_kernel((self._R, self._R16), (self.day * self.pool.stride, self.t, self.soc, self.cell), *self._args(),
+                             self._obs_out(o), self._flags())
         return self._pack(o, self.t, self.soc, self.cell)
 
     def observe_at(self, day: np.ndarray, t: np.ndarray, soc: np.ndarray, cell: np.ndarray) -> dict[str, np.ndarray]:
@@ -474,28 +501,24 @@ class SlewWorld(World):
         N = t.shape[0]
         feats = np.empty((N, self.n_features), dtype=np.float32)
         mask = np.empty((N, self.sg.n_actions), dtype=np.bool_)
-        target, mdist, feas, cap, sizes, cells, scale = self._args()
-        _slew_observe_kernel(self._R, self._R16, self.sg.n_cells, day * self.pool.stride, t, soc, cell, target, mdist,
-                             feas, cap, sizes, cells, scale, np.empty(0, np.float32), feats,
-                             np.empty(0, np.int64), mask, np.empty((0, 2, self.sg.n_cells), np.int8), False, True, False,
-                             True, False)
+        _slew_observe_kernel((self._R, self._R16), (day * self.pool.stride, t, soc, cell), *self._args(),
+                             (np.empty(0, np.float32), feats, np.empty(0, np.int64), mask,
+                              np.empty((0, 2, self.sg.n_cells), np.int8)), (False, True, False, True, False))
         return {"features": feats, "action_mask": mask}
 
     def _step(self, action, end: np.ndarray) -> dict[str, np.ndarray]:
         a = self.check_action_array(action, self.sg.n_actions)
-        B, b = self.B, self.battery
+        B = self.B
         o = self._outputs()
         t_out, soc_out, reward, done, terminated, truncated = self._step_arrays()
         cell_out = self._empty("state_cell", (B,), np.int64)
-        target, mdist, feas, cap, sizes, cells, scale = self._args()
-        P = self.sg.n_cells
-        _slew_gather_kernel(self._R, self._R64, P, self.day * self.pool.stride, self.t, end, self.cell, a, target, mdist,
-                            self._width, self._loc, self._loc_cls)
-        _slew_step_kernel(self._loc8, self._loc16, self._loc_cls, P, self._rewards,
-                          self.t, end, self.soc, self.cell, self.term, a, target, mdist, feas, cap, b.sample_cost,
-                          b.recharge, b.min_soc, self.slew.slew_cost, sizes, cells, scale, t_out, soc_out, cell_out, reward[:, 0], done[:, 0],
-                          terminated[:, 0], truncated[:, 0], o["socf"][:, 0], o["feats"], o["qstate"], o["mask"],
-                          o["ccls"], *self._flags())  # fmt: skip
+        moves, rule, consts = self._args()
+        base = self.day * self.pool.stride
+        _slew_gather_kernel((self._R, self._R64), (base, self.t, end, self.cell), a, moves[:2], self._width,
+                            (self._loc, self._loc_cls))
+        _slew_step_kernel((self._loc8, self._loc16, self._loc_cls), (self.t, end, self.soc, self.cell, self.term), a, moves,
+                          rule, consts, (t_out, soc_out, cell_out, reward[:, 0], done[:, 0], terminated[:, 0], truncated[:, 0]),
+                          self._obs_out(o), self._flags())
         self.t, self.soc, self.cell = t_out, soc_out, cell_out
         out = self._pack(o, t_out, soc_out, cell_out)
         out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
