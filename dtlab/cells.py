@@ -23,6 +23,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from dtlab.envs import variants
+from dtlab.envs.files import atomic_write_text
 from dtlab.runs import Parts
 
 KINDS = ("evaluate", "train", "optimum")
@@ -135,8 +136,6 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
     opts = cell.options
     bench = Benchmark(cfg.benchmark(cell.scenario, quick), progress=False)
     if test_scenes:
-        from dtlab.reproduce import scene_days
-
         tests = scene_days(test_scenes, cfg.geometry)[cell.scenario]
     else:
         tests = bench.split("test")
@@ -163,8 +162,6 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
         mcfg = dict(cell.method_config if cell.method_config is not None else cfg.learned[cell.method])
         trains = None
         if train_scenes:
-            from dtlab.reproduce import scene_days
-
             trains = scene_days(train_scenes, cfg.geometry).get(cell.scenario)
         planner, path = fit(cell.method, mcfg, bench.split("train") if trains is None else trains, bench.split("val"),
                             model_dir, cfg.battery, seed=cell.seed, quick=quick, variant=opts, on_eval=on_eval,
@@ -235,6 +232,32 @@ def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backen
             bar.update(1)
     bar.close()
     return {k: done[k] for k in keys}
+
+
+def scene_days(paths, geometry) -> dict[str, list]:
+    """Scene files as ``(Scene, SceneTables)`` days grouped by scenario (``ConfigError`` for none)."""
+    from dtlab.envs.scene import load_scene
+    from dtlab.envs.tables import compute_tables
+
+    out: dict[str, list] = {}
+    for p in paths:
+        sc = load_scene(p)
+        out.setdefault(sc.scenario, []).append((sc, compute_tables(sc, geometry)))
+    return out
+
+
+class ReproduceError(ValueError):
+    """An experiment that could not finish (one line; the details are in the run folder)."""
+
+
+def raise_failed(results: dict, run_dir: Path) -> None:
+    """``ReproduceError`` naming the first failed cell (tracebacks in ``errors.log``) when any failed."""
+    failed = failed_cells(results)
+    if failed:
+        log = run_dir / "errors.log"
+        atomic_write_text(log, "".join(f"== {key}\n{r.get('traceback') or r.get('error')}\n" for key, r in failed))
+        raise ReproduceError(f"{len(failed)} cell(s) failed, first {failed[0][0]}: {failed[0][1]['error']} "
+                             f"(tracebacks in {log}; --resume --out {run_dir} reruns only those)")
 
 
 def failed_cells(results: dict[str, dict]) -> list[tuple[str, dict]]:

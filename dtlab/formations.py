@@ -61,8 +61,8 @@ def formation_cells(cfg) -> list[Cell]:
 def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = True, echo=print, workers: int | None = None,
                    started: dict | None = None) -> Path:
     """Run the experiment of a reproduce config with ``formations`` (module docstring)."""
-    from dtlab.provenance import provenance_line
-    from dtlab.reproduce import raise_failed, write_provenance
+    from dtlab.cells import raise_failed
+    from dtlab.provenance import provenance_line, write_provenance
 
     for scen in cfg.scenarios:  # generate missing days once, before the workers read them
         Benchmark(cfg.benchmark(scen, quick), progress=progress)

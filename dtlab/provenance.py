@@ -91,3 +91,14 @@ def provenance_line(p: dict) -> str:
     minutes = float(p.get("wall_seconds", 0)) / 60
     return (f"Commit `{commit}`, command `{p.get('command')}`, {m.get('cpu')} ({m.get('cores')} cores), "
             f"torch {v.get('torch')}, numba {v.get('numba')}, wall time {minutes:.1f} min.")
+
+
+def write_provenance(run_dir: Path, started: dict | None) -> dict:
+    """``provenance.json`` of a finished run (commit, command, machine, versions, wall time)."""
+    import json
+
+    from dtlab.envs.files import atomic_write_text
+
+    prov = provenance(started or provenance_start())
+    atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
+    return prov

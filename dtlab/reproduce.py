@@ -16,7 +16,7 @@ from pathlib import Path
 
 from dtlab.algos.heuristics import HEURISTIC_NAMES
 from dtlab.algos.registry import get_method, method_names
-from dtlab.cells import Cell, failed_cells, run_cells, variant_section
+from dtlab.cells import Cell, ReproduceError, raise_failed, run_cells, scene_days, variant_section  # noqa: F401 (re-exported)
 from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.price import price_cells
 from dtlab.report import (
@@ -28,7 +28,7 @@ from dtlab.report import (
     variant_table_markdown,
     write_csv,
 )
-from dtlab.provenance import provenance_line
+from dtlab.provenance import provenance_line, write_provenance
 from dtlab.runner import is_fixed
 from dtlab.runs import STATUS_LINE, Parts, open_recorded_run, run_status
 from dtlab.envs.benchmark import Benchmark
@@ -99,18 +99,6 @@ def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: 
     record = {**cfg.resolved(), "quick": quick, **(extra or {})}
     run_dir = open_recorded_run(out, "reproduce-quick" if quick else "reproduce", record, "config.yaml", resume)
     return run_dir
-
-
-def scene_days(paths, geometry) -> dict[str, list]:
-    """Scene files as ``(Scene, SceneTables)`` days grouped by scenario (``ConfigError`` for none)."""
-    from dtlab.envs.scene import load_scene
-    from dtlab.envs.tables import compute_tables
-
-    out: dict[str, list] = {}
-    for p in paths:
-        sc = load_scene(p)
-        out.setdefault(sc.scenario, []).append((sc, compute_tables(sc, geometry)))
-    return out
 
 
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,
@@ -226,35 +214,11 @@ def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool,
     return run_dir
 
 
-def write_provenance(run_dir: Path, started: dict | None) -> dict:
-    """``provenance.json`` of a finished run (commit, command, machine, versions, wall time)."""
-    from dtlab.provenance import provenance, provenance_start
-
-    prov = provenance(started or provenance_start())
-    atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
-    return prov
-
-
-def raise_failed(results: dict, run_dir: Path) -> None:
-    """``ReproduceError`` naming the first failed cell (tracebacks in ``errors.log``) when any failed."""
-    failed = failed_cells(results)
-    if failed:
-        log = run_dir / "errors.log"
-        atomic_write_text(log, "".join(f"== {key}\n{r.get('traceback') or r.get('error')}\n" for key, r in failed))
-        raise ReproduceError(f"{len(failed)} cell(s) failed, first {failed[0][0]}: {failed[0][1]['error']} "
-                             f"(tracebacks in {log}; --resume --out {run_dir} reruns only those)")
-
-
-class ReproduceError(ValueError):
-    """A reproduction that could not finish (one line; the details are in the run folder)."""
-
-
 def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summary: dict, timings: dict, methods: list[str],
                     quick: bool, echo, results: dict, started: dict | None = None) -> Path:
     """Tables and figures of a variant's reproduction (no paper columns: the paper has no variants)."""
     from dtlab.algos.variants import problem_of
     from dtlab.price import write_price
-    from dtlab.provenance import provenance_line
 
     name = cfg.variant.variant
     opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.as_dict().items())

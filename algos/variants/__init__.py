@@ -48,7 +48,19 @@ class Problem:
 
     def optimum(self, day) -> float:
         """The oracle's value of a day from the battery's start state (the upper bound where the
-        oracle gives bounds); cached on the day's tables."""
+        oracle gives bounds): given values (:meth:`seed_oracle`), else :meth:`compute_optimum`,
+        cached on the day's tables."""
+        seeded = self._seeded(day, "optimum")
+        if seeded is not None:
+            return seeded
+        key = ("dp_optimum", day.battery, day.variant)
+        cache = day.tables._cache
+        if key not in cache:
+            cache[key] = self.compute_optimum(day)
+        return cache[key]
+
+    def compute_optimum(self, day) -> float:
+        """The oracle's value of a day, computed (:meth:`optimum` caches it)."""
         raise NotImplementedError
 
     def lower_bound(self, day) -> float | None:

@@ -22,19 +22,11 @@ class TimelineProblem(Problem):
 
     tuning = "thresholds"
 
-    def optimum(self, day) -> int:
-        seeded = self._seeded(day, "optimum")
-        if seeded is not None:
-            return seeded
-        b = day.battery
-        key = ("dp_optimum", b, day.variant)
-        cache = day.tables._cache
-        if key not in cache:
-            from dtlab.algos.dp import dp_optimum
+    def compute_optimum(self, day) -> int:
+        from dtlab.algos.dp import dp_optimum
 
-            tl = day.timeline()
-            cache[key] = int(dp_optimum(day.tables.best_reward("disk"), b, None if tl.uniform else tl.recharge)[b.start_soc])
-        return cache[key]
+        b, tl = day.battery, day.timeline()
+        return int(dp_optimum(day.tables.best_reward("disk"), b, None if tl.uniform else tl.recharge)[b.start_soc])
 
     def play_table(self, table, day, capability: str = "disk"):
         from dtlab.envs.variants.base import play_table

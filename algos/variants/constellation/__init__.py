@@ -27,10 +27,7 @@ COORDINATED = tuple(f"{n}_coord" for n in HEURISTIC_NAMES if n != "random")
 class ConstellationProblem(Problem):
     """The constellation's bounds and report columns; it lifts single-satellite methods."""
 
-    def optimum(self, day) -> float:
-        seeded = self._seeded(day, "optimum")
-        if seeded is not None:
-            return seeded
+    def compute_optimum(self, day) -> float:
         from dtlab.algos.variants.constellation.planners import day_bounds
 
         return day_bounds(day).upper

@@ -26,18 +26,10 @@ class SlewProblem(Problem):
 
     tuning = "slew"
 
-    def optimum(self, day) -> int:
-        seeded = self._seeded(day, "optimum")
-        if seeded is not None:
-            return seeded
-        b = day.battery
-        key = ("dp_optimum", b, day.variant)
-        cache = day.tables._cache
-        if key not in cache:
-            from dtlab.algos.dp import slew_dp_optimum
+    def compute_optimum(self, day) -> int:
+        from dtlab.algos.dp import slew_dp_optimum
 
-            cache[key] = slew_dp_optimum(cell_rewards(day), slew_geometry(day.variant), b).optimum()
-        return cache[key]
+        return slew_dp_optimum(cell_rewards(day), slew_geometry(day.variant), day.battery).optimum()
 
     def play_table(self, table, day, capability: str = "disk"):
         from dtlab.envs.variants.slew import play_slew_table
