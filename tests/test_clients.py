@@ -47,6 +47,22 @@ def test_torchrl_tutorial_transforms_pass_check_env_specs():
     check_env_specs(batched)
 
 
+@pytest.mark.parametrize("variant", ["base", "slew", "eclipse"])
+def test_torchrl_gym_env_builds_the_registered_env(variant):
+    """torchrl's ``GymEnv`` on the registered id, as its docs write it: it passes ``frameskip``,
+    which the env refuses with the ``TypeError`` GymEnv expects; then the specs check out."""
+    import dtlab
+    from torchrl.envs import GymEnv
+    from torchrl.envs.utils import check_env_specs
+
+    env = GymEnv(dtlab.GYM_ID, scenario="storm", quick=True, horizon=100, variant=variant)
+    check_env_specs(env)
+    td = env.rollout(20)
+    assert td["next", "reward"].shape == (20, 1)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'rate'"):
+        dtlab.gym_make(quick=True, rate=2)  # a slew option in the base variant
+
+
 def test_reward_scale_scales_every_reward():
     import torch
 
