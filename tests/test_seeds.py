@@ -134,13 +134,16 @@ def test_seeds_and_workers_are_validated(capsys):
     assert "--seeds must be an integer >= 1" in capsys.readouterr().err
 
 
-def test_readme_table_is_the_committed_reproduction():
-    """The README's results block is what `dtlab report docs/results/paper --readme README.md` writes."""
-    from dtlab.readme import readme_differs
+def test_readme_tables_are_the_committed_reproductions():
+    """Every results block of the README is what `dtlab report RUN --readme README.md` writes."""
+    from dtlab.readme import readme_differs, readme_runs
 
-    assert not readme_differs(REPO / "README.md", REPO / "docs" / "results" / "paper"), \
-        "README.md's results table differs from docs/results/paper: run dtlab report docs/results/paper --readme README.md"
-    assert main(["report", str(REPO / "docs" / "results" / "paper"), "--readme", str(REPO / "README.md"), "--check"]) == 0
+    runs = readme_runs(REPO / "README.md")
+    assert "docs/results/paper" in runs and len(runs) >= 3, runs  # the paper's, and the variants' tables
+    for run in runs:
+        assert not readme_differs(REPO / "README.md", REPO / run), \
+            f"README.md's results table differs from {run}: run dtlab report {run} --readme README.md"
+        assert main(["report", str(REPO / run), "--readme", str(REPO / "README.md"), "--check"]) == 0
 
 
 def test_report_refuses_an_unfinished_run(tmp_path, capsys):
@@ -148,9 +151,9 @@ def test_report_refuses_an_unfinished_run(tmp_path, capsys):
     (tmp_path / "table3.md").write_text("x")
     (tmp_path / "provenance.json").write_text("{}")
     readme = tmp_path / "R.md"
-    from dtlab.readme import BEGIN, END
+    from dtlab.readme import END, begin_marker
 
-    readme.write_text(f"a\n{BEGIN}\nold\n{END}\n")
+    readme.write_text(f"a\n{begin_marker('.')}\nold\n{END}\n")  # the run folder, as seen from the README
     assert main(["report", str(tmp_path), "--readme", str(readme)]) == 2
     assert "did not finish" in capsys.readouterr().err
     assert main(["report", str(tmp_path / "nope"), "--readme", str(readme)]) == 2
