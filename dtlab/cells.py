@@ -179,7 +179,7 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
         if cell.kind == "train":
             return {"rows": [], **out, "seconds": round(time.perf_counter() - t0, 3)}, planner
     if cell.oracle is not None:  # the oracle's values of these days, computed once by the oracle cell
-        values = {r["day"]: r for r in (Parts(run_dir).get(cell.oracle) or {}).get("rows", [])}
+        values = {r["day"]: oracle_row(r) for r in (Parts(run_dir).get(cell.oracle) or {}).get("rows", [])}
         for i, d in enumerate(tests):
             di = day_input(d, cfg.battery, i, variant=opts)
             if di.name in values:
@@ -191,6 +191,14 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
         rows.append({"scenario": cell.scenario, "seed": cell.seed, **cell.tags, **r.as_row()})
     out["planner_meta"] = dict(getattr(planner, "meta", None) or {})
     return {"rows": rows, "summary": summarise(results), **out, "seconds": round(time.perf_counter() - t0, 3)}, planner
+
+
+def oracle_row(row: dict) -> dict:
+    """A day's oracle values from a row of an ``optimum`` cell, or of the ``dp`` method's ``evaluate``
+    cell (its ``dp_optimum`` and ``lower_bound`` columns: the oracle it played is the one it reports)."""
+    if "optimum" in row:
+        return {"optimum": row["optimum"], "lower_bound": row.get("lower_bound")}
+    return {"optimum": row["dp_optimum"], "lower_bound": row.get("lower_bound")}
 
 
 def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backend: str = "local", workers: int | None = None,

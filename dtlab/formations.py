@@ -47,14 +47,17 @@ def formation_cells(cfg) -> list[Cell]:
             for xl in cfg.crosslinks:
                 c = cfg.formations[f].replace(crosslink=xl)
                 key = setting_key(scen, f, xl)
-                oracle = f"oracle-{key}"  # the bounds of the test days, computed once per setting
-                cells.append(Cell(oracle, scen, "dp", cfg.seed, variant_section(c), kind="optimum"))
+                # the bounds of the test days, computed once per setting: by the dp row when there is one
+                oracle = f"{key}:dp" if "dp" in cfg.methods else f"oracle-{key}"
+                if "dp" not in cfg.methods:
+                    cells.append(Cell(oracle, scen, "dp", cfg.seed, variant_section(c), kind="optimum"))
                 for m in cfg.methods:
                     if _needs_crosslink(m) and not xl:
                         continue
                     single = m in cfg.learned and not get_method(m).multi_agent
                     cells.append(Cell(f"{key}:{m}", scen, m, cfg.seed, variant_section(c), model_of=f"{scen}-{m}" if single
-                                      else None, oracle=oracle, tags={"formation": f, "crosslink": xl}))
+                                      else None, oracle=oracle if m != "dp" else None,
+                                      tags={"formation": f, "crosslink": xl}))
     return cells
 
 

@@ -149,13 +149,16 @@ def table_cells(cfg: ReproduceConfig, methods: list[str]) -> list[Cell]:
     cells = []
     section = variant_section(cfg.variant)
     for scen in cfg.scenarios:
-        oracle = f"oracle-{scen}"  # the oracle's values of the test days, computed once
-        cells.append(Cell(oracle, scen, "dp", cfg.seed, section, kind="optimum"))
+        # the oracle's values of the test days, computed once: by the dp row when there is one
+        oracle = part_key(scen, "dp", None) if "dp" in methods else f"oracle-{scen}"
+        if "dp" not in methods:
+            cells.append(Cell(oracle, scen, "dp", cfg.seed, section, kind="optimum"))
         for m in methods:
             seeds = method_seeds(cfg, m, cfg.seeds)
             seeded = not is_fixed(m) and method_seeds(cfg, m, 2) != [cfg.seed]  # its training uses the seed
             for k in seeds:
-                cells.append(Cell(part_key(scen, m, k if seeded else None), scen, m, k, section, oracle=oracle))
+                key = part_key(scen, m, k if seeded else None)
+                cells.append(Cell(key, scen, m, k, section, oracle=oracle if key != oracle else None))
     return cells
 
 
