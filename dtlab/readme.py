@@ -48,7 +48,16 @@ def results_block(run_dir: str | Path, name: str | None = None) -> str:
     if status.get("state") != "complete" or status.get("kind") != "reproduce":
         raise ConfigError(f"{run_dir}: the reproduction did not finish (status {status.get('state')!r})")
     body = table.split("\n", 2)[2].strip() if table.startswith("# ") else table.strip()
+    for extra, title in EXTRAS:  # the figures' tables of a variant's or the formations' reproduction
+        if (run_dir / extra).exists():
+            body += f"\n\n{title}\n\n" + read_text_file(run_dir / extra, "table").strip()
     return f"{begin_marker(name or run_dir)}\n\n{body}\n\n{provenance_line(prov)}\n\n{END}"
+
+
+#: tables besides the main one that a block carries when the run has them
+EXTRAS = (("price.md", "The price of the variant (its optimum as percent of the base optimum):"),
+          ("value.md", "The value of coordination (coordinated minus independent, crosslink on) and of the crosslink "
+                       "(on minus off), in points of the upper bound:"))
 
 
 def _split(text: str, readme: Path, run_dir) -> tuple[str, str, str]:
