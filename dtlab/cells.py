@@ -110,6 +110,23 @@ def model_file(model_dir: Path) -> Path:
     return found[0]
 
 
+_BENCHMARKS: dict = {}
+
+
+def benchmark(spec):
+    """The :class:`~dtlab.envs.benchmark.Benchmark` of ``spec``, one per worker process: the cells a
+    worker runs one after another share its days and what is cached on their tables (the oracle's
+    values, a formation's records and bounds), as one process running them all would."""
+    from dtlab.envs.benchmark import Benchmark
+
+    key = repr(spec)
+    if key not in _BENCHMARKS:
+        if len(_BENCHMARKS) >= 2:  # the two scenarios of a run; an older one goes
+            _BENCHMARKS.pop(next(iter(_BENCHMARKS)))
+        _BENCHMARKS[key] = Benchmark(spec, progress=False)
+    return _BENCHMARKS[key]
+
+
 def run_cell(cfg, cell: Cell, run_dir: str, quick: bool = False, test_scenes: list | None = None,
              train_scenes: list | None = None, on_eval=None, model_dir: str | None = None) -> dict:
     """Do what ``cell`` asks (module docstring) with the reproduce config ``cfg``; runs in a worker.
@@ -129,12 +146,11 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
     from dtlab.algos.evaluate import day_input
     from dtlab.algos.registry import get_method, get_planner
     from dtlab.algos.variants import problem_of
-    from dtlab.envs.benchmark import Benchmark
     from dtlab.runner import evaluate_planner, make_planner, summarise
 
     t0 = time.perf_counter()
     opts = cell.options
-    bench = Benchmark(cfg.benchmark(cell.scenario, quick), progress=False)
+    bench = benchmark(cfg.benchmark(cell.scenario, quick))
     if test_scenes:
         tests = scene_days(test_scenes, cfg.geometry)[cell.scenario]
     else:
