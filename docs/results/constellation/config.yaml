@@ -1,4 +1,5 @@
 seed: 0
+seeds: 3
 scenarios:
 - cloud
 - storm
