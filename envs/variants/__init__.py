@@ -320,6 +320,9 @@ class ComposedOptions(VariantOptions):
             values = part.complete(values, given)
         return values
 
+    def __reduce__(self):  # the class is made at run time: pickle by variant name and values
+        return (_composed, (self.variant, {n: getattr(self, n) for n in self.option_names()}))
+
     def __getattr__(self, name: str):
         parts = self.__dict__.get("_parts")
         if parts is None or name.startswith("__"):
@@ -328,6 +331,10 @@ class ComposedOptions(VariantOptions):
             if hasattr(part, name):
                 return getattr(part, name)
         raise AttributeError(f"{type(self).__name__!r} has no attribute {name!r}")
+
+
+def _composed(name: str, values: dict) -> "ComposedOptions":
+    return get(name).Options(**values)
 
 
 class ComposedVariant(Variant):
