@@ -4,7 +4,7 @@
   :func:`dtlab.algos.nets.pool_lookahead` of the world's ``lookahead`` image, computed from the pool's
   class rows (:func:`dtlab.envs.features.pool_steps`), so the env never builds the 20 kB image.
 * :class:`RichFeatures` appends the 5 rich look-ahead columns of :mod:`dtlab.envs.features` to
-  ``features`` (13 -> 18).
+  ``features`` (13 -> 18; a variant's wider features gain the same 5).
 
 Both read only the ``day`` and ``t`` observations; they hold no dynamics.
 """
@@ -61,16 +61,18 @@ class PooledLookahead(Transform):
 
 
 class RichFeatures(Transform):
-    """``(features, day, t) -> features``: the 13 BC features + the 5 rich columns of the step."""
+    """``(features, day, t) -> features``: the world's features (the 13 BC features, and a
+    timeline's extra features in the variants that have them) + the 5 rich columns of the step."""
 
-    def __init__(self, pool):
+    def __init__(self, pool, width: int | None = None):
         super().__init__(in_keys=["features", "day", "t"], out_keys=["features"])
         self.table = torch.from_numpy(pool_rich_table(pool))
         self.stride = int(pool.stride)
+        self.width = width  # the world's feature width (read from the env's spec when it is wrapped)
 
     def _call(self, td):
         f = td["features"]
-        if f.shape[-1] == 13:
+        if f.shape[-1] == (self.width or 13):  # not yet appended
             idx = (td["day"] * self.stride + td["t"]).reshape(-1).cpu()
             extra = self.table.index_select(0, idx).view(*f.shape[:-1], N_RICH).to(f.device)
             td.set("features", torch.cat([f, extra], dim=-1))
@@ -81,6 +83,8 @@ class RichFeatures(Transform):
 
     def transform_observation_spec(self, observation_spec):
         spec = observation_spec["features"]
-        observation_spec["features"] = Unbounded(shape=(*spec.shape[:-1], 13 + N_RICH), dtype=spec.dtype,
+        if self.width is None:
+            self.width = int(spec.shape[-1])
+        observation_spec["features"] = Unbounded(shape=(*spec.shape[:-1], self.width + N_RICH), dtype=spec.dtype,
                                                  device=spec.device)
         return observation_spec
