@@ -277,8 +277,10 @@ class ReproduceError(ValueError):
 def raise_failed(results: dict, run_dir: Path) -> None:
     """``ReproduceError`` naming the first failed cell (tracebacks in ``errors.log``) when any failed."""
     failed = failed_cells(results)
-    if failed:
-        log = run_dir / "errors.log"
+    log = run_dir / "errors.log"
+    if not failed:
+        log.unlink(missing_ok=True)  # an earlier session's failures, rerun now
+    else:
         atomic_write_text(log, "".join(f"== {key}\n{r.get('traceback') or r.get('error')}\n" for key, r in failed))
         raise ReproduceError(f"{len(failed)} cell(s) failed, first {failed[0][0]}: {failed[0][1]['error']} "
                              f"(tracebacks in {log}; --resume --out {run_dir} reruns only those)")

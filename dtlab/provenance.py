@@ -76,10 +76,16 @@ def provenance_start(command: list[str] | None = None) -> dict:
     }
 
 
-def provenance(start: dict) -> dict:
-    """The record of a run that began with ``start`` (:func:`provenance_start`) and ends now."""
+def provenance(start: dict, status: dict | None = None) -> dict:
+    """The record of a run that began with ``start`` (:func:`provenance_start`) and ends now;
+    ``status`` (the run folder's ``status.json`` while it runs) adds the sessions of a resumed run
+    and their wall time in all (``wall_seconds_total``)."""
     out = {k: v for k, v in start.items() if k != "_t0"}
     out["wall_seconds"] = round(time.time() - start["_t0"], 1)
+    if status is not None and int(status.get("sessions", 1)) > 1:
+        out["sessions"] = int(status["sessions"])
+        out["wall_seconds_total"] = round(float(status.get("elapsed_before_s", 0.0)) + out["wall_seconds"], 1)
+        out["wall_seconds_total_partial"] = bool(status.get("elapsed_partial"))
     return out
 
 
@@ -88,9 +94,13 @@ def provenance_line(p: dict) -> str:
     commit = (p.get("commit") or "unknown")[:12] + (" (uncommitted changes)" if p.get("dirty") else "")
     m = p.get("machine", {})
     v = p.get("versions", {})
-    minutes = float(p.get("wall_seconds", 0)) / 60
+    wall = f"wall time {float(p.get('wall_seconds', 0)) / 60:.1f} min"
+    if p.get("sessions"):
+        wall += (f" (the last of {p['sessions']} sessions of a resumed run, "
+                 f"{'at least ' if p.get('wall_seconds_total_partial') else ''}"
+                 f"{float(p.get('wall_seconds_total', 0)) / 60:.1f} min in all)")
     return (f"Commit `{commit}`, command `{p.get('command')}`, {m.get('cpu')} ({m.get('cores')} cores), "
-            f"torch {v.get('torch')}, numba {v.get('numba')}, wall time {minutes:.1f} min.")
+            f"torch {v.get('torch')}, numba {v.get('numba')}, {wall}.")
 
 
 def write_provenance(run_dir: Path, started: dict | None) -> dict:
@@ -99,6 +109,8 @@ def write_provenance(run_dir: Path, started: dict | None) -> dict:
 
     from dtlab.envs.files import atomic_write_text
 
-    prov = provenance(started or provenance_start())
+    from dtlab.runs import read_status
+
+    prov = provenance(started or provenance_start(), read_status(run_dir))
     atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
     return prov

@@ -43,19 +43,28 @@ def _fmt_delta(ours: float, paper: float | None) -> str:
     return "" if paper is None else f"{ours - paper:+.2f}"
 
 
-def variant_table_markdown(summary: dict[str, dict[str, dict]], methods: list[str], optimum: str) -> str:
-    """Percent of a variant's DP optimum on test days (mean ± sd over days, cells moved per day); no paper columns."""
+def variant_table_markdown(summary: dict[str, dict[str, dict]], methods: list[str], optimum: str,
+                           tuned_note: str = "thresholds fitted on training days to maximise reward") -> str:
+    """Percent of a variant's DP optimum on test days (mean ± sd over days), no paper columns; plus
+    the cells moved per day where any method moves the footprint (``tuned_note``: how the ``(tuned)``
+    rows were fitted)."""
     scens = list(summary)
-    head = "| Method | " + " | ".join(f"{s}: % of {optimum} (mean ± sd) | {s}: cells moved / day" for s in scens) + " |"
-    lines = [head, "|---|" + "---:|" * (2 * len(scens))]
+    moves = any(r.get("cells_moved_mean", 0) for s in scens for r in summary[s].values())
+    cols = [f"{s}: % of {optimum} (mean ± sd)" + (f" | {s}: cells moved / day" if moves else "") for s in scens]
+    lines = ["| Method | " + " | ".join(cols) + " |", "|---|" + "---:|" * ((1 + moves) * len(scens))]
     for m in methods:
         cells = []
         for s in scens:
             r = summary[s].get(m)
-            cells += ["–", "–"] if r is None else [f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}", f"{r['cells_moved_mean']:.0f}"]
+            if r is None:
+                cells += ["–"] * (1 + moves)
+                continue
+            cells.append(f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}")
+            if moves:
+                cells.append(f"{r['cells_moved_mean']:.0f}")
         lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
-    lines += ["", f"Mean ± sample standard deviation over test days, as percent of the {optimum}. (tuned): thresholds "
-              "and slew price fitted on training days to maximise reward. † beyond the paper."]
+    tuned = f" (tuned): {tuned_note}." if any(m.endswith("_tuned") for m in methods) else ""
+    lines += ["", f"Mean ± sample standard deviation over test days, as percent of the {optimum}.{tuned} † beyond the paper."]
     return "\n".join(lines) + "\n"
 
 

@@ -225,9 +225,10 @@ def _variant_report(cfg: ReproduceConfig, run_dir: Path, rows: list[dict], summa
 
     name = cfg.variant.variant
     opts = ", ".join(f"{k} {v}" for k, v in cfg.variant.as_dict().items())
-    optimum = problem_of(cfg.variant).optimum_label(cfg.variant)
+    problem = problem_of(cfg.variant)
+    optimum = problem.optimum_label(cfg.variant)
     write_csv(rows, run_dir / "results.csv")
-    table = variant_table_markdown(summary, methods, optimum)
+    table = variant_table_markdown(summary, methods, optimum, problem.tuned_note)
     atomic_write_text(run_dir / "table.md", f"# Percent of the {optimum} ({opts}; test days)\n\n" + table)
     bar_chart(summary, methods, run_dir / "percent_of_optimum.png",
               f"Percent of the {optimum} ({opts})" + (" (quick)" if quick else ""), paper=False,

@@ -106,32 +106,45 @@ def claim_run_dir(out: str | Path | None, tag: str, resume: bool = False) -> Pat
 @contextlib.contextmanager
 def run_status(run_dir: str | Path, kind: str, resume: bool = False) -> Iterator[dict]:
     """Mark ``run_dir`` ``running`` for the body of the ``with`` block, then ``complete``,
-    ``interrupted`` (KeyboardInterrupt) or ``failed`` (any other error, message recorded)."""
+    ``interrupted`` (KeyboardInterrupt) or ``failed`` (any other error, message recorded).
+
+    ``sessions`` counts the processes that worked on the run and ``elapsed_s`` their wall time in
+    all (seconds; ``elapsed_before_s`` while one runs: the earlier sessions' sum)."""
     run_dir = Path(run_dir)
     old = read_status(run_dir) if resume else None
     from dtlab.provenance import invocation
 
     record = {"state": "running", "kind": kind, "command": invocation(), "pid": os.getpid(),
               "host": socket.gethostname(), "started": (old or {}).get("started", _now()), "updated": _now(),
-              "sessions": int((old or {}).get("sessions", 0)) + 1, "finished": None, "error": None}
+              "sessions": int((old or {}).get("sessions", 0)) + 1, "finished": None, "error": None,
+              "elapsed_before_s": float((old or {}).get("elapsed_s", 0.0))}
+    if old is not None and (old.get("killed") or old.get("elapsed_partial") or "elapsed_s" not in old):
+        record["elapsed_partial"] = True  # a session that ended without recording its time
+    t0 = time.time()
     _write_status(run_dir, record)
+
+    def ended(state: str, **more) -> dict:
+        out = {k: v for k, v in record.items() if k != "elapsed_before_s"}
+        return {**out, "state": state, "updated": _now(),
+                "elapsed_s": round(record["elapsed_before_s"] + time.time() - t0, 1), **more}
+
     try:
         yield record
     except KeyboardInterrupt:
-        _write_status(run_dir, {**record, "state": "interrupted", "updated": _now()})
+        _write_status(run_dir, ended("interrupted"))
         raise
     except ConfigError:
         if old is not None:  # a refused resume (other settings) leaves the run as it was
             _write_status(run_dir, old)
         else:
             exc = sys.exc_info()[1]
-            _write_status(run_dir, {**record, "state": "failed", "updated": _now(), "error": f"ConfigError: {exc}"})
+            _write_status(run_dir, ended("failed", error=f"ConfigError: {exc}"))
         raise
     except BaseException as exc:
         line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        _write_status(run_dir, {**record, "state": "failed", "updated": _now(), "error": f"{type(exc).__name__}: {line}"})
+        _write_status(run_dir, ended("failed", error=f"{type(exc).__name__}: {line}"))
         raise
-    _write_status(run_dir, {**record, "state": "complete", "updated": _now(), "finished": _now()})
+    _write_status(run_dir, ended("complete", finished=_now()))
 
 
 def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool) -> Path:

@@ -206,6 +206,32 @@ def test_interrupted_reproduce_resumes_to_the_same_results(tmp_path, capsys, mon
     assert "Status: complete" in (out / "report.md").read_text()
     a = json.loads((out / "summary.json").read_text())["summary"]
     assert a == json.loads((tmp_path / "straight" / "summary.json").read_text())["summary"]
+    st, prov = json.loads((out / "status.json").read_text()), json.loads((out / "provenance.json").read_text())
+    assert st["sessions"] == 2 and prov["sessions"] == 2 and not prov["wall_seconds_total_partial"]
+    assert prov["wall_seconds_total"] > prov["wall_seconds"] > 0 and st["elapsed_s"] > prov["wall_seconds"] - 1
+    assert "the last of 2 sessions of a resumed run" in (out / "report.md").read_text()
+
+
+def test_failed_cells_are_logged_and_the_log_goes_when_a_resume_finishes(tmp_path, capsys, monkeypatch):
+    import dtlab.runner as rep
+
+    real = rep.evaluate_planner
+
+    def failing(planner, *a, **k):
+        if planner.name == "greedy_window":
+            raise ValueError("broken rule")
+        return real(planner, *a, **k)
+
+    monkeypatch.setattr(rep, "evaluate_planner", failing)
+    out = tmp_path / "run"
+    assert _reproduce(out, "--workers", "1") == 2
+    err = _one_error_line(capsys)
+    assert "greedy_window" in err and "broken rule" in err and "--resume" in err
+    assert "ValueError: broken rule" in (out / "errors.log").read_text()
+    assert json.loads((out / "status.json").read_text())["state"] == "failed"
+    monkeypatch.setattr(rep, "evaluate_planner", real)
+    assert _reproduce(out, "--resume") == 0
+    assert not (out / "errors.log").exists()  # the failures it listed ran again and finished
 
 
 # ---------------------------------------------------------------- damaged and shared caches

@@ -59,3 +59,17 @@ def test_config_benchmark_is_the_env_default():
     for scen in cfg.scenarios:
         assert cfg.benchmark(scen, quick=False).key() == default_spec(scen).key()
         assert cfg.benchmark(scen, quick=True).key() == default_spec(scen, quick=True).key()
+
+
+def test_variant_table_shows_cells_moved_only_where_a_method_moves():
+    from dtlab.report import variant_table_markdown
+
+    row = {"pct_mean": 90.0, "pct_std": 1.0, "cells_moved_mean": 0.0}
+    still = {"cloud": {"dp": row, "greedy_radar_tuned": row}}
+    md = variant_table_markdown(still, ["dp", "greedy_radar_tuned"], "eclipse DP optimum", "fitted somewhere")
+    head = md.splitlines()[0]
+    assert "cells moved" not in md and head.count("|") == 3 and md.splitlines()[1] == "|---|---:|"
+    assert "| Greedy Radar (tuned) | 90.00 ± 1.00 |" in md and "(tuned): fitted somewhere." in md
+    moving = {"cloud": {"dp": {**row, "cells_moved_mean": 412.4}}}
+    md = variant_table_markdown(moving, ["dp"], "slew DP optimum")
+    assert "cloud: cells moved / day" in md and "| Oracle (DP) | 90.00 ± 1.00 | 412 |" in md and "(tuned)" not in md

@@ -127,6 +127,9 @@ class Problem:
         (``kind``: ``learner`` | ``loader`` | ``builder``), or ``None`` (the default: none)."""
         return None
 
+    #: How the ``*_tuned`` rows' rules were fitted (a report's footnote).
+    tuned_note = "the base problem's tuned thresholds (fitted on its training days to maximise reward)"
+
     def optimum_label(self, options) -> str:
         """What the percentages of a table are a percent of (``the slew DP optimum``)."""
         return f"{self.name} DP optimum" if self.name != "base" else "DP optimum"

@@ -46,6 +46,8 @@ class SlewProblem(Problem):
     def report(self, result, options, out: dict) -> dict:
         return {**out, "slew": options.as_dict(), "cells_moved": int(result.moved)}
 
+    tuned_note = "thresholds and slew price fitted on the slew training days to maximise reward"
+
     def heuristic_rules(self, heuristics: dict, scenario: str, tuned: bool = False) -> dict:
         """The slew forms weigh a target against the charge of pointing there: ``slew_price`` (reward
         units per percent of SOC); the tuned rows take ``slew_tuned`` (thresholds and price fitted on
