@@ -94,6 +94,28 @@ def make_mlp(n_in: int, hidden=TABLE1_HIDDEN, init: str = "torch") -> nn.Sequent
     return nn.Sequential(*layers)
 
 
+INIT_DRAWS = 10
+
+
+@torch.no_grad()
+def dead_layer(net: nn.Sequential, X: torch.Tensor, chunk: int = 65536) -> int | None:
+    """The index (0-based, among the ReLUs) of the first hidden layer of ``net`` none of whose units is
+    positive on any row of ``X`` ``(N, n_in)``, or ``None``. Such a net has a constant output and
+    zero gradient below that layer: it cannot learn (docs/learners.md)."""
+    alive = None
+    for i in range(0, max(len(X), 1), chunk):
+        x, rows = X[i:i + chunk], []
+        for m in net:
+            x = m(x)
+            if isinstance(m, nn.ReLU):
+                rows.append((x > 0).any(0))
+        alive = rows if alive is None else [a | r for a, r in zip(alive, rows)]
+    for k, a in enumerate(alive or []):
+        if not bool(a.any()):
+            return k
+    return None
+
+
 def step_features(day: DayInput, features: str) -> np.ndarray:
     """``(T, F - 1) float32``: the SOC-free part of the feature vector at every step of ``day``
     (the feature set, then the extra features of the day's timeline: none in the base problem)."""
@@ -325,9 +347,16 @@ class BCLearner(DemonstrationMinibatches, Learner):
         self.dataset_s = time.perf_counter() - t0
         if self.X.shape[0] == 0:
             raise ValueError("bc: the demonstration set is empty (fraction too small or no reachable targets)")
-        with torch.random.fork_rng(devices=[]):
+        with torch.random.fork_rng(devices=[]):  # a net born dead on the demonstrations is drawn again
             torch.manual_seed(ctx.seed)
-            self.net = make_mlp(self.X.shape[1], hidden, p["init"])
+            for draw in range(1, INIT_DRAWS + 1):
+                self.net = make_mlp(self.X.shape[1], hidden, p["init"])
+                if dead_layer(self.net, self.X) is None:
+                    break
+            else:
+                raise ValueError(f"bc: each of {INIT_DRAWS} initial nets has a hidden layer with no unit active on "
+                                 f"the demonstrations; widen params.hidden (now {hidden})")
+        self.stats["init_draws"] = draw
         self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
         self.loss_fn = nn.BCEWithLogitsLoss()
         self._plan_minibatches(self.X.shape[0])

@@ -39,10 +39,10 @@ def results_block(run_dir: str | Path, name: str | None = None) -> str:
     ``name``: the folder as the README names it (default ``run_dir``)."""
     run_dir = Path(run_dir)
     try:
-        status = json.loads(read_text_file(run_dir / "status.json", "status file"))
+        status = json.loads(read_text_file(run_dir / "status.json", "status"))
         table_file = run_dir / "table3.md" if (run_dir / "table3.md").exists() else run_dir / "table.md"
         table = read_text_file(table_file, "table")
-        prov = json.loads(read_text_file(run_dir / "provenance.json", "provenance file"))
+        prov = json.loads(read_text_file(run_dir / "provenance.json", "provenance"))
     except (ValueError, OSError) as exc:
         raise ConfigError(f"{run_dir}: not a complete reproduction folder ({str(exc).splitlines()[0]})") from None
     if status.get("state") != "complete" or status.get("kind") != "reproduce":

@@ -121,3 +121,30 @@ def test_same_seed_same_model(days, tmp_path):
     _, p2 = fit("bc", cfg, days[:1], [], tmp_path / "b", Battery(), seed=4)
     s1, s2 = torch.load(p1, weights_only=True)["state_dict"], torch.load(p2, weights_only=True)["state_dict"]
     assert all(torch.equal(s1[k], s2[k]) for k in s1)
+
+
+def test_a_net_born_dead_is_drawn_again_and_a_live_one_is_kept(days):
+    """A first draw whose output is constant on the demonstrations (a hidden layer with no active unit)
+    is replaced by a later draw of the same generator; a first draw that is alive is kept exactly."""
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.bc import BC_PARAMS, BCLearner, dead_layer
+
+    p = {k: f.default for k, f in BC_PARAMS.items()} | {"fraction": 0.05, "hidden": [2, 2]}
+    redrawn = 0
+    for seed in range(8):
+        learner = BCLearner(p, TrainContext(days[:1], days[1:], Battery(), seed))
+        X = learner.X
+        torch.manual_seed(seed)
+        first = make_mlp(X.shape[1], [2, 2], "he")
+        with torch.no_grad():
+            first_constant = bool(first(X).std() == 0)
+            assert float(learner.net(X).std()) > 0  # the trained-from net can tell states apart
+        assert (dead_layer(first, X) is not None) == first_constant  # the check is the constant-output truth
+        if first_constant:
+            redrawn += 1
+            assert learner.stats["init_draws"] > 1
+        else:
+            assert learner.stats["init_draws"] == 1
+            for a, b in zip(first.state_dict().values(), learner.net.state_dict().values()):
+                assert torch.equal(a, b)
+    assert redrawn >= 1  # the narrow net is born dead for some of these seeds
