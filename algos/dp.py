@@ -56,64 +56,56 @@ def _boundary(nxt, b, s, capacity, cost, recharge, min_soc):
 
 
 @nb.njit(cache=True, inline="always")
-def _dp_step(nxt, cur, At, b, r, capacity, cost, min_soc, want_actions):
-    """One backward step of the DP: ``cur[s]`` (and ``At[s]``) from the next step's values ``nxt``,
-    the step's reward ``b`` and recharge ``r``.
-
-    The SOC range is split where the battery rule's successors change form (the head below
-    ``min_soc``: off only; the capped tail), so that the inner loop over the interior is a
-    branch-free max over two shifted rows that the compiler vectorises.
-    """
-    S = capacity + 1
-    lo, n, tail = _interior(capacity, cost, r, min_soc)
-    if lo - 1 + r <= capacity and lo <= min_soc:  # head states: off only, uncapped
-        src = nxt[r : r + lo]
-        for s in range(lo):
-            cur[s] = src[s]
-            if want_actions:
-                At[s] = 0
-    else:
-        for s in range(lo):
-            v, a = _boundary(nxt, b, s, capacity, cost, r, min_soc)
-            cur[s] = v
-            if want_actions:
-                At[s] = a
-    for s in range(tail, S):
-        v, a = _boundary(nxt, b, s, capacity, cost, r, min_soc)
-        cur[s] = v
-        if want_actions:
-            At[s] = a
-    src_off = nxt[lo + r : lo + r + n]
-    src_on = nxt[lo - cost + r : lo - cost + r + n]
-    dst = cur[lo : lo + n]
-    if want_actions:
-        act = At[lo : lo + n]
-        for i in range(n):
-            x = src_off[i]
-            y = b + src_on[i]
-            dst[i] = x if x >= y else y
-            act[i] = np.int8(1) if y > x else np.int8(0)
-    else:
-        for i in range(n):
-            x = src_off[i]
-            y = b + src_on[i]
-            dst[i] = x if x >= y else y
+def _run_start(recharge, t):
+    """The first step of the run of constant recharge that ends at step ``t``."""
+    t0 = t
+    while t0 > 0 and recharge[t0 - 1] == recharge[t]:
+        t0 -= 1
+    return t0
 
 
 @nb.njit(cache=True)
 def _dp_optimum_kernel(best, recharge, bat):
     """Backward DP over ``(t, s)`` with two rolling value rows; returns ``V[0, :]`` in the dtype
     of ``best`` (int32 when every total fits: half the memory traffic, twice the SIMD lanes).
-    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``."""
+    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``.
+
+    The steps go by runs of constant recharge (one run in the base problem), and in a run the SOC
+    range is split where the battery rule's successors change form (the head below ``min_soc``:
+    off only; the capped tail), so that the inner loop over the interior is a branch-free max over
+    two shifted rows that the compiler vectorises. (The loop is written out here and in
+    :func:`_dp_action_kernel`: as a shared inlined helper it ran 1.5x slower.)
+    """
     capacity, cost, min_soc = bat
     T = best.shape[0]
     S = capacity + 1
     nxt = np.zeros(S, dtype=best.dtype)
     cur = np.zeros(S, dtype=best.dtype)
-    no_actions = np.zeros(0, dtype=np.int8)
-    for t in range(T - 1, -1, -1):
-        _dp_step(nxt, cur, no_actions, best[t], recharge[t], capacity, cost, min_soc, False)
-        nxt, cur = cur, nxt
+    t1 = T - 1
+    while t1 >= 0:
+        r, t0 = recharge[t1], _run_start(recharge, t1)
+        lo, n, tail = _interior(capacity, cost, r, min_soc)
+        head_shift = lo - 1 + r <= capacity and lo <= min_soc  # head states: off only, uncapped
+        for t in range(t1, t0 - 1, -1):
+            b = best[t]
+            if head_shift:
+                src = nxt[r : r + lo]
+                for s in range(lo):
+                    cur[s] = src[s]
+            else:
+                for s in range(lo):
+                    cur[s] = _boundary(nxt, b, s, capacity, cost, r, min_soc)[0]
+            for s in range(tail, S):
+                cur[s] = _boundary(nxt, b, s, capacity, cost, r, min_soc)[0]
+            src_off = nxt[lo + r : lo + r + n]
+            src_on = nxt[lo - cost + r : lo - cost + r + n]
+            dst = cur[lo : lo + n]
+            for i in range(n):
+                x = src_off[i]
+                y = b + src_on[i]
+                dst[i] = x if x >= y else y
+            nxt, cur = cur, nxt
+        t1 = t0 - 1
     return nxt.copy()
 
 
@@ -126,11 +118,37 @@ def _dp_action_kernel(best, recharge, bat, A, V_all, want_values):
     S = capacity + 1
     nxt = np.zeros(S, dtype=best.dtype)
     cur = np.zeros(S, dtype=best.dtype)
-    for t in range(T - 1, -1, -1):
-        _dp_step(nxt, cur, A[t], best[t], recharge[t], capacity, cost, min_soc, True)
-        if want_values:
-            V_all[t, :] = cur
-        nxt, cur = cur, nxt
+    t1 = T - 1
+    while t1 >= 0:
+        r, t0 = recharge[t1], _run_start(recharge, t1)
+        lo, n, tail = _interior(capacity, cost, r, min_soc)
+        head_shift = lo - 1 + r <= capacity and lo <= min_soc
+        for t in range(t1, t0 - 1, -1):
+            b = best[t]
+            At = A[t]
+            if head_shift:
+                src = nxt[r : r + lo]
+                for s in range(lo):
+                    cur[s] = src[s]
+                    At[s] = 0
+            else:
+                for s in range(lo):
+                    cur[s], At[s] = _boundary(nxt, b, s, capacity, cost, r, min_soc)
+            for s in range(tail, S):
+                cur[s], At[s] = _boundary(nxt, b, s, capacity, cost, r, min_soc)
+            src_off = nxt[lo + r : lo + r + n]
+            src_on = nxt[lo - cost + r : lo - cost + r + n]
+            dst = cur[lo : lo + n]
+            act = At[lo : lo + n]
+            for i in range(n):
+                x = src_off[i]
+                y = b + src_on[i]
+                dst[i] = x if x >= y else y
+                act[i] = np.int8(1) if y > x else np.int8(0)
+            if want_values:
+                V_all[t, :] = cur
+            nxt, cur = cur, nxt
+        t1 = t0 - 1
     return nxt.copy()
 
 
@@ -234,9 +252,11 @@ def dp_numpy(best_reward: np.ndarray, battery: Battery | None = None, recharge: 
     s = np.arange(battery.n_soc)
     allowed = s >= battery.min_soc
     V = np.zeros(battery.n_soc, dtype=np.int64)
+    succ = {}  # the successor rows of each recharge value, built once
     for t in range(best.shape[0] - 1, -1, -1):
-        s_off = np.minimum(battery.capacity, s + r[t])
-        s_on = np.clip(s - battery.sample_cost + r[t], 0, battery.capacity)
+        if r[t] not in succ:
+            succ[r[t]] = (np.minimum(battery.capacity, s + r[t]), np.clip(s - battery.sample_cost + r[t], 0, battery.capacity))
+        s_off, s_on = succ[r[t]]
         V = np.maximum(V[s_off], np.where(allowed, best[t] + V[s_on], -1))
     return V
 

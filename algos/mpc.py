@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
-from dtlab.algos.dp import solve_dp
+from dtlab.algos.dp import _boundary, _interior, solve_dp
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
@@ -39,28 +39,40 @@ NEG = -1e18
 def _window_action(reward, recharge, t0, T, H, soc, g, V, W, bat):
     """The first action of the DP over steps ``t0 .. min(t0 + H, T) - 1`` from ``soc``; ``V``/``W``
     are ``(n_soc,)`` scratch rows. Terminal value ``g`` at ``t0 + H`` (0 at the day's end);
-    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``."""
+    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``.
+
+    Each backward step splits the SOC range as the oracle does (:mod:`dtlab.algos.dp`): boundary
+    states by the plain rule, the interior as a branch-free max of two shifted rows."""
     capacity, cost, min_soc = bat
+    S = capacity + 1
     end = t0 + H
     if end >= T:
         end = T
-        for s in range(V.shape[0]):
+        for s in range(S):
             V[s] = 0.0
     else:
-        for s in range(V.shape[0]):
+        for s in range(S):
             V[s] = g[s]
     for t in range(end - 1, t0, -1):  # back to t0 + 1
-        r = reward[t]
+        b = reward[t]
         rc = recharge[t]
-        for s in range(V.shape[0]):
-            off = V[charge(s, 0, capacity, rc)]
-            if r >= 0 and s >= min_soc:
-                on = r + V[charge(s, cost, capacity, rc)]
-                W[s] = on if on > off else off
-            else:
-                W[s] = off
-        for s in range(V.shape[0]):
-            V[s] = W[s]
+        if b < 0:  # nothing reachable: off only
+            for s in range(S):
+                W[s] = V[charge(s, 0, capacity, rc)]
+        else:
+            lo, n, tail = _interior(capacity, cost, rc, min_soc)
+            for s in range(lo):
+                W[s] = _boundary(V, b, s, capacity, cost, rc, min_soc)[0]
+            for s in range(tail, S):
+                W[s] = _boundary(V, b, s, capacity, cost, rc, min_soc)[0]
+            src_off = V[lo + rc: lo + rc + n]
+            src_on = V[lo - cost + rc: lo - cost + rc + n]
+            dst = W[lo: lo + n]
+            for i in range(n):
+                x = src_off[i]
+                y = b + src_on[i]
+                dst[i] = x if x >= y else y
+        V, W = W, V
     r = reward[t0]
     if r < 0 or soc < min_soc:
         return 0
@@ -113,8 +125,11 @@ def window_action_numpy(reward: np.ndarray, t0: int, H: int, soc: int, g: np.nda
     s = np.arange(b.n_soc)
     end = min(t0 + H, T)
     V = np.zeros(b.n_soc) if end == T else np.asarray(g, dtype=np.float64).copy()
+    succ = {}  # the successor rows of each recharge value, built once
     for t in range(end - 1, t0, -1):
-        up, down = np.minimum(b.capacity, s + rc[t]), np.minimum(b.capacity, s - b.sample_cost + rc[t])
+        if rc[t] not in succ:
+            succ[rc[t]] = np.minimum(b.capacity, s + rc[t]), np.minimum(b.capacity, s - b.sample_cost + rc[t])
+        up, down = succ[rc[t]]
         on = np.where((s >= b.min_soc) & (reward[t] >= 0), reward[t] + V[np.maximum(down, 0)], NEG)
         V = np.maximum(V[up], on)
     if reward[t0] < 0 or soc < b.min_soc:
