@@ -36,14 +36,16 @@ NEG = -1e18
 
 
 @nb.njit(cache=True, inline="always")
-def _window_action(reward, recharge, t0, T, H, soc, g, V, W, bat):
+def _window_action(day, t0, T, H, soc, g, V, W, bat):
     """The first action of the DP over steps ``t0 .. min(t0 + H, T) - 1`` from ``soc``; ``V``/``W``
-    are ``(n_soc,)`` scratch rows. Terminal value ``g`` at ``t0 + H`` (0 at the day's end);
-    ``recharge`` ``(T,)``: the timeline's recharge per step; ``bat`` = ``(capacity, cost, min_soc)``.
+    are ``(n_soc,)`` scratch rows. ``day`` = ``(reward, recharge, context)``, each ``(T,)``: the
+    rewards, the timeline's recharge and context per step. Terminal value ``g[context[t0 + H]]``
+    (``g`` ``(n_context, n_soc)``; 0 at the day's end); ``bat`` = ``(capacity, cost, min_soc)``.
 
     Each backward step splits the SOC range as the oracle does (:mod:`dtlab.algos.dp`): boundary
     states by the plain rule, the interior as a branch-free max of two shifted rows."""
     capacity, cost, min_soc = bat
+    reward, recharge, context = day
     S = capacity + 1
     end = t0 + H
     if end >= T:
@@ -51,8 +53,9 @@ def _window_action(reward, recharge, t0, T, H, soc, g, V, W, bat):
         for s in range(S):
             V[s] = 0.0
     else:
+        c = context[end]
         for s in range(S):
-            V[s] = g[s]
+            V[s] = g[c, s]
     for t in range(end - 1, t0, -1):  # back to t0 + 1
         b = reward[t]
         rc = recharge[t]
@@ -81,9 +84,11 @@ def _window_action(reward, recharge, t0, T, H, soc, g, V, W, bat):
 
 
 @nb.njit(cache=True)
-def _mpc_play(reward, cls, recharge, H, start_soc, g, bat):
-    """Play a day with MPC: ``(total, mix (4,))`` (steps off, on class 0, 1, 2)."""
+def _mpc_play(day, cls, H, start_soc, g, bat):
+    """Play a day with MPC: ``(total, mix (4,))`` (steps off, on class 0, 1, 2); ``day`` as in
+    :func:`_window_action`."""
     capacity, cost, min_soc = bat
+    reward, recharge = day[0], day[1]
     T = reward.shape[0]
     V = np.empty(capacity + 1)
     W = np.empty(capacity + 1)
@@ -91,7 +96,7 @@ def _mpc_play(reward, cls, recharge, H, start_soc, g, bat):
     total = 0
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
-        a = _window_action(reward, recharge, t, T, H, soc, g, V, W, bat)
+        a = _window_action(day, t, T, H, soc, g, V, W, bat)
         soc, got, on = base_step(soc, a, reward[t], capacity, cost, recharge[t], min_soc)
         if on:
             total += got
@@ -103,28 +108,31 @@ def _mpc_play(reward, cls, recharge, H, start_soc, g, bat):
 
 @nb.njit(cache=True, parallel=True)
 def _mpc_act(flat, stride, lengths, day, t, soc, H, g, bat, out):
-    """The MPC action of every row ``(day[i], t[i], soc[i])``; ``flat`` = ``(reward, recharge)`` of
-    the bound days, flat with ``stride`` rows per day."""
-    reward_flat, recharge_flat = flat
+    """The MPC action of every row ``(day[i], t[i], soc[i])``; ``flat`` = ``(reward, recharge,
+    context)`` of the bound days, flat with ``stride`` rows per day."""
+    reward_flat, recharge_flat, context_flat = flat
     for i in nb.prange(day.shape[0]):
         d = day[i]
         V = np.empty(bat[0] + 1)
         W = np.empty(bat[0] + 1)
         base = d * stride
         n = lengths[d]
-        out[i] = _window_action(reward_flat[base: base + n], recharge_flat[base: base + n], t[i], n, H, soc[i], g, V, W,
-                                bat) if t[i] < n else 0
+        rows = (reward_flat[base: base + n], recharge_flat[base: base + n], context_flat[base: base + n])
+        out[i] = _window_action(rows, t[i], n, H, soc[i], g, V, W, bat) if t[i] < n else 0
 
 
 def window_action_numpy(reward: np.ndarray, t0: int, H: int, soc: int, g: np.ndarray, battery: Battery,
-                        recharge: np.ndarray | None = None) -> int:
+                        recharge: np.ndarray | None = None, context: np.ndarray | None = None) -> int:
     """The MPC decision at ``(t0, soc)`` written plainly in numpy (the kernel's test oracle and the
-    benchmark's baseline): the DP of the window over all SOC levels at once."""
+    benchmark's baseline): the DP of the window over all SOC levels at once. ``g``: ``(n_soc,)``,
+    or ``(n_context, n_soc)`` with the per-step ``context``."""
     b, T = battery, reward.shape[0]
     rc = np.full(T, b.recharge) if recharge is None else np.asarray(recharge)
     s = np.arange(b.n_soc)
     end = min(t0 + H, T)
-    V = np.zeros(b.n_soc) if end == T else np.asarray(g, dtype=np.float64).copy()
+    g = np.asarray(g, dtype=np.float64)
+    g_end = g if g.ndim == 1 else g[0 if context is None or end == T else int(context[end])]
+    V = np.zeros(b.n_soc) if end == T else g_end.copy()
     succ = {}  # the successor rows of each recharge value, built once
     for t in range(end - 1, t0, -1):
         if rc[t] not in succ:
@@ -147,7 +155,9 @@ class MPCPlanner(Planner):
     """Receding-horizon DP with a terminal value of SOC (module docstring).
 
     Args:
-        g: ``(capacity + 1,) float64`` terminal value of SOC.
+        g: ``(n_context, capacity + 1) float64`` terminal value of SOC in each context of the
+            timeline (:mod:`dtlab.envs.timeline`; one row in the base problem); a ``(capacity + 1,)``
+            row is one context.
         horizon: steps planned ahead (``H``).
         battery: the battery it was fitted for (capacity and min SOC must match the days').
         meta: training facts stored in the model file.
@@ -158,12 +168,22 @@ class MPCPlanner(Planner):
 
     def __init__(self, g: np.ndarray, horizon: int, battery: Battery, meta: dict | None = None, variant: str = "base"):
         self.variant = variant
-        self.g = np.ascontiguousarray(g, dtype=np.float64)
+        g = np.asarray(g, dtype=np.float64)
+        self.g = np.ascontiguousarray(g[None, :] if g.ndim == 1 else g)
         self.horizon = int(horizon)
         self.battery = battery
         self.meta = dict(meta or {})
-        if self.g.shape != (battery.n_soc,) or not np.isfinite(self.g).all() or self.horizon < 1:
-            raise ValueError(f"mpc: the terminal value must be {battery.n_soc} finite numbers and the horizon >= 1")
+        if self.g.ndim != 2 or self.g.shape[1] != battery.n_soc or not len(self.g) or not np.isfinite(self.g).all() \
+                or self.horizon < 1:
+            raise ValueError(f"mpc: the terminal value must be rows of {battery.n_soc} finite numbers and the horizon >= 1")
+
+    def _day(self, day: DayInput) -> tuple:
+        """``(reward, recharge, context)`` of ``day`` for the kernels (contexts checked against ``g``)."""
+        tl = day.timeline()
+        if tl.n_context != len(self.g):
+            raise ValueError(f"this MPC model has a terminal value for {len(self.g)} timeline contexts; the day's "
+                             f"timeline has {tl.n_context} (was it fitted for another variant?)")
+        return _rewards(day), tl.recharge, tl.context
 
     def _check(self, b: Battery) -> None:
         if b.n_soc != self.battery.n_soc or b.min_soc != self.battery.min_soc:
@@ -173,27 +193,27 @@ class MPCPlanner(Planner):
     def play(self, day: DayInput):
         b = day.battery
         self._check(b)
-        total, mix = _mpc_play(_rewards(day), day.tables.best_class["disk"].astype(np.int64), day.timeline().recharge,
-                               self.horizon, b.start_soc, self.g, b.rule)
+        total, mix = _mpc_play(self._day(day), day.tables.best_class["disk"].astype(np.int64), self.horizon,
+                               b.start_soc, self.g, b.rule)
         return int(total), mix, 0
 
     def bind(self, days) -> None:
         self._check(days[0].battery)
         self._b = days[0].battery
-        rows = [_rewards(d) for d in days]
-        self._lengths = np.array([len(r) for r in rows], dtype=np.int64)
+        rows = [self._day(d) for d in days]
+        self._lengths = np.array([len(r[0]) for r in rows], dtype=np.int64)
         self._stride = int(self._lengths.max()) + 1
-        self._flat = np.full(len(rows) * self._stride, -1.0)
-        self._recharge = np.zeros(len(rows) * self._stride, dtype=np.int64)
-        for i, (r, d) in enumerate(zip(rows, days)):
-            self._flat[i * self._stride: i * self._stride + len(r)] = r
-            self._recharge[i * self._stride: i * self._stride + len(r)] = d.timeline().recharge
+        n = len(rows) * self._stride
+        self._flat = (np.full(n, -1.0), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64))
+        for i, row in enumerate(rows):
+            for flat, x in zip(self._flat, row):
+                flat[i * self._stride: i * self._stride + len(x)] = x
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         b = self._b
         day = np.ascontiguousarray(obs["day"], dtype=np.int64)
         out = np.zeros(day.shape[0], dtype=np.int64)
-        _mpc_act((self._flat, self._recharge), self._stride, self._lengths, day,
+        _mpc_act(self._flat, self._stride, self._lengths, day,
                  np.ascontiguousarray(obs["t"], dtype=np.int64), np.ascontiguousarray(obs["soc_level"], dtype=np.int64),
                  self.horizon, self.g, b.rule, out)
         return out
@@ -230,16 +250,35 @@ def _load_mpc(path: Path) -> Planner:
     return MPCPlanner.load(path)
 
 
-def value_of_charge(days, battery: Battery, every: int = 16, variant=None) -> np.ndarray:
+def value_of_charge(days, battery: Battery, every: int = 16, variant=None, by_context: bool = False) -> np.ndarray:
     """``(n_soc,)``: the mean over ``days`` and every ``every``-th step of ``V(t, SOC) - V(t, 0)``
-    of each day's exact DP value table (with the recharge of the day's timeline in ``variant``)."""
-    acc, n = np.zeros(battery.n_soc), 0
+    of each day's exact DP value table (with the recharge of the day's timeline in ``variant``).
+
+    ``by_context``: ``(n_context, n_soc)`` instead, row ``c`` the mean over the steps whose timeline
+    context is ``c`` (:mod:`dtlab.envs.timeline`; the base problem has one context, whose row is the
+    plain mean); a context that none of those steps is in gets the plain mean."""
+    acc, n, acc_c, n_c = np.zeros(battery.n_soc), 0, None, None
     for i, d in enumerate(days):
         di = day_input(d, battery, i, variant=variant)
-        V = solve_dp(di.tables.best_reward("disk"), battery, values=True, recharge=di.timeline().recharge).value[:-1:every]
-        acc += (V - V[:, :1]).sum(axis=0)
+        tl = di.timeline()
+        V = solve_dp(di.tables.best_reward("disk"), battery, values=True, recharge=tl.recharge).value[:-1:every]
+        D = V - V[:, :1]
+        acc += D.sum(axis=0)
         n += V.shape[0]
-    return acc / max(n, 1)
+        if by_context:
+            if acc_c is None:
+                acc_c, n_c = np.zeros((tl.n_context, battery.n_soc)), np.zeros(tl.n_context, dtype=np.int64)
+            ctx = tl.context[::every]
+            for c in range(tl.n_context):
+                m = ctx == c
+                acc_c[c] += D[m].sum(axis=0)
+                n_c[c] += int(m.sum())
+    mean = acc / max(n, 1)
+    if not by_context:
+        return mean
+    if acc_c is None:
+        return mean[None, :]
+    return np.where(n_c[:, None] > 0, acc_c / np.maximum(n_c, 1)[:, None], mean[None, :])
 
 
 MPC_PARAMS: dict[str, Field] = {
@@ -264,7 +303,7 @@ class MPCLearner(Learner):
             raise ValueError(f"mpc.params.scale_grid: expected a non-empty list of finite numbers >= 0, got {grid!r}")
         # null: what the lookahead view holds whole, R_L - R_P of the days' geometry (73 for the paper's)
         self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
-        self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"], ctx.variant)
+        self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"], ctx.variant, by_context=True)
         self.total_batches = len(grid)
         self.pos, self.scale = 0, float(grid[0])
 

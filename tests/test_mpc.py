@@ -28,19 +28,47 @@ def days():
 
 @pytest.mark.parametrize("profile", [False, True])
 def test_window_decisions_equal_numpy(days, profile):
-    """The kernel's window DP against the plain numpy one, with the battery's recharge and with a
-    per-step recharge profile (a timeline that sometimes does not charge)."""
+    """The kernel's window DP against the plain numpy one, with the battery's recharge and one
+    terminal value, and with a per-step recharge profile (a timeline that sometimes does not
+    charge) and a terminal value per context of the step where the window ends."""
     rng = np.random.default_rng(0)
     best = days[1].tables.best_reward("disk")
     reward = np.where(best > 0, best, -1).astype(np.float64)
-    recharge = (rng.random(len(reward)) < 0.6).astype(np.int64) if profile else np.full(len(reward), B.recharge)
-    g = np.cumsum(rng.uniform(0, 30, B.n_soc))
+    T = len(reward)
+    recharge = (rng.random(T) < 0.6).astype(np.int64) if profile else np.full(T, B.recharge)
+    n_context = 3 if profile else 1
+    context = rng.integers(0, n_context, T)
+    g = np.cumsum(rng.uniform(0, 30, (n_context, B.n_soc)), axis=1)
     V, W = np.empty(B.n_soc), np.empty(B.n_soc)
     for _ in range(300):
-        t, soc, H = int(rng.integers(0, len(reward))), int(rng.integers(0, 101)), int(rng.integers(1, 120))
-        want = window_action_numpy(reward, t, H, soc, g, B, recharge if profile else None)
-        got = _window_action(reward, recharge, t, len(reward), H, soc, g, V, W, B.rule)
+        t, soc, H = int(rng.integers(0, T)), int(rng.integers(0, 101)), int(rng.integers(1, 120))
+        if profile:
+            want = window_action_numpy(reward, t, H, soc, g, B, recharge, context)
+        else:
+            want = window_action_numpy(reward, t, H, soc, g[0], B)
+        got = _window_action((reward, recharge, context), t, T, H, soc, g, V, W, B.rule)
         assert got == want, (t, soc, H)
+
+
+def test_terminal_value_per_context_is_the_mean_over_that_contexts_steps(days):
+    """value_of_charge(by_context=True), row c, against the DP value tables averaged by hand over the
+    sampled steps whose context is c; the base problem's one row is the plain mean."""
+    from dtlab.algos.dp import solve_dp
+    from dtlab.envs import variants
+
+    base = value_of_charge(days, B, every=7)
+    np.testing.assert_array_equal(value_of_charge(days, B, every=7, by_context=True), base[None, :])
+    opts = variants.options("eclipse", eclipse_fraction=0.4, orbit_steps=900)
+    got = value_of_charge(days, B, every=7, variant=opts, by_context=True)
+    rows = {}
+    for i, d in enumerate(days):
+        tl = variants.get("eclipse").timeline(d.tables, B, opts)
+        V = solve_dp(d.tables.best_reward("disk"), B, values=True, recharge=tl.recharge).value
+        for t in range(0, d.tables.T, 7):
+            rows.setdefault(int(tl.context[t]), []).append(V[t] - V[t, 0])
+    assert got.shape == (tl.n_context, B.n_soc) and len(rows) > 1
+    for c, r in rows.items():
+        np.testing.assert_allclose(got[c], np.mean(r, axis=0), rtol=1e-12)
 
 
 def test_a_window_as_long_as_the_day_is_the_oracle(days):
