@@ -413,6 +413,6 @@ class BCLearner(DemonstrationMinibatches, Learner):
                 "minibatches_per_epoch": self.per_epoch}
 
 
-@register_learner("bc", params=BC_PARAMS, cost=4, display="Behavioural Cloning")
+@register_learner("bc", params=BC_PARAMS, cost=4, curves=True, display="Behavioural Cloning")
 def _make_bc(params: dict, ctx: TrainContext) -> Learner:
     return BCLearner(params, ctx)

@@ -47,7 +47,7 @@ class Method:
             the validated params saying so; ``dtlab reproduce --seeds N`` trains an unseeded learner once.
         multi_agent: a joint policy over a formation (trained in a multi-agent world).
         cost: rough relative training cost (the runner starts the slowest first).
-        curves: its trainer records learning curves worth a plot (collector-driven learners).
+        curves: its trainer records learning curves worth a plot (the collector-driven learners and BC).
         params: schema of the config's ``params:`` section (``None``: the factory validates).
     """
 

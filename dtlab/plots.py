@@ -11,7 +11,8 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Training curves of a run folder (its ``metrics.csv``) as a PNG; returns the PNG path.
 
     Panels: validation percent of the DP optimum vs frames; training loss vs frames; reward per
-    step of the collected data (and ε for DQN). Default output: ``run_dir/curves.png``.
+    step of the collected data (and ε for DQN), or the minibatch accuracy of a learner without
+    collected data (BC). Default output: ``run_dir/curves.png``.
     """
     import csv
 
@@ -40,13 +41,18 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     axes[1].plot(x, y)
     axes[1].set(title="training loss", xlabel="frames", yscale="log" if y and min(y) > 0 else "linear")
     x, y = series("train", "reward_per_step")
-    axes[2].plot(x, y, label="reward / step")
-    xe, ye = series("train", "epsilon")
-    if ye:
-        ax2 = axes[2].twinx()
-        ax2.plot(xe, ye, "r--", label="ε")
-        ax2.set_ylabel("ε")
-    axes[2].set(title="collected data", xlabel="frames")
+    if y:
+        axes[2].plot(x, y, label="reward / step")
+        xe, ye = series("train", "epsilon")
+        if ye:
+            ax2 = axes[2].twinx()
+            ax2.plot(xe, ye, "r--", label="ε")
+            ax2.set_ylabel("ε")
+        axes[2].set(title="collected data", xlabel="frames")
+    else:  # a learner on a fixed dataset (BC): its minibatch accuracy
+        x, y = series("train", "accuracy")
+        axes[2].plot(x, y)
+        axes[2].set(title="training accuracy", xlabel="frames")
     fig.suptitle(run_dir.name)
     fig.tight_layout()
     out = Path(out) if out is not None else run_dir / "curves.png"
