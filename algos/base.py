@@ -105,8 +105,7 @@ class Planner(ABC):
     def plays(self, options) -> bool:
         """Whether it makes the decisions of the variant of ``options`` (its own, or one that extends
         its own when :attr:`plays_extensions`)."""
-        name = variants.name_of(options)
-        return self.variant == name or (self.plays_extensions and self.variant in variants.get(name).lineage())
+        return variants.get(variants.name_of(options)).plays_as(self.variant, self.plays_extensions)
 
     # ---- exact fast paths
     def action_table(self, day: DayInput) -> np.ndarray | None:

@@ -56,6 +56,19 @@ def _boundary(nxt, b, s, capacity, cost, recharge, min_soc):
 
 
 @nb.njit(cache=True, inline="always")
+def _interior_max(nxt, cur, b, lo, n, r, cost):
+    """``cur[lo + i] = max(nxt[lo + r + i], b + nxt[lo - cost + r + i])`` for ``i < n``: the interior
+    states, both successors uncapped, as a branch-free loop the compiler vectorises."""
+    src_off = nxt[lo + r : lo + r + n]
+    src_on = nxt[lo - cost + r : lo - cost + r + n]
+    dst = cur[lo : lo + n]
+    for i in range(n):
+        x = src_off[i]
+        y = b + src_on[i]
+        dst[i] = x if x >= y else y
+
+
+@nb.njit(cache=True, inline="always")
 def _run_start(recharge, t):
     """The first step of the run of constant recharge that ends at step ``t``."""
     t0 = t
@@ -73,8 +86,9 @@ def _dp_optimum_kernel(best, recharge, bat):
     The steps go by runs of constant recharge (one run in the base problem), and in a run the SOC
     range is split where the battery rule's successors change form (the head below ``min_soc``:
     off only; the capped tail), so that the inner loop over the interior is a branch-free max over
-    two shifted rows that the compiler vectorises. (The loop is written out here and in
-    :func:`_dp_action_kernel`: as a shared inlined helper it ran 1.5x slower.)
+    two shifted rows that the compiler vectorises (:func:`_interior_max`, shared with MPC's window
+    DP). (The step loop is written out here and in :func:`_dp_action_kernel`: as one shared
+    inlined step with an actions switch it ran 1.5x slower.)
     """
     capacity, cost, min_soc = bat
     T = best.shape[0]
@@ -97,13 +111,7 @@ def _dp_optimum_kernel(best, recharge, bat):
                     cur[s] = _boundary(nxt, b, s, capacity, cost, r, min_soc)[0]
             for s in range(tail, S):
                 cur[s] = _boundary(nxt, b, s, capacity, cost, r, min_soc)[0]
-            src_off = nxt[lo + r : lo + r + n]
-            src_on = nxt[lo - cost + r : lo - cost + r + n]
-            dst = cur[lo : lo + n]
-            for i in range(n):
-                x = src_off[i]
-                y = b + src_on[i]
-                dst[i] = x if x >= y else y
+            _interior_max(nxt, cur, b, lo, n, r, cost)
             nxt, cur = cur, nxt
         t1 = t0 - 1
     return nxt.copy()

@@ -49,9 +49,7 @@ def day_input(day: Any, battery: Battery, index: int = 0, with_scene: bool = Fal
     """
     variant = variants.coerce(variant)
     need_scene = with_scene or variants.of(variant).needs_scene
-    if isinstance(day, DayInput):
-        if day.battery == battery and day.variant == variant and (day.scene is not None or not need_scene):
-            return day
+    if isinstance(day, DayInput):  # rebound (cheap: its caches live on the tables)
         return DayInput(day.tables, battery, day.day_seed, day.scene, day.name, variant)
     if isinstance(day, tuple) and len(day) == 2:
         scene, tables = day

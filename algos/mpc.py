@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
-from dtlab.algos.dp import _boundary, _interior, solve_dp
+from dtlab.algos.dp import _boundary, _interior, _interior_max, solve_dp
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
@@ -68,13 +68,7 @@ def _window_action(day, t0, T, H, soc, g, V, W, bat):
                 W[s] = _boundary(V, b, s, capacity, cost, rc, min_soc)[0]
             for s in range(tail, S):
                 W[s] = _boundary(V, b, s, capacity, cost, rc, min_soc)[0]
-            src_off = V[lo + rc: lo + rc + n]
-            src_on = V[lo - cost + rc: lo - cost + rc + n]
-            dst = W[lo: lo + n]
-            for i in range(n):
-                x = src_off[i]
-                y = b + src_on[i]
-                dst[i] = x if x >= y else y
+            _interior_max(V, W, b, lo, n, rc, cost)
         V, W = W, V
     r = reward[t0]
     if r < 0 or soc < min_soc:

@@ -113,7 +113,7 @@ def register_builtin(name: str, variant: str = "base", kind: str = "heuristic", 
     """Decorator: ``f(rules, options) -> Planner`` builds the parameter-free method ``name`` in ``variant``."""
 
     def deco(fn):
-        register_method(name, kind, **traits).builders[variant] = fn
+        _put(register_method(name, kind, **traits).builders, variant, fn, ())
         return fn
 
     return deco
@@ -126,7 +126,9 @@ over one variant: it plays every single-satellite variant whose worlds offer its
 
 
 def _put(table: dict, variant: str, fn, needs: tuple[str, ...]) -> None:
-    table[variant] = (tuple(needs), fn) if variant == ANY else fn
+    """Every entry is ``(needs, fn)``: ``needs`` matters only under :data:`ANY` (a variant's own
+    implementation plays it whatever its worlds produce)."""
+    table[variant] = (tuple(needs), fn)
 
 
 def register_learner(name: str, params: dict[str, Field] | None = None, seeded=_UNSET, variant: str = "base",
@@ -180,7 +182,7 @@ def _find(method: Method, table: dict, options, kind: str = "learner"):
     v = variants.of(options) if not isinstance(options, str) else variants.get(options)
     for name in v.lineage():
         if name in table:
-            return table[name]
+            return table[name][1]
     if ANY in table:
         needs, fn = table[ANY]
         if not v.multi_agent and set(needs) <= set(v.observations):

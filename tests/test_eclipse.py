@@ -151,6 +151,8 @@ def test_every_method_at_or_below_the_oracle_and_paths_agree(days, tmp_path):
     # the Q-table's state has the timeline's contexts
     q = planners[4]
     assert q.n_context == 8 and q.Q.shape == (b.n_soc * 8 * 64, 2)
+    # MPC's terminal value has a row per context (the rollout above read it through the env's day and t)
+    assert planners[5].name == "mpc" and planners[5].g.shape == (8, b.n_soc)
 
 
 def test_cli_solve_eclipse(tmp_path, capsys, days):

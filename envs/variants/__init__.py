@@ -272,6 +272,12 @@ class Variant:
         """Formation variants: satellite ``i``'s recharge per step of its pass (``None``: the battery's)."""
         return None
 
+    def plays_as(self, name: str, extensions: bool = False) -> bool:
+        """Whether a decision maker written for the variant ``name`` makes this variant's decisions:
+        this is ``name``, or (with ``extensions``) a variant that extends ``name``."""
+        lineage = self.lineage()
+        return name in (lineage if extensions else lineage[:1])
+
     def lineage(self) -> tuple[str, ...]:
         """This variant's name, then those it extends (nearest first)."""
         out, v = [self.name], self
