@@ -15,6 +15,8 @@ torchrl env; this module does not import torchrl).
 
 * ``observation="features"``: ``Box(.., (F,), float32)``, the world's ``features`` (base: the 13 BC
   features; slew: ``15 + 2 P``, docs/env.md).
+* ``observation="features+mask"``: the features with the action mask appended as 0 / 1 floats,
+  ``Box(.., (F + A,), float32)`` (a policy that reads the mask from its input, SB3's ``MlpPolicy``).
 * ``observation="image"`` (base only): ``Dict(image=Box(0, 255, (1, R_L + 1, 2 R_L + 1), uint8),
   soc=Box(0, 1, (1,), float32))``: the class image of the lookahead view, channel first (class
   index 0 / 1 / 2; 255 outside the view disk or the scene); SB3's ``MultiInputPolicy``.
@@ -28,6 +30,8 @@ torchrl env; this module does not import torchrl).
   scenario's colours, lookahead view, primary disk, pointing, last samples) as ``uint8 H x W x 3``.
 * ``info``: ``day`` (pool index), ``t`` (step in the day), ``soc_level`` (integer SOC),
   ``action_mask`` (``int8``; base ``[1, SOC >= min_soc]``), and ``cell`` in the slew variant.
+  :meth:`DynamicTargetingGym.action_masks` returns the same mask as ``bool`` (sb3-contrib's
+  ``MaskablePPO`` calls it).
 
 Modes: ``train`` (each reset draws a day, a window of ``horizon`` steps and a start SOC from the
 env's ``np_random``) and ``eval`` (successive resets play the pool's days in order, whole, from
@@ -46,10 +50,10 @@ from gymnasium import spaces
 
 from dtlab.envs.battery import Battery
 from dtlab.envs.make import make_world, resolve_variant
-from dtlab.envs.pool import MODES, plan_pass
+from dtlab.envs.pool import MODES, check_reward_scale, plan_pass
 
 ENV_ID = "dtlab/DynamicTargeting-v0"  # dtlab.GYM_ID
-OBSERVATIONS = ("features", "image", "pixels")
+OBSERVATIONS = ("features", "features+mask", "image", "pixels")
 RENDER_SAMPLES = 40  # samples marked by render()
 #: ``pixels`` observation: class 0, 1, 2 -> 85, 170, 255; no data (and outside the view) -> 0
 PIXEL_LEVELS = np.zeros(256, dtype=np.uint8)
@@ -61,7 +65,7 @@ class DynamicTargetingGym(gym.Env):
 
     Args:
         scenario: ``"cloud"`` | ``"storm"``.
-        observation: ``"features"`` | ``"image"`` | ``"pixels"``.
+        observation: ``"features"`` | ``"features+mask"`` | ``"image"`` | ``"pixels"``.
         mode: ``"train"`` | ``"eval"``.
         split, quick, days, cache_dir: the pool, as in :func:`dtlab.envs.make.make_env`.
         horizon: train-mode window length; ``"auto"`` (default) = min(1000, shortest day); ``None`` = whole days.
@@ -100,10 +104,7 @@ class DynamicTargetingGym(gym.Env):
             raise ValueError(f"unknown observation {observation!r}; expected one of {OBSERVATIONS}")
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-        if not (isinstance(reward_scale, (int, float)) and not isinstance(reward_scale, bool)
-                and np.isfinite(reward_scale) and reward_scale > 0):
-            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
-        self.reward_scale = float(reward_scale)
+        self.reward_scale = check_reward_scale(reward_scale)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
         v, opts = resolve_variant(variant, options)
@@ -130,9 +131,12 @@ class DynamicTargetingGym(gym.Env):
         n_actions = self.world.action_spec().n
         self.action_space = spaces.Discrete(n_actions)
         specs = self.world.observation_specs()
-        if observation == "features":
+        if observation in ("features", "features+mask"):
             f = specs["features"]
-            self.observation_space = spaces.Box(f.low, f.high, shape=f.shape, dtype=np.float32)
+            low, high = np.broadcast_to(np.asarray(f.low, np.float32), f.shape), np.broadcast_to(np.asarray(f.high, np.float32), f.shape)
+            if observation == "features+mask":
+                low, high = np.concatenate([low, np.zeros(n_actions, np.float32)]), np.concatenate([high, np.ones(n_actions, np.float32)])
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
         elif observation == "image":
             self.observation_space = spaces.Dict(
                 {
@@ -178,44 +182,81 @@ class DynamicTargetingGym(gym.Env):
         out = self.world.step(a.reshape(1).astype(np.int64))
         self._last = out
         reward = float(out["reward"][0, 0])
-        if reward > 0 and self.world.pointing() is None:  # every class earns > 0: a positive reward is a sample
-            self._samples.append(self._pointing(day, t))
+        if reward > 0 and self.render_mode is not None:  # every class earns > 0: a positive reward is a sample
+            pixel = self._pointing(day, t)
+            if pixel is not None:
+                self._samples.append(pixel)
         return self._obs(), reward * self.reward_scale, bool(out["terminated"][0, 0]), bool(out["truncated"][0, 0]), self._info()
 
     def render(self):
         """``render_mode="rgb_array"``: the view at the current step as ``(H, W, 3) uint8``: the
         scene from ``R_P`` rows behind nadir to ``R_L`` ahead in the scenario's colours, dimmed
         outside the lookahead view, the primary disk's outline (yellow), nadir (white), the pixel a
-        sample would take now (magenta) and the last samples (dark); :func:`dtlab.envs.render.render_view`."""
+        sample would take now (magenta), the pointing cell's footprint (tinted magenta; slew) and
+        the last samples (dark); :func:`dtlab.envs.render.render_view`."""
         if self.render_mode is None:
             return None
         from dtlab.envs.render import render_view
 
         o = self._last
         day, t = (int(o["day"][0]), int(o["t"][0])) if o is not None else (0, 0)
-        scene = self.pool.scenes[day] if self.pool.scenes is not None else None
-        if scene is not None and not hasattr(scene, "classes"):
-            scene = scene.scene  # a benchmark Day
-        classes = None if scene is None else scene.classes
+        classes = self._classes(day)
         g = self.pool.geometry
-        pointing = (self._pointing(day, t) if self.world.pointing() is None and t < int(self.pool.lengths[day]) else None)
-        return render_view(classes, self.scenario, t, int(self.pool.track_cols[day]), g.primary_radius, g.lookahead_radius,
-                           pointing, self._samples)
+        col = int(self.pool.track_cols[day])
+        pointing = self._pointing(day, t) if t < int(self.pool.lengths[day]) else None
+        fp = self.world.footprint(0)
+        footprint = None if fp is None else np.stack([t + fp[:, 0], col + fp[:, 1]], axis=1)
+        return render_view(classes, self.scenario, t, col, g.primary_radius, g.lookahead_radius, pointing, self._samples,
+                           footprint=footprint)
+
+    def action_masks(self) -> np.ndarray:
+        """``(A,) bool``: the actions allowed now (sb3-contrib's ``MaskablePPO`` reads it; the same as
+        ``info["action_mask"]``)."""
+        if self._last is None:
+            raise ValueError("action_masks() called before reset()")
+        return self._last["action_mask"][0].astype(np.bool_)
 
     def _pointing(self, day: int, t: int) -> tuple[int, int] | None:
-        """Scene pixel ``(row, column)`` a sample at step ``t`` of ``day`` takes (``None``: nothing reachable)."""
+        """Scene pixel ``(row, column)`` a sample at step ``t`` of ``day`` takes (``None``: nothing
+        reachable): the tables' best pixel, or (a variant with a pointing state) the first pixel of
+        the highest class in the cell's footprint."""
+        col = int(self.pool.track_cols[day])
+        fp = self.world.footprint(0)
+        if fp is not None:
+            classes = self._classes(day)
+            if classes is None:
+                return None
+            r, c = t + fp[:, 0], col + fp[:, 1]
+            ok = (r >= 0) & (r < classes.shape[0]) & (c >= 0) & (c < classes.shape[1])
+            if not ok.any():
+                return None
+            k = classes[r[ok], c[ok]].astype(np.int64)
+            k[k >= 3] = -1  # no data
+            if k.max() < 0:
+                return None
+            j = int(np.argmax(k))
+            return int(r[ok][j]), int(c[ok][j])
         cap = self.pool.capability
         idx = int(self.pool.tables[day].best_pixel[cap][t])
         if idx < 0:
             return None
         dt, dj = self.pool.geometry.offsets(cap)[idx]
-        return t + int(dt), int(self.pool.track_cols[day]) + int(dj)
+        return t + int(dt), col + int(dj)
 
     # ------------------------------------------------------------------ helpers
+    def _classes(self, day: int) -> np.ndarray | None:
+        """The ``(T, W)`` classes of pool day ``day`` (``None``: a pool built from tables alone)."""
+        scene = self.pool.scenes[day] if self.pool.scenes is not None else None
+        if scene is not None and not hasattr(scene, "classes"):
+            scene = scene.scene  # a benchmark Day
+        return None if scene is None else scene.classes
+
     def _obs(self):
         o = self._last
         if self.observation == "features":
             return o["features"][0].copy()
+        if self.observation == "features+mask":
+            return np.concatenate([o["features"][0], o["action_mask"][0].astype(np.float32)])
         img = o["lookahead"][0]
         if self.observation == "image":
             return {"image": img[None].copy(), "soc": o["soc"][0].copy()}

@@ -312,6 +312,14 @@ def check_horizon(pool: ScenePool, mode: str, horizon) -> int | None:
     return int(horizon)
 
 
+def check_reward_scale(reward_scale) -> float:
+    """The factor on every reward of an adapter: a positive finite number (``ValueError`` otherwise)."""
+    if not (isinstance(reward_scale, (int, float, np.integer, np.floating)) and not isinstance(reward_scale, bool)
+            and np.isfinite(reward_scale) and reward_scale > 0):
+        raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
+    return float(reward_scale)
+
+
 def check_start_soc(battery: Battery, mode: str, start_soc) -> tuple[int, int]:
     """Start-SOC range ``(lo, hi)`` (inclusive) from ``None`` (battery start), an int, ``"random"`` or a pair."""
     if start_soc is None:

@@ -18,6 +18,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from dtlab.envs.pool import check_reward_scale
 from dtlab.envs.world import Spec, World
 
 _DTYPES = {"float32": torch.float32, "int64": torch.int64, "uint8": torch.uint8, "bool": torch.bool, "int16": torch.int16,
@@ -47,10 +48,8 @@ class WorldEnv(EnvBase):
     _world_action_key: str | tuple = "action"  # where _step reads the action
 
     def __init__(self, world: World, device, reward_scale: float, unbatched: bool = False):
-        if not (isinstance(reward_scale, (int, float)) and np.isfinite(reward_scale) and reward_scale > 0):
-            raise ValueError(f"reward_scale must be a positive finite number, got {reward_scale!r}")
         super().__init__(device=torch.device(device), batch_size=torch.Size([] if unbatched else [world.B]))
-        self.world, self.reward_scale, self.unbatched = world, float(reward_scale), bool(unbatched)
+        self.world, self.reward_scale, self.unbatched = world, check_reward_scale(reward_scale), bool(unbatched)
         self._cpu = self.device.type == "cpu"
 
     @property

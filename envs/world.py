@@ -321,6 +321,12 @@ class World(ABC):
         cell ``(u, v)``), or ``None`` when the primary has no pointing state (it reaches its whole disk)."""
         return None
 
+    def footprint(self, b: int) -> np.ndarray | None:
+        """``(K, 2) int64`` offsets ``(dt, dj)`` from nadir that a sample of row ``b`` can take now (a
+        variant with a pointing state: its cell's footprint), or ``None`` when the primary reaches
+        its whole capability region (the scene tables' best pixel is the sample)."""
+        return None
+
     def done_rows(self) -> np.ndarray:
         """``(B,) bool``: rows whose pass has ended."""
         return self.t >= self.end

@@ -423,6 +423,12 @@ class SlewWorld(World):
         """``(B, 2) int64``: the cell ``(u, v)`` each row points at."""
         return self.sg.cells[self.cell]
 
+    def footprint(self, b: int) -> np.ndarray:
+        """``(K, 2) int64``: the footprint offsets ``(dt, dj)`` of row ``b``'s cell."""
+        offsets, start = self.sg.footprints
+        p = int(self.cell[b])
+        return offsets[start[p]:start[p + 1]]
+
     def _reset_agents(self, soc: np.ndarray, mask: np.ndarray | None) -> None:
         super()._reset_agents(soc, mask)
         center = np.full(self.B, self.sg.center, dtype=np.int64)
