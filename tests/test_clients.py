@@ -268,3 +268,139 @@ def test_examples_run_and_report_percent_of_optimum(tmp_path, script, frames):
     assert 0 < float(last.split()[-1]) <= 100
     rows = curve.read_text().splitlines()
     assert rows[0] == "frames,seconds,val_percent" and len(rows) >= 2
+
+
+# ---------------------------------------------------------------- PettingZoo, SuperSuit, sb3-contrib
+def test_pettingzoo_own_tests_with_no_options():
+    """PettingZoo's max_cycles, render and state tests call the env with no options (quick by default)."""
+    from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test, state_test
+
+    from dtlab.envs import constellation_v0
+
+    max_cycles_test(constellation_v0)
+    render_test(constellation_v0.env)
+    state_test(constellation_v0.env(), constellation_v0.parallel_env())
+    parallel_api_test(constellation_v0.parallel_env(observation="box"), num_cycles=100)
+    api_test(constellation_v0.env(observation="box"), num_cycles=100)
+    env = constellation_v0.parallel_env(n_satellites=3, lags=[0, 20, 40])
+    obs, _ = env.reset(seed=0)
+    assert env.state_space.shape == (48,) and env.state_space.contains(env.state())
+    np.testing.assert_array_equal(env.state(), np.concatenate([obs[a]["observation"] for a in env.agents]))
+
+
+def test_pettingzoo_box_observation_carries_the_mask_in_infos_and_reward_scale():
+    from dtlab.envs import constellation_v0
+
+    def run(**kw):
+        env = constellation_v0.parallel_env(start_soc="random", horizon=300, **kw)
+        obs, infos = env.reset(seed=4)
+        seen, total = [], 0.0
+        while env.agents:
+            if kw.get("observation") == "box":
+                masks = {a: infos[a]["action_mask"] for a in env.agents}
+                assert all(np.array_equal(masks[a], env.action_mask(a)) for a in env.agents)
+                vec = {a: obs[a] for a in env.agents}
+            else:
+                masks = {a: obs[a]["action_mask"] for a in env.agents}
+                vec = {a: obs[a]["observation"] for a in env.agents}
+            seen.append((vec["sat_1"].copy(), masks["sat_1"].copy()))
+            obs, rew, _, _, infos = env.step({a: int(masks[a][1]) for a in env.agents})
+            total += rew["sat_0"]
+        return seen, total
+
+    d_seen, d_total = run()
+    b_seen, b_total = run(observation="box", reward_scale=0.01)
+    assert len(d_seen) == len(b_seen) == 300 and d_total > 0
+    for (dv, dm), (bv, bm) in zip(d_seen, b_seen):
+        np.testing.assert_array_equal(dv, bv)
+        np.testing.assert_array_equal(dm, bm)
+    assert any(m[1] == 0 for _, m in d_seen)  # the random start SOC leaves some steps masked
+    assert b_total == pytest.approx(0.01 * d_total)
+    with pytest.raises(ValueError, match="observation"):
+        constellation_v0.parallel_env(observation="flat")
+    with pytest.raises(ValueError, match="reward_scale"):
+        constellation_v0.parallel_env(reward_scale=-1)
+
+
+def test_pettingzoo_render_marks_the_samples_each_satellite_took():
+    """One satellite alone takes the base best pixel of its disk (the scene tables' choice): the
+    samples render() decodes from the world's bitmaps are exactly those pixels."""
+    from dtlab.envs import constellation_v0
+    from dtlab.envs.render import SATELLITE_COLOURS, TRACK
+
+    env = constellation_v0.parallel_env(n_satellites=1, render_mode="rgb_array", horizon=200)
+    obs, infos = env.reset(seed=2)
+    pool, want = env.pool, []
+    for _ in range(30):
+        t, day = infos["sat_0"]["t"], infos["sat_0"]["day"]
+        obs, rew, _, _, infos = env.step({"sat_0": int(obs["sat_0"]["action_mask"][1])})
+        if rew["sat_0"] > 0:
+            dt, dj = pool.geometry.offsets("disk")[pool.tables[day].best_pixel["disk"][t]]
+            want.append((t + int(dt), int(pool.track_cols[day]) + int(dj)))
+    assert want and list(env._samples[0]) == want
+    trio = constellation_v0.parallel_env(n_satellites=3, lags=[0, 30, 60], offsets=[0, 0, 40], render_mode="rgb_array")
+    obs, _ = trio.reset(seed=0)
+    for _ in range(100):
+        obs, *_ = trio.step({a: int(obs[a]["action_mask"][1]) for a in trio.agents})
+    img = trio.render()
+    colours = {tuple(c) for c in img.reshape(-1, 3)}
+    assert img.dtype == np.uint8 and img.shape[2] == 3 and tuple(TRACK) in colours
+    assert all(tuple(SATELLITE_COLOURS[i]) in colours for i in range(3))
+    assert all(len(q) > 0 for q in trio._samples)
+
+
+def test_supersuit_sb3_tutorial_wrappers_and_copies_play_different_episodes():
+    """The PettingZoo + SuperSuit + SB3 tutorial as its docs write it, SuperSuit's wrappers on the
+    box observation, and the vector copies (deep copies of one env) each drawing their own episodes."""
+    ss = pytest.importorskip("supersuit")
+    from pettingzoo.test import parallel_api_test
+    from stable_baselines3 import PPO
+
+    from dtlab.envs import constellation_v0
+
+    wrappers = [lambda e: ss.black_death_v3(e), lambda e: ss.pad_observations_v0(e), lambda e: ss.dtype_v0(e, np.float32),
+                lambda e: ss.normalize_obs_v0(e, env_min=-1, env_max=1), lambda e: ss.flatten_v0(e),
+                lambda e: ss.frame_stack_v2(e, 3), lambda e: ss.agent_indicator_v0(e)]
+    for wrap in wrappers:
+        parallel_api_test(wrap(constellation_v0.parallel_env(observation="box")), num_cycles=30)
+    env = constellation_v0.parallel_env(observation="box", reward_scale=0.01)
+    env = ss.pettingzoo_env_to_vec_env_v1(env)
+    env = ss.concat_vec_envs_v1(env, 4, num_cpus=0, base_class="stable_baselines3")
+    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, device="cpu")
+    model.learn(256)
+    env.reset()
+    starts = {(i["day"], i["t"]) for i in env.reset_infos}
+    assert len(starts) == 4  # four copies, two agents each: four different passes
+    # SuperSuit's ConcatVecEnv has no seed() (so neither SB3's env.seed nor PPO(seed=...) reach it);
+    # its own reset(seed) gives copy i the seed + i
+    first = [(i["day"], i["t"]) for i in env.venv.reset(seed=7)[1]]
+    assert len(set(first)) == 4 and [(i["day"], i["t"]) for i in env.venv.reset(seed=7)[1]] == first
+
+
+def test_maskable_ppo_on_slew_and_the_mask_in_the_observation():
+    pytest.importorskip("sb3_contrib")
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from dtlab.envs.render import POINTING
+
+    kw = dict(quick=True, variant="slew", horizon=200, start_soc="random")
+    env = gym.make(GYM_ID, observation="features+mask", render_mode="rgb_array", **kw)
+    check_env(env.unwrapped, skip_render_check=False)
+    obs, info = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    masked = 0
+    for _ in range(120):
+        m = env.unwrapped.action_masks()
+        assert m.dtype == np.bool_ and np.array_equal(m, info["action_mask"].astype(bool))
+        np.testing.assert_array_equal(obs[-m.size:], m.astype(np.float32))
+        masked += int(not m.all())
+        obs, _, _, _, info = env.step(int(rng.choice(np.flatnonzero(m))))
+    assert masked > 0
+    img = env.render()
+    tint = ((img.astype(np.int64) - POINTING // 2) >= 0).all(axis=2)  # the footprint is tinted towards magenta
+    assert tint.any() and len(env.unwrapped._samples) > 0
+    venv = make_vec_env(GYM_ID, n_envs=2, seed=0, env_kwargs=kw)
+    MaskablePPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(256)
