@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -407,10 +408,26 @@ def os_error_line(exc: OSError) -> str:
     return f"{what.lower()} ({' -> '.join(paths)})" if paths else what.lower()
 
 
+#: a comma list of numbers whose first entry is negative (``-80,80``): argparse takes it for an option
+_NEGATIVE_LIST = re.compile(r"^-\d+(\.\d*)?(e[+-]?\d+)?(,\s*-?\d+(\.\d*)?(e[+-]?\d+)?)+$", re.IGNORECASE)
+
+
+def join_negative_lists(argv: list[str]) -> list[str]:
+    """``["--offsets", "-80,80"]`` -> ``["--offsets=-80,80"]`` (argparse reads a value that starts
+    with ``-`` and is not one number as an option; a list of numbers never is one)."""
+    out: list[str] = []
+    for tok in argv:
+        if out and _NEGATIVE_LIST.match(tok) and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dtlab`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_lists(list(sys.argv[1:] if argv is None else argv)))
     from dtlab.algos.schema import ConfigError
     from dtlab import provenance
 

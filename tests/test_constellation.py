@@ -288,7 +288,7 @@ def test_wide_scenes_and_cli(tmp_path, capsys):
     assert main(["scenes", "make", "--scenario", "storm", "--steps", "600", "--width", "1001", "--out", str(tmp_path)]) == 0
     path = capsys.readouterr().out.strip().splitlines()[-1]
     assert main(["scenes", "info", path]) == 0 and json.loads(capsys.readouterr().out)["width"] == 1001
-    args = ["solve", "--scene", path, "--variant", "constellation", "--lags", "0,0", "--offsets=-300,300", "--method", "dp",
+    args = ["solve", "--scene", path, "--variant", "constellation", "--lags", "0,0", "--offsets", "-300,300", "--method", "dp",
             "--json"]
     assert main(args) == 0
     out = json.loads(capsys.readouterr().out)

@@ -57,8 +57,7 @@ class ConstellationOptions(VariantOptions):
     n_satellites: int = option(2, "int", "N satellites (default: the number of --lags)", low=1)
     lags: tuple | None = option(None, "ints", "along-track lags in steps behind the leader, e.g. 0,40 (default 0,40,80,...)",
                                 low=0)
-    offsets: tuple | None = option(None, "ints", "cross-track offsets in px, e.g. 0,0 (negative first: --offsets=-60,60; "
-                                   "default all 0)")
+    offsets: tuple | None = option(None, "ints", "cross-track offsets in px, e.g. -60,60 (default all 0)")
     revisit_value: float = option(0.0, "float", "a sampled pixel is worth this times its reward afterwards", low=0.0, high=1.0)
     crosslink: bool = option(True, "bool", "satellites do not know what the others sampled", flag="--no-crosslink")
 
