@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import dtlab  # noqa: F401 - registers the Gymnasium id, as a user's script would
 
@@ -63,8 +64,27 @@ def test_torchrl_gym_env_builds_the_registered_env(variant):
         dtlab.gym_make(quick=True, rate=2)  # a slew option in the base variant
 
 
+def test_observation_norm_recipe_of_the_docs_keeps_observations_bounded():
+    """docs/env.md's ObservationNorm recipe: a feature constant over the statistics' window gets
+    scale 1e-6 (observations up to 1e6 in the next window); the floor on the scale bounds them."""
+    from torchrl.envs import Compose, DoubleToFloat, ObservationNorm, StepCounter, TransformedEnv
+
+    from dtlab.envs.make import make_env
+
+    env = TransformedEnv(make_env("cloud", batch_size=(), quick=True, seed=0, start_soc="random"),
+                         Compose(ObservationNorm(in_keys=["features"], standard_normal=True), DoubleToFloat(), StepCounter()))
+    norm = env.transform[0]
+    norm.init_stats(num_iter=1000, reduce_dim=0, cat_dim=0)
+    assert norm.scale.min().item() < 1e-5  # this seed's window holds a constant feature
+    worst = max(env.rollout(1000)["features"].abs().max().item() for _ in range(6))
+    assert worst > 1e3  # the failure the recipe prevents
+    norm.scale.clamp_(min=0.05)  # the recipe: features lie in [0, 1], so |obs| <= 1 / 0.05
+    for _ in range(6):
+        feats = env.rollout(1000)["features"]
+        assert torch.isfinite(feats).all() and feats.abs().max().item() <= 20.0 + 1e-4
+
+
 def test_reward_scale_scales_every_reward():
-    import torch
 
     from dtlab.envs.make import make_env
 
