@@ -85,7 +85,6 @@ def test_observation_norm_recipe_of_the_docs_keeps_observations_bounded():
 
 
 def test_reward_scale_scales_every_reward():
-
     from dtlab.envs.make import make_env
 
     def total(scale):
