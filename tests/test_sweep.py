@@ -50,6 +50,51 @@ def test_ray_gives_the_serial_numbers(smoke_serial, tmp_path):
     assert (out / "results.csv").read_bytes() == (smoke_serial / "results.csv").read_bytes()
 
 
+@pytest.mark.slow
+def test_ray_cluster_address_gives_the_serial_numbers(smoke_serial, tmp_path):
+    """`--backend ray --address` against a real cluster on loopback: a head and one more node started
+    with `ray start` (Ray's token authentication with a token of the test's own), stopped after."""
+    pytest.importorskip("ray")
+    import secrets
+    import socket
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    ray_cli = Path(sys.executable).parent / "ray"
+    with socket.socket() as sock:  # a free port
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    token = tmp_path / "ray_token"
+    token.write_text(secrets.token_hex(32))
+    env = {**os.environ, "RAY_AUTH_TOKEN_PATH": str(token), "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    address = f"127.0.0.1:{port}"
+
+    def ray(*args, timeout=120):
+        return subprocess.run([str(ray_cli), *args], env=env, capture_output=True, text=True, timeout=timeout)
+
+    try:
+        head = ray("start", "--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--num-cpus", "1",
+                   "--include-dashboard=false", "--disable-usage-stats")
+        assert head.returncode == 0, head.stderr[-2000:]
+        node = ray("start", "--address", address, "--node-ip-address", "127.0.0.1", "--num-cpus", "1",
+                   "--disable-usage-stats")
+        assert node.returncode == 0, node.stderr[-2000:]
+        nodes = subprocess.run([sys.executable, "-c", f"import ray; ray.init(address='{address}', logging_level='ERROR'); "
+                                "print(sum(n['Alive'] for n in ray.nodes()))"], env=env, capture_output=True, text=True,
+                               timeout=120)
+        assert nodes.stdout.strip().splitlines()[-1] == "2", nodes.stderr[-2000:]
+        out = tmp_path / "cluster"
+        run = subprocess.run([sys.executable, "-m", "dtlab", "sweep", "smoke", "--backend", "ray", "--address", address,
+                              "--workers", "2", "--out", str(out), "--no-progress"], env=env, capture_output=True,
+                             text=True, timeout=600)
+        assert run.returncode == 0, run.stderr[-2000:]
+        assert (out / "results.csv").read_bytes() == (smoke_serial / "results.csv").read_bytes()
+    finally:
+        ray("stop", "--force", timeout=120)
+
+
 def test_a_failed_cell_does_not_stop_the_others_and_resume_reruns_only_it(tmp_path, capsys):
     f = tmp_path / "s.yaml"
     f.write_text("base: {method: bc, scenario: cloud, quick: true}\n"
