@@ -64,6 +64,24 @@ def test_torchrl_gym_env_builds_the_registered_env(variant):
         dtlab.gym_make(quick=True, rate=2)  # a slew option in the base variant
 
 
+def test_torchrl_parallel_env_of_gym_envs():
+    """``ParallelEnv(2, partial(GymEnv, ...))`` (torchrl's advice over a lambda): workers in their own
+    processes build the registered env."""
+    from functools import partial
+
+    import dtlab
+    from torchrl.envs import GymEnv, ParallelEnv
+    from torchrl.envs.utils import check_env_specs
+
+    env = ParallelEnv(2, partial(GymEnv, dtlab.GYM_ID, scenario="cloud", quick=True, horizon=100, variant="slew"))
+    try:
+        check_env_specs(env)
+        td = env.rollout(10)
+        assert td["next", "reward"].shape == (2, 10, 1)
+    finally:
+        env.close()
+
+
 def test_observation_norm_recipe_of_the_docs_keeps_observations_bounded():
     """docs/env.md's ObservationNorm recipe: a feature constant over the statistics' window gets
     scale 1e-6 (observations up to 1e6 in the next window); the floor on the scale bounds them."""

@@ -1,0 +1,95 @@
+"""Train Stable-Baselines3 PPO on the PettingZoo constellation env through SuperSuit, as their docs write it.
+
+PettingZoo's SB3 tutorial: ``constellation_v0.parallel_env(observation="box")`` →
+``supersuit.pettingzoo_env_to_vec_env_v1`` → ``supersuit.concat_vec_envs_v1(...,
+base_class="stable_baselines3")`` → ``PPO("MlpPolicy", ...)``: one policy shared by every
+satellite (parameter sharing; each satellite's observation carries its lag and offset). Nothing
+from dtlab's ``algos`` is used for training. Then the deterministic policy flies every evaluation
+day, whole, all days at once through the batched constellation world, against the oracle's upper
+bound (the sum of each satellite's single-satellite DP optimum). The last line printed is
+``percent_of_upper_bound: XX.XX``.
+
+    python examples/supersuit_sb3_constellation.py                    # the recipe: quick cloud pair
+    python examples/supersuit_sb3_constellation.py --frames 20000     # smoke run
+
+What makes it work (docs/constellation.md, "Use it from SuperSuit + SB3"): each satellite's own
+reward (``shared_reward=False``: with the crosslink a satellite's sample takes what the others
+left, so its own reward is its share of the team's, and its advantage is not drowned by the
+others' samples), rewards scaled by 0.01, a long discount (gamma 0.995: a sample now costs charge
+for tens of steps), training passes from random start SOCs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import supersuit as ss
+import torch
+from stable_baselines3 import PPO
+
+from dtlab.envs import constellation_v0
+
+
+def evaluate(model, formation: dict, scenario: str, quick: bool, split: str) -> list[tuple[str, float]]:
+    """``(day, percent of the upper bound)`` of the deterministic shared policy on every day of
+    ``split``: all days at once, one batched forward pass per step."""
+    from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
+    from dtlab.envs.benchmark import load_benchmark
+    from dtlab.envs.make import make_world
+
+    world = make_world(scenario, variant="constellation", mode="eval", split=split, quick=quick,
+                       observations=("observation", "day", "t"), **formation)
+    obs = world.reset()  # eval mode: row d plays day d, whole, from the start SOC
+    team = np.zeros(world.B)
+    with torch.no_grad():
+        for _ in range(world.max_steps):
+            flat = obs["observation"].reshape(-1, obs["observation"].shape[-1])
+            action, _ = model.predict(flat, deterministic=True)
+            obs = world.step(np.asarray(action).reshape(world.B, -1))
+            team += obs["reward"][..., 0].sum(-1)  # (B, N, 1): what each satellite earned (0 once a day has ended)
+    days = load_benchmark(scenario, quick=quick).split(split)
+    c = world.constellation
+    upper = [sum(single_optima(DayFormation.of(d.scene, d.tables, c))) for d in days]
+    return [(d.name, 100.0 * t / max(u, 1.0)) for d, t, u in zip(days, team, upper)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--frames", type=int, default=400_000, help="agent-steps of training (all copies and satellites)")
+    ap.add_argument("--scenario", default="cloud", choices=["cloud", "storm"])
+    ap.add_argument("--full", action="store_true", help="the full benchmark (default: the quick one)")
+    ap.add_argument("--lags", default="0,40", help="comma-separated lags, one per satellite (same track)")
+    ap.add_argument("--copies", type=int, default=8, help="env copies SuperSuit concatenates")
+    ap.add_argument("--shared-reward", action="store_true", help="every satellite gets the team reward")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-split", default="test", choices=["val", "test"])
+    args = ap.parse_args()
+    if args.frames < 1 or args.copies < 1:
+        ap.error("--frames and --copies must be >= 1")
+    lags = [int(x) for x in args.lags.split(",")]
+    formation = dict(n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(1)
+
+    env = constellation_v0.parallel_env(scenario=args.scenario, quick=not args.full, observation="box",
+                                        shared_reward=args.shared_reward, reward_scale=0.01, start_soc="random",
+                                        horizon=1000, **formation)
+    env = ss.pettingzoo_env_to_vec_env_v1(env)
+    env = ss.concat_vec_envs_v1(env, args.copies, num_cpus=0, base_class="stable_baselines3")
+    env.venv.reset(seed=args.seed)  # SuperSuit's ConcatVecEnv has no seed(): seed its copies here
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=5, gamma=0.995, gae_lambda=0.95,
+                learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [64, 64]}, device="cpu", verbose=0)
+    t0 = time.perf_counter()
+    model.learn(args.frames, progress_bar=False)
+    train_s = time.perf_counter() - t0
+    results = evaluate(model, formation, args.scenario, not args.full, args.eval_split)
+    for name, pct in results:
+        print(f"{name}: {pct:.2f} % of the upper bound")
+    print(f"trained {args.frames} agent-steps in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")
+    print(f"percent_of_upper_bound: {np.mean([p for _, p in results]):.2f}")
+
+
+if __name__ == "__main__":
+    main()
