@@ -14,7 +14,16 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install -q -e ".[test]"
 	touch $@
 
-.PHONY: setup reproduce test bench
+# RLlib pins its own Gymnasium, so its client test runs in a venv of its own (optional; not in .ci/run)
+RLLIB_VENV ?= .venv-rllib
+$(RLLIB_VENV)/.installed: pyproject.toml
+	$(PY) -m venv $(RLLIB_VENV)
+	$(RLLIB_VENV)/bin/pip install -q --upgrade pip
+	$(RLLIB_VENV)/bin/pip install -q "torch==2.13.0"
+	$(RLLIB_VENV)/bin/pip install -q -e ".[rllib]"
+	touch $@
+
+.PHONY: setup reproduce test bench test-rllib
 setup: $(VENV)/.installed
 
 reproduce: $(VENV)/.installed
@@ -25,3 +34,6 @@ test: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(BIN)/dtlab bench $(ARGS)
+
+test-rllib: $(RLLIB_VENV)/.installed
+	RL_LOGGING_LEVEL=WARNING $(RLLIB_VENV)/bin/python -m pytest -q tests/test_rllib.py $(ARGS)

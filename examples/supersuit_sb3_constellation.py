@@ -63,6 +63,7 @@ def main() -> None:
     ap.add_argument("--lags", default="0,40", help="comma-separated lags, one per satellite (same track)")
     ap.add_argument("--copies", type=int, default=8, help="env copies SuperSuit concatenates")
     ap.add_argument("--shared-reward", action="store_true", help="every satellite gets the team reward")
+    ap.add_argument("--gamma", type=float, default=0.995, help="discount")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-split", default="test", choices=["val", "test"])
     args = ap.parse_args()
@@ -79,7 +80,7 @@ def main() -> None:
     env = ss.pettingzoo_env_to_vec_env_v1(env)
     env = ss.concat_vec_envs_v1(env, args.copies, num_cpus=0, base_class="stable_baselines3")
     env.venv.reset(seed=args.seed)  # SuperSuit's ConcatVecEnv has no seed(): seed its copies here
-    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=5, gamma=0.995, gae_lambda=0.95,
+    model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=5, gamma=args.gamma, gae_lambda=0.95,
                 learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [64, 64]}, device="cpu", verbose=0)
     t0 = time.perf_counter()
     model.learn(args.frames, progress_bar=False)
