@@ -22,19 +22,22 @@ for tens of steps), training passes from random start SOCs.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import numpy as np
 import supersuit as ss
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
 
 from dtlab.envs import constellation_v0
 
 
-def evaluate(model, formation: dict, scenario: str, quick: bool, split: str) -> list[tuple[str, float]]:
+def evaluate(model, formation: dict, scenario: str, quick: bool, split: str, normalize=None) -> list[tuple[str, float]]:
     """``(day, percent of the upper bound)`` of the deterministic shared policy on every day of
-    ``split``: all days at once, one batched forward pass per step."""
+    ``split``: all days at once, one batched forward pass per step (``normalize``: the training
+    ``VecNormalize``, whose frozen statistics the policy's inputs go through)."""
     from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
     from dtlab.envs.benchmark import load_benchmark
     from dtlab.envs.make import make_world
@@ -46,6 +49,8 @@ def evaluate(model, formation: dict, scenario: str, quick: bool, split: str) -> 
     with torch.no_grad():
         for _ in range(world.max_steps):
             flat = obs["observation"].reshape(-1, obs["observation"].shape[-1])
+            if normalize is not None:
+                flat = normalize.normalize_obs(flat)
             action, _ = model.predict(flat, deterministic=True)
             obs = world.step(np.asarray(action).reshape(world.B, -1))
             team += obs["reward"][..., 0].sum(-1)  # (B, N, 1): what each satellite earned (0 once a day has ended)
@@ -64,11 +69,17 @@ def main() -> None:
     ap.add_argument("--copies", type=int, default=8, help="env copies SuperSuit concatenates")
     ap.add_argument("--shared-reward", action="store_true", help="every satellite gets the team reward")
     ap.add_argument("--gamma", type=float, default=0.995, help="discount")
+    ap.add_argument("--normalize", action="store_true", help="VecNormalize the observations")
+    ap.add_argument("--init-sample-prob", type=float, default=0.1,
+                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
+    ap.add_argument("--net", default="64,64", help="hidden widths of the policy and value nets")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-split", default="test", choices=["val", "test"])
     args = ap.parse_args()
     if args.frames < 1 or args.copies < 1:
         ap.error("--frames and --copies must be >= 1")
+    if not 0 < args.init_sample_prob < 1:
+        ap.error("--init-sample-prob must lie strictly between 0 and 1")
     lags = [int(x) for x in args.lags.split(",")]
     formation = dict(n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
     torch.manual_seed(args.seed)
@@ -80,12 +91,21 @@ def main() -> None:
     env = ss.pettingzoo_env_to_vec_env_v1(env)
     env = ss.concat_vec_envs_v1(env, args.copies, num_cpus=0, base_class="stable_baselines3")
     env.venv.reset(seed=args.seed)  # SuperSuit's ConcatVecEnv has no seed(): seed its copies here
+    if args.normalize:
+        env = VecNormalize(env, norm_obs=True, norm_reward=False)
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=5, gamma=args.gamma, gae_lambda=0.95,
-                learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [64, 64]}, device="cpu", verbose=0)
+                learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [int(w) for w in args.net.split(",")]}, device="cpu", verbose=0)
+    if args.init_sample_prob is not None:
+        # start from a policy that rarely samples (near-zero last layer): a 50/50 policy keeps the
+        # battery empty, so what charge is worth is never seen
+        with torch.no_grad():
+            model.policy.action_net.weight.mul_(0.01)
+            model.policy.action_net.bias.copy_(torch.tensor([0.0, math.log(args.init_sample_prob / (1 - args.init_sample_prob))]))
     t0 = time.perf_counter()
     model.learn(args.frames, progress_bar=False)
     train_s = time.perf_counter() - t0
-    results = evaluate(model, formation, args.scenario, not args.full, args.eval_split)
+    results = evaluate(model, formation, args.scenario, not args.full, args.eval_split,
+                       env if args.normalize else None)
     for name, pct in results:
         print(f"{name}: {pct:.2f} % of the upper bound")
     print(f"trained {args.frames} agent-steps in {train_s:.1f}s; evaluated {len(results)} {args.eval_split} days")

@@ -14,6 +14,7 @@ satellite's single-satellite DP optimum, from ``dtlab.algos.variants.constellati
 from __future__ import annotations
 
 import argparse
+import math
 import os
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
@@ -36,27 +37,41 @@ def main() -> None:
     ap.add_argument("--scenario", default="storm", choices=["cloud", "storm"])
     ap.add_argument("--quick", action="store_true", help="the quick benchmark's short days")
     ap.add_argument("--lags", default="0,40", help="comma-separated lags (one per satellite)")
+    ap.add_argument("--shared-reward", action="store_true",
+                    help="train every agent on the team reward (default: each satellite's own, its share of the team's)")
+    ap.add_argument("--init-sample-prob", type=float, default=0.1,
+                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
+    ap.add_argument("--local-critic", action="store_true", help="each agent's critic reads its own observation (IPPO)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-split", default="test", choices=["val", "test"])
     args = ap.parse_args()
     if args.frames < 1:
         ap.error("--frames must be >= 1")
+    if not 0 < args.init_sample_prob < 1:
+        ap.error("--init-sample-prob must lie strictly between 0 and 1")
     lags = [int(x) for x in args.lags.split(",")]
     formation = dict(variant="constellation", n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
 
     env = make_env(args.scenario, batch_size=32, quick=args.quick, horizon=1000, start_soc="random", seed=args.seed,
-                   reward_scale=0.01, **formation)
+                   reward_scale=0.01, shared_reward=args.shared_reward, **formation)
     n_obs = env.observation_spec["agents", "observation"].shape[-1]
     actor_net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2, n_agents=env.n_agents, centralised=False,
                               share_params=True, depth=2, num_cells=64, activation_class=nn.Tanh)
+    with torch.no_grad():
+        # start from a policy that rarely samples (near-zero last layer): a 50/50 policy keeps the
+        # battery empty, so what charge is worth is never seen
+        last = actor_net.params[max(actor_net.params.keys(), key=int)]
+        last["weight"].mul_(0.01)
+        last["bias"].copy_(torch.tensor([0.0, math.log(args.init_sample_prob / (1 - args.init_sample_prob))]))
     policy = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[("agents", "observation")], out_keys=[("agents", "logits")]),
         in_keys={"logits": ("agents", "logits"), "mask": ("agents", "action_mask")}, out_keys=[env.action_key],
         distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key=("agents", "sample_log_prob"))
     critic = TensorDictModule(
-        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=env.n_agents, centralised=True, share_params=True,
+        MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=env.n_agents, centralised=not args.local_critic,
+                      share_params=True,
                       depth=2, num_cells=64, activation_class=nn.Tanh),
         in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
     loss = ClipPPOLoss(policy, critic, clip_epsilon=0.2, entropy_coeff=0.003, normalize_advantage=False)
