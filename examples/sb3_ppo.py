@@ -23,7 +23,6 @@ import time
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
-import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
@@ -56,20 +55,21 @@ class Progress(BaseCallback):
 
 
 def evaluate(model, scenario: str, quick: bool, split: str) -> list[tuple[str, float, float]]:
-    """``(day, total reward, DP optimum)`` of the deterministic policy on every day of ``split``."""
-    env = gym.make(dtlab.GYM_ID, scenario=scenario, mode="eval", split=split, quick=quick).unwrapped
-    out = []
-    for d in range(env.pool.n_days):
-        obs, _ = env.reset(options={"day": d})
-        total, done = 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, r, term, trunc, _ = env.step(action)
-            total += r
-            done = term or trunc
-        best = float(dp_optimum(env.pool.tables[d].best_reward("disk"))[env.battery.start_soc])
-        out.append((env.pool.names[d], total, best))
-    return out
+    """``(day, total reward, DP optimum)`` of the deterministic policy on every day of ``split``:
+    all days at once through the batched world (row ``d`` plays day ``d``), one ``model.predict``
+    on the ``(days, 13)`` features per step."""
+    from dtlab.envs.make import make_world
+
+    world = make_world(scenario, mode="eval", split=split, quick=quick, observations=("features", "day", "t"))
+    obs = world.reset()
+    totals = np.zeros(world.B)
+    for _ in range(world.max_steps):
+        action, _ = model.predict(obs["features"], deterministic=True)
+        obs = world.step(np.asarray(action, dtype=np.int64))
+        totals += obs["reward"][:, 0]  # 0 once a row's day has ended
+    pool, start = world.pool, world.battery.start_soc
+    return [(pool.names[d], float(totals[d]), float(dp_optimum(pool.tables[d].best_reward("disk"))[start]))
+            for d in range(pool.n_days)]
 
 
 def main() -> None:
