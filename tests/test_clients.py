@@ -441,3 +441,17 @@ def test_maskable_ppo_on_slew_and_the_mask_in_the_observation():
     assert tint.any() and len(env.unwrapped._samples) > 0
     venv = make_vec_env(GYM_ID, n_envs=2, seed=0, env_kwargs=kw)
     MaskablePPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(256)
+
+
+@pytest.mark.parametrize("script,key", [("supersuit_sb3_constellation.py", "percent_of_upper_bound"),
+                                        ("maskable_ppo_slew.py", "percent_of_dp_optimum")])
+def test_client_recipes_run_and_print_the_percent_last(tmp_path, script, key):
+    """The SuperSuit + SB3 and MaskablePPO recipes at a smoke budget (their full budgets are
+    measured in docs/constellation.md and docs/slew.md)."""
+    pytest.importorskip("supersuit")
+    pytest.importorskip("sb3_contrib")
+    proc = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--frames", "4096"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    name, val = proc.stdout.strip().splitlines()[-1].split(": ")
+    assert name == key and 0.0 <= float(val) <= 100.0
