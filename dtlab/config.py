@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import copy
 import importlib.resources
+import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -99,10 +101,28 @@ def _typed(value: Any, types, where: str):
     return value
 
 
+def _check_field_types(cls, d: dict, where: str) -> None:
+    """Each value of ``d`` has the type its field of dataclass ``cls`` is annotated with (``int``:
+    an integer, not a bool; ``float``: a finite number, not a bool; ``str``; ``bool``), before the
+    dataclass or any kernel sees it. Fields of other annotations are left to the dataclass."""
+    hints = typing.get_type_hints(cls)
+    for key, v in d.items():
+        kind = hints.get(key)
+        if kind is int and (isinstance(v, bool) or not isinstance(v, int)):
+            raise ConfigError(f"{where}.{key}: expected an integer, got {v!r}")
+        if kind is float and (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)):
+            raise ConfigError(f"{where}.{key}: expected a finite number, got {v!r}")
+        if kind is str and not isinstance(v, str):
+            raise ConfigError(f"{where}.{key}: expected a string, got {v!r}")
+        if kind is bool and not isinstance(v, bool):
+            raise ConfigError(f"{where}.{key}: expected true or false, got {v!r}")
+
+
 def _build(cls, d: dict, where: str):
-    """Construct dataclass ``cls`` from ``d`` with key checks; its own validation errors become ConfigError."""
+    """Construct dataclass ``cls`` from ``d`` with key and type checks; its own validation errors become ConfigError."""
     names = set(cls.__dataclass_fields__)
     check_keys(d, names, where)
+    _check_field_types(cls, d, where)
     try:
         return cls(**d)
     except (TypeError, ValueError) as exc:
@@ -299,8 +319,9 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
             quicks[scen] = BenchmarkSpec(scen, tuple(qsplit), qsteps, width, bseed, fspec, geometry)
         except ValueError as exc:
             raise ConfigError(f"{path}: benchmark.{scen}: {exc}") from None
-        if steps <= geometry.lookahead_radius:
-            raise ConfigError(f"{path}: benchmark.{scen}.steps ({steps}) must exceed the lookahead radius")
+        for key, n in ((f"benchmark.{scen}.steps", steps), ("quick.steps", qsteps)):
+            if n <= geometry.lookahead_radius:
+                raise ConfigError(f"{path}: {key} ({n}) must exceed the lookahead radius ({geometry.lookahead_radius})")
     heur_ref = doc["heuristics"]
     if isinstance(heur_ref, str):
         heuristics = _thresholds(load_yaml(path.parent / heur_ref), str(path.parent / heur_ref), scenarios)
@@ -328,6 +349,9 @@ def load_reproduce(path: str | Path = DEFAULT_REPRODUCE, overrides: list[str] | 
         section[keys[1]] = apply_overrides(section[keys[1]], [".".join(keys[2:]) + "=" + o.partition("=")[2]], str(path))
     variant = _variant(doc.get("variant"), f"{path}: variant")
     price = _price(doc.get("price"), f"{path}: price", variant)
+    if doc.get("crosslink") is not None and doc.get("formations") is None:
+        raise ConfigError(f"{path}: crosslink is a setting of the constellation's formations, and this config has none "
+                          f"(for one run: --variant constellation --no-crosslink)")
     formations, crosslinks = _formations(doc.get("formations"), doc.get("crosslink"), f"{path}: formations")
     report = doc.get("report", "formations" if formations else "variant" if doc.get("variant") is not None else "paper")
     if report not in REPORTS:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dtlab.envs.limits import check_limit
+
 
 @dataclass(frozen=True)
 class Battery:
@@ -32,6 +34,7 @@ class Battery:
             object.__setattr__(self, name, int(v))
         if self.capacity < 1:
             raise ValueError(f"battery capacity must be >= 1, got {self.capacity}")
+        check_limit("capacity", self.capacity, "battery capacity")
         if self.sample_cost < 0 or self.recharge < 0:
             raise ValueError("sample_cost and recharge must be >= 0")
         if self.min_soc < self.sample_cost - self.recharge:

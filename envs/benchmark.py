@@ -32,6 +32,7 @@ from pathlib import Path
 
 from dtlab.envs.files import atomic_write, atomic_write_text, sha256_file
 from dtlab.envs.geometry import Geometry
+from dtlab.envs.limits import check_scene_size
 from dtlab.envs.scene import Scene, load_scene, save_scene
 from dtlab.envs.synthetic import DAY_STEPS, SWATH_WIDTH, FieldSpec, generate_scene
 from dtlab.envs.tables import SceneTables, compute_tables
@@ -75,6 +76,7 @@ class BenchmarkSpec:
             raise ValueError(f"split must be three non-negative day counts (train, val, test), got {self.split}")
         if self.T < 1 or self.W < 1:
             raise ValueError(f"T and W must be positive, got T={self.T}, W={self.W}")
+        check_scene_size(self.T, self.W, "benchmark day")
 
     @property
     def n_days(self) -> int:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.fft as sfft
 
+from dtlab.envs.limits import check_scene_size
 from dtlab.envs.scenarios import get_scenario
 from dtlab.envs.scene import Scene
 
@@ -113,6 +114,7 @@ def generate_scene(
     sc = get_scenario(scenario)
     if T < 1 or W < 1:
         raise ValueError(f"scene shape must be positive, got T={T}, W={W}")
+    check_scene_size(T, W)
     spec = spec or FieldSpec()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5CE7E]))
     field = correlated_field(T, W, spec, rng)

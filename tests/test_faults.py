@@ -430,6 +430,38 @@ def test_non_finite_numbers_are_refused(tmp_path, capsys):
     assert "capacity" in _one_error_line(capsys)
 
 
+@pytest.mark.parametrize("args,expect", [
+    (["--set", "battery.capacity=100000000"], "battery capacity 100,000,000 is over the cap of 1,000"),
+    (["--set", "battery.capacity=2**31"], "battery.capacity: expected an integer"),  # YAML reads it as a string
+    (["--set", "battery.capacity=1.5"], "battery.capacity: expected an integer, got 1.5"),
+    (["--set", "geometry.primary_radius=2.5"], "geometry.primary_radius: expected an integer"),
+    (["--set", "benchmark.cloud.field.beta=nan"], "field.beta: expected a finite number"),
+    (["--set", "benchmark.cloud.field.beta=.inf"], "field.beta: expected a finite number"),
+    (["--set", "benchmark.cloud.width=100000000"], "width 100,000,000 is over the cap"),
+    (["--set", "quick.steps=1"], "quick.steps (1) must exceed the lookahead radius"),
+    (["--set", "crosslink=false"], "crosslink is a setting of the constellation's formations"),
+    (["--variant", "constellation", "--lags", "0,1000000000"], "lags (the largest) 1,000,000,000 is over the cap"),
+    (["--variant", "constellation", "--n-satellites", "1000"], "n_satellites 1,000 is over the cap of 64"),
+])
+def test_sizes_and_types_are_checked_before_any_work(tmp_path, capsys, args, expect):
+    """Overrides and formation options a kernel would choke on, or allocate terabytes for: one line,
+    exit status 2, within seconds (docs/files.md lists the caps)."""
+    assert main(["evaluate", "--method", "greedy_window", "--scenario", "cloud", "--quick", *args]) == 2
+    assert expect in _one_error_line(capsys)
+
+
+def test_a_cap_is_raised_by_its_environment_variable(monkeypatch):
+    from dtlab.envs.battery import Battery
+
+    with pytest.raises(ValueError, match="DTLAB_MAX_CAPACITY"):
+        Battery(capacity=1001, start_soc=100)
+    monkeypatch.setenv("DTLAB_MAX_CAPACITY", "2000")
+    assert Battery(capacity=1001, start_soc=100).n_soc == 1002
+    monkeypatch.setenv("DTLAB_MAX_CAPACITY", "lots")
+    with pytest.raises(ValueError, match="expected a positive integer"):
+        Battery(capacity=1001, start_soc=100)
+
+
 def test_hostile_q_model_files(tmp_path):
     from dtlab.algos.qlearning import QTablePlanner
 

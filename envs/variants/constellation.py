@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
+from dtlab.envs.limits import check_limit
 from dtlab.envs.pool import N_QBITS, ScenePool
 from dtlab.envs.rules import base_step
 from dtlab.envs.tables import SceneTables, compute_tables
@@ -69,6 +70,11 @@ class ConstellationOptions(VariantOptions):
             if len(v) != n:
                 raise OptionError(f"constellation option {name} has {len(v)} entries but n_satellites is {n} (lags and "
                                   "offsets need one per satellite)")
+        try:
+            check_limit("satellites", n, "constellation option n_satellites")
+            check_limit("lag", max(lags), "constellation option lags (the largest)")
+        except ValueError as exc:
+            raise OptionError(str(exc)) from None
         object.__setattr__(self, "lags", lags)
         object.__setattr__(self, "offsets", offsets)
 
