@@ -199,7 +199,8 @@ def cmd_sweep(args) -> int:
     from dtlab.sweep import sweep
 
     _, failed = sweep(args.file, args.out, backend=args.backend, workers=args.workers, address=args.address,
-                      resume=args.resume, progress=not args.no_progress, quick=args.quick, overrides=args.overrides)
+                      resume=args.resume, progress=not args.no_progress, quick=args.quick, overrides=args.overrides,
+                      max_cells=args.max_cells)
     return 1 if failed else 0
 
 
@@ -383,6 +384,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--quick", action="store_true", default=None,
                     help="the quick benchmark days, the methods' quick overrides and the file's quick_* entries")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.add_argument("--max-cells", type=positive_int, default=10_000,
+                    help="refuse a sweep of more cells than this (default 10,000), before any work")
     add_set_argument(sw, "the reproduce config of every cell")
     sw.set_defaults(func=cmd_sweep)
 

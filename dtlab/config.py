@@ -75,9 +75,43 @@ def load_yaml(path: str | Path) -> dict:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: nested deeper than YAML's parser allows (at most {MAX_YAML_DEPTH} levels)") from None
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, got {type(doc).__name__}")
+    check_yaml_values(doc, str(path))
     return doc
+
+
+#: YAML documents dtlab reads: nesting depth, and nodes visited (aliases count each time they are used)
+MAX_YAML_DEPTH = 32
+MAX_YAML_NODES = 1_000_000
+_YAML_SCALARS = (str, int, float, bool, type(None))
+
+
+def check_yaml_values(doc: Any, where: str) -> None:
+    """Every value of a loaded YAML document is a plain scalar (string, number, bool, null), a list
+    or a mapping with scalar keys; nesting is at most :data:`MAX_YAML_DEPTH` deep and the document,
+    its aliases expanded, at most :data:`MAX_YAML_NODES` nodes (``ConfigError`` naming the place).
+    A date or a set (which YAML makes of ``2020-01-01`` and ``!!set``) is refused: quote it."""
+    stack, nodes = [(doc, "", 0)], 0
+    while stack:
+        v, at, depth = stack.pop()
+        nodes += 1
+        if nodes > MAX_YAML_NODES:
+            raise ConfigError(f"{where}: more than {MAX_YAML_NODES:,} values once its aliases are expanded")
+        if depth > MAX_YAML_DEPTH:
+            raise ConfigError(f"{where}: {at or 'the document'} is nested more than {MAX_YAML_DEPTH} levels deep")
+        if isinstance(v, dict):
+            for k, x in v.items():
+                if not isinstance(k, _YAML_SCALARS):
+                    raise ConfigError(f"{where}: {at or 'a mapping'} has a key of type {type(k).__name__} ({k!r})")
+                stack.append((x, f"{at}.{k}" if at else str(k), depth + 1))
+        elif isinstance(v, list):
+            stack.extend((x, f"{at}[{i}]", depth + 1) for i, x in enumerate(v))
+        elif not isinstance(v, _YAML_SCALARS):
+            raise ConfigError(f"{where}: {at} is a {type(v).__name__} ({v!s}); only strings, numbers, true/false, null, "
+                              "lists and mappings are allowed (quote a date to make it a string)")
 
 
 def check_keys(d: Any, allowed: set[str], where: str, required: set[str] = frozenset()) -> dict:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -61,15 +62,19 @@ SWEEP_KEYS = {"description", "base", "fixed", "grid", "cells", "quick_fixed", "q
 MEASURES = ("candidates", "bc_acting")
 
 
+#: default cap on the cells of one sweep (``--max-cells``): a grid is counted before it is expanded
+MAX_CELLS = 10_000
+
+
 def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str] | tuple = (),
-               config: str | Path | None = None) -> dict:
+               config: str | Path | None = None, max_cells: int = MAX_CELLS) -> dict:
     """Read and check a sweep file: ``{path, description, base, cells: [cell dict, ...], swept, ablation}``.
 
     ``quick`` (default: the file's ``base.quick``) runs on the quick benchmark days, with the
     method's quick overrides and the file's ``quick_fixed`` / ``quick_grid`` entries; ``overrides``
     (``KEY=VALUE``) apply to the reproduce config of every cell, before the cell's own keys;
-    ``config`` replaces the file's ``base.config``.
-    Every cell's config is loaded here, so a bad key fails before any work starts."""
+    ``config`` replaces the file's ``base.config``; a grid of more than ``max_cells`` cells is refused
+    before it is expanded. Every cell's config is loaded here, so a bad key fails before any work starts."""
     path = resolve_sweep(path).resolve()
     doc = load_yaml(path)
     unknown = sorted(set(doc) - SWEEP_KEYS)
@@ -118,11 +123,16 @@ def load_sweep(path: str | Path, quick: bool | None = None, overrides: list[str]
     if not isinstance(extra, list) or not all(isinstance(c, dict) for c in extra):
         raise ConfigError(f"{path}: cells must be a list of mappings (dotted key -> value)")
     keys = list(grid)
-    cells = []
+    n_cells = math.prod(len(grid[k]) for k in keys) * len(extra)
+    if n_cells > max_cells:
+        raise ConfigError(f"{path}: the grid has {n_cells:,} cells, over the cap of {max_cells:,} (--max-cells)")
+    cells, seen = [], set()
     for values in itertools.product(*(grid[k] for k in keys)):
         for c in extra:
             cell = {**fixed, **dict(zip(keys, values)), **c}
-            if cell not in cells:
+            key = json.dumps(cell, sort_keys=True, default=repr)
+            if key not in seen:
+                seen.add(key)
                 cells.append(cell)
     out = {"path": str(path), "description": str(doc.get("description", "")), "base": base, "cells": cells,
            "ablation": doc.get("ablation"),
@@ -161,8 +171,8 @@ def cell_setup(base: dict, cell: dict):
     if scen not in cfg.scenarios:
         raise ConfigError(f"{base['config']}: scenario {scen!r} is not in it ({cfg.scenarios})")
     seed = cell.get("seed", cfg.seed if base.get("seed") is None else base["seed"])
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"sweep cell {cell}: seed must be an integer >= 0, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise ConfigError(f"sweep cell {cell}: seed must be an integer in [0, 2**32), got {seed!r}")
     if not isinstance(method, str):
         raise ConfigError(f"sweep cell {cell}: no method")
     if is_fixed(method):
@@ -279,12 +289,13 @@ class CellsFailed(Exception):
 
 def sweep(path: str | Path, out: str | Path | None = None, backend: str = "local", workers: int | None = None,
           address: str | None = None, resume: bool = False, progress: bool = True, echo=print,
-          quick: bool | None = None, overrides: list[str] | tuple = ()) -> tuple[Path, int]:
+          quick: bool | None = None, overrides: list[str] | tuple = (), max_cells: int = MAX_CELLS) -> tuple[Path, int]:
     """Run every cell of the sweep file ``path``; returns ``(run folder, number of failed cells)``."""
     from dtlab.provenance import provenance, provenance_start
 
     started = provenance_start()
-    sw = load_sweep(path, quick, overrides)
+    sw = load_sweep(path, quick, overrides, max_cells=max_cells)
+    echo(f"{len(sw['cells'])} cells")
     record = {"sweep": {k: sw[k] for k in ("description", "base", "cells")}}
     run_dir = open_recorded_run(out, f"sweep-{Path(sw['path']).stem}", record, "sweep.yaml", resume)
     try:

@@ -9,9 +9,8 @@ the slew DP (the variant's exact oracle). The last line printed is ``percent_of_
     python examples/maskable_ppo_slew.py                    # the recipe: quick cloud days
     python examples/maskable_ppo_slew.py --frames 20000     # smoke run
 
-The initial policy holds its cell and rarely samples (a near-zero last layer with the hold move
-and "off" favoured): a uniform policy over 18 actions moves every step and keeps the battery
-empty, so what charge is worth is never seen.
+``--init rare-samples`` starts from a policy that samples with probability 0.1 (a near-zero last
+layer), as dtlab's own PPO does.
 """
 
 from __future__ import annotations
@@ -60,6 +59,8 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="the full benchmark (default: the quick one)")
     ap.add_argument("--n-envs", type=int, default=8)
     ap.add_argument("--gamma", type=float, default=0.99)
+    ap.add_argument("--init", choices=("default", "rare-samples"), default="default",
+                    help="the policy's initial last layer: SB3's, or one that rarely samples")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-split", default="test", choices=["val", "test"])
     args = ap.parse_args()
@@ -72,14 +73,13 @@ def main() -> None:
     model = MaskablePPO("MlpPolicy", venv, n_steps=256, batch_size=1024, n_epochs=5, gamma=args.gamma, gae_lambda=0.95,
                         learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [64, 64]}, seed=args.seed,
                         device="cpu", verbose=0)
-    with torch.no_grad():  # start by holding the cell and rarely sampling (module docstring)
-        n = venv.action_space.n
-        hold = (n // 2) // 2  # the hold move's index (moves row-major over -rate..rate, both axes)
-        bias = torch.full((n,), -2.0)
-        bias[2 * hold] = 2.0  # hold, off
-        bias[2 * hold + 1] = 2.0 + math.log(0.1 / 0.9)  # hold, sample
-        model.policy.action_net.weight.mul_(0.01)
-        model.policy.action_net.bias.copy_(bias)
+    if args.init == "rare-samples":
+        with torch.no_grad():  # start from a policy that rarely samples, every move equally likely
+            n = venv.action_space.n
+            bias = torch.zeros(n)
+            bias[1::2] = math.log(0.1 / 0.9)  # odd actions sample
+            model.policy.action_net.weight.mul_(0.01)
+            model.policy.action_net.bias.copy_(bias)
     t0 = time.perf_counter()
     model.learn(args.frames)
     train_s = time.perf_counter() - t0

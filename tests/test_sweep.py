@@ -121,9 +121,21 @@ def test_a_failed_cell_does_not_stop_the_others_and_resume_reruns_only_it(tmp_pa
     ("base: {method: qlearning}\ngrid: {params.alpah: [0.4]}\n", "unknown key 'alpah'"),
     ("base: {method: qlerning}\n", "unknown method 'qlerning'"),
     ("base: {method: qlearning}\ngrid: {geometry.lookahead_radius: [-3]}\n", "geometry"),
-    ("base: {method: qlearning}\ngrid: {seed: [-1]}\n", "seed must be an integer >= 0"),
+    ("base: {method: qlearning}\ngrid: {seed: [-1]}\n", "seed must be an integer in [0, 2**32)"),
+    ("base: {method: qlearning}\ngrid: {seed: [100000000000000000000000]}\n", "seed must be an integer in [0, 2**32)"),
     ("base: {method: dp}\ngrid: {params.alpha: [0.1]}\n", "has no params"),
     ("[1, 2]\n", "expected a mapping"),
+    # hostile files: a grid too large to expand, values YAML makes into dates and sets, deep nesting, alias bombs
+    ("base: {method: dp}\ngrid: {label: [%s], seed: [%s], params.x: [%s]}\n" % ((",".join(map(str, range(1000))),) * 3),
+     "the grid has 1,000,000,000 cells, over the cap of 10,000 (--max-cells)"),
+    ("base: {method: dp}\ngrid: {label: [2020-01-01, b]}\n", "grid.label[0] is a date"),
+    ("base: {method: dp}\ngrid: {label: [!!set {a: null}]}\n", "grid.label[0] is a set"),
+    ("base: " + "[" * 5000 + "]" * 5000 + "\n", "nested deeper than"),
+    ("base: {method: dp}\nfixed: {x: " + "[" * 40 + "]" * 40 + "}\n", "nested more than 32 levels"),
+    ("a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(f"{chr(98 + i)}: &{chr(98 + i)} [" + ", ".join(["*" + chr(97 + i)] * 10)
+                                                    + "]\n" for i in range(8)) + "base: {method: dp}\n",
+     "more than 1,000,000 values once its aliases are expanded"),
+    ("base: {method: qlearning}\ngrid: {geometry.primary_radius: [.nan]}\n", "geometry.primary_radius: expected an integer"),
 ])
 def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys, text, msg):
     f = tmp_path / "bad.yaml"
