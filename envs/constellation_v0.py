@@ -173,6 +173,8 @@ class ConstellationParallelEnv(ParallelEnv):
     def action_mask(self, agent: str) -> np.ndarray:
         """``(2,) int8``: which actions ``agent`` may take now (``[1, SOC >= min SOC]``)."""
         i = self._index(agent)
+        if self._last is None:
+            raise ValueError("action_mask() called before reset()")
         return self._last["action_mask"][0, i].astype(np.int8)
 
     def state(self) -> np.ndarray:
