@@ -23,7 +23,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from dtlab.envs import variants
-from dtlab.envs.files import atomic_write_text
+from dtlab.envs.files import atomic_write_text, safe_file_name
 from dtlab.runs import Parts
 
 KINDS = ("evaluate", "train", "optimum")
@@ -99,7 +99,7 @@ def variant_section(options) -> dict:
 
 def safe_name(key: str) -> str:
     """A cell key as a file name (its model folder under ``models/``)."""
-    return "".join(c if c.isalnum() or c in "-_." else "_" for c in key)
+    return safe_file_name(key, "cell")
 
 
 def model_file(model_dir: Path) -> Path:

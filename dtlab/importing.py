@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``dtlab scenes import``; prints the scene files written."""
     from dtlab.algos.schema import ConfigError
-    from dtlab.envs.files import read_text_file
+    from dtlab.envs.files import read_text_file, safe_file_name
     from dtlab.envs.importers import Mod35Rule, RainRule, import_dpr, import_imerg, import_mod35
     from dtlab.envs.orbit import utc
     from dtlab.envs.scene import save_scene
@@ -74,6 +74,6 @@ def run(args: argparse.Namespace) -> int:
         scenes = [import_imerg(f, r_rule, args.seconds, start, tle, args.name if len(args.files) == 1 else None)
                   for f in args.files]
     out.mkdir(parents=True, exist_ok=True)
-    for s in scenes:
-        print(save_scene(s, out / f"{s.name}.npz"))
+    for s in scenes:  # the file name is derived from the scene name, never taken as a path
+        print(save_scene(s, out / f"{safe_file_name(s.name, 'scene')}.npz"))
     return 0

@@ -209,3 +209,12 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` atomically (:func:`atomic_write`)."""
     return atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def safe_file_name(name: str, default: str = "unnamed", max_len: int = 120) -> str:
+    """``name`` as one file name inside a folder: letters, digits, ``-``, ``_`` and ``.`` kept, every
+    other character (a path separator among them) as ``_``, no leading dot (so never ``.`` or
+    ``..``), at most ``max_len`` characters; ``default`` when nothing is left."""
+    out = "".join(c if c.isalnum() or c in "-_." else "_" for c in str(name))[:max_len]
+    out = "_" + out[1:] if out.startswith(".") else out
+    return out or default

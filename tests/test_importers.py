@@ -109,6 +109,12 @@ def test_dpr_types_to_exact_classes(tmp_path, capsys):
     rows = np.rint(np.arange(5) * 1.4).astype(int)  # nearest scans to 0, 7, 14, 21, 28 km: 0, 1, 3, 4, 6
     np.testing.assert_array_equal(s.classes[:, 100], dpr_classes(types[rows]))
     assert (s.classes[:, :83] == 255).all() and (s.classes[:, 118:] == 255).all() and (s.classes[0, 83:118] == 2).all()
+    # a --name is a scene name, never a path: the file lands inside --out
+    for name in ("a/b/../../x", "/tmp/abs", "..", ".hidden"):
+        out = tmp_path / "named"
+        assert main(["scenes", "import", "--format", "gpm-dpr", str(g), "--out", str(out), "--name", name]) == 0
+        written = Path(capsys.readouterr().out.split()[0]).resolve()
+        assert written.parent == out.resolve() and not written.name.startswith("."), (name, written)
 
 
 # ---------------------------------------------------------------- the orbit and IMERG
