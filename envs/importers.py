@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from dtlab.envs.files import check_regular_file
+from dtlab.envs.limits import check_limit
 from dtlab.envs.scenarios import NO_DATA
 from dtlab.envs.scene import Scene, SceneError
 
@@ -112,19 +113,39 @@ def read_mod35(path: str | Path, rule: Mod35Rule = Mod35Rule()) -> tuple[np.ndar
         for need in ("Cloud_Mask", "Latitude", "Longitude"):
             if need not in names:
                 raise DataFormatError(f"{path}: no {need!r} dataset; expected a MOD35_L2 / MYD35_L2 granule")
-        cm = sd.select("Cloud_Mask").get()
-        lat5, lon5 = sd.select("Latitude").get(), sd.select("Longitude").get()
+        cm = _hdf4_dataset(sd, "Cloud_Mask", path, 3)
+        lat5, lon5 = _hdf4_dataset(sd, "Latitude", path, 2), _hdf4_dataset(sd, "Longitude", path, 2)
     except HDF4Error as exc:
         raise DataFormatError(f"{path}: damaged HDF4 file ({exc})") from None
     finally:
         sd.end()
-    if cm.ndim != 3 or cm.shape[0] < 1:
-        raise DataFormatError(f"{path}: Cloud_Mask must be (byte, along, across), got shape {cm.shape}")
+    if cm.dtype.kind not in INTEGER:
+        raise DataFormatError(f"{path}: Cloud_Mask has dtype {cm.dtype}, expected bytes of bit flags")
+    for key, arr in (("Latitude", lat5), ("Longitude", lon5)):
+        if arr.dtype.kind not in NUMBER or not np.isfinite(arr).all():
+            raise DataFormatError(f"{path}: {key} must hold finite numbers")
     classes = pad_swath(mod35_classes(cm[0], rule))
     T = classes.shape[0]
     rows5 = np.minimum((7 * np.arange(T) + 3) // 5, lat5.shape[0] - 1)  # the 5 km row under each 7 km row
     mid = lat5.shape[1] // 2
     return classes, lat5[rows5, mid].astype(np.float64), lon5[rows5, mid].astype(np.float64)
+
+
+def _hdf4_dataset(sd, key: str, path: Path, ndim: int) -> np.ndarray:
+    """HDF4 dataset ``key`` with ``ndim`` non-empty dimensions, its size checked against the read
+    cap before it is read (``DataFormatError`` naming the file and the dataset)."""
+    from dtlab.envs.files import max_file_bytes
+
+    sds = sd.select(key)
+    _name, rank, dims, _type, _nattrs = sds.info()
+    dims = [int(d) for d in np.atleast_1d(dims)]
+    if rank != ndim or len(dims) != ndim:
+        raise DataFormatError(f"{path}: {key} has {rank} dimensions {tuple(dims)}, expected {ndim}")
+    if 0 in dims:
+        raise DataFormatError(f"{path}: {key} is empty (shape {tuple(dims)})")
+    if float(np.prod(dims, dtype=np.float64)) * 8 > max_file_bytes():
+        raise DataFormatError(f"{path}: {key} declares {tuple(dims)}, over the read cap (raise $DTLAB_MAX_FILE_MB to read it)")
+    return np.asarray(sds.get())
 
 
 def import_mod35(paths: Sequence[str | Path], rule: Mod35Rule = Mod35Rule(), name: str | None = None) -> Scene:
@@ -171,6 +192,62 @@ def _h5(path: Path, what: str):
         raise DataFormatError(f"{path}: not a readable HDF5 file ({str(exc).splitlines()[0]}); expected {what}") from None
 
 
+#: dtype kinds (numpy ``dtype.kind``) a field may have: integers, floats
+INTEGER, NUMBER = "iu", "iuf"
+
+
+def read_dataset(h, key: str, path: Path, kinds: str, ndim: int | None = None, required: bool = True,
+                 finite: bool = False, int32: bool = False, rows: slice | int | None = None):
+    """Dataset ``key`` of the open HDF5 file ``h``, checked before it is read (``DataFormatError``
+    naming the file, the dataset and what was expected): it exists (``None`` if not ``required``),
+    its link resolves, it is a dataset (not a group), stored in this file (not external or
+    virtual), of a dtype kind in ``kinds``, of ``ndim`` dimensions none of them empty, and within
+    the read cap (:func:`dtlab.envs.files.max_file_bytes`) before any allocation. After reading:
+    ``finite`` refuses NaN and infinities, ``int32`` values outside the int32 range. ``rows``
+    reads only those rows of the first axis."""
+    import h5py
+
+    from dtlab.envs.files import max_file_bytes
+
+    try:
+        obj = h.get(key)
+    except (RuntimeError, OSError, KeyError, ValueError) as exc:
+        raise DataFormatError(f"{path}: {key}: its link cannot be followed ({str(exc).splitlines()[0]})") from None
+    if obj is None:
+        if not required:
+            return None
+        raise DataFormatError(f"{path}: missing dataset {key}")
+    if not isinstance(obj, h5py.Dataset):
+        raise DataFormatError(f"{path}: {key} is a {type(obj).__name__.lower()}, expected a dataset")
+    if obj.is_virtual or obj.external:
+        raise DataFormatError(f"{path}: {key} is stored outside the file ({'virtual' if obj.is_virtual else 'external'}); "
+                              "expected its data in the file")
+    if obj.dtype.kind not in kinds or obj.dtype.fields is not None:
+        want = {"iu": "integers", "iuf": "numbers"}.get(kinds, kinds)
+        raise DataFormatError(f"{path}: {key} has dtype {obj.dtype}, expected {want}")
+    if ndim is not None and obj.ndim != ndim:
+        raise DataFormatError(f"{path}: {key} has {obj.ndim} dimensions {obj.shape}, expected {ndim}")
+    if obj.size == 0 or 0 in obj.shape:
+        raise DataFormatError(f"{path}: {key} is empty (shape {obj.shape})")
+    shape = list(obj.shape)
+    if rows is not None:
+        shape[0] = len(range(obj.shape[0])[rows]) if isinstance(rows, slice) else 1
+    nbytes = int(np.prod(shape, dtype=np.float64)) * obj.dtype.itemsize
+    if nbytes > max_file_bytes():
+        raise DataFormatError(f"{path}: {key} declares {obj.shape} of {obj.dtype} ({nbytes / 2**20:,.0f} MiB), over the "
+                              f"{max_file_bytes() / 2**20:,.0f} MiB read cap (raise $DTLAB_MAX_FILE_MB to read it)")
+    try:
+        data = obj[()] if rows is None else obj[rows]
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise DataFormatError(f"{path}: {key}: damaged data ({str(exc).splitlines()[0]})") from None
+    data = np.asarray(data)
+    if finite and data.dtype.kind == "f" and not np.isfinite(data).all():
+        raise DataFormatError(f"{path}: {key} holds NaN or infinite values, expected finite numbers")
+    if int32 and data.size and (data.min() < -(2**31) or data.max() >= 2**31):
+        raise DataFormatError(f"{path}: {key} holds values outside the int32 range of its product's codes")
+    return data
+
+
 def import_dpr(path: str | Path, swath: str = "FS", name: str | None = None) -> Scene:
     """One GPM 2A-DPR granule (HDF5) as a storm scene: footprints (about 5 km, 49 across) resampled
     to 7 km by nearest footprint, the narrow swath centred and padded with no data (DPR alone cannot
@@ -178,16 +255,17 @@ def import_dpr(path: str | Path, swath: str = "FS", name: str | None = None) -> 
     path = check_regular_file(path, "GPM 2A-DPR (HDF5)")
     with _h5(path, "a GPM 2A-DPR granule") as h:
         try:
-            tp = h[f"{swath}/CSF/typePrecip"][()]
-            anvil = h[f"{swath}/CSF/flagAnvil"][()] if f"{swath}/CSF/flagAnvil" in h else None
-            lat, lon = h[f"{swath}/Latitude"][()], h[f"{swath}/Longitude"][()]
-        except KeyError as exc:
-            raise DataFormatError(f"{path}: missing {exc.args[0] if exc.args else 'dataset'} "
-                                  f"({swath}/CSF/typePrecip, {swath}/Latitude ...); expected a GPM 2A-DPR granule") from None
+            tp = read_dataset(h, f"{swath}/CSF/typePrecip", path, INTEGER, 2, int32=True)
+            anvil = read_dataset(h, f"{swath}/CSF/flagAnvil", path, INTEGER, 2, required=False)
+            lat = read_dataset(h, f"{swath}/Latitude", path, NUMBER, 2, finite=True)
+            lon = read_dataset(h, f"{swath}/Longitude", path, NUMBER, 2, finite=True)
+        except DataFormatError as exc:
+            raise DataFormatError(f"{exc}; expected a GPM 2A-DPR granule ({swath}/CSF/typePrecip, {swath}/Latitude ...)") from None
         except OSError as exc:
             raise DataFormatError(f"{path}: damaged HDF5 file ({str(exc).splitlines()[0]})") from None
-    if tp.ndim != 2 or tp.shape != lat.shape:
-        raise DataFormatError(f"{path}: typePrecip {tp.shape} and Latitude {lat.shape} must be the same (scan, ray) grid")
+    for key, arr in (("Latitude", lat), ("Longitude", lon), ("CSF/flagAnvil", anvil)):
+        if arr is not None and arr.shape != tp.shape:
+            raise DataFormatError(f"{path}: typePrecip {tp.shape} and {key} {arr.shape} must be the same (scan, ray) grid")
     foot = dpr_classes(tp, anvil)
     rows, cols = _nearest(tp.shape[0], 5.0, 7.0), _nearest(tp.shape[1], 5.0, 7.0)
     classes = pad_swath(foot[np.ix_(rows, cols)])
@@ -199,6 +277,8 @@ def import_dpr(path: str | Path, swath: str = "FS", name: str | None = None) -> 
 
 # ------------------------------------------------------------------------------------------------ IMERG
 IMERG_FILL = -9999.9
+#: 2100-01-01 in seconds since 1970: IMERG's time axis and ``--start`` must lie before it
+MAX_EPOCH_SECONDS = 4_102_444_800
 
 
 def rain_classes(rate: np.ndarray, rule: RainRule = RainRule()) -> np.ndarray:
@@ -219,21 +299,31 @@ def import_imerg(path: str | Path, rule: RainRule = RainRule(), seconds: int = 1
     from dtlab.envs.orbit import cross_track_points, default_satellite, nadir_track, tle_satellite
 
     path = check_regular_file(path, "IMERG 3B-HHR (HDF5)")
+    try:
+        check_limit("steps", int(seconds), "--seconds (track steps)")
+    except ValueError as exc:
+        raise DataFormatError(str(exc)) from None
     with _h5(path, "an IMERG 3B-HHR file") as h:
         try:
-            rate = h["Grid/precipitation"][()]
-            glat, glon = h["Grid/lat"][()].astype(np.float64), h["Grid/lon"][()].astype(np.float64)
-            t0 = int(h["Grid/time"][0]) if "Grid/time" in h else None
-        except KeyError as exc:
-            raise DataFormatError(f"{path}: missing {exc.args[0] if exc.args else 'dataset'} "
-                                  "(Grid/precipitation, Grid/lat, Grid/lon); expected an IMERG 3B-HHR file") from None
+            glat = read_dataset(h, "Grid/lat", path, NUMBER, 1, finite=True).astype(np.float64)
+            glon = read_dataset(h, "Grid/lon", path, NUMBER, 1, finite=True).astype(np.float64)
+            time = read_dataset(h, "Grid/time", path, NUMBER, 1, required=False, finite=True)
+            rate = read_dataset(h, "Grid/precipitation", path, NUMBER, 3, rows=slice(0, 1))  # the first half hour
+        except DataFormatError as exc:
+            raise DataFormatError(f"{exc}; expected an IMERG 3B-HHR file (Grid/precipitation, Grid/lat, Grid/lon)") from None
         except OSError as exc:
             raise DataFormatError(f"{path}: damaged HDF5 file ({str(exc).splitlines()[0]})") from None
-    if rate.ndim != 3 or rate.shape[1:] != (glon.size, glat.size):
+    if rate.shape[1:] != (glon.size, glat.size):
         raise DataFormatError(f"{path}: Grid/precipitation must be (time, lon, lat) = (*, {glon.size}, {glat.size}), "
                               f"got {rate.shape}")
+    for key, axis in (("Grid/lat", glat), ("Grid/lon", glon)):
+        if axis.size > 1 and not (np.diff(axis) > 0).all():
+            raise DataFormatError(f"{path}: {key} must increase along the grid")
     if start is None:
-        start = datetime(1970, 1, 1, tzinfo=timezone.utc) + timedelta(seconds=t0 or 0)
+        t0 = float(time[0]) if time is not None else 0.0
+        if not 0 <= t0 < MAX_EPOCH_SECONDS:
+            raise DataFormatError(f"{path}: Grid/time starts at {t0:g} s, outside 1970..2100 (seconds since 1970)")
+        start = datetime(1970, 1, 1, tzinfo=timezone.utc) + timedelta(seconds=int(t0))
     sat = tle_satellite(*tle) if tle is not None else default_satellite(start)
     lat, lon = nadir_track(sat, start, int(seconds))
     qlat, qlon = cross_track_points(lat, lon, SWATH, 7.0)

@@ -112,4 +112,7 @@ def utc(text: str) -> datetime:
         t = datetime.fromisoformat(text)
     except ValueError:
         raise OrbitError(f"not an ISO time (YYYY-MM-DDTHH:MM:SS): {text!r}") from None
-    return t.replace(tzinfo=timezone.utc) if t.tzinfo is None else t.astimezone(timezone.utc)
+    t = t.replace(tzinfo=timezone.utc) if t.tzinfo is None else t.astimezone(timezone.utc)
+    if not 1970 <= t.year < 2100:
+        raise OrbitError(f"time {text!r} is outside 1970..2099 (the orbit propagator's range)")
+    return t

@@ -236,3 +236,91 @@ def test_tle_orbit_and_bad_tle(tmp_path, capsys):
     bad.write_text("ISS\nnot a tle\n")
     assert main(["scenes", "import", "--format", "imerg", str(bad), "--tle-file", str(bad), "--out", str(tmp_path)]) == 2
     assert "two-line element set" in _err(capsys)
+
+
+# ---------------------------------------------------------------- hostile product files
+def _hostile_dpr(path: Path, case: str) -> None:
+    """A 2A-DPR granule damaged in one way (``case``), written by h5py."""
+    import h5py
+
+    n = (7, 49)
+    lat = (np.arange(n[0])[:, None] * 0.05 + np.zeros(n)).astype(np.float32)
+    with h5py.File(path, "w") as h:
+        tp = np.full(n, 20_000_000, dtype=np.int32)
+        if case == "empty":
+            h.create_dataset("FS/CSF/typePrecip", shape=(0, 49), dtype=np.int32)
+        elif case == "group":
+            h.create_group("FS/CSF/typePrecip")
+        elif case == "compound":
+            h["FS/CSF/typePrecip"] = np.zeros(n, dtype=[("a", "i4"), ("b", "f4")])
+        elif case == "strings":
+            h["FS/CSF/typePrecip"] = np.full(n, b"x", dtype="S3")
+        elif case == "complex":
+            h["FS/CSF/typePrecip"] = np.zeros(n, dtype=np.complex64)
+        elif case == "uint64_max":
+            h["FS/CSF/typePrecip"] = np.full(n, np.iinfo(np.uint64).max, dtype=np.uint64)
+        elif case == "link_loop":
+            h["FS/CSF/typePrecip"] = h5py.SoftLink("/FS/CSF/loop")
+            h["FS/CSF/loop"] = h5py.SoftLink("/FS/CSF/typePrecip")
+        elif case == "sparse_huge":  # declares 10^8 scans (19 GB) in a file of a few KB
+            h.create_dataset("FS/CSF/typePrecip", shape=(10**8, 49), dtype=np.int32, chunks=(1000, 49))
+        elif case == "external":
+            raw = path.with_suffix(".raw")
+            raw.write_bytes(tp.tobytes())
+            h.create_dataset("FS/CSF/typePrecip", shape=n, dtype=np.int32, external=[(str(raw), 0, tp.nbytes)])
+        else:
+            h["FS/CSF/typePrecip"] = tp
+        if case == "nan_lat":
+            lat[2, 3] = np.nan
+        h["FS/Latitude"] = lat[:, :40] if case == "mismatch" else lat
+        h["FS/Longitude"] = lat
+
+
+@pytest.mark.parametrize("case,expect", [
+    ("empty", "FS/CSF/typePrecip is empty"), ("group", "FS/CSF/typePrecip is a group, expected a dataset"),
+    ("compound", "expected integers"), ("strings", "expected integers"), ("complex", "expected integers"),
+    ("uint64_max", "outside the int32 range"), ("link_loop", "its link cannot be followed"),
+    ("sparse_huge", "over the 2,048 MiB read cap"), ("external", "stored outside the file"),
+    ("nan_lat", "FS/Latitude holds NaN"), ("mismatch", "must be the same (scan, ray) grid"),
+])
+def test_hostile_dpr_granules_fail_in_one_line_and_write_nothing(tmp_path, capsys, case, expect):
+    pytest.importorskip("h5py")
+    g = tmp_path / f"2A.GPM.DPR.{case}.HDF5"
+    _hostile_dpr(g, case)
+    out = tmp_path / "out"
+    assert main(["scenes", "import", "--format", "gpm-dpr", str(g), "--out", str(out)]) == 2
+    err = _err(capsys)
+    assert expect in err and str(g) in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("case,args,expect", [
+    ("empty_lat", [], "Grid/lat is empty"), ("time_far", [], "outside 1970..2100"),
+    ("ok", ["--start", "9999-01-01T00:00:00"], "outside 1970..2099"), ("ok", ["--seconds", "1000000000000"], "over the cap"),
+    ("descending", [], "Grid/lat must increase"), ("nan_rate", [], None),
+])
+def test_hostile_imerg_files(tmp_path, capsys, case, args, expect):
+    pytest.importorskip("h5py")
+    pytest.importorskip("sgp4")
+    import h5py
+
+    glat, glon = np.round(np.arange(-10, 10, 0.1), 2), np.round(np.arange(-10, 10, 0.1), 2)
+    rate = np.full((1, glon.size, glat.size), 2.0, dtype=np.float32)
+    if case == "nan_rate":
+        rate[0, :5] = np.nan  # IMERG's own missing values: no data, not an error
+    g = tmp_path / f"3B-HHR.{case}.HDF5"
+    with h5py.File(g, "w") as h:
+        h["Grid/precipitation"] = rate
+        h["Grid/lat"] = (np.zeros(0) if case == "empty_lat" else glat[::-1] if case == "descending" else glat).astype(np.float32)
+        h["Grid/lon"] = glon.astype(np.float32)
+        h["Grid/time"] = np.array([10**12 if case == "time_far" else 959817600], dtype=np.int64 if case == "time_far" else np.int32)
+    out = tmp_path / "out"
+    code = main(["scenes", "import", "--format", "imerg", str(g), "--out", str(out), "--seconds", "60", *args])
+    if expect is None:
+        assert code == 0
+        s = load_scene(capsys.readouterr().out.split()[0])
+        assert s.classes.shape == (60, 201)
+        return
+    assert code == 2
+    assert expect in _err(capsys)
+    assert not out.exists() or not any(out.iterdir())
