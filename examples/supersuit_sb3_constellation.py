@@ -16,7 +16,10 @@ What makes it work (docs/constellation.md, "Use it from SuperSuit + SB3"): each 
 reward (``shared_reward=False``: with the crosslink a satellite's sample takes what the others
 left, so its own reward is its share of the team's, and its advantage is not drowned by the
 others' samples), rewards scaled by 0.01, a long discount (gamma 0.995: a sample now costs charge
-for tens of steps), training passes from random start SOCs.
+for tens of steps), training passes from random start SOCs, and an initial policy that samples
+with probability 0.1 (a 50/50 policy keeps the battery empty, so what charge is worth is never
+seen). Measured on this 2-core CPU (seed 0, quick cloud pair, test days): 91.5 % of the upper
+bound after 400k agent-steps (about 3 minutes); docs/constellation.md has the ablation.
 """
 
 from __future__ import annotations

@@ -9,6 +9,12 @@ satellite's single-satellite DP optimum, from ``dtlab.algos.variants.constellati
 
     python examples/train_mappo.py --frames 200000 --scenario storm
     python examples/train_mappo.py --frames 4096 --quick            # smoke test
+    python examples/train_mappo.py --frames 400000 --quick --scenario cloud --local-critic   # the recipe
+
+Each satellite trains on its own reward (``--shared-reward`` for the team's) from an initial policy
+that samples with probability 0.1. Measured on the quick cloud pair (seed 0, test days, 400k
+frames): 91.0 % of the upper bound with ``--local-critic`` (IPPO, the tutorial's ``mappo=False``);
+the centralised critic settles near "sample whenever allowed" (72.6 %; docs/constellation.md).
 """
 
 from __future__ import annotations
