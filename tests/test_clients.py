@@ -66,14 +66,14 @@ def test_torchrl_gym_env_builds_the_registered_env(variant):
 
 def test_torchrl_parallel_env_of_gym_envs():
     """``ParallelEnv(2, partial(GymEnv, ...))`` (torchrl's advice over a lambda): workers in their own
-    processes build the registered env."""
+    processes, which have not imported dtlab, build the env from the ``module:id`` form of its id."""
     from functools import partial
 
     import dtlab
     from torchrl.envs import GymEnv, ParallelEnv
     from torchrl.envs.utils import check_env_specs
 
-    env = ParallelEnv(2, partial(GymEnv, dtlab.GYM_ID, scenario="cloud", quick=True, horizon=100, variant="slew"))
+    env = ParallelEnv(2, partial(GymEnv, f"dtlab:{dtlab.GYM_ID}", scenario="cloud", quick=True, horizon=100, variant="slew"))
     try:
         check_env_specs(env)
         td = env.rollout(10)
