@@ -24,6 +24,18 @@ POINTING = np.array([230, 0, 230], dtype=np.uint8)  # the pixel a sample would t
 SAMPLE = np.array([20, 20, 20], dtype=np.uint8)  # samples taken
 
 
+def scene_rgb(classes: np.ndarray | None, scenario: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``(len(rows), len(cols), 3) uint8``: scene pixels ``classes[rows][:, cols]`` in the scenario's
+    colours; rows or columns outside the scene (and no data) are black."""
+    view = np.full((rows.size, cols.size), NO_DATA, dtype=np.uint8)
+    if classes is not None:
+        T, SW = classes.shape
+        r_ok, c_ok = (rows >= 0) & (rows < T), (cols >= 0) & (cols < SW)
+        view[np.ix_(r_ok, c_ok)] = classes[np.ix_(rows[r_ok], cols[c_ok])]
+    pal = np.concatenate([PALETTES.get(scenario, PALETTES["cloud"]), np.zeros((253, 3), np.uint8)])
+    return pal[np.where(view == NO_DATA, 3, np.minimum(view, 3))]
+
+
 def render_view(classes: np.ndarray | None, scenario: str, t: int, track_col: int, primary_radius: int,
                 lookahead_radius: int, pointing: tuple[int, int] | None = None,
                 samples: Iterable[tuple[int, int]] = (), scale: int = 2, footprint: np.ndarray | None = None) -> np.ndarray:
@@ -49,13 +61,7 @@ def render_view(classes: np.ndarray | None, scenario: str, t: int, track_col: in
     H, W = RL + RP + 1, 2 * RL + 1
     rows = t + RL - np.arange(H)  # image row 0 is the farthest row ahead
     cols = track_col - RL + np.arange(W)
-    view = np.full((H, W), NO_DATA, dtype=np.uint8)
-    if classes is not None:
-        T, SW = classes.shape
-        r_ok, c_ok = (rows >= 0) & (rows < T), (cols >= 0) & (cols < SW)
-        view[np.ix_(r_ok, c_ok)] = classes[np.ix_(rows[r_ok], cols[c_ok])]
-    pal = np.concatenate([PALETTES.get(scenario, PALETTES["cloud"]), np.zeros((253, 3), np.uint8)])
-    img = pal[np.where(view == NO_DATA, 3, np.minimum(view, 3))].copy()
+    img = scene_rgb(classes, scenario, rows, cols)
     dt = (rows - t)[:, None]
     dj = (cols - track_col)[None, :]
     d2 = dt * dt + dj * dj
@@ -115,14 +121,8 @@ def render_formation(classes: np.ndarray | None, scenario: str, rows: np.ndarray
     left, right = int(track_cols.min()) - RL, int(track_cols.max()) + RL
     r_idx = top - np.arange(top - bottom + 1)  # image row 0 is the farthest row ahead
     c_idx = left + np.arange(right - left + 1)
-    view = np.full((r_idx.size, c_idx.size), NO_DATA, dtype=np.uint8)
-    if classes is not None:
-        T, SW = classes.shape
-        r_ok, c_ok = (r_idx >= 0) & (r_idx < T), (c_idx >= 0) & (c_idx < SW)
-        view[np.ix_(r_ok, c_ok)] = classes[np.ix_(r_idx[r_ok], c_idx[c_ok])]
-    pal = np.concatenate([PALETTES.get(scenario, PALETTES["cloud"]), np.zeros((253, 3), np.uint8)])
-    img = pal[np.where(view == NO_DATA, 3, np.minimum(view, 3))].copy()
-    H, W = view.shape
+    img = scene_rgb(classes, scenario, r_idx, c_idx)
+    H, W = img.shape[:2]
 
     def mark(r: int, c: int, colour: np.ndarray, half: int) -> None:
         i, j = top - r, c - left

@@ -117,3 +117,25 @@ class Curve:
             with open(self.path, "a") as f:
                 f.write(f"{frames},{train_s:.1f},{pct:.2f}\n")
         print(f"frames {frames:>9d}  validation {pct:6.2f} % of the DP optimum (best {self.best:.2f})", flush=True)
+
+
+def constellation_percent(act, formation: dict, scenario: str, quick: bool, split: str) -> list[tuple[str, float]]:
+    """``(day, percent of the oracle's upper bound)`` of a shared greedy policy on every day of
+    ``split``: all days at once through the batched constellation world, one call of
+    ``act(observations (B N, 16) float32) -> actions (B N,) ints`` per step; the upper bound is
+    the sum of each satellite's single-satellite DP optimum (docs/constellation.md)."""
+    from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
+    from dtlab.envs.benchmark import load_benchmark
+    from dtlab.envs.make import make_world
+
+    world = make_world(scenario, variant="constellation", mode="eval", split=split, quick=quick,
+                       observations=("observation", "day", "t"), **formation)
+    obs = world.reset()  # eval mode: row d plays day d, whole, from the start SOC
+    team = np.zeros(world.B)
+    for _ in range(world.max_steps):
+        flat = obs["observation"].reshape(-1, obs["observation"].shape[-1])
+        obs = world.step(np.asarray(act(flat), dtype=np.int64).reshape(world.B, -1))
+        team += obs["reward"][..., 0].sum(-1)  # (B, N, 1): what each satellite earned (0 once a day has ended)
+    days = load_benchmark(scenario, quick=quick).split(split)
+    upper = [sum(single_optima(DayFormation.of(d.scene, d.tables, world.constellation))) for d in days]
+    return [(d.name, 100.0 * t / max(u, 1.0)) for d, t, u in zip(days, team, upper)]

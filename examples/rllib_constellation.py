@@ -44,23 +44,13 @@ def evaluate(module, formation: dict, scenario: str, quick: bool, split: str) ->
     """``(day, percent of the upper bound)`` of the greedy shared policy on every day of ``split``."""
     import torch
 
-    from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
-    from dtlab.envs.benchmark import load_benchmark
-    from dtlab.envs.make import make_world
+    from common import constellation_percent  # examples/common.py
 
-    world = make_world(scenario, variant="constellation", mode="eval", split=split, quick=quick,
-                       observations=("observation", "day", "t"), **formation)
-    obs = world.reset()  # eval mode: row d plays day d, whole, from the start SOC
-    team = np.zeros(world.B)
-    with torch.no_grad():
-        for _ in range(world.max_steps):
-            flat = torch.as_tensor(obs["observation"].reshape(-1, obs["observation"].shape[-1]))
-            logits = module.forward_inference({"obs": flat})["action_dist_inputs"]
-            obs = world.step(logits.argmax(-1).numpy().reshape(world.B, -1))
-            team += obs["reward"][..., 0].sum(-1)
-    days = load_benchmark(scenario, quick=quick).split(split)
-    upper = [sum(single_optima(DayFormation.of(d.scene, d.tables, world.constellation))) for d in days]
-    return [(d.name, 100.0 * t / max(u, 1.0)) for d, t, u in zip(days, team, upper)]
+    def act(obs):
+        with torch.no_grad():
+            return module.forward_inference({"obs": torch.as_tensor(obs)})["action_dist_inputs"].argmax(-1).numpy()
+
+    return constellation_percent(act, formation, scenario, quick, split)
 
 
 def main() -> None:

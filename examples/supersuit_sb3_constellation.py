@@ -35,32 +35,18 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dtlab.envs import constellation_v0
+from common import constellation_percent  # examples/common.py
 
 
 def evaluate(model, formation: dict, scenario: str, quick: bool, split: str, normalize=None) -> list[tuple[str, float]]:
     """``(day, percent of the upper bound)`` of the deterministic shared policy on every day of
-    ``split``: all days at once, one batched forward pass per step (``normalize``: the training
-    ``VecNormalize``, whose frozen statistics the policy's inputs go through)."""
-    from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
-    from dtlab.envs.benchmark import load_benchmark
-    from dtlab.envs.make import make_world
+    ``split`` (``normalize``: the training ``VecNormalize``, whose frozen statistics the policy's
+    inputs go through)."""
 
-    world = make_world(scenario, variant="constellation", mode="eval", split=split, quick=quick,
-                       observations=("observation", "day", "t"), **formation)
-    obs = world.reset()  # eval mode: row d plays day d, whole, from the start SOC
-    team = np.zeros(world.B)
-    with torch.no_grad():
-        for _ in range(world.max_steps):
-            flat = obs["observation"].reshape(-1, obs["observation"].shape[-1])
-            if normalize is not None:
-                flat = normalize.normalize_obs(flat)
-            action, _ = model.predict(flat, deterministic=True)
-            obs = world.step(np.asarray(action).reshape(world.B, -1))
-            team += obs["reward"][..., 0].sum(-1)  # (B, N, 1): what each satellite earned (0 once a day has ended)
-    days = load_benchmark(scenario, quick=quick).split(split)
-    c = world.constellation
-    upper = [sum(single_optima(DayFormation.of(d.scene, d.tables, c))) for d in days]
-    return [(d.name, 100.0 * t / max(u, 1.0)) for d, t, u in zip(days, team, upper)]
+    def act(obs):
+        return model.predict(normalize.normalize_obs(obs) if normalize is not None else obs, deterministic=True)[0]
+
+    return constellation_percent(act, formation, scenario, quick, split)
 
 
 def main() -> None:
