@@ -31,7 +31,7 @@ env; numpy only, no torch).
   ``max_cycles`` steps when that is set (PettingZoo's test sets it), *terminated* at the end of
   its day;
 * ``infos[agent]``: ``day``, ``t`` (the global step), ``local_t`` (the agent's own row),
-  ``soc_level``, ``action_mask`` (``int8``);
+  ``soc_level``, and with ``observation="box"`` ``action_mask`` (``int8``);
 * ``render_mode="rgb_array"``: :meth:`ConstellationParallelEnv.render` draws the scene around the
   formation, every satellite's track, primary disk and last samples; ``"human"`` shows the same
   picture in a matplotlib window.
@@ -250,9 +250,12 @@ class ConstellationParallelEnv(ParallelEnv):
 
     def _infos(self) -> dict:
         o = self._last
-        return {ag: {"day": int(o["day"][0]), "t": int(o["t"][0]), "local_t": int(o["local_t"][0, i]),
-                     "soc_level": int(o["soc_level"][0, i]), "action_mask": o["action_mask"][0, i].astype(np.int8)}
-                for i, ag in enumerate(self.possible_agents)}
+        infos = {ag: {"day": int(o["day"][0]), "t": int(o["t"][0]), "local_t": int(o["local_t"][0, i]),
+                      "soc_level": int(o["soc_level"][0, i])} for i, ag in enumerate(self.possible_agents)}
+        if self.observation == "box":  # the mask's one place (with "dict" it is in the observation)
+            for i, ag in enumerate(self.possible_agents):
+                infos[ag]["action_mask"] = o["action_mask"][0, i].astype(np.int8)
+        return infos
 
 
 def parallel_env(**options) -> ConstellationParallelEnv:

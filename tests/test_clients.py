@@ -353,6 +353,13 @@ def test_pettingzoo_box_observation_carries_the_mask_in_infos_and_reward_scale()
         np.testing.assert_array_equal(dm, bm)
     assert any(m[1] == 0 for _, m in d_seen)  # the random start SOC leaves some steps masked
     assert b_total == pytest.approx(0.01 * d_total)
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs.utils import check_env_specs
+
+    wrapped = PettingZooWrapper(constellation_v0.parallel_env(observation="box"), use_mask=True)
+    check_env_specs(wrapped)
+    td = wrapped.reset()
+    assert td["sat", "observation"].shape == (2, 16) and td["sat", "action_mask"].shape == (2, 2)
     with pytest.raises(ValueError, match="observation"):
         constellation_v0.parallel_env(observation="flat")
     with pytest.raises(ValueError, match="reward_scale"):
