@@ -23,6 +23,7 @@ metric is the team's return.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -60,11 +61,15 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="the full benchmark (default: the quick one)")
     ap.add_argument("--lags", default="0,40", help="comma-separated lags, one per satellite (same track)")
     ap.add_argument("--shared-reward", action="store_true", help="every satellite gets the team reward")
+    ap.add_argument("--init-sample-prob", type=float, default=0.1,
+                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--eval-split", default="test", choices=["val", "test"])
     args = ap.parse_args()
     if args.frames < 1:
         ap.error("--frames must be >= 1")
+    if not 0 < args.init_sample_prob < 1:
+        ap.error("--init-sample-prob must lie strictly between 0 and 1")
     import ray
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
@@ -90,6 +95,21 @@ def main() -> None:
         .debugging(seed=args.seed)
     )
     algo = config.build_algo()
+    if args.init_sample_prob is not None:
+        # start from a policy that rarely samples (near-zero last layer of the policy head): a 50/50
+        # policy keeps the battery empty, so what charge is worth is never seen
+        logit = math.log(args.init_sample_prob / (1 - args.init_sample_prob))
+
+        def rare_samples(learner):
+            import torch
+
+            last = learner.module["p0"].pi.net.mlp[-1]
+            with torch.no_grad():
+                last.weight.mul_(0.01)
+                last.bias.copy_(torch.tensor([0.0, logit]))
+
+        algo.learner_group.foreach_learner(rare_samples)
+        algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
     t0, done = time.perf_counter(), 0
     while done < args.frames:
         result = algo.train()
