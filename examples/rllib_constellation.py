@@ -14,6 +14,10 @@ Needs ``ray[rllib]``, which pins its own Gymnasium: install it in a separate env
     python examples/rllib_constellation.py                         # the recipe: quick cloud pair
     python examples/rllib_constellation.py --frames 8000           # smoke run
 
+As in the other recipes, each satellite trains on its own reward from an initial policy that
+samples with probability 0.1 (``--init-sample-prob``; set on the learner's module, then synced to
+the env runners).
+
 RLlib's ``episode_return_mean`` sums every agent's reward: with ``shared_reward=True`` it counts
 the team reward once per satellite. The recipe trains on each satellite's own reward
 (``shared_reward=False``; with the crosslink it is the satellite's share of the team's), so the
