@@ -11,7 +11,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("ray.rllib", exc_type=ImportError)
@@ -69,5 +68,5 @@ def test_rllib_recipe_script_runs(tmp_path):
                        capture_output=True, text=True, timeout=900, env=env, cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     key, val = r.stdout.strip().splitlines()[-1].split(":")
-    assert key == "percent_of_upper_bound" and 0.0 < float(val) <= 100.0
-    assert np.isfinite(float(val))
+    # at a smoke budget the greedy policy may still be the initial one, which never samples: 0 %
+    assert key == "percent_of_upper_bound" and 0.0 <= float(val) <= 100.0
