@@ -264,6 +264,13 @@ def _hostile_dpr(path: Path, case: str) -> None:
             h["FS/CSF/loop"] = h5py.SoftLink("/FS/CSF/typePrecip")
         elif case == "sparse_huge":  # declares 10^8 scans (19 GB) in a file of a few KB
             h.create_dataset("FS/CSF/typePrecip", shape=(10**8, 49), dtype=np.int32, chunks=(1000, 49))
+        elif case == "virtual":  # a virtual dataset whose source is another file
+            src = path.with_name("source.h5")
+            with h5py.File(src, "w") as f:
+                f["d"] = tp
+            layout = h5py.VirtualLayout(shape=n, dtype=np.int32)
+            layout[:] = h5py.VirtualSource(str(src), "d", shape=n)
+            h.require_group("FS/CSF").create_virtual_dataset("typePrecip", layout)
         elif case == "external":
             raw = path.with_suffix(".raw")
             raw.write_bytes(tp.tobytes())
@@ -280,7 +287,8 @@ def _hostile_dpr(path: Path, case: str) -> None:
     ("empty", "FS/CSF/typePrecip is empty"), ("group", "FS/CSF/typePrecip is a group, expected a dataset"),
     ("compound", "expected integers"), ("strings", "expected integers"), ("complex", "expected integers"),
     ("uint64_max", "outside the int32 range"), ("link_loop", "its link cannot be followed"),
-    ("sparse_huge", "over the 2,048 MiB read cap"), ("external", "stored outside the file"),
+    ("sparse_huge", "over the 2,048 MiB read cap"), ("external", "stored outside the file (external)"),
+    ("virtual", "stored outside the file (virtual)"),
     ("nan_lat", "FS/Latitude holds NaN"), ("mismatch", "must be the same (scan, ray) grid"),
 ])
 def test_hostile_dpr_granules_fail_in_one_line_and_write_nothing(tmp_path, capsys, case, expect):

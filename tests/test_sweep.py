@@ -145,6 +145,20 @@ def test_bad_sweep_files_fail_in_one_line(tmp_path, capsys, text, msg):
     assert msg in err and err.count("\n") == 1 and not (tmp_path / "run").exists()
 
 
+def test_sweep_labels_never_leave_the_run_folder(tmp_path):
+    """Labels that look like paths name files inside the run folder (parts, model folders)."""
+    f = tmp_path / "s.yaml"
+    f.write_text("base: {method: qlearning, scenario: cloud, quick: true}\n"
+                 "fixed: {trainer.max_iterations: 1, trainer.eval_every: null}\n"
+                 f"grid: {{label: ['../../escape', '{tmp_path / 'absolute'}', '..']}}\n")
+    out = tmp_path / "deep" / "run"
+    assert main(["sweep", str(f), "--out", str(out), "--no-progress", "--backend", "serial"]) == 0
+    inside = {p.resolve() for p in out.rglob("*")}
+    everything = {p.resolve() for p in tmp_path.rglob("*")} - {f.resolve(), (tmp_path / "deep").resolve(), out.resolve()}
+    assert everything <= inside, sorted(map(str, everything - inside))[:5]
+    assert len(_rows(out)) == 3 * 3
+
+
 def test_sweep_over_geometry_reaches_the_planner(tmp_path):
     """Keys outside params/trainer go to the reproduce config: a shorter lookahead view gives MPC a
     shorter plan (R_L - R_P steps) and so another result."""
