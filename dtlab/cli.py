@@ -21,12 +21,12 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 # ---------------------------------------------------------------- scenes
 def cmd_scenes_make(args) -> int:
     from dtlab.algos.schema import ConfigError
-    from dtlab.config import load_reproduce
+    from dtlab.config import load_command_config
     from dtlab.envs.scene import save_scene
     from dtlab.envs.synthetic import FieldSpec, generate_scene
     from tqdm.auto import tqdm
 
-    cfg = load_reproduce(args.config, args.overrides)
+    cfg = load_command_config(args.config, args.overrides, "scenes make")
     base = cfg.benchmarks[args.scenario].field if args.scenario in cfg.benchmarks else FieldSpec()
     spec = FieldSpec(
         args.scale_along if args.scale_along else base.scale_along,
@@ -73,12 +73,12 @@ def cmd_solve(args) -> int:
     from dtlab.algos.base import variant_name
     from dtlab.algos.evaluate import evaluate_days
     from dtlab.algos.variants import problem_of
-    from dtlab.config import load_reproduce
+    from dtlab.config import load_command_config
     from dtlab.runner import make_planner
     from dtlab.envs.scene import load_scene
     from dtlab.envs.tables import compute_tables
 
-    cfg = load_reproduce(args.config, args.overrides)
+    cfg = load_command_config(args.config, args.overrides, "solve")
     variant = variant_from_args(args, cfg)
     scene = load_scene(args.scene)
     planner = make_planner(args.method, scene.scenario, args.model, cfg, variant)
@@ -128,11 +128,11 @@ def cmd_solve(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    from dtlab.config import load_reproduce
+    from dtlab.config import load_command_config
     from dtlab.runner import evaluate_planner, make_planner, summarise
     from dtlab.envs.benchmark import Benchmark
 
-    cfg = load_reproduce(args.config, args.overrides)
+    cfg = load_command_config(args.config, args.overrides, "evaluate")
     variant = variant_from_args(args, cfg)
     if args.scenario not in cfg.scenarios:
         raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
@@ -223,11 +223,11 @@ def cmd_calibrate(args) -> int:
     from dtlab.algos.evaluate import day_input
     from dtlab.algos.variants import problem_of
     from dtlab.calibrate import CALIBRATIONS
-    from dtlab.config import load_reproduce
+    from dtlab.config import load_command_config
     from dtlab.envs.benchmark import Benchmark
     from dtlab.runner import rules_from_config
 
-    cfg = load_reproduce(args.config, args.overrides)
+    cfg = load_command_config(args.config, args.overrides, "calibrate")
     variant = variant_from_args(args, cfg)
     tuning = problem_of(variant).tuning
     if tuning not in CALIBRATIONS:

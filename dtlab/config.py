@@ -114,6 +114,22 @@ def check_yaml_values(doc: Any, where: str) -> None:
                               "lists and mappings are allowed (quote a date to make it a string)")
 
 
+#: reproduce-config keys that only ``dtlab reproduce`` reads (its experiment: methods, seeds, report ...)
+EXPERIMENT_KEYS = ("methods", "learned", "ablations", "price", "formations", "crosslink", "report", "seeds")
+
+
+def load_command_config(path, overrides, command: str):
+    """:func:`load_reproduce` for a command that runs one method (``solve``, ``evaluate``, ``scenes
+    make``, ``calibrate``): an override of a key only the reproduce experiment reads is refused,
+    naming the command, instead of being ignored."""
+    for o in overrides:
+        keys, _ = parse_override(o)
+        if keys[0] in EXPERIMENT_KEYS:
+            raise ConfigError(f"--set {o!r}: {keys[0]} is a setting of dtlab reproduce's experiment; dtlab {command} "
+                              "does not use it")
+    return load_reproduce(path, overrides)
+
+
 def check_keys(d: Any, allowed: set[str], where: str, required: set[str] = frozenset()) -> dict:
     """Raise :class:`ConfigError` unless ``d`` is a mapping with only ``allowed`` and all ``required`` keys."""
     if not isinstance(d, dict):

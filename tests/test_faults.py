@@ -439,7 +439,9 @@ def test_non_finite_numbers_are_refused(tmp_path, capsys):
     (["--set", "benchmark.cloud.field.beta=.inf"], "field.beta: expected a finite number"),
     (["--set", "benchmark.cloud.width=100000000"], "width 100,000,000 is over the cap"),
     (["--set", "quick.steps=1"], "quick.steps (1) must exceed the lookahead radius"),
-    (["--set", "crosslink=false"], "crosslink is a setting of the constellation's formations"),
+    (["--set", "crosslink=false"], "crosslink is a setting of dtlab reproduce's experiment; dtlab evaluate does not use it"),
+    (["--set", "formations.x.lags=[0,40]"], "formations is a setting of dtlab reproduce's experiment"),
+    (["--set", "learned.bc.params.hidden=[8]"], "learned is a setting of dtlab reproduce's experiment"),
     (["--variant", "constellation", "--lags", "0,1000000000"], "lags (the largest) 1,000,000,000 is over the cap"),
     (["--variant", "constellation", "--n-satellites", "1000"], "n_satellites 1,000 is over the cap of 64"),
 ])
@@ -448,6 +450,13 @@ def test_sizes_and_types_are_checked_before_any_work(tmp_path, capsys, args, exp
     exit status 2, within seconds (docs/files.md lists the caps)."""
     assert main(["evaluate", "--method", "greedy_window", "--scenario", "cloud", "--quick", *args]) == 2
     assert expect in _one_error_line(capsys)
+
+
+def test_reproduce_refuses_a_crosslink_without_formations(tmp_path, capsys):
+    assert main(["reproduce", "--quick", "--methods", "dp", "--no-progress", "--out", str(tmp_path / "r"),
+                 "--set", "crosslink=false"]) == 2
+    assert "crosslink is a setting of the constellation's formations" in _one_error_line(capsys)
+    assert not (tmp_path / "r").exists()
 
 
 def test_a_cap_is_raised_by_its_environment_variable(monkeypatch):
