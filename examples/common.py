@@ -5,6 +5,8 @@ the learning curve / best-on-validation selection."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -139,3 +141,40 @@ def constellation_percent(act, formation: dict, scenario: str, quick: bool, spli
     days = load_benchmark(scenario, quick=quick).split(split)
     upper = [sum(single_optima(DayFormation.of(d.scene, d.tables, world.constellation))) for d in days]
     return [(d.name, 100.0 * t / max(u, 1.0)) for d, t, u in zip(days, team, upper)]
+
+
+def add_constellation_recipe_args(ap) -> None:
+    """The options the constellation recipes share: ``--lags``, ``--shared-reward``,
+    ``--init-sample-prob``, ``--seed``, ``--eval-split`` (:func:`recipe_formation` checks them)."""
+    ap.add_argument("--lags", default="0,40", help="comma-separated lags, one per satellite (same track)")
+    ap.add_argument("--shared-reward", action="store_true",
+                    help="train every agent on the team reward (default: each satellite's own, its share of the team's)")
+    ap.add_argument("--init-sample-prob", type=float, default=0.1,
+                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-split", default="test", choices=["val", "test"])
+
+
+def recipe_formation(ap, args) -> dict:
+    """The checked recipe options: ``--frames >= 1``, ``0 < --init-sample-prob < 1``; returns the
+    same-track formation of ``--lags`` (``n_satellites``, ``lags``, ``offsets``)."""
+    if args.frames < 1:
+        ap.error("--frames must be >= 1")
+    if not 0 < args.init_sample_prob < 1:
+        ap.error("--init-sample-prob must lie strictly between 0 and 1")
+    try:
+        lags = [int(x) for x in args.lags.split(",")]
+    except ValueError:
+        ap.error(f"--lags must be comma-separated integers, got {args.lags!r}")
+    return dict(n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
+
+
+@torch.no_grad()
+def rarely_sampling_(weight: torch.Tensor, bias: torch.Tensor, p: float) -> None:
+    """Make a policy's last layer (``weight`` ``(A, H)``, ``bias`` ``(A,)``, actions ``move * 2 +
+    sample``) start from a policy that samples with probability ``p`` everywhere, every move alike:
+    a near-zero weight and log-odds ``log(p / (1 - p))`` on the sampling actions. A 50/50 policy
+    keeps the battery empty, so what charge is worth is never seen (dtlab's own PPO does the same)."""
+    weight.mul_(0.01)
+    bias.zero_()
+    bias[1::2] = math.log(p / (1.0 - p))

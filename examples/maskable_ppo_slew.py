@@ -16,7 +16,6 @@ layer), as dtlab's own PPO does.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import numpy as np
@@ -25,6 +24,7 @@ from sb3_contrib import MaskablePPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import dtlab  # registers dtlab/DynamicTargeting-v0
+from common import rarely_sampling_  # examples/common.py
 
 
 def evaluate(model, scenario: str, quick: bool, split: str) -> list[tuple[str, float, float, int]]:
@@ -74,12 +74,7 @@ def main() -> None:
                         learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [64, 64]}, seed=args.seed,
                         device="cpu", verbose=0)
     if args.init == "rare-samples":
-        with torch.no_grad():  # start from a policy that rarely samples, every move equally likely
-            n = venv.action_space.n
-            bias = torch.zeros(n)
-            bias[1::2] = math.log(0.1 / 0.9)  # odd actions sample
-            model.policy.action_net.weight.mul_(0.01)
-            model.policy.action_net.bias.copy_(bias)
+        rarely_sampling_(model.policy.action_net.weight, model.policy.action_net.bias, 0.1)  # every move alike
     t0 = time.perf_counter()
     model.learn(args.frames)
     train_s = time.perf_counter() - t0

@@ -27,13 +27,15 @@ metric is the team's return.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import time
 
 import numpy as np
 
 os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+
+from common import (add_constellation_recipe_args, constellation_percent, rarely_sampling_,  # noqa: E402
+                    recipe_formation)  # examples/common.py
 
 
 def env_creator(config: dict):
@@ -49,8 +51,6 @@ def evaluate(module, formation: dict, scenario: str, quick: bool, split: str) ->
     """``(day, percent of the upper bound)`` of the greedy shared policy on every day of ``split``."""
     import torch
 
-    from common import constellation_percent  # examples/common.py
-
     def act(obs):
         with torch.no_grad():
             return module.forward_inference({"obs": torch.as_tensor(obs)})["action_dist_inputs"].argmax(-1).numpy()
@@ -63,25 +63,15 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=400_000, help="env steps of training (each with every satellite)")
     ap.add_argument("--scenario", default="cloud", choices=["cloud", "storm"])
     ap.add_argument("--full", action="store_true", help="the full benchmark (default: the quick one)")
-    ap.add_argument("--lags", default="0,40", help="comma-separated lags, one per satellite (same track)")
-    ap.add_argument("--shared-reward", action="store_true", help="every satellite gets the team reward")
-    ap.add_argument("--init-sample-prob", type=float, default=0.1,
-                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-split", default="test", choices=["val", "test"])
+    add_constellation_recipe_args(ap)
     args = ap.parse_args()
-    if args.frames < 1:
-        ap.error("--frames must be >= 1")
-    if not 0 < args.init_sample_prob < 1:
-        ap.error("--init-sample-prob must lie strictly between 0 and 1")
+    formation = recipe_formation(ap, args)
     import ray
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
     from ray.tune.registry import register_env
 
-    lags = [int(x) for x in args.lags.split(",")]
-    formation = dict(n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
     env_config = dict(scenario=args.scenario, quick=not args.full, shared_reward=args.shared_reward, reward_scale=0.01,
                       start_soc="random", horizon=1000, **formation)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
@@ -99,21 +89,16 @@ def main() -> None:
         .debugging(seed=args.seed)
     )
     algo = config.build_algo()
-    if args.init_sample_prob is not None:
-        # start from a policy that rarely samples (near-zero last layer of the policy head): a 50/50
-        # policy keeps the battery empty, so what charge is worth is never seen
-        logit = math.log(args.init_sample_prob / (1 - args.init_sample_prob))
+    # start from a policy that rarely samples (the policy head's last layer, on the learner), then
+    # give the env runners those weights
+    p = args.init_sample_prob
 
-        def rare_samples(learner):
-            import torch
+    def rare_samples(learner):
+        last = learner.module["p0"].pi.net.mlp[-1]
+        rarely_sampling_(last.weight, last.bias, p)
 
-            last = learner.module["p0"].pi.net.mlp[-1]
-            with torch.no_grad():
-                last.weight.mul_(0.01)
-                last.bias.copy_(torch.tensor([0.0, logit]))
-
-        algo.learner_group.foreach_learner(rare_samples)
-        algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
+    algo.learner_group.foreach_learner(rare_samples)
+    algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group, inference_only=True)
     t0, done = time.perf_counter(), 0
     while done < args.frames:
         result = algo.train()

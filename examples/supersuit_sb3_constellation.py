@@ -25,7 +25,6 @@ bound after 400k agent-steps (about 3 minutes); docs/constellation.md has the ab
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import numpy as np
@@ -35,7 +34,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
 from dtlab.envs import constellation_v0
-from common import constellation_percent  # examples/common.py
+from common import add_constellation_recipe_args, constellation_percent, rarely_sampling_, recipe_formation  # noqa: E402
 
 
 def evaluate(model, formation: dict, scenario: str, quick: bool, split: str, normalize=None) -> list[tuple[str, float]]:
@@ -54,23 +53,15 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=400_000, help="agent-steps of training (all copies and satellites)")
     ap.add_argument("--scenario", default="cloud", choices=["cloud", "storm"])
     ap.add_argument("--full", action="store_true", help="the full benchmark (default: the quick one)")
-    ap.add_argument("--lags", default="0,40", help="comma-separated lags, one per satellite (same track)")
     ap.add_argument("--copies", type=int, default=8, help="env copies SuperSuit concatenates")
-    ap.add_argument("--shared-reward", action="store_true", help="every satellite gets the team reward")
     ap.add_argument("--gamma", type=float, default=0.995, help="discount")
     ap.add_argument("--normalize", action="store_true", help="VecNormalize the observations")
-    ap.add_argument("--init-sample-prob", type=float, default=0.1,
-                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
     ap.add_argument("--net", default="64,64", help="hidden widths of the policy and value nets")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-split", default="test", choices=["val", "test"])
+    add_constellation_recipe_args(ap)
     args = ap.parse_args()
-    if args.frames < 1 or args.copies < 1:
-        ap.error("--frames and --copies must be >= 1")
-    if not 0 < args.init_sample_prob < 1:
-        ap.error("--init-sample-prob must lie strictly between 0 and 1")
-    lags = [int(x) for x in args.lags.split(",")]
-    formation = dict(n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
+    if args.copies < 1:
+        ap.error("--copies must be >= 1")
+    formation = recipe_formation(ap, args)
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
 
@@ -84,12 +75,7 @@ def main() -> None:
         env = VecNormalize(env, norm_obs=True, norm_reward=False)
     model = PPO("MlpPolicy", env, n_steps=256, batch_size=1024, n_epochs=5, gamma=args.gamma, gae_lambda=0.95,
                 learning_rate=3e-4, ent_coef=0.001, policy_kwargs={"net_arch": [int(w) for w in args.net.split(",")]}, device="cpu", verbose=0)
-    if args.init_sample_prob is not None:
-        # start from a policy that rarely samples (near-zero last layer): a 50/50 policy keeps the
-        # battery empty, so what charge is worth is never seen
-        with torch.no_grad():
-            model.policy.action_net.weight.mul_(0.01)
-            model.policy.action_net.bias.copy_(torch.tensor([0.0, math.log(args.init_sample_prob / (1 - args.init_sample_prob))]))
+    rarely_sampling_(model.policy.action_net.weight, model.policy.action_net.bias, args.init_sample_prob)
     t0 = time.perf_counter()
     model.learn(args.frames, progress_bar=False)
     train_s = time.perf_counter() - t0

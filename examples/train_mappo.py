@@ -20,7 +20,6 @@ the centralised critic settles near "sample whenever allowed" (72.6 %; docs/cons
 from __future__ import annotations
 
 import argparse
-import math
 import os
 
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
@@ -35,6 +34,7 @@ from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
 from torchrl.objectives import ClipPPOLoss, ValueEstimators  # noqa: E402
 
 from dtlab.envs import make_env  # noqa: E402
+from common import add_constellation_recipe_args, rarely_sampling_, recipe_formation  # noqa: E402  (examples/common.py)
 
 
 def main() -> None:
@@ -42,21 +42,11 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=200_000, help="env steps of all rows (each with N agents)")
     ap.add_argument("--scenario", default="storm", choices=["cloud", "storm"])
     ap.add_argument("--quick", action="store_true", help="the quick benchmark's short days")
-    ap.add_argument("--lags", default="0,40", help="comma-separated lags (one per satellite)")
-    ap.add_argument("--shared-reward", action="store_true",
-                    help="train every agent on the team reward (default: each satellite's own, its share of the team's)")
-    ap.add_argument("--init-sample-prob", type=float, default=0.1,
-                    help="the initial policy samples with this probability everywhere (0 < p < 1)")
     ap.add_argument("--local-critic", action="store_true", help="each agent's critic reads its own observation (IPPO)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--eval-split", default="test", choices=["val", "test"])
+    add_constellation_recipe_args(ap)
     args = ap.parse_args()
-    if args.frames < 1:
-        ap.error("--frames must be >= 1")
-    if not 0 < args.init_sample_prob < 1:
-        ap.error("--init-sample-prob must lie strictly between 0 and 1")
-    lags = [int(x) for x in args.lags.split(",")]
-    formation = dict(variant="constellation", n_satellites=len(lags), lags=lags, offsets=[0] * len(lags))
+    formation = dict(variant="constellation", **recipe_formation(ap, args))
+    lags = formation["lags"]
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
 
@@ -65,12 +55,8 @@ def main() -> None:
     n_obs = env.observation_spec["agents", "observation"].shape[-1]
     actor_net = MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=2, n_agents=env.n_agents, centralised=False,
                               share_params=True, depth=2, num_cells=64, activation_class=nn.Tanh)
-    with torch.no_grad():
-        # start from a policy that rarely samples (near-zero last layer): a 50/50 policy keeps the
-        # battery empty, so what charge is worth is never seen
-        last = actor_net.params[max(actor_net.params.keys(), key=int)]
-        last["weight"].mul_(0.01)
-        last["bias"].copy_(torch.tensor([0.0, math.log(args.init_sample_prob / (1 - args.init_sample_prob))]))
+    last = actor_net.params[max(actor_net.params.keys(), key=int)]  # the shared MLP's last layer
+    rarely_sampling_(last["weight"], last["bias"], args.init_sample_prob)
     policy = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[("agents", "observation")], out_keys=[("agents", "logits")]),
         in_keys={"logits": ("agents", "logits"), "mask": ("agents", "action_mask")}, out_keys=[env.action_key],
