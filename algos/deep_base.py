@@ -66,9 +66,9 @@ Seeds
 ``seed`` (the trainer's) seeds the network initialisation (``torch.manual_seed`` inside a forked
 RNG), the env generator (``seed * 7919 + pos`` at each start of :meth:`batches`) and the torch RNG
 of exploration / minibatch shuffling. On CPU the same config and seed give the same model.
-Resume restores networks, optimiser, target network, replay buffer, ε schedule and position; the
-collector restarts with envs seeded from the position (so a resumed run is deterministic too, but
-its env draws differ from those of an uninterrupted run).
+Resume restores networks, optimiser, target network, replay buffer, ε schedule, position, the
+collector's env rows and carrier, and torch's generator (:mod:`dtlab.algos.collector_state`): a run
+killed anywhere and resumed ends with the same model and metrics rows as one never stopped.
 """
 
 
@@ -85,6 +85,7 @@ import torch
 from torch import nn
 
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.collector_state import collector_snapshot, restore_collector
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.nets import build_net, pooled_shape
@@ -403,6 +404,7 @@ class CollectorSource(ABC):
 
     _collector = None
     _threads_before: int | None = None
+    _resume_snapshot: dict | None = None  # set by load_source_state, applied by the next batches()
 
     @abstractmethod
     def _train_env(self, seed: int):
@@ -423,8 +425,21 @@ class CollectorSource(ABC):
         fpb = self.p["num_envs"] * self.p["steps_per_batch"]
         self._collector = Collector(env, self._collector_policy(), frames_per_batch=fpb, total_frames=-1, device="cpu",
                                     auto_register_policy_transforms=False)
+        if self._resume_snapshot is not None:  # continue the interrupted run's stream exactly
+            snap, self._resume_snapshot = self._resume_snapshot, None
+            restore_collector(self._collector, snap)
         for batch in self._collector:
             yield batch
+
+    def source_state(self) -> dict | None:
+        """The collector's rows, carrier and torch generator (:func:`collector_snapshot`), or ``None``
+        before the first batch; a learner's ``state_dict`` stores it under ``"source"``."""
+        return None if self._collector is None else collector_snapshot(self._collector)
+
+    def load_source_state(self, snap: dict | None) -> None:
+        """Make the next :meth:`batches` continue from ``snap`` (``None``: a fresh stream seeded
+        from the position, as a checkpoint written before the first batch describes)."""
+        self._resume_snapshot = snap
 
     def close(self) -> None:
         if self._collector is not None:

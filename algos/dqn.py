@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from dtlab.algos.collector_state import replay_snapshot, restore_replay
 from dtlab.algos.deep_base import COMMON_PARAMS, DeepLearner, in_keys_of, needs_of, register_loaders
 from dtlab.algos.registry import ANY, register_learner
 from dtlab.algos.schema import Field
@@ -166,18 +167,21 @@ class DQNLearner(DeepLearner):
 
     def state_dict(self) -> dict:
         return {"loss": copy.deepcopy(self.loss.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()),
-                "egreedy": copy.deepcopy(self.egreedy.state_dict()), "rb": self.rb.state_dict(),
+                "egreedy": copy.deepcopy(self.egreedy.state_dict()), "replay": replay_snapshot(self.rb),
                 "pos": self.pos, "frames": self.frames_seen, "grad_steps": self.grad_steps,
-                "target_counter": getattr(self.target, "counter", 0)}
+                "target_counter": getattr(self.target, "counter", 0), "source": self.source_state()}
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
         self.opt.load_state_dict(state["opt"])
         self.egreedy.load_state_dict(state["egreedy"])
-        self.rb.load_state_dict(state["rb"])
+        if "replay" not in state:
+            raise ValueError("a checkpoint from an older dtlab (its replay buffer cannot be restored); start a new run")
+        restore_replay(self.rb, state["replay"])
         self.pos, self.frames_seen, self.grad_steps = int(state["pos"]), int(state["frames"]), int(state["grad_steps"])
         if hasattr(self.target, "counter"):
             self.target.counter = int(state.get("target_counter", 0))
+        self.load_source_state(state.get("source"))
 
 
 for _m in METHODS:

@@ -146,12 +146,13 @@ class PPOLearner(DeepLearner):
 
     def state_dict(self) -> dict:
         return {"loss": copy.deepcopy(self.loss.state_dict()), "opt": copy.deepcopy(self.opt.state_dict()),
-                "pos": self.pos, "frames": self.frames_seen}
+                "pos": self.pos, "frames": self.frames_seen, "source": self.source_state()}
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
         self.opt.load_state_dict(state["opt"])
         self.pos, self.frames_seen = int(state["pos"]), int(state["frames"])
+        self.load_source_state(state.get("source"))
 
 
 for _m in METHODS:

@@ -578,8 +578,8 @@ class EnvEGreedyQLearner(_QBase):
     table therefore lags the policy by at most one batch. ``terminated`` transitions (a day's last
     step) use the reward as target; ``truncated`` ones (a window that ends inside its day)
     bootstrap from the next state. The frame budget is ``episodes`` times the training days' steps.
-    Resume restores the table, counts, position and the ε generator; the env's own day/window
-    draws restart from a seed derived from ``(seed, position)``.
+    Resume restores the table, counts, position, the ε generator and the collector's env rows and
+    carrier (:mod:`dtlab.algos.collector_state`), so a resumed run equals an uninterrupted one.
     """
 
     name = "qlearning_egreedy"
@@ -593,6 +593,7 @@ class EnvEGreedyQLearner(_QBase):
         self.total_batches = max(1, -(-total // self.frames_per_batch))
         self.gen = None
         self.collector = None
+        self._resume_snapshot = None
 
     def _policy(self):
         import torch
@@ -632,6 +633,12 @@ class EnvEGreedyQLearner(_QBase):
             return
         self.collector = Collector(env, self._policy(), frames_per_batch=self.frames_per_batch, total_frames=remaining,
                                    auto_register_policy_transforms=False)
+        if self._resume_snapshot is not None:  # the interrupted run's env rows and carrier
+            from dtlab.algos.collector_state import restore_collector
+
+            snap, self._resume_snapshot = self._resume_snapshot, None
+            restore_collector(self.collector, snap)
+            self.gen.set_state(snap["gen"])  # building the collector ran the policy once (its output specs)
         k = self.pos
         with torch_threads(1):  # small batched gathers: one thread avoids oversubscribing a shared CPU
             for td in self.collector:
@@ -673,6 +680,10 @@ class EnvEGreedyQLearner(_QBase):
         st = super().state_dict()
         if self.gen is not None:
             st["gen"] = self.gen.get_state()
+        if self.collector is not None:
+            from dtlab.algos.collector_state import collector_snapshot
+
+            st["source"] = {**collector_snapshot(self.collector), "gen": self.gen.get_state()}
         return st
 
     def load_state_dict(self, state: dict) -> None:
@@ -682,6 +693,7 @@ class EnvEGreedyQLearner(_QBase):
         if "gen" in state:
             self.gen = torch.Generator()
             self.gen.set_state(state["gen"])
+        self._resume_snapshot = state.get("source")
 
     def close(self) -> None:
         if self.collector is not None:

@@ -157,6 +157,34 @@ class LoopState:
     history: list = field(default_factory=list)  # (iteration, frames, val score)
 
 
+class _DeferredInterrupt:
+    """While a run trains, the first SIGINT (Ctrl-C) only sets :attr:`requested`: the loop stops
+    after the iteration it interrupted and checkpoints there, so a resume continues exactly. A
+    second SIGINT interrupts at once (the last checkpoint is kept). Outside the main thread, where
+    handlers cannot be set, SIGINT keeps its usual meaning."""
+
+    def __init__(self):
+        import signal
+        import threading
+
+        self.requested = False
+        self._previous = None
+        if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            import signal
+
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+
 class Trainer:
     """Runs one :class:`Learner` under a trainer config (see :data:`TRAINER_FIELDS`)."""
 
@@ -200,8 +228,11 @@ class Trainer:
             raise ConfigError(str(exc)) from None
         if blob.get("method") != self.learner.name:
             raise ConfigError(f"checkpoint {self.checkpoint_path} is for method {blob.get('method')!r}, not {self.learner.name!r}")
-        self.learner.load_state_dict(blob["learner"])
-        self.state = LoopState(**blob["trainer"])
+        try:
+            self.learner.load_state_dict(blob["learner"])
+            self.state = LoopState(**blob["trainer"])
+        except (ValueError, KeyError, TypeError, RuntimeError) as exc:
+            raise ConfigError(f"--resume: {self.checkpoint_path} does not fit this run ({type(exc).__name__}: {exc})") from None
         return True
 
     def _save_model(self, planner: Planner) -> None:
@@ -280,10 +311,15 @@ class Trainer:
                    disable=not self.progress, leave=False, dynamic_ncols=True)
         s.stopped_by = ""
         t_start = time.perf_counter() - s.seconds
+        at_boundary = False  # between two iterations: the state a checkpoint may describe
+        stop = _DeferredInterrupt()
         try:
             it = iter(L.batches())
             while True:
                 s.seconds = time.perf_counter() - t_start
+                if stop.requested:  # Ctrl-C arrived during the last iteration: stop here, where a checkpoint is exact
+                    at_boundary = True
+                    raise KeyboardInterrupt
                 hit = self._budget_hit()
                 if hit:
                     s.stopped_by = hit
@@ -315,9 +351,11 @@ class Trainer:
         except KeyboardInterrupt:
             s.seconds = time.perf_counter() - t_start
             s.stopped_by = "interrupted"
-            self.save_checkpoint()
+            if at_boundary:  # a second Ctrl-C (mid-iteration) keeps the last checkpoint instead
+                self.save_checkpoint()
             raise
         finally:
+            stop.restore()
             bar.close()
             self.log.close()
             L.close()

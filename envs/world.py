@@ -175,6 +175,39 @@ class World(ABC):
         self.rng = np.random.default_rng(check_seed(seed))
         self._rc = Recycler()
 
+    #: the arrays that make up the rows' dynamic state (:meth:`get_state`); a variant adds its own
+    state_keys: tuple[str, ...] = ("day", "t", "end", "term", "soc")
+
+    def get_state(self) -> dict:
+        """A copy of every row's dynamic state and of the reset generator: ``{name: array}`` for
+        :attr:`state_keys` and ``"rng"`` (the generator's state dict). :meth:`set_state` of it on a
+        world over the same pool and options continues exactly as this one would (a resumed
+        training run restores its env this way)."""
+        out = {k: np.array(getattr(self, k), copy=True) for k in self.state_keys}
+        out["rng"] = self.rng.bit_generator.state
+        return out
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` snapshot; ``ValueError`` when it does not fit this world
+        (another batch size, formation or pointing grid)."""
+        if not isinstance(state, dict) or set(state) != {*self.state_keys, "rng"}:
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"world state: expected the keys {sorted({*self.state_keys, 'rng'})}, got {got}")
+        arrays = {}
+        for k in self.state_keys:
+            cur, new = getattr(self, k), np.asarray(state[k])
+            if new.shape != cur.shape or new.dtype != cur.dtype:
+                raise ValueError(f"world state: {k} has shape {new.shape} {new.dtype}, this world's is {cur.shape} {cur.dtype}")
+            arrays[k] = new.copy()
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = state["rng"]
+        except (TypeError, ValueError, KeyError) as exc:
+            raise ValueError(f"world state: not a generator state ({exc})") from None
+        for k, v in arrays.items():
+            setattr(self, k, v)
+        self.rng = rng
+
     def _empty(self, key: str, shape, dtype) -> np.ndarray:
         """A fresh-or-recycled output array (see :class:`Recycler`)."""
         return self._rc.empty(key, shape, dtype)

@@ -517,6 +517,7 @@ class ConstellationWorld(World):
     multi_agent = True
     observation_keys = CONSTELLATION_OBSERVATIONS
     default_observations = CONSTELLATION_DEFAULT_OBSERVATIONS
+    state_keys = (*World.state_keys, "mem")  # + each satellite's sample bitmaps
 
     def __init__(self, pool: ScenePool, batch_size=None, *, options: ConstellationOptions | None = None, recharge_of=None,
                  **kw):

@@ -385,6 +385,7 @@ class SlewWorld(World):
 
     observation_keys = SLEW_OBSERVATIONS
     default_observations = SLEW_DEFAULT_OBSERVATIONS
+    state_keys = (*World.state_keys, "cell")  # + where the primary points
 
     def __init__(self, pool: ScenePool, batch_size=None, *, options: SlewOptions | None = None, **kw):
         super().__init__(pool, batch_size, **kw)

@@ -1,0 +1,155 @@
+"""Kill anywhere, resume to the same model: every learner of every variant, killed (SIGKILL) or
+interrupted (SIGINT) at a random file event of its run, resumes with ``resume=True`` to the same
+model file and the same metrics rows as a run never stopped."""
+
+from __future__ import annotations
+
+import csv
+import multiprocessing
+import os
+import signal
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dtlab.algos.base import DayInput
+from dtlab.algos.trainer import fit
+from dtlab.envs.battery import Battery
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
+from dtlab.envs.variants.constellation import ConstellationOptions
+from dtlab.envs.variants.slew import SlewOptions
+
+FORK = multiprocessing.get_context("fork")
+B = Battery()
+TRAINER = {"tensorboard": False, "max_seconds": None, "log_every": 1}
+
+
+@pytest.fixture(scope="module")
+def days():
+    """Four short cloud days with their scenes (image input, slew and constellation need the pixels)."""
+    out = []
+    for s in (41, 42, 43, 44):
+        sc = generate_scene("cloud", T=700, seed=s, name=f"cloud-r{s}")
+        out.append(DayInput(compute_tables(sc), B, s, sc, sc.name))
+    return out
+
+
+def _kill_points(run: Path, kill_at: int | None, seen: list, how: str = "kill") -> None:
+    """Count the file events of run folder ``run`` (every atomic rename into it, every metrics
+    row; not the shared cache's, which a second run finds written) in ``seen``; at the
+    ``kill_at``-th, ``how = "kill"`` dies like SIGKILL (``os._exit``: no cleanup, no flush) half-way
+    through it (the temporary file written but not renamed, or half a metrics row appended);
+    ``how = "int"`` sends itself SIGINT (Ctrl-C) and goes on."""
+    from dtlab.algos.metrics import MetricsLog
+
+    real_replace, real_log = os.replace, MetricsLog.log
+
+    def tick(what: str) -> bool:
+        seen.append(what)
+        if len(seen) == kill_at and how == "int":
+            os.kill(os.getpid(), signal.SIGINT)
+            return False
+        return len(seen) == kill_at
+
+    def replace(src, dst):
+        if Path(dst).parent == run and tick(Path(dst).name):
+            os._exit(137)
+        real_replace(src, dst)
+
+    def log(self, kind, iteration, *a, **k):
+        if tick("metrics row"):
+            if self.path.exists():
+                with self.path.open("a") as f:
+                    f.write(f"{kind},{iteration}")
+            os._exit(137)
+        return real_log(self, kind, iteration, *a, **k)
+
+    os.replace, MetricsLog.log = replace, log
+
+
+def _train_rows(run: Path) -> list[tuple]:
+    with (run / "metrics.csv").open() as f:
+        return [tuple(v for k, v in r.items() if k != "seconds" and not k.endswith("_s")) for r in csv.DictReader(f)]  # no timings
+
+
+def _fit(case: str, days, run, resume: bool = False):
+    method, cfg, variant = CASES[case]
+    return fit(method, cfg, days[:2], days[2:3], run, B, seed=0, resume=resume, variant=variant)
+
+
+def _killed_child(case: str, run: str, days, kill_at: int, how: str) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _kill_points(Path(run), kill_at, [], how)
+    try:
+        _fit(case, days, run)
+    except KeyboardInterrupt:
+        os._exit(130)
+    os._exit(0)
+
+
+def _deep(**p):
+    return {"num_envs": 8, "steps_per_batch": 16, "horizon": 200, **p}
+
+
+_DQN = _deep(learning_starts=128, updates_per_batch=2, batch_size=64, n_steps=4, buffer_size=512, eps_frames=512)
+_PPO = _deep(epochs=2, minibatch_size=64)
+_BY_ITERATION = {**TRAINER, "max_frames": None, "eval_every_frames": None, "eval_every": 3, "checkpoint_every": 2}
+SLEW = SlewOptions(9, 1, 1)
+PAIR = ConstellationOptions(2, (0, 30), (0, 0))
+
+#: case -> (method, config, variant); each trains a few seconds, evaluates and checkpoints often
+CASES = {
+    "qlearning_egreedy": ("qlearning_egreedy", {"params": {"episodes": 2, "num_envs": 8, "steps_per_batch": 64, "horizon": 200},
+                                                "trainer": {**TRAINER, "eval_every": 4, "checkpoint_every": 3}}, None),
+    "bc": ("bc", {"params": {"fraction": 0.05, "epochs": 2, "batch_size": 64, "stochastic": False},
+                  "trainer": {**TRAINER, "eval_every": 5, "checkpoint_every": 3, "max_iterations": 14}}, None),
+    "dqn_features": ("dqn_features", {"params": _DQN, "trainer": {**_BY_ITERATION, "max_iterations": 10}}, None),
+    "dqn_image": ("dqn_image", {"params": _DQN, "trainer": {**_BY_ITERATION, "max_iterations": 7}}, None),
+    "ppo_features": ("ppo_features", {"params": _PPO, "trainer": {**_BY_ITERATION, "max_iterations": 10}}, None),
+    "mappo": ("mappo", {"params": {"num_envs": 4, "steps_per_batch": 16, "horizon": 200, "hidden": 16, "epochs": 2,
+                                   "minibatch_size": 32}, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, PAIR),
+    "slew/dqn_features": ("dqn_features", {"params": _DQN, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, SLEW),
+    "slew/ppo_features": ("ppo_features", {"params": _PPO, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, SLEW),
+    "slew/qlearning": ("qlearning", {"params": {"alpha_grid": [0.2, 0.1], "first_n": 300},
+                                     "trainer": {**TRAINER, "eval_every": 1, "checkpoint_every": 1}}, SLEW),
+    "slew/bc": ("bc", {"params": {"fraction": 0.05, "epochs": 2, "stochastic": False},
+                       "trainer": {**TRAINER, "eval_every": 4, "checkpoint_every": 3, "max_iterations": 10}}, SLEW),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_killed_or_interrupted_training_resumes_bit_identically(case, days, tmp_path):
+    """Two runs of ``case``, one SIGKILLed and one SIGINTed at random file events (checkpoint,
+    metrics row, model, summary), each resume to the model file and metrics rows of a run never
+    stopped: the checkpoint holds the networks, optimiser, replay buffer, generators and the
+    collector's env rows and carrier."""
+    from dtlab.algos.metrics import MetricsLog
+
+    seen: list = []
+    real = os.replace, MetricsLog.log
+    try:
+        _kill_points(tmp_path / "straight", None, seen)
+        _, straight = _fit(case, days, tmp_path / "straight")
+    finally:
+        os.replace, MetricsLog.log = real
+    n_events = len(seen)
+    assert n_events > 8 and "checkpoint.pt" in seen, seen
+    rng = np.random.default_rng(zlib.crc32(case.encode()))
+    for how in ("kill", "int"):
+        kill_at = int(rng.integers(2, n_events - 1))
+        run = tmp_path / f"{how}{kill_at}"
+        p = FORK.Process(target=_killed_child, args=(case, str(run), days, kill_at, how))
+        p.start()
+        p.join(120)
+        assert p.exitcode in (0, 137, 130), (how, kill_at, p.exitcode)
+        stopped = p.exitcode != 0
+        _, model = _fit(case, days, run, resume=(run / "checkpoint.pt").exists())
+        where = f"{case}: {how} at event {kill_at} of {n_events} ({seen[kill_at - 1]}), exit {p.exitcode}"
+        assert stopped or how == "int", where
+        assert model.read_bytes() == straight.read_bytes(), where
+        assert _train_rows(run) == _train_rows(tmp_path / "straight"), where
