@@ -428,6 +428,36 @@ def _jsonable(x):
     return str(x)
 
 
+def check_resume_settings(run_dir: str | Path, method_name: str, config: dict | None, seed: int, battery: Battery,
+                          quick: bool = False, scenario: str | None = None, variant=None) -> None:
+    """Before any day is built: refuse (``ConfigError``, one line naming the first difference) to
+    resume ``run_dir`` with a method config, seed, quick flag, scenario, variant or battery other
+    than its ``config.json`` records. The days themselves are compared by :func:`fit`; this check
+    runs first so that a resume of, say, a full-benchmark run as ``--quick`` (or the reverse) is
+    refused before the benchmark is loaded."""
+    from dtlab.envs import variants
+
+    cfg_path = Path(run_dir) / "config.json"
+    if not cfg_path.is_file():
+        return
+    try:
+        recorded = json.loads(cfg_path.read_text())
+        if not isinstance(recorded, dict):
+            raise ValueError
+    except (OSError, ValueError):
+        raise ConfigError(f"--resume: {cfg_path} is unreadable; start a new run") from None
+    params, tcfg = split_config(method_name, apply_quick(method_name, config) if quick else config)
+    opts = variants.coerce(variant)
+    current = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
+               "variant": variant_name(opts), "variant_options": opts.as_dict(), "battery": battery.__dict__}
+    if scenario is not None:
+        current["scenario"] = scenario
+    current = json.loads(json.dumps(current, default=_jsonable))
+    keys = set(current) & set(recorded)  # a run recorded by an older dtlab may lack a key
+    check_resume({k: v for k, v in _without_budget(recorded).items() if k in keys},
+                 {k: v for k, v in _without_budget(current).items() if k in keys}, cfg_path)
+
+
 # ----------------------------------------------------------------------------------------------
 # the single entry
 # ----------------------------------------------------------------------------------------------

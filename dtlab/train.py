@@ -94,6 +94,17 @@ def run(args: argparse.Namespace) -> int:
     seed = rcfg.seed if args.seed is None else int(args.seed)
     if args.val_scenes and not args.train_scenes:
         raise ConfigError("--val-scenes needs --train-scenes")
+    from dtlab.runs import claim_run_dir, run_status
+
+    out = None
+    if args.resume:  # every recorded setting is checked before any day is built (a full benchmark costs GBs)
+        from dtlab.algos.trainer import check_resume_settings
+
+        out = claim_run_dir(args.out, f"train-{method}-{args.scenario}", resume=True)
+        if not (out / "checkpoint.pt").exists():
+            raise ConfigError(f"--resume: {out} has no checkpoint.pt")
+        check_resume_settings(out, method, mcfg, seed, rcfg.battery, quick=args.quick,
+                              scenario=None if args.train_scenes else args.scenario, variant=variant)
     if args.train_scenes:
         train, val = _scene_days(args.train_scenes, rcfg.geometry), _scene_days(args.val_scenes or [], rcfg.geometry)
         source = "scene files"
@@ -105,11 +116,8 @@ def run(args: argparse.Namespace) -> int:
         source = f"{args.scenario} benchmark{' (quick)' if args.quick else ''}"
     if not train:
         raise ConfigError("no training days")
-    from dtlab.runs import claim_run_dir, run_status
-
-    out = claim_run_dir(args.out, f"train-{method}-{args.scenario}", resume=args.resume)
-    if args.resume and not (out / "checkpoint.pt").exists():
-        raise ConfigError(f"--resume: {out} has no checkpoint.pt")
+    if out is None:
+        out = claim_run_dir(args.out, f"train-{method}-{args.scenario}")
     print(f"training {method} on {len(train)} days of the {source}, selecting on {len(val)} validation days -> {out}")
     with run_status(out, "train", resume=args.resume):
         planner, model_path = fit(method, mcfg, train, val, out, rcfg.battery, seed=seed, progress=not args.no_progress,

@@ -20,6 +20,7 @@ from dtlab.envs.battery import Battery
 from dtlab.envs.synthetic import generate_scene
 from dtlab.envs.tables import compute_tables
 from dtlab.envs.variants.constellation import ConstellationOptions
+from dtlab.envs.variants.eclipse import EclipseOptions
 from dtlab.envs.variants.slew import SlewOptions
 
 FORK = multiprocessing.get_context("fork")
@@ -101,6 +102,7 @@ _PPO = _deep(epochs=2, minibatch_size=64)
 _BY_ITERATION = {**TRAINER, "max_frames": None, "eval_every_frames": None, "eval_every": 3, "checkpoint_every": 2}
 SLEW = SlewOptions(9, 1, 1)
 PAIR = ConstellationOptions(2, (0, 30), (0, 0))
+ECLIPSE = EclipseOptions(eclipse_fraction=0.4, orbit_steps=300)
 
 #: case -> (method, config, variant); each trains a few seconds, evaluates and checkpoints often
 CASES = {
@@ -115,6 +117,7 @@ CASES = {
                                    "minibatch_size": 32}, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, PAIR),
     "slew/dqn_features": ("dqn_features", {"params": _DQN, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, SLEW),
     "slew/ppo_features": ("ppo_features", {"params": _PPO, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, SLEW),
+    "eclipse/ppo_features": ("ppo_features", {"params": _PPO, "trainer": {**_BY_ITERATION, "max_iterations": 8}}, ECLIPSE),
     "slew/qlearning": ("qlearning", {"params": {"alpha_grid": [0.2, 0.1], "first_n": 300},
                                      "trainer": {**TRAINER, "eval_every": 1, "checkpoint_every": 1}}, SLEW),
     "slew/bc": ("bc", {"params": {"fraction": 0.05, "epochs": 2, "stochastic": False},
@@ -153,3 +156,29 @@ def test_killed_or_interrupted_training_resumes_bit_identically(case, days, tmp_
         assert stopped or how == "int", where
         assert model.read_bytes() == straight.read_bytes(), where
         assert _train_rows(run) == _train_rows(tmp_path / "straight"), where
+
+
+def test_resume_with_other_settings_is_refused_before_any_day_is_built(tmp_path, capsys, monkeypatch):
+    """``dtlab train --resume`` compares the recorded settings (here: ``--quick``, the seed) before it
+    reads a scene or builds the benchmark; the error is one line, exit status 2."""
+    import dtlab.train as train_cli
+    from dtlab.cli import main
+    from dtlab.envs.scene import save_scene
+
+    scenes = [str(save_scene(generate_scene("cloud", T=600, seed=s), tmp_path / f"s{s}.npz")) for s in (1, 2)]
+    cfg = tmp_path / "q.yaml"
+    cfg.write_text("method: qlearning\nparams: {alpha: 0.2}\ntrainer: {max_iterations: 1, tensorboard: false}\n"
+                   "quick: {trainer: {max_iterations: 1}}\n")
+    argv = ["train", "--config", str(cfg), "--train-scenes", *scenes, "--no-progress", "--out", str(tmp_path / "run")]
+    assert main([*argv, "--quick"]) == 0
+    (tmp_path / "run" / "status.json").unlink()  # as if it had been killed (a complete run is refused anyway)
+    capsys.readouterr()
+
+    def no_days(*a, **k):
+        raise AssertionError("days were built before the settings were compared")
+
+    monkeypatch.setattr(train_cli, "_scene_days", no_days)
+    for extra, key in (([], "quick = True, not False"), (["--quick", "--seed", "5"], "seed = ")):
+        assert main([*argv, "--resume", *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith("dtlab: error: --resume:") and key in err, err
