@@ -120,3 +120,31 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
 
         atomic_write_text(out, report)
     return report
+
+
+def bench_export_command(folder: str, steps: int, out: str | Path | None = None) -> int:
+    """``dtlab bench --export DIR``: per-decision latency of an export (docs/export.md) on the first
+    quick cloud test day, beside the Python planner's ``act`` on one row measured in the same run."""
+    from dtlab.algos.export import bench_export
+    from dtlab.config import load_reproduce
+    from dtlab.envs.benchmark import Benchmark
+
+    if steps < 10:
+        raise ValueError(f"--steps must be >= 10, got {steps}")
+    cfg = load_reproduce()
+    day = Benchmark(cfg.benchmark("cloud", True), progress=False).split("test")[0]
+    r = bench_export(folder, day, cfg.battery, steps=steps)
+    lines = [f"# dtlab bench --export {folder} ({r['method']}, {r['runtime']}; one core, batch 1, {r['steps']} decisions)", "",
+             "| part | median (µs) | p99 (µs) |", "|---|---:|---:|",
+             f"| decision: features + policy | {r['decision_median_us']:.1f} | {r['decision_p99_us']:.1f} |",
+             f"| features (extractor step + inputs) | {r['features_median_us']:.1f} | |",
+             f"| policy | {r['policy_median_us']:.1f} | |",
+             f"| baseline: the Python planner's act, one row | {r['planner_act_median_us']:.1f} | |", "",
+             f"decision / baseline = {r['decision_median_us'] / max(r['planner_act_median_us'], 1e-9):.2f}"]
+    text = "\n".join(lines)
+    print(text)
+    if out is not None:
+        from dtlab.envs.files import atomic_write_text
+
+        atomic_write_text(Path(out), text + "\n")
+    return 0

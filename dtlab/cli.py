@@ -247,6 +247,10 @@ def cmd_calibrate(args) -> int:
 def cmd_bench(args) -> int:
     from dtlab.bench import run_bench
 
+    if args.export is not None:
+        from dtlab.bench import bench_export_command
+
+        return bench_export_command(args.export, args.steps, args.out)
     run_bench(quick=args.quick, out=args.out)
     return 0
 
@@ -397,9 +401,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--check", action="store_true", help="change nothing; exit 1 when the README differs")
     rep.set_defaults(func=cmd_report)
 
+    from dtlab import exporting
+
+    ex = sub.add_parser("export", help="a trained planner as an ONNX / TorchScript / npz policy folder, or --check one",
+                        description="Export a learned planner of the base problem (network or table) with spec.json and a "
+                        "numpy feature extractor; --check replays an export through the world (docs/export.md).")
+    exporting.add_arguments(ex)
+    ex.set_defaults(func=exporting.run)
+
     be = sub.add_parser("bench", help="speed benchmarks (DP, tables, generator, heuristics)", description="Time the hot paths against plain baselines measured in the same run.")
     be.add_argument("--quick", action="store_true", help="short runs only")
     be.add_argument("--out", default=None, help="also write the Markdown table to this file")
+    be.add_argument("--export", default=None, metavar="DIR", help="instead: per-decision latency of the export in DIR on "
+                    "one core (features + policy, batch 1, median and p99)")
+    be.add_argument("--steps", type=int, default=2000, help="--export: decisions timed (default 2000)")
     be.set_defaults(func=cmd_bench)
     return p
 

@@ -1,0 +1,649 @@
+"""Flight-ready policies: a learned planner of the base problem as an ONNX, TorchScript or npz
+policy with its ``spec.json`` and a plain-numpy feature extractor, a replay of the export through
+the world, and its per-decision latency (docs/export.md).
+
+An export folder holds
+
+* ``policy.onnx`` | ``policy.pt`` (TorchScript) | ``policy.npz``: the network, or the table;
+* ``features.py``: the reference feature extractor (numpy only; :mod:`dtlab.algos.export_features`);
+* ``policy_numpy.py``: the table policies and BC's thresholds (numpy only; :mod:`dtlab.algos.export_policies`);
+* ``spec.json``: inputs in order (units, ranges, how each is computed), outputs, the action rule,
+  the battery and geometry, the variant, the source model and the dtlab version and commit, and
+  the SHA-256 of every file (a TorchScript policy is loaded only after its hash is checked).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+FORMAT = "dtlab-export"
+FORMAT_VERSION = 1
+FORMATS = ("onnx", "torchscript", "npz")
+POLICY_FILES = {"onnx": "policy.onnx", "torchscript": "policy.pt", "npz": "policy.npz"}
+NETWORK_METHODS = ("bc", "dqn_features", "ppo_features", "dqn_image", "ppo_image", "bc_image")
+TABLE_METHODS = ("qlearning", "qlearning_egreedy", "mpc")
+EXPORTABLE = NETWORK_METHODS + TABLE_METHODS
+SOURCES = {"features.py": "export_features.py", "policy_numpy.py": "export_policies.py"}
+
+SCENE_FEATURES = [
+    ("primary_presence_low", "1 if a class-0 (low) pixel is in the primary disk, else 0"),
+    ("primary_presence_medium", "1 if a class-1 (medium) pixel is in the primary disk"),
+    ("primary_presence_high", "1 if a class-2 (high) pixel is in the primary disk"),
+    ("lookahead_presence_low", "1 if a class-0 pixel is in the lookahead view"),
+    ("lookahead_presence_medium", "1 if a class-1 pixel is in the lookahead view"),
+    ("lookahead_presence_high", "1 if a class-2 pixel is in the lookahead view"),
+    ("primary_fraction_low", "class-0 pixels in the primary disk / the disk's pixel count"),
+    ("primary_fraction_medium", "class-1 pixels in the primary disk / the disk's pixel count"),
+    ("primary_fraction_high", "class-2 pixels in the primary disk / the disk's pixel count"),
+    ("lookahead_fraction_low", "class-0 pixels in the lookahead view / the view's pixel count"),
+    ("lookahead_fraction_medium", "class-1 pixels in the lookahead view / the view's pixel count"),
+    ("lookahead_fraction_high", "class-2 pixels in the lookahead view / the view's pixel count"),
+]
+RICH_FEATURES = [
+    ("dist_ge0", "steps s in 1..H to the first step whose sample earns class >= 0, / H (1 if none)"),
+    ("dist_ge1", "steps to the first step whose sample earns class >= 1, / H (1 if none)"),
+    ("dist_ge2", "steps to the first step whose sample earns class 2, / H (1 if none)"),
+    ("share_eq2", "share of the steps t+1..t+H whose sample earns class 2"),
+    ("share_ge1", "share of the steps t+1..t+H whose sample earns class >= 1"),
+]
+
+
+class ExportError(ValueError):
+    """A model, folder or spec that cannot be exported or checked (one line, naming the file)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# reading the source model
+# ----------------------------------------------------------------------------------------------
+def model_method(path: str | Path) -> str:
+    """The method a dtlab model file was written by (``ExportError`` for anything else)."""
+    from dtlab.envs.files import FileProblem, check_regular_file
+
+    path = Path(path)
+    try:
+        check_regular_file(path, "model")
+    except FileProblem as exc:
+        raise ExportError(str(exc)) from None
+    method = None
+    try:
+        if path.suffix == ".npz":
+            from dtlab.envs.files import read_npz
+
+            method = str(read_npz(path, "model", required=("method",))["method"])
+        else:
+            import torch
+
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+            method = blob.get("method") if isinstance(blob, dict) else None
+    except Exception:  # noqa: BLE001 - any unreadable file is "not a dtlab model"
+        method = None
+    if not isinstance(method, str):
+        raise ExportError(f"{path}: not a dtlab model file (no method recorded in it)")
+    if method not in EXPORTABLE:
+        raise ExportError(f"{path}: a model of method {method!r}, which dtlab export does not know; "
+                          f"exportable methods: {', '.join(EXPORTABLE)}")
+    return method
+
+
+def load_source(path: str | Path, variant=None):
+    """``(method, planner)`` of a dtlab model file of the base problem."""
+    from dtlab.algos.registry import get_planner
+    from dtlab.envs import variants
+
+    method = model_method(path)
+    opts = variants.coerce(variant)
+    if opts.variant != "base":
+        raise ExportError(f"dtlab export covers the base problem's planners; the {opts.variant} variant's inputs "
+                          "(pointing cells, shared targets, eclipse timeline) have no reference extractor yet")
+    try:
+        planner = get_planner(method, model=path, variant=opts)
+    except ValueError as exc:
+        raise ExportError(f"{path}: {str(exc).splitlines()[0]}") from None
+    trained = str(getattr(planner, "variant", "base"))
+    if trained != "base":
+        raise ExportError(f"{path}: a model of the {trained} variant; dtlab export covers the base problem only")
+    return method, planner
+
+
+# ----------------------------------------------------------------------------------------------
+# network wrappers (the arithmetic of the planners' act, so exported outputs match theirs)
+# ----------------------------------------------------------------------------------------------
+def _split_head_module(head):
+    import torch
+    from torch import nn
+
+    class SplitHeadPairs(nn.Module):
+        """``(soc (N, 1), emb (N, E)) -> (N, n_out)`` exactly as ``SplitHead.pairs``."""
+
+        def __init__(self):
+            super().__init__()
+            self.w_emb = nn.Parameter(head.first.weight.detach()[:, 1:].T.contiguous(), requires_grad=False)
+            self.w_soc = nn.Parameter(head.first.weight.detach()[:, 0].clone(), requires_grad=False)
+            self.b = nn.Parameter(head.first.bias.detach().clone(), requires_grad=False)
+            self.rest = head.rest
+
+        def forward(self, soc, emb):
+            h = torch.clamp(torch.addmm(self.b, emb, self.w_emb) + soc * self.w_soc, min=0.0)
+            return self.rest(h)
+
+    return SplitHeadPairs()
+
+
+def _network_module(method: str, planner):
+    """``(module, example inputs, input names, output names)`` of a network planner."""
+    import torch
+    from torch import nn
+
+    if method == "bc":
+        lin = planner._lin
+        rich = planner.features == "rich"
+
+        class BCLogit(nn.Module):
+            """``x (N, F) -> logit (N,)`` exactly as ``BCPlanner.logits_of``."""
+
+            def __init__(self):
+                super().__init__()
+                W = [m.weight.detach().float().T.contiguous() for m in lin]
+                self.w1 = nn.Parameter(W[0][1:].clone(), requires_grad=False)
+                self.w_soc = nn.Parameter(W[0][0].clone(), requires_grad=False)
+                self.ws = nn.ParameterList([nn.Parameter(w, requires_grad=False) for w in W[1:]])
+                self.bs = nn.ParameterList([nn.Parameter(m.bias.detach().float().clone(), requires_grad=False) for m in lin])
+
+            def forward(self, x):
+                steps = torch.cat([x[:, 1:7], x[:, 13:]], dim=1) if rich else x[:, 1:]
+                h = torch.clamp(torch.addmm(self.bs[0], steps, self.w1) + x[:, :1] * self.w_soc, min=0.0)
+                for i in range(len(self.ws) - 1):
+                    h = torch.clamp(torch.addmm(self.bs[i + 1], h, self.ws[i]), min=0.0)
+                return torch.addmm(self.bs[-1], h, self.ws[-1])[:, 0]
+
+        n_in = 13 + (5 if rich else 0)
+        return BCLogit().eval(), (torch.zeros(1, n_in),), ["x"], ["logit"]
+    net = planner.net
+    pairs = _split_head_module(net.head)
+    if planner.arch["input"] == "features":
+
+        class FeaturePolicy(nn.Module):
+            """``x (N, F) -> scores (N, 2)`` exactly as ``DeepPlanner.act`` (the split head)."""
+
+            def __init__(self):
+                super().__init__()
+                self.pairs = pairs
+
+            def forward(self, x):
+                return self.pairs(x[:, :1], x[:, 1:])
+
+        return FeaturePolicy().eval(), (torch.zeros(1, int(planner.arch["n_features"])),), ["x"], ["scores"]
+
+    class ImagePolicy(nn.Module):
+        """``(soc (N, 1) float32, pooled (N, 3, gh, gw) uint8) -> scores (N, 2)``."""
+
+        def __init__(self):
+            super().__init__()
+            self.net = net
+            self.pairs = pairs
+
+        def forward(self, soc, pooled):
+            return self.pairs(soc, self.net.embed(pooled))
+
+    shape = tuple(int(x) for x in planner.arch["pooled"])
+    return ImagePolicy().eval(), (torch.zeros(1, 1), torch.zeros(1, *shape, dtype=torch.uint8)), ["soc", "pooled"], ["scores"]
+
+
+# ----------------------------------------------------------------------------------------------
+# the spec
+# ----------------------------------------------------------------------------------------------
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _feature_columns(feature_set: str, capacity: int) -> list[dict]:
+    cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
+             "computed": f"float32(SOC) / float32({capacity}) (SOC in percent, an integer)"}]
+    for name, how in SCENE_FEATURES:
+        cols.append({"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how})
+    if feature_set == "rich":
+        for name, how in RICH_FEATURES:
+            cols.append({"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how + " (H = R_L - R_P)"})
+    return cols
+
+
+def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry) -> dict:
+    from dtlab import provenance
+    from dtlab.envs.scenarios import SCENARIOS
+
+    b = battery
+    spec: dict[str, Any] = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "method": method, "runtime": fmt,
+        "variant": "base", "variant_options": {},
+        "dtlab": {"version": _version(), "commit": provenance._git("rev-parse", "HEAD")},
+        "battery": {"capacity": b.capacity, "sample_cost": b.sample_cost, "recharge": b.recharge, "min_soc": b.min_soc,
+                    "start_soc": b.start_soc},
+        "geometry": {"lookahead_radius": int(geometry.lookahead_radius), "primary_radius": int(geometry.primary_radius),
+                     "width": 2 * int(geometry.lookahead_radius) + 1},
+        "rewards": [int(r) for r in SCENARIOS["cloud"].rewards],  # of classes 0, 1, 2 (both scenarios)
+        "source_model": {"path": str(model_path.resolve()), "sha256": _sha256(model_path),
+                         "meta": getattr(planner, "meta", {})},
+        "observation": {"lookahead": {"shape": [int(geometry.lookahead_radius) + 1, 2 * int(geometry.lookahead_radius) + 1],
+                                      "dtype": "uint8", "meaning": "the lookahead image of the step: row dt = 0 .. R_L ahead "
+                                      "of nadir, column dj = -R_L .. R_L from the ground track; 0 low, 1 medium, 2 high, "
+                                      "255 no data (outside the view disk or the scene)"},
+                        "soc": "integer percent, 0 .. capacity"},
+        "extractor": "features.py: FeatureExtractor(spec); per step .step(lookahead), then .features(soc) / .qstate(soc) "
+                     "/ .pooled(block) / .rewards_ahead(H); .reset() at the start of a pass",
+    }
+    if method in NETWORK_METHODS:
+        if method == "bc":
+            fs = planner.features
+            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 13 + (5 if fs == "rich" else 0)],
+                               "columns": _feature_columns(fs, b.capacity), "extractor_call": f"features(soc, '{fs}')"}]
+            spec["outputs"] = [{"name": "logit", "dtype": "float32", "shape": [None], "meaning": "log-odds of sampling"}]
+            spec["action"] = {"0": "off", "1": "sample",
+                              "rule": ("stochastic: sample iff logit > policy_numpy.bc_thresholds(eval_seed, pass_seed, T)[t]"
+                                       if planner.stochastic else "sample iff logit >= 0"),
+                              "stochastic": bool(planner.stochastic), "eval_seed": int(planner.eval_seed),
+                              "note": "the battery rule turns a sample below min_soc into off"}
+        elif planner.arch["input"] == "features":
+            fs = planner.arch.get("features", "default")
+            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, int(planner.arch["n_features"])],
+                               "columns": _feature_columns(fs, b.capacity), "extractor_call": f"features(soc, '{fs}')"}]
+            spec["outputs"] = [{"name": "scores", "dtype": "float32", "shape": [None, 2],
+                                "meaning": "Q-values (DQN) or logits (PPO) of off, sample"}]
+            spec["action"] = {"0": "off", "1": "sample", "rule": "sample iff SOC >= min_soc and scores[1] > scores[0] (ties: off)"}
+        else:
+            block = [int(x) for x in planner.arch["block"]]
+            spec["inputs"] = [{"name": "soc", "dtype": "float32", "shape": [None, 1], "unit": "fraction of capacity",
+                               "range": [0.0, 1.0], "computed": f"float32(SOC) / float32({b.capacity})"},
+                              {"name": "pooled", "dtype": "uint8", "shape": [None, *planner.arch["pooled"]],
+                               "computed": f"per-class pixel counts of the lookahead image on blocks of {block} pixels",
+                               "extractor_call": f"pooled({tuple(block)})", "block": block}]
+            spec["outputs"] = [{"name": "scores", "dtype": "float32", "shape": [None, 2], "meaning": "Q-values or logits"}]
+            spec["action"] = {"0": "off", "1": "sample", "rule": "sample iff SOC >= min_soc and scores[1] > scores[0] (ties: off)"}
+    elif method in ("qlearning", "qlearning_egreedy"):
+        spec["inputs"] = [{"name": "qstate", "dtype": "int64", "shape": [], "computed": "SOC * 64 + the 6 presence bits "
+                           "(features.py qstate(soc))", "range": [0, len(planner.policy) - 1]}]
+        spec["outputs"] = [{"name": "policy", "dtype": "int8", "shape": [len(planner.policy)], "meaning": "action per state"}]
+        spec["action"] = {"0": "off", "1": "sample", "rule": "policy_numpy.qtable_action(policy, qstate)",
+                          "unvisited": planner.unvisited}
+    else:  # mpc
+        spec["inputs"] = [{"name": "rewards", "dtype": "int64", "shape": [int(planner.horizon)],
+                           "computed": "features.py rewards_ahead(H): what a sample earns at t .. t+H-1 (-1: nothing)"},
+                          {"name": "steps_left", "dtype": "int64", "shape": [], "computed": "steps of the pass from t on"}]
+        spec["outputs"] = [{"name": "g", "dtype": "float64", "shape": [b.n_soc], "meaning": "terminal value of SOC"}]
+        spec["action"] = {"0": "off", "1": "sample", "horizon": int(planner.horizon),
+                          "rule": "policy_numpy.mpc_action(rewards, soc, steps_left, g, capacity, sample_cost, recharge, min_soc)"}
+    return spec
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("dtlab")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+# ----------------------------------------------------------------------------------------------
+# export
+# ----------------------------------------------------------------------------------------------
+def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bool = False, battery=None, geometry=None,
+                 variant=None) -> Path:
+    """Export the dtlab model file ``model_path`` into the folder ``out`` (module docstring).
+
+    ``fmt``: ``onnx`` | ``torchscript`` for the networks, ``npz`` for the tables (Q-learning,
+    MPC). ``out`` must be new or empty unless ``force``. Returns ``out/spec.json``.
+    """
+    from dtlab.envs.battery import Battery
+    from dtlab.envs.files import atomic_write_bytes, atomic_write_text
+    from dtlab.envs.geometry import Geometry
+
+    if fmt not in FORMATS:
+        raise ExportError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    model_path = Path(model_path)
+    method, planner = load_source(model_path, variant)
+    table = method in TABLE_METHODS
+    if table and fmt != "npz":
+        raise ExportError(f"{model_path}: a {method} model is a table: export it with --format npz")
+    if not table and fmt == "npz":
+        raise ExportError(f"{model_path}: a {method} model is a network: export it with --format onnx or torchscript")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ExportError(f"{out}: exists and is not a folder (--out names the export folder)")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise ExportError(f"{out}: exists and is not empty (pass --force to replace its export)")
+        for name in (*POLICY_FILES.values(), *SOURCES, "spec.json"):
+            (out / name).unlink(missing_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    battery = battery or Battery()
+    geometry = geometry or Geometry()
+    _check_battery(method, planner, battery, model_path)
+    policy = out / POLICY_FILES[fmt]
+    if table:
+        import io
+
+        buf = io.BytesIO()
+        if method == "mpc":
+            np.savez(buf, g=np.asarray(planner.g[0], dtype=np.float64), horizon=np.asarray(int(planner.horizon)))
+        else:
+            np.savez(buf, policy=np.asarray(planner.policy, dtype=np.int8), Q=planner.Q, N=planner.N)
+        atomic_write_bytes(policy, buf.getvalue())
+    else:
+        atomic_write_bytes(policy, _network_bytes(method, planner, fmt))
+    here = Path(__file__).resolve().parent
+    for name, src in SOURCES.items():
+        shutil.copyfile(here / src, out / name)
+    spec = _spec(method, planner, fmt, model_path, battery, geometry)
+    spec["files"] = {name: _sha256(out / name) for name in (policy.name, *SOURCES)}
+    spec["policy_file"] = policy.name
+    path = out / "spec.json"
+    atomic_write_text(path, json.dumps(spec, indent=2, default=str) + "\n")
+    return path
+
+
+def _need(module: str) -> None:
+    """``ExportError`` naming the extra when an optional package is missing."""
+    if importlib.util.find_spec(module) is None:
+        raise ExportError(f"this needs the {module} package: pip install 'dtlab[export]' (onnx and onnxruntime)")
+
+
+def _check_battery(method, planner, battery, path) -> None:
+    cap = getattr(planner, "capacity", None)
+    if cap is None and hasattr(planner, "battery"):
+        cap = planner.battery.capacity
+    if cap is not None and int(cap) != battery.capacity:
+        raise ExportError(f"{path}: the {method} model was trained for capacity {cap}, the config's battery has {battery.capacity}")
+
+
+def _network_bytes(method: str, planner, fmt: str) -> bytes:
+    import io
+    import warnings
+
+    import torch
+
+    if fmt == "onnx":
+        _need("onnx")
+    module, example, names, outs = _network_module(method, planner)
+    buf = io.BytesIO()
+    with torch.no_grad():
+        if fmt == "torchscript":
+            traced = torch.jit.trace(module, example, check_trace=False)
+            torch.jit.save(traced, buf)
+        else:
+            dyn = {n: {0: "batch"} for n in (*names, *outs)}
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # torch's note that this is its TorchScript-based exporter
+                torch.onnx.export(module, example, buf, input_names=names, output_names=outs, dynamic_axes=dyn,
+                                  opset_version=17, dynamo=False)
+    data = buf.getvalue()
+    if fmt == "onnx":
+        import onnx
+
+        onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    return data
+
+
+# ----------------------------------------------------------------------------------------------
+# loading an export (for --check and bench)
+# ----------------------------------------------------------------------------------------------
+def _load_source_module(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@dataclass
+class ExportedPolicy:
+    """An export folder, loaded: its spec, its runtime and its numpy modules."""
+
+    folder: Path
+    spec: dict
+    run: Any = None  # (inputs dict of arrays) -> output array (networks)
+    tables: dict = field(default_factory=dict)
+    features: Any = None  # the folder's features.py module
+    numpy_policy: Any = None  # its policy_numpy.py module
+
+    @property
+    def method(self) -> str:
+        return self.spec["method"]
+
+    def extractor(self):
+        return self.features.FeatureExtractor(self.spec)
+
+    def inputs(self, ex, soc: int, steps_left: int) -> dict:
+        """The policy's inputs at one step of one pass, from extractor ``ex`` (already stepped
+        with the step's lookahead image) and the SOC (percent)."""
+        b, m = self.spec["battery"], self.method
+        if m in ("qlearning", "qlearning_egreedy"):
+            return {"qstate": ex.qstate(soc), "soc": soc}
+        if m == "mpc":
+            return {"rewards": ex.rewards_ahead(int(self.tables["horizon"])), "soc": soc, "steps_left": steps_left}
+        inp = self.spec["inputs"]
+        if inp[0]["name"] == "x":
+            fs = "rich" if inp[0]["shape"][1] == 18 else "default"
+            return {"x": ex.features(soc, fs)[None, :], "soc_level": soc}
+        soc_in = np.array([[np.float32(soc) / np.float32(b["capacity"])]], dtype=np.float32)
+        return {"soc": soc_in, "pooled": ex.pooled(tuple(inp[1]["block"]))[None], "soc_level": soc}
+
+    def act(self, feed: dict, t: int = 0, thresholds=None) -> int:
+        """The action (0 off, 1 sample) for :meth:`inputs`' ``feed`` (``thresholds``: a stochastic
+        BC policy's, :func:`bc_thresholds`, indexed by the step ``t``)."""
+        b, m = self.spec["battery"], self.method
+        if m in ("qlearning", "qlearning_egreedy"):
+            return self.numpy_policy.qtable_action(self.tables["policy"], feed["qstate"])
+        if m == "mpc":
+            return self.numpy_policy.mpc_action(feed["rewards"], feed["soc"], feed["steps_left"], self.tables["g"],
+                                                b["capacity"], b["sample_cost"], b["recharge"], b["min_soc"])
+        out = self.run({i["name"]: feed[i["name"]] for i in self.spec["inputs"]})
+        if m == "bc":
+            z = float(out[0])
+            if self.spec["action"]["stochastic"]:
+                return int(z > float(thresholds[t]))
+            return int(z >= 0)
+        return int(feed["soc_level"] >= b["min_soc"] and out[0, 1] > out[0, 0])
+
+
+def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
+    """Read an export folder; ``ExportError`` when its spec does not match its files (a hash, a
+    missing file, another format), before any policy file is loaded."""
+    folder = Path(folder)
+    spec_path = folder / "spec.json"
+    if not spec_path.is_file():
+        raise ExportError(f"{folder}: no spec.json (not a dtlab export folder)")
+    try:
+        spec = json.loads(spec_path.read_text())
+        if not isinstance(spec, dict):
+            raise ValueError
+    except (OSError, ValueError):
+        raise ExportError(f"{spec_path}: not a readable spec (JSON object)") from None
+    if spec.get("format") != FORMAT or spec.get("format_version") != FORMAT_VERSION:
+        raise ExportError(f"{spec_path}: not a {FORMAT} spec of version {FORMAT_VERSION}")
+    fmt, method = spec.get("runtime"), spec.get("method")
+    if fmt not in FORMATS or method not in EXPORTABLE or spec.get("policy_file") != POLICY_FILES[fmt]:
+        raise ExportError(f"{spec_path}: its runtime {fmt!r}, method {method!r} or policy file do not fit together")
+    files = spec.get("files")
+    if not isinstance(files, dict) or set(files) != {POLICY_FILES[fmt], *SOURCES}:
+        raise ExportError(f"{spec_path}: its file list does not match an export of {fmt}")
+    for name, digest in files.items():
+        p = folder / name
+        if not p.is_file():
+            raise ExportError(f"{folder}: {name} is missing")
+        if _sha256(p) != digest:
+            raise ExportError(f"{p}: its SHA-256 does not match spec.json (changed after the export); re-export it")
+    pol = ExportedPolicy(folder, spec)
+    pol.features = _load_source_module(folder / "features.py", f"_dtlab_export_features_{id(pol)}")
+    pol.numpy_policy = _load_source_module(folder / "policy_numpy.py", f"_dtlab_export_policy_{id(pol)}")
+    policy = folder / POLICY_FILES[fmt]
+    if fmt == "npz":
+        from dtlab.envs.files import read_npz
+
+        z = read_npz(policy, "exported policy")
+        pol.tables = {k: z[k] for k in z.files} if hasattr(z, "files") else dict(z)
+    elif fmt == "onnx":
+        _need("onnxruntime")
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
+        sess = ort.InferenceSession(str(policy), so, providers=["CPUExecutionProvider"])
+        outs = [o.name for o in sess.get_outputs()]
+        pol.run = lambda feed: sess.run(outs, feed)[0]
+    else:
+        import torch
+
+        mod = torch.jit.load(str(policy), map_location="cpu")  # its hash was checked above
+        mod.eval()
+
+        names = [i["name"] for i in spec["inputs"]]
+
+        def run(feed):
+            with torch.no_grad():
+                return mod(*[torch.from_numpy(np.ascontiguousarray(feed[n])) for n in names]).numpy()
+
+        pol.run = run
+    return pol
+
+
+# ----------------------------------------------------------------------------------------------
+# replay (--check) and latency (bench --export)
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class DayCheck:
+    name: str
+    reward: int
+    planner_reward: int
+    steps: int
+    mismatches: int
+    first_mismatch: int | None
+
+
+def check_export(folder: str | Path, model_path: str | Path | None, days: Sequence, battery, progress: bool = False) -> list[DayCheck]:
+    """Replay the export of ``folder`` through the world on ``days``: each step the world's
+    lookahead image and SOC go through the export's extractor and policy (its own runtime, batch
+    1), the action steps the world; beside it, the Python planner of the source model (``model_path``,
+    default: the one the spec names) acts on the world's observations of the same state. Returns
+    one :class:`DayCheck` per day (totals and how many actions differ)."""
+    from tqdm.auto import tqdm
+
+    from dtlab.algos.evaluate import day_input, evaluate_days
+    from dtlab.envs.make import make_world
+
+    pol = load_export(folder)
+    src = Path(model_path or pol.spec["source_model"]["path"])
+    if not src.is_file():
+        raise ExportError(f"{folder}: the source model {src} is gone; pass --model")
+    if _sha256(src) != pol.spec["source_model"]["sha256"]:
+        raise ExportError(f"{src}: not the model {folder} was exported from (SHA-256 differs)")
+    method, planner = load_source(src)
+    if method != pol.method:
+        raise ExportError(f"{src}: a {method} model, the export holds {pol.method}")
+    b = pol.spec["battery"]
+    if (b["capacity"], b["min_soc"], b["sample_cost"], b["recharge"]) != (battery.capacity, battery.min_soc,
+                                                                            battery.sample_cost, battery.recharge):
+        raise ExportError(f"{folder}: exported for battery {b}, the config's is {battery.__dict__}")
+    dis = [day_input(d, battery, i, with_scene=True) for i, d in enumerate(days)]
+    for d in dis:
+        if [int(r) for r in d.tables.rewards] != list(pol.spec["rewards"]):
+            raise ExportError(f"day {d.name}: class rewards {d.tables.rewards.tolist()}, the export's features.py "
+                              f"assumes {pol.spec['rewards']}")
+    obs_keys = tuple(dict.fromkeys(("lookahead", "soc_level", *planner.required_observations())))
+    world = make_world(_scenario(dis), len(dis), days=[(d.scene, d.tables) for d in dis], mode="eval",
+                       observations=obs_keys, battery=battery)
+    planner.bind(dis)
+    D = len(dis)
+    exs = [pol.extractor() for _ in range(D)]
+    for ex, L in zip(exs, lengths := np.array([d.T for d in dis])):
+        ex.reset(day_steps=int(L))  # a pass knows where it ends (the rich columns and MPC's window stop there)
+    thr = None
+    if pol.method == "bc" and pol.spec["action"].get("stochastic"):
+        thr = [pol.numpy_policy.bc_thresholds(pol.spec["action"]["eval_seed"], d.day_seed, d.T) for d in dis]
+    reward = np.zeros(D, dtype=np.int64)
+    mism = np.zeros(D, dtype=np.int64)
+    first: list[int | None] = [None] * D
+    obs = world.reset()
+    for t in tqdm(range(int(lengths.max())), desc="check", disable=not progress, leave=False):
+        alive = t < lengths
+        py = np.asarray(planner.act(obs)).astype(np.int64)
+        act = np.zeros(D, dtype=np.int64)
+        for i in np.flatnonzero(alive):
+            ex = exs[i]
+            ex.step(obs["lookahead"][i])
+            soc = int(obs["soc_level"][i])
+            act[i] = pol.act(pol.inputs(ex, soc, int(lengths[i] - t)), t, None if thr is None else thr[i])
+            if act[i] != py[i]:
+                mism[i] += 1
+                if first[i] is None:
+                    first[i] = t
+        out = world.step(act, active=alive)
+        reward += np.rint(out["reward"][:, 0]).astype(np.int64) * alive
+        obs = out
+    ref = evaluate_days(planner, dis, battery, "check")
+    return [DayCheck(d.name, int(reward[i]), int(ref[i].total_reward), int(d.T), int(mism[i]), first[i])
+            for i, d in enumerate(dis)]
+
+
+def _scenario(days) -> str:
+    sc = getattr(days[0].scene, "scenario", None) if days else None
+    return sc if sc in ("cloud", "storm") else "cloud"
+
+
+def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int = 0) -> dict:
+    """Per-decision latency of an export on one core at batch 1: the extractor's step and the
+    policy, median and p99 over ``steps`` steps of ``day`` (µs), beside the Python planner's
+    ``act`` on one row (the baseline, same run)."""
+    import torch
+
+    from dtlab.algos.evaluate import day_input
+    from dtlab.envs.make import make_world
+
+    pol = load_export(folder, threads=1)
+    torch.set_num_threads(1)
+    di = day_input(day, battery, 0, with_scene=True)
+    n = min(int(steps), di.T)
+    world = make_world(_scenario([di]), 1, days=[(di.scene, di.tables)], mode="eval",
+                       observations=("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc"),
+                       battery=battery)
+    rng = np.random.default_rng(seed)
+    frames, socs, raw = [], [], []
+    o = world.reset()
+    for _ in range(n):
+        frames.append(o["lookahead"][0].copy())
+        socs.append(int(rng.integers(0, battery.capacity + 1)))
+        raw.append({k: v.copy() for k, v in o.items() if k not in ("done", "terminated", "truncated", "reward")})
+        o = world.step(np.zeros(1, dtype=np.int64))
+    ex = pol.extractor()
+    ex.reset(day_steps=n)
+    thr = pol.numpy_policy.bc_thresholds(0, 0, n) if pol.method == "bc" else None
+    feat, total = np.empty(n), np.empty(n)
+    for t in range(n):
+        t0 = time.perf_counter()
+        ex.step(frames[t])
+        feed = pol.inputs(ex, socs[t], n - t)
+        t1 = time.perf_counter()
+        pol.act(feed, t, thr)
+        t2 = time.perf_counter()
+        feat[t], total[t] = t1 - t0, t2 - t0
+    _, planner = load_source(pol.spec["source_model"]["path"])
+    planner.bind([di])
+    base = np.empty(n)
+    for t in range(n):
+        t0 = time.perf_counter()
+        planner.act(raw[t])
+        base[t] = time.perf_counter() - t0
+    us = lambda a, q: float(np.percentile(a, q) * 1e6)  # noqa: E731
+    return {"method": pol.method, "runtime": pol.spec["runtime"], "steps": n,
+            "decision_median_us": us(total, 50), "decision_p99_us": us(total, 99),
+            "features_median_us": us(feat, 50), "policy_median_us": us(total - feat, 50),
+            "planner_act_median_us": us(base, 50)}

@@ -1,0 +1,69 @@
+"""The table policies of an export, in plain numpy (this file is copied into every export folder as
+``policy_numpy.py`` and imports nothing but numpy; docs/export.md).
+
+* :func:`qtable_action`: the Q-learning sweep's greedy policy, one table lookup.
+* :func:`mpc_action`: the receding-horizon DP of ``mpc`` over the rewards the lookahead sensor
+  sees, with the exported terminal value of charge.
+* :func:`bc_thresholds`: the per-step thresholds of a stochastic BC policy (it samples iff its
+  logit exceeds the threshold of the step).
+
+Battery rule (the base problem): integer SOC in ``0 .. capacity``; a sample needs
+``SOC >= min_soc`` and costs ``sample_cost``; every step recharges ``recharge``; SOC is capped at
+``capacity``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def qtable_action(policy: np.ndarray, qstate: int) -> int:
+    """``policy[qstate]``: 1 = sample, 0 = off (``policy`` ``(n_states,) int8`` from ``policy.npz``)."""
+    return int(policy[int(qstate)])
+
+
+def mpc_action(rewards: np.ndarray, soc: int, steps_left: int, g: np.ndarray, capacity: int, sample_cost: int,
+               recharge: int, min_soc: int) -> int:
+    """The first action of the exact DP over the next ``H = len(g_horizon)`` steps.
+
+    Args:
+        rewards: ``(H,)`` what a sample would earn at steps ``t .. t + H - 1`` (``-1``: only no
+            data in reach), e.g. ``FeatureExtractor.rewards_ahead(H)``; ``H`` is the export's horizon.
+        soc: the SOC now (percent, integer).
+        steps_left: steps of the pass from ``t`` on (``t`` included); when the pass ends within
+            the horizon the DP stops there with terminal value 0, else at ``t + H`` with ``g``.
+        g: ``(capacity + 1,) float64`` terminal value of SOC (``policy.npz`` ``g``).
+    Returns:
+        1 (sample) or 0 (off); ties go to off.
+    """
+    H = len(rewards)
+    S = capacity + 1
+    s = np.arange(S)
+    off_next = np.minimum(s + recharge, capacity)
+    on_next = np.clip(s - sample_cost + recharge, 0, capacity)
+    can = s >= min_soc
+    if H >= steps_left:  # the pass ends inside the window: nothing follows it
+        end, V = int(steps_left), np.zeros(S)
+    else:
+        end, V = H, np.asarray(g, dtype=np.float64).copy()
+    for k in range(end - 1, 0, -1):  # back to t + 1
+        b = float(rewards[k])
+        off = V[off_next]
+        if b < 0:
+            V = off
+        else:
+            V = np.where(can, np.maximum(off, b + V[on_next]), off)
+    r = float(rewards[0])
+    if r < 0 or soc < min_soc:
+        return 0
+    return 1 if r + V[on_next[soc]] > V[off_next[soc]] else 0
+
+
+def bc_thresholds(eval_seed: int, pass_seed: int, T: int) -> np.ndarray:
+    """``(T,) float32`` logit thresholds of a stochastic BC policy over a pass of ``T`` steps: it
+    samples at step ``t`` iff ``logit > thresholds[t]`` (``logit(u_t)`` of a uniform ``u_t`` from
+    numpy's PCG64 seeded with ``[eval_seed, pass_seed, 0xBC]``; in dtlab ``pass_seed`` is the
+    day's seed)."""
+    u = np.random.default_rng([int(eval_seed) & 0xFFFFFFFF, int(pass_seed) & 0xFFFFFFFF, 0xBC]).random(T)
+    with np.errstate(divide="ignore"):
+        return (np.log(u) - np.log1p(-u)).astype(np.float32)

@@ -1,0 +1,175 @@
+"""dtlab export: every learned planner of the base problem as an ONNX / TorchScript / npz policy
+folder; the export replayed through the world acts exactly as its planner; the folder runs
+without dtlab; bad models and folders are refused with one line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+from dtlab.algos.base import DayInput  # noqa: E402
+from dtlab.algos.export import EXPORTABLE, check_export, export_model, load_export  # noqa: E402
+from dtlab.algos.trainer import fit  # noqa: E402
+from dtlab.cli import main  # noqa: E402
+from dtlab.envs.battery import Battery  # noqa: E402
+from dtlab.envs.synthetic import generate_scene  # noqa: E402
+from dtlab.envs.tables import compute_tables  # noqa: E402
+
+B = Battery()
+T0 = {"tensorboard": False, "max_seconds": None}
+_DEEP = {"num_envs": 8, "steps_per_batch": 32, "horizon": 300}
+#: method -> a config that trains in a second or two (the point is the export, not the skill)
+CONFIGS = {
+    "qlearning": {"params": {"alpha": 0.1}, "trainer": T0},
+    "qlearning_egreedy": {"params": {"episodes": 1, "driver": "tables"}, "trainer": T0},
+    "mpc": {"params": {"scale_grid": [0.5, 1.0]}, "trainer": T0},
+    "bc": {"params": {"fraction": 0.05, "epochs": 2, "stochastic": True}, "trainer": {**T0, "max_iterations": 20}},
+    "dqn_features": {"params": {**_DEEP, "learning_starts": 256, "updates_per_batch": 4, "n_steps": 4},
+                     "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}},
+    "ppo_features": {"params": {**_DEEP, "epochs": 2, "minibatch_size": 128},
+                     "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}},
+    "ppo_image": {"params": {**_DEEP, "epochs": 1, "minibatch_size": 128},
+                  "trainer": {**T0, "max_frames": 1024, "eval_every_frames": 1024}},
+}
+FORMATS = {"qlearning": ("npz",), "qlearning_egreedy": ("npz",), "mpc": ("npz",), "bc": ("onnx", "torchscript"),
+           "dqn_features": ("onnx", "torchscript"), "ppo_features": ("onnx",), "ppo_image": ("onnx", "torchscript")}
+
+
+def _day(seed: int, scenario: str = "cloud", T: int = 600) -> DayInput:
+    sc = generate_scene(scenario, T=T, seed=seed, name=f"{scenario}-x{seed}")
+    return DayInput(compute_tables(sc), B, seed, sc, sc.name)
+
+
+@pytest.fixture(scope="module")
+def days():
+    return [_day(s) for s in (61, 62, 63)] + [_day(64, "storm")]
+
+
+@pytest.fixture(scope="module")
+def models(days, tmp_path_factory):
+    root = tmp_path_factory.mktemp("models")
+    out = {}
+    for m, cfg in CONFIGS.items():
+        _, path = fit(m, cfg, days[:2], days[2:3], root / m, B, seed=0)
+        out[m] = path
+    return out
+
+
+def test_every_exportable_method_is_covered():
+    assert set(CONFIGS) | {"dqn_image", "bc_image"} == set(EXPORTABLE)
+
+
+@pytest.mark.parametrize("method", list(CONFIGS))
+def test_export_replays_its_planner_action_for_action(method, models, days, tmp_path):
+    """Through the world, on days it was not trained on (cloud and storm), every action of the
+    exported policy (its own runtime, batch 1, the numpy extractor on the lookahead images) equals
+    the Python planner's, and so do the day totals."""
+    for fmt in FORMATS[method]:
+        spec_path = export_model(models[method], tmp_path / fmt, fmt)
+        spec = json.loads(spec_path.read_text())
+        assert spec["method"] == method and spec["runtime"] == fmt and spec["variant"] == "base"
+        assert set(spec["files"]) == {spec["policy_file"], "features.py", "policy_numpy.py"}
+        if fmt == "onnx":
+            import onnx
+
+            onnx.checker.check_model(onnx.load(str(tmp_path / fmt / "policy.onnx")), full_check=True)
+        rows = check_export(tmp_path / fmt, None, days[2:], B)
+        for r in rows:
+            assert r.mismatches == 0, (method, fmt, r)
+            assert r.reward == r.planner_reward, (method, fmt, r)
+        assert sum(r.reward for r in rows) > 0
+
+
+def test_the_onboard_loop_runs_without_dtlab(models, days, tmp_path):
+    """The docs' onboard loop: only numpy, onnxruntime and the folder's features.py; its actions
+    on a day equal the Python planner's action table along its own trajectory."""
+    folder = tmp_path / "dqn"
+    export_model(models["dqn_features"], folder, "onnx")
+    d = days[2]
+    from dtlab.envs.make import make_world
+
+    world = make_world("cloud", 1, days=[(d.scene, d.tables)], mode="eval", observations=("lookahead",), battery=B)
+    frames = [world.observe()["lookahead"][0].copy()]
+    for _ in range(d.T - 1):
+        frames.append(world.step(np.zeros(1, dtype=np.int64))["lookahead"][0].copy())
+    np.save(tmp_path / "frames.npy", np.stack(frames))
+    loop = (Path(__file__).resolve().parents[1] / "docs" / "export_loop.py").read_text()
+    script = tmp_path / "loop.py"
+    script.write_text(loop + "\nimport sys\nassert not any(m == 'dtlab' or m.startswith(('dtlab.', 'torch')) "
+                      "for m in sys.modules), sorted(m for m in sys.modules if 'dtlab' in m or 'torch' in m)\n")
+    res = subprocess.run([sys.executable, str(script), str(folder), str(tmp_path / "frames.npy")], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    actions = np.array(json.loads(res.stdout.strip().splitlines()[-1]))
+    from dtlab.algos.deep_base import DeepPlanner
+
+    table = DeepPlanner.load(models["dqn_features"]).action_table(d)
+    soc, expect = B.start_soc, []
+    for t in range(d.T):
+        a = int(table[t, soc])
+        expect.append(a)
+        r = int(d.tables.best_reward("disk")[t])
+        took = a and soc >= B.min_soc and r > 0
+        soc = min(B.capacity, soc - (B.sample_cost if took else 0) + B.recharge)
+    assert actions.tolist() == expect
+
+
+def _err(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("dtlab: error:"), err
+    return err
+
+
+def test_bad_models_and_folders_are_refused_with_one_line(models, days, tmp_path, capsys):
+    run = lambda *a: main(["export", *map(str, a)])  # noqa: E731
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a model at all")
+    assert run("--model", junk, "--format", "onnx", "--out", tmp_path / "a") == 2
+    assert "not a dtlab model" in _err(capsys)
+    other = tmp_path / "other.npz"
+    np.savez(other, method=np.asarray("mappo"))
+    assert run("--model", other, "--format", "npz", "--out", tmp_path / "b") == 2
+    assert "does not know" in _err(capsys)
+    assert run("--model", models["qlearning"], "--format", "onnx", "--out", tmp_path / "c") == 2
+    assert "--format npz" in _err(capsys)
+    assert run("--model", models["bc"], "--format", "npz", "--out", tmp_path / "c") == 2
+    assert "network" in _err(capsys)
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "x").write_text("mine")
+    assert run("--model", models["bc"], "--format", "onnx", "--out", full) == 2
+    assert "not empty" in _err(capsys)
+    assert run("--model", models["bc"], "--format", "onnx", "--out", full, "--force") == 0
+    capsys.readouterr()
+    assert (full / "x").read_text() == "mine"  # --force replaces the export's files only
+    # a slew-trained model is another variant's
+    from dtlab.envs.variants.slew import SlewOptions
+
+    _, slew_q = fit("qlearning", {"params": {"alpha_grid": [0.1], "first_n": 200}, "trainer": T0}, days[:1], [],
+                    tmp_path / "slewq", B, seed=0, variant=SlewOptions(9, 1, 1))
+    assert run("--model", slew_q, "--format", "npz", "--out", tmp_path / "d") == 2
+    assert "variant" in _err(capsys)
+    # a folder whose files no longer match its spec
+    ts = tmp_path / "ts"
+    assert run("--model", models["dqn_features"], "--format", "torchscript", "--out", ts) == 0
+    capsys.readouterr()
+    pol = ts / "policy.pt"
+    pol.write_bytes(pol.read_bytes()[:-1] + b"\x00")
+    with pytest.raises(ValueError, match="SHA-256 does not match"):
+        load_export(ts)
+    assert main(["export", "--check", str(ts), "--quick"]) == 2
+    assert "SHA-256" in _err(capsys)
+    spec = json.loads((full / "spec.json").read_text())
+    spec["runtime"] = "torchscript"
+    (full / "spec.json").write_text(json.dumps(spec))
+    assert main(["export", "--check", str(full), "--quick"]) == 2
+    assert "do not fit together" in _err(capsys)
+    assert main(["export", "--check", str(tmp_path / "nothing"), "--quick"]) == 2
+    assert "no spec.json" in _err(capsys)

@@ -1,0 +1,339 @@
+"""The numpy-only reference feature extractor of exports (algos/export_features.py) against dtlab.
+
+Every output must be *bit-identical* (``np.array_equal``, float32) to what dtlab's world, tables
+and transforms give on synthetic days: the 13 ``features`` (the world's observation), the 18 rich
+ones (``features`` + :func:`dtlab.envs.features.pool_rich_table`, what ``RichFeatures`` appends),
+the Q-state, the pooled image (:func:`dtlab.algos.nets.pool_lookahead`) and the rewards MPC plans
+over (``tables.best_reward('disk')``, ``-1`` where nothing is reachable or past the day's end).
+The extractor is loaded from a copy outside the package, as an export folder holds it.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dtlab.algos.nets import pool_lookahead
+from dtlab.envs.features import pool_rich_table, pool_steps, rich_features
+from dtlab.envs.geometry import Geometry
+from dtlab.envs.make import make_world
+from dtlab.envs.pool import build_pool
+from dtlab.envs.scene import Scene
+from dtlab.envs.synthetic import generate_scene
+from dtlab.envs.tables import compute_tables
+from dtlab.envs.variants.base import BaseWorld
+
+SOURCE = Path(__file__).resolve().parents[1] / "algos" / "export_features.py"
+OBS = ("lookahead", "features", "qstate", "soc_level", "t")
+
+
+@pytest.fixture(scope="module")
+def fe(tmp_path_factory):
+    """The extractor module, imported from a copy in a folder of its own (as ``features.py``)."""
+    path = tmp_path_factory.mktemp("export") / "features.py"
+    shutil.copy(SOURCE, path)
+    spec = importlib.util.spec_from_file_location("export_features_copy", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _holes(scene: Scene, seed: int, p: float, gaps=()) -> Scene:
+    """``scene`` with no data: scattered pixels (share ``p``), rectangles, and whole-row ``gaps``."""
+    rng = np.random.default_rng(seed)
+    c = scene.classes.copy()
+    c[rng.random(c.shape) < p] = 255
+    T, W = c.shape
+    for _ in range(6):
+        t0, j0 = int(rng.integers(0, T)), int(rng.integers(0, W))
+        c[t0: t0 + int(rng.integers(5, 60)), j0: j0 + int(rng.integers(5, 80))] = 255
+    for a, b in gaps:
+        c[a:b] = 255
+    return Scene(c, scene.scenario, name=f"{scene.name}-holes")
+
+
+def _eq(got, want, what: str, d: int, t: int) -> None:
+    if not np.array_equal(got, want):
+        raise AssertionError(f"{what} differs on day {d} at t = {t}:\n  extractor {got!r}\n  dtlab     {want!r}")
+
+
+def _play(fe, world, policy, rng, unknown_end=()) -> dict:
+    """Step the eval ``world`` (all days at once) with ``policy(d, t, rng)`` and check every output
+    of one extractor per day at every observation (terminal one included). Days in ``unknown_end``
+    also get an extractor without ``day_steps``, checked where it must agree. Returns coverage stats."""
+    pool = world.pool
+    S, D = pool.stride, pool.n_days
+    rich = pool_rich_table(pool)
+    n = pool.max_len + 200
+    ahead = np.full((D, n), -1, dtype=np.int64)
+    for d, tb in enumerate(pool.tables):
+        bc = tb.best_class["disk"]
+        ahead[d, : tb.T] = np.where(bc >= 0, tb.best_reward("disk"), -1)
+    H = fe.FeatureExtractor().max_ahead
+    exs = [fe.FeatureExtractor() for _ in range(D)]
+    for ex, L in zip(exs, pool.lengths):
+        ex.reset(day_steps=int(L))
+    blind = {d: fe.FeatureExtractor() for d in unknown_end}
+    stats = {"steps": 0, "socs": set(), "unreachable": 0, "past_end": 0}
+    obs = world.reset()
+    for _ in range(world.max_steps + 1):
+        pooled = pool_lookahead(torch.from_numpy(obs["lookahead"]), (8, 8)).numpy()
+        for d in range(D):
+            t, soc, L = int(obs["t"][d]), int(obs["soc_level"][d]), int(pool.lengths[d])
+            ex = exs[d]
+            ex.step(obs["lookahead"][d])
+            assert ex.t == t
+            f = ex.features(soc)
+            assert f.dtype == np.float32 and f.shape == (13,)
+            _eq(f, obs["features"][d], "features", d, t)
+            fr = ex.features(soc, "rich")
+            assert fr.dtype == np.float32 and fr.shape == (18,)
+            _eq(fr, np.concatenate([obs["features"][d], rich[d * S + t]]), "rich features", d, t)
+            q = ex.qstate(soc)
+            assert isinstance(q, int)
+            _eq(q, obs["qstate"][d], "qstate", d, t)
+            p = ex.pooled((8, 8))
+            assert p.dtype == np.uint8
+            _eq(p, pooled[d], "pooled image", d, t)
+            r = ex.rewards_ahead(H)
+            assert r.dtype == np.int64 and r.shape == (H,)
+            _eq(r, ahead[d, t: t + H], "rewards_ahead(74)", d, t)
+            _eq(ex.rewards_ahead(73), ahead[d, t: t + 73], "rewards_ahead(73)", d, t)
+            if d in blind and t < L:  # day end unknown: agrees wherever nothing past the end is looked at
+                b = blind[d]
+                b.step(obs["lookahead"][d])
+                _eq(b.features(soc), obs["features"][d], "features (no day_steps)", d, t)
+                _eq(b.qstate(soc), obs["qstate"][d], "qstate (no day_steps)", d, t)
+                _eq(b.pooled(), pooled[d], "pooled (no day_steps)", d, t)
+                _eq(b.rewards_ahead(H)[: L - t], ahead[d, t: min(t + H, L)], "rewards_ahead (no day_steps)", d, t)
+                if t + H + 27 <= L:
+                    _eq(b.features(soc, "rich"), fr, "rich features (no day_steps)", d, t)
+            stats["steps"] += 1
+            stats["socs"].add(soc)
+            stats["unreachable"] += int(t < L and ahead[d, t] < 0)
+            stats["past_end"] += int(t >= L)
+        if bool(world.done_rows().all()):
+            break
+        act = np.array([policy(d, int(obs["t"][d]), rng) for d in range(D)], dtype=np.int64)
+        obs = world.step(act)
+    return stats
+
+
+def _policy(d: int, t: int, rng) -> int:
+    """Day 0: sample whenever allowed; day 1: at random; day 2: every 6th step."""
+    if d % 3 == 0:
+        return 1
+    if d % 3 == 1:
+        return int(rng.random() < 0.3)
+    return int(t % 6 == 0)
+
+
+# ----------------------------------------------------------------------------------------------
+def test_imports_only_numpy_and_stdlib():
+    tree = ast.parse(SOURCE.read_text())
+    allowed = set(sys.stdlib_module_names) | {"numpy"}
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, "no relative imports: the file must work on its own"
+            found.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Name) and node.id == "__import__":
+            raise AssertionError("no dynamic imports")
+    assert found - allowed == set(), f"imports beyond numpy and the standard library: {found - allowed}"
+    assert "numpy" in found and not found & {"importlib", "dtlab", "numba", "torch", "scipy"}
+
+
+def test_runs_alone(tmp_path):
+    """Imported in a fresh interpreter from a lone copy it pulls in nothing but numpy (and works)."""
+    shutil.copy(SOURCE, tmp_path / "features.py")
+    code = ("import sys, numpy as np\n"
+            "sys.path.insert(0, '.')\n"
+            "import features\n"
+            "ex = features.FeatureExtractor({'geometry': {'lookahead_radius': 100, 'primary_radius': 27, 'width': 201},"
+            " 'battery': {'capacity': 100}, 'method': 'bc'})\n"
+            "ex.reset(); ex.step(np.zeros((101, 201), np.uint8)); x = ex.features(100, 'rich')\n"
+            "assert x[0] == 1.0 and x[1] == 1.0 and x[10] == 1.0 and 0.5 < x[7] < 0.52 and x[13] == np.float32(1 / 73), x\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('dtlab', 'numba', 'torch', 'scipy', 'envs', 'algos'))\n"
+            "assert not bad, bad\n")
+    res = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
+def test_cloud_days_bit_identical(fe):
+    """Cloud: a full-width day, a short narrow day off the track's centre (off-swath columns, the
+    day's both edges in one view, 500+ steps past its end in the eval batch) and a day full of no
+    data with a gap wider than the primary disk."""
+    full = generate_scene("cloud", T=600, seed=11)
+    short = generate_scene("cloud", T=90, W=120, seed=12)
+    holes = _holes(generate_scene("cloud", T=420, seed=13), seed=1, p=0.3, gaps=[(150, 240), (300, 305)])
+    days = [full, (short, compute_tables(short, track_col=30)), holes]
+    world = make_world("cloud", mode="eval", days=days, observations=OBS)
+    st = _play(fe, world, _policy, np.random.default_rng(0), unknown_end=(0, 2))
+    assert st["steps"] == 3 * 601
+    assert len(st["socs"]) > 50  # SOC varies (from 100 down to the sampling floor)
+    assert st["unreachable"] > 30 and st["past_end"] > 500
+
+
+def test_storm_days_bit_identical(fe):
+    """Storm (rare high class): a plain day and a narrow day with half its pixels missing."""
+    plain = generate_scene("storm", T=500, seed=25)
+    holes = _holes(generate_scene("storm", T=260, W=150, seed=22), seed=2, p=0.5, gaps=[(0, 40), (200, 260)])
+    world = make_world("storm", mode="eval", days=[plain, holes], observations=OBS)
+    st = _play(fe, world, _policy, np.random.default_rng(1), unknown_end=(0,))
+    assert st["steps"] == 2 * 501 and len(st["socs"]) > 30 and st["unreachable"] > 30
+    tb = world.pool.tables[0]
+    assert (tb.best_class["disk"] == 2).any() and (tb.best_class["disk"] == 1).any()
+
+
+def test_pooled_other_blocks(fe):
+    """Other pooling blocks, against ``pool_lookahead`` of the world's image and ``pool_steps``."""
+    scene = _holes(generate_scene("cloud", T=160, seed=31), seed=3, p=0.2)
+    world = make_world("cloud", mode="eval", days=[scene], observations=OBS)
+    pool = world.pool
+    rows, stride = pool.image_rows(), pool.image_stride
+    ex = fe.FeatureExtractor()
+    ex.reset(day_steps=scene.T)
+    obs = world.reset()
+    blocks = [(8, 8), (4, 16), (1, 1), (16, 15), (101, 2), (7, 9)]
+    for t in range(scene.T + 1):
+        ex.step(obs["lookahead"][0])
+        if t % 9 == 0 or t >= scene.T - 2:
+            img = torch.from_numpy(obs["lookahead"][0])
+            for blk in blocks:
+                got = ex.pooled(blk)
+                _eq(got, pool_lookahead(img, blk).numpy(), f"pooled {blk}", 0, t)
+                _eq(got, pool_steps(rows, np.array([t]), pool.geometry.lookahead_radius, blk)[0], f"pool_steps {blk}", 0, t)
+        obs = world.step(np.zeros(1, dtype=np.int64))
+    with pytest.raises(ValueError, match="255"):
+        ex.pooled((16, 16))
+
+
+def test_pass_from_mid_day(fe):
+    """A train-mode pass that starts in the middle of a day: seeded with the nadir rows of the steps
+    before, the extractor agrees from its first step; without them, only once ``R_P`` steps passed."""
+    scene = generate_scene("cloud", T=500, seed=41)
+    world = make_world("cloud", mode="train", days=[scene], horizon=120, seed=0, observations=OBS)
+    pool = world.pool
+    start, end = 300, 420
+    world.start_row(0, 0, start, end, 37)
+    obs = world.observe()
+    past = pool.image_rows()[start - 40: start]  # the ground rows of steps start-40 .. start-1 (row 0 of their images)
+    ex, fresh = fe.FeatureExtractor(), fe.FeatureExtractor()
+    ex.reset(day_steps=scene.T - start, past_rows=past)
+    fresh.reset(day_steps=scene.T - start)
+    rich = rich_features(pool.tables[0])
+    best = np.where(pool.tables[0].best_class["disk"] >= 0, pool.tables[0].best_reward("disk"), -1)
+    rng = np.random.default_rng(2)
+    differed = 0
+    for k in range(end - start):
+        t, soc = int(obs["t"][0]), int(obs["soc_level"][0])
+        assert t == start + k
+        ex.step(obs["lookahead"][0])
+        fresh.step(obs["lookahead"][0])
+        _eq(ex.features(soc), obs["features"][0], "features", 0, t)
+        _eq(ex.features(soc, "rich"), np.concatenate([obs["features"][0], rich[t]]), "rich features", 0, t)
+        _eq(ex.qstate(soc), obs["qstate"][0], "qstate", 0, t)
+        _eq(ex.rewards_ahead(73), best[t: t + 73], "rewards_ahead", 0, t)
+        if k >= 27:
+            _eq(fresh.features(soc), obs["features"][0], "features (no past rows)", 0, t)
+        else:
+            differed += not np.array_equal(fresh.features(soc), obs["features"][0])
+        obs = world.step(np.array([int(rng.random() < 0.3)]))
+    assert differed == 27  # the rows behind nadir matter
+
+
+def test_rows_past_the_day_end_are_no_data(fe):
+    """A sensor that sees on past the day's last row (a day cut from a longer track): with
+    ``day_steps`` the extractor still gives what dtlab gives for the day as cut."""
+    track = generate_scene("cloud", T=330, seed=61)
+    day = track.window(0, 230)
+    seen = make_world("cloud", mode="eval", days=[track], observations=OBS)  # the images the sensor takes
+    truth = make_world("cloud", mode="eval", days=[day], observations=OBS)
+    rich = pool_rich_table(truth.pool)
+    tb = truth.pool.tables[0]
+    best = np.full(400, -1, dtype=np.int64)
+    best[: day.T] = np.where(tb.best_class["disk"] >= 0, tb.best_reward("disk"), -1)
+    ex = fe.FeatureExtractor()
+    ex.reset(day_steps=day.T)
+    o_seen, o = seen.reset(), truth.reset()
+    for t in range(day.T + 1):
+        soc = int(o["soc_level"][0])
+        ex.step(o_seen["lookahead"][0])
+        _eq(ex.features(soc), o["features"][0], "features", 0, t)
+        _eq(ex.features(soc, "rich"), np.concatenate([o["features"][0], rich[t]]), "rich features", 0, t)
+        _eq(ex.qstate(soc), o["qstate"][0], "qstate", 0, t)
+        _eq(ex.pooled(), pool_lookahead(torch.from_numpy(o["lookahead"][0]), (8, 8)).numpy(), "pooled", 0, t)
+        _eq(ex.rewards_ahead(74), best[t: t + 74], "rewards_ahead", 0, t)
+        a = np.array([t % 4 == 0], dtype=np.int64)
+        o_seen, o = seen.step(a), truth.step(a)
+
+
+def test_other_geometry(fe):
+    """Smaller radii (R_P = 10, R_L = 40) and other rewards, through the world over such a pool."""
+    g = Geometry(primary_radius=10, lookahead_radius=40)
+    scenes = [generate_scene("storm", T=300, W=90, seed=51), _holes(generate_scene("storm", T=200, W=60, seed=52), 5, 0.3)]
+    days = [(s, compute_tables(s, g, rewards=(2, 7, 50))) for s in scenes]
+    pool = build_pool(days, "disk", g)
+    world = BaseWorld(pool, None, mode="eval", observations=OBS)
+    spec = {"geometry": {"lookahead_radius": 40, "primary_radius": 10, "width": 81}, "rewards": [2, 7, 50]}
+    exs = [fe.FeatureExtractor(spec) for _ in scenes]
+    assert exs[0].primary_size == g.primary_size and exs[0].lookahead_size == g.lookahead_size
+    assert exs[0].max_ahead == 31
+    for ex, s in zip(exs, scenes):
+        ex.reset(day_steps=s.T)
+    ahead = np.full((2, 600), -1, dtype=np.int64)
+    for d, (_, tb) in enumerate(days):
+        ahead[d, : tb.T] = np.where(tb.best_class["disk"] >= 0, tb.best_reward("disk"), -1)
+    obs = world.reset()
+    for _ in range(world.max_steps + 1):
+        for d, ex in enumerate(exs):
+            t, soc = int(obs["t"][d]), int(obs["soc_level"][d])
+            ex.step(obs["lookahead"][d])
+            _eq(ex.features(soc), obs["features"][d], "features", d, t)
+            _eq(ex.qstate(soc), obs["qstate"][d], "qstate", d, t)
+            _eq(ex.rewards_ahead(31), ahead[d, t: t + 31], "rewards_ahead", d, t)
+            _eq(ex.pooled((8, 8)), pool_lookahead(torch.from_numpy(obs["lookahead"][d]), (8, 8)).numpy(), "pooled", d, t)
+        if bool(world.done_rows().all()):
+            break
+        obs = world.step(np.array([int(obs["t"][0]) % 3 == 0, 1], dtype=np.int64))
+
+
+def test_api_errors(fe):
+    FE = fe.FeatureExtractor
+    ex = FE()
+    with pytest.raises(RuntimeError, match="step"):
+        ex.features(50)
+    with pytest.raises(ValueError, match="columns"):
+        ex.step(np.zeros((101, 200), np.uint8))
+    with pytest.raises(ValueError, match="shape"):
+        ex.step(np.zeros((100, 201), np.uint8))
+    with pytest.raises(ValueError, match="uint8"):
+        ex.step(np.full((101, 201), 300))
+    ex.step(np.zeros((101, 201), np.int64))  # integers 0..255 of another dtype are taken
+    with pytest.raises(ValueError, match="soc"):
+        ex.features(101)
+    with pytest.raises(ValueError, match="soc"):
+        ex.qstate(-1)
+    with pytest.raises(ValueError, match="feature set"):
+        ex.features(5, "wide")
+    with pytest.raises(ValueError, match="H"):
+        ex.rewards_ahead(75)
+    for bad in ({"geometry": {"lookahead_radius": 100, "primary_radius": 27, "width": 200}},
+                {"primary_radius": 30, "lookahead_radius": 20}, {"lookahead_radius": 128},
+                {"rewards": (1, 10)}, {"battery": {"capacity": 0}}, {"rich_horizon": 74}):
+        with pytest.raises(ValueError):
+            FE(bad)
+    half = FE({"capacity": 50})
+    half.step(np.full((101, 201), 255, np.uint8))
+    assert half.features(25)[0] == np.float32(0.5) and half.qstate(25) == 25 * 64
+    assert (half.rewards_ahead(74) == -1).all() and not half.features(25)[1:].any()
