@@ -377,8 +377,10 @@ def _network_bytes(method: str, planner, fmt: str) -> bytes:
     buf = io.BytesIO()
     with torch.no_grad():
         if fmt == "torchscript":
-            traced = torch.jit.trace(module, example, check_trace=False)
-            torch.jit.save(traced, buf)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                traced = torch.jit.trace(module, example, check_trace=False)
+                torch.jit.save(traced, buf)
         else:
             dyn = {n: {0: "batch"} for n in (*names, *outs)}
             with warnings.catch_warnings():
@@ -498,12 +500,15 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
         so.intra_op_num_threads = threads
         so.inter_op_num_threads = 1
         sess = ort.InferenceSession(str(policy), so, providers=["CPUExecutionProvider"])
-        outs = [o.name for o in sess.get_outputs()]
-        pol.run = lambda feed: sess.run(outs, feed)[0]
+        pol.run = _onnx_runner(sess, spec)
     else:
         import torch
 
-        mod = torch.jit.load(str(policy), map_location="cpu")  # its hash was checked above
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # torch 2.13 steers to torch.export; TorchScript is the asked format
+            mod = torch.jit.load(str(policy), map_location="cpu")  # its hash was checked above
         mod.eval()
 
         names = [i["name"] for i in spec["inputs"]]
@@ -514,6 +519,32 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
 
         pol.run = run
     return pol
+
+
+def _onnx_runner(sess, spec: dict):
+    """``feed -> first output`` of an onnxruntime session. At batch 1 (one decision) the inputs and
+    the output live in buffers bound to the session once (IOBinding): a call copies the inputs in
+    and runs, about half the cost of ``session.run`` with its per-call dicts. Other batch sizes go
+    through ``session.run``."""
+    inputs = [(i["name"], np.dtype(i["dtype"]), [1, *i["shape"][1:]]) for i in spec["inputs"]]
+    out = spec["outputs"][0]
+    buf_in = {n: np.zeros(shape, dtype=dt) for n, dt, shape in inputs}
+    buf_out = np.zeros([1, *out["shape"][1:]], dtype=np.dtype(out["dtype"]))
+    binding = sess.io_binding()
+    for n, dt, shape in inputs:
+        binding.bind_input(n, "cpu", 0, dt, shape, buf_in[n].ctypes.data)
+    binding.bind_output(out["name"], "cpu", 0, buf_out.dtype, list(buf_out.shape), buf_out.ctypes.data)
+    names = [n for n, _, _ in inputs]
+
+    def run(feed: dict) -> np.ndarray:
+        if all(np.shape(feed[n])[:1] == (1,) for n in names):
+            for n in names:
+                np.copyto(buf_in[n], feed[n], casting="same_kind")
+            sess.run_with_iobinding(binding)
+            return buf_out.copy()
+        return sess.run([out["name"]], {n: np.ascontiguousarray(feed[n]) for n in names})[0]
+
+    return run
 
 
 # ----------------------------------------------------------------------------------------------

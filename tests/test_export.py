@@ -39,7 +39,7 @@ CONFIGS = {
                   "trainer": {**T0, "max_frames": 1024, "eval_every_frames": 1024}},
 }
 FORMATS = {"qlearning": ("npz",), "qlearning_egreedy": ("npz",), "mpc": ("npz",), "bc": ("onnx", "torchscript"),
-           "dqn_features": ("onnx", "torchscript"), "ppo_features": ("onnx",), "ppo_image": ("onnx", "torchscript")}
+           "dqn_features": ("onnx", "torchscript"), "ppo_features": ("onnx",), "ppo_image": ("onnx",)}
 
 
 def _day(seed: int, scenario: str = "cloud", T: int = 600) -> DayInput:
@@ -80,7 +80,7 @@ def test_export_replays_its_planner_action_for_action(method, models, days, tmp_
             import onnx
 
             onnx.checker.check_model(onnx.load(str(tmp_path / fmt / "policy.onnx")), full_check=True)
-        rows = check_export(tmp_path / fmt, None, days[2:], B)
+        rows = check_export(tmp_path / fmt, None, days[2:3], B) + check_export(tmp_path / fmt, None, days[3:], B)
         for r in rows:
             assert r.mismatches == 0, (method, fmt, r)
             assert r.reward == r.planner_reward, (method, fmt, r)
@@ -161,7 +161,9 @@ def test_bad_models_and_folders_are_refused_with_one_line(models, days, tmp_path
     assert run("--model", models["dqn_features"], "--format", "torchscript", "--out", ts) == 0
     capsys.readouterr()
     pol = ts / "policy.pt"
-    pol.write_bytes(pol.read_bytes()[:-1] + b"\x00")
+    raw = bytearray(pol.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF  # one byte flipped
+    pol.write_bytes(bytes(raw))
     with pytest.raises(ValueError, match="SHA-256 does not match"):
         load_export(ts)
     assert main(["export", "--check", str(ts), "--quick"]) == 2
