@@ -102,15 +102,15 @@ def load_source(path: str | Path, variant=None):
 
     method = model_method(path)
     opts = variants.coerce(variant)
-    if opts.variant != "base":
+    if variants.of(opts).lineage() != ("base",):  # the extractor gives the base world's inputs (a variant adds its own)
         raise ExportError(f"dtlab export covers the base problem's planners; the {opts.variant} variant's inputs "
                           "(pointing cells, shared targets, eclipse timeline) have no reference extractor yet")
     try:
         planner = get_planner(method, model=path, variant=opts)
     except ValueError as exc:
         raise ExportError(f"{path}: {str(exc).splitlines()[0]}") from None
-    trained = str(getattr(planner, "variant", "base"))
-    if trained != "base":
+    trained = str(getattr(planner, "variant", None) or opts.variant)
+    if variants.get(trained).lineage() != ("base",):
         raise ExportError(f"{path}: a model of the {trained} variant; dtlab export covers the base problem only")
     return method, planner
 

@@ -176,6 +176,9 @@ class _DeferredInterrupt:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
+        import sys
+
+        print("dtlab: stopping after this iteration, at a checkpoint (Ctrl-C again: stop now)", file=sys.stderr, flush=True)
 
     def restore(self) -> None:
         if self._previous is not None:

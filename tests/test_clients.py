@@ -297,8 +297,8 @@ def test_examples_run_and_report_percent_of_optimum(tmp_path, script, frames):
         pytest.importorskip("stable_baselines3")
     curve = tmp_path / "curve.csv"
     proc = subprocess.run([sys.executable, str(ROOT / "examples" / script), "--quick", "--frames", str(frames), "--curve",
-                           str(curve), "--curve-every", str(frames // 2)], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=300)
+                           str(curve), "--curve-every", str(frames)], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300)  # one validation point (each evaluates whole quick days, step by step)
     assert proc.returncode == 0, proc.stderr[-2000:]
     last = proc.stdout.strip().splitlines()[-1]
     assert last.startswith("percent_of_dp_optimum: ")

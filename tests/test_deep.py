@@ -1,11 +1,9 @@
 """DQN / PPO (dtlab.algos.deep): learning on a tiny scene, the action mask, save/load, seeding, image
-input consistency, and the stand-alone torchrl example script."""
+input consistency (the example scripts run in tests/test_clients.py)."""
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +23,6 @@ from dtlab.envs.battery import Battery  # noqa: E402
 from dtlab.envs.synthetic import generate_scene  # noqa: E402
 from dtlab.envs.tables import compute_tables  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 B = Battery()
 
 
@@ -237,16 +234,6 @@ def test_plot_curves(tmp_path, days):
     fit("ppo_features", _cfg(4096, num_envs=16, steps_per_batch=64), [days[0]], [days[1]], tmp_path / "run", B, seed=0)
     png = plot_curves(tmp_path / "run")
     assert png.exists() and png.stat().st_size > 1000
-
-
-def test_example_script_runs(tmp_path):
-    env = {**os.environ, "RL_LOGGING_LEVEL": "WARNING"}
-    r = subprocess.run([sys.executable, str(ROOT / "examples" / "train_ppo.py"), "--frames", "4096", "--scenario", "cloud",
-                        "--seed", "0", "--quick", "--eval-split", "val"], capture_output=True, text=True, timeout=300, env=env, cwd=tmp_path)
-    assert r.returncode == 0, r.stderr[-2000:]
-    last = r.stdout.strip().splitlines()[-1]
-    key, val = last.split(":")
-    assert key == "percent_of_dp_optimum" and 0.0 <= float(val) <= 100.0
 
 
 def test_pool_steps_matches_pool_lookahead(days):
