@@ -25,9 +25,20 @@ column ``R_L + dj`` is ``dj`` pixels across the ground track. Values 0 / 1 / 2 a
 ``dt**2 + dj**2 <= R_L**2`` are ignored (treated as no data) whatever they hold.
 
 The primary disk (radius ``R_P``, 27 px) reaches ``R_P`` rows *behind* nadir too, which the current
-image does not show: the extractor keeps the nadir rows (row 0) of the last ``R_P`` images. After
-:meth:`FeatureExtractor.reset` they are no data (a day's first rows have nothing behind them), or
-the rows given as ``past_rows`` (a pass that starts in the middle of a day).
+image does not show: the extractor keeps the ground rows it has passed. After
+:meth:`FeatureExtractor.reset` the ``R_P`` rows behind the first nadir are no data (a day's first
+rows have nothing behind them), or the rows given as ``past_rows`` (a pass that starts mid-day).
+
+How it works (O(R_L) per step, not O(image)). Successive images show one ground track moved on by
+one row, so from each image the extractor reads only the pixels that no earlier image of the pass
+showed: one per column, the one that enters the view disk (image row ``floor(sqrt(R_L**2 -
+dj**2))`` of column ``dj``; the whole view disk of the pass's first image), into a buffer of
+ground rows. The class counts of the view, of the primary disk of step ``t`` and of that of step
+``t + R_L - R_P`` (the farthest one the view holds whole) are running sums, updated with the pixels
+that enter and leave each region; the last gives that step's best class, final from then on, kept
+per step for the rich columns and ``rewards_ahead``. ``pooled`` counts the buffer's rows under the
+view. A pixel keeps the value it had when first seen: dtlab's images of a pass agree wherever they
+overlap; where a sensor's later image shows a pixel otherwise, the extractor does not see it.
 
 The day's end. dtlab's tables treat the rows after a day's last row as no data and, once the day is
 over (``t >= L``), report nothing at all (features of an empty scene, ``rewards_ahead`` all ``-1``).
@@ -54,6 +65,7 @@ Usage, once per step::
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -72,6 +84,15 @@ FEATURE_NAMES = (
 )
 RICH_NAMES = ("dist_ge0", "dist_ge1", "dist_ge2", "share_eq2", "share_ge1")
 MAX_LOOKAHEAD = 127  # dtlab's per-step tables count a view row (2 R_L + 1 pixels) in one byte
+
+_UINT8 = np.dtype(np.uint8)
+# class counts packed in one integer: class k in bits 24 k .. 24 k + 23 (a pixel of class k weighs
+# 2**(24 k), no data 0; a sum of at most 255 weights fits an int64)
+_FIELD = 24
+_F2 = 2 * _FIELD
+_MASK = (1 << _FIELD) - 1
+_BYTES_SUM = np.uint64(0x0101010101010101)
+_reduceat = np.add.reduceat
 
 #: dtlab's defaults (Geometry(), Battery(), the scenarios' rewards)
 DEFAULTS = {"primary_radius": 27, "lookahead_radius": 100, "capacity": 100, "rewards": (1, 10, 100)}
@@ -143,31 +164,53 @@ class FeatureExtractor:
         self.rich_horizon = s["rich_horizon"]
         W = 2 * R_L + 1
         c = R_L  # the ground-track column of the image
+        A = R_L - R_P  # step t + A: the farthest whose primary disk the view holds whole
         self.image_shape = (R_L + 1, W)
-        self.max_ahead = R_L - R_P + 1
-        # window: R_P past nadir rows (oldest first), then the R_L + 1 rows of the current image
-        self._win = np.full((R_P + R_L + 1, W), NO_DATA, dtype=np.uint8)
-        self._img = self._win[R_P:]  # a view: the current image (outside the view disk: always 255)
-        dt, dj = np.meshgrid(np.arange(R_L + 1), np.arange(-R_L, R_L + 1), indexing="ij")
-        self._inside = dt * dt + dj * dj <= R_L * R_L
-        self.lookahead_size = int(self._inside.sum())
-        # primary disk: window rows R_P + dt (dt = -R_P .. R_P), columns c - h .. c + h
-        hp = _half_widths(R_P, range(-R_P, R_P + 1))
+        self.max_ahead = A + 1
+        self._W, self._A = W, A
+        cols = np.arange(W)
+        hv = _half_widths(R_L, range(-R_L, R_L + 1))  # the view disk: column j shows image rows 0 .. hv[j]
+        hp = _half_widths(R_P, range(-R_P, R_P + 1))  # the primary disk: rows -hp .. hp of column c + dj
+        inside = np.arange(R_L + 1)[:, None] <= hv[None, :]  # dt**2 + dj**2 <= R_L**2
+        self.lookahead_size = int(inside.sum())
+        self._outside = np.where(inside, 0, NO_DATA).astype(np.uint8)  # OR-ed in: 255 outside the disk
+        self._new_px = (hv * W + cols).astype(np.intp)  # in the image: the pixels seen first at a step
+        # what a step reads in the ground buffer, flat offsets from the start of ground row t - 1 - R_P:
+        # its new pixels (ground row t + hv), the row that leaves the view (t - 1), the pixels that
+        # enter / leave the primary disk of step t (rows t + hp / t - 1 - hp) and of step t + A
+        pc = c + np.arange(-R_P, R_P + 1)
+        segs = [(R_P + 1 + hv) * W + cols, R_P * W + cols,
+                (R_P + 1 + hp) * W + pc, (R_P - hp) * W + pc,
+                (R_P + 1 + A + hp) * W + pc, (R_P + A - hp) * W + pc]
+        self._read = np.concatenate(segs).astype(np.intp)
+        self._write = self._read[:W]
+        self._seg_starts = np.cumsum([0] + [len(x) for x in segs[:-1]]).astype(np.intp)
+        # a disk's pixels, flat offsets from the start of its first row (its centre row - R_P)
         rows = np.repeat(np.arange(2 * R_P + 1), 2 * hp + 1)
-        cols = np.concatenate([np.arange(c - h, c + h + 1) for h in hp])
-        self._primary_idx = (rows * W + cols).astype(np.intp)
-        self.primary_size = int(self._primary_idx.size)
-        # best class of the disk of step t + s (s = 0 .. R_L - R_P): the max over its rows i of the best
-        # class of window row s + i within |dj| <= hp[i]; flat index (2 R_P + 1, max_ahead) into the
-        # table rowbest (R_P + 1, window rows) of :meth:`classes_ahead`
-        n_rows = self._win.shape[0]
-        s_ = np.arange(self.max_ahead)[None, :]
-        i_ = np.arange(2 * R_P + 1)[:, None]
-        self._ahead_idx = (hp[:, None] * n_rows + s_ + i_).astype(np.intp)
-        self._sizes = (np.float32(self.primary_size), np.float32(self.lookahead_size))
-        self._bit_weights = (1 << np.arange(2 * N_CLASSES)).astype(np.int64)
-        self._ks = np.arange(N_CLASSES, dtype=np.int8)[:, None]
-        self._pool_cells: dict[tuple[int, int], np.ndarray] = {}
+        dcols = np.concatenate([np.arange(c - h, c + h + 1) for h in hp])
+        self._disk_px = (rows * W + dcols).astype(np.intp)
+        self.primary_size = int(self._disk_px.size)
+        # at the first step, the best class of the disks of steps s = 0 .. A at once: the max over the
+        # disk's rows i of the best class of window row s + i within |dj| <= hp[i] (window: ground rows
+        # -R_P .. R_L); flat index (2 R_P + 1, max_ahead) into the table rowbest (R_P + 1, window rows)
+        n_rows = R_P + R_L + 1
+        self._ahead_idx = (hp[:, None] * n_rows + np.arange(self.max_ahead)[None, :]
+                           + np.arange(2 * R_P + 1)[:, None]).astype(np.intp)
+        self._weight = np.zeros(256, dtype=np.int64)  # of each pixel value, for the packed counts
+        self._weight[:N_CLASSES] = 1 << (_FIELD * np.arange(N_CLASSES))
+        # the code of a step: 1 + the best class in its primary disk (0: nothing in reach)
+        self._reward_of_code = np.concatenate([[-1], self.rewards]).astype(np.int64)
+        self._class_of_code = np.arange(-1, N_CLASSES, dtype=np.int8)
+        self._sizes = (float(self.primary_size), float(self.lookahead_size))
+        # the ground buffer: ground row g of the pass at row g - base (255: no data, or not seen yet);
+        # the code of step u at u - base (_codes for gathers, _codes_b for bytes.find)
+        self._live = R_P + R_L + 2  # rows t - 1 - R_P .. t + R_L
+        self._n = 2 * self._live + 512
+        self._g = np.full((self._n, W), NO_DATA, dtype=np.uint8)
+        self._gflat = self._g.reshape(-1)
+        self._codes = np.zeros(self._n, dtype=np.intp)
+        self._codes_b = bytearray(self._n)
+        self._pool: dict = {}
         self.reset()
 
     # ------------------------------------------------------------------ the pass
@@ -181,33 +224,91 @@ class FeatureExtractor:
             past_rows: ``(n, 2 R_L + 1)`` nadir rows (row 0 of the images) of the ``n`` steps before
                 the pass, oldest first (a pass that starts mid-day); the last ``R_P`` are kept.
         """
-        self.day_steps = None if day_steps is None else _int(day_steps, "day_steps", 0)
-        self._win[:] = NO_DATA
-        if past_rows is not None:
-            p = self._as_image(past_rows, ndim=2, what="past_rows")
-            R_P = self.primary_radius
+        day_steps = None if day_steps is None else _int(day_steps, "day_steps", 0)
+        p = None if past_rows is None else self._as_image(past_rows, ndim=2, what="past_rows")
+        self.day_steps = day_steps
+        R_P = self.primary_radius
+        self._g.fill(NO_DATA)
+        self._codes.fill(0)
+        self._codes_b[:] = bytes(self._n)
+        self._base = -1 - R_P  # the ground row at buffer row 0
+        if p is not None:
             m = min(p.shape[0], R_P)
             if m:
-                self._win[R_P - m: R_P] = p[p.shape[0] - m:]
+                self._g[1 + R_P - m: 1 + R_P] = p[p.shape[0] - m:]
         self.t = -1
-        self._cache: dict = {}
+        # class counts (packed) of the view, of the primary disk of step t and of that of step t + A
+        self._view = self._disk = self._front = 0
 
     def step(self, lookahead: np.ndarray) -> None:
         """Take the lookahead image of the next step (call once per step, in order)."""
-        img = self._as_image(lookahead, ndim=2, what="lookahead")
-        if img.shape[0] != self.image_shape[0]:
-            raise ValueError(f"lookahead must have shape {self.image_shape}, got {img.shape}")
-        R_P = self.primary_radius
-        if self.t >= 0 and R_P > 0:  # the previous nadir row moves behind nadir
-            self._win[: R_P - 1] = self._win[1:R_P]
-            self._win[R_P - 1] = self._win[R_P]
-        np.copyto(self._img, img, where=self._inside)
-        self.t += 1
-        if self.day_steps is not None:  # rows at or after the day's end are no data
-            n = self.day_steps - self.t
-            if n < self.image_shape[0]:
-                self._img[max(n, 0):] = NO_DATA
-        self._cache = {}
+        a = np.asarray(lookahead)
+        if a.dtype is not _UINT8 or a.shape != self.image_shape:
+            a = self._as_image(a, ndim=2, what="lookahead")
+            if a.shape[0] != self.image_shape[0]:
+                raise ValueError(f"lookahead must have shape {self.image_shape}, got {a.shape}")
+        t = self.t + 1
+        if t == 0:
+            return self._first_step(a)
+        R_L, base, L = self.lookahead_radius, self._base, self.day_steps
+        if t + R_L - base >= self._n:
+            self._compact(t)
+            base = self._base
+        new = a.ravel()[self._new_px]
+        if L is not None and t + R_L >= L:  # new pixels of rows at or after the day's end: no data
+            n = L - t
+            if n <= 0:
+                new[:] = NO_DATA
+            else:
+                w = math.isqrt(R_L * R_L - n * n)  # hv[j] >= n  <=>  |dj| <= w
+                new[R_L - w: R_L + w + 1] = NO_DATA
+        g = self._gflat[(t - 1 - self.primary_radius - base) * self._W:]
+        g[self._write] = new
+        s0, s1, s2, s3, s4, s5 = _reduceat(self._weight.take(g[self._read]), self._seg_starts).tolist()
+        self._view += s0 - s1
+        self._disk += s2 - s3
+        f = self._front = self._front + s4 - s5
+        u = t + self._A  # its disk is whole now: its best class is final
+        if f and (L is None or u < L):
+            self._codes[u - base] = self._codes_b[u - base] = 3 if f >> _F2 else 2 if f >> _FIELD else 1
+        self.t = t
+
+    def _first_step(self, a: np.ndarray) -> None:
+        """The first image of a pass: all of its view disk is new."""
+        R_L, R_P, A, W, L = self.lookahead_radius, self.primary_radius, self._A, self._W, self.day_steps
+        r0 = -self._base  # the buffer row of ground row 0 (1 + R_P)
+        img = self._g[r0: r0 + R_L + 1]
+        np.bitwise_or(a, self._outside, out=img)
+        if L is not None and L <= R_L:
+            img[L:] = NO_DATA
+        w = self._weight
+        self._view = int(w[img].sum(dtype=np.uint64))
+        self._disk = int(w[self._gflat[(r0 - R_P) * W:][self._disk_px]].sum(dtype=np.uint64))
+        self._front = int(w[self._gflat[(r0 + A - R_P) * W:][self._disk_px]].sum(dtype=np.uint64))
+        # the codes of steps 0 .. A; v: the codes of the pixels |dj| <= R_P, laid out (dj, window row);
+        # row h of m: the best code within |dj| <= h
+        v = np.minimum(self._g[r0 - R_P: r0 + R_L + 1, R_L - R_P: R_L + R_P + 1].T, N_CLASSES)
+        v += 1
+        v &= 3
+        m = np.maximum(v[R_P::-1], v[R_P:])
+        np.maximum.accumulate(m, axis=0, out=m)
+        codes = m.ravel()[self._ahead_idx].max(axis=0)
+        if L is not None:
+            codes[L:] = 0
+        self._codes[r0: r0 + A + 1] = codes
+        self._codes_b[r0: r0 + A + 1] = codes.tobytes()
+        self.t = 0
+
+    def _compact(self, t: int) -> None:
+        """Move the buffers' live rows (ground rows t - 1 - R_P .. t - 1 + R_L) to their start."""
+        s = t - 1 - self.primary_radius - self._base
+        k = self._live - 1
+        self._g[:k] = self._g[s: s + k]
+        self._g[k:] = NO_DATA
+        self._codes[:k] = self._codes[s: s + k]
+        self._codes[k:] = 0
+        self._codes_b[:] = self._codes_b[s: s + k] + bytes(self._n - k)
+        self._base += s
 
     @property
     def past_end(self) -> bool:
@@ -215,105 +316,111 @@ class FeatureExtractor:
         return self.day_steps is not None and self.t >= self.day_steps
 
     # ------------------------------------------------------------------ outputs
+    def _counts(self) -> tuple:
+        """The packed class counts ``(primary disk, view)``; ``(0, 0)`` past the day's end."""
+        t, L = self.t, self.day_steps
+        if t < 0:
+            self._check_stepped()
+        if L is not None and t >= L:
+            return 0, 0
+        return self._disk, self._view
+
     def counts(self) -> np.ndarray:
         """``(6,) int64``: pixels of class 0, 1, 2 in the primary disk, then in the lookahead view."""
-        self._check_stepped()
-        out = self._cache.get("counts")
-        if out is None:
-            out = np.zeros(2 * N_CLASSES, dtype=np.int64)
-            if not self.past_end:
-                disk = self._win.ravel()[self._primary_idx]
-                for k in range(N_CLASSES):
-                    out[k] = np.count_nonzero(disk == k)
-                    out[N_CLASSES + k] = np.count_nonzero(self._img == k)  # 255 outside the view disk
-            self._cache["counts"] = out
-        return out
+        d, v = self._counts()
+        return np.array([d & _MASK, d >> _FIELD & _MASK, d >> _F2, v & _MASK, v >> _FIELD & _MASK, v >> _F2],
+                        dtype=np.int64)
 
     def features(self, soc: int, feature_set: str = "default") -> np.ndarray:
         """The network input at SOC ``soc`` (integer percent, ``0 .. capacity``): ``(13,) float32``
         (``"default"``: the world's ``features``) or ``(18,) float32`` (``"rich"``: the 13 and the 5
         rich columns). A new array."""
-        if feature_set not in FEATURE_SETS:
+        if feature_set != "default" and feature_set != "rich":
             raise ValueError(f"unknown feature set {feature_set!r}; expected one of {FEATURE_SETS}")
-        soc = _int(soc, "soc", 0, self.capacity)
-        n = N_BASE_FEATURES + (N_RICH if feature_set == "rich" else 0)
-        out = np.empty(n, dtype=np.float32)
-        out[0] = np.float32(soc) / np.float32(self.capacity)
-        c = self.counts()
-        out[1:7] = c > 0
-        out[7:10] = c[:N_CLASSES].astype(np.float32) / self._sizes[0]
-        out[10:13] = c[N_CLASSES:].astype(np.float32) / self._sizes[1]
+        cap = self.capacity
+        if type(soc) is not int or not 0 <= soc <= cap:
+            soc = _int(soc, "soc", 0, cap)
+        d, v = self._counts()
+        d0, d1, d2 = d & _MASK, d >> _FIELD & _MASK, d >> _F2
+        v0, v1, v2 = v & _MASK, v >> _FIELD & _MASK, v >> _F2
+        ps, vs = self._sizes
+        # float64 quotients of integers below 2**24, rounded once to float32 (by np.array), are the
+        # float32 quotients (float64 has more than 2 * 24 + 2 bits)
+        x = [soc / cap if cap < 1 << 24 else float(np.float32(soc) / np.float32(cap)),
+             1.0 if d0 else 0.0, 1.0 if d1 else 0.0, 1.0 if d2 else 0.0,
+             1.0 if v0 else 0.0, 1.0 if v1 else 0.0, 1.0 if v2 else 0.0,
+             d0 / ps, d1 / ps, d2 / ps, v0 / vs, v1 / vs, v2 / vs]
         if feature_set == "rich":
-            out[13:] = self.rich()
-        return out
+            x += self._rich()
+        return np.array(x, dtype=np.float32)
 
     def rich(self) -> np.ndarray:
         """``(5,) float32``: ``dist_ge0, dist_ge1, dist_ge2`` (steps ``s`` in ``1..H`` to the first step
         ``t + s`` whose sample earns class ``>= k``, over ``H``; 1.0 when none) and ``share_eq2,
         share_ge1`` (share of the steps ``t + 1 .. t + H`` whose sample earns class 2 / class >= 1),
         ``H = rich_horizon`` (73)."""
+        return np.array(self._rich(), dtype=np.float32)
+
+    def _rich(self) -> list:
         H = self.rich_horizon
         if H < 1:
             raise ValueError("the rich features need lookahead_radius > primary_radius (H = R_L - R_P >= 1)")
-        b = self.classes_ahead(H + 1)[1:]
-        hit = b[None, :] >= self._ks  # (3, H)
-        out = np.empty(N_RICH, dtype=np.float64)  # float64(steps) / H, then rounded once to float32
-        out[:N_CLASSES] = np.where(hit.any(axis=1), (hit.argmax(axis=1) + 1) / H, 1.0)
-        out[3] = np.count_nonzero(b == 2) / H
-        out[4] = np.count_nonzero(hit[1]) / H
-        return out.astype(np.float32)
+        self._check_stepped()
+        i = self.t + 1 - self._base
+        b = self._codes_b[i: i + H]  # the codes of steps t + 1 .. t + H
+        s0 = H - len(b.lstrip(b"\0"))  # steps before the first with code >= 1 (class >= 0)
+        s1 = H - len(b.lstrip(b"\0\1"))
+        s2 = b.find(3)
+        n2 = b.count(3)
+        return [(s0 + 1) / H if s0 < H else 1.0, (s1 + 1) / H if s1 < H else 1.0,
+                (s2 + 1) / H if s2 >= 0 else 1.0, n2 / H, (n2 + b.count(2)) / H]
 
     def qstate(self, soc: int) -> int:
         """The Q-learning state ``SOC * 64 + bits`` (bits 0-2: class in the primary disk, 3-5: in the view)."""
-        soc = _int(soc, "soc", 0, self.capacity)
-        bits = int(((self.counts() > 0).astype(np.int64) * self._bit_weights).sum())
+        if type(soc) is not int or not 0 <= soc <= self.capacity:
+            soc = _int(soc, "soc", 0, self.capacity)
+        d, v = self._counts()
+        bits = ((d & _MASK > 0) | (d >> _FIELD & _MASK > 0) << 1 | (d >> _F2 > 0) << 2
+                | (v & _MASK > 0) << 3 | (v >> _FIELD & _MASK > 0) << 4 | (v >> _F2 > 0) << 5)
         return soc * N_QBITS + bits
 
     def classes_ahead(self, H: int) -> np.ndarray:
         """``(H,) int8``: the best class in the primary disk of steps ``t .. t + H - 1`` (``-1``: only
         no data in reach, or past the day's end); ``H`` in ``1 .. max_ahead``."""
-        H = _int(H, "H", 1, self.max_ahead)
+        if type(H) is not int or not 1 <= H <= self.max_ahead:
+            H = _int(H, "H", 1, self.max_ahead)
         self._check_stepped()
-        best = self._cache.get("ahead")
-        if best is None:
-            R_P = self.primary_radius
-            c = self.lookahead_radius
-            # class + 1 (0 = no data) of the columns |dj| <= R_P, laid out (dj, window row)
-            v = np.minimum(self._win[:, c - R_P: c + R_P + 1].T, N_CLASSES)
-            v += 1
-            v &= 3
-            m = np.maximum(v[R_P::-1], v[R_P:])  # row h: |dj| = h
-            np.maximum.accumulate(m, axis=0, out=m)  # row h: best within |dj| <= h
-            best = m.ravel()[self._ahead_idx].max(axis=0).astype(np.int8) - np.int8(1)
-            if self.day_steps is not None:
-                best[max(self.day_steps - self.t, 0):] = -1
-            self._cache["ahead"] = best
-        return best[:H].copy()
+        i = self.t - self._base
+        return self._class_of_code[self._codes[i: i + H]]
 
     def rewards_ahead(self, H: int) -> np.ndarray:
         """``(H,) int64``: what a sample earns at steps ``t .. t + H - 1`` (the reward of the best
         class in its primary disk; ``-1`` where only no data is in reach or past the day's end);
         ``H`` in ``1 .. max_ahead`` (74)."""
-        b = self.classes_ahead(H).astype(np.int64)
-        return np.where(b >= 0, self.rewards[np.maximum(b, 0)], -1)
+        if type(H) is not int or not 1 <= H <= self.max_ahead:
+            H = _int(H, "H", 1, self.max_ahead)
+        self._check_stepped()
+        i = self.t - self._base
+        return self._reward_of_code[self._codes[i: i + H]]
 
     def pooled(self, block=(8, 8)) -> np.ndarray:
         """``(3, ceil((R_L + 1) / bt), ceil((2 R_L + 1) / bj)) uint8``: pixels of class ``k`` of the
         current image in each ``bt x bj`` block (the image padded with no data at the bottom and
         the right); ``bt * bj <= 255``. A new array."""
         self._check_stepped()
-        bt, bj = (_int(b, "block size", 1) for b in block)
-        if bt * bj > 255:
-            raise ValueError(f"block {(bt, bj)} holds more than 255 pixels; counts would overflow uint8")
-        Hh, W = self.image_shape
-        gh, gw = -(-Hh // bt), -(-W // bj)
-        cell = self._pool_cells.get((bt, bj))
-        if cell is None:  # 4 * (block of each image pixel), row-major
-            blk = (np.arange(Hh)[:, None] // bt) * gw + np.arange(W)[None, :] // bj
-            cell = self._pool_cells[(bt, bj)] = (4 * blk).ravel().astype(np.intp)
-        ids = cell + np.minimum(self._img.ravel(), N_CLASSES)  # bin 4 * block + class (3: no data)
-        n = np.bincount(ids, minlength=4 * gh * gw).reshape(gh, gw, 4)
-        return np.ascontiguousarray(n[:, :, :N_CLASSES].transpose(2, 0, 1), dtype=np.uint8)
+        try:  # a block seen before, given as Python ints: checked then
+            st = self._pool.get(block) if type(block) is tuple else None
+        except TypeError:
+            st = None
+        if st is None or type(block[0]) is not int or type(block[1]) is not int:
+            bt, bj = (_int(b, "block size", 1) for b in block)
+            if bt * bj > 255:
+                raise ValueError(f"block {(bt, bj)} holds more than 255 pixels; counts would overflow uint8")
+            st = self._pool.get((bt, bj))
+            if st is None:
+                st = self._pool[(bt, bj)] = _Pooling(self.image_shape, bt, bj)
+        r = self.t - self._base
+        return st(self._g[r: r + self.image_shape[0]])
 
     # ------------------------------------------------------------------ helpers
     def _check_stepped(self) -> None:
@@ -329,3 +436,41 @@ class FeatureExtractor:
                 raise ValueError(f"{what} must hold integers 0 .. 255 (uint8), got {a.dtype}")
             a = a.astype(np.uint8)
         return a
+
+
+class _Pooling:
+    """:meth:`FeatureExtractor.pooled` for one block ``bt x bj``: the image's rows regrouped ``(bt, gh,
+    width)`` (row ``a bt + i`` at ``[i, a]``, padded with no data), one-hot per class, summed over
+    ``i`` and over each block's columns, 8 bytes (8 pixels) per uint64 at a time (no byte's sum
+    exceeds 255)."""
+
+    def __init__(self, shape: tuple, bt: int, bj: int):
+        H, W = shape
+        gh, gw = -(-H // bt), -(-W // bj)
+        self.bt, self.bj, self.W, self.gw = bt, bj, W, gw
+        self.full, self.rest = divmod(H, bt)
+        wp = -(-gw * bj // 8) * 8
+        self.x = np.full((bt, gh, wp), NO_DATA, dtype=np.uint8)
+        self.xt = self.x.transpose(1, 0, 2)[:, :, :W]  # (gh, bt, W): image row a bt + i at [a, i]
+        self.onehot = np.empty((N_CLASSES, bt, gh, wp), dtype=np.bool_)
+        self.onehot64 = self.onehot.view(np.uint8).view(np.uint64)
+        self.rows = np.empty((N_CLASSES, gh, wp), dtype=np.uint8)  # per column: class pixels in the bt rows
+        self.rows64 = self.rows.view(np.uint64)
+        self.top_bytes = self.rows[:, :, 7 if sys.byteorder == "little" else 0:: 8]  # of each uint64
+        self.ks = np.arange(N_CLASSES, dtype=np.uint8)[:, None, None, None]
+
+    def __call__(self, img: np.ndarray) -> np.ndarray:
+        """``img``: the image (no data outside the view disk)."""
+        f, bt = self.full, self.bt
+        if f:
+            np.copyto(self.xt[:f], img[: f * bt].reshape(f, bt, self.W))
+        if self.rest:
+            np.copyto(self.xt[f, : self.rest], img[f * bt:])
+        np.equal(self.x, self.ks, out=self.onehot)
+        np.add.reduce(self.onehot64, axis=1, out=self.rows64)  # bytewise: each byte <= bt
+        if self.bj == 8:  # a uint64 holds a block's 8 columns: their sum is the top byte of x * 0x0101..01
+            np.multiply(self.rows64, _BYTES_SUM, out=self.rows64)
+            return self.top_bytes.copy()
+        n = self.gw * self.bj
+        return np.add.reduce(self.rows[:, :, :n].reshape(self.rows.shape[:2] + (self.gw, self.bj)), axis=3,
+                             dtype=np.uint8)

@@ -337,3 +337,50 @@ def test_api_errors(fe):
     half.step(np.full((101, 201), 255, np.uint8))
     assert half.features(25)[0] == np.float32(0.5) and half.qstate(25) == 25 * 64
     assert (half.rewards_ahead(74) == -1).all() and not half.features(25)[1:].any()
+
+
+def test_long_pass_then_reset_and_restart(fe):
+    """A day far longer than the extractor's buffers (they wrap around twice), with a no-data run
+    longer than the view, the pooled image checked late in the pass; then the same extractor reset
+    twice: the day replayed from its start, and a pass that starts mid-day from the recorded nadir rows."""
+    scene = _holes(generate_scene("storm", T=1400, seed=71), seed=7, p=0.1, gaps=[(500, 800)])
+    world = make_world("storm", mode="eval", days=[scene], observations=OBS)
+    rich = pool_rich_table(world.pool)
+    tb = world.pool.tables[0]
+    best = np.full(scene.T + 200, -1, dtype=np.int64)
+    best[: tb.T] = np.where(tb.best_class["disk"] >= 0, tb.best_reward("disk"), -1)
+    ex = fe.FeatureExtractor()
+    ex.reset(day_steps=scene.T)
+    frames, seen = [], []  # per step: the image; (SOC, features, Q-state)
+
+    def check(t):
+        soc, f, q = seen[t]
+        _eq(ex.features(soc), f, "features", 0, t)
+        _eq(ex.features(soc, "rich"), np.concatenate([f, rich[t]]), "rich features", 0, t)
+        _eq(ex.qstate(soc), q, "qstate", 0, t)
+        _eq(ex.rewards_ahead(74), best[t: t + 74], "rewards_ahead", 0, t)
+
+    obs = world.reset()
+    for _ in range(world.max_steps + 1):
+        t = int(obs["t"][0])
+        frames.append(obs["lookahead"][0].copy())
+        seen.append((int(obs["soc_level"][0]), obs["features"][0].copy(), int(obs["qstate"][0])))
+        ex.step(frames[t])
+        check(t)
+        if t >= 1000:
+            _eq(ex.pooled((8, 8)), pool_lookahead(torch.from_numpy(frames[t]), (8, 8)).numpy(), "pooled", 0, t)
+        if bool(world.done_rows().all()):
+            break
+        obs = world.step(np.array([t % 7 == 0], dtype=np.int64))
+    assert len(frames) == scene.T + 1
+    assert sum(not f[1:].any() for _, f, _ in seen[: scene.T]) > 100  # nothing at all in view for a while
+    ex.reset(day_steps=scene.T)  # the day again, from its start
+    for t in range(150):
+        ex.step(frames[t])
+        check(t)
+    s0 = 450  # a pass from before the no-data run into it, the 30 nadir rows before it given
+    ex.reset(day_steps=scene.T - s0, past_rows=np.stack([f[0] for f in frames[s0 - 30: s0]]))
+    for k in range(300):
+        ex.step(frames[s0 + k])
+        assert ex.t == k
+        check(s0 + k)
