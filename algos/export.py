@@ -441,19 +441,19 @@ class ExportedPolicy:
     def act(self, feed: dict, t: int = 0, thresholds=None) -> int:
         """The action (0 off, 1 sample) for :meth:`inputs`' ``feed`` (``thresholds``: a stochastic
         BC policy's, :func:`bc_thresholds`, indexed by the step ``t``)."""
-        b, m = self.spec["battery"], self.method
+        m = self.spec["method"]
         if m in ("qlearning", "qlearning_egreedy"):
             return self.numpy_policy.qtable_action(self.tables["policy"], feed["qstate"])
         if m == "mpc":
+            b = self.spec["battery"]
             return self.numpy_policy.mpc_action(feed["rewards"], feed["soc"], feed["steps_left"], self.tables["g"],
                                                 b["capacity"], b["sample_cost"], b["recharge"], b["min_soc"])
-        out = self.run({i["name"]: feed[i["name"]] for i in self.spec["inputs"]})
+        o = self.run(feed)
         if m == "bc":
-            z = float(out[0])
-            if self.spec["action"]["stochastic"]:
-                return int(z > float(thresholds[t]))
-            return int(z >= 0)
-        return int(feed["soc_level"] >= b["min_soc"] and out[0, 1] > out[0, 0])
+            z = float(o[0])
+            return int(z > float(thresholds[t])) if self.spec["action"]["stochastic"] else int(z >= 0)
+        o = o[0].tolist()
+        return int(feed["soc_level"] >= self.spec["battery"]["min_soc"] and o[1] > o[0])
 
 
 def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
@@ -534,15 +534,17 @@ def _onnx_runner(sess, spec: dict):
     for n, dt, shape in inputs:
         binding.bind_input(n, "cpu", 0, dt, shape, buf_in[n].ctypes.data)
     binding.bind_output(out["name"], "cpu", 0, buf_out.dtype, list(buf_out.shape), buf_out.ctypes.data)
-    names = [n for n, _, _ in inputs]
+    pairs = [(n, buf_in[n]) for n, _, _ in inputs]
+    run_bound, out_name = sess.run_with_iobinding, out["name"]
 
     def run(feed: dict) -> np.ndarray:
-        if all(np.shape(feed[n])[:1] == (1,) for n in names):
-            for n in names:
-                np.copyto(buf_in[n], feed[n], casting="same_kind")
-            sess.run_with_iobinding(binding)
-            return buf_out.copy()
-        return sess.run([out["name"]], {n: np.ascontiguousarray(feed[n]) for n in names})[0]
+        for n, buf in pairs:
+            a = feed[n]
+            if a.shape != buf.shape:  # not one decision: the plain path
+                return sess.run([out_name], {k: np.ascontiguousarray(feed[k]) for k, _ in pairs})[0]
+            buf[...] = a
+        run_bound(binding)
+        return buf_out.copy()
 
     return run
 
