@@ -182,3 +182,37 @@ def test_resume_with_other_settings_is_refused_before_any_day_is_built(tmp_path,
         assert main([*argv, "--resume", *extra]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and err.startswith("dtlab: error: --resume:") and key in err, err
+
+
+@pytest.mark.parametrize("variant", ["base", SLEW, PAIR, ECLIPSE], ids=["base", "slew", "constellation", "eclipse"])
+def test_world_state_snapshot_continues_exactly(variant, days):
+    """``World.get_state`` / ``set_state``: a second world put into the first one's state gives the
+    same observations, rewards and resets for the same actions; a world of another shape refuses it."""
+    from dtlab.envs.make import make_world
+
+    def world(b):
+        return make_world("cloud", b, days=[(d.scene, d.tables) for d in days[:2]], mode="train", horizon=60,
+                          start_soc="random", seed=3, variant=variant)
+
+    a, rng = world(4), np.random.default_rng(0)
+    n = int(a.action_spec().n)
+    shape = (4, a.n_agents) if a.multi_agent else (4,)
+    a.reset()
+    for _ in range(50):
+        a.step(rng.integers(0, n, shape))
+        if a.done_rows().any():
+            a.reset(a.done_rows())
+    snap = a.get_state()
+    b = world(4)
+    b.reset()
+    b.set_state(snap)
+    for _ in range(150):  # through resets drawn by the restored generator
+        act = rng.integers(0, n, shape)
+        oa, ob = a.step(act), b.step(act)
+        assert oa.keys() == ob.keys() and all(np.array_equal(oa[k], ob[k]) for k in oa)
+        done = a.done_rows()
+        if done.any():
+            ra, rb = a.reset(done), b.reset(done)
+            assert all(np.array_equal(ra[k], rb[k]) for k in ra)
+    with pytest.raises(ValueError, match="world state"):
+        world(2).set_state(snap)
