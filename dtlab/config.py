@@ -49,9 +49,10 @@ def resolve_config(arg: str | Path, kind: str = "reproduce", variant: str | None
     ``qlearning`` -> ``configs/methods/qlearning.yaml`` (``configs/methods/<variant>/`` first for
     the slew and constellation variants), ``slew/bc`` -> ``configs/methods/slew/bc.yaml``,
     ``reproduce_slew`` -> ``configs/reproduce_slew.yaml``. Works from any directory and after a
-    non-editable install. ``ConfigError`` lists the shipped names when nothing matches."""
+    non-editable install (a folder of the same name, such as a run folder ``dqn_features/``, does
+    not hide the shipped config). ``ConfigError`` lists the shipped names when nothing matches."""
     p = Path(arg)
-    if p.exists() or p.suffix in (".yaml", ".yml"):
+    if (p.exists() and not p.is_dir()) or p.suffix in (".yaml", ".yml"):
         return p
     folders = _KIND_FOLDERS[kind]
     if kind == "method" and variant:  # a variant's own form of a method first (configs/methods/slew/bc.yaml)
@@ -60,6 +61,8 @@ def resolve_config(arg: str | Path, kind: str = "reproduce", variant: str | None
         cand = CONFIG_DIR / folder / f"{arg}.yaml"
         if cand.is_file():
             return cand
+    if p.is_dir():
+        raise ConfigError(f"{arg}: is a directory, not a config file (and no shipped {kind} config has that name)")
     raise ConfigError(f"{arg}: no such config file, and no shipped {kind} config of that name "
                       f"(shipped: {', '.join(shipped_configs(kind))})")
 

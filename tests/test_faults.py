@@ -501,3 +501,12 @@ def test_env_step_says_what_it_expects():
         env.step(TensorDict({"action": torch.zeros(4, 1, dtype=torch.int64)}, batch_size=[4]))
     with pytest.raises(ValueError, match="seed must be a non-negative integer"):
         make_env(days=[generate_scene("cloud", 300, 201, 0)], batch_size=4, seed=-1)
+
+
+def test_a_folder_named_like_a_shipped_config_does_not_hide_it(tmp_path, monkeypatch):
+    """``dtlab train --config dqn_features`` from a folder that holds a run folder ``dqn_features/``."""
+    from dtlab.config import CONFIG_DIR, resolve_config
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "dqn_features").mkdir()
+    assert resolve_config("dqn_features", "method") == CONFIG_DIR / "methods" / "dqn_features.yaml"
