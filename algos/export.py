@@ -17,8 +17,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import json
-import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -342,7 +340,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
         atomic_write_bytes(policy, _network_bytes(method, planner, fmt))
     here = Path(__file__).resolve().parent
     for name, src in SOURCES.items():
-        shutil.copyfile(here / src, out / name)
+        atomic_write_bytes(out / name, (here / src).read_bytes())
     spec = _spec(method, planner, fmt, model_path, battery, geometry)
     spec["files"] = {name: _sha256(out / name) for name in (policy.name, *SOURCES)}
     spec["policy_file"] = policy.name

@@ -200,7 +200,7 @@ def test_pooled_other_blocks(fe):
     scene = _holes(generate_scene("cloud", T=160, seed=31), seed=3, p=0.2)
     world = make_world("cloud", mode="eval", days=[scene], observations=OBS)
     pool = world.pool
-    rows, stride = pool.image_rows(), pool.image_stride
+    rows = pool.image_rows()
     ex = fe.FeatureExtractor()
     ex.reset(day_steps=scene.T)
     obs = world.reset()
