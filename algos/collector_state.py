@@ -1,5 +1,5 @@
 """Snapshots of a learner's stream for an exact resume: a torchrl collector's env rows and carry,
-and a replay buffer's contents, as plain tensors a checkpoint holds (docs/training.md, "Resume").
+and a replay buffer's contents, as plain tensors a checkpoint holds (docs/learners.md, "Resume").
 
 A torchrl ``Collector`` keeps, between two batches, the env's state (its world rows and reset
 generator) and its *carrier*: the observation every row will act on next. Restoring both (and
