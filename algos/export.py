@@ -215,15 +215,14 @@ def _feature_columns(feature_set: str, capacity: int) -> list[dict]:
     return cols
 
 
-def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry) -> dict:
-    from dtlab import provenance
+def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, commit: str | None) -> dict:
     from dtlab.envs.scenarios import SCENARIOS
 
     b = battery
     spec: dict[str, Any] = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "method": method, "runtime": fmt,
         "variant": "base", "variant_options": {},
-        "dtlab": {"version": _version(), "commit": provenance._git("rev-parse", "HEAD")},
+        "dtlab": {"version": _version(), "commit": commit},
         "battery": {"capacity": b.capacity, "sample_cost": b.sample_cost, "recharge": b.recharge, "min_soc": b.min_soc,
                     "start_soc": b.start_soc},
         "geometry": {"lookahead_radius": int(geometry.lookahead_radius), "primary_radius": int(geometry.primary_radius),
@@ -295,11 +294,12 @@ def _version() -> str:
 # export
 # ----------------------------------------------------------------------------------------------
 def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bool = False, battery=None, geometry=None,
-                 variant=None) -> Path:
+                 variant=None, commit: str | None = None) -> Path:
     """Export the dtlab model file ``model_path`` into the folder ``out`` (module docstring).
 
     ``fmt``: ``onnx`` | ``torchscript`` for the networks, ``npz`` for the tables (Q-learning,
-    MPC). ``out`` must be new or empty unless ``force``. Returns ``out/spec.json``.
+    MPC). ``out`` must be new or empty unless ``force``. ``commit``: the dtlab checkout's commit
+    for the spec (the CLI passes it). Returns ``out/spec.json``.
     """
     from dtlab.envs.battery import Battery
     from dtlab.envs.files import atomic_write_bytes, atomic_write_text
@@ -341,7 +341,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     here = Path(__file__).resolve().parent
     for name, src in SOURCES.items():
         atomic_write_bytes(out / name, (here / src).read_bytes())
-    spec = _spec(method, planner, fmt, model_path, battery, geometry)
+    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit)
     spec["files"] = {name: _sha256(out / name) for name in (policy.name, *SOURCES)}
     spec["policy_file"] = policy.name
     path = out / "spec.json"

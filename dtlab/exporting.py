@@ -63,7 +63,11 @@ def run(args: argparse.Namespace) -> int:
         return 0 if same and all(r.reward == r.planner_reward for r in rows) else 1
     if args.model is None or args.format is None or args.out is None:
         raise ValueError("dtlab export needs --model, --format and --out (or --check DIR)")
-    spec = export_model(args.model, args.out, args.format, force=args.force, battery=cfg.battery, geometry=cfg.geometry)
+    from dtlab.provenance import provenance_start
+
+    commit = provenance_start()["commit"]
+    spec = export_model(args.model, args.out, args.format, force=args.force, battery=cfg.battery, geometry=cfg.geometry,
+                        commit=commit)
     s = json.loads(spec.read_text())
     print(f"exported {s['method']} ({s['runtime']}) -> {spec.parent}: {', '.join(sorted(s['files']))}, spec.json")
     return 0
