@@ -50,8 +50,9 @@ def restore_collector(collector, snap: dict) -> None:
     env_world(collector.env).set_state(snap["world"])
     keys = _check_flat(snap["carrier"], "collector snapshot carrier")
     carrier = collector._carrier
+    have = set(carrier.keys(include_nested=True, leaves_only=True))
     for k, v in zip(keys, snap["carrier"]["values"]):
-        if k in carrier.keys(include_nested=True, leaves_only=True) and carrier.get(k).shape != v.shape:
+        if k in have and carrier.get(k).shape != v.shape:
             raise ValueError(f"collector snapshot: {k} has shape {tuple(v.shape)}, the env gives {tuple(carrier.get(k).shape)}")
         carrier.set(k, v.clone())
     torch.set_rng_state(snap["torch_rng"])

@@ -14,7 +14,6 @@ An export folder holds
 
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 import json
 import time
@@ -23,6 +22,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from dtlab.envs.files import sha256_file
 
 FORMAT = "dtlab-export"
 FORMAT_VERSION = 1
@@ -200,10 +201,6 @@ def _network_module(method: str, planner):
 # ----------------------------------------------------------------------------------------------
 # the spec
 # ----------------------------------------------------------------------------------------------
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def _feature_columns(feature_set: str, capacity: int) -> list[dict]:
     cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
              "computed": f"float32(SOC) / float32({capacity}) (SOC in percent, an integer)"}]
@@ -228,7 +225,7 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         "geometry": {"lookahead_radius": int(geometry.lookahead_radius), "primary_radius": int(geometry.primary_radius),
                      "width": 2 * int(geometry.lookahead_radius) + 1},
         "rewards": [int(r) for r in SCENARIOS["cloud"].rewards],  # of classes 0, 1, 2 (both scenarios)
-        "source_model": {"path": str(model_path.resolve()), "sha256": _sha256(model_path),
+        "source_model": {"path": str(model_path.resolve()), "sha256": sha256_file(model_path),
                          "meta": getattr(planner, "meta", {})},
         "observation": {"lookahead": {"shape": [int(geometry.lookahead_radius) + 1, 2 * int(geometry.lookahead_radius) + 1],
                                       "dtype": "uint8", "meaning": "the lookahead image of the step: row dt = 0 .. R_L ahead "
@@ -342,7 +339,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     for name, src in SOURCES.items():
         atomic_write_bytes(out / name, (here / src).read_bytes())
     spec = _spec(method, planner, fmt, model_path, battery, geometry, commit)
-    spec["files"] = {name: _sha256(out / name) for name in (policy.name, *SOURCES)}
+    spec["files"] = {name: sha256_file(out / name) for name in (policy.name, *SOURCES)}
     spec["policy_file"] = policy.name
     path = out / "spec.json"
     atomic_write_text(path, json.dumps(spec, indent=2, default=str) + "\n")
@@ -479,7 +476,7 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
         p = folder / name
         if not p.is_file():
             raise ExportError(f"{folder}: {name} is missing")
-        if _sha256(p) != digest:
+        if sha256_file(p) != digest:
             raise ExportError(f"{p}: its SHA-256 does not match spec.json (changed after the export); re-export it")
     pol = ExportedPolicy(folder, spec)
     pol.features = _load_source_module(folder / "features.py", f"_dtlab_export_features_{id(pol)}")
@@ -560,7 +557,8 @@ class DayCheck:
     first_mismatch: int | None
 
 
-def check_export(folder: str | Path, model_path: str | Path | None, days: Sequence, battery, progress: bool = False) -> list[DayCheck]:
+def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path | None, days: Sequence, battery,
+                 progress: bool = False) -> list[DayCheck]:
     """Replay the export of ``folder`` through the world on ``days``: each step the world's
     lookahead image and SOC go through the export's extractor and policy (its own runtime, batch
     1), the action steps the world; beside it, the Python planner of the source model (``model_path``,
@@ -571,11 +569,12 @@ def check_export(folder: str | Path, model_path: str | Path | None, days: Sequen
     from dtlab.algos.evaluate import day_input, evaluate_days
     from dtlab.envs.make import make_world
 
-    pol = load_export(folder)
+    pol = folder if isinstance(folder, ExportedPolicy) else load_export(folder)
+    folder = pol.folder
     src = Path(model_path or pol.spec["source_model"]["path"])
     if not src.is_file():
         raise ExportError(f"{folder}: the source model {src} is gone; pass --model")
-    if _sha256(src) != pol.spec["source_model"]["sha256"]:
+    if sha256_file(src) != pol.spec["source_model"]["sha256"]:
         raise ExportError(f"{src}: not the model {folder} was exported from (SHA-256 differs)")
     method, planner = load_source(src)
     if method != pol.method:
@@ -594,8 +593,9 @@ def check_export(folder: str | Path, model_path: str | Path | None, days: Sequen
                        observations=obs_keys, battery=battery)
     planner.bind(dis)
     D = len(dis)
+    lengths = np.array([d.T for d in dis])
     exs = [pol.extractor() for _ in range(D)]
-    for ex, L in zip(exs, lengths := np.array([d.T for d in dis])):
+    for ex, L in zip(exs, lengths):
         ex.reset(day_steps=int(L))  # a pass knows where it ends (the rich columns and MPC's window stop there)
     thr = None
     if pol.method == "bc" and pol.spec["action"].get("stochastic"):

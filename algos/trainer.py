@@ -431,6 +431,13 @@ def _jsonable(x):
     return str(x)
 
 
+def _settings(method_name: str, params: dict, tcfg: dict, seed: int, quick: bool, scenario, variant, battery: Battery) -> dict:
+    """What ``config.json`` records of a run besides its days (a resume must match it)."""
+    return {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
+            "scenario": scenario, "variant": variant_name(variant), "variant_options": variant.as_dict(),
+            "battery": battery.__dict__}
+
+
 def check_resume_settings(run_dir: str | Path, method_name: str, config: dict | None, seed: int, battery: Battery,
                           quick: bool = False, scenario: str | None = None, variant=None) -> None:
     """Before any day is built: refuse (``ConfigError``, one line naming the first difference) to
@@ -450,11 +457,9 @@ def check_resume_settings(run_dir: str | Path, method_name: str, config: dict | 
     except (OSError, ValueError):
         raise ConfigError(f"--resume: {cfg_path} is unreadable; start a new run") from None
     params, tcfg = split_config(method_name, apply_quick(method_name, config) if quick else config)
-    opts = variants.coerce(variant)
-    current = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
-               "variant": variant_name(opts), "variant_options": opts.as_dict(), "battery": battery.__dict__}
-    if scenario is not None:
-        current["scenario"] = scenario
+    current = _settings(method_name, params, tcfg, seed, quick, scenario, variants.coerce(variant), battery)
+    if scenario is None:  # scene files: fit infers it from the days
+        del current["scenario"]
     current = json.loads(json.dumps(current, default=_jsonable))
     keys = set(current) & set(recorded)  # a run recorded by an older dtlab may lack a key
     check_resume({k: v for k, v in _without_budget(recorded).items() if k in keys},
@@ -506,10 +511,8 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
     scenario = scenario or infer_scenario(list(train_days) + list(val_days))
     ctx = TrainContext(list(train_days), list(val_days), battery, int(seed), run_dir, device, progress, scenario, variant)
     variant = ctx.variant
-    resolved = {"method": method_name, "params": params, "trainer": tcfg, "seed": int(seed), "quick": bool(quick),
-                "scenario": scenario, "variant": variant_name(variant), "variant_options": variant.as_dict(),
-                "battery": battery.__dict__, "train_days": _day_records(train_days, battery),
-                "val_days": _day_records(val_days, battery)}
+    resolved = {**_settings(method_name, params, tcfg, seed, quick, scenario, variant, battery),
+                "train_days": _day_records(train_days, battery), "val_days": _day_records(val_days, battery)}
     cfg_path = run_dir / "config.json"
     if resume and cfg_path.exists():  # a resumed run continues only with the settings it started with
         try:

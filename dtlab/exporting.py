@@ -46,9 +46,9 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"scenario {args.scenario!r} is not in {cfg.path}")
         from dtlab.algos.export import load_export
 
-        load_export(args.check)  # a folder whose spec does not match its files is refused before any day is built
+        pol = load_export(args.check)  # a folder whose spec does not match its files is refused before any day is built
         days = Benchmark(cfg.benchmark(args.scenario, args.quick), progress=not args.no_progress).split(args.split)
-        rows = check_export(args.check, args.model, days, cfg.battery, progress=not args.no_progress)
+        rows = check_export(pol, args.model, days, cfg.battery, progress=not args.no_progress)
         same = all(r.mismatches == 0 for r in rows)
         if args.json:
             print(json.dumps({"export": str(args.check), "scenario": args.scenario, "split": args.split,
