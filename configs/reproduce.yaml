@@ -32,18 +32,17 @@ tuned: true                      # also report *_tuned heuristics (thresholds fi
 
 # Methods in report order. Learned methods are trained on the training days, selected on the
 # validation days and evaluated on the test days; each reads its hyperparameters from its file.
-# dqn_* and ppo_* are beyond the paper (its future work), marked with a dagger in the tables.
+# dqn_* and ppo_* are beyond the paper (its future work), marked with a dagger in the tables. The
+# image learners (dqn_image, ppo_image, bc_image) have their own config: reproduce_image.yaml.
 methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, qlearning_egreedy,
-          mpc, dqn_features, dqn_image, ppo_features, ppo_image, dp]
+          mpc, dqn_features, ppo_features, dp]
 learned:
   qlearning: methods/qlearning.yaml
   qlearning_egreedy: methods/qlearning_egreedy.yaml
   mpc: methods/mpc.yaml
   bc: methods/bc.yaml
   dqn_features: methods/dqn_features.yaml
-  dqn_image: methods/dqn_image.yaml
   ppo_features: methods/ppo_features.yaml
-  ppo_image: methods/ppo_image.yaml
 
 # Figures 5 and 6 of the paper, and the Q-learning step-size ablation (docs/learners.md): sweep
 # files (docs/sweeps.md), run with this config's battery, geometry and days.
