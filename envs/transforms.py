@@ -49,6 +49,10 @@ class PooledLookahead(Transform):
         td.set(POOLED_KEY, torch.from_numpy(out).view(*td["t"].shape, *out.shape[1:]).to(td["t"].device))
         return td
 
+    def forward(self, tensordict):
+        """Apply to a TensorDict outside an env (a world's observations, a replay buffer's sample)."""
+        return self._call(tensordict)
+
     def _reset(self, tensordict, tensordict_reset):
         return self._call(tensordict_reset)
 
@@ -77,6 +81,10 @@ class RichFeatures(Transform):
             extra = self.table.index_select(0, idx).view(*f.shape[:-1], N_RICH).to(f.device)
             td.set("features", torch.cat([f, extra], dim=-1))
         return td
+
+    def forward(self, tensordict):
+        """Apply to a TensorDict outside an env (a world's observations, a replay buffer's sample)."""
+        return self._call(tensordict)
 
     def _reset(self, tensordict, tensordict_reset):
         return self._call(tensordict_reset)

@@ -9,9 +9,11 @@ import math
 
 import numpy as np
 import torch
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tensordict import TensorDict
 
-from dtlab.envs import make_env
+from dtlab.envs.transforms import RichFeatures
+
+OBS_KEYS = ("features", "action_mask", "day", "t")  # what the torchrl examples' policies read
 
 
 def shipped_config(method: str) -> tuple[dict, dict]:
@@ -63,22 +65,38 @@ def dp_optimum(reward: np.ndarray, capacity: int = 100, cost: int = 5, recharge:
 
 
 @torch.no_grad()
-def evaluate(actor, scenario: str, quick: bool, split: str, seed: int, wrap=None) -> list[tuple[str, float, float]]:
-    """``(day, total reward, DP optimum)`` of the greedy policy on every day of ``split``
-    (``wrap(env)``: the transforms the policy was trained behind, if any)."""
-    base = make_env(scenario, mode="eval", split=split, quick=quick, observations=("features", "action_mask", "day", "t"),
-                    seed=seed)
-    pool = base.pool
-    env = wrap(base) if wrap is not None else base
-    totals = torch.zeros(env.batch_size[0])
-    td = env.reset()
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(env.max_steps):
-            td = env.step(actor(td))
-            totals += td["next", "reward"].squeeze(-1)
-            td = td["next"]
+def evaluate(greedy, scenario: str, quick: bool, split: str, seed: int, rich: bool = False) -> list[tuple[str, float, float]]:
+    """``(day, total reward, DP optimum)`` of a greedy policy on every day of ``split``.
+
+    All days play at once through dtlab's batched world (``dtlab.envs.make.make_world`` in eval
+    mode: row ``d`` plays day ``d`` whole, from SOC 100); each step the world's observations become
+    one ``(days,)`` TensorDict (``features``, ``action_mask``, ``day``, ``t``; with ``rich``, the
+    ``RichFeatures`` transform appends its 5 columns, as in training) and ``greedy(td)`` returns the
+    ``(days,)`` actions. The step rule and rewards are the env's; skipping torchrl's per-step env
+    machinery makes a whole quick day about five times faster to evaluate.
+    """
+    from dtlab.envs.make import make_world
+
+    world = make_world(scenario, mode="eval", split=split, quick=quick, seed=seed, observations=OBS_KEYS)
+    extra = RichFeatures(world.pool) if rich else None
+    obs = world.reset()
+    totals = np.zeros(world.B)
+    with torch.no_grad():
+        for _ in range(world.max_steps):
+            td = TensorDict({k: torch.from_numpy(obs[k]) for k in OBS_KEYS}, batch_size=[world.B])
+            if extra is not None:
+                td = extra(td)
+            obs = world.step(greedy(td).numpy())
+            totals += obs["reward"][:, 0]  # 0 once a row's day has ended
+    pool = world.pool
     reward = pool.reward.reshape(pool.n_days, pool.stride)
     return [(pool.names[d], float(totals[d]), dp_optimum(reward[d, : pool.lengths[d]])) for d in range(pool.n_days)]
+
+
+def masked_argmax(scores: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The greedy action of ``scores`` ``(B, A)`` (logits or Q-values) among the allowed ones (``mask``
+    ``(B, A)`` bool): the mode of torchrl's ``MaskedCategorical``, the masked argmax of ``QValueActor``."""
+    return scores.masked_fill(~mask, float("-inf")).argmax(-1)
 
 
 def mean_percent(results: list[tuple[str, float, float]]) -> float:

@@ -35,7 +35,7 @@ from torchrl.envs import TransformedEnv  # noqa: E402
 from torchrl.modules import EGreedyModule, QValueActor  # noqa: E402
 from torchrl.objectives import DQNLoss, SoftUpdate  # noqa: E402
 
-from common import Curve, evaluate, example_parser, mean_percent, report, shipped_config  # noqa: E402  (examples/common.py)
+from common import Curve, evaluate, example_parser, masked_argmax, mean_percent, report, shipped_config  # noqa: E402  (examples/common.py)
 from dtlab.envs import make_env  # noqa: E402
 from dtlab.envs.transforms import RichFeatures  # noqa: E402
 
@@ -84,10 +84,14 @@ def main() -> None:
     fpb = args.num_envs * args.steps
     collector = Collector(env, policy, frames_per_batch=fpb, total_frames=max(args.frames, fpb),
                           postproc=MultiStep(gamma=args.gamma, n_steps=args.n_steps), auto_register_policy_transforms=False)
-    wrap = (lambda e: TransformedEnv(e, RichFeatures(e.pool))) if P["features"] == "rich" else None
+    rich = P["features"] == "rich"
+
+    def greedy(td):  # QValueActor's masked argmax of the Q-values
+        return masked_argmax(net(td["features"]), td["action_mask"])
+
     best = {}  # DQN's greedy policy drifts after its peak: keep the snapshot that is best on validation
     curve = Curve(args.curve, args.curve_every,
-                  lambda: mean_percent(evaluate(qnet, args.scenario, args.quick, "val", args.seed, wrap=wrap)),
+                  lambda: mean_percent(evaluate(greedy, args.scenario, args.quick, "val", args.seed, rich=rich)),
                   on_best=lambda: best.update({k: v.clone() for k, v in qnet.state_dict().items()}))
     t0, frames = time.perf_counter(), 0
     for i, batch in enumerate(collector):
@@ -117,7 +121,7 @@ def main() -> None:
     qnet.load_state_dict(best)
     print(f"selected the snapshot best on validation ({curve.best:.2f} %)")
 
-    results = evaluate(qnet, args.scenario, args.quick, args.eval_split, args.seed, wrap=wrap)
+    results = evaluate(greedy, args.scenario, args.quick, args.eval_split, args.seed, rich=rich)
     report(results, frames, train_s, args.eval_split)
 
 

@@ -17,8 +17,8 @@ disk and in the lookahead view]) plus, with ``--features rich`` (the config's), 
 (how many steps to the next sample of each class, shares of the good ones; docs/deep.md); the
 ``action_mask`` ([True, SOC >= 5]) masks the *sample* action. Rewards are scaled by the config's
 ``reward_scale`` (0.01). Training: random windows of ``--horizon`` steps of the training days from
-random start SOCs. Evaluation: the greedy (mode) policy plays every evaluation day whole from SOC 100 in the
-env's eval mode; its total reward per day is divided by that day's DP optimum (Algorithm 1 of the
+random start SOCs. Evaluation: the greedy (mode) policy plays every evaluation day whole from SOC 100, all days at
+once through dtlab's batched world (the env's eval mode without torchrl's per-step machinery); its total reward per day is divided by that day's DP optimum (Algorithm 1 of the
 paper, computed here from the env's per-step reward table). The last line printed is
 ``percent_of_dp_optimum: XX.XX`` (mean over the evaluation days).
 """
@@ -39,7 +39,7 @@ from torchrl.modules import MaskedCategorical, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss  # noqa: E402
 from torchrl.objectives.value import GAE  # noqa: E402
 
-from common import Curve, evaluate, example_parser, mean_percent, report, shipped_config  # noqa: E402  (examples/common.py)
+from common import Curve, evaluate, example_parser, masked_argmax, mean_percent, report, shipped_config  # noqa: E402  (examples/common.py)
 from dtlab.envs import make_env  # noqa: E402
 from dtlab.envs.transforms import RichFeatures  # noqa: E402
 
@@ -77,8 +77,9 @@ def main() -> None:
     env = TransformedEnv(base, RichFeatures(base.pool)) if args.features == "rich" else base
     n_obs = env.observation_spec["features"].shape[-1]
 
+    policy_net = mlp(n_obs, 2, args.hidden)
     actor = ProbabilisticActor(
-        TensorDictModule(mlp(n_obs, 2, args.hidden), in_keys=["features"], out_keys=["logits"]),
+        TensorDictModule(policy_net, in_keys=["features"], out_keys=["logits"]),
         in_keys={"logits": "logits", "mask": "action_mask"}, out_keys=["action"],
         distribution_class=MaskedCategorical, return_log_prob=True)
     critic = ValueOperator(mlp(n_obs, 1, args.hidden), in_keys=["features"])
@@ -91,9 +92,13 @@ def main() -> None:
     fpb = args.num_envs * args.steps
     collector = Collector(env, actor, frames_per_batch=fpb, total_frames=max(args.frames, fpb),
                           auto_register_policy_transforms=False)
-    wrap = (lambda e: TransformedEnv(e, RichFeatures(e.pool))) if args.features == "rich" else None
+    rich = args.features == "rich"
+
+    def greedy(td):  # the mode of the actor's MaskedCategorical
+        return masked_argmax(policy_net(td["features"]), td["action_mask"])
+
     curve = Curve(args.curve, args.curve_every if args.curve else None,
-                  lambda: mean_percent(evaluate(actor, args.scenario, args.quick, "val", args.seed, wrap=wrap)))
+                  lambda: mean_percent(evaluate(greedy, args.scenario, args.quick, "val", args.seed, rich=rich)))
     t0, frames = time.perf_counter(), 0
     for i, batch in enumerate(collector):
         batch = batch.exclude("collector")
@@ -117,7 +122,7 @@ def main() -> None:
     collector.shutdown()
     train_s = time.perf_counter() - t0 - curve.eval_seconds
 
-    results = evaluate(actor, args.scenario, args.quick, args.eval_split, args.seed, wrap=wrap)
+    results = evaluate(greedy, args.scenario, args.quick, args.eval_split, args.seed, rich=rich)
     report(results, frames, train_s, args.eval_split)
 
 
