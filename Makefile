@@ -1,6 +1,6 @@
 # The two commands of the README's quick start:
 #   make reproduce   set up .venv and reproduce the paper's tables (ARGS="--quick" for the short run)
-#   make test        set up .venv and run the test suite (what .ci/run calls)
+#   make test        set up .venv and run the test suite without the runs marked slow (what .ci/run calls first)
 PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -23,13 +23,21 @@ $(RLLIB_VENV)/.installed: pyproject.toml
 	$(RLLIB_VENV)/bin/pip install -q -e ".[rllib]"
 	touch $@
 
-.PHONY: setup reproduce test bench test-rllib
+.PHONY: setup reproduce test test-slow test-all bench test-rllib
 setup: $(VENV)/.installed
 
 reproduce: $(VENV)/.installed
 	$(BIN)/dtlab reproduce $(ARGS)
 
+# the edit-test loop: every test but the long end-to-end runs marked `slow`
 test: $(VENV)/.installed
+	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q -m "not slow" $(ARGS)
+
+# the long end-to-end runs alone (example scripts, client recipes, the wheel install, Ray): .ci/run runs them too
+test-slow: $(VENV)/.installed
+	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q -m slow $(ARGS)
+
+test-all: $(VENV)/.installed
 	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q $(ARGS)
 
 bench: $(VENV)/.installed

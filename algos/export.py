@@ -1,12 +1,15 @@
-"""Flight-ready policies: a learned planner of the base problem as an ONNX, TorchScript or npz
-policy with its ``spec.json`` and a plain-numpy feature extractor, a replay of the export through
-the world, and its per-decision latency (docs/export.md).
+"""Flight-ready policies: a learned planner as an ONNX, TorchScript or npz policy with its
+``spec.json`` and a plain-numpy feature extractor, a replay of the export through the world, and
+its per-decision latency (docs/export.md). Exportable: the base problem and the variants whose
+agent state is ``(t, SOC)`` with a periodic timeline (the eclipse variant).
 
 An export folder holds
 
 * ``policy.onnx`` | ``policy.pt`` (TorchScript) | ``policy.npz``: the network, or the table;
 * ``features.py``: the reference feature extractor (numpy only; :mod:`dtlab.algos.export_features`);
 * ``policy_numpy.py``: the table policies and BC's thresholds (numpy only; :mod:`dtlab.algos.export_policies`);
+* ``timeline.npz`` (variants with a timeline): one period of the per-step recharge, context and
+  extra features (read by ``features.py`` ``PassTimeline``);
 * ``spec.json``: inputs in order (units, ranges, how each is computed), outputs, the action rule,
   the battery and geometry, the variant, the source model and the dtlab version and commit, and
   the SHA-256 of every file (a TorchScript policy is loaded only after its hash is checked).
@@ -33,6 +36,7 @@ NETWORK_METHODS = ("bc", "dqn_features", "ppo_features", "dqn_image", "ppo_image
 TABLE_METHODS = ("qlearning", "qlearning_egreedy", "mpc")
 EXPORTABLE = NETWORK_METHODS + TABLE_METHODS
 SOURCES = {"features.py": "export_features.py", "policy_numpy.py": "export_policies.py"}
+TIMELINE_FILE = "timeline.npz"
 
 SCENE_FEATURES = [
     ("primary_presence_low", "1 if a class-0 (low) pixel is in the primary disk, else 0"),
@@ -94,24 +98,89 @@ def model_method(path: str | Path) -> str:
     return method
 
 
-def load_source(path: str | Path, variant=None):
-    """``(method, planner)`` of a dtlab model file of the base problem."""
-    from dtlab.algos.registry import get_planner
+def export_timeline(variant, battery):
+    """The :class:`~dtlab.envs.timeline.Timeline` of one period of ``variant``'s passes (what an
+    export carries); ``ExportError`` for a variant that has none (its agent state is more than ``(t,
+    SOC)``, or its timeline is not periodic)."""
     from dtlab.envs import variants
 
+    opts = variants.coerce(variant)
+    tl = variants.of(opts).periodic_timeline(battery, opts)
+    if tl is None:
+        raise ExportError(f"dtlab export covers the base problem and the variants whose agent state is (t, SOC) with a "
+                          f"periodic timeline (eclipse); the {opts.variant} variant's inputs (pointing cells, shared "
+                          "targets) have no reference extractor yet")
+    return tl
+
+
+def _recorded_options(path: Path, planner) -> tuple[str, dict] | None:
+    """``(variant, options)`` the model was trained with: the network's own record, else its run
+    folder's ``config.json`` (``None`` when neither says)."""
+    arch = getattr(planner, "arch", None)
+    if isinstance(arch, dict) and isinstance(arch.get("variant_options"), dict):
+        return str(arch.get("variant", "base")), arch["variant_options"]
+    cfg = path.parent / "config.json"
+    try:
+        doc = json.loads(cfg.read_text()) if cfg.is_file() else None
+    except (OSError, ValueError):
+        return None
+    if isinstance(doc, dict) and isinstance(doc.get("variant_options"), dict) and isinstance(doc.get("variant"), str):
+        return doc["variant"], doc["variant_options"]
+    return None
+
+
+def load_source(path: str | Path, variant=None, battery=None):
+    """``(method, planner)`` of a dtlab model file trained in ``variant`` (default: the base
+    problem) with the variant's options: ``ExportError`` when the model says otherwise."""
+    from dtlab.algos.registry import get_planner
+    from dtlab.envs import variants
+    from dtlab.envs.battery import Battery
+
+    path = Path(path)
     method = model_method(path)
     opts = variants.coerce(variant)
-    if variants.of(opts).lineage() != ("base",):  # the extractor gives the base world's inputs (a variant adds its own)
-        raise ExportError(f"dtlab export covers the base problem's planners; the {opts.variant} variant's inputs "
-                          "(pointing cells, shared targets, eclipse timeline) have no reference extractor yet")
+    tl = export_timeline(opts, battery or Battery())
     try:
         planner = get_planner(method, model=path, variant=opts)
     except ValueError as exc:
-        raise ExportError(f"{path}: {str(exc).splitlines()[0]}") from None
-    trained = str(getattr(planner, "variant", None) or opts.variant)
-    if variants.get(trained).lineage() != ("base",):
-        raise ExportError(f"{path}: a model of the {trained} variant; dtlab export covers the base problem only")
+        msg = str(exc).splitlines()[0]
+        hint = "; give the model's variant and options (--variant ...)" if "variant" in msg else ""
+        raise ExportError(f"{msg if msg.startswith(str(path)) else f'{path}: {msg}'}{hint}") from None
+    trained = getattr(planner, "variant", None) or "base"
+    trained = trained if isinstance(trained, str) else trained.variant
+    if trained != opts.variant:
+        raise ExportError(f"{path}: a model of the {trained} variant; export it with --variant {trained} "
+                          "(and the options it was trained with)")
+    rec = _recorded_options(path, planner)
+    if rec is not None and rec[0] == opts.variant:
+        given = opts.as_dict()
+        for name, value in given.items():
+            if name in rec[1] and rec[1][name] != value:
+                raise ExportError(f"{path}: trained with the {opts.variant} option {name} = {rec[1][name]!r}, the "
+                                  f"variant given has {value!r}")
+    _check_inputs(method, planner, tl, path)
     return method, planner
+
+
+def _check_inputs(method: str, planner, tl, path: Path) -> None:
+    """The model reads what the timeline gives: its feature width, contexts or terminal rows."""
+    k = tl.n_extras
+    if method == "bc":
+        from dtlab.algos.bc import FEATURE_SETS
+
+        want, got = FEATURE_SETS[planner.features] + k, int(planner._lin[0].in_features)
+    elif method in NETWORK_METHODS and planner.arch["input"] == "features":
+        want = 13 + k + (5 if planner.arch.get("features") == "rich" else 0)
+        got = int(planner.arch["n_features"])
+    elif method in ("qlearning", "qlearning_egreedy"):
+        want, got = tl.n_context, int(planner.n_context)
+    elif method == "mpc":
+        want, got = tl.n_context, int(len(planner.g))
+    else:
+        return
+    if want != got:
+        raise ExportError(f"{path}: the {method} model reads {got} {'contexts' if method in TABLE_METHODS else 'inputs'} "
+                          f"where this variant gives {want} (was it trained for another variant?)")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -145,7 +214,7 @@ def _network_module(method: str, planner):
 
     if method == "bc":
         lin = planner._lin
-        rich = planner.features == "rich"
+        presence = planner.features == "presence"  # BC reads the 6 presence bits (and the extras) of the world's features
 
         class BCLogit(nn.Module):
             """``x (N, F) -> logit (N,)`` exactly as ``BCPlanner.logits_of``."""
@@ -159,13 +228,13 @@ def _network_module(method: str, planner):
                 self.bs = nn.ParameterList([nn.Parameter(m.bias.detach().float().clone(), requires_grad=False) for m in lin])
 
             def forward(self, x):
-                steps = torch.cat([x[:, 1:7], x[:, 13:]], dim=1) if rich else x[:, 1:]
+                steps = torch.cat([x[:, 1:7], x[:, 13:]], dim=1) if presence else x[:, 1:]
                 h = torch.clamp(torch.addmm(self.bs[0], steps, self.w1) + x[:, :1] * self.w_soc, min=0.0)
                 for i in range(len(self.ws) - 1):
                     h = torch.clamp(torch.addmm(self.bs[i + 1], h, self.ws[i]), min=0.0)
                 return torch.addmm(self.bs[-1], h, self.ws[-1])[:, 0]
 
-        n_in = 13 + (5 if rich else 0)
+        n_in = 13 + int(planner._lin[0].in_features) - (7 if presence else 13)  # the world's features: 13 + extras
         return BCLogit().eval(), (torch.zeros(1, n_in),), ["x"], ["logit"]
     net = planner.net
     pairs = _split_head_module(net.head)
@@ -201,24 +270,42 @@ def _network_module(method: str, planner):
 # ----------------------------------------------------------------------------------------------
 # the spec
 # ----------------------------------------------------------------------------------------------
-def _feature_columns(feature_set: str, capacity: int) -> list[dict]:
+def _feature_columns(feature_set: str, capacity: int, extra_names=()) -> list[dict]:
     cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
              "computed": f"float32(SOC) / float32({capacity}) (SOC in percent, an integer)"}]
     for name, how in SCENE_FEATURES:
         cols.append({"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how})
+    for i, name in enumerate(extra_names):
+        cols.append({"name": name, "unit": "1", "range": [0.0, 1.0],
+                     "computed": f"the timeline's extra feature {i} of the step ({TIMELINE_FILE} extras[(t + offset) mod "
+                                 "period, " + str(i) + "], features.py PassTimeline.extras(t))"})
     if feature_set == "rich":
         for name, how in RICH_FEATURES:
             cols.append({"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how + " (H = R_L - R_P)"})
     return cols
 
 
-def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, commit: str | None) -> dict:
+def _timeline_spec(opts, tl) -> dict | None:
+    if tl.uniform:
+        return None
+    from dtlab.envs import variants
+
+    return {"file": TIMELINE_FILE, "period": tl.T, "n_context": int(tl.n_context), "extra_names": list(tl.extra_names),
+            "offset": 0, "variant": variants.of(opts).summary,
+            "row": "step t of a pass (t = 0 at its first image) reads row (t + offset) mod period: recharge (SOC gained "
+                   "in that step), context (of the Q-table and MPC's terminal value), extras (features after the 13)",
+            "reader": "features.py PassTimeline.load('timeline.npz')"}
+
+
+def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, commit: str | None, opts, tl) -> dict:
     from dtlab.envs.scenarios import SCENARIOS
 
     b = battery
+    xs = tuple(tl.extra_names)
+    ext = ", timeline.extras(t)" if xs else ""
     spec: dict[str, Any] = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "method": method, "runtime": fmt,
-        "variant": "base", "variant_options": {},
+        "variant": opts.variant, "variant_options": opts.as_dict(), "timeline": _timeline_spec(opts, tl),
         "dtlab": {"version": _version(), "commit": commit},
         "battery": {"capacity": b.capacity, "sample_cost": b.sample_cost, "recharge": b.recharge, "min_soc": b.min_soc,
                     "start_soc": b.start_soc},
@@ -237,9 +324,10 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
     }
     if method in NETWORK_METHODS:
         if method == "bc":
-            fs = planner.features
-            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 13 + (5 if fs == "rich" else 0)],
-                               "columns": _feature_columns(fs, b.capacity), "extractor_call": f"features(soc, '{fs}')"}]
+            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 13 + len(xs)], "feature_set": "default",
+                               "columns": _feature_columns("default", b.capacity, xs),
+                               "extractor_call": f"features(soc, 'default'{ext})",
+                               "note": f"the network reads the columns of its feature set {planner.features!r}"}]
             spec["outputs"] = [{"name": "logit", "dtype": "float32", "shape": [None], "meaning": "log-odds of sampling"}]
             spec["action"] = {"0": "off", "1": "sample",
                               "rule": ("stochastic: sample iff logit > policy_numpy.bc_thresholds(eval_seed, pass_seed, T)[t]"
@@ -249,7 +337,8 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         elif planner.arch["input"] == "features":
             fs = planner.arch.get("features", "default")
             spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, int(planner.arch["n_features"])],
-                               "columns": _feature_columns(fs, b.capacity), "extractor_call": f"features(soc, '{fs}')"}]
+                               "feature_set": fs, "columns": _feature_columns(fs, b.capacity, xs),
+                               "extractor_call": f"features(soc, '{fs}'{ext})"}]
             spec["outputs"] = [{"name": "scores", "dtype": "float32", "shape": [None, 2],
                                 "meaning": "Q-values (DQN) or logits (PPO) of off, sample"}]
             spec["action"] = {"0": "off", "1": "sample", "rule": "sample iff SOC >= min_soc and scores[1] > scores[0] (ties: off)"}
@@ -263,8 +352,11 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
             spec["outputs"] = [{"name": "scores", "dtype": "float32", "shape": [None, 2], "meaning": "Q-values or logits"}]
             spec["action"] = {"0": "off", "1": "sample", "rule": "sample iff SOC >= min_soc and scores[1] > scores[0] (ties: off)"}
     elif method in ("qlearning", "qlearning_egreedy"):
-        spec["inputs"] = [{"name": "qstate", "dtype": "int64", "shape": [], "computed": "SOC * 64 + the 6 presence bits "
-                           "(features.py qstate(soc))", "range": [0, len(planner.policy) - 1]}]
+        nc = int(tl.n_context)
+        how = ("SOC * 64 + the 6 presence bits (features.py qstate(soc))" if nc == 1 else
+               f"(SOC * {nc} + context) * 64 + the 6 presence bits (features.py qstate(soc, timeline.context(t), {nc}))")
+        spec["inputs"] = [{"name": "qstate", "dtype": "int64", "shape": [], "computed": how,
+                           "range": [0, len(planner.policy) - 1]}]
         spec["outputs"] = [{"name": "policy", "dtype": "int8", "shape": [len(planner.policy)], "meaning": "action per state"}]
         spec["action"] = {"0": "off", "1": "sample", "rule": "policy_numpy.qtable_action(policy, qstate)",
                           "unvisited": planner.unvisited}
@@ -272,9 +364,20 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         spec["inputs"] = [{"name": "rewards", "dtype": "int64", "shape": [int(planner.horizon)],
                            "computed": "features.py rewards_ahead(H): what a sample earns at t .. t+H-1 (-1: nothing)"},
                           {"name": "steps_left", "dtype": "int64", "shape": [], "computed": "steps of the pass from t on"}]
-        spec["outputs"] = [{"name": "g", "dtype": "float64", "shape": [b.n_soc], "meaning": "terminal value of SOC"}]
-        spec["action"] = {"0": "off", "1": "sample", "horizon": int(planner.horizon),
-                          "rule": "policy_numpy.mpc_action(rewards, soc, steps_left, g, capacity, sample_cost, recharge, min_soc)"}
+        H = int(planner.horizon)
+        if tl.uniform:
+            spec["outputs"] = [{"name": "g", "dtype": "float64", "shape": [b.n_soc], "meaning": "terminal value of SOC"}]
+            rule = "policy_numpy.mpc_action(rewards, soc, steps_left, g, capacity, sample_cost, recharge, min_soc)"
+        else:
+            spec["inputs"] += [{"name": "recharge", "dtype": "int64", "shape": [H],
+                                "computed": "timeline.recharge_ahead(t, H): the recharge of steps t .. t+H-1"},
+                               {"name": "end_context", "dtype": "int64", "shape": [],
+                                "computed": "timeline.context(t + H): the context at the window's end"}]
+            spec["outputs"] = [{"name": "g", "dtype": "float64", "shape": [int(tl.n_context), b.n_soc],
+                                "meaning": "terminal value of SOC, one row per timeline context"}]
+            rule = ("policy_numpy.mpc_action(rewards, soc, steps_left, g, capacity, sample_cost, recharge, min_soc, "
+                    "end_context)")
+        spec["action"] = {"0": "off", "1": "sample", "horizon": H, "rule": rule}
     return spec
 
 
@@ -295,9 +398,12 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     """Export the dtlab model file ``model_path`` into the folder ``out`` (module docstring).
 
     ``fmt``: ``onnx`` | ``torchscript`` for the networks, ``npz`` for the tables (Q-learning,
-    MPC). ``out`` must be new or empty unless ``force``. ``commit``: the dtlab checkout's commit
+    MPC). ``out`` must be new or empty unless ``force``. ``variant``: the variant (its options)
+    the model was trained in (default: the base problem). ``commit``: the dtlab checkout's commit
     for the spec (the CLI passes it). Returns ``out/spec.json``.
     """
+    from dtlab.envs import variants
+
     from dtlab.envs.battery import Battery
     from dtlab.envs.files import atomic_write_bytes, atomic_write_text
     from dtlab.envs.geometry import Geometry
@@ -305,7 +411,10 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     if fmt not in FORMATS:
         raise ExportError(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     model_path = Path(model_path)
-    method, planner = load_source(model_path, variant)
+    battery = battery or Battery()
+    opts = variants.coerce(variant)
+    tl = export_timeline(opts, battery)
+    method, planner = load_source(model_path, opts, battery)
     table = method in TABLE_METHODS
     if table and fmt != "npz":
         raise ExportError(f"{model_path}: a {method} model is a table: export it with --format npz")
@@ -317,10 +426,9 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     if out.is_dir() and any(out.iterdir()):
         if not force:
             raise ExportError(f"{out}: exists and is not empty (pass --force to replace its export)")
-        for name in (*POLICY_FILES.values(), *SOURCES, "spec.json"):
+        for name in (*POLICY_FILES.values(), *SOURCES, TIMELINE_FILE, "spec.json"):
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    battery = battery or Battery()
     geometry = geometry or Geometry()
     _check_battery(method, planner, battery, model_path)
     policy = out / POLICY_FILES[fmt]
@@ -329,7 +437,8 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
 
         buf = io.BytesIO()
         if method == "mpc":
-            np.savez(buf, g=np.asarray(planner.g[0], dtype=np.float64), horizon=np.asarray(int(planner.horizon)))
+            g = planner.g[0] if tl.uniform else planner.g  # one row per timeline context
+            np.savez(buf, g=np.asarray(g, dtype=np.float64), horizon=np.asarray(int(planner.horizon)))
         else:
             np.savez(buf, policy=np.asarray(planner.policy, dtype=np.int8), Q=planner.Q, N=planner.N)
         atomic_write_bytes(policy, buf.getvalue())
@@ -338,8 +447,17 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     here = Path(__file__).resolve().parent
     for name, src in SOURCES.items():
         atomic_write_bytes(out / name, (here / src).read_bytes())
-    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit)
-    spec["files"] = {name: sha256_file(out / name) for name in (policy.name, *SOURCES)}
+    names = [policy.name, *SOURCES]
+    if not tl.uniform:
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, recharge=tl.recharge.astype(np.int64), context=tl.context.astype(np.int64),
+                 extras=np.asarray(tl.extras, dtype=np.float32), n_context=np.asarray(int(tl.n_context)))
+        atomic_write_bytes(out / TIMELINE_FILE, buf.getvalue())
+        names.append(TIMELINE_FILE)
+    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit, opts, tl)
+    spec["files"] = {name: sha256_file(out / name) for name in names}
     spec["policy_file"] = policy.name
     path = out / "spec.json"
     atomic_write_text(path, json.dumps(spec, indent=2, default=str) + "\n")
@@ -410,6 +528,7 @@ class ExportedPolicy:
     tables: dict = field(default_factory=dict)
     features: Any = None  # the folder's features.py module
     numpy_policy: Any = None  # its policy_numpy.py module
+    timeline: Any = None  # features.py PassTimeline of the pass (the battery's constant recharge without a timeline file)
 
     @property
     def method(self) -> str:
@@ -420,16 +539,18 @@ class ExportedPolicy:
 
     def inputs(self, ex, soc: int, steps_left: int) -> dict:
         """The policy's inputs at one step of one pass, from extractor ``ex`` (already stepped
-        with the step's lookahead image) and the SOC (percent)."""
-        b, m = self.spec["battery"], self.method
+        with the step's lookahead image: its step ``ex.t`` reads the timeline) and the SOC (percent)."""
+        b, m, tl, t = self.spec["battery"], self.method, self.timeline, ex.t
         if m in ("qlearning", "qlearning_egreedy"):
-            return {"qstate": ex.qstate(soc), "soc": soc}
+            return {"qstate": ex.qstate(soc, tl.context(t), tl.n_context), "soc": soc}
         if m == "mpc":
-            return {"rewards": ex.rewards_ahead(int(self.tables["horizon"])), "soc": soc, "steps_left": steps_left}
+            H = int(self.tables["horizon"])
+            return {"rewards": ex.rewards_ahead(H), "soc": soc, "steps_left": steps_left,
+                    "recharge": tl.recharge_ahead(t, H), "end_context": tl.context(t + H)}
         inp = self.spec["inputs"]
         if inp[0]["name"] == "x":
-            fs = "rich" if inp[0]["shape"][1] == 18 else "default"
-            return {"x": ex.features(soc, fs)[None, :], "soc_level": soc}
+            return {"x": ex.features(soc, inp[0]["feature_set"], tl.extras(t) if tl.n_extras else None)[None, :],
+                    "soc_level": soc}
         soc_in = np.array([[np.float32(soc) / np.float32(b["capacity"])]], dtype=np.float32)
         return {"soc": soc_in, "pooled": ex.pooled(tuple(inp[1]["block"]))[None], "soc_level": soc}
 
@@ -442,7 +563,8 @@ class ExportedPolicy:
         if m == "mpc":
             b = self.spec["battery"]
             return self.numpy_policy.mpc_action(feed["rewards"], feed["soc"], feed["steps_left"], self.tables["g"],
-                                                b["capacity"], b["sample_cost"], b["recharge"], b["min_soc"])
+                                                b["capacity"], b["sample_cost"], feed["recharge"], b["min_soc"],
+                                                feed["end_context"])
         o = self.run(feed)
         if m == "bc":
             z = float(o[0])
@@ -470,7 +592,11 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
     if fmt not in FORMATS or method not in EXPORTABLE or spec.get("policy_file") != POLICY_FILES[fmt]:
         raise ExportError(f"{spec_path}: its runtime {fmt!r}, method {method!r} or policy file do not fit together")
     files = spec.get("files")
-    if not isinstance(files, dict) or set(files) != {POLICY_FILES[fmt], *SOURCES}:
+    timeline = spec.get("timeline")
+    if timeline is not None and not (isinstance(timeline, dict) and timeline.get("file") == TIMELINE_FILE):
+        raise ExportError(f"{spec_path}: its timeline section does not name {TIMELINE_FILE}")
+    want = {POLICY_FILES[fmt], *SOURCES} | ({TIMELINE_FILE} if timeline else set())
+    if not isinstance(files, dict) or set(files) != want:
         raise ExportError(f"{spec_path}: its file list does not match an export of {fmt}")
     for name, digest in files.items():
         p = folder / name
@@ -481,6 +607,14 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
     pol = ExportedPolicy(folder, spec)
     pol.features = _load_source_module(folder / "features.py", f"_dtlab_export_features_{id(pol)}")
     pol.numpy_policy = _load_source_module(folder / "policy_numpy.py", f"_dtlab_export_policy_{id(pol)}")
+    try:
+        if timeline:
+            pol.timeline = pol.features.PassTimeline.load(folder / TIMELINE_FILE, int(timeline["n_context"]),
+                                                          int(timeline.get("offset", 0)))
+        else:
+            pol.timeline = pol.features.PassTimeline.constant(int(spec["battery"]["recharge"]))
+    except (KeyError, TypeError, ValueError, OSError) as exc:
+        raise ExportError(f"{spec_path}: its timeline (or battery) cannot be read ({exc})") from None
     policy = folder / POLICY_FILES[fmt]
     if fmt == "npz":
         from dtlab.envs.files import read_npz
@@ -576,21 +710,22 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         raise ExportError(f"{folder}: the source model {src} is gone; pass --model")
     if sha256_file(src) != pol.spec["source_model"]["sha256"]:
         raise ExportError(f"{src}: not the model {folder} was exported from (SHA-256 differs)")
-    method, planner = load_source(src)
+    b = pol.spec["battery"]
+    opts = spec_variant(pol.spec, folder)
+    method, planner = load_source(src, opts, battery)
     if method != pol.method:
         raise ExportError(f"{src}: a {method} model, the export holds {pol.method}")
-    b = pol.spec["battery"]
     if (b["capacity"], b["min_soc"], b["sample_cost"], b["recharge"]) != (battery.capacity, battery.min_soc,
                                                                             battery.sample_cost, battery.recharge):
         raise ExportError(f"{folder}: exported for battery {b}, the config's is {battery.__dict__}")
-    dis = [day_input(d, battery, i, with_scene=True) for i, d in enumerate(days)]
+    dis = [day_input(d, battery, i, with_scene=True, variant=opts) for i, d in enumerate(days)]
     for d in dis:
         if [int(r) for r in d.tables.rewards] != list(pol.spec["rewards"]):
             raise ExportError(f"day {d.name}: class rewards {d.tables.rewards.tolist()}, the export's features.py "
                               f"assumes {pol.spec['rewards']}")
     obs_keys = tuple(dict.fromkeys(("lookahead", "soc_level", *planner.required_observations())))
     world = make_world(_scenario(dis), len(dis), days=[(d.scene, d.tables) for d in dis], mode="eval",
-                       observations=obs_keys, battery=battery)
+                       observations=obs_keys, battery=battery, variant=opts)
     planner.bind(dis)
     D = len(dis)
     lengths = np.array([d.T for d in dis])
@@ -620,9 +755,20 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         out = world.step(act, active=alive)
         reward += np.rint(out["reward"][:, 0]).astype(np.int64) * alive
         obs = out
-    ref = evaluate_days(planner, dis, battery, "check")
+    ref = evaluate_days(planner, dis, battery, "check", variant=opts)
     return [DayCheck(d.name, int(reward[i]), int(ref[i].total_reward), int(d.T), int(mism[i]), first[i])
             for i, d in enumerate(dis)]
+
+
+def spec_variant(spec: dict, folder: Path):
+    """The variant options an export's spec names."""
+    from dtlab.envs import variants
+
+    try:
+        return variants.from_section({"name": spec.get("variant", "base"), **(spec.get("variant_options") or {})},
+                                     str(folder / "spec.json"))
+    except (TypeError, ValueError, KeyError) as exc:
+        raise ExportError(f"{folder / 'spec.json'}: {str(exc).splitlines()[0]}") from None
 
 
 def _scenario(days) -> str:
@@ -641,11 +787,12 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
 
     pol = load_export(folder, threads=1)
     torch.set_num_threads(1)
-    di = day_input(day, battery, 0, with_scene=True)
+    opts = spec_variant(pol.spec, Path(folder))
+    di = day_input(day, battery, 0, with_scene=True, variant=opts)
     n = min(int(steps), di.T)
     world = make_world(_scenario([di]), 1, days=[(di.scene, di.tables)], mode="eval",
                        observations=("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc"),
-                       battery=battery)
+                       battery=battery, variant=opts)
     rng = np.random.default_rng(seed)
     frames, socs, raw = [], [], []
     o = world.reset()
@@ -666,7 +813,7 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         pol.act(feed, t, thr)
         t2 = time.perf_counter()
         feat[t], total[t] = t1 - t0, t2 - t0
-    _, planner = load_source(pol.spec["source_model"]["path"])
+    _, planner = load_source(pol.spec["source_model"]["path"], opts, battery)
     planner.bind([di])
     base = np.empty(n)
     for t in range(n):

@@ -331,10 +331,12 @@ class FeatureExtractor:
         return np.array([d & _MASK, d >> _FIELD & _MASK, d >> _F2, v & _MASK, v >> _FIELD & _MASK, v >> _F2],
                         dtype=np.int64)
 
-    def features(self, soc: int, feature_set: str = "default") -> np.ndarray:
+    def features(self, soc: int, feature_set: str = "default", extras=None) -> np.ndarray:
         """The network input at SOC ``soc`` (integer percent, ``0 .. capacity``): ``(13,) float32``
         (``"default"``: the world's ``features``) or ``(18,) float32`` (``"rich"``: the 13 and the 5
-        rich columns). A new array."""
+        rich columns). ``extras``: a timeline's extra features of the step (:class:`PassTimeline`,
+        e.g. the eclipse variant's illumination), put after the 13 and before the rich columns, as
+        dtlab's world orders them. A new array."""
         if feature_set != "default" and feature_set != "rich":
             raise ValueError(f"unknown feature set {feature_set!r}; expected one of {FEATURE_SETS}")
         cap = self.capacity
@@ -350,6 +352,8 @@ class FeatureExtractor:
              1.0 if d0 else 0.0, 1.0 if d1 else 0.0, 1.0 if d2 else 0.0,
              1.0 if v0 else 0.0, 1.0 if v1 else 0.0, 1.0 if v2 else 0.0,
              d0 / ps, d1 / ps, d2 / ps, v0 / vs, v1 / vs, v2 / vs]
+        if extras is not None:
+            x += [float(e) for e in extras]  # float32 values: exact through float64
         if feature_set == "rich":
             x += self._rich()
         return np.array(x, dtype=np.float32)
@@ -375,10 +379,16 @@ class FeatureExtractor:
         return [(s0 + 1) / H if s0 < H else 1.0, (s1 + 1) / H if s1 < H else 1.0,
                 (s2 + 1) / H if s2 >= 0 else 1.0, n2 / H, (n2 + b.count(2)) / H]
 
-    def qstate(self, soc: int) -> int:
-        """The Q-learning state ``SOC * 64 + bits`` (bits 0-2: class in the primary disk, 3-5: in the view)."""
+    def qstate(self, soc: int, context: int = 0, n_context: int = 1) -> int:
+        """The Q-learning state ``(SOC * n_context + context) * 64 + bits`` (bits 0-2: class in the
+        primary disk, 3-5: in the view; ``context``: the timeline's context of the step, one of
+        ``n_context``, :class:`PassTimeline`; the base problem has one: ``SOC * 64 + bits``)."""
         if type(soc) is not int or not 0 <= soc <= self.capacity:
             soc = _int(soc, "soc", 0, self.capacity)
+        if n_context != 1 or context:
+            if not 0 <= int(context) < int(n_context):
+                raise ValueError(f"context must be in 0..{int(n_context) - 1}, got {context!r}")
+            soc = soc * int(n_context) + int(context)
         d, v = self._counts()
         bits = ((d & _MASK > 0) | (d >> _FIELD & _MASK > 0) << 1 | (d >> _F2 > 0) << 2
                 | (v & _MASK > 0) << 3 | (v >> _FIELD & _MASK > 0) << 4 | (v >> _F2 > 0) << 5)
@@ -474,3 +484,68 @@ class _Pooling:
         n = self.gw * self.bj
         return np.add.reduce(self.rows[:, :, :n].reshape(self.rows.shape[:2] + (self.gw, self.bj)), axis=3,
                              dtype=np.uint8)
+
+
+class PassTimeline:
+    """The per-step battery profile of a pass: what an export of a variant with a periodic timeline
+    (the eclipse variant: no recharge in Earth's shadow) reads beside the lookahead images.
+
+    The export's ``timeline.npz`` holds one period ``P`` of it: ``recharge (P,) int64`` (SOC gained
+    in the step taken at that step), ``context (P,) int64`` (the Q-learning and MPC context:
+    ``0 .. n_context - 1``) and ``extras (P, k) float32`` (the extra features, ``spec.json``'s
+    ``timeline.extra_names``). Step ``t`` of a pass reads row ``(t + offset) mod P``; ``offset`` is
+    where on the period the pass starts (0 for the pass the export was made for). The base problem's
+    timeline (no file) is one row: the battery's recharge, context 0, no extras.
+
+    Usage: ``tl = PassTimeline.load("timeline.npz")`` (or ``PassTimeline.constant(recharge)``), then
+    ``tl.extras(t)``, ``tl.context(t)``, ``tl.recharge_ahead(t, H)``.
+    """
+
+    def __init__(self, recharge, context, extras, n_context: int, offset: int = 0):
+        self._recharge = np.ascontiguousarray(recharge, dtype=np.int64).reshape(-1)
+        P = self._recharge.shape[0]
+        self._context = np.ascontiguousarray(context, dtype=np.int64).reshape(-1)
+        self._extras = np.ascontiguousarray(extras, dtype=np.float32).reshape(P, -1)
+        if P < 1 or self._context.shape != (P,):
+            raise ValueError(f"a timeline needs recharge and context of one length >= 1, got {self._recharge.shape} / "
+                             f"{self._context.shape}")
+        self.period = P
+        self.n_context = _int(n_context, "n_context", 1)
+        if self._context.min() < 0 or self._context.max() >= self.n_context:
+            raise ValueError(f"timeline contexts must be in 0..{self.n_context - 1}")
+        self.offset = _int(offset, "offset", 0)
+        self._extras_rows = [tuple(float(x) for x in row) for row in self._extras]
+
+    @classmethod
+    def constant(cls, recharge: int) -> "PassTimeline":
+        """The base problem's timeline: ``recharge`` every step, one context, no extras."""
+        return cls([recharge], [0], np.zeros((1, 0), np.float32), 1)
+
+    @classmethod
+    def load(cls, path, n_context: int | None = None, offset: int = 0) -> "PassTimeline":
+        """Read an export's ``timeline.npz`` (plain arrays, no pickles)."""
+        with np.load(path, allow_pickle=False) as z:
+            n = int(z["n_context"]) if n_context is None else n_context
+            return cls(z["recharge"], z["context"], z["extras"], n, offset)
+
+    @property
+    def n_extras(self) -> int:
+        return int(self._extras.shape[1])
+
+    def _row(self, t: int) -> int:
+        return (int(t) + self.offset) % self.period
+
+    def recharge(self, t: int) -> int:
+        """SOC (percent) the battery gains in the step taken at step ``t``."""
+        return int(self._recharge[self._row(t)])
+
+    def context(self, t: int) -> int:
+        return int(self._context[self._row(t)])
+
+    def extras(self, t: int) -> tuple:
+        """The extra features of step ``t`` (float32 values, as Python floats)."""
+        return self._extras_rows[self._row(t)]
+
+    def recharge_ahead(self, t: int, H: int) -> np.ndarray:
+        """``(H,) int64``: the recharge of steps ``t .. t + H - 1``."""
+        return self._recharge[(np.arange(int(t), int(t) + int(H)) + self.offset) % self.period]

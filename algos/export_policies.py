@@ -7,9 +7,9 @@
 * :func:`bc_thresholds`: the per-step thresholds of a stochastic BC policy (it samples iff its
   logit exceeds the threshold of the step).
 
-Battery rule (the base problem): integer SOC in ``0 .. capacity``; a sample needs
-``SOC >= min_soc`` and costs ``sample_cost``; every step recharges ``recharge``; SOC is capped at
-``capacity``.
+Battery rule: integer SOC in ``0 .. capacity``; a sample needs ``SOC >= min_soc`` and costs
+``sample_cost``; every step recharges ``recharge`` (in the base problem a constant; a timeline's
+per-step value in a variant with one, ``features.py`` ``PassTimeline``); SOC is capped at ``capacity``.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ def qtable_action(policy: np.ndarray, qstate: int) -> int:
 
 
 def mpc_action(rewards: np.ndarray, soc: int, steps_left: int, g: np.ndarray, capacity: int, sample_cost: int,
-               recharge: int, min_soc: int) -> int:
-    """The first action of the exact DP over the next ``H = len(g_horizon)`` steps.
+               recharge, min_soc: int, end_context: int = 0) -> int:
+    """The first action of the exact DP over the next ``H = len(rewards)`` steps.
 
     Args:
         rewards: ``(H,)`` what a sample would earn at steps ``t .. t + H - 1`` (``-1``: only no
@@ -32,22 +32,34 @@ def mpc_action(rewards: np.ndarray, soc: int, steps_left: int, g: np.ndarray, ca
         soc: the SOC now (percent, integer).
         steps_left: steps of the pass from ``t`` on (``t`` included); when the pass ends within
             the horizon the DP stops there with terminal value 0, else at ``t + H`` with ``g``.
-        g: ``(capacity + 1,) float64`` terminal value of SOC (``policy.npz`` ``g``).
+        g: ``(capacity + 1,) float64`` terminal value of SOC (``policy.npz`` ``g``), or
+            ``(n_context, capacity + 1)``: one row per timeline context, row ``end_context`` (the
+            context of step ``t + H``, ``PassTimeline.context``) is used.
+        recharge: the recharge per step (an int), or ``(H,)`` the recharge of each step of the
+            window (``PassTimeline.recharge_ahead(t, H)``: a timeline's battery profile).
     Returns:
         1 (sample) or 0 (off); ties go to off.
     """
     H = len(rewards)
     S = capacity + 1
     s = np.arange(S)
-    off_next = np.minimum(s + recharge, capacity)
-    on_next = np.clip(s - sample_cost + recharge, 0, capacity)
+    rc = np.broadcast_to(np.asarray(recharge, dtype=np.int64), (H,))
+    succ = {}  # (off, on) successor rows of each recharge value
+
+    def successors(r):
+        if r not in succ:
+            succ[r] = np.minimum(s + r, capacity), np.clip(s - sample_cost + r, 0, capacity)
+        return succ[r]
+
     can = s >= min_soc
+    g = np.asarray(g, dtype=np.float64)
     if H >= steps_left:  # the pass ends inside the window: nothing follows it
         end, V = int(steps_left), np.zeros(S)
     else:
-        end, V = H, np.asarray(g, dtype=np.float64).copy()
+        end, V = H, (g if g.ndim == 1 else g[int(end_context)]).copy()
     for k in range(end - 1, 0, -1):  # back to t + 1
         b = float(rewards[k])
+        off_next, on_next = successors(int(rc[k]))
         off = V[off_next]
         if b < 0:
             V = off
@@ -56,6 +68,7 @@ def mpc_action(rewards: np.ndarray, soc: int, steps_left: int, g: np.ndarray, ca
     r = float(rewards[0])
     if r < 0 or soc < min_soc:
         return 0
+    off_next, on_next = successors(int(rc[0]))
     return 1 if r + V[on_next[soc]] > V[off_next[soc]] else 0
 
 

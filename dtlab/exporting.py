@@ -2,7 +2,7 @@
 
 ::
 
-    dtlab export --model RUN/model.pt --format onnx|torchscript|npz --out DIR [--force]
+    dtlab export --model RUN/model.pt --format onnx|torchscript|npz --out DIR [--force] [--variant eclipse ...]
     dtlab export --check DIR --scenario cloud|storm [--split test] [--quick] [--model RUN/model.pt]
 """
 
@@ -14,6 +14,7 @@ import json
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from dtlab.config import DEFAULT_REPRODUCE
+    from dtlab.options import add_variant_arguments
 
     parser.add_argument("--model", default=None, help="the dtlab model file to export (model.pt / model.npz of "
                         "`dtlab train`); with --check: the model to compare with (default: the one spec.json names)")
@@ -29,17 +30,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="--check: print one JSON object")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="reproduce config (battery, geometry, benchmark)")
+    add_variant_arguments(parser)  # the variant the model was trained in (--check reads it from spec.json)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``dtlab export``; errors raise ``ValueError`` (one line, exit status 2)."""
     from dtlab.algos.export import check_export, export_model
     from dtlab.config import load_reproduce
+    from dtlab.options import variant_from_args
 
     cfg = load_reproduce(args.config, [])
+    variant = variant_from_args(args, cfg)
     if args.check is not None:
         if args.format is not None or args.out is not None or args.force:
             raise ValueError("--check replays an export: it takes no --format, --out or --force")
+        if variant.variant != cfg.variant.variant or variant != cfg.variant:
+            raise ValueError("--check replays an export in the variant its spec.json names: it takes no --variant or "
+                             "variant options")
         from dtlab.envs.benchmark import Benchmark
 
         if args.scenario not in cfg.scenarios:
@@ -67,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
 
     commit = provenance_start()["commit"]
     spec = export_model(args.model, args.out, args.format, force=args.force, battery=cfg.battery, geometry=cfg.geometry,
-                        commit=commit)
+                        variant=variant, commit=commit)
     s = json.loads(spec.read_text())
     print(f"exported {s['method']} ({s['runtime']}) -> {spec.parent}: {', '.join(sorted(s['files']))}, spec.json")
     return 0

@@ -64,6 +64,7 @@ def test_torchrl_gym_env_builds_the_registered_env(variant):
         dtlab.gym_make(quick=True, rate=2)  # a slew option in the base variant
 
 
+@pytest.mark.slow
 def test_torchrl_parallel_env_of_gym_envs():
     """``ParallelEnv(2, partial(GymEnv, ...))`` (torchrl's advice over a lambda): workers in their own
     processes, which have not imported dtlab, build the env from the ``module:id`` form of its id."""
@@ -82,6 +83,7 @@ def test_torchrl_parallel_env_of_gym_envs():
         env.close()
 
 
+@pytest.mark.slow
 def test_observation_norm_recipe_of_the_docs_keeps_observations_bounded():
     """docs/env.md's ObservationNorm recipe: a feature constant over the statistics' window gets
     scale 1e-6 (observations up to 1e6 in the next window); the floor on the scale bounds them."""
@@ -166,6 +168,7 @@ def test_gym_actions_of_every_integer_kind():
             env.step(bad)
 
 
+@pytest.mark.slow
 def test_import_dtlab_registers_and_spawned_workers_find_the_id(tmp_path):
     proc = _run(f"""
         import gymnasium as gym
@@ -291,6 +294,7 @@ def test_wheel_install_works_from_any_directory(tmp_path):
 
 
 # ---------------------------------------------------------------- the examples, as a user runs them
+@pytest.mark.slow
 @pytest.mark.parametrize("script,frames", [("train_ppo.py", 4096), ("train_dqn.py", 8192), ("sb3_ppo.py", 2048)])
 def test_examples_run_and_report_percent_of_optimum(tmp_path, script, frames):
     if script.startswith("sb3"):
@@ -450,6 +454,7 @@ def test_maskable_ppo_on_slew_and_the_mask_in_the_observation():
     MaskablePPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu").learn(256)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script,key", [("supersuit_sb3_constellation.py", "percent_of_upper_bound"),
                                         ("maskable_ppo_slew.py", "percent_of_dp_optimum")])
 def test_client_recipes_run_and_print_the_percent_last(tmp_path, script, key):

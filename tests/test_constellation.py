@@ -316,6 +316,7 @@ def test_bad_options_name_the_option(days):
         make_env("cloud", days=s, lags=[0, 40])
 
 
+@pytest.mark.slow
 def test_mappo_example_script_runs(tmp_path):
     """examples/train_mappo.py, as a user runs it: trains, evaluates, last line the percent of the upper bound."""
     root = Path(__file__).resolve().parents[1]

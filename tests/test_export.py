@@ -175,3 +175,55 @@ def test_bad_models_and_folders_are_refused_with_one_line(models, days, tmp_path
     assert "do not fit together" in _err(capsys)
     assert main(["export", "--check", str(tmp_path / "nothing"), "--quick"]) == 2
     assert "no spec.json" in _err(capsys)
+
+
+# ---------------------------------------------------------------- the eclipse variant (a periodic timeline)
+ECL_CONFIGS = {
+    "qlearning": CONFIGS["qlearning"], "mpc": CONFIGS["mpc"],
+    "bc": {"params": {"fraction": 0.05, "epochs": 2, "features": "presence"}, "trainer": {**T0, "max_iterations": 20}},
+    "dqn_features": {"params": {**CONFIGS["dqn_features"]["params"], "features": "rich"},
+                     "trainer": CONFIGS["dqn_features"]["trainer"]},
+}
+
+
+def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, tmp_path, capsys):
+    """Models trained in the eclipse variant export with one orbit of its timeline
+    (``timeline.npz``: recharge, context, extra features) and replay their planner's every action
+    on cloud and storm days; the model's variant and options are checked against those given."""
+    from dtlab.envs import variants
+
+    ecl = variants.options("eclipse", eclipse_fraction=0.36, orbit_steps=240, eclipse_phase=30)
+    edays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, ecl) for d in days]
+    for method, cfg in ECL_CONFIGS.items():
+        _, path = fit(method, cfg, edays[:2], edays[2:3], tmp_path / "m" / method, B, seed=0, variant=ecl)
+        fmt = "npz" if method in ("qlearning", "mpc") else "onnx"
+        spec_path = export_model(path, tmp_path / method, fmt, variant=ecl)
+        spec = json.loads(spec_path.read_text())
+        assert spec["variant"] == "eclipse" and spec["variant_options"]["orbit_steps"] == 240
+        assert spec["timeline"]["period"] == 240 and spec["timeline"]["n_context"] == 8
+        assert "timeline.npz" in spec["files"]
+        if method in ("bc", "dqn_features"):
+            names = [c["name"] for c in spec["inputs"][0]["columns"]]
+            assert names[13:15] == ["illumination", "to_transition"] and len(names) == spec["inputs"][0]["shape"][1]
+        for group in (edays[2:3], edays[3:]):  # cloud, then storm
+            rows = check_export(spec_path.parent, None, group, B)
+            assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), (method, rows)
+        if method == "dqn_features":
+            run = lambda *a: main(["export", *map(str, a)])  # noqa: E731
+            assert run("--model", path, "--format", "onnx", "--out", tmp_path / "as_base") == 2
+            assert "'eclipse' variant" in _err(capsys)  # exported as the base problem's
+            assert run("--model", path, "--format", "onnx", "--out", tmp_path / "other", "--variant", "eclipse",
+                       "--orbit-steps", "300", "--eclipse-phase", "30") == 2
+            assert "orbit_steps" in _err(capsys)  # trained with another orbit
+            assert main(["export", "--check", str(tmp_path / method), "--quick", "--variant", "slew"]) == 2
+            assert "spec.json names" in _err(capsys)
+            tl = tmp_path / method / "timeline.npz"
+            raw = bytearray(tl.read_bytes())
+            raw[-100] ^= 0xFF
+            tl.write_bytes(bytes(raw))
+            with pytest.raises(ValueError, match="timeline.npz: its SHA-256 does not match"):
+                load_export(tmp_path / method)
+    # a base model is not an eclipse one
+    _, base_q = fit("qlearning", CONFIGS["qlearning"], days[:2], days[2:3], tmp_path / "bq", B, seed=0)
+    with pytest.raises(ValueError, match="plays the 'base' variant, not 'eclipse'"):
+        export_model(base_q, tmp_path / "bq_ecl", "npz", variant=ecl)

@@ -384,3 +384,42 @@ def test_long_pass_then_reset_and_restart(fe):
         ex.step(frames[s0 + k])
         assert ex.t == k
         check(s0 + k)
+
+
+def test_eclipse_timeline_inputs_bit_identical(fe):
+    """The eclipse variant: ``PassTimeline`` over one orbit (what an export's ``timeline.npz``
+    holds) gives, at every step of passes longer than the orbit, the world's extra features (after
+    the 13, before the rich 5), its Q-state context and its recharge (the SOC the world reports
+    next); a pass that starts later on the orbit reads it with an ``offset``."""
+    from dtlab.envs import variants
+    from dtlab.envs.battery import Battery
+
+    ecl = variants.options("eclipse", eclipse_fraction=0.4, orbit_steps=150, eclipse_phase=40, eclipse_recharge=0)
+    one = variants.of(ecl).periodic_timeline(Battery(), ecl)
+    scenes = [generate_scene("cloud", T=400, seed=41), generate_scene("storm", T=330, W=150, seed=42)]
+    for k, scene in enumerate(scenes):
+        lag = 25 * k  # the second pass starts 25 steps later on the orbit
+        opts = ecl.replace(eclipse_phase=ecl.eclipse_phase + lag)
+        world = make_world(scene.scenario, mode="eval", days=[scene], observations=OBS, variant=opts)
+        tl = fe.PassTimeline(one.recharge, one.context, one.extras, one.n_context, offset=lag)
+        rich = pool_rich_table(world.pool)
+        ex = fe.FeatureExtractor()
+        ex.reset(day_steps=scene.T)
+        rng = np.random.default_rng(k)
+        obs, dark_steps = world.reset(), 0
+        for t in range(scene.T):
+            ex.step(obs["lookahead"][0])
+            soc = int(obs["soc_level"][0])
+            f = ex.features(soc, "default", tl.extras(t))
+            assert f.shape == (15,)
+            _eq(f, obs["features"][0], "eclipse features", k, t)
+            _eq(ex.features(soc, "rich", tl.extras(t)), np.concatenate([obs["features"][0], rich[t]]), "eclipse rich", k, t)
+            _eq(ex.qstate(soc, tl.context(t), tl.n_context), obs["qstate"][0], "eclipse qstate", k, t)
+            a = int(rng.random() < 0.4)
+            obs = world.step(np.array([a]))
+            if t + 1 < scene.T:
+                spent = 5 if a and soc >= 5 else 0
+                assert int(obs["soc_level"][0]) == min(100, soc - spent + tl.recharge(t)), (k, t)
+            dark_steps += int(tl.recharge(t) == 0)
+        assert 0.3 * scene.T < dark_steps < 0.5 * scene.T  # both illuminations, several orbits
+    np.testing.assert_array_equal(fe.PassTimeline.constant(1).recharge_ahead(5, 3), [1, 1, 1])

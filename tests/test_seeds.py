@@ -62,6 +62,8 @@ def test_two_trainings_give_bit_identical_models(method, quick_days, tmp_path):
 
     cfg, train, val = quick_days
     mcfg = load_yaml(resolve_config(method, "method"))
+    if method == "bc_image":  # its CNN's quick budget (300 minibatches, twice) would dominate the test
+        mcfg["quick"]["trainer"].update(max_iterations=60, eval_every=30)
     models = []
     for k in range(2):
         torch.manual_seed(1234 + k)
@@ -91,6 +93,7 @@ def test_deterministic_run_restores_the_process_state():
             pass
 
 
+@pytest.mark.slow
 def test_reproduce_trains_every_seed_and_reports_the_spread(tmp_path):
     """--seeds 2: BC (seeded) twice, Q-learning (deterministic) once; per-seed rows in results.csv;
     Table 3's mean is the mean over seeds of the per-seed mean over days and its sd over seeds is

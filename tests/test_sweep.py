@@ -43,6 +43,7 @@ def test_local_pool_gives_the_serial_numbers(smoke_serial, tmp_path):
     assert (out / "results.csv").read_bytes() == (smoke_serial / "results.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_ray_gives_the_serial_numbers(smoke_serial, tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
@@ -192,6 +193,7 @@ def test_set_overrides_reach_the_training_config(tmp_path, capsys):
     assert os.path.exists(out / "model.npz")
 
 
+@pytest.mark.slow
 def test_pool_workers_end_when_the_run_is_killed(tmp_path):
     """A killed sweep or reproduction leaves no process behind (pool workers, their forkserver, the
     resource tracker) still running its jobs (Linux)."""

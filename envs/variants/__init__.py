@@ -258,6 +258,12 @@ class Variant:
         (``lag``: the pass starts ``lag`` steps later on the orbit, as a constellation's follower)."""
         raise NotImplementedError(f"the {self.name} variant has no timeline")
 
+    def periodic_timeline(self, battery, options: VariantOptions):
+        """``timeline`` variants whose timeline at step ``t`` depends on ``t mod P`` alone (not on the
+        day's scene nor its length): the :class:`~dtlab.envs.timeline.Timeline` of steps ``0 .. P -
+        1`` of a pass (what an exported policy carries, docs/export.md); ``None``: no such period."""
+        return None
+
     def shifted(self, options: VariantOptions, lag: int) -> VariantOptions:
         """Profile variants: the options of a pass that starts ``lag`` steps later on the orbit
         (the default: ``options``, a timeline that does not depend on when the pass starts)."""

@@ -326,6 +326,9 @@ class BaseVariant(Variant):
     def timeline(self, tables, battery, options, lag: int = 0) -> Timeline:
         return Timeline.constant(tables.T, battery)
 
+    def periodic_timeline(self, battery, options) -> Timeline:
+        return Timeline.constant(1, battery)
+
 
 VARIANT = BaseVariant()
 

@@ -72,7 +72,14 @@ class EclipseVariant(BaseVariant):
         return options.replace(eclipse_phase=options.eclipse_phase + int(lag))
 
     def timeline(self, tables, battery, options: EclipseOptions, lag: int = 0) -> Timeline:
-        T, P, E = tables.T, options.orbit_steps, options.eclipse_steps
+        return self._timeline(tables.T, battery, options, lag)
+
+    def periodic_timeline(self, battery, options: EclipseOptions) -> Timeline:
+        """One orbit: step ``t`` of a pass is step ``t mod P`` of this timeline."""
+        return self._timeline(options.orbit_steps, battery, options, 0)
+
+    def _timeline(self, T: int, battery, options: EclipseOptions, lag: int) -> Timeline:
+        P, E = options.orbit_steps, options.eclipse_steps
         if E == 0:  # no shadow: the base problem exactly
             return Timeline.constant(T, battery)
         u = np.mod(np.arange(T, dtype=np.int64) + options.eclipse_phase + lag, P)
