@@ -216,3 +216,32 @@ def test_world_state_snapshot_continues_exactly(variant, days):
             assert all(np.array_equal(ra[k], rb[k]) for k in ra)
     with pytest.raises(ValueError, match="world state"):
         world(2).set_state(snap)
+
+
+@pytest.mark.parametrize("variant", [SlewOptions(9, 1, 1), ConstellationOptions(2, (0, 30), (0, 0))],
+                         ids=["slew", "constellation"])
+def test_parallel_rows_step_exactly_as_serial_rows(variant, days, monkeypatch):
+    """Large batches step their rows in parallel (numba threads): forced on at a small batch, the
+    parallel kernels give the serial kernels' observations, rewards and states bit for bit."""
+    from dtlab.envs.make import make_world
+    from dtlab.envs.variants import constellation, slew
+
+    def run(parallel: bool):
+        monkeypatch.setattr(slew, "PARALLEL_ROWS", 1 if parallel else 1 << 40)
+        monkeypatch.setattr(constellation, "PARALLEL_AGENT_ROWS", 1 if parallel else 1 << 40)
+        w = make_world("cloud", 37, days=[(d.scene, d.tables) for d in days[:2]], mode="train", horizon=80,
+                       start_soc="random", seed=5, variant=variant)
+        rng = np.random.default_rng(1)
+        n = int(w.action_spec().n)
+        shape = (37, w.n_agents) if w.multi_agent else (37,)
+        out = [w.reset()]
+        for _ in range(120):
+            out.append(w.step(rng.integers(0, n, shape)))
+            if w.done_rows().any():
+                out.append(w.reset(w.done_rows()))
+        return out
+
+    serial, parallel = run(False), run(True)
+    assert len(serial) == len(parallel)
+    for a, b in zip(serial, parallel):
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)

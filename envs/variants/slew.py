@@ -34,6 +34,8 @@ SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate
 """Every observation the slew world can produce (docs/env.md)."""
 SLEW_DEFAULT_OBSERVATIONS = ("soc", "cell", "features", "qstate", "action_mask", "day", "t")
 _THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)
+#: batch size from which a step runs its rows in parallel over the CPU's cores (numba threads)
+PARALLEL_ROWS = 8192
 
 
 @dataclass(frozen=True)
@@ -246,6 +248,17 @@ class SlewTables:
 # the world
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True, nogil=True)
+def _slew_gather_row(i, R, R64, base, t, end, cell, act, target, mdist, width, loc, loc_cls):
+    ti = t[i]
+    row = base[i] + ti
+    q, _d = resolve_move(cell[i], act[i] >> 1, target, mdist)
+    loc_cls[i] = np.int8(R[row, 16 + q] & 15) - 1
+    nxt = row + (1 if ti < end[i] else 0)
+    for k in range(width):
+        loc[i, k] = R64[nxt, k]
+
+
+@nb.njit(cache=True, nogil=True)
 def _slew_gather_kernel(rec, rows, act, moves, width, out):
     """Copy what each row's step reads into scratch: the first ``width`` int64 words of its record
     of step ``t + 1`` into ``loc`` and the class of the cell it points at (after its move) at step
@@ -258,13 +271,50 @@ def _slew_gather_kernel(rec, rows, act, moves, width, out):
     target, mdist = moves
     loc, loc_cls = out
     for i in range(t.shape[0]):
-        ti = t[i]
-        row = base[i] + ti
-        q, _d = resolve_move(cell[i], act[i] >> 1, target, mdist)
-        loc_cls[i] = np.int8(R[row, 16 + q] & 15) - 1
-        nxt = row + (1 if ti < end[i] else 0)
-        for k in range(width):
-            loc[i, k] = R64[nxt, k]
+        _slew_gather_row(i, R, R64, base, t, end, cell, act, target, mdist, width, loc, loc_cls)
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _slew_gather_kernel_par(rec, rows, act, moves, width, out):
+    """:func:`_slew_gather_kernel` with the rows split over the CPU's cores (large batches)."""
+    R, R64 = rec
+    base, t, end, cell = rows
+    target, mdist = moves
+    loc, loc_cls = out
+    for i in nb.prange(t.shape[0]):
+        _slew_gather_row(i, R, R64, base, t, end, cell, act, target, mdist, width, loc, loc_cls)
+
+
+@nb.njit(cache=True, nogil=True)
+def _slew_step_row(i, rec, state, act, moves, rule, consts, state_out, obs_out, want):
+    """One row of :func:`_slew_step_kernel`."""
+    L, L16, loc_cls = rec
+    t, end, soc, cell, term = state
+    target, mdist, _feas = moves
+    _P, cap, cost, recharge, min_soc, slew_cost = rule
+    rewards = consts[0]
+    t_out, soc_out, cell_out, reward, done, terminated, truncated = state_out
+    ti = t[i]
+    s = soc[i]
+    p = cell[i]
+    r = 0
+    if ti < end[i]:
+        q, d = resolve_move(p, act[i] >> 1, target, mdist)
+        k = loc_cls[i]
+        rew = rewards[k] if k >= 0 else -1
+        s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, slew_cost)
+        if dd == d:
+            p = q
+        ti += 1
+    reward[i] = np.float32(r)
+    t_out[i] = ti
+    soc_out[i] = s
+    cell_out[i] = p
+    dn = ti >= end[i]
+    done[i] = dn
+    terminated[i] = dn and term[i]
+    truncated[i] = dn and not term[i]
+    _slew_obs_row(i, i, s, p, (L, L16), moves, rule, consts, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -279,34 +329,15 @@ def _slew_step_kernel(rec, state, act, moves, rule, consts, state_out, obs_out, 
     ``(t, soc, cell, reward, done, terminated, truncated)``; ``obs_out`` and ``want``: the
     observations (:func:`_slew_obs_row`).
     """
-    L, L16, loc_cls = rec
-    t, end, soc, cell, term = state
-    target, mdist, _feas = moves
-    _P, cap, cost, recharge, min_soc, slew_cost = rule
-    rewards = consts[0]
-    t_out, soc_out, cell_out, reward, done, terminated, truncated = state_out
-    for i in range(t.shape[0]):
-        ti = t[i]
-        s = soc[i]
-        p = cell[i]
-        r = 0
-        if ti < end[i]:
-            q, d = resolve_move(p, act[i] >> 1, target, mdist)
-            k = loc_cls[i]
-            rew = rewards[k] if k >= 0 else -1
-            s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, slew_cost)
-            if dd == d:
-                p = q
-            ti += 1
-        reward[i] = np.float32(r)
-        t_out[i] = ti
-        soc_out[i] = s
-        cell_out[i] = p
-        dn = ti >= end[i]
-        done[i] = dn
-        terminated[i] = dn and term[i]
-        truncated[i] = dn and not term[i]
-        _slew_obs_row(i, i, s, p, (L, L16), moves, rule, consts, obs_out, want)
+    for i in range(state[0].shape[0]):
+        _slew_step_row(i, rec, state, act, moves, rule, consts, state_out, obs_out, want)
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _slew_step_kernel_par(rec, state, act, moves, rule, consts, state_out, obs_out, want):
+    """:func:`_slew_step_kernel` with the rows split over the CPU's cores (large batches)."""
+    for i in nb.prange(state[0].shape[0]):
+        _slew_step_row(i, rec, state, act, moves, rule, consts, state_out, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -521,11 +552,13 @@ class SlewWorld(World):
         cell_out = self._empty("state_cell", (B,), np.int64)
         moves, rule, consts = self._args()
         base = self.day * self.pool.stride
-        _slew_gather_kernel((self._R, self._R64), (base, self.t, end, self.cell), a, moves[:2], self._width,
-                            (self._loc, self._loc_cls))
-        _slew_step_kernel((self._loc8, self._loc16, self._loc_cls), (self.t, end, self.soc, self.cell, self.term), a, moves,
-                          rule, consts, (t_out, soc_out, cell_out, reward[:, 0], done[:, 0], terminated[:, 0], truncated[:, 0]),
-                          self._obs_out(o), self._flags())
+        par = B >= PARALLEL_ROWS  # rows in parallel: worth the threads' start only for large batches
+        (_slew_gather_kernel_par if par else _slew_gather_kernel)(
+            (self._R, self._R64), (base, self.t, end, self.cell), a, moves[:2], self._width, (self._loc, self._loc_cls))
+        (_slew_step_kernel_par if par else _slew_step_kernel)(
+            (self._loc8, self._loc16, self._loc_cls), (self.t, end, self.soc, self.cell, self.term), a, moves, rule, consts,
+            (t_out, soc_out, cell_out, reward[:, 0], done[:, 0], terminated[:, 0], truncated[:, 0]), self._obs_out(o),
+            self._flags())
         self.t, self.soc, self.cell = t_out, soc_out, cell_out
         out = self._pack(o, t_out, soc_out, cell_out)
         out.update(reward=reward, done=done, terminated=terminated, truncated=truncated)
