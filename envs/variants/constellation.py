@@ -214,6 +214,8 @@ def _scene(item):
 
 #: agent-rows (batch x satellites) from which a step runs its rows in parallel over the CPU's cores
 PARALLEL_AGENT_ROWS = 8192
+#: chunks of rows a parallel step splits its batch into (a few per core)
+PARALLEL_CHUNKS = 8
 
 
 @nb.njit(cache=True, parallel=True)
@@ -386,30 +388,34 @@ def _clear_row(mem, r, WN):
 
 
 @nb.njit(cache=True, nogil=True)
-def _gather_records(rec, stride, day, t, out):
+def _gather_rows(lo, hi, rec, stride, day, t, out):
     """Copy each row's records of its step into ``out`` ``(B, N, 19)``: independent loads, so the
     CPU keeps many cache misses in flight (the kernels then read a contiguous scratch)."""
-    for b in range(t.shape[0]):
-        _gather_row(b, rec, stride, day, t, out)
+    N = rec.shape[1]
+    F = rec.shape[2]
+    for b in range(lo, hi):
+        row = day[b] * stride + t[b]
+        for i in range(N):
+            for f in range(F):
+                out[b, i, f] = rec[row, i, f]
+
+
+@nb.njit(cache=True, nogil=True)
+def _gather_records(rec, stride, day, t, out):
+    """:func:`_gather_rows` of every row."""
+    _gather_rows(0, t.shape[0], rec, stride, day, t, out)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _gather_records_par(rec, stride, day, t, out):
-    """:func:`_gather_records` with the rows split over the CPU's cores (large batches)."""
-    for b in nb.prange(t.shape[0]):
-        _gather_row(b, rec, stride, day, t, out)
+    """:func:`_gather_records` with the rows split in chunks over the CPU's cores (large batches)."""
+    n, k = t.shape[0], PARALLEL_CHUNKS
+    for c in nb.prange(k):
+        _gather_rows(c * n // k, (c + 1) * n // k, rec, stride, day, t, out)
 
 
 @nb.njit(cache=True, nogil=True)
-def _gather_row(b, rec, stride, day, t, out):
-    row = day[b] * stride + t[b]
-    for i in range(rec.shape[1]):
-        for f in range(rec.shape[2]):
-            out[b, i, f] = rec[row, i, f]
-
-
-@nb.njit(cache=True, nogil=True)
-def _constellation_step_kernel(loc, classes, rows, act, mem, form, bat, state_out):
+def _step_rows(lo, hi, loc, classes, rows, act, mem, form, bat, state_out):
     """One step of every row of the constellation world: the satellites in index order (the rule:
     :func:`dtlab.envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
 
@@ -418,73 +424,61 @@ def _constellation_step_kernel(loc, classes, rows, act, mem, form, bat, state_ou
     rows' sample bitmaps; ``form`` = the formation's constants (:meth:`ConstellationWorld._form`);
     ``bat`` = ``(capacity, sample cost, min_soc)``; ``state_out`` = ``(t, soc, reward, done,
     terminated, truncated)``."""
-    for b in range(rows[1].shape[0]):
-        _step_row(b, loc, classes, rows, act, mem, form, bat, state_out)
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _constellation_step_kernel_par(loc, classes, rows, act, mem, form, bat, state_out):
-    """:func:`_constellation_step_kernel` with the rows split over the CPU's cores (large batches)."""
-    for b in nb.prange(rows[1].shape[0]):
-        _step_row(b, loc, classes, rows, act, mem, form, bat, state_out)
-
-
-@nb.njit(cache=True, nogil=True)
-def _step_row(b, loc, classes, rows, act, mem, form, bat, state_out):
-    """Row ``b`` of :func:`_constellation_step_kernel`."""
     day, t, end, soc, term = rows
     WN, col0, min_lag, R_P, cols, lags, _offs, offsets, halfw, rewards, rho, crosslink = form
     cap, cost, min_soc = bat
     t_out, soc_out, reward, done, terminated, truncated = state_out
+    B = t.shape[0]
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
-    g = t[b]
-    d = day[b]
-    memb = mem[b]
-    active = g < end[b]
-    for i in range(N):
-        s = soc[b * N + i]
-        r = 0.0
-        if active:
-            s, _got, on = base_step(s, act[b * N + i], loc[b, i, 0], cap, cost, loc[b, i, 18], min_soc)
-            if on:
-                r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, halfw, loc[b, i],
-                                rewards, rho, crosslink)
-        reward[b, i, 0] = np.float32(r)
-        soc_out[b * N + i] = s
-    gn = g + 1 if active else g
-    t_out[b] = gn
-    dn = gn >= end[b]
-    done[b, 0] = dn
-    terminated[b, 0] = dn and term[b]
-    truncated[b, 0] = dn and not term[b]
-    if active and not dn:  # the newest row in reach at the next step enters the ring (empty)
-        _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)
+    for b in range(lo, hi):
+        g = t[b]
+        d = day[b]
+        memb = mem[b]
+        active = g < end[b]
+        for i in range(N):
+            s = soc[b * N + i]
+            r = 0.0
+            if active:
+                s, _got, on = base_step(s, act[b * N + i], loc[b, i, 0], cap, cost, loc[b, i, 18], min_soc)
+                if on:
+                    r = take_sample(memb, i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets, halfw, loc[b, i],
+                                    rewards, rho, crosslink)
+            reward[b, i, 0] = np.float32(r)
+            soc_out[b * N + i] = s
+        gn = g + 1 if active else g
+        t_out[b] = gn
+        dn = gn >= end[b]
+        done[b, 0] = dn
+        terminated[b, 0] = dn and term[b]
+        truncated[b, 0] = dn and not term[b]
+        if active and not dn:  # the newest row in reach at the next step enters the ring (empty)
+            _clear_row(memb, gn - min_lag + R_P + 2 * WN, WN)
 
 
 @nb.njit(cache=True, nogil=True)
-def _constellation_observe_kernel(rec, classes, rows, mem, form, bat, scales, obs_out, want):
+def _constellation_step_kernel(loc, classes, rows, act, mem, form, bat, state_out):
+    """:func:`_step_rows` of every row."""
+    _step_rows(0, rows[1].shape[0], loc, classes, rows, act, mem, form, bat, state_out)
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _constellation_step_kernel_par(loc, classes, rows, act, mem, form, bat, state_out):
+    """:func:`_constellation_step_kernel` with the rows split in chunks over the CPU's cores (large batches)."""
+    n, k = rows[1].shape[0], PARALLEL_CHUNKS
+    for c in nb.prange(k):
+        _step_rows(c * n // k, (c + 1) * n // k, loc, classes, rows, act, mem, form, bat, state_out)
+
+
+@nb.njit(cache=True, nogil=True)
+def _observe_rows(lo, hi, rec, classes, rows, mem, form, bat, scales, obs_out, want):
     """The per-agent observations of every row at its current state (docs/constellation.md).
 
     ``rec`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`); ``rows`` =
     ``(day, t, soc)``; ``form``, ``bat`` as :func:`_constellation_step_kernel`; ``scales`` =
     ``(region sizes, top reward, lag scale, offset scale)``; ``obs_out`` = ``(observation, features,
     soc, soc_level, qstate, action_mask, local_t)`` and ``want`` which of them."""
-    for b in range(rows[1].shape[0]):
-        _observe_row(b, rec, classes, rows, mem, form, bat, scales, obs_out, want)
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _constellation_observe_kernel_par(rec, classes, rows, mem, form, bat, scales, obs_out, want):
-    """:func:`_constellation_observe_kernel` with the rows split over the CPU's cores (large batches)."""
-    for b in nb.prange(rows[1].shape[0]):
-        _observe_row(b, rec, classes, rows, mem, form, bat, scales, obs_out, want)
-
-
-@nb.njit(cache=True, nogil=True)
-def _observe_row(b, rec, classes, rows, mem, form, bat, scales, obs_out, want):
-    """Row ``b`` of :func:`_constellation_observe_kernel`."""
     day, t, soc = rows
     WN, col0, _min_lag, _R_P, cols, lags, offs, offsets, halfw, rewards, rho, crosslink = form
     cap, _cost, min_soc = bat
@@ -494,48 +488,63 @@ def _observe_row(b, rec, classes, rows, mem, form, bat, scales, obs_out, want):
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
-    g = t[b]
-    d = day[b]
-    row = b
-    for i in range(N):
-        s = soc[b * N + i]
-        sf = np.float32(s) / np.float32(cap)
-        if want_o or want_f:
-            for k in range(6):
-                c = rec[row, i, 2 + k]
-                pres = np.float32(1.0) if c > 0 else np.float32(0.0)
-                frac = np.float32(c) / sizes[k]
-                if want_o:
-                    obs[b, i, 1 + k] = pres
-                    obs[b, i, 7 + k] = frac
+    for b in range(lo, hi):
+        g = t[b]
+        d = day[b]
+        row = b
+        for i in range(N):
+            s = soc[b * N + i]
+            sf = np.float32(s) / np.float32(cap)
+            if want_o or want_f:
+                for k in range(6):
+                    c = rec[row, i, 2 + k]
+                    pres = np.float32(1.0) if c > 0 else np.float32(0.0)
+                    frac = np.float32(c) / sizes[k]
+                    if want_o:
+                        obs[b, i, 1 + k] = pres
+                        obs[b, i, 7 + k] = frac
+                    if want_f:
+                        feats[b, i, 1 + k] = pres
+                        feats[b, i, 7 + k] = frac
                 if want_f:
-                    feats[b, i, 1 + k] = pres
-                    feats[b, i, 7 + k] = frac
-            if want_f:
-                feats[b, i, 0] = sf
-            if want_o:
-                obs[b, i, 0] = sf
-                v = -1.0
-                if rec[row, i, 0] >= 0:
-                    if crosslink:
-                        _j, v = best_remaining(mem[b], i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets,
-                                               halfw, rec[row, i], rewards, rho, False)
-                    else:
-                        v = float(rec[row, i, 0])
-                obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
-                obs[b, i, 14] = np.float32(lags[i]) / lag_scale
-                obs[b, i, 15] = np.float32(offs[i]) / off_scale
-        if want_s:
-            socf[b, i, 0] = sf
-        if want_l:
-            soclvl[b, i] = s
-        if want_q:
-            qstate[b, i] = s * N_QBITS + rec[row, i, 1]
-        if want_m:
-            mask[b, i, 0] = True
-            mask[b, i, 1] = s >= min_soc
-        if want_t:
-            local_t[b, i] = g - lags[i]
+                    feats[b, i, 0] = sf
+                if want_o:
+                    obs[b, i, 0] = sf
+                    v = -1.0
+                    if rec[row, i, 0] >= 0:
+                        if crosslink:
+                            _j, v = best_remaining(mem[b], i, WN, col0, classes[d], T_all, W, g - lags[i], cols[i], offsets,
+                                                   halfw, rec[row, i], rewards, rho, False)
+                        else:
+                            v = float(rec[row, i, 0])
+                    obs[b, i, 13] = np.float32(max(v, 0.0) / rmax)
+                    obs[b, i, 14] = np.float32(lags[i]) / lag_scale
+                    obs[b, i, 15] = np.float32(offs[i]) / off_scale
+            if want_s:
+                socf[b, i, 0] = sf
+            if want_l:
+                soclvl[b, i] = s
+            if want_q:
+                qstate[b, i] = s * N_QBITS + rec[row, i, 1]
+            if want_m:
+                mask[b, i, 0] = True
+                mask[b, i, 1] = s >= min_soc
+            if want_t:
+                local_t[b, i] = g - lags[i]
+
+
+@nb.njit(cache=True, nogil=True)
+def _constellation_observe_kernel(rec, classes, rows, mem, form, bat, scales, obs_out, want):
+    """:func:`_observe_rows` of every row."""
+    _observe_rows(0, rows[1].shape[0], rec, classes, rows, mem, form, bat, scales, obs_out, want)
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _constellation_observe_kernel_par(rec, classes, rows, mem, form, bat, scales, obs_out, want):
+    """:func:`_constellation_observe_kernel` with the rows split in chunks over the CPU's cores (large batches)."""
+    n, k = rows[1].shape[0], PARALLEL_CHUNKS
+    for c in nb.prange(k):
+        _observe_rows(c * n // k, (c + 1) * n // k, rec, classes, rows, mem, form, bat, scales, obs_out, want)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -36,6 +36,8 @@ SLEW_DEFAULT_OBSERVATIONS = ("soc", "cell", "features", "qstate", "action_mask",
 _THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)
 #: batch size from which a step runs its rows in parallel over the CPU's cores (numba threads)
 PARALLEL_ROWS = 8192
+#: chunks of rows a parallel step splits its batch into (a few per core)
+PARALLEL_CHUNKS = 8
 
 
 @dataclass(frozen=True)
@@ -248,20 +250,9 @@ class SlewTables:
 # the world
 # ----------------------------------------------------------------------------------------------
 @nb.njit(cache=True, nogil=True)
-def _slew_gather_row(i, R, R64, base, t, end, cell, act, target, mdist, width, loc, loc_cls):
-    ti = t[i]
-    row = base[i] + ti
-    q, _d = resolve_move(cell[i], act[i] >> 1, target, mdist)
-    loc_cls[i] = np.int8(R[row, 16 + q] & 15) - 1
-    nxt = row + (1 if ti < end[i] else 0)
-    for k in range(width):
-        loc[i, k] = R64[nxt, k]
-
-
-@nb.njit(cache=True, nogil=True)
-def _slew_gather_kernel(rec, rows, act, moves, width, out):
-    """Copy what each row's step reads into scratch: the first ``width`` int64 words of its record
-    of step ``t + 1`` into ``loc`` and the class of the cell it points at (after its move) at step
+def _slew_gather_rows(lo, hi, rec, rows, act, moves, width, out):
+    """Rows ``lo .. hi - 1``: copy what each row's step reads into scratch: the first ``width``
+    int64 words of its record of step ``t + 1`` into ``loc`` and the class of the cell it points at (after its move) at step
     ``t`` into ``loc_cls``. Independent loads, so the CPU keeps many cache misses in flight.
 
     ``rec`` = ``(records uint8, their int64 view)``, ``rows`` = ``(base, t, end, cell)`` per row,
@@ -270,56 +261,34 @@ def _slew_gather_kernel(rec, rows, act, moves, width, out):
     base, t, end, cell = rows
     target, mdist = moves
     loc, loc_cls = out
-    for i in range(t.shape[0]):
-        _slew_gather_row(i, R, R64, base, t, end, cell, act, target, mdist, width, loc, loc_cls)
+    for i in range(lo, hi):
+        ti = t[i]
+        row = base[i] + ti
+        q, _d = resolve_move(cell[i], act[i] >> 1, target, mdist)
+        loc_cls[i] = np.int8(R[row, 16 + q] & 15) - 1
+        nxt = row + (1 if ti < end[i] else 0)
+        for k in range(width):
+            loc[i, k] = R64[nxt, k]
+
+
+@nb.njit(cache=True, nogil=True)
+def _slew_gather_kernel(rec, rows, act, moves, width, out):
+    """:func:`_slew_gather_rows` of every row."""
+    _slew_gather_rows(0, rows[1].shape[0], rec, rows, act, moves, width, out)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _slew_gather_kernel_par(rec, rows, act, moves, width, out):
-    """:func:`_slew_gather_kernel` with the rows split over the CPU's cores (large batches)."""
-    R, R64 = rec
-    base, t, end, cell = rows
-    target, mdist = moves
-    loc, loc_cls = out
-    for i in nb.prange(t.shape[0]):
-        _slew_gather_row(i, R, R64, base, t, end, cell, act, target, mdist, width, loc, loc_cls)
+    """:func:`_slew_gather_kernel` with the rows split in chunks over the CPU's cores (large batches)."""
+    n, k = rows[1].shape[0], PARALLEL_CHUNKS
+    for c in nb.prange(k):
+        _slew_gather_rows(c * n // k, (c + 1) * n // k, rec, rows, act, moves, width, out)
 
 
 @nb.njit(cache=True, nogil=True)
-def _slew_step_row(i, rec, state, act, moves, rule, consts, state_out, obs_out, want):
-    """One row of :func:`_slew_step_kernel`."""
-    L, L16, loc_cls = rec
-    t, end, soc, cell, term = state
-    target, mdist, _feas = moves
-    _P, cap, cost, recharge, min_soc, slew_cost = rule
-    rewards = consts[0]
-    t_out, soc_out, cell_out, reward, done, terminated, truncated = state_out
-    ti = t[i]
-    s = soc[i]
-    p = cell[i]
-    r = 0
-    if ti < end[i]:
-        q, d = resolve_move(p, act[i] >> 1, target, mdist)
-        k = loc_cls[i]
-        rew = rewards[k] if k >= 0 else -1
-        s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, slew_cost)
-        if dd == d:
-            p = q
-        ti += 1
-    reward[i] = np.float32(r)
-    t_out[i] = ti
-    soc_out[i] = s
-    cell_out[i] = p
-    dn = ti >= end[i]
-    done[i] = dn
-    terminated[i] = dn and term[i]
-    truncated[i] = dn and not term[i]
-    _slew_obs_row(i, i, s, p, (L, L16), moves, rule, consts, obs_out, want)
-
-
-@nb.njit(cache=True, nogil=True)
-def _slew_step_kernel(rec, state, act, moves, rule, consts, state_out, obs_out, want):
-    """One step of every row of the slew world (the rule: :func:`dtlab.envs.rules.slew_step`).
+def _slew_step_rows(lo, hi, rec, state, act, moves, rule, consts, state_out, obs_out, want):
+    """Rows ``lo .. hi - 1``: one step of each row of the slew world (the rule:
+    :func:`dtlab.envs.rules.slew_step`).
 
     ``rec`` = ``(L, L16, loc_cls)``: each row's gathered record of step ``t + 1`` (int8 / int16
     views) and the class at the cell it moves to (:func:`_slew_gather_kernel`); ``state`` =
@@ -329,15 +298,49 @@ def _slew_step_kernel(rec, state, act, moves, rule, consts, state_out, obs_out, 
     ``(t, soc, cell, reward, done, terminated, truncated)``; ``obs_out`` and ``want``: the
     observations (:func:`_slew_obs_row`).
     """
-    for i in range(state[0].shape[0]):
-        _slew_step_row(i, rec, state, act, moves, rule, consts, state_out, obs_out, want)
+    L, L16, loc_cls = rec
+    t, end, soc, cell, term = state
+    target, mdist, _feas = moves
+    _P, cap, cost, recharge, min_soc, slew_cost = rule
+    rewards = consts[0]
+    t_out, soc_out, cell_out, reward, done, terminated, truncated = state_out
+    for i in range(lo, hi):
+        ti = t[i]
+        s = soc[i]
+        p = cell[i]
+        r = 0
+        if ti < end[i]:
+            q, d = resolve_move(p, act[i] >> 1, target, mdist)
+            k = loc_cls[i]
+            rew = rewards[k] if k >= 0 else -1
+            s, r, _on, dd = slew_step(s, d, act[i] & 1, rew, cap, cost, recharge, min_soc, slew_cost)
+            if dd == d:
+                p = q
+            ti += 1
+        reward[i] = np.float32(r)
+        t_out[i] = ti
+        soc_out[i] = s
+        cell_out[i] = p
+        dn = ti >= end[i]
+        done[i] = dn
+        terminated[i] = dn and term[i]
+        truncated[i] = dn and not term[i]
+        _slew_obs_row(i, i, s, p, (L, L16), moves, rule, consts, obs_out, want)
+
+
+@nb.njit(cache=True, nogil=True)
+def _slew_step_kernel(rec, state, act, moves, rule, consts, state_out, obs_out, want):
+    """:func:`_slew_step_rows` of every row."""
+    _slew_step_rows(0, state[0].shape[0], rec, state, act, moves, rule, consts, state_out, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _slew_step_kernel_par(rec, state, act, moves, rule, consts, state_out, obs_out, want):
-    """:func:`_slew_step_kernel` with the rows split over the CPU's cores (large batches)."""
-    for i in nb.prange(state[0].shape[0]):
-        _slew_step_row(i, rec, state, act, moves, rule, consts, state_out, obs_out, want)
+    """:func:`_slew_step_kernel` with the rows split in chunks over the CPU's cores (large batches;
+    each chunk is one call of the serial loop)."""
+    n, k = state[0].shape[0], PARALLEL_CHUNKS
+    for c in nb.prange(k):
+        _slew_step_rows(c * n // k, (c + 1) * n // k, rec, state, act, moves, rule, consts, state_out, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
