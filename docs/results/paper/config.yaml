@@ -174,9 +174,7 @@ methods:
 - qlearning_egreedy
 - mpc
 - dqn_features
-- dqn_image
 - ppo_features
-- ppo_image
 - dp
 learned:
   qlearning:
@@ -348,64 +346,6 @@ learned:
         max_frames: 8192
         eval_every_frames: 8192
         max_seconds: 60
-  dqn_image:
-    method: dqn_image
-    description: 'As dqn_features, but the network reads the env''s lookahead class
-      image (101 x 201) pooled on 8 x 31 blocks (3 x 13 x 7 per-class counts), fed
-      as class fraction AND class presence (count > 0: one class-2 pixel decides a
-      sample''s reward but is 1/248 of a block''s fraction), 6 x 13 x 7, flattened
-      through one linear layer into a 64-unit embedding (encoder: linear; the 8 x
-      8 conv encoder stayed at always-sample), plus SOC/100 in the split head (MLP
-      32-32). The planner embeds each step''s image once and evaluates the head on
-      all 101 SOC levels.'
-    params:
-      hidden:
-      - 32
-      - 32
-      channels:
-      - 16
-      - 32
-      embed: 64
-      block:
-      - 8
-      - 31
-      encoder: linear
-      pixels: both
-      num_envs: 64
-      steps_per_batch: 32
-      horizon: 2000
-      start_soc: random
-      gamma: 0.995
-      lr: 0.001
-      reward_scale: 0.01
-      batch_size: 1024
-      updates_per_batch: 32
-      buffer_size: 200000
-      learning_starts: 4096
-      eps_init: 1.0
-      eps_end: 0.02
-      eps_frames: 50000
-      target_update: soft
-      tau: 0.005
-      loss: smooth_l1
-      n_steps: 16
-      threads: 1
-    trainer:
-      max_frames: 300000
-      max_seconds: 900
-      eval_every: null
-      eval_every_frames: 50000
-      log_every: 1
-      select: best_val
-    quick:
-      params:
-        learning_starts: 1024
-        updates_per_batch: 4
-        n_steps: 4
-      trainer:
-        max_frames: 2048
-        eval_every_frames: 2048
-        max_seconds: 60
   ppo_features:
     method: ppo_features
     description: 'torchrl ClipPPOLoss (clip 0.2, entropy bonus 0.01, smooth-L1 critic)
@@ -451,51 +391,6 @@ learned:
       trainer:
         max_frames: 32768
         eval_every_frames: 32768
-        max_seconds: 60
-  ppo_image:
-    method: ppo_image
-    description: As ppo_features, with the image network of dqn_image for the actor
-      and for the critic.
-    params:
-      hidden:
-      - 32
-      - 32
-      channels:
-      - 16
-      - 32
-      embed: 64
-      block:
-      - 8
-      - 8
-      num_envs: 32
-      steps_per_batch: 64
-      horizon: 2000
-      start_soc: random
-      gamma: 0.995
-      lmbda: 0.95
-      lr: 0.001
-      reward_scale: 0.01
-      clip_epsilon: 0.2
-      entropy_coeff: 0.01
-      critic_coeff: 0.5
-      epochs: 4
-      minibatch_size: 1024
-      normalize_advantage: true
-      max_grad_norm: 10.0
-      threads: 1
-    trainer:
-      max_frames: 100000
-      max_seconds: 900
-      eval_every: null
-      eval_every_frames: 50000
-      log_every: 5
-      select: best_val
-    quick:
-      params:
-        epochs: 1
-      trainer:
-        max_frames: 2048
-        eval_every_frames: 2048
         max_seconds: 60
 ablations:
   fig5: /work/main/configs/sweeps/fig5_qlearning_n.yaml
