@@ -232,7 +232,7 @@ class ConstellationLoopEnv:
 
 
 def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int, N: int = 2):
-    """Agent-steps/s of the multi-agent torchrl env and of :class:`ConstellationLoopEnv` at ``B`` rows."""
+    """Agent-steps/s of the multi-agent torchrl env, of its world alone and of :class:`ConstellationLoopEnv` at ``B`` rows."""
     from dtlab.envs.make import make_world
     from dtlab.envs.multiagent_env import ConstellationEnv
 
@@ -251,6 +251,19 @@ def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int
         td["agents", "action"] = bank[k % 8]
         _, td = env.step_and_maybe_reset(td)
     fast = B * N * steps / (time.perf_counter() - t0)
+    bare = make_world("cloud", B, variant="constellation", days=pool_days, horizon=horizon, seed=0,
+                      observations=("observation", "action_mask", "day", "t"), **opts)
+    acts = [a.numpy() for a in bank]
+    bare.reset()
+    for k in range(10):
+        bare.step(acts[k % 8])
+    t0 = time.perf_counter()
+    for k in range(steps):  # the world alone: its kernels and resets, without torchrl's TensorDicts
+        bare.step(acts[k % 8])
+        done = bare.done_rows()
+        if done.any():
+            bare.reset(done)
+    world_rate = B * N * steps / (time.perf_counter() - t0)
     small = make_world("cloud", 1, variant="constellation", days=pool_days, horizon=horizon, **opts)
     loop = ConstellationLoopEnv(small, max(1, min(B, budget // max(1, steps))), horizon)
     n = max(1, min(steps, budget // loop.B))
@@ -259,7 +272,7 @@ def bench_constellation(pool_days, B: int, steps: int, horizon: int, budget: int
     for k in range(n):
         loop.step(acts[k])
     slow = loop.B * N * n / (time.perf_counter() - t0)
-    return fast, slow
+    return fast, world_rate, slow
 
 
 def bench_env(pool: ScenePool, B: int, steps: int, horizon: int, observations, variant: str = "base") -> float:
@@ -345,12 +358,12 @@ def main(argv=None) -> int:
 
     if variants.get(args.variant).multi_agent:
         print(f"{args.satellites} satellites per row, same track, lags 0, 40, ...; crosslink; agent-steps/s\n")
-        print("| B x N | torchrl multi-agent env (agent-steps/s) | Python loop (agent-steps/s) | ratio |")
-        print("|---:|---:|---:|---:|")
+        print("| B x N | torchrl multi-agent env (agent-steps/s) | its world alone | Python loop (agent-steps/s) | ratio (env) |")
+        print("|---:|---:|---:|---:|---:|")
         for B in sizes:
-            e, lp = bench_constellation(days, max(1, B // args.satellites), args.steps, args.horizon, args.loop_budget,
-                                        args.satellites)
-            print(f"| {B:,} | {e:,.0f} | {lp:,.0f} | {e / lp:,.1f}x |", flush=True)
+            e, w, lp = bench_constellation(days, max(1, B // args.satellites), args.steps, args.horizon, args.loop_budget,
+                                           args.satellites)
+            print(f"| {B:,} | {e:,.0f} | {w:,.0f} | {lp:,.0f} | {e / lp:,.1f}x |", flush=True)
         return 0
     print("| B | torchrl env (steps/s) | Python loop (steps/s) | ratio |")
     print("|---:|---:|---:|---:|")

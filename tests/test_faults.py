@@ -178,6 +178,7 @@ def _reproduce(out, *extra):
                  "--no-progress", "--out", str(out), *extra])
 
 
+@pytest.mark.slow
 def test_interrupted_reproduce_resumes_to_the_same_results(tmp_path, capsys, monkeypatch):
     import dtlab.runner as rep  # every cell evaluates through it (dtlab.cells.run_cell)
 

@@ -125,7 +125,10 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(CASES))
+FAST_CASES = ("dqn_features", "ppo_features")  # the rest run with the slow tests (make test-slow)
+
+
+@pytest.mark.parametrize("case", [c if c in FAST_CASES else pytest.param(c, marks=pytest.mark.slow) for c in CASES])
 def test_killed_or_interrupted_training_resumes_bit_identically(case, days, tmp_path):
     """Two runs of ``case``, one SIGKILLed and one SIGINTed at random file events (checkpoint,
     metrics row, model, summary), each resume to the model file and metrics rows of a run never

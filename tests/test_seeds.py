@@ -53,7 +53,7 @@ def quick_days():
     return cfg, b.split("train")[:1], b.split("val")
 
 
-@pytest.mark.parametrize("method", LEARNED)
+@pytest.mark.parametrize("method", [pytest.param(m, marks=pytest.mark.slow) if m == "bc_image" else m for m in LEARNED])
 def test_two_trainings_give_bit_identical_models(method, quick_days, tmp_path):
     """The same config and seed train the same model, bit for bit, whatever ran before in the process:
     the global generators are scrambled between the two runs (dtlab.algos.seeding seeds them all)."""
