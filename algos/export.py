@@ -403,7 +403,6 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     for the spec (the CLI passes it). Returns ``out/spec.json``.
     """
     from dtlab.envs import variants
-
     from dtlab.envs.battery import Battery
     from dtlab.envs.files import atomic_write_bytes, atomic_write_text
     from dtlab.envs.geometry import Geometry
@@ -549,8 +548,8 @@ class ExportedPolicy:
                     "recharge": tl.recharge_ahead(t, H), "end_context": tl.context(t + H)}
         inp = self.spec["inputs"]
         if inp[0]["name"] == "x":
-            return {"x": ex.features(soc, inp[0]["feature_set"], tl.extras(t) if tl.n_extras else None)[None, :],
-                    "soc_level": soc}
+            fs = inp[0].get("feature_set") or ("rich" if inp[0]["shape"][1] == 18 else "default")  # older specs: by width
+            return {"x": ex.features(soc, fs, tl.extras(t) if tl.n_extras else None)[None, :], "soc_level": soc}
         soc_in = np.array([[np.float32(soc) / np.float32(b["capacity"])]], dtype=np.float32)
         return {"soc": soc_in, "pooled": ex.pooled(tuple(inp[1]["block"]))[None], "soc_level": soc}
 
