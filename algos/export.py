@@ -129,9 +129,10 @@ def _recorded_options(path: Path, planner) -> tuple[str, dict] | None:
     return None
 
 
-def load_source(path: str | Path, variant=None, battery=None):
+def load_source(path: str | Path, variant=None, battery=None, timeline=None):
     """``(method, planner)`` of a dtlab model file trained in ``variant`` (default: the base
-    problem) with the variant's options: ``ExportError`` when the model says otherwise."""
+    problem) with the variant's options: ``ExportError`` when the model says otherwise
+    (``timeline``: the variant's :func:`export_timeline`, when the caller has it)."""
     from dtlab.algos.registry import get_planner
     from dtlab.envs import variants
     from dtlab.envs.battery import Battery
@@ -139,7 +140,7 @@ def load_source(path: str | Path, variant=None, battery=None):
     path = Path(path)
     method = model_method(path)
     opts = variants.coerce(variant)
-    tl = export_timeline(opts, battery or Battery())
+    tl = timeline if timeline is not None else export_timeline(opts, battery or Battery())
     try:
         planner = get_planner(method, model=path, variant=opts)
     except ValueError as exc:
@@ -413,7 +414,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     battery = battery or Battery()
     opts = variants.coerce(variant)
     tl = export_timeline(opts, battery)
-    method, planner = load_source(model_path, opts, battery)
+    method, planner = load_source(model_path, opts, battery, tl)
     table = method in TABLE_METHODS
     if table and fmt != "npz":
         raise ExportError(f"{model_path}: a {method} model is a table: export it with --format npz")

@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if args.check is not None:
         if args.format is not None or args.out is not None or args.force:
             raise ValueError("--check replays an export: it takes no --format, --out or --force")
-        if variant.variant != cfg.variant.variant or variant != cfg.variant:
+        if variant != cfg.variant:  # variant flags given: the spec's variant is the one replayed
             raise ValueError("--check replays an export in the variant its spec.json names: it takes no --variant or "
                              "variant options")
         from dtlab.envs.benchmark import Benchmark

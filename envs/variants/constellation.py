@@ -416,8 +416,9 @@ def _gather_records_par(rec, stride, day, t, out):
 
 @nb.njit(cache=True, nogil=True)
 def _step_rows(lo, hi, loc, classes, rows, act, mem, form, bat, state_out):
-    """One step of every row of the constellation world: the satellites in index order (the rule:
-    :func:`dtlab.envs.rules.base_step` for the battery, :func:`take_sample` for the shared target).
+    """Rows ``lo .. hi - 1``: one step of each row of the constellation world, the satellites in
+    index order (the rule: :func:`dtlab.envs.rules.base_step` for the battery, :func:`take_sample`
+    for the shared target).
 
     ``loc`` ``(B, N, 19)``: each row's records of its step (:func:`_gather_records`); ``classes``
     the days' pixels; ``rows`` = ``(day, t, end, soc, term)``; ``act`` ``(B * N,)``; ``mem`` the
@@ -428,7 +429,6 @@ def _step_rows(lo, hi, loc, classes, rows, act, mem, form, bat, state_out):
     WN, col0, min_lag, R_P, cols, lags, _offs, offsets, halfw, rewards, rho, crosslink = form
     cap, cost, min_soc = bat
     t_out, soc_out, reward, done, terminated, truncated = state_out
-    B = t.shape[0]
     N = cols.shape[0]
     T_all = classes.shape[1]
     W = classes.shape[2]
