@@ -95,7 +95,9 @@ _BYTES_SUM = np.uint64(0x0101010101010101)
 _reduceat = np.add.reduceat
 
 #: dtlab's defaults (Geometry(), Battery(), the scenarios' rewards)
-DEFAULTS = {"primary_radius": 27, "lookahead_radius": 100, "capacity": 100, "rewards": (1, 10, 100)}
+DEFAULTS = {"primary_radius": 27, "lookahead_radius": 100, "capacity": 100, "sample_cost": 5, "min_soc": 5,
+            "rewards": (1, 10, 100)}
+_THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)  # (class + 1) / 3 of a cell column
 
 
 def _int(value, name: str, lo: int, hi: int | None = None) -> int:
@@ -130,6 +132,8 @@ def parse_spec(spec: dict | None) -> dict:
     if width != 2 * R_L + 1:
         raise ValueError(f"width ({width}) must be 2 * lookahead_radius + 1 = {2 * R_L + 1}")
     capacity = _int(bat.get("capacity", DEFAULTS["capacity"]), "capacity", 1)
+    sample_cost = _int(bat.get("sample_cost", DEFAULTS["sample_cost"]), "sample_cost", 0)
+    min_soc = _int(bat.get("min_soc", DEFAULTS["min_soc"]), "min_soc", 0)
     rewards = spec.get("rewards", DEFAULTS["rewards"])
     if not isinstance(rewards, (list, tuple, np.ndarray)) or len(rewards) != N_CLASSES:
         raise ValueError(f"rewards must hold one reward per class ({N_CLASSES}), got {rewards!r}")
@@ -137,7 +141,7 @@ def parse_spec(spec: dict | None) -> dict:
     rich = spec.get("rich_horizon", geo.get("rich_horizon"))
     rich = R_L - R_P if rich is None else _int(rich, "rich_horizon", 1, R_L - R_P)
     return {"lookahead_radius": R_L, "primary_radius": R_P, "width": width, "capacity": capacity,
-            "rewards": rewards, "rich_horizon": rich}
+            "sample_cost": sample_cost, "min_soc": min_soc, "rewards": rewards, "rich_horizon": rich}
 
 
 class FeatureExtractor:
@@ -154,7 +158,7 @@ class FeatureExtractor:
             ``t .. t + R_L - R_P`` have their whole primary disk in the view or behind nadir.
     """
 
-    def __init__(self, spec: dict | None = None):
+    def __init__(self, spec: dict | None = None, cells: "PointingCells | None" = None):
         s = parse_spec(spec)
         self.spec = s
         R_L, R_P = s["lookahead_radius"], s["primary_radius"]
@@ -211,7 +215,45 @@ class FeatureExtractor:
         self._codes = np.zeros(self._n, dtype=np.intp)
         self._codes_b = bytearray(self._n)
         self._pool: dict = {}
+        self.cells = cells
+        if cells is not None:
+            self._setup_cells(cells)
         self.reset()
+
+    def _setup_cells(self, c: "PointingCells") -> None:
+        """Pointing cells (the slew variant): per step, the best code (1 + class, 0: none) of every
+        cell's footprint, kept per ground row like the disk codes (``_ccodes``)."""
+        R_L, R_P, W = self.lookahead_radius, self.primary_radius, self._W
+        off = c.offsets
+        if (off[:, 0] ** 2 + off[:, 1] ** 2 > R_P * R_P).any():
+            raise ValueError("cells: a footprint pixel lies outside the primary disk of this geometry")
+        if not 1 <= c.ahead <= self._A:
+            raise ValueError(f"cells: ahead ({c.ahead}) must be in 1..R_L - R_P = {self._A}")
+        # footprint pixels, flat offsets from the start of the disk's first row (its centre row - R_P)
+        self._fp = ((off[:, 0] + R_P) * W + (R_L + off[:, 1])).astype(np.intp)
+        self._fp_starts = c.start[:-1].astype(np.intp)
+        P = c.n_cells
+        self._ccodes = np.zeros((self._n, P), dtype=np.uint8)
+        self._tgt = np.where(c.move_target < 0, P, c.move_target).astype(np.intp)  # P: off the grid (code 0)
+        self._valid = c.move_target >= 0
+        self._cell_uv = c.cells.astype(np.float32) / c.cell_scale.astype(np.float32)  # float32 division, as dtlab
+        cap, cost, lo = self.capacity, self.spec["sample_cost"], self.spec["min_soc"]
+        dmax = int(c.move_dist.max()) if c.move_dist.size else 0
+        s_, d_ = np.arange(cap + 1)[:, None], np.arange(dmax + 1)[None, :]
+        move_ok = s_ - c.slew_cost * d_ >= 0  # dtlab's slew_feasible: soc - slew_cost * d - cost * a >= 0, ...
+        sample_ok = (s_ >= lo) & (s_ - c.slew_cost * d_ - cost >= 0)  # ... and a sample needs soc >= min_soc
+        self._feas = np.stack([move_ok, sample_ok], axis=2)[:, c.move_dist]  # (SOC, move, sample flag)
+        self._codes_ext = np.zeros(P + 1, dtype=np.uint8)
+        self._ahead_ext = np.zeros(P + 1, dtype=np.uint8)
+
+    def _cell_codes(self, first_rows: np.ndarray) -> np.ndarray:
+        """``(n, P) uint8``: the cell codes of the steps whose disks start at the flat buffer offsets
+        ``first_rows`` ``(n,)``."""
+        v = self._gflat[first_rows[:, None] + self._fp[None, :]]
+        np.minimum(v, N_CLASSES, out=v)
+        v += 1
+        v &= 3  # 0, 1, 2 -> 1, 2, 3; no data -> 0
+        return np.maximum.reduceat(v, self._fp_starts, axis=1)
 
     # ------------------------------------------------------------------ the pass
     def reset(self, day_steps: int | None = None, past_rows: np.ndarray | None = None) -> None:
@@ -231,6 +273,8 @@ class FeatureExtractor:
         self._g.fill(NO_DATA)
         self._codes.fill(0)
         self._codes_b[:] = bytes(self._n)
+        if self.cells is not None:
+            self._ccodes.fill(0)
         self._base = -1 - R_P  # the ground row at buffer row 0
         if p is not None:
             m = min(p.shape[0], R_P)
@@ -271,6 +315,8 @@ class FeatureExtractor:
         u = t + self._A  # its disk is whole now: its best class is final
         if f and (L is None or u < L):
             self._codes[u - base] = self._codes_b[u - base] = 3 if f >> _F2 else 2 if f >> _FIELD else 1
+        if self.cells is not None and (L is None or u < L):
+            self._ccodes[u - base] = self._cell_codes(np.array([(u - self.primary_radius - base) * self._W]))[0]
         self.t = t
 
     def _first_step(self, a: np.ndarray) -> None:
@@ -297,6 +343,11 @@ class FeatureExtractor:
             codes[L:] = 0
         self._codes[r0: r0 + A + 1] = codes
         self._codes_b[r0: r0 + A + 1] = codes.tobytes()
+        if self.cells is not None:
+            cc = self._cell_codes((r0 - R_P + np.arange(A + 1)) * W)
+            if L is not None:
+                cc[L:] = 0
+            self._ccodes[r0: r0 + A + 1] = cc
         self.t = 0
 
     def _compact(self, t: int) -> None:
@@ -308,6 +359,9 @@ class FeatureExtractor:
         self._codes[:k] = self._codes[s: s + k]
         self._codes[k:] = 0
         self._codes_b[:] = self._codes_b[s: s + k] + bytes(self._n - k)
+        if self.cells is not None:
+            self._ccodes[:k] = self._ccodes[s: s + k]
+            self._ccodes[k:] = 0
         self._base += s
 
     @property
@@ -331,17 +385,32 @@ class FeatureExtractor:
         return np.array([d & _MASK, d >> _FIELD & _MASK, d >> _F2, v & _MASK, v >> _FIELD & _MASK, v >> _F2],
                         dtype=np.int64)
 
-    def features(self, soc: int, feature_set: str = "default", extras=None) -> np.ndarray:
+    def features(self, soc: int, feature_set: str = "default", extras=None, cell: int | None = None) -> np.ndarray:
         """The network input at SOC ``soc`` (integer percent, ``0 .. capacity``): ``(13,) float32``
         (``"default"``: the world's ``features``) or ``(18,) float32`` (``"rich"``: the 13 and the 5
         rich columns). ``extras``: a timeline's extra features of the step (:class:`PassTimeline`,
         e.g. the eclipse variant's illumination), put after the 13 and before the rich columns, as
-        dtlab's world orders them. A new array."""
+        dtlab's world orders them. With pointing cells (the slew variant) the boresight's ``cell``
+        is required and the input is the slew world's: ``[SOC, u / max|u|, v / max|v|, the 12
+        scene features, per move the (class + 1) / 3 of the cell it leads to now, then the same
+        ahead]`` (:meth:`cell_columns`), ``15 + 2 M`` columns, then the rich 5. A new array."""
         if feature_set != "default" and feature_set != "rich":
             raise ValueError(f"unknown feature set {feature_set!r}; expected one of {FEATURE_SETS}")
         cap = self.capacity
         if type(soc) is not int or not 0 <= soc <= cap:
             soc = _int(soc, "soc", 0, cap)
+        if self.cells is not None or cell is not None:
+            return self._cell_features(soc, feature_set, extras, cell)
+        x = self._base_list(soc)
+        if extras is not None:
+            x += [float(e) for e in extras]  # float32 values: exact through float64
+        if feature_set == "rich":
+            x += self._rich()
+        return np.array(x, dtype=np.float32)
+
+    def _base_list(self, soc: int) -> list:
+        """The 13 base features at ``soc`` (checked) as Python floats (float32 values)."""
+        cap = self.capacity
         d, v = self._counts()
         d0, d1, d2 = d & _MASK, d >> _FIELD & _MASK, d >> _F2
         v0, v1, v2 = v & _MASK, v >> _FIELD & _MASK, v >> _F2
@@ -352,11 +421,72 @@ class FeatureExtractor:
              1.0 if d0 else 0.0, 1.0 if d1 else 0.0, 1.0 if d2 else 0.0,
              1.0 if v0 else 0.0, 1.0 if v1 else 0.0, 1.0 if v2 else 0.0,
              d0 / ps, d1 / ps, d2 / ps, v0 / vs, v1 / vs, v2 / vs]
+        return x
+
+    def _cell_features(self, soc: int, feature_set: str, extras, cell) -> np.ndarray:
+        p = self._check_cell(cell)
+        x = self._base_list(soc)  # the 13 of the base problem, the cell inserted after the SOC (the slew world's order)
         if extras is not None:
-            x += [float(e) for e in extras]  # float32 values: exact through float64
+            x += [float(e) for e in extras]
         if feature_set == "rich":
             x += self._rich()
-        return np.array(x, dtype=np.float32)
+        a = np.array(x, dtype=np.float32)
+        return np.concatenate([a[:1], self._cell_uv[p], a[1:13], self.cell_columns(p), a[13:]])
+
+    def _check_cell(self, cell) -> int:
+        if self.cells is None:
+            raise ValueError("this extractor has no pointing cells (FeatureExtractor(spec, cells=PointingCells.load(...)))")
+        if type(cell) is not int or not 0 <= cell < self.cells.n_cells:
+            cell = _int(cell, "cell", 0, self.cells.n_cells - 1)
+        return cell
+
+    def cell_classes(self) -> tuple:
+        """``(now, ahead)``, each ``(P,) int8``: the best class in every cell's footprint at this
+        step, and the best it reaches within the next ``cells.ahead`` steps (``-1``: none)."""
+        if self.cells is None:
+            self._check_cell(0)
+        now, ahead = self._cell_now_ahead()
+        return now.astype(np.int8) - 1, ahead.astype(np.int8) - 1
+
+    def _cell_now_ahead(self):
+        self._check_stepped()
+        i = self.t - self._base
+        return self._ccodes[i], self._ccodes[i + 1: i + 1 + self.cells.ahead].max(axis=0)
+
+    def cell_columns(self, cell: int) -> np.ndarray:
+        """``(2 M,) float32``: per move ``m``, ``(class + 1) / 3`` of the cell it leads to from
+        ``cell`` at this step, then of the best class that cell reaches ahead (0: off the grid, or
+        only no data)."""
+        p = self._check_cell(cell)
+        now, ahead = self._cell_now_ahead()
+        ne, ae = self._codes_ext, self._ahead_ext
+        ne[:-1] = now
+        ae[:-1] = ahead
+        tg = self._tgt[p]
+        return np.concatenate([_THIRDS[ne[tg]], _THIRDS[ae[tg]]])
+
+    def action_mask(self, soc: int, cell: int) -> np.ndarray:
+        """``(2 M,) bool``: action ``move * 2 + sample`` is allowed at ``soc`` from ``cell``: the move
+        stays on the grid, ``SOC - slew_cost * d - sample_cost * sample >= 0`` and a sample needs
+        ``SOC >= min_soc`` (the slew world's ``action_mask``)."""
+        p = self._check_cell(cell)
+        if type(soc) is not int or not 0 <= soc <= self.capacity:
+            soc = _int(soc, "soc", 0, self.capacity)
+        return (self._feas[soc] & self._valid[p][:, None]).reshape(-1)
+
+    def next_cell(self, cell: int, action: int, soc: int) -> int:
+        """Where the boresight points after action ``action`` (``move * 2 + sample``) taken at
+        ``soc`` from ``cell``: the move's target, or ``cell`` when the move leaves the grid or
+        the charge cannot pay ``slew_cost * d`` (dtlab's slew rule holds then)."""
+        p = self._check_cell(cell)
+        c = self.cells
+        m = int(action) >> 1
+        if not 0 <= m < c.n_moves:
+            raise ValueError(f"action must be in 0..{2 * c.n_moves - 1}, got {action!r}")
+        q = int(c.move_target[p, m])
+        if q < 0 or int(soc) - c.slew_cost * int(c.move_dist[m]) < 0:
+            return p
+        return q
 
     def rich(self) -> np.ndarray:
         """``(5,) float32``: ``dist_ge0, dist_ge1, dist_ge2`` (steps ``s`` in ``1..H`` to the first step
@@ -379,20 +509,29 @@ class FeatureExtractor:
         return [(s0 + 1) / H if s0 < H else 1.0, (s1 + 1) / H if s1 < H else 1.0,
                 (s2 + 1) / H if s2 >= 0 else 1.0, n2 / H, (n2 + b.count(2)) / H]
 
-    def qstate(self, soc: int, context: int = 0, n_context: int = 1) -> int:
+    def qstate(self, soc: int, context: int = 0, n_context: int = 1, cell: int | None = None) -> int:
         """The Q-learning state ``(SOC * n_context + context) * 64 + bits`` (bits 0-2: class in the
         primary disk, 3-5: in the view; ``context``: the timeline's context of the step, one of
-        ``n_context``, :class:`PassTimeline`; the base problem has one: ``SOC * 64 + bits``)."""
+        ``n_context``, :class:`PassTimeline`; the base problem has one: ``SOC * 64 + bits``). With
+        pointing cells: ``(bits * (capacity + 1) + SOC) * P + cell`` (the slew world's)."""
         if type(soc) is not int or not 0 <= soc <= self.capacity:
             soc = _int(soc, "soc", 0, self.capacity)
+        if self.cells is not None or cell is not None:
+            p = self._check_cell(cell)
+            if n_context != 1 or context:
+                raise ValueError("a Q-state with pointing cells has no timeline context")
+            return (self._bits() * (self.capacity + 1) + soc) * self.cells.n_cells + p
         if n_context != 1 or context:
             if not 0 <= int(context) < int(n_context):
                 raise ValueError(f"context must be in 0..{int(n_context) - 1}, got {context!r}")
             soc = soc * int(n_context) + int(context)
+        return soc * N_QBITS + self._bits()
+
+    def _bits(self) -> int:
+        """The 6 presence bits of the step (bits 0-2: class in the primary disk, 3-5: in the view)."""
         d, v = self._counts()
-        bits = ((d & _MASK > 0) | (d >> _FIELD & _MASK > 0) << 1 | (d >> _F2 > 0) << 2
+        return ((d & _MASK > 0) | (d >> _FIELD & _MASK > 0) << 1 | (d >> _F2 > 0) << 2
                 | (v & _MASK > 0) << 3 | (v >> _FIELD & _MASK > 0) << 4 | (v >> _F2 > 0) << 5)
-        return soc * N_QBITS + bits
 
     def classes_ahead(self, H: int) -> np.ndarray:
         """``(H,) int8``: the best class in the primary disk of steps ``t .. t + H - 1`` (``-1``: only
@@ -549,3 +688,69 @@ class PassTimeline:
     def recharge_ahead(self, t: int, H: int) -> np.ndarray:
         """``(H,) int64``: the recharge of steps ``t .. t + H - 1``."""
         return self._recharge[(np.arange(int(t), int(t) + int(H)) + self.offset) % self.period]
+
+
+class PointingCells:
+    """The pointing-cell grid of the slew variant (an export's ``cells.npz``): where the primary's
+    boresight can point, which pixels each cell's footprint covers, and how moves connect cells.
+
+    A cell ``p`` is ``cells[p] = (u, v)`` (along, across track, in cells); its footprint is the
+    pixels ``offsets[start[p]:start[p + 1]]`` ``(dt, dj)`` from nadir (rows ahead, columns across),
+    the cells' footprints tiling the primary disk. An action is ``move * 2 + sample``; move ``m``
+    is ``moves[m] = (du, dv)`` of Chebyshev length ``move_dist[m]``, and leads from cell ``p`` to
+    ``move_target[p, m]`` (``-1``: off the grid, the boresight holds). A move costs ``slew_cost *
+    move_dist`` SOC; a pass starts at cell ``center``; ``hold`` is the move ``(0, 0)``; the ``ahead``
+    feature columns look ``ahead`` steps on. ``cell_scale`` ``(2,) float32``: the largest ``|u|``,
+    ``|v|`` (the features divide the cell by them).
+
+    Usage: ``cells = PointingCells.load("cells.npz")``, ``ex = FeatureExtractor(spec, cells)``;
+    per step ``ex.features(soc, cell=cell)``, ``ex.action_mask(soc, cell)``, then ``cell =
+    ex.next_cell(cell, action, soc)``.
+    """
+
+    KEYS = ("cells", "moves", "move_target", "move_dist", "offsets", "start", "cell_scale", "center", "hold",
+            "slew_cost", "ahead")
+
+    def __init__(self, arrays: dict):
+        missing = [k for k in self.KEYS if k not in arrays]
+        if missing:
+            raise ValueError(f"pointing cells lack {', '.join(missing)}")
+        a = {k: np.asarray(arrays[k]) for k in self.KEYS}
+        self.cells = np.ascontiguousarray(a["cells"], dtype=np.int64)
+        self.moves = np.ascontiguousarray(a["moves"], dtype=np.int64)
+        self.move_target = np.ascontiguousarray(a["move_target"], dtype=np.int64)
+        self.move_dist = np.ascontiguousarray(a["move_dist"], dtype=np.int64)
+        self.offsets = np.ascontiguousarray(a["offsets"], dtype=np.int64)
+        self.start = np.ascontiguousarray(a["start"], dtype=np.int64)
+        self.cell_scale = np.ascontiguousarray(a["cell_scale"], dtype=np.float32)
+        P, M = self.cells.shape[0], self.moves.shape[0]
+        if (self.cells.ndim != 2 or self.cells.shape[1] != 2 or P < 1 or self.moves.shape != (M, 2) or M < 1
+                or self.move_target.shape != (P, M) or self.move_dist.shape != (M,) or self.start.shape != (P + 1,)
+                or self.offsets.ndim != 2 or self.offsets.shape[1] != 2 or self.cell_scale.shape != (2,)):
+            raise ValueError("pointing cells: inconsistent shapes of cells, moves, move_target, move_dist, start, offsets")
+        if (self.start[0] != 0 or self.start[-1] != self.offsets.shape[0] or (np.diff(self.start) < 1).any()
+                or self.move_target.min() < -1 or self.move_target.max() >= P or (self.move_dist < 0).any()
+                or not (self.cell_scale > 0).all()):
+            raise ValueError("pointing cells: a footprint is empty, a move target is out of range, or a scale is not positive")
+        self.center = _int(int(a["center"]), "center", 0, P - 1)
+        self.hold = _int(int(a["hold"]), "hold", 0, M - 1)
+        self.slew_cost = _int(int(a["slew_cost"]), "slew_cost", 0)
+        self.ahead = _int(int(a["ahead"]), "ahead", 1)
+
+    @classmethod
+    def load(cls, path) -> "PointingCells":
+        """Read an export's ``cells.npz`` (plain arrays, no pickles)."""
+        with np.load(path, allow_pickle=False) as z:
+            return cls({k: z[k] for k in z.files})
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.cells.shape[0])
+
+    @property
+    def n_moves(self) -> int:
+        return int(self.moves.shape[0])
+
+    @property
+    def n_actions(self) -> int:
+        return 2 * self.n_moves

@@ -423,3 +423,53 @@ def test_eclipse_timeline_inputs_bit_identical(fe):
             dark_steps += int(tl.recharge(t) == 0)
         assert 0.3 * scene.T < dark_steps < 0.5 * scene.T  # both illuminations, several orbits
     np.testing.assert_array_equal(fe.PassTimeline.constant(1).recharge_ahead(5, 3), [1, 1, 1])
+
+
+@pytest.mark.parametrize("opts", [{"cell": 9, "rate": 1, "slew_cost": 1}, {"cell": 7, "rate": 2, "slew_cost": 3}])
+def test_slew_cell_inputs_bit_identical(fe, opts):
+    """The slew variant: with the pointing cells an export carries (``cells.npz``), the extractor
+    gives the slew world's ``features`` (cell, scene, per-move class now and ahead), rich columns,
+    ``cell_map``, Q-state and ``action_mask`` at every step, and ``next_cell`` follows the world's
+    boresight, on days with holes and gaps, passes that end, and random moves."""
+    from dtlab.envs import variants
+    from dtlab.envs.battery import Battery
+
+    slew = variants.options("slew", **opts)
+    b = Battery()
+    obs_keys = ("lookahead", "features", "qstate", "action_mask", "cell_map", "cell", "soc_level", "t")
+    scenes = [_holes(generate_scene("cloud", T=260, seed=51), 51, 0.02, gaps=[(100, 130)]),
+              _holes(generate_scene("cloud", T=90, seed=52), 52, 0.3)]
+    world = make_world("cloud", len(scenes), mode="eval", days=scenes, observations=obs_keys, variant=slew, battery=b)
+    data = variants.of(slew).export_data(slew, world.pool.geometry)
+    cells = fe.PointingCells(data)
+    rich = pool_rich_table(world.pool)
+    S = world.pool.stride
+    exs = [fe.FeatureExtractor({"battery": b.__dict__}, cells) for _ in scenes]
+    for ex, sc in zip(exs, scenes):
+        ex.reset(day_steps=sc.T)
+    cur = [cells.center] * len(scenes)
+    rng = np.random.default_rng(5)
+    obs, seen = world.reset(), {"moves": 0, "cls2_ahead": 0}
+    for t in range(max(sc.T for sc in scenes)):
+        act = np.zeros(len(scenes), dtype=np.int64)
+        for d, sc in enumerate(scenes):
+            if t >= sc.T:
+                continue
+            ex = exs[d]
+            ex.step(obs["lookahead"][d])
+            soc, p = int(obs["soc_level"][d]), int(obs["cell"][d])
+            assert p == cur[d], (d, t)
+            _eq(ex.features(soc, cell=p), obs["features"][d], "slew features", d, t)
+            _eq(ex.features(soc, "rich", cell=p), np.concatenate([obs["features"][d], rich[d * S + t]]), "slew rich", d, t)
+            now, ahead = ex.cell_classes()
+            _eq(np.stack([now, ahead]), obs["cell_map"][d], "cell_map", d, t)
+            _eq(ex.qstate(soc, cell=p), obs["qstate"][d], "slew qstate", d, t)
+            mask = ex.action_mask(soc, p)
+            _eq(mask, obs["action_mask"][d], "slew action mask", d, t)
+            a = int(rng.integers(0, 2 * cells.n_moves))  # masked or not: the rule reduces what it cannot pay
+            act[d] = a
+            cur[d] = ex.next_cell(p, a, soc)
+            seen["moves"] += int(cur[d] != p)
+            seen["cls2_ahead"] += int((ahead == 2).any())
+        obs = world.step(act, active=t < np.array([sc.T for sc in scenes]))
+    assert seen["moves"] > 50 and seen["cls2_ahead"] > 10

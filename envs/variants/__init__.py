@@ -264,6 +264,12 @@ class Variant:
         1`` of a pass (what an exported policy carries, docs/export.md); ``None``: no such period."""
         return None
 
+    def export_data(self, options: VariantOptions, geometry) -> dict | None:
+        """The arrays an exported policy needs to compute this variant's agent inputs beyond the
+        lookahead image, the SOC and the timeline (a pointing-cell grid, for instance; written as
+        the export's ``cells.npz``, docs/export.md); ``None``: the agent state is ``(t, SOC)``."""
+        return None
+
     def shifted(self, options: VariantOptions, lag: int) -> VariantOptions:
         """Profile variants: the options of a pass that starts ``lag`` steps later on the orbit
         (the default: ``options``, a timeline that does not depend on when the pass starts)."""

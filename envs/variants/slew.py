@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from dtlab.envs.geometry import Geometry
-from dtlab.envs.pool import N_QBITS, ScenePool
+from dtlab.envs.pool import N_QBITS, NO_DATA, ScenePool
 from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
 from dtlab.envs.variants import Variant, VariantOptions, option
 from dtlab.envs.variants.base import base_records
@@ -32,6 +32,10 @@ from dtlab.envs.world import Spec, World
 
 SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
 """Every observation the slew world can produce (docs/env.md)."""
+SLEW_WORLD_OBSERVATIONS = (*SLEW_OBSERVATIONS, "lookahead")
+"""What a slew world can produce: its observations and the raw lookahead image (what the sensor
+sees; an export's replay feeds it to the exported extractor, docs/export.md). The image alone does
+not tell the agent where it points, so no learner is offered it in this variant."""
 SLEW_DEFAULT_OBSERVATIONS = ("soc", "cell", "features", "qstate", "action_mask", "day", "t")
 _THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)
 #: batch size from which a step runs its rows in parallel over the CPU's cores (numba threads)
@@ -402,13 +406,14 @@ class SlewWorld(World):
     """The slew-cost variant (module docstring): one satellite per row with a pointing cell.
 
     Observations (per row): ``soc`` ``(1,)``; ``soc_level`` ``()``; ``cell`` ``()`` the cell index
-    (``geometry.cells[cell]`` is ``(u, v)``); ``features`` ``(15 + 2 P,) float32`` = [SOC / capacity,
-    ``u / max|u|``, ``v / max|v|``, the 12 base scene features, then per cell the best class now
-    and the best class it will reach within the next ``R_L - R_P`` steps, each as
-    ``(class + 1) / 3`` (0 = only no data or off the grid)]; ``cell_map`` ``(2, P) int8`` the best
-    class of every cell now and ahead (``-1``: none); ``qstate`` ``()``
-    ``(qbits * n_soc + SOC) * P + cell``; ``action_mask`` ``(2 M,) bool`` (move allowed, sample
-    allowed, per move); ``day``; ``t``.
+    (``geometry.cells[cell]`` is ``(u, v)``); ``features`` ``(15 + 2 M,) float32`` = [SOC / capacity,
+    ``u / max|u|``, ``v / max|v|``, the 12 base scene features, then per move the best class now
+    of the cell it leads to, then per move the best class that cell will reach within the next
+    ``R_L - R_P`` steps, each as ``(class + 1) / 3`` (0 = only no data or off the grid)];
+    ``cell_map`` ``(2, P) int8`` the best class of every cell now and ahead (``-1``: none);
+    ``qstate`` ``()`` ``(qbits * n_soc + SOC) * P + cell``; ``action_mask`` ``(2 M,) bool`` (move
+    allowed, sample allowed, per move); ``day``; ``t``; ``lookahead`` the raw lookahead image (as the
+    base world's; not offered to learners).
     Action: ``move * 2 + sample`` in ``0 .. 2 M - 1``.
 
     Args:
@@ -417,7 +422,7 @@ class SlewWorld(World):
         other arguments: as :class:`~dtlab.envs.world.World`.
     """
 
-    observation_keys = SLEW_OBSERVATIONS
+    observation_keys = SLEW_WORLD_OBSERVATIONS
     default_observations = SLEW_DEFAULT_OBSERVATIONS
     state_keys = (*World.state_keys, "cell")  # + where the primary points
 
@@ -432,7 +437,9 @@ class SlewWorld(World):
         self._R = self.tables.records
         self._R16 = self._R.view(np.int16)
         self._R64 = self._R.view(np.int64)
-        w = {k: k in self.observations for k in SLEW_OBSERVATIONS}
+        w = {k: k in self.observations for k in SLEW_WORLD_OBSERVATIONS}
+        if w["lookahead"]:
+            pool.image_rows()  # fail now (tables-only days) rather than at the first reset
         self._width = self._R64.shape[1] if (w["features"] or w["cell_map"]) else 2
         self._loc = np.empty((self.B, self._R64.shape[1]), dtype=np.int64)
         self._loc8 = self._loc.view(np.uint8)
@@ -442,7 +449,7 @@ class SlewWorld(World):
         p, l_ = pool.region_sizes
         self._sizes = np.array([p] * 3 + [l_] * 3, dtype=np.float32)
         self.cell = np.full(self.B, self.sg.center, dtype=np.int64)
-        self._want = {k: k in self.observations for k in SLEW_OBSERVATIONS}
+        self._want = w
         b = self.battery
         dmax = int(self.sg.move_dist.max())
         #: (SOC, move length, sample) -> feasible, from the rule (dtlab.envs.rules.slew_feasible)
@@ -482,6 +489,7 @@ class SlewWorld(World):
             "action_mask": Spec("binary", (self.sg.n_actions,), "bool"),
             "day": Spec("categorical", (), "int64", n=pool.n_days),
             "t": Spec("box", (), "int64", 0, pool.max_len),
+            "lookahead": Spec("box", pool.image_shape, "uint8", 0, NO_DATA),
         }
         return {k: all_specs[k] for k in self.observations}
 
@@ -523,6 +531,8 @@ class SlewWorld(World):
             out["qstate"] = o["qstate"]
         if w["action_mask"]:
             out["action_mask"] = o["mask"]
+        if w["lookahead"]:
+            out["lookahead"] = self.pool.lookahead_images(self.day, t)
         return self._pack_state(out, t, soc)
 
     def _flags(self):
@@ -581,6 +591,24 @@ class SlewVariant(Variant):
 
     def make_world(self, pool, batch_size, options, **kw) -> SlewWorld:
         return SlewWorld(pool, batch_size, options=options, **kw)
+
+    def periodic_timeline(self, battery, options):
+        """The battery recharges the same every step: the base problem's one-step timeline."""
+        from dtlab.envs.timeline import Timeline
+
+        return Timeline.constant(1, battery)
+
+    def export_data(self, options, geometry) -> dict:
+        """The pointing-cell grid as plain arrays (:class:`SlewGeometry`): ``cells (P, 2)``,
+        ``moves (M, 2)``, ``move_target (P, M)``, ``move_dist (M,)``, the footprints ``offsets (K,
+        2)`` / ``start (P + 1,)``, ``cell_scale (2,) float32``, ``center``, ``hold``, ``slew_cost``
+        and ``ahead`` (the horizon of the ``ahead`` feature columns, ``R_L - R_P`` steps)."""
+        sg = SlewGeometry(options, geometry)
+        offsets, start = sg.footprints
+        return {"cells": sg.cells, "moves": sg.moves, "move_target": sg.move_target, "move_dist": sg.move_dist,
+                "offsets": offsets, "start": start, "cell_scale": sg.cell_scale, "center": np.asarray(sg.center),
+                "hold": np.asarray(sg.hold), "slew_cost": np.asarray(int(options.slew_cost)),
+                "ahead": np.asarray(int(geometry.visible_steps))}
 
 
 VARIANT = SlewVariant()
