@@ -1,7 +1,8 @@
 """Flight-ready policies: a learned planner as an ONNX, TorchScript or npz policy with its
 ``spec.json`` and a plain-numpy feature extractor, a replay of the export through the world, and
-its per-decision latency (docs/export.md). Exportable: the base problem and the variants whose
-agent state is ``(t, SOC)`` with a periodic timeline (the eclipse variant).
+its per-decision latency (docs/export.md). Exportable: the base problem, the variants whose agent
+state is ``(t, SOC)`` with a periodic timeline (the eclipse variant), and those whose agent also
+points its primary at a cell of a grid (the slew variant: the grid travels as ``cells.npz``).
 
 An export folder holds
 
@@ -10,6 +11,8 @@ An export folder holds
 * ``policy_numpy.py``: the table policies and BC's thresholds (numpy only; :mod:`dtlab.algos.export_policies`);
 * ``timeline.npz`` (variants with a timeline): one period of the per-step recharge, context and
   extra features (read by ``features.py`` ``PassTimeline``);
+* ``cells.npz`` (variants with pointing cells): the cells, their footprints and the moves (read by
+  ``features.py`` ``PointingCells``);
 * ``spec.json``: inputs in order (units, ranges, how each is computed), outputs, the action rule,
   the battery and geometry, the variant, the source model and the dtlab version and commit, and
   the SHA-256 of every file (a TorchScript policy is loaded only after its hash is checked).
@@ -35,8 +38,10 @@ POLICY_FILES = {"onnx": "policy.onnx", "torchscript": "policy.pt", "npz": "polic
 NETWORK_METHODS = ("bc", "dqn_features", "ppo_features", "dqn_image", "ppo_image", "bc_image")
 TABLE_METHODS = ("qlearning", "qlearning_egreedy", "mpc")
 EXPORTABLE = NETWORK_METHODS + TABLE_METHODS
+N_QBITS_TOTAL = 64  # the 6 presence bits of a Q-state
 SOURCES = {"features.py": "export_features.py", "policy_numpy.py": "export_policies.py"}
 TIMELINE_FILE = "timeline.npz"
+CELLS_FILE = "cells.npz"
 
 SCENE_FEATURES = [
     ("primary_presence_low", "1 if a class-0 (low) pixel is in the primary disk, else 0"),
@@ -108,9 +113,19 @@ def export_timeline(variant, battery):
     tl = variants.of(opts).periodic_timeline(battery, opts)
     if tl is None:
         raise ExportError(f"dtlab export covers the base problem and the variants whose agent state is (t, SOC) with a "
-                          f"periodic timeline (eclipse); the {opts.variant} variant's inputs (pointing cells, shared "
-                          "targets) have no reference extractor yet")
+                          f"periodic timeline (eclipse) or a pointing cell (slew); the {opts.variant} variant's inputs "
+                          "(its satellites' shared targets) have no reference extractor yet")
     return tl
+
+
+def export_cells(variant, geometry=None) -> dict | None:
+    """The arrays of the variant's pointing cells an export carries (``cells.npz``; ``None``: the
+    agent does not point at cells)."""
+    from dtlab.envs import variants
+    from dtlab.envs.geometry import Geometry
+
+    opts = variants.coerce(variant)
+    return variants.of(opts).export_data(opts, geometry or Geometry())
 
 
 def _recorded_options(path: Path, planner) -> tuple[str, dict] | None:
@@ -159,13 +174,28 @@ def load_source(path: str | Path, variant=None, battery=None, timeline=None):
             if name in rec[1] and rec[1][name] != value:
                 raise ExportError(f"{path}: trained with the {opts.variant} option {name} = {rec[1][name]!r}, the "
                                   f"variant given has {value!r}")
-    _check_inputs(method, planner, tl, path)
+    _check_inputs(method, planner, tl, path, export_cells(opts))
     return method, planner
 
 
-def _check_inputs(method: str, planner, tl, path: Path) -> None:
-    """The model reads what the timeline gives: its feature width, contexts or terminal rows."""
+def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = None) -> None:
+    """The model reads what the timeline (and the pointing cells) give: its feature width,
+    contexts, terminal rows or Q-states."""
     k = tl.n_extras
+    if cells is not None:
+        P, M = len(cells["cells"]), len(cells["moves"])
+        if method in ("qlearning", "qlearning_egreedy"):
+            want, got = N_QBITS_TOTAL * P * (int(planner.battery.n_soc)), int(len(planner.policy))
+        elif method == "bc":
+            want, got = 15 + 2 * M, int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)
+        elif method in NETWORK_METHODS and planner.arch["input"] == "features":
+            want, got = 15 + 2 * M, int(planner.arch["n_features"])
+        else:
+            raise ExportError(f"{path}: a {method} model has no export in a variant with pointing cells")
+        if want != got:
+            raise ExportError(f"{path}: the {method} model reads {got} {'states' if method.startswith('q') else 'inputs'} "
+                              f"where this variant gives {want} (was it trained with other slew options?)")
+        return
     if method == "bc":
         from dtlab.algos.bc import FEATURE_SETS
 
@@ -208,11 +238,26 @@ def _split_head_module(head):
     return SplitHeadPairs()
 
 
-def _network_module(method: str, planner):
+def _network_module(method: str, planner, cells: dict | None = None):
     """``(module, example inputs, input names, output names)`` of a network planner."""
     import torch
     from torch import nn
 
+    if method == "bc" and cells is not None:
+        mlp = planner.net
+
+        class CellBCLogits(nn.Module):
+            """``x (N, 15 + 2 M) -> logits (N, 2 M)``: the slew BC network, as its planner runs it."""
+
+            def __init__(self):
+                super().__init__()
+                self.net = mlp
+
+            def forward(self, x):
+                return self.net(x)
+
+        n_in = int(next(m for m in mlp if hasattr(m, "in_features")).in_features)
+        return CellBCLogits().eval(), (torch.zeros(1, n_in),), ["x"], ["logits"]
     if method == "bc":
         lin = planner._lin
         presence = planner.features == "presence"  # BC reads the 6 presence bits (and the extras) of the world's features
@@ -298,7 +343,62 @@ def _timeline_spec(opts, tl) -> dict | None:
             "reader": "features.py PassTimeline.load('timeline.npz')"}
 
 
-def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, commit: str | None, opts, tl) -> dict:
+def _cell_columns(capacity: int, M: int) -> list[dict]:
+    """The columns of a pointing-cell variant's ``features`` (the slew world's)."""
+    cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
+             "computed": f"float32(SOC) / float32({capacity}) (SOC in percent, an integer)"},
+            {"name": "cell_u", "unit": "1", "range": [-1.0, 1.0], "computed": "float32(u) / cell_scale[0] of the boresight's cell"},
+            {"name": "cell_v", "unit": "1", "range": [-1.0, 1.0], "computed": "float32(v) / cell_scale[1]"}]
+    cols += [{"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how} for name, how in SCENE_FEATURES]
+    for what in ("now", "ahead"):
+        when = ("at this step" if what == "now" else "within the next cells.ahead steps (t+1 .. t+ahead)")
+        cols += [{"name": f"move{m}_{what}", "unit": "1", "range": [0.0, 1.0],
+                  "computed": f"(best class {when} in the footprint of the cell move {m} leads to + 1) / 3; 0: off the grid "
+                              "or only no data"} for m in range(M)]
+    return cols
+
+
+def _cells_spec(cells: dict) -> dict:
+    P, M = len(cells["cells"]), len(cells["moves"])
+    return {"file": CELLS_FILE, "n_cells": P, "n_moves": M, "n_actions": 2 * M, "center": int(cells["center"]),
+            "hold": int(cells["hold"]), "slew_cost": int(cells["slew_cost"]), "ahead": int(cells["ahead"]),
+            "state": "the boresight's cell index p (0 .. n_cells - 1); a pass starts at center",
+            "action": "code = move * 2 + sample: move m = moves[m] (du, dv) leads from cell p to move_target[p, m] (-1: off "
+                      "the grid, holds) and costs slew_cost * move_dist[m] SOC; sample = 1 samples at the new cell",
+            "after_each_step": "cell = features.py next_cell(cell, action, soc) (the move's target, or cell when the move "
+                               "cannot be paid or leaves the grid)",
+            "reader": "features.py PointingCells.load('cells.npz'), then FeatureExtractor(spec, cells)"}
+
+
+def _cell_policy_spec(spec: dict, method: str, planner, cells: dict, capacity: int) -> None:
+    """``inputs``, ``outputs`` and ``action`` of a policy in a pointing-cell variant."""
+    M = len(cells["moves"])
+    mask = "features.py action_mask(soc, cell)"
+    if method in ("qlearning", "qlearning_egreedy"):
+        spec["inputs"] = [{"name": "qstate", "dtype": "int64", "shape": [], "range": [0, len(planner.policy) - 1],
+                           "computed": "(the 6 presence bits * (capacity + 1) + SOC) * n_cells + cell (features.py "
+                                       "qstate(soc, cell=cell))"}]
+        spec["outputs"] = [{"name": "policy", "dtype": "int8", "shape": [len(planner.policy)],
+                            "meaning": "action code per state (move * 2 + sample)"}]
+        spec["action"] = {"code": "move * 2 + sample", "rule": "policy_numpy.qtable_action(policy, qstate)"}
+        return
+    spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 15 + 2 * M], "feature_set": "default",
+                       "columns": _cell_columns(capacity, M), "extractor_call": "features(soc, cell=cell)"}]
+    if method == "bc":
+        spec["outputs"] = [{"name": "logits", "dtype": "float32", "shape": [None, 2 * M], "meaning": "logit of each action code"}]
+        rule = (f"stochastic: policy_numpy.sample_masked(logits[0], {mask}, policy_numpy.bc_uniforms(eval_seed, pass_seed, "
+                "T)[t])" if planner.stochastic else f"policy_numpy.masked_argmax(logits[0], {mask})")
+        spec["action"] = {"code": "move * 2 + sample", "rule": rule, "stochastic": bool(planner.stochastic),
+                          "eval_seed": int(planner.eval_seed)}
+    else:
+        spec["outputs"] = [{"name": "scores", "dtype": "float32", "shape": [None, 2 * M],
+                            "meaning": "Q-values (DQN) or logits (PPO) of each action code"}]
+        spec["action"] = {"code": "move * 2 + sample", "rule": f"policy_numpy.masked_argmax(scores[0], {mask}) (ties: the "
+                                                               "lowest code)"}
+
+
+def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, commit: str | None, opts, tl,
+          cells: dict | None = None) -> dict:
     from dtlab.envs.scenarios import SCENARIOS
 
     b = battery
@@ -322,8 +422,14 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
                         "soc": "integer percent, 0 .. capacity"},
         "extractor": "features.py: FeatureExtractor(spec); per step .step(lookahead), then .features(soc) / .qstate(soc) "
                      "/ .pooled(block) / .rewards_ahead(H); .reset() at the start of a pass",
+        "cells": None if cells is None else _cells_spec(cells),
     }
-    if method in NETWORK_METHODS:
+    if cells is not None:
+        spec["extractor"] = ("features.py: FeatureExtractor(spec, PointingCells.load('cells.npz')); per step .step(lookahead), "
+                             "then .features(soc, cell=cell) / .qstate(soc, cell=cell) and .action_mask(soc, cell); after "
+                             "acting, cell = .next_cell(cell, action, soc); .reset() and cell = cells.center at a pass's start")
+        _cell_policy_spec(spec, method, planner, cells, b.capacity)
+    elif method in NETWORK_METHODS:
         if method == "bc":
             spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 13 + len(xs)], "feature_set": "default",
                                "columns": _feature_columns("default", b.capacity, xs),
@@ -415,6 +521,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     opts = variants.coerce(variant)
     tl = export_timeline(opts, battery)
     method, planner = load_source(model_path, opts, battery, tl)
+    cells = export_cells(opts, geometry)
     table = method in TABLE_METHODS
     if table and fmt != "npz":
         raise ExportError(f"{model_path}: a {method} model is a table: export it with --format npz")
@@ -426,7 +533,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     if out.is_dir() and any(out.iterdir()):
         if not force:
             raise ExportError(f"{out}: exists and is not empty (pass --force to replace its export)")
-        for name in (*POLICY_FILES.values(), *SOURCES, TIMELINE_FILE, "spec.json"):
+        for name in (*POLICY_FILES.values(), *SOURCES, TIMELINE_FILE, CELLS_FILE, "spec.json"):
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     geometry = geometry or Geometry()
@@ -440,10 +547,11 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
             g = planner.g[0] if tl.uniform else planner.g  # one row per timeline context
             np.savez(buf, g=np.asarray(g, dtype=np.float64), horizon=np.asarray(int(planner.horizon)))
         else:
-            np.savez(buf, policy=np.asarray(planner.policy, dtype=np.int8), Q=planner.Q, N=planner.N)
+            np.savez(buf, policy=np.asarray(planner.policy, dtype=np.int8), Q=planner.Q,
+                     N=planner.N if hasattr(planner, "N") else planner.counts)
         atomic_write_bytes(policy, buf.getvalue())
     else:
-        atomic_write_bytes(policy, _network_bytes(method, planner, fmt))
+        atomic_write_bytes(policy, _network_bytes(method, planner, fmt, cells))
     here = Path(__file__).resolve().parent
     for name, src in SOURCES.items():
         atomic_write_bytes(out / name, (here / src).read_bytes())
@@ -456,7 +564,14 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
                  extras=np.asarray(tl.extras, dtype=np.float32), n_context=np.asarray(int(tl.n_context)))
         atomic_write_bytes(out / TIMELINE_FILE, buf.getvalue())
         names.append(TIMELINE_FILE)
-    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit, opts, tl)
+    if cells is not None:
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, **{k: np.asarray(v) for k, v in cells.items()})
+        atomic_write_bytes(out / CELLS_FILE, buf.getvalue())
+        names.append(CELLS_FILE)
+    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit, opts, tl, cells)
     spec["files"] = {name: sha256_file(out / name) for name in names}
     spec["policy_file"] = policy.name
     path = out / "spec.json"
@@ -478,7 +593,7 @@ def _check_battery(method, planner, battery, path) -> None:
         raise ExportError(f"{path}: the {method} model was trained for capacity {cap}, the config's battery has {battery.capacity}")
 
 
-def _network_bytes(method: str, planner, fmt: str) -> bytes:
+def _network_bytes(method: str, planner, fmt: str, cells: dict | None = None) -> bytes:
     import io
     import warnings
 
@@ -486,7 +601,7 @@ def _network_bytes(method: str, planner, fmt: str) -> bytes:
 
     if fmt == "onnx":
         _need("onnx")
-    module, example, names, outs = _network_module(method, planner)
+    module, example, names, outs = _network_module(method, planner, cells)
     buf = io.BytesIO()
     with torch.no_grad():
         if fmt == "torchscript":
@@ -529,18 +644,24 @@ class ExportedPolicy:
     features: Any = None  # the folder's features.py module
     numpy_policy: Any = None  # its policy_numpy.py module
     timeline: Any = None  # features.py PassTimeline of the pass (the battery's constant recharge without a timeline file)
+    cells: Any = None  # features.py PointingCells (variants with pointing cells), else None
 
     @property
     def method(self) -> str:
         return self.spec["method"]
 
     def extractor(self):
-        return self.features.FeatureExtractor(self.spec)
+        return self.features.FeatureExtractor(self.spec, self.cells)
 
-    def inputs(self, ex, soc: int, steps_left: int) -> dict:
+    def inputs(self, ex, soc: int, steps_left: int, cell: int | None = None) -> dict:
         """The policy's inputs at one step of one pass, from extractor ``ex`` (already stepped
-        with the step's lookahead image: its step ``ex.t`` reads the timeline) and the SOC (percent)."""
+        with the step's lookahead image: its step ``ex.t`` reads the timeline), the SOC (percent)
+        and, with pointing cells, the boresight's ``cell``."""
         b, m, tl, t = self.spec["battery"], self.method, self.timeline, ex.t
+        if self.cells is not None:
+            if m in ("qlearning", "qlearning_egreedy"):
+                return {"qstate": ex.qstate(soc, cell=cell), "soc": soc}
+            return {"x": ex.features(soc, cell=cell)[None, :], "mask": ex.action_mask(soc, cell), "soc_level": soc}
         if m in ("qlearning", "qlearning_egreedy"):
             return {"qstate": ex.qstate(soc, tl.context(t), tl.n_context), "soc": soc}
         if m == "mpc":
@@ -555,11 +676,17 @@ class ExportedPolicy:
         return {"soc": soc_in, "pooled": ex.pooled(tuple(inp[1]["block"]))[None], "soc_level": soc}
 
     def act(self, feed: dict, t: int = 0, thresholds=None) -> int:
-        """The action (0 off, 1 sample) for :meth:`inputs`' ``feed`` (``thresholds``: a stochastic
-        BC policy's, :func:`bc_thresholds`, indexed by the step ``t``)."""
+        """The action (0 off, 1 sample; with pointing cells the code ``move * 2 + sample``) for
+        :meth:`inputs`' ``feed`` (``thresholds``: a stochastic BC policy's per-step draws,
+        :func:`bc_thresholds` or, with pointing cells, :func:`bc_uniforms`, indexed by the step ``t``)."""
         m = self.spec["method"]
         if m in ("qlearning", "qlearning_egreedy"):
             return self.numpy_policy.qtable_action(self.tables["policy"], feed["qstate"])
+        if self.cells is not None:
+            z = self.run(feed)[0]
+            if m == "bc" and self.spec["action"]["stochastic"]:
+                return self.numpy_policy.sample_masked(z, feed["mask"], float(thresholds[t]))
+            return self.numpy_policy.masked_argmax(z, feed["mask"])
         if m == "mpc":
             b = self.spec["battery"]
             return self.numpy_policy.mpc_action(feed["rewards"], feed["soc"], feed["steps_left"], self.tables["g"],
@@ -595,7 +722,10 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
     timeline = spec.get("timeline")
     if timeline is not None and not (isinstance(timeline, dict) and timeline.get("file") == TIMELINE_FILE):
         raise ExportError(f"{spec_path}: its timeline section does not name {TIMELINE_FILE}")
-    want = {POLICY_FILES[fmt], *SOURCES} | ({TIMELINE_FILE} if timeline else set())
+    cells = spec.get("cells")
+    if cells is not None and not (isinstance(cells, dict) and cells.get("file") == CELLS_FILE):
+        raise ExportError(f"{spec_path}: its cells section does not name {CELLS_FILE}")
+    want = {POLICY_FILES[fmt], *SOURCES} | ({TIMELINE_FILE} if timeline else set()) | ({CELLS_FILE} if cells else set())
     if not isinstance(files, dict) or set(files) != want:
         raise ExportError(f"{spec_path}: its file list does not match an export of {fmt}")
     for name, digest in files.items():
@@ -613,8 +743,13 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
                                                           int(timeline.get("offset", 0)))
         else:
             pol.timeline = pol.features.PassTimeline.constant(int(spec["battery"]["recharge"]))
+        if cells:
+            pol.cells = pol.features.PointingCells.load(folder / CELLS_FILE)
+            if pol.cells.n_actions != int(cells["n_actions"]) or pol.cells.n_cells != int(cells["n_cells"]):
+                raise ValueError(f"{CELLS_FILE} holds {pol.cells.n_cells} cells / {pol.cells.n_actions} actions, the spec "
+                                 f"{cells['n_cells']} / {cells['n_actions']}")
     except (KeyError, TypeError, ValueError, OSError) as exc:
-        raise ExportError(f"{spec_path}: its timeline (or battery) cannot be read ({exc})") from None
+        raise ExportError(f"{spec_path}: its timeline, cells (or battery) cannot be read ({exc})") from None
     policy = folder / POLICY_FILES[fmt]
     if fmt == "npz":
         from dtlab.envs.files import read_npz
@@ -723,7 +858,9 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         if [int(r) for r in d.tables.rewards] != list(pol.spec["rewards"]):
             raise ExportError(f"day {d.name}: class rewards {d.tables.rewards.tolist()}, the export's features.py "
                               f"assumes {pol.spec['rewards']}")
-    obs_keys = tuple(dict.fromkeys(("lookahead", "soc_level", *planner.required_observations())))
+    with_cells = pol.cells is not None
+    obs_keys = tuple(dict.fromkeys(("lookahead", "soc_level", *(("cell",) if with_cells else ()),
+                                    *planner.required_observations())))
     world = make_world(_scenario(dis), len(dis), days=[(d.scene, d.tables) for d in dis], mode="eval",
                        observations=obs_keys, battery=battery, variant=opts)
     planner.bind(dis)
@@ -734,7 +871,9 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         ex.reset(day_steps=int(L))  # a pass knows where it ends (the rich columns and MPC's window stop there)
     thr = None
     if pol.method == "bc" and pol.spec["action"].get("stochastic"):
-        thr = [pol.numpy_policy.bc_thresholds(pol.spec["action"]["eval_seed"], d.day_seed, d.T) for d in dis]
+        draws = pol.numpy_policy.bc_uniforms if with_cells else pol.numpy_policy.bc_thresholds
+        thr = [draws(pol.spec["action"]["eval_seed"], d.day_seed, d.T) for d in dis]
+    cell = [pol.cells.center if with_cells else None] * D  # where the export's own loop points
     reward = np.zeros(D, dtype=np.int64)
     mism = np.zeros(D, dtype=np.int64)
     first: list[int | None] = [None] * D
@@ -747,8 +886,13 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
             ex = exs[i]
             ex.step(obs["lookahead"][i])
             soc = int(obs["soc_level"][i])
-            act[i] = pol.act(pol.inputs(ex, soc, int(lengths[i] - t)), t, None if thr is None else thr[i])
-            if act[i] != py[i]:
+            lost = with_cells and cell[i] != int(obs["cell"][i])  # the export's loop points elsewhere than the world
+            if lost:
+                cell[i] = int(obs["cell"][i])
+            act[i] = pol.act(pol.inputs(ex, soc, int(lengths[i] - t), cell[i]), t, None if thr is None else thr[i])
+            if with_cells:
+                cell[i] = ex.next_cell(cell[i], int(act[i]), soc)
+            if act[i] != py[i] or lost:
                 mism[i] += 1
                 if first[i] is None:
                     first[i] = t
@@ -790,8 +934,10 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
     opts = spec_variant(pol.spec, Path(folder))
     di = day_input(day, battery, 0, with_scene=True, variant=opts)
     n = min(int(steps), di.T)
+    with_cells = pol.cells is not None
     world = make_world(_scenario([di]), 1, days=[(di.scene, di.tables)], mode="eval",
-                       observations=("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc"),
+                       observations=("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc",
+                                     *(("cell",) if with_cells else ())),
                        battery=battery, variant=opts)
     rng = np.random.default_rng(seed)
     frames, socs, raw = [], [], []
@@ -803,12 +949,14 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         o = world.step(np.zeros(1, dtype=np.int64))
     ex = pol.extractor()
     ex.reset(day_steps=n)
-    thr = pol.numpy_policy.bc_thresholds(0, 0, n) if pol.method == "bc" else None
+    draws = pol.numpy_policy.bc_uniforms if with_cells else pol.numpy_policy.bc_thresholds
+    thr = draws(0, 0, n) if pol.method == "bc" else None
     feat, total = np.empty(n), np.empty(n)
     for t in range(n):
+        cell = int(raw[t]["cell"][0]) if with_cells else None
         t0 = time.perf_counter()
         ex.step(frames[t])
-        feed = pol.inputs(ex, socs[t], n - t)
+        feed = pol.inputs(ex, socs[t], n - t, cell)
         t1 = time.perf_counter()
         pol.act(feed, t, thr)
         t2 = time.perf_counter()

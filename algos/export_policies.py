@@ -6,6 +6,8 @@
   sees, with the exported terminal value of charge.
 * :func:`bc_thresholds`: the per-step thresholds of a stochastic BC policy (it samples iff its
   logit exceeds the threshold of the step).
+* :func:`masked_argmax`, :func:`sample_masked`, :func:`bc_uniforms`: the action code of a policy
+  over many actions (the slew variant's ``move * 2 + sample``) from its scores and action mask.
 
 Battery rule: integer SOC in ``0 .. capacity``; a sample needs ``SOC >= min_soc`` and costs
 ``sample_cost``; every step recharges ``recharge`` (in the base problem a constant; a timeline's
@@ -80,3 +82,25 @@ def bc_thresholds(eval_seed: int, pass_seed: int, T: int) -> np.ndarray:
     u = np.random.default_rng([int(eval_seed) & 0xFFFFFFFF, int(pass_seed) & 0xFFFFFFFF, 0xBC]).random(T)
     with np.errstate(divide="ignore"):
         return (np.log(u) - np.log1p(-u)).astype(np.float32)
+
+
+def masked_argmax(scores: np.ndarray, mask: np.ndarray) -> int:
+    """The allowed action of the highest score (``scores`` ``(A,)``, ``mask`` ``(A,) bool``; ties:
+    the lowest index). The greedy rule of DQN, PPO and BC over many actions."""
+    return int(np.argmax(np.where(mask, scores, -np.inf)))
+
+
+def sample_masked(logits: np.ndarray, mask: np.ndarray, u: float) -> int:
+    """The action a stochastic policy draws with the uniform ``u`` in ``[0, 1)``: the first
+    action whose cumulative softmax probability (float64, over the allowed actions) reaches ``u``."""
+    z = np.where(mask, np.asarray(logits, dtype=np.float64), -np.inf)
+    e = np.exp(z - z.max())
+    cdf = np.cumsum(e / e.sum())
+    return int(min(int((cdf < u).sum()), len(cdf) - 1))
+
+
+def bc_uniforms(eval_seed: int, pass_seed: int, T: int) -> np.ndarray:
+    """``(T,) float64`` the uniforms a stochastic BC policy over many actions draws its action of
+    step ``t`` with (:func:`sample_masked`; numpy's PCG64 seeded with ``[eval_seed, pass_seed,
+    0xBC5]``; in dtlab ``pass_seed`` is the day's seed)."""
+    return np.random.default_rng([int(eval_seed) & 0xFFFFFFFF, int(pass_seed) & 0xFFFFFFFF, 0xBC5]).random(T)

@@ -227,3 +227,46 @@ def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, t
     _, base_q = fit("qlearning", CONFIGS["qlearning"], days[:2], days[2:3], tmp_path / "bq", B, seed=0)
     with pytest.raises(ValueError, match="plays the 'base' variant, not 'eclipse'"):
         export_model(base_q, tmp_path / "bq_ecl", "npz", variant=ecl)
+
+
+SLEW_CONFIGS = {
+    "qlearning": CONFIGS["qlearning"],
+    "bc": {"params": {"fraction": 0.05, "epochs": 2, "stochastic": True}, "trainer": {**T0, "max_iterations": 20}},
+    "dqn_features": CONFIGS["dqn_features"],
+    "ppo_features": CONFIGS["ppo_features"],
+}
+
+
+def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_path, capsys):
+    """Models trained in the slew variant export with its pointing-cell grid (``cells.npz``) and
+    replay their planner's every action code (move and sample) on cloud and storm days, the
+    export's own loop tracking where the boresight points; the slew options are checked."""
+    from dtlab.envs import variants
+
+    slew = variants.options("slew", rate=2, slew_cost=1)
+    sdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, slew) for d in days]
+    for method, cfg in SLEW_CONFIGS.items():
+        _, path = fit(method, cfg, sdays[:2], sdays[2:3], tmp_path / "m" / method, B, seed=0, variant=slew)
+        fmt = "npz" if method == "qlearning" else "onnx"
+        spec_path = export_model(path, tmp_path / method, fmt, variant=slew)
+        spec = json.loads(spec_path.read_text())
+        assert spec["variant"] == "slew" and spec["variant_options"]["rate"] == 2 and spec["timeline"] is None
+        assert spec["cells"]["n_moves"] == 25 and spec["cells"]["n_actions"] == 50 and "cells.npz" in spec["files"]
+        if method != "qlearning":
+            assert spec["inputs"][0]["shape"] == [None, 15 + 50] and len(spec["inputs"][0]["columns"]) == 65
+        moved = 0
+        for group in (sdays[2:3], sdays[3:]):  # cloud, then storm
+            rows = check_export(spec_path.parent, None, group, B)
+            assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), (method, rows)
+        if method == "dqn_features":
+            run = lambda *a: main(["export", *map(str, a)])  # noqa: E731
+            assert run("--model", path, "--format", "onnx", "--out", tmp_path / "as_base") == 2
+            assert "'slew' variant" in _err(capsys)
+            assert run("--model", path, "--format", "onnx", "--out", tmp_path / "rate1", "--variant", "slew") == 2
+            assert "rate" in _err(capsys)  # trained with rate 2
+            cf = tmp_path / method / "cells.npz"
+            raw = bytearray(cf.read_bytes())
+            raw[-100] ^= 0xFF
+            cf.write_bytes(bytes(raw))
+            with pytest.raises(ValueError, match="cells.npz: its SHA-256 does not match"):
+                load_export(tmp_path / method)
