@@ -215,7 +215,10 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
 
 
 # ----------------------------------------------------------------------------------------------
-# network wrappers (the arithmetic of the planners' act, so exported outputs match theirs)
+# network wrappers. TorchScript: the arithmetic of the planners' act, so its outputs equal theirs
+# to the bit. ONNX (fused): the same network with its first layer as one Gemm over the whole input
+# (onnxruntime's cost is per operator: fewer operators, faster decisions); its outputs differ from
+# the planner's in the last bits, as onnxruntime's kernels do anyway, and --check compares actions.
 # ----------------------------------------------------------------------------------------------
 def _split_head_module(head):
     import torch
@@ -238,8 +241,9 @@ def _split_head_module(head):
     return SplitHeadPairs()
 
 
-def _network_module(method: str, planner, cells: dict | None = None):
-    """``(module, example inputs, input names, output names)`` of a network planner."""
+def _network_module(method: str, planner, cells: dict | None = None, fused: bool = False):
+    """``(module, example inputs, input names, output names)`` of a network planner (``fused``:
+    the first layer as one matrix product over the whole input, for ONNX)."""
     import torch
     from torch import nn
 
@@ -281,9 +285,47 @@ def _network_module(method: str, planner, cells: dict | None = None):
                 return torch.addmm(self.bs[-1], h, self.ws[-1])[:, 0]
 
         n_in = 13 + int(planner._lin[0].in_features) - (7 if presence else 13)  # the world's features: 13 + extras
-        return BCLogit().eval(), (torch.zeros(1, n_in),), ["x"], ["logit"]
+        if not fused:
+            return BCLogit().eval(), (torch.zeros(1, n_in),), ["x"], ["logit"]
+        W0 = lin[0].weight.detach().float().T  # (1 + steps, H1): the SOC row, then the columns BC reads
+        cols = [0, *range(1, 7), *range(13, n_in)] if presence else list(range(n_in))
+        first = nn.Linear(n_in, W0.shape[1])
+        with torch.no_grad():
+            first.weight.zero_()
+            first.weight[:, cols] = W0.T  # columns BC does not read weigh 0
+            first.bias.copy_(lin[0].bias.detach().float())
+        layers: list = [first, nn.ReLU()]
+        for m in lin[1:]:
+            layers += [m, nn.ReLU()]
+
+        class FusedBCLogit(nn.Module):
+            """``x (N, F) -> logit (N,)``: BC's network on the world's features."""
+
+            def __init__(self):
+                super().__init__()
+                self.net = nn.Sequential(*layers[:-1])
+
+            def forward(self, x):
+                return self.net(x)[:, 0]
+
+        return FusedBCLogit().eval(), (torch.zeros(1, n_in),), ["x"], ["logit"]
     net = planner.net
     pairs = _split_head_module(net.head)
+    if planner.arch["input"] == "features" and fused:
+        head = net.head
+
+        class FusedFeaturePolicy(nn.Module):
+            """``x (N, F) -> scores (N, n_out)``: the split head's network on the whole input."""
+
+            def __init__(self):
+                super().__init__()
+                self.first = head.first
+                self.rest = head.rest
+
+            def forward(self, x):
+                return self.rest(torch.relu(self.first(x)))
+
+        return FusedFeaturePolicy().eval(), (torch.zeros(1, int(planner.arch["n_features"])),), ["x"], ["scores"]
     if planner.arch["input"] == "features":
 
         class FeaturePolicy(nn.Module):
@@ -601,7 +643,7 @@ def _network_bytes(method: str, planner, fmt: str, cells: dict | None = None) ->
 
     if fmt == "onnx":
         _need("onnx")
-    module, example, names, outs = _network_module(method, planner, cells)
+    module, example, names, outs = _network_module(method, planner, cells, fused=fmt == "onnx")
     buf = io.BytesIO()
     with torch.no_grad():
         if fmt == "torchscript":

@@ -236,23 +236,29 @@ class FeatureExtractor:
         self._ccodes = np.zeros((self._n, P), dtype=np.uint8)
         self._tgt = np.where(c.move_target < 0, P, c.move_target).astype(np.intp)  # P: off the grid (code 0)
         self._valid = c.move_target >= 0
-        self._cell_uv = c.cells.astype(np.float32) / c.cell_scale.astype(np.float32)  # float32 division, as dtlab
+        uv = c.cells.astype(np.float32) / c.cell_scale.astype(np.float32)  # float32 division, as dtlab
+        self._uv_rows = [tuple(float(x) for x in row) for row in uv]
         cap, cost, lo = self.capacity, self.spec["sample_cost"], self.spec["min_soc"]
         dmax = int(c.move_dist.max()) if c.move_dist.size else 0
         s_, d_ = np.arange(cap + 1)[:, None], np.arange(dmax + 1)[None, :]
         move_ok = s_ - c.slew_cost * d_ >= 0  # dtlab's slew_feasible: soc - slew_cost * d - cost * a >= 0, ...
         sample_ok = (s_ >= lo) & (s_ - c.slew_cost * d_ - cost >= 0)  # ... and a sample needs soc >= min_soc
         self._feas = np.stack([move_ok, sample_ok], axis=2)[:, c.move_dist]  # (SOC, move, sample flag)
-        self._codes_ext = np.zeros(P + 1, dtype=np.uint8)
-        self._ahead_ext = np.zeros(P + 1, dtype=np.uint8)
+        n = (cap + 1) * P * 2 * c.n_moves
+        # every (SOC, cell)'s mask at once when small (a few MB): one copy per call
+        self._masks = ((self._feas[:, None] & self._valid[None, :, :, None]).reshape(cap + 1, P, -1)
+                       if n <= 1 << 23 else None)
+        self._code_lut = np.zeros(256, dtype=np.uint8)
+        self._code_lut[:N_CLASSES] = np.arange(1, N_CLASSES + 1)  # pixel value -> code (1 + class; no data 0)
+        self._na = np.zeros((2, P + 1), dtype=np.uint8)  # codes now / ahead of step _na_t, then 0 (off the grid)
+        self._na_t = self._na_base = None
+        self._tgt2 = np.concatenate([self._tgt, self._tgt + P + 1], axis=1)  # (P, 2 M) into _na.ravel()
+        self._cols = np.empty(2 * c.n_moves, dtype=np.float32)
 
     def _cell_codes(self, first_rows: np.ndarray) -> np.ndarray:
         """``(n, P) uint8``: the cell codes of the steps whose disks start at the flat buffer offsets
         ``first_rows`` ``(n,)``."""
-        v = self._gflat[first_rows[:, None] + self._fp[None, :]]
-        np.minimum(v, N_CLASSES, out=v)
-        v += 1
-        v &= 3  # 0, 1, 2 -> 1, 2, 3; no data -> 0
+        v = self._code_lut.take(self._gflat[first_rows[:, None] + self._fp[None, :]])
         return np.maximum.reduceat(v, self._fp_starts, axis=1)
 
     # ------------------------------------------------------------------ the pass
@@ -275,6 +281,7 @@ class FeatureExtractor:
         self._codes_b[:] = bytes(self._n)
         if self.cells is not None:
             self._ccodes.fill(0)
+            self._na_t = self._na_base = None  # a new pass: no cached codes
         self._base = -1 - R_P  # the ground row at buffer row 0
         if p is not None:
             m = min(p.shape[0], R_P)
@@ -316,7 +323,8 @@ class FeatureExtractor:
         if f and (L is None or u < L):
             self._codes[u - base] = self._codes_b[u - base] = 3 if f >> _F2 else 2 if f >> _FIELD else 1
         if self.cells is not None and (L is None or u < L):
-            self._ccodes[u - base] = self._cell_codes(np.array([(u - self.primary_radius - base) * self._W]))[0]
+            g = self._gflat[(u - self.primary_radius - base) * self._W:]
+            self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
         self.t = t
 
     def _first_step(self, a: np.ndarray) -> None:
@@ -426,12 +434,17 @@ class FeatureExtractor:
     def _cell_features(self, soc: int, feature_set: str, extras, cell) -> np.ndarray:
         p = self._check_cell(cell)
         x = self._base_list(soc)  # the 13 of the base problem, the cell inserted after the SOC (the slew world's order)
-        if extras is not None:
-            x += [float(e) for e in extras]
+        x[1:1] = self._uv_rows[p]
+        n = 2 * self.cells.n_moves
+        tail = [] if extras is None else [float(e) for e in extras]
         if feature_set == "rich":
-            x += self._rich()
-        a = np.array(x, dtype=np.float32)
-        return np.concatenate([a[:1], self._cell_uv[p], a[1:13], self.cell_columns(p), a[13:]])
+            tail += self._rich()
+        out = np.empty(15 + n + len(tail), dtype=np.float32)
+        out[:15] = x
+        _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]), out=out[15: 15 + n])
+        if tail:
+            out[15 + n:] = tail
+        return out
 
     def _check_cell(self, cell) -> int:
         if self.cells is None:
@@ -445,25 +458,26 @@ class FeatureExtractor:
         step, and the best it reaches within the next ``cells.ahead`` steps (``-1``: none)."""
         if self.cells is None:
             self._check_cell(0)
-        now, ahead = self._cell_now_ahead()
-        return now.astype(np.int8) - 1, ahead.astype(np.int8) - 1
+        na = self._cell_now_ahead()[:, :-1].astype(np.int8) - 1
+        return na[0], na[1]
 
     def _cell_now_ahead(self):
-        self._check_stepped()
-        i = self.t - self._base
-        return self._ccodes[i], self._ccodes[i + 1: i + 1 + self.cells.ahead].max(axis=0)
+        """``(2, P + 1) uint8`` the codes now and ahead of every cell at this step (column ``P``: 0), computed once a step."""
+        if self._na_t != self.t or self._na_base != self._base:
+            self._check_stepped()
+            i = self.t - self._base
+            na = self._na
+            na[0, :-1] = self._ccodes[i]
+            np.maximum.reduce(self._ccodes[i + 1: i + 1 + self.cells.ahead], axis=0, out=na[1, :-1])
+            self._na_t, self._na_base = self.t, self._base
+        return self._na
 
     def cell_columns(self, cell: int) -> np.ndarray:
         """``(2 M,) float32``: per move ``m``, ``(class + 1) / 3`` of the cell it leads to from
         ``cell`` at this step, then of the best class that cell reaches ahead (0: off the grid, or
         only no data)."""
         p = self._check_cell(cell)
-        now, ahead = self._cell_now_ahead()
-        ne, ae = self._codes_ext, self._ahead_ext
-        ne[:-1] = now
-        ae[:-1] = ahead
-        tg = self._tgt[p]
-        return np.concatenate([_THIRDS[ne[tg]], _THIRDS[ae[tg]]])
+        return _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]))
 
     def action_mask(self, soc: int, cell: int) -> np.ndarray:
         """``(2 M,) bool``: action ``move * 2 + sample`` is allowed at ``soc`` from ``cell``: the move
@@ -472,6 +486,8 @@ class FeatureExtractor:
         p = self._check_cell(cell)
         if type(soc) is not int or not 0 <= soc <= self.capacity:
             soc = _int(soc, "soc", 0, self.capacity)
+        if self._masks is not None:
+            return self._masks[soc, p].copy()
         return (self._feas[soc] & self._valid[p][:, None]).reshape(-1)
 
     def next_cell(self, cell: int, action: int, soc: int) -> int:
