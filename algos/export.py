@@ -144,10 +144,11 @@ def _recorded_options(path: Path, planner) -> tuple[str, dict] | None:
     return None
 
 
-def load_source(path: str | Path, variant=None, battery=None, timeline=None):
+def load_source(path: str | Path, variant=None, battery=None, timeline=None, geometry=None):
     """``(method, planner)`` of a dtlab model file trained in ``variant`` (default: the base
     problem) with the variant's options: ``ExportError`` when the model says otherwise
-    (``timeline``: the variant's :func:`export_timeline`, when the caller has it)."""
+    (``timeline``: the variant's :func:`export_timeline`, when the caller has it; ``geometry``:
+    the sensor geometry, default dtlab's)."""
     from dtlab.algos.registry import get_planner
     from dtlab.envs import variants
     from dtlab.envs.battery import Battery
@@ -174,7 +175,7 @@ def load_source(path: str | Path, variant=None, battery=None, timeline=None):
             if name in rec[1] and rec[1][name] != value:
                 raise ExportError(f"{path}: trained with the {opts.variant} option {name} = {rec[1][name]!r}, the "
                                   f"variant given has {value!r}")
-    _check_inputs(method, planner, tl, path, export_cells(opts))
+    _check_inputs(method, planner, tl, path, export_cells(opts, geometry))
     return method, planner
 
 
@@ -562,7 +563,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     battery = battery or Battery()
     opts = variants.coerce(variant)
     tl = export_timeline(opts, battery)
-    method, planner = load_source(model_path, opts, battery, tl)
+    method, planner = load_source(model_path, opts, battery, tl, geometry)
     cells = export_cells(opts, geometry)
     table = method in TABLE_METHODS
     if table and fmt != "npz":
@@ -889,7 +890,7 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         raise ExportError(f"{src}: not the model {folder} was exported from (SHA-256 differs)")
     b = pol.spec["battery"]
     opts = spec_variant(pol.spec, folder)
-    method, planner = load_source(src, opts, battery)
+    method, planner = load_source(src, opts, battery, geometry=_spec_geometry(pol.spec))
     if method != pol.method:
         raise ExportError(f"{src}: a {method} model, the export holds {pol.method}")
     if (b["capacity"], b["min_soc"], b["sample_cost"], b["recharge"]) != (battery.capacity, battery.min_soc,
@@ -957,6 +958,14 @@ def spec_variant(spec: dict, folder: Path):
         raise ExportError(f"{folder / 'spec.json'}: {str(exc).splitlines()[0]}") from None
 
 
+def _spec_geometry(spec: dict):
+    """The sensor geometry an export's spec names."""
+    from dtlab.envs.geometry import Geometry
+
+    g = spec.get("geometry") or {}
+    return Geometry(primary_radius=int(g.get("primary_radius", 27)), lookahead_radius=int(g.get("lookahead_radius", 100)))
+
+
 def _scenario(days) -> str:
     sc = getattr(days[0].scene, "scenario", None) if days else None
     return sc if sc in ("cloud", "storm") else "cloud"
@@ -1003,7 +1012,7 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         pol.act(feed, t, thr)
         t2 = time.perf_counter()
         feat[t], total[t] = t1 - t0, t2 - t0
-    _, planner = load_source(pol.spec["source_model"]["path"], opts, battery)
+    _, planner = load_source(pol.spec["source_model"]["path"], opts, battery, geometry=_spec_geometry(pol.spec))
     planner.bind([di])
     base = np.empty(n)
     for t in range(n):

@@ -2,7 +2,7 @@
 
 ::
 
-    dtlab export --model RUN/model.pt --format onnx|torchscript|npz --out DIR [--force] [--variant eclipse ...]
+    dtlab export --model RUN/model.pt --format onnx|torchscript|npz --out DIR [--force] [--variant eclipse|slew ...]
     dtlab export --check DIR --scenario cloud|storm [--split test] [--quick] [--model RUN/model.pt]
 """
 

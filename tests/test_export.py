@@ -270,3 +270,39 @@ def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_pat
             cf.write_bytes(bytes(raw))
             with pytest.raises(ValueError, match="cells.npz: its SHA-256 does not match"):
                 load_export(tmp_path / method)
+
+
+def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):
+    """The docs' slew loop (numpy, onnxruntime, the folder's features.py, cells.npz and
+    policy_numpy.py): its action codes on a day equal the Python planner's acting in the slew world."""
+    from dtlab.envs import variants
+    from dtlab.envs.make import make_world
+
+    slew = variants.options("slew", rate=2, slew_cost=1)
+    sdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, slew) for d in days]
+    _, path = fit("dqn_features", CONFIGS["dqn_features"], sdays[:2], sdays[2:3], tmp_path / "m", B, seed=0, variant=slew)
+    folder = tmp_path / "sdqn"
+    export_model(path, folder, "onnx", variant=slew)
+    from dtlab.algos.registry import get_planner
+
+    planner = get_planner("dqn_features", model=path, variant=slew)
+    d = sdays[2]
+    planner.bind([d])
+    world = make_world("cloud", 1, days=[(d.scene, d.tables)], mode="eval", battery=B, variant=slew,
+                       observations=("lookahead", *planner.required_observations()))
+    obs, frames, expect = world.reset(), [], []
+    for _ in range(d.T):
+        frames.append(obs["lookahead"][0].copy())
+        a = planner.act(obs)
+        expect.append(int(a[0]))
+        obs = world.step(a)
+    assert len(set(c >> 1 for c in expect)) > 1  # it moves
+    np.save(tmp_path / "frames.npy", np.stack(frames))
+    loop = (Path(__file__).resolve().parents[1] / "docs" / "export_loop_slew.py").read_text()
+    script = tmp_path / "loop.py"
+    script.write_text(loop + "\nimport sys\nassert not any(m == 'dtlab' or m.startswith(('dtlab.', 'torch')) "
+                      "for m in sys.modules), sorted(m for m in sys.modules if 'dtlab' in m or 'torch' in m)\n")
+    res = subprocess.run([sys.executable, str(script), str(folder), str(tmp_path / "frames.npy")], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert json.loads(res.stdout.strip().splitlines()[-1]) == expect
