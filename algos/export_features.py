@@ -16,6 +16,13 @@ read in the *base* problem (one satellite, sample or not), bit for bit:
 * :meth:`FeatureExtractor.rewards_ahead`: what a sample would earn at the next ``H`` steps (``-1``
   where only no data is in reach), what MPC plans over.
 
+With a timeline (:class:`PassTimeline`, the eclipse variant) the features gain its extra columns
+and the Q-state its context. With pointing cells (:class:`PointingCells`, the slew variant: the
+primary's boresight points at a cell of a grid) ``features``, ``qstate`` take the boresight's
+``cell`` and give the slew world's inputs, and :meth:`FeatureExtractor.action_mask`,
+:meth:`FeatureExtractor.cell_classes` and :meth:`FeatureExtractor.next_cell` give the allowed
+action codes, the best class of every cell now and ahead, and where the boresight points next.
+
 The sensor
 ----------
 The lookahead image of step ``t`` is ``(R_L + 1, 2 R_L + 1) uint8`` (``(101, 201)`` by default):
@@ -253,7 +260,6 @@ class FeatureExtractor:
         self._na = np.zeros((2, P + 1), dtype=np.uint8)  # codes now / ahead of step _na_t, then 0 (off the grid)
         self._na_t = self._na_base = None
         self._tgt2 = np.concatenate([self._tgt, self._tgt + P + 1], axis=1)  # (P, 2 M) into _na.ravel()
-        self._cols = np.empty(2 * c.n_moves, dtype=np.float32)
 
     def _cell_codes(self, first_rows: np.ndarray) -> np.ndarray:
         """``(n, P) uint8``: the cell codes of the steps whose disks start at the flat buffer offsets

@@ -247,17 +247,17 @@ def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_pat
     sdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, slew) for d in days]
     for method, cfg in SLEW_CONFIGS.items():
         _, path = fit(method, cfg, sdays[:2], sdays[2:3], tmp_path / "m" / method, B, seed=0, variant=slew)
-        fmt = "npz" if method == "qlearning" else "onnx"
-        spec_path = export_model(path, tmp_path / method, fmt, variant=slew)
-        spec = json.loads(spec_path.read_text())
-        assert spec["variant"] == "slew" and spec["variant_options"]["rate"] == 2 and spec["timeline"] is None
-        assert spec["cells"]["n_moves"] == 25 and spec["cells"]["n_actions"] == 50 and "cells.npz" in spec["files"]
-        if method != "qlearning":
-            assert spec["inputs"][0]["shape"] == [None, 15 + 50] and len(spec["inputs"][0]["columns"]) == 65
-        moved = 0
-        for group in (sdays[2:3], sdays[3:]):  # cloud, then storm
-            rows = check_export(spec_path.parent, None, group, B)
-            assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), (method, rows)
+        fmts = {"qlearning": ("npz",), "dqn_features": ("onnx", "torchscript")}.get(method, ("onnx",))
+        for fmt in fmts:
+            spec_path = export_model(path, tmp_path / method, fmt, variant=slew, force=True)
+            spec = json.loads(spec_path.read_text())
+            assert spec["variant"] == "slew" and spec["variant_options"]["rate"] == 2 and spec["timeline"] is None
+            assert spec["cells"]["n_moves"] == 25 and spec["cells"]["n_actions"] == 50 and "cells.npz" in spec["files"]
+            if method != "qlearning":
+                assert spec["inputs"][0]["shape"] == [None, 15 + 50] and len(spec["inputs"][0]["columns"]) == 65
+            for group in (sdays[2:3], sdays[3:]):  # cloud, then storm
+                rows = check_export(spec_path.parent, None, group, B)
+                assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), (method, fmt, rows)
         if method == "dqn_features":
             run = lambda *a: main(["export", *map(str, a)])  # noqa: E731
             assert run("--model", path, "--format", "onnx", "--out", tmp_path / "as_base") == 2

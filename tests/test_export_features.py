@@ -430,14 +430,15 @@ def test_slew_cell_inputs_bit_identical(fe, opts):
     """The slew variant: with the pointing cells an export carries (``cells.npz``), the extractor
     gives the slew world's ``features`` (cell, scene, per-move class now and ahead), rich columns,
     ``cell_map``, Q-state and ``action_mask`` at every step, and ``next_cell`` follows the world's
-    boresight, on days with holes and gaps, passes that end, and random moves."""
+    boresight, on days with holes and gaps, passes that end, one longer than the ground buffer,
+    and random moves."""
     from dtlab.envs import variants
     from dtlab.envs.battery import Battery
 
     slew = variants.options("slew", **opts)
     b = Battery()
     obs_keys = ("lookahead", "features", "qstate", "action_mask", "cell_map", "cell", "soc_level", "t")
-    scenes = [_holes(generate_scene("cloud", T=260, seed=51), 51, 0.02, gaps=[(100, 130)]),
+    scenes = [_holes(generate_scene("cloud", T=1100, seed=51), 51, 0.02, gaps=[(100, 130)]),  # long: the buffer compacts
               _holes(generate_scene("cloud", T=90, seed=52), 52, 0.3)]
     world = make_world("cloud", len(scenes), mode="eval", days=scenes, observations=obs_keys, variant=slew, battery=b)
     data = variants.of(slew).export_data(slew, world.pool.geometry)
