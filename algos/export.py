@@ -118,14 +118,20 @@ def export_timeline(variant, battery):
     return tl
 
 
-def export_cells(variant, geometry=None) -> dict | None:
-    """The arrays of the variant's pointing cells an export carries (``cells.npz``; ``None``: the
-    agent does not point at cells)."""
+def export_data(variant, geometry=None) -> dict | None:
+    """What the variant's agents read beyond ``(t, SOC)`` and a timeline (``Variant.export_data``)."""
     from dtlab.envs import variants
     from dtlab.envs.geometry import Geometry
 
     opts = variants.coerce(variant)
     return variants.of(opts).export_data(opts, geometry or Geometry())
+
+
+def export_cells(variant, geometry=None) -> dict | None:
+    """The arrays of the variant's pointing cells an export carries (``cells.npz``; ``None``: the
+    agent does not point at cells)."""
+    data = export_data(variant, geometry)
+    return data["arrays"] if data is not None and data["kind"] == "cells" else None
 
 
 def _recorded_options(path: Path, planner) -> tuple[str, dict] | None:

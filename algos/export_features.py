@@ -222,6 +222,7 @@ class FeatureExtractor:
         self._codes = np.zeros(self._n, dtype=np.intp)
         self._codes_b = bytearray(self._n)
         self._pool: dict = {}
+        self._tie_px = None
         self.cells = cells
         if cells is not None:
             self._setup_cells(cells)
@@ -510,6 +511,16 @@ class FeatureExtractor:
             return p
         return q
 
+    def disk_pixels(self) -> np.ndarray:
+        """``(K,) uint8``: the pixels of this step's primary disk in dtlab's tie order (distance to
+        nadir, then ``dt``, then ``dj``: :func:`tie_order`), no data 255."""
+        self._check_stepped()
+        if self._tie_px is None:
+            R_P, R_L, W = self.primary_radius, self.lookahead_radius, self._W
+            off = tie_order(R_P)
+            self._tie_px = ((off[:, 0] + R_P) * W + (R_L + off[:, 1])).astype(np.intp)
+        return self._gflat[(self.t - self.primary_radius - self._base) * self._W:].take(self._tie_px)
+
     def rich(self) -> np.ndarray:
         """``(5,) float32``: ``dist_ge0, dist_ge1, dist_ge2`` (steps ``s`` in ``1..H`` to the first step
         ``t + s`` whose sample earns class ``>= k``, over ``H``; 1.0 when none) and ``share_eq2,
@@ -776,3 +787,146 @@ class PointingCells:
     @property
     def n_actions(self) -> int:
         return 2 * self.n_moves
+
+
+def tie_order(radius: int) -> np.ndarray:
+    """``(K, 2) int64``: the offsets ``(dt, dj)`` of a primary disk of ``radius`` in dtlab's tie
+    order: by distance to nadir, then ``dt``, then ``dj`` (a sample takes the first pixel of its
+    best value in this order)."""
+    R = _int(radius, "radius", 0)
+    dt, dj = np.meshgrid(np.arange(-R, R + 1), np.arange(-R, R + 1), indexing="ij")
+    inside = dt * dt + dj * dj <= R * R
+    dt, dj = dt[inside], dj[inside]
+    order = np.lexsort((dj, dt, dt * dt + dj * dj))
+    return np.stack([dt[order], dj[order]], axis=1).astype(np.int64)
+
+
+class Crosslink:
+    """One satellite of a formation that shares its targets (the constellation variant): what the
+    others sampled, the value left in its primary disk, its policy's observation and the pixel its
+    sample takes (docs/export.md).
+
+    The rule. A pixel another satellite sampled is worth ``revisit_value`` (rho) times its class
+    reward to this one afterwards (its own revisits are not discounted). With ``crosslink`` the
+    satellite knows what the others sampled (their messages, :meth:`mark`) and its sample takes
+    the pixel of highest remaining value in its disk: the first not-taken pixel of the disk's best
+    class in tie order, or, when every pixel of that class was taken, the first pixel of the
+    highest remaining value; without it the sample takes the base choice (the first pixel of the
+    best class) and earns rho times its reward if another satellite took it. Within a global step
+    the satellites act in index order: the messages of lower-index satellites of the same step
+    count for :meth:`take`, not for that step's :meth:`observation`.
+
+    Coordinates. A message names a scene pixel ``(row, col)``: the ground row (satellite ``i``
+    is over row ``t`` at its local step ``t``, global step ``t + lags[i]``) and the scene column
+    (satellite ``i``'s track is column ``scene_width // 2 + offsets[i]``).
+
+    Args:
+        spec: the export's ``spec.json`` (its ``formation``, ``geometry``, ``rewards``, ``battery``).
+        satellite: this satellite's index ``i``.
+    """
+
+    def __init__(self, spec: dict, satellite: int):
+        f = spec.get("formation") if isinstance(spec, dict) else None
+        if not isinstance(f, dict):
+            raise ValueError("spec has no formation section (not an export of a formation's policy)")
+        s = parse_spec(spec)
+        self.n = _int(f["n_satellites"], "n_satellites", 1)
+        self.i = _int(satellite, "satellite", 0, self.n - 1)
+        self.lags = [_int(x, "a lag", 0) for x in f["lags"]]
+        self.offsets = [_int(x, "an offset", -(1 << 30)) for x in f["offsets"]]
+        if len(self.lags) != self.n or len(self.offsets) != self.n:
+            raise ValueError("formation: lags and offsets need one entry per satellite")
+        self.scene_width = _int(f["scene_width"], "scene_width", 1)
+        self.rho = float(f["revisit_value"])
+        if not 0.0 <= self.rho <= 1.0:
+            raise ValueError(f"revisit_value must be in [0, 1], got {self.rho}")
+        self.crosslink = bool(f["crosslink"])
+        self.lag, self.offset = self.lags[self.i], self.offsets[self.i]
+        self.col = self.scene_width // 2 + self.offset
+        self.primary_radius = R = s["primary_radius"]
+        self.capacity = s["capacity"]
+        rw = np.array(s["rewards"], dtype=np.float64)
+        self._reward = np.full(256, -1.0)
+        self._reward[:N_CLASSES] = rw  # pixel value -> reward (no data -1)
+        self._rmax = float(max(rw.max(), 1.0))
+        off = tie_order(R)
+        self._grid_idx = ((off[:, 0] + R) * (2 * R + 1) + (off[:, 1] + R)).astype(np.intp)  # tie pixel -> (dt, dj) grid
+        self._dt = off[:, 0]
+        self._dj = off[:, 1]
+        self._lag_f = float(self.lag) / float(max(max(self.lags), 1))
+        self._off_f = float(self.offset) / float(max(self.scene_width // 2, 1))
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a pass: no messages yet."""
+        self._marks: dict = {}  # ground row -> (2 R_P + 1,) bool over dj = -R_P .. R_P of this track
+
+    def mark(self, row: int, col: int) -> None:
+        """Another satellite sampled the scene pixel ``(row, col)`` (a crosslink message)."""
+        dj = int(col) - self.col
+        R = self.primary_radius
+        if -R <= dj <= R:
+            m = self._marks.get(int(row))
+            if m is None:
+                m = self._marks[int(row)] = np.zeros(2 * R + 1, dtype=np.bool_)
+            m[dj + R] = True
+
+    def _taken(self, t: int) -> np.ndarray | None:
+        """``(K,) bool`` in tie order: the disk pixels of step ``t`` another satellite sampled (``None``: none)."""
+        R = self.primary_radius
+        for r in [r for r in self._marks if r < t - R]:
+            del self._marks[r]  # rows this satellite has passed
+        rows = [(r, m) for r, m in self._marks.items() if r <= t + R]
+        if not rows:
+            return None
+        grid = np.zeros((2 * R + 1, 2 * R + 1), dtype=np.bool_)
+        for r, m in rows:
+            grid[r - t + R] = m
+        return grid.ravel().take(self._grid_idx)
+
+    def _best(self, ex, taken) -> tuple:
+        """``(tie index, value)`` of the pixel a sample takes now (``(-1, -1.0)``: nothing in reach)."""
+        px = ex.disk_pixels()
+        rew = self._reward.take(px)
+        valid = rew >= 0
+        if not valid.any():
+            return -1, -1.0
+        top = float(rew.max())
+        first = int(np.argmax(rew == top))  # the base choice: the first pixel of the best class
+        if not self.crosslink:
+            return first, top * self.rho if taken is not None and taken[first] else top
+        if taken is None:
+            return first, top
+        free_top = (rew == top) & ~taken
+        if free_top.any():
+            return int(np.argmax(free_top)), top
+        v = np.where(taken, rew * self.rho, rew)
+        v[~valid] = -1.0
+        best = float(v.max())
+        return int(np.argmax(v == best)), best
+
+    def value(self, ex) -> float:
+        """The value a sample would earn now (``-1.0``: nothing in reach): what remains of the best
+        pixel with ``crosslink``; without it the base best reward (what the satellite believes)."""
+        if not self.crosslink:
+            px = ex.disk_pixels()
+            return float(self._reward.take(px).max())
+        return self._best(ex, self._taken(ex.t))[1]
+
+    def observation(self, ex, soc: int) -> np.ndarray:
+        """``(16,) float32``: this satellite's policy input at ``soc`` from its extractor ``ex``
+        (stepped with its own lookahead image): ``[SOC / capacity, the 12 scene features of its track,
+        max(value, 0) / the top class reward, lag / max lag, offset / (scene_width // 2)]`` (the
+        constellation world's ``observation``)."""
+        x = ex._base_list(soc if type(soc) is int else _int(soc, "soc", 0, self.capacity))
+        x += [max(self.value(ex), 0.0) / self._rmax, self._lag_f, self._off_f]
+        return np.array(x, dtype=np.float32)
+
+    def take(self, ex) -> tuple | None:
+        """The sample of this step: ``(row, col, earned)``, the scene pixel it takes (to send to
+        the others) and what it earns; ``None`` when nothing is in reach. Call it after the
+        messages of this step's lower-index satellites."""
+        j, v = self._best(ex, self._taken(ex.t))
+        if j < 0:
+            return None
+        return int(ex.t + self._dt[j]), int(self.col + self._dj[j]), v

@@ -442,7 +442,8 @@ def test_slew_cell_inputs_bit_identical(fe, opts):
               _holes(generate_scene("cloud", T=90, seed=52), 52, 0.3)]
     world = make_world("cloud", len(scenes), mode="eval", days=scenes, observations=obs_keys, variant=slew, battery=b)
     data = variants.of(slew).export_data(slew, world.pool.geometry)
-    cells = fe.PointingCells(data)
+    assert data["kind"] == "cells"
+    cells = fe.PointingCells(data["arrays"])
     rich = pool_rich_table(world.pool)
     S = world.pool.stride
     exs = [fe.FeatureExtractor({"battery": b.__dict__}, cells) for _ in scenes]
@@ -474,3 +475,59 @@ def test_slew_cell_inputs_bit_identical(fe, opts):
             seen["cls2_ahead"] += int((ahead == 2).any())
         obs = world.step(act, active=t < np.array([sc.T for sc in scenes]))
     assert seen["moves"] > 50 and seen["cls2_ahead"] > 10
+
+
+@pytest.mark.parametrize("form", [
+    {"n_satellites": 2, "lags": (0, 40), "offsets": (0, 0), "revisit_value": 0.0, "crosslink": True},
+    {"n_satellites": 3, "lags": (0, 7, 30), "offsets": (0, 11, -5), "revisit_value": 0.5, "crosslink": True},
+    {"n_satellites": 3, "lags": (0, 1, 2), "offsets": (0, 0, 0), "revisit_value": 0.0, "crosslink": True},
+    {"n_satellites": 2, "lags": (25, 0), "offsets": (3, 0), "revisit_value": 0.0, "crosslink": False},
+])
+def test_formation_observations_bit_identical(fe, form):
+    """The constellation variant: one extractor and one ``Crosslink`` per satellite, fed its own
+    lookahead images and the pixels the others' samples take (each satellite's ``take``, sent in
+    index order), give every satellite's ``observation`` of the world at every active step, and
+    ``take`` earns exactly the world's reward, under random actions on days with holes."""
+    from dtlab.envs import variants
+
+    c = variants.options("constellation", **form)
+    scenes = [_holes(generate_scene("storm", T=300, seed=61), 61, 0.05), generate_scene("storm", T=160, seed=62)]
+    world = make_world("storm", len(scenes), mode="eval", days=scenes, variant=c,
+                       observations=("observation", "lookahead", "soc_level", "local_t", "action_mask"))
+    spec = {"formation": {**variants.of(c).export_data(c, world.pool.geometry), "scene_width": scenes[0].W}}
+    N, D = c.n_satellites, len(scenes)
+    exs = [[fe.FeatureExtractor() for _ in range(N)] for _ in range(D)]
+    cls = [[fe.Crosslink(spec, i) for i in range(N)] for _ in range(D)]
+    for d, sc in enumerate(scenes):
+        for ex in exs[d]:
+            ex.reset(day_steps=sc.T)
+    rng = np.random.default_rng(3)
+    obs, seen = world.reset(), {"active": 0, "other_pixel": 0}
+    for g in range(max(sc.T for sc in scenes) + max(c.lags)):
+        act = (rng.random((D, N)) < 0.7).astype(np.int64)
+        predicted = np.zeros((D, N))
+        for d, sc in enumerate(scenes):
+            on = [0 <= g - c.lags[i] < sc.T for i in range(N)]
+            for i in range(N):
+                if on[i]:
+                    exs[d][i].step(obs["lookahead"][d, i])
+                    assert exs[d][i].t == obs["local_t"][d, i]
+                    got = cls[d][i].observation(exs[d][i], int(obs["soc_level"][d, i]))
+                    _eq(got, obs["observation"][d, i], f"observation of satellite {i}", d, g)
+                    seen["active"] += 1
+            for i in range(N):  # in index order: a sample's message counts for the later ones of the step
+                if on[i] and act[d, i] and obs["soc_level"][d, i] >= 5:
+                    took = cls[d][i].take(exs[d][i])
+                    if took is not None:
+                        row, col, v = took
+                        predicted[d, i] = v
+                        ex, cl = exs[d][i], cls[d][i]
+                        j = cl._best(ex, None)[0]  # the base choice: the first pixel of the best class
+                        seen["other_pixel"] += int((row, col) != (ex.t + cl._dt[j], cl.col + cl._dj[j]))
+                        for j in range(N):
+                            if j != i:
+                                cls[d][j].mark(row, col)
+        alive = g < world.pool.lengths
+        obs = world.step(act, active=alive)
+        np.testing.assert_array_equal(obs["reward"][..., 0] * alive[:, None], predicted.astype(np.float32), err_msg=f"g={g}")
+    assert seen["active"] > 500 and (seen["other_pixel"] > 10) == c.crosslink  # the messages moved samples

@@ -265,9 +265,11 @@ class Variant:
         return None
 
     def export_data(self, options: VariantOptions, geometry) -> dict | None:
-        """The arrays an exported policy needs to compute this variant's agent inputs beyond the
-        lookahead image, the SOC and the timeline (a pointing-cell grid, for instance; written as
-        the export's ``cells.npz``, docs/export.md); ``None``: the agent state is ``(t, SOC)``."""
+        """What an exported policy needs to compute this variant's agent inputs beyond the
+        lookahead image, the SOC and the timeline (docs/export.md): ``{"kind": "cells", "arrays":
+        {...}}`` (a pointing-cell grid, written as the export's ``cells.npz``) or ``{"kind":
+        "formation", ...}`` (a formation's satellites and their shared-target rule, in
+        ``spec.json``); ``None``: the agent state is ``(t, SOC)``."""
         return None
 
     def shifted(self, options: VariantOptions, lag: int) -> VariantOptions:

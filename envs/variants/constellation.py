@@ -36,6 +36,10 @@ from dtlab.envs.world import Spec, World
 
 CONSTELLATION_OBSERVATIONS = ("observation", "features", "soc", "soc_level", "qstate", "action_mask", "local_t", "day", "t")
 """Every observation of the constellation world (per agent unless ``day`` / ``t``; docs/constellation.md)."""
+CONSTELLATION_WORLD_OBSERVATIONS = (*CONSTELLATION_OBSERVATIONS, "lookahead")
+"""What a constellation world can produce: its observations and each satellite's raw lookahead image
+of its own track (what its sensor sees; an export's replay feeds it to the exported extractor,
+docs/export.md). No learner is offered the image."""
 CONSTELLATION_DEFAULT_OBSERVATIONS = ("observation", "action_mask", "day", "t")
 N_OBS = 16  # width of the per-agent "observation" vector
 REC = 19  # int16 fields per satellite and global step (see ConstellationTables)
@@ -563,7 +567,7 @@ class ConstellationWorld(World):
     """
 
     multi_agent = True
-    observation_keys = CONSTELLATION_OBSERVATIONS
+    observation_keys = CONSTELLATION_WORLD_OBSERVATIONS
     default_observations = CONSTELLATION_DEFAULT_OBSERVATIONS
     state_keys = (*World.state_keys, "mem")  # + each satellite's sample bitmaps
 
@@ -597,7 +601,8 @@ class ConstellationWorld(World):
         self._rmax = float(max(self._rewards.max(), 1))
         self._lag_scale = float(max(c.max_lag, 1))
         self._off_scale = float(max(W // 2, 1))
-        self._want = {k: k in self.observations for k in CONSTELLATION_OBSERVATIONS}
+        self._want = {k: k in self.observations for k in CONSTELLATION_WORLD_OBSERVATIONS}
+        self._padded = None  # the days' pixels padded with no data (the lookahead images), built on first use
 
     @staticmethod
     def _extend_pool_lengths(pool: ScenePool, c: ConstellationOptions) -> None:
@@ -634,6 +639,7 @@ class ConstellationWorld(World):
             "local_t": Spec("box", (), "int64", -self.constellation.max_lag, pool.max_len),
             "day": Spec("categorical", (), "int64", n=pool.n_days),
             "t": Spec("box", (), "int64", 0, pool.max_len),
+            "lookahead": Spec("box", pool.image_shape, "uint8", 0, 255),
         }
         return {k: all_specs[k] for k in self.observations}
 
@@ -672,7 +678,29 @@ class ConstellationWorld(World):
                 self._halfw, self._rewards, float(c.revisit_value), bool(c.crosslink))
 
     def _pack(self, o: dict, t: np.ndarray) -> dict[str, np.ndarray]:
-        return self._pack_state({k: v for k, v in o.items() if self._want[k]}, t)
+        out = {k: v for k, v in o.items() if self._want[k]}
+        if self._want["lookahead"]:
+            out["lookahead"] = self.lookahead_images(t)
+        return self._pack_state(out, t)
+
+    def lookahead_images(self, t: np.ndarray) -> np.ndarray:
+        """``(B, N, R_L + 1, 2 R_L + 1) uint8``: each satellite's lookahead image of its own track at
+        global step ``t`` (its row ``t - L_i``; rows and columns outside its scene, the view disk
+        or its pass are no data, 255), as the base world's ``lookahead`` is for the centre track."""
+        R_L = self.pool.geometry.lookahead_radius
+        tb = self.tables
+        D, T_max, W = tb.classes.shape
+        if self._padded is None:
+            self._padded = np.full((D, T_max + R_L + 1, W + 2 * R_L), 255, dtype=np.uint8)
+            self._padded[:, :T_max, R_L: R_L + W] = tb.classes
+        local = np.asarray(t, dtype=np.int64)[:, None] - tb.lags[None, :]  # (B, N)
+        lengths = self.pool.lengths[self.day] - self.constellation.max_lag  # each day's T
+        on = (local >= 0) & (local < lengths[:, None])
+        rows = np.where(on, local, T_max)[:, :, None] + np.arange(R_L + 1)  # (B, N, R_L + 1): no data when off
+        cols = tb.cols[:, None] + np.arange(2 * R_L + 1)  # (N, 2 R_L + 1) in padded columns
+        img = self._padded[self.day[:, None, None, None], rows[..., None], cols[None, :, None, :]]
+        img[:, :, ~self.pool.image_disk()] = 255
+        return img
 
     def _parallel(self) -> bool:
         """Rows in parallel over the CPU's cores: worth the threads' start only for large batches."""
@@ -722,6 +750,19 @@ class ConstellationVariant(Variant):
 
     def make_world(self, pool, batch_size, options, **kw) -> ConstellationWorld:
         return ConstellationWorld(pool, batch_size, options=options, **kw)
+
+    def periodic_timeline(self, battery, options):
+        """Every satellite's battery recharges the same every step: the base problem's one-step timeline."""
+        from dtlab.envs.timeline import Timeline
+
+        return Timeline.constant(1, battery)
+
+    def export_data(self, options, geometry) -> dict:
+        """The formation and its shared-target rule (module docstring), for one satellite's
+        exported policy: each satellite's lag and offset, ``revisit_value``, ``crosslink``."""
+        return {"kind": "formation", "n_satellites": int(options.n_satellites), "lags": [int(x) for x in options.lags],
+                "offsets": [int(x) for x in options.offsets], "revisit_value": float(options.revisit_value),
+                "crosslink": bool(options.crosslink)}
 
 
 VARIANT = ConstellationVariant()

@@ -605,10 +605,11 @@ class SlewVariant(Variant):
         and ``ahead`` (the horizon of the ``ahead`` feature columns, ``R_L - R_P`` steps)."""
         sg = SlewGeometry(options, geometry)
         offsets, start = sg.footprints
-        return {"cells": sg.cells, "moves": sg.moves, "move_target": sg.move_target, "move_dist": sg.move_dist,
-                "offsets": offsets, "start": start, "cell_scale": sg.cell_scale, "center": np.asarray(sg.center),
-                "hold": np.asarray(sg.hold), "slew_cost": np.asarray(int(options.slew_cost)),
-                "ahead": np.asarray(int(geometry.visible_steps))}
+        return {"kind": "cells", "arrays": {
+            "cells": sg.cells, "moves": sg.moves, "move_target": sg.move_target, "move_dist": sg.move_dist,
+            "offsets": offsets, "start": start, "cell_scale": sg.cell_scale, "center": np.asarray(sg.center),
+            "hold": np.asarray(sg.hold), "slew_cost": np.asarray(int(options.slew_cost)),
+            "ahead": np.asarray(int(geometry.visible_steps))}}
 
 
 VARIANT = SlewVariant()
