@@ -1,8 +1,10 @@
 """Flight-ready policies: a learned planner as an ONNX, TorchScript or npz policy with its
 ``spec.json`` and a plain-numpy feature extractor, a replay of the export through the world, and
 its per-decision latency (docs/export.md). Exportable: the base problem, the variants whose agent
-state is ``(t, SOC)`` with a periodic timeline (the eclipse variant), and those whose agent also
-points its primary at a cell of a grid (the slew variant: the grid travels as ``cells.npz``).
+state is ``(t, SOC)`` with a periodic timeline (the eclipse variant), those whose agent also
+points its primary at a cell of a grid (the slew variant: the grid travels as ``cells.npz``), and
+one satellite's policy of a formation sharing its targets (the constellation variant's IPPO and
+MAPPO actors: the formation travels in ``spec.json``, the others' samples come as messages).
 
 An export folder holds
 
@@ -37,7 +39,8 @@ FORMATS = ("onnx", "torchscript", "npz")
 POLICY_FILES = {"onnx": "policy.onnx", "torchscript": "policy.pt", "npz": "policy.npz"}
 NETWORK_METHODS = ("bc", "dqn_features", "ppo_features", "dqn_image", "ppo_image", "bc_image")
 TABLE_METHODS = ("qlearning", "qlearning_egreedy", "mpc")
-EXPORTABLE = NETWORK_METHODS + TABLE_METHODS
+FORMATION_METHODS = ("ippo", "mappo")
+EXPORTABLE = NETWORK_METHODS + TABLE_METHODS + FORMATION_METHODS
 N_QBITS_TOTAL = 64  # the 6 presence bits of a Q-state
 SOURCES = {"features.py": "export_features.py", "policy_numpy.py": "export_policies.py"}
 TIMELINE_FILE = "timeline.npz"
@@ -181,6 +184,18 @@ def load_source(path: str | Path, variant=None, battery=None, timeline=None, geo
             if name in rec[1] and rec[1][name] != value:
                 raise ExportError(f"{path}: trained with the {opts.variant} option {name} = {rec[1][name]!r}, the "
                                   f"variant given has {value!r}")
+    data = export_data(opts, geometry)
+    formation = data is not None and data["kind"] == "formation"
+    if (method in FORMATION_METHODS) != formation:
+        raise ExportError(f"{path}: a {method} model " + ("flies one satellite of a formation; export it with --variant "
+                          "constellation and its options" if not formation else
+                          "is a single-satellite planner; export it in the satellite's own variant (each satellite "
+                          "of a formation runs it on its own track)"))
+    if formation:
+        n = int(planner.arch["n_agents"])
+        if n != data["n_satellites"]:
+            raise ExportError(f"{path}: the {method} model flies {n} satellites, the formation given has "
+                              f"{data['n_satellites']}")
     _check_inputs(method, planner, tl, path, export_cells(opts, geometry))
     return method, planner
 
@@ -189,6 +204,8 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
     """The model reads what the timeline (and the pointing cells) give: its feature width,
     contexts, terminal rows or Q-states."""
     k = tl.n_extras
+    if method in FORMATION_METHODS:
+        return  # the formation's size was checked by the planner's bind; its 16 inputs are the world's
     if cells is not None:
         P, M = len(cells["cells"]), len(cells["moves"])
         if method in ("qlearning", "qlearning_egreedy"):
@@ -254,6 +271,26 @@ def _network_module(method: str, planner, cells: dict | None = None, fused: bool
     import torch
     from torch import nn
 
+    if method in FORMATION_METHODS:
+        layers: list = []
+        for k, (w, b) in enumerate(planner._layers):  # the shared actor: (in, out) weights, tanh between layers
+            lin = nn.Linear(w.shape[0], w.shape[1])
+            with torch.no_grad():
+                lin.weight.copy_(torch.from_numpy(np.ascontiguousarray(w.T)))
+                lin.bias.copy_(torch.from_numpy(b))
+            layers += [lin] if k == len(planner._layers) - 1 else [lin, nn.Tanh()]
+
+        class SatelliteActor(nn.Module):
+            """``x (N, 16) -> logits (N, 2)``: the formation's shared actor for one satellite."""
+
+            def __init__(self):
+                super().__init__()
+                self.net = nn.Sequential(*layers)
+
+            def forward(self, x):
+                return self.net(x)
+
+        return SatelliteActor().eval(), (torch.zeros(1, int(planner.arch["n_obs"])),), ["x"], ["logits"]
     if method == "bc" and cells is not None:
         mlp = planner.net
 
@@ -407,6 +444,39 @@ def _cell_columns(capacity: int, M: int) -> list[dict]:
     return cols
 
 
+OBSERVATION_COLUMNS = [
+    ("value_left", "the value a sample would earn now / the top class reward: with crosslink what remains of the best "
+                   "pixel in the primary disk (pixels the others sampled count revisit_value times), without it the base "
+                   "best reward; 0 when nothing is in reach (features.py Crosslink.value)"),
+    ("lag", "this satellite's lag / the formation's largest lag (1 when all are 0)"),
+    ("offset", "this satellite's cross-track offset / (scene_width // 2)"),
+]
+
+
+def _formation_spec(data: dict, scene_width: int) -> dict:
+    return {**{k: v for k, v in data.items() if k != "kind"}, "scene_width": int(scene_width),
+            "track_col": "satellite i's ground track is scene column scene_width // 2 + offsets[i]; at its local step t "
+                         "(global step t + lags[i]) it is over scene row t",
+            "messages": "each satellite sends the scene pixel (row, col) its sample took (features.py Crosslink.take); "
+                        "the others receive it with Crosslink.mark; within a global step the satellites act in index "
+                        "order (a message of a lower index counts for the take of a higher one in the same step, not "
+                        "for that step's observation)",
+            "reader": "features.py Crosslink(spec, satellite=i), beside FeatureExtractor(spec) on satellite i's own images"}
+
+
+def _formation_policy_spec(spec: dict, capacity: int) -> None:
+    cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
+             "computed": f"float32(SOC) / float32({capacity}) (SOC in percent, an integer)"}]
+    cols += [{"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how + " (its own track)"}
+             for name, how in SCENE_FEATURES]
+    cols += [{"name": name, "unit": "1", "range": [-1.0, 1.0], "computed": how} for name, how in OBSERVATION_COLUMNS]
+    spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 16], "columns": cols,
+                       "extractor_call": "Crosslink(spec, i).observation(ex, soc)"}]
+    spec["outputs"] = [{"name": "logits", "dtype": "float32", "shape": [None, 2], "meaning": "logits of off, sample"}]
+    spec["action"] = {"0": "off", "1": "sample", "rule": "sample iff SOC >= min_soc and logits[1] > logits[0] (ties: off)",
+                      "after_a_sample": "send Crosslink.take(ex)'s (row, col) to the other satellites"}
+
+
 def _cells_spec(cells: dict) -> dict:
     P, M = len(cells["cells"]), len(cells["moves"])
     return {"file": CELLS_FILE, "n_cells": P, "n_moves": M, "n_actions": 2 * M, "center": int(cells["center"]),
@@ -447,7 +517,7 @@ def _cell_policy_spec(spec: dict, method: str, planner, cells: dict, capacity: i
 
 
 def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, commit: str | None, opts, tl,
-          cells: dict | None = None) -> dict:
+          cells: dict | None = None, formation: dict | None = None) -> dict:
     from dtlab.envs.scenarios import SCENARIOS
 
     b = battery
@@ -472,8 +542,14 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         "extractor": "features.py: FeatureExtractor(spec); per step .step(lookahead), then .features(soc) / .qstate(soc) "
                      "/ .pooled(block) / .rewards_ahead(H); .reset() at the start of a pass",
         "cells": None if cells is None else _cells_spec(cells),
+        "formation": formation,
     }
-    if cells is not None:
+    if formation is not None:
+        spec["extractor"] = ("features.py: per satellite i, FeatureExtractor(spec) on its own lookahead images and "
+                             "Crosslink(spec, i); per step .step(lookahead), .mark(row, col) for each message received, "
+                             "then Crosslink.observation(ex, soc); after a sample, send Crosslink.take(ex)")
+        _formation_policy_spec(spec, b.capacity)
+    elif cells is not None:
         spec["extractor"] = ("features.py: FeatureExtractor(spec, PointingCells.load('cells.npz')); per step .step(lookahead), "
                              "then .features(soc, cell=cell) / .qstate(soc, cell=cell) and .action_mask(soc, cell); after "
                              "acting, cell = .next_cell(cell, action, soc); .reset() and cell = cells.center at a pass's start")
@@ -550,13 +626,14 @@ def _version() -> str:
 # export
 # ----------------------------------------------------------------------------------------------
 def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bool = False, battery=None, geometry=None,
-                 variant=None, commit: str | None = None) -> Path:
+                 variant=None, commit: str | None = None, scene_width: int | None = None) -> Path:
     """Export the dtlab model file ``model_path`` into the folder ``out`` (module docstring).
 
     ``fmt``: ``onnx`` | ``torchscript`` for the networks, ``npz`` for the tables (Q-learning,
     MPC). ``out`` must be new or empty unless ``force``. ``variant``: the variant (its options)
     the model was trained in (default: the base problem). ``commit``: the dtlab checkout's commit
-    for the spec (the CLI passes it). Returns ``out/spec.json``.
+    for the spec (the CLI passes it). ``scene_width``: a formation's scene width in pixels (its
+    tracks' columns and the offset input; default the benchmark's 201). Returns ``out/spec.json``.
     """
     from dtlab.envs import variants
     from dtlab.envs.battery import Battery
@@ -571,6 +648,14 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     tl = export_timeline(opts, battery)
     method, planner = load_source(model_path, opts, battery, tl, geometry)
     cells = export_cells(opts, geometry)
+    data = export_data(opts, geometry)
+    formation = None
+    if data is not None and data["kind"] == "formation":
+        from dtlab.envs.synthetic import SWATH_WIDTH
+
+        W = int(SWATH_WIDTH if scene_width is None else scene_width)
+        opts.check_scene_width(W, "scene of --scene-width")
+        formation = _formation_spec(data, W)
     table = method in TABLE_METHODS
     if table and fmt != "npz":
         raise ExportError(f"{model_path}: a {method} model is a table: export it with --format npz")
@@ -620,7 +705,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
         np.savez(buf, **{k: np.asarray(v) for k, v in cells.items()})
         atomic_write_bytes(out / CELLS_FILE, buf.getvalue())
         names.append(CELLS_FILE)
-    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit, opts, tl, cells)
+    spec = _spec(method, planner, fmt, model_path, battery, geometry, commit, opts, tl, cells, formation)
     spec["files"] = {name: sha256_file(out / name) for name in names}
     spec["policy_file"] = policy.name
     path = out / "spec.json"
@@ -699,14 +784,26 @@ class ExportedPolicy:
     def method(self) -> str:
         return self.spec["method"]
 
+    @property
+    def formation(self) -> dict | None:
+        """The spec's formation section (one satellite's policy of a formation), else ``None``."""
+        return self.spec.get("formation")
+
     def extractor(self):
         return self.features.FeatureExtractor(self.spec, self.cells)
 
-    def inputs(self, ex, soc: int, steps_left: int, cell: int | None = None) -> dict:
+    def crosslink(self, satellite: int):
+        """features.py ``Crosslink`` of satellite ``satellite`` (formation exports)."""
+        return self.features.Crosslink(self.spec, satellite)
+
+    def inputs(self, ex, soc: int, steps_left: int, cell: int | None = None, link=None) -> dict:
         """The policy's inputs at one step of one pass, from extractor ``ex`` (already stepped
         with the step's lookahead image: its step ``ex.t`` reads the timeline), the SOC (percent)
-        and, with pointing cells, the boresight's ``cell``."""
+        and, with pointing cells, the boresight's ``cell``; in a formation, the satellite's
+        :meth:`crosslink` ``link`` (with the messages received so far)."""
         b, m, tl, t = self.spec["battery"], self.method, self.timeline, ex.t
+        if self.formation is not None:
+            return {"x": link.observation(ex, soc)[None, :], "soc_level": soc}
         if self.cells is not None:
             if m in ("qlearning", "qlearning_egreedy"):
                 return {"qstate": ex.qstate(soc, cell=cell), "soc": soc}
@@ -907,6 +1004,8 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         if [int(r) for r in d.tables.rewards] != list(pol.spec["rewards"]):
             raise ExportError(f"day {d.name}: class rewards {d.tables.rewards.tolist()}, the export's features.py "
                               f"assumes {pol.spec['rewards']}")
+    if pol.formation is not None:
+        return _check_formation(pol, planner, dis, battery, opts, progress)
     with_cells = pol.cells is not None
     obs_keys = tuple(dict.fromkeys(("lookahead", "soc_level", *(("cell",) if with_cells else ()),
                                     *planner.required_observations())))
@@ -953,6 +1052,79 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
             for i, d in enumerate(dis)]
 
 
+def _check_formation(pol: ExportedPolicy, planner, dis, battery, opts, progress: bool) -> list[DayCheck]:
+    """:func:`check_export` of a formation's policy: every satellite of every day runs the export
+    (its own extractor on its own lookahead images, its ``Crosslink`` fed the samples the others'
+    exports took, in index order), beside the Python planner acting for the whole formation.
+    Counted as differing: an action (at the satellite's active steps; outside its pass it reaches
+    nothing), or a step where what the export's sample takes earns other than the world's reward.
+    ``reward`` is the export's predicted total, ``planner_reward`` the planner's total alone."""
+    from tqdm.auto import tqdm
+
+    from dtlab.algos.evaluate import evaluate_days
+    from dtlab.envs.make import make_world
+
+    f = pol.formation
+    widths = {int(d.scene.W) for d in dis}
+    if widths != {int(f["scene_width"])}:
+        raise ExportError(f"{pol.folder}: exported for scenes {f['scene_width']} px wide, the days are {sorted(widths)}")
+    N, lags = int(f["n_satellites"]), [int(x) for x in f["lags"]]
+    obs_keys = tuple(dict.fromkeys(("lookahead", "soc_level", *planner.required_observations())))
+    world = make_world(_scenario(dis), len(dis), days=[(d.scene, d.tables) for d in dis], mode="eval",
+                       observations=obs_keys, battery=battery, variant=opts)
+    planner.bind(dis)
+    D = len(dis)
+    T = np.array([d.T for d in dis])
+    steps = T + max(lags)
+    exs = [[pol.extractor() for _ in range(N)] for _ in range(D)]
+    links = [[pol.crosslink(i) for i in range(N)] for _ in range(D)]
+    for d in range(D):
+        for ex in exs[d]:
+            ex.reset(day_steps=int(T[d]))
+    min_soc = int(pol.spec["battery"]["min_soc"])
+    reward = np.zeros(D, dtype=np.float64)
+    mism = np.zeros(D, dtype=np.int64)
+    first: list[int | None] = [None] * D
+    obs = world.reset()
+    for g in tqdm(range(int(steps.max())), desc="check", disable=not progress, leave=False):
+        alive = g < steps
+        py = np.asarray(planner.act(obs)).astype(np.int64).reshape(D, N)
+        act = np.zeros((D, N), dtype=np.int64)
+        earned = np.zeros((D, N))
+        for d in np.flatnonzero(alive):
+            on = [0 <= g - lags[i] < T[d] for i in range(N)]
+            for i in range(N):  # every satellite's decision, from the messages of the steps before
+                if on[i]:
+                    exs[d][i].step(obs["lookahead"][d, i])
+                    soc = int(obs["soc_level"][d, i])
+                    act[d, i] = pol.act(pol.inputs(exs[d][i], soc, int(T[d]) - (g - lags[i]), link=links[d][i]), g)
+                else:
+                    act[d, i] = py[d, i]  # off its pass: reaches nothing, spends nothing
+            for i in range(N):  # the samples, in index order: each one's message counts for the later ones
+                if on[i] and act[d, i] and int(obs["soc_level"][d, i]) >= min_soc:
+                    took = links[d][i].take(exs[d][i])
+                    if took is not None:
+                        row, col, earned[d, i] = took
+                        for j in range(N):
+                            if j != i:
+                                links[d][j].mark(row, col)
+            bad = int(sum(on[i] and act[d, i] != py[d, i] for i in range(N)))
+            if bad:
+                mism[d] += bad
+                first[d] = g if first[d] is None else first[d]
+        out = world.step(act, active=alive)
+        got = out["reward"][..., 0] * alive[:, None]
+        off = (np.abs(got - earned.astype(np.float32)) > 0).any(axis=1) & alive
+        for d in np.flatnonzero(off):
+            mism[d] += 1
+            first[d] = g if first[d] is None else first[d]
+        reward += earned.sum(axis=1)
+        obs = out
+    ref = evaluate_days(planner, dis, battery, "check", variant=opts)
+    return [DayCheck(d.name, int(round(reward[i])), int(round(ref[i].total_reward)), int(steps[i]), int(mism[i]), first[i])
+            for i, d in enumerate(dis)]
+
+
 def spec_variant(spec: dict, folder: Path):
     """The variant options an export's spec names."""
     from dtlab.envs import variants
@@ -980,7 +1152,8 @@ def _scenario(days) -> str:
 def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int = 0) -> dict:
     """Per-decision latency of an export on one core at batch 1: the extractor's step and the
     policy, median and p99 over ``steps`` steps of ``day`` (µs), beside the Python planner's
-    ``act`` on one row (the baseline, same run)."""
+    ``act`` on one row (the baseline, same run; a formation's planner acts for all its
+    satellites in one call). A formation's export is timed as its first satellite, without messages."""
     import torch
 
     from dtlab.algos.evaluate import day_input
@@ -992,18 +1165,25 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
     di = day_input(day, battery, 0, with_scene=True, variant=opts)
     n = min(int(steps), di.T)
     with_cells = pol.cells is not None
+    form = pol.formation
+    extra = ("cell",) if with_cells else ("observation",) if form is not None else ()
     world = make_world(_scenario([di]), 1, days=[(di.scene, di.tables)], mode="eval",
                        observations=("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc",
-                                     *(("cell",) if with_cells else ())),
+                                     *extra),
                        battery=battery, variant=opts)
     rng = np.random.default_rng(seed)
     frames, socs, raw = [], [], []
     o = world.reset()
+    zero = np.zeros((1, int(form["n_satellites"])) if form is not None else 1, dtype=np.int64)
+    lag0 = int(form["lags"][0]) if form is not None else 0
+    for _ in range(lag0):  # the first satellite's pass starts at its lag
+        o = world.step(zero)
     for _ in range(n):
-        frames.append(o["lookahead"][0].copy())
+        frames.append((o["lookahead"][0, 0] if form is not None else o["lookahead"][0]).copy())
         socs.append(int(rng.integers(0, battery.capacity + 1)))
         raw.append({k: v.copy() for k, v in o.items() if k not in ("done", "terminated", "truncated", "reward")})
-        o = world.step(np.zeros(1, dtype=np.int64))
+        o = world.step(zero)
+    link = pol.crosslink(0) if form is not None else None
     ex = pol.extractor()
     ex.reset(day_steps=n)
     draws = pol.numpy_policy.bc_uniforms if with_cells else pol.numpy_policy.bc_thresholds
@@ -1013,7 +1193,7 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         cell = int(raw[t]["cell"][0]) if with_cells else None
         t0 = time.perf_counter()
         ex.step(frames[t])
-        feed = pol.inputs(ex, socs[t], n - t, cell)
+        feed = pol.inputs(ex, socs[t], n - t, cell, link)
         t1 = time.perf_counter()
         pol.act(feed, t, thr)
         t2 = time.perf_counter()

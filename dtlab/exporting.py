@@ -2,7 +2,7 @@
 
 ::
 
-    dtlab export --model RUN/model.pt --format onnx|torchscript|npz --out DIR [--force] [--variant eclipse|slew ...]
+    dtlab export --model RUN/model.pt --format onnx|torchscript|npz --out DIR [--force] [--variant eclipse|slew|constellation ...]
     dtlab export --check DIR --scenario cloud|storm [--split test] [--quick] [--model RUN/model.pt]
 """
 
@@ -73,8 +73,9 @@ def run(args: argparse.Namespace) -> int:
     from dtlab.provenance import provenance_start
 
     commit = provenance_start()["commit"]
+    width = cfg.benchmark(cfg.scenarios[0], False).W  # a formation's scene width (its tracks, the offset input)
     spec = export_model(args.model, args.out, args.format, force=args.force, battery=cfg.battery, geometry=cfg.geometry,
-                        variant=variant, commit=commit)
+                        variant=variant, commit=commit, scene_width=width)
     s = json.loads(spec.read_text())
     print(f"exported {s['method']} ({s['runtime']}) -> {spec.parent}: {', '.join(sorted(s['files']))}, spec.json")
     return 0

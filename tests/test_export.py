@@ -306,3 +306,40 @@ def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):
                          text=True, timeout=120, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     assert json.loads(res.stdout.strip().splitlines()[-1]) == expect
+
+
+def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
+    """IPPO and MAPPO actors of a formation export as one satellite's policy with the formation
+    in spec.json; replayed with one extractor and ``Crosslink`` per satellite (each fed the pixels
+    the others' exports took), every satellite's every action equals the planner's and every
+    sample earns the world's reward, crosslink on (trio, rho 0.5) and off (pair)."""
+    from dtlab.envs import variants
+
+    cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": 0.5},
+           "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}}
+    forms = {"ippo": (variants.options("constellation", lags=(0, 1, 30), offsets=(0, 0, 20), revisit_value=0.5), "onnx"),
+             "mappo": (variants.options("constellation", lags=(0, 40), crosslink=False), "torchscript")}
+    for m, (c, fmt) in forms.items():
+        cdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, c) for d in days]
+        _, path = fit(m, cfg, cdays[:2], cdays[2:3], tmp_path / "m" / m, B, seed=0, variant=c)
+        spec_path = export_model(path, tmp_path / m, fmt, variant=c)
+        spec = json.loads(spec_path.read_text())
+        assert spec["variant"] == "constellation" and spec["formation"]["lags"] == list(c.lags)
+        assert spec["formation"]["scene_width"] == days[0].scene.W and spec["inputs"][0]["shape"] == [None, 16]
+        sampled = 0
+        for group in (cdays[2:3], cdays[3:]):  # cloud, then storm
+            rows = check_export(spec_path.parent, None, group, B)
+            assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), (m, rows)
+            sampled += sum(r.reward for r in rows)
+        assert sampled > 0
+    run = lambda *a: main(["export", *map(str, a)])  # noqa: E731
+    ippo = tmp_path / "m" / "ippo" / "model.pt"
+    assert run("--model", ippo, "--format", "onnx", "--out", tmp_path / "as_base") == 2
+    assert "plays constellation" in _err(capsys)
+    assert run("--model", ippo, "--format", "onnx", "--out", tmp_path / "pair", "--variant", "constellation",
+               "--lags", "0,5") == 2
+    err = _err(capsys)
+    assert "n_satellites = 3" in err, err
+    _, base_q = fit("qlearning", CONFIGS["qlearning"], days[:2], days[2:3], tmp_path / "bq", B, seed=0)
+    with pytest.raises(ValueError, match="variant"):
+        export_model(base_q, tmp_path / "bq_c", "npz", variant=forms["ippo"][0])
