@@ -908,10 +908,10 @@ class Crosslink:
     def value(self, ex) -> float:
         """The value a sample would earn now (``-1.0``: nothing in reach): what remains of the best
         pixel with ``crosslink``; without it the base best reward (what the satellite believes)."""
-        if not self.crosslink:
-            px = ex.disk_pixels()
-            return float(self._reward.take(px).max())
-        return self._best(ex, self._taken(ex.t))[1]
+        taken = self._taken(ex.t) if self.crosslink else None
+        if taken is None:  # nothing taken in reach (or not known): the base best, from the extractor's codes
+            return float(ex.rewards_ahead(1)[0])
+        return self._best(ex, taken)[1]
 
     def observation(self, ex, soc: int) -> np.ndarray:
         """``(16,) float32``: this satellite's policy input at ``soc`` from its extractor ``ex``

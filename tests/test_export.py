@@ -63,7 +63,7 @@ def models(days, tmp_path_factory):
 
 
 def test_every_exportable_method_is_covered():
-    assert set(CONFIGS) | {"dqn_image", "bc_image"} == set(EXPORTABLE)
+    assert set(CONFIGS) | {"dqn_image", "bc_image", "ippo", "mappo"} == set(EXPORTABLE)  # the last two: the formation test
 
 
 @pytest.mark.parametrize("method", list(CONFIGS))
