@@ -205,7 +205,7 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
     contexts, terminal rows or Q-states."""
     k = tl.n_extras
     if method in FORMATION_METHODS:
-        return  # the formation's size was checked by the planner's bind; its 16 inputs are the world's
+        return  # load_source checked the formation's size; its 16 inputs are the world's observation
     if cells is not None:
         P, M = len(cells["cells"]), len(cells["moves"])
         if method in ("qlearning", "qlearning_egreedy"):

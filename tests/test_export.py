@@ -134,7 +134,7 @@ def test_bad_models_and_folders_are_refused_with_one_line(models, days, tmp_path
     assert run("--model", junk, "--format", "onnx", "--out", tmp_path / "a") == 2
     assert "not a dtlab model" in _err(capsys)
     other = tmp_path / "other.npz"
-    np.savez(other, method=np.asarray("mappo"))
+    np.savez(other, method=np.asarray("simulated_annealing"))  # a method dtlab export does not know
     assert run("--model", other, "--format", "npz", "--out", tmp_path / "b") == 2
     assert "does not know" in _err(capsys)
     assert run("--model", models["qlearning"], "--format", "onnx", "--out", tmp_path / "c") == 2
@@ -237,6 +237,7 @@ SLEW_CONFIGS = {
 }
 
 
+@pytest.mark.slow
 def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_path, capsys):
     """Models trained in the slew variant export with its pointing-cell grid (``cells.npz``) and
     replay their planner's every action code (move and sample) on cloud and storm days, the
