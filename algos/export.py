@@ -174,11 +174,15 @@ def load_source(path: str | Path, variant=None, battery=None, timeline=None, geo
         raise ExportError(f"{msg if msg.startswith(str(path)) else f'{path}: {msg}'}{hint}") from None
     trained = getattr(planner, "variant", None) or "base"
     trained = trained if isinstance(trained, str) else trained.variant
-    if trained != opts.variant:
+    rec = _recorded_options(path, planner)
+    extends = getattr(planner, "plays_extensions", False) and variants.of(opts).plays_as(trained, extensions=True)
+    if trained != opts.variant and not extends:
         raise ExportError(f"{path}: a model of the {trained} variant; export it with --variant {trained} "
                           "(and the options it was trained with)")
-    rec = _recorded_options(path, planner)
-    if rec is not None and rec[0] == opts.variant:
+    if rec is not None and rec[0] != opts.variant:
+        raise ExportError(f"{path}: trained in the {rec[0]} variant (its run's config.json); export it with --variant "
+                          f"{rec[0]} and the options it was trained with")
+    if rec is not None:
         given = opts.as_dict()
         for name, value in given.items():
             if name in rec[1] and rec[1][name] != value:

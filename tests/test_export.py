@@ -319,13 +319,19 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": 0.5},
            "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}}
     forms = {"ippo": (variants.options("constellation", lags=(0, 1, 30), offsets=(0, 0, 20), revisit_value=0.5), "onnx"),
-             "mappo": (variants.options("constellation", lags=(0, 40), crosslink=False), "torchscript")}
-    for m, (c, fmt) in forms.items():
+             "mappo": (variants.options("constellation", lags=(0, 40), crosslink=False), "torchscript"),
+             "ippo+eclipse": (variants.options("constellation+eclipse", lags=(0, 40), eclipse_fraction=0.36, orbit_steps=240),
+                              "onnx")}
+    for name, (c, fmt) in forms.items():
+        m = name.split("+")[0]
         cdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, c) for d in days]
-        _, path = fit(m, cfg, cdays[:2], cdays[2:3], tmp_path / "m" / m, B, seed=0, variant=c)
-        spec_path = export_model(path, tmp_path / m, fmt, variant=c)
+        _, path = fit(m, cfg, cdays[:2], cdays[2:3], tmp_path / "m" / name, B, seed=0, variant=c)
+        spec_path = export_model(path, tmp_path / name, fmt, variant=c)
         spec = json.loads(spec_path.read_text())
-        assert spec["variant"] == "constellation" and spec["formation"]["lags"] == list(c.lags)
+        f = c.parts()[0] if "+" in name else c
+        assert spec["variant"] == c.variant and spec["formation"]["lags"] == list(f.lags)
+        if "+" in name:  # the formation flies through an eclipse: one orbit of satellite 0's timeline, the others offset
+            assert spec["timeline"]["period"] == 240 and spec["formation"]["timeline_offsets"] == [0, 40]
         assert spec["formation"]["scene_width"] == days[0].scene.W and spec["inputs"][0]["shape"] == [None, 16]
         sampled = 0
         for group in (cdays[2:3], cdays[3:]):  # cloud, then storm
@@ -344,3 +350,6 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     _, base_q = fit("qlearning", CONFIGS["qlearning"], days[:2], days[2:3], tmp_path / "bq", B, seed=0)
     with pytest.raises(ValueError, match="variant"):
         export_model(base_q, tmp_path / "bq_c", "npz", variant=forms["ippo"][0])
+    with pytest.raises(ValueError, match="trained in the constellation[+]eclipse variant"):  # not without its eclipse
+        export_model(tmp_path / "m" / "ippo+eclipse" / "model.pt", tmp_path / "no_ecl", "onnx",
+                     variant=variants.options("constellation", lags=(0, 40)))

@@ -398,6 +398,18 @@ class ComposedVariant(Variant):
         f, p = options.parts()
         return self.profile_variant.timeline(tables, battery, p, int(f.lags[i])).recharge
 
+    def periodic_timeline(self, battery, options):
+        """Satellite 0's period of the profile (each satellite ``i`` reads it ``lags[i] - lags[0]``
+        steps on: :meth:`export_data`'s ``timeline_offsets``); ``None`` when the profile has no period."""
+        return self.profile_variant.periodic_timeline(battery, self.satellite_options(options, 0))
+
+    def export_data(self, options, geometry):
+        f, _p = options.parts()
+        data = self.formation_variant.export_data(f, geometry)
+        if data is not None and data.get("kind") == "formation":
+            data = {**data, "timeline_offsets": [int(x) - int(f.lags[0]) for x in f.lags]}
+        return data
+
     def make_world(self, pool, batch_size, options, **kw):
         from dtlab.envs.battery import Battery
 
