@@ -87,6 +87,20 @@ def test_export_replays_its_planner_action_for_action(method, models, days, tmp_
         assert sum(r.reward for r in rows) > 0
 
 
+def _run_loop(name: str, folder: Path, frames, tmp_path: Path) -> list:
+    """Run the docs' onboard loop ``docs/<name>`` on ``frames`` in a process of its own, which must
+    never import dtlab or torch; returns the actions it prints."""
+    np.save(tmp_path / "frames.npy", np.stack(frames))
+    loop = (Path(__file__).resolve().parents[1] / "docs" / name).read_text()
+    script = tmp_path / "loop.py"
+    script.write_text(loop + "\nimport sys\nassert not any(m == 'dtlab' or m.startswith(('dtlab.', 'torch')) "
+                      "for m in sys.modules), sorted(m for m in sys.modules if 'dtlab' in m or 'torch' in m)\n")
+    res = subprocess.run([sys.executable, str(script), str(folder), str(tmp_path / "frames.npy")], capture_output=True,
+                         text=True, timeout=120, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def test_the_onboard_loop_runs_without_dtlab(models, days, tmp_path):
     """The docs' onboard loop: only numpy, onnxruntime and the folder's features.py; its actions
     on a day equal the Python planner's action table along its own trajectory."""
@@ -99,15 +113,7 @@ def test_the_onboard_loop_runs_without_dtlab(models, days, tmp_path):
     frames = [world.observe()["lookahead"][0].copy()]
     for _ in range(d.T - 1):
         frames.append(world.step(np.zeros(1, dtype=np.int64))["lookahead"][0].copy())
-    np.save(tmp_path / "frames.npy", np.stack(frames))
-    loop = (Path(__file__).resolve().parents[1] / "docs" / "export_loop.py").read_text()
-    script = tmp_path / "loop.py"
-    script.write_text(loop + "\nimport sys\nassert not any(m == 'dtlab' or m.startswith(('dtlab.', 'torch')) "
-                      "for m in sys.modules), sorted(m for m in sys.modules if 'dtlab' in m or 'torch' in m)\n")
-    res = subprocess.run([sys.executable, str(script), str(folder), str(tmp_path / "frames.npy")], capture_output=True,
-                         text=True, timeout=120, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
-    actions = np.array(json.loads(res.stdout.strip().splitlines()[-1]))
+    actions = np.array(_run_loop("export_loop.py", folder, frames, tmp_path))
     from dtlab.algos.deep_base import DeepPlanner
 
     table = DeepPlanner.load(models["dqn_features"]).action_table(d)
@@ -298,15 +304,7 @@ def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):
         expect.append(int(a[0]))
         obs = world.step(a)
     assert len(set(c >> 1 for c in expect)) > 1  # it moves
-    np.save(tmp_path / "frames.npy", np.stack(frames))
-    loop = (Path(__file__).resolve().parents[1] / "docs" / "export_loop_slew.py").read_text()
-    script = tmp_path / "loop.py"
-    script.write_text(loop + "\nimport sys\nassert not any(m == 'dtlab' or m.startswith(('dtlab.', 'torch')) "
-                      "for m in sys.modules), sorted(m for m in sys.modules if 'dtlab' in m or 'torch' in m)\n")
-    res = subprocess.run([sys.executable, str(script), str(folder), str(tmp_path / "frames.npy")], capture_output=True,
-                         text=True, timeout=120, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert json.loads(res.stdout.strip().splitlines()[-1]) == expect
+    assert _run_loop("export_loop_slew.py", folder, frames, tmp_path) == expect
 
 
 def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
