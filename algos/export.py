@@ -658,7 +658,7 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
         from dtlab.envs.synthetic import SWATH_WIDTH
 
         W = int(SWATH_WIDTH if scene_width is None else scene_width)
-        opts.check_scene_width(W, "scene of --scene-width")
+        opts.check_scene_width(W, "scenes of the benchmark")
         formation = _formation_spec(data, W)
     table = method in TABLE_METHODS
     if table and fmt != "npz":

@@ -31,7 +31,7 @@ from dtlab.envs.variants.base import base_records
 from dtlab.envs.world import Spec, World
 
 SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
-"""Every observation the slew world can produce (docs/env.md)."""
+"""Every observation the slew world offers its learners (docs/env.md)."""
 SLEW_WORLD_OBSERVATIONS = (*SLEW_OBSERVATIONS, "lookahead")
 """What a slew world can produce: its observations and the raw lookahead image (what the sensor
 sees; an export's replay feeds it to the exported extractor, docs/export.md). The image alone does
