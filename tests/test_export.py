@@ -351,3 +351,52 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     with pytest.raises(ValueError, match="trained in the constellation[+]eclipse variant"):  # not without its eclipse
         export_model(tmp_path / "m" / "ippo+eclipse" / "model.pt", tmp_path / "no_ecl", "onnx",
                      variant=variants.options("constellation", lags=(0, 40)))
+
+
+def test_the_formation_onboard_loop_runs_without_dtlab(days, tmp_path):
+    """The docs' formation loop (every satellite's extractor and Crosslink in one process, numpy and
+    onnxruntime only): each satellite's actions over a day equal the planner's for the formation,
+    given the images and SOCs the world showed each satellite, and what its samples earned (with
+    the others' messages: without crosslink a pixel another took earns half) equals the world's."""
+    from dtlab.envs import variants
+    from dtlab.envs.make import make_world
+    from dtlab.algos.registry import get_planner
+
+    c = variants.options("constellation", lags=(0, 1, 30), offsets=(0, 0, 20), revisit_value=0.5, crosslink=False)
+    cdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, c) for d in days]
+    cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": 0.5},
+           "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}}
+    _, path = fit("ippo", cfg, cdays[:2], cdays[2:3], tmp_path / "m", B, seed=0, variant=c)
+    export_model(path, tmp_path / "ex", "onnx", variant=c)
+    planner = get_planner("ippo", model=path, variant=c)
+    d = cdays[2]  # a test day
+    planner.bind([d])
+    world = make_world("cloud", 1, days=[(d.scene, d.tables)], mode="eval", battery=B, variant=c,
+                       observations=("lookahead", "soc_level", *planner.required_observations()))
+    N, T = 3, d.T
+    frames = np.zeros((N, T, 101, 201), dtype=np.uint8)
+    socs = np.zeros((N, T), dtype=np.int64)
+    expect, rewards = [[] for _ in range(N)], np.zeros(N)
+    obs = world.reset()
+    for g in range(T + max(c.lags)):
+        a = planner.act(obs)
+        for i in range(N):
+            t = g - c.lags[i]
+            if 0 <= t < T:
+                frames[i, t], socs[i, t] = obs["lookahead"][0, i], obs["soc_level"][0, i]
+                expect[i].append(int(a[0, i]))
+        obs = world.step(a)
+        rewards += obs["reward"][0, :, 0]
+    assert sum(map(sum, expect)) > 50  # it samples
+    np.save(tmp_path / "socs.npy", socs)
+    np.save(tmp_path / "frames.npy", frames)
+    loop = (Path(__file__).resolve().parents[1] / "docs" / "export_loop_formation.py").read_text()
+    script = tmp_path / "loop.py"
+    script.write_text(loop + "\nimport sys\nassert not any(m == 'dtlab' or m.startswith(('dtlab.', 'torch')) "
+                      "for m in sys.modules)\n")
+    res = subprocess.run([sys.executable, str(script), str(tmp_path / "ex"), str(tmp_path / "frames.npy"),
+                          str(tmp_path / "socs.npy")], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    assert got["actions"] == expect
+    np.testing.assert_allclose(got["earned"], rewards)
