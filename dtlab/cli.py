@@ -404,8 +404,10 @@ def build_parser() -> argparse.ArgumentParser:
     from dtlab import exporting
 
     ex = sub.add_parser("export", help="a trained planner as an ONNX / TorchScript / npz policy folder, or --check one",
-                        description="Export a learned planner of the base problem (network or table) with spec.json and a "
-                        "numpy feature extractor; --check replays an export through the world (docs/export.md).")
+                        description="Export a learned planner (network or table) of the base problem, the eclipse or slew variant, or "
+                        "one satellite's IPPO / MAPPO actor of a constellation, with spec.json and a numpy feature "
+                        "extractor; give the variant and options it was trained with. --check replays an export "
+                        "through the world (docs/export.md).")
     exporting.add_arguments(ex)
     ex.set_defaults(func=exporting.run)
 

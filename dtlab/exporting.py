@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", default=None, help="the dtlab model file to export (model.pt / model.npz of "
                         "`dtlab train`); with --check: the model to compare with (default: the one spec.json names)")
     parser.add_argument("--format", default=None, choices=["onnx", "torchscript", "npz"],
-                        help="onnx or torchscript for the networks (BC, DQN, PPO), npz for the tables (Q-learning, MPC)")
+                        help="onnx or torchscript for the networks (BC, DQN, PPO, IPPO, MAPPO), npz for the tables "
+                        "(Q-learning, MPC)")
     parser.add_argument("--out", default=None, help="export folder; must be new or empty unless --force")
     parser.add_argument("--force", action="store_true", help="replace the export in a non-empty --out")
     parser.add_argument("--check", default=None, metavar="DIR", help="replay the export in DIR through the world and "
