@@ -893,13 +893,15 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
                                                           int(timeline.get("offset", 0)))
         else:
             pol.timeline = pol.features.PassTimeline.constant(int(spec["battery"]["recharge"]))
+        if spec.get("formation") is not None:
+            pol.features.Crosslink(spec, 0)  # a formation section that cannot be read is refused here
         if cells:
             pol.cells = pol.features.PointingCells.load(folder / CELLS_FILE)
             if pol.cells.n_actions != int(cells["n_actions"]) or pol.cells.n_cells != int(cells["n_cells"]):
                 raise ValueError(f"{CELLS_FILE} holds {pol.cells.n_cells} cells / {pol.cells.n_actions} actions, the spec "
                                  f"{cells['n_cells']} / {cells['n_actions']}")
     except (KeyError, TypeError, ValueError, OSError) as exc:
-        raise ExportError(f"{spec_path}: its timeline, cells (or battery) cannot be read ({exc})") from None
+        raise ExportError(f"{spec_path}: its timeline, cells, formation (or battery) cannot be read ({exc!r})") from None
     policy = folder / POLICY_FILES[fmt]
     if fmt == "npz":
         from dtlab.envs.files import read_npz

@@ -348,6 +348,12 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     _, base_q = fit("qlearning", CONFIGS["qlearning"], days[:2], days[2:3], tmp_path / "bq", B, seed=0)
     with pytest.raises(ValueError, match="variant"):
         export_model(base_q, tmp_path / "bq_c", "npz", variant=forms["ippo"][0])
+    sp = tmp_path / "ippo" / "spec.json"  # a formation section that cannot be read: one line, before any day is built
+    doc = json.loads(sp.read_text())
+    del doc["formation"]["lags"]
+    sp.write_text(json.dumps(doc))
+    assert main(["export", "--check", str(tmp_path / "ippo"), "--quick"]) == 2
+    assert "formation" in _err(capsys)
     with pytest.raises(ValueError, match="trained in the constellation[+]eclipse variant"):  # not without its eclipse
         export_model(tmp_path / "m" / "ippo+eclipse" / "model.pt", tmp_path / "no_ecl", "onnx",
                      variant=variants.options("constellation", lags=(0, 40)))
