@@ -221,6 +221,7 @@ def test_sb3_cnn_policy_on_pixels_and_multi_input_on_image():
         PPO(policy, venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu").learn(64)
 
 
+@pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_sb3_subproc_vec_env(tmp_path):
     """SubprocVecEnv starts its workers by forkserver (spawn elsewhere): they import the user's
     script, which imports dtlab, so the id resolves there too."""

@@ -192,6 +192,7 @@ ECL_CONFIGS = {
 }
 
 
+@pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, tmp_path, capsys):
     """Models trained in the eclipse variant export with one orbit of its timeline
     (``timeline.npz``: recharge, context, extra features) and replay their planner's every action
@@ -307,6 +308,7 @@ def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):
     assert _run_loop("export_loop_slew.py", folder, frames, tmp_path) == expect
 
 
+@pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     """IPPO and MAPPO actors of a formation export as one satellite's policy with the formation
     in spec.json; replayed with one extractor and ``Crosslink`` per satellite (each fed the pixels

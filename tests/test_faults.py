@@ -213,6 +213,7 @@ def test_interrupted_reproduce_resumes_to_the_same_results(tmp_path, capsys, mon
     assert "the last of 2 sessions of a resumed run" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_failed_cells_are_logged_and_the_log_goes_when_a_resume_finishes(tmp_path, capsys, monkeypatch):
     import dtlab.runner as rep
 
