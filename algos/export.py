@@ -637,7 +637,8 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     MPC). ``out`` must be new or empty unless ``force``. ``variant``: the variant (its options)
     the model was trained in (default: the base problem). ``commit``: the dtlab checkout's commit
     for the spec (the CLI passes it). ``scene_width``: a formation's scene width in pixels (its
-    tracks' columns and the offset input; default the benchmark's 201). Returns ``out/spec.json``.
+    tracks' columns and the offset input): the model's own record when it has one (``ExportError``
+    when ``scene_width`` says otherwise), else ``scene_width``, else the benchmark's 201. Returns ``out/spec.json``.
     """
     from dtlab.envs import variants
     from dtlab.envs.battery import Battery
@@ -657,7 +658,11 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     if data is not None and data["kind"] == "formation":
         from dtlab.envs.synthetic import SWATH_WIDTH
 
-        W = int(SWATH_WIDTH if scene_width is None else scene_width)
+        trained = planner.arch.get("scene_width")  # recorded by models trained since the formation export
+        if trained is not None and scene_width is not None and int(trained) != int(scene_width):
+            raise ExportError(f"{model_path}: trained on scenes {trained} px wide, the config's benchmark is {scene_width} "
+                              "px wide (the offset input and the tracks' columns depend on it)")
+        W = int(trained if trained is not None else SWATH_WIDTH if scene_width is None else scene_width)
         opts.check_scene_width(W, "scenes of the benchmark")
         formation = _formation_spec(data, W)
     table = method in TABLE_METHODS

@@ -333,6 +333,8 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
         if "+" in name:  # the formation flies through an eclipse: one orbit of satellite 0's timeline, the others offset
             assert spec["timeline"]["period"] == 240 and spec["formation"]["timeline_offsets"] == [0, 40]
         assert spec["formation"]["scene_width"] == days[0].scene.W and spec["inputs"][0]["shape"] == [None, 16]
+        with pytest.raises(ValueError, match="px wide"):  # the model records its scenes' width
+            export_model(path, tmp_path / f"{name}-w", fmt, variant=c, scene_width=days[0].scene.W - 20)
         sampled = 0
         for group in (cdays[2:3], cdays[3:]):  # cloud, then storm
             rows = check_export(spec_path.parent, None, group, B)

@@ -131,6 +131,9 @@ class MAPPOLearner(CollectorSource, Learner):
 
         self.arch = {"n_obs": N_OBS, "n_agents": self.c.n_satellites, "hidden": self.p["hidden"], "depth": self.p["depth"],
                      "centralised_critic": name == "mappo"}
+        widths = {getattr(getattr(d, "scene", d), "W", None) for d in ctx.train_days}
+        if len(widths) == 1 and isinstance(next(iter(widths)), int):
+            self.arch["scene_width"] = next(iter(widths))  # the observation's offset column divides by its half
         self.pos, self.frames_seen = 0, 0
         self._build()
 
