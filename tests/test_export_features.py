@@ -522,8 +522,8 @@ def test_formation_observations_bit_identical(fe, form):
                         row, col, v = took
                         predicted[d, i] = v
                         ex, cl = exs[d][i], cls[d][i]
-                        j = cl._best(ex, None)[0]  # the base choice: the first pixel of the best class
-                        seen["other_pixel"] += int((row, col) != (ex.t + cl._dt[j], cl.col + cl._dj[j]))
+                        jb = cl._best(ex, None)[0]  # the base choice: the first pixel of the best class
+                        seen["other_pixel"] += int((row, col) != (ex.t + cl._dt[jb], cl.col + cl._dj[jb]))
                         for j in range(N):
                             if j != i:
                                 cls[d][j].mark(row, col)
