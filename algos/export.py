@@ -41,7 +41,6 @@ NETWORK_METHODS = ("bc", "dqn_features", "ppo_features", "dqn_image", "ppo_image
 TABLE_METHODS = ("qlearning", "qlearning_egreedy", "mpc")
 FORMATION_METHODS = ("ippo", "mappo")
 EXPORTABLE = NETWORK_METHODS + TABLE_METHODS + FORMATION_METHODS
-N_QBITS_TOTAL = 64  # the 6 presence bits of a Q-state
 SOURCES = {"features.py": "export_features.py", "policy_numpy.py": "export_policies.py"}
 TIMELINE_FILE = "timeline.npz"
 CELLS_FILE = "cells.npz"
@@ -130,10 +129,9 @@ def export_data(variant, geometry=None) -> dict | None:
     return variants.of(opts).export_data(opts, geometry or Geometry())
 
 
-def export_cells(variant, geometry=None) -> dict | None:
-    """The arrays of the variant's pointing cells an export carries (``cells.npz``; ``None``: the
-    agent does not point at cells)."""
-    data = export_data(variant, geometry)
+def _cells_of(data: dict | None) -> dict | None:
+    """The arrays of pointing cells an export carries (``cells.npz``) in :func:`export_data`'s
+    answer (``None``: the agent does not point at cells)."""
     return data["arrays"] if data is not None and data["kind"] == "cells" else None
 
 
@@ -200,7 +198,7 @@ def load_source(path: str | Path, variant=None, battery=None, timeline=None, geo
         if n != data["n_satellites"]:
             raise ExportError(f"{path}: the {method} model flies {n} satellites, the formation given has "
                               f"{data['n_satellites']}")
-    _check_inputs(method, planner, tl, path, export_cells(opts, geometry))
+    _check_inputs(method, planner, tl, path, _cells_of(data))
     return method, planner
 
 
@@ -213,7 +211,9 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
     if cells is not None:
         P, M = len(cells["cells"]), len(cells["moves"])
         if method in ("qlearning", "qlearning_egreedy"):
-            want, got = N_QBITS_TOTAL * P * (int(planner.battery.n_soc)), int(len(planner.policy))
+            from dtlab.envs.pool import N_QBITS
+
+            want, got = N_QBITS * P * int(planner.battery.n_soc), int(len(planner.policy))
         elif method == "bc":
             want, got = 15 + 2 * M, int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)
         elif method in NETWORK_METHODS and planner.arch["input"] == "features":
@@ -652,8 +652,8 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
     opts = variants.coerce(variant)
     tl = export_timeline(opts, battery)
     method, planner = load_source(model_path, opts, battery, tl, geometry)
-    cells = export_cells(opts, geometry)
     data = export_data(opts, geometry)
+    cells = _cells_of(data)
     formation = None
     if data is not None and data["kind"] == "formation":
         from dtlab.envs.synthetic import SWATH_WIDTH
@@ -983,6 +983,25 @@ class DayCheck:
     first_mismatch: int | None
 
 
+class _Differences:
+    """Per day of a replay: how many steps differed from the planner, and the first of them."""
+
+    def __init__(self, D: int):
+        self.n = np.zeros(D, dtype=np.int64)
+        self.first: list[int | None] = [None] * D
+
+    def add(self, d: int, t: int, k: int = 1) -> None:
+        """``k`` differences on day ``d`` at step ``t``."""
+        if k:
+            self.n[d] += k
+            self.first[d] = t if self.first[d] is None else self.first[d]
+
+    def rows(self, days, reward, ref, steps) -> list[DayCheck]:
+        """One :class:`DayCheck` per day: the export's ``reward``, the planner's totals ``ref``."""
+        return [DayCheck(d.name, int(reward[i]), int(round(ref[i].total_reward)), int(steps[i]), int(self.n[i]),
+                         self.first[i]) for i, d in enumerate(days)]
+
+
 def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path | None, days: Sequence, battery,
                  progress: bool = False) -> list[DayCheck]:
     """Replay the export of ``folder`` through the world on ``days``: each step the world's
@@ -1034,8 +1053,7 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
         thr = [draws(pol.spec["action"]["eval_seed"], d.day_seed, d.T) for d in dis]
     cell = [pol.cells.center if with_cells else None] * D  # where the export's own loop points
     reward = np.zeros(D, dtype=np.int64)
-    mism = np.zeros(D, dtype=np.int64)
-    first: list[int | None] = [None] * D
+    diff = _Differences(D)
     obs = world.reset()
     for t in tqdm(range(int(lengths.max())), desc="check", disable=not progress, leave=False):
         alive = t < lengths
@@ -1051,16 +1069,12 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
             act[i] = pol.act(pol.inputs(ex, soc, int(lengths[i] - t), cell[i]), t, None if thr is None else thr[i])
             if with_cells:
                 cell[i] = ex.next_cell(cell[i], int(act[i]), soc)
-            if act[i] != py[i] or lost:
-                mism[i] += 1
-                if first[i] is None:
-                    first[i] = t
+            diff.add(i, t, int(act[i] != py[i] or lost))
         out = world.step(act, active=alive)
         reward += np.rint(out["reward"][:, 0]).astype(np.int64) * alive
         obs = out
     ref = evaluate_days(planner, dis, battery, "check", variant=opts)
-    return [DayCheck(d.name, int(reward[i]), int(ref[i].total_reward), int(d.T), int(mism[i]), first[i])
-            for i, d in enumerate(dis)]
+    return diff.rows(dis, reward, ref, lengths)
 
 
 def _check_formation(pol: ExportedPolicy, planner, dis, battery, opts, progress: bool) -> list[DayCheck]:
@@ -1094,8 +1108,7 @@ def _check_formation(pol: ExportedPolicy, planner, dis, battery, opts, progress:
             ex.reset(day_steps=int(T[d]))
     min_soc = int(pol.spec["battery"]["min_soc"])
     reward = np.zeros(D, dtype=np.float64)
-    mism = np.zeros(D, dtype=np.int64)
-    first: list[int | None] = [None] * D
+    diff = _Differences(D)
     obs = world.reset()
     for g in tqdm(range(int(steps.max())), desc="check", disable=not progress, leave=False):
         alive = g < steps
@@ -1119,21 +1132,16 @@ def _check_formation(pol: ExportedPolicy, planner, dis, battery, opts, progress:
                         for j in range(N):
                             if j != i:
                                 links[d][j].mark(row, col)
-            bad = int(sum(on[i] and act[d, i] != py[d, i] for i in range(N)))
-            if bad:
-                mism[d] += bad
-                first[d] = g if first[d] is None else first[d]
+            diff.add(d, g, int(sum(on[i] and act[d, i] != py[d, i] for i in range(N))))
         out = world.step(act, active=alive)
         got = out["reward"][..., 0] * alive[:, None]
         off = (np.abs(got - earned.astype(np.float32)) > 0).any(axis=1) & alive
         for d in np.flatnonzero(off):
-            mism[d] += 1
-            first[d] = g if first[d] is None else first[d]
+            diff.add(d, g)
         reward += earned.sum(axis=1)
         obs = out
     ref = evaluate_days(planner, dis, battery, "check", variant=opts)
-    return [DayCheck(d.name, int(round(reward[i])), int(round(ref[i].total_reward)), int(steps[i]), int(mism[i]), first[i])
-            for i, d in enumerate(dis)]
+    return diff.rows(dis, np.rint(reward), ref, steps)
 
 
 def spec_variant(spec: dict, folder: Path):

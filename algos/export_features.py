@@ -448,7 +448,7 @@ class FeatureExtractor:
             tail += self._rich()
         out = np.empty(15 + n + len(tail), dtype=np.float32)
         out[:15] = x
-        _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]), out=out[15: 15 + n])
+        self.cell_columns(p, out=out[15: 15 + n])
         if tail:
             out[15 + n:] = tail
         return out
@@ -479,12 +479,12 @@ class FeatureExtractor:
             self._na_t, self._na_base = self.t, self._base
         return self._na
 
-    def cell_columns(self, cell: int) -> np.ndarray:
+    def cell_columns(self, cell: int, out: np.ndarray | None = None) -> np.ndarray:
         """``(2 M,) float32``: per move ``m``, ``(class + 1) / 3`` of the cell it leads to from
         ``cell`` at this step, then of the best class that cell reaches ahead (0: off the grid, or
-        only no data)."""
+        only no data); written into ``out`` when given."""
         p = self._check_cell(cell)
-        return _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]))
+        return _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]), out=out)
 
     def action_mask(self, soc: int, cell: int) -> np.ndarray:
         """``(2 M,) bool``: action ``move * 2 + sample`` is allowed at ``soc`` from ``cell``: the move

@@ -38,14 +38,14 @@ def run(args: argparse.Namespace) -> int:
     """Run ``dtlab export``; errors raise ``ValueError`` (one line, exit status 2)."""
     from dtlab.algos.export import check_export, export_model
     from dtlab.config import load_reproduce
-    from dtlab.options import variant_from_args
+    from dtlab.options import variant_flags_given, variant_from_args
 
     cfg = load_reproduce(args.config, [])
     variant = variant_from_args(args, cfg)
     if args.check is not None:
         if args.format is not None or args.out is not None or args.force:
             raise ValueError("--check replays an export: it takes no --format, --out or --force")
-        if variant != cfg.variant:  # variant flags given: the spec's variant is the one replayed
+        if variant_flags_given(args):  # the spec's variant is the one replayed
             raise ValueError("--check replays an export in the variant its spec.json names: it takes no --variant or "
                              "variant options")
         from dtlab.envs.benchmark import Benchmark

@@ -40,6 +40,13 @@ def variant_from_args(args, cfg):
     return variants.from_arguments(args, cfg.variant)
 
 
+def variant_flags_given(args) -> bool:
+    """Whether ``--variant`` or any variant option flag was given (not only the config's variant)."""
+    from dtlab.envs import variants
+
+    return bool(variants.arguments_given(args))
+
+
 def add_set_argument(parser: argparse.ArgumentParser, what: str = "the reproduce config") -> None:
     """``--set KEY=VALUE`` (repeatable): a dotted override of ``what`` (docs/sweeps.md)."""
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

@@ -87,6 +87,16 @@ def test_export_replays_its_planner_action_for_action(method, models, days, tmp_
         assert sum(r.reward for r in rows) > 0
 
 
+def _refused_when_tampered(folder: Path, name: str) -> None:
+    """One byte of the export's ``name`` flipped: the folder is refused before anything is loaded."""
+    f = folder / name
+    raw = bytearray(f.read_bytes())
+    raw[-100] ^= 0xFF
+    f.write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match=f"{name}: its SHA-256 does not match"):
+        load_export(folder)
+
+
 def _run_loop(name: str, folder: Path, frames, tmp_path: Path) -> list:
     """Run the docs' onboard loop ``docs/<name>`` on ``frames`` in a process of its own, which must
     never import dtlab or torch; returns the actions it prints."""
@@ -224,12 +234,7 @@ def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, t
             assert "orbit_steps" in _err(capsys)  # trained with another orbit
             assert main(["export", "--check", str(tmp_path / method), "--quick", "--variant", "slew"]) == 2
             assert "spec.json names" in _err(capsys)
-            tl = tmp_path / method / "timeline.npz"
-            raw = bytearray(tl.read_bytes())
-            raw[-100] ^= 0xFF
-            tl.write_bytes(bytes(raw))
-            with pytest.raises(ValueError, match="timeline.npz: its SHA-256 does not match"):
-                load_export(tmp_path / method)
+            _refused_when_tampered(tmp_path / method, "timeline.npz")
     # a base model is not an eclipse one
     _, base_q = fit("qlearning", CONFIGS["qlearning"], days[:2], days[2:3], tmp_path / "bq", B, seed=0)
     with pytest.raises(ValueError, match="plays the 'base' variant, not 'eclipse'"):
@@ -272,12 +277,7 @@ def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_pat
             assert "'slew' variant" in _err(capsys)
             assert run("--model", path, "--format", "onnx", "--out", tmp_path / "rate1", "--variant", "slew") == 2
             assert "rate" in _err(capsys)  # trained with rate 2
-            cf = tmp_path / method / "cells.npz"
-            raw = bytearray(cf.read_bytes())
-            raw[-100] ^= 0xFF
-            cf.write_bytes(bytes(raw))
-            with pytest.raises(ValueError, match="cells.npz: its SHA-256 does not match"):
-                load_export(tmp_path / method)
+            _refused_when_tampered(tmp_path / method, "cells.npz")
 
 
 def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):

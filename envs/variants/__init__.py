@@ -556,6 +556,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                    metavar={"int": "N", "float": "X", "ints": "A,B,..."}[opt.kind])
 
 
+def arguments_given(args: argparse.Namespace) -> list[str]:
+    """The variant flags given on the command line (``--variant`` and any variant's option flags),
+    as their ``args`` names; empty when the config's variant stands."""
+    given = ["variant"] if getattr(args, "variant", None) is not None else []
+    for n in names():
+        for opt_name, _opt, _ in get(n).Options.option_fields():
+            if getattr(args, f"variant_{n}_{opt_name}", None) is not None:
+                given.append(f"variant_{n}_{opt_name}")
+    return given
+
+
 def from_arguments(args: argparse.Namespace, default: VariantOptions | None = None) -> VariantOptions:
     """The options ``--variant`` and the option flags give, on top of ``default`` (the config's)
     when it is of the same variant; a flag of another variant is an :class:`OptionError`."""
