@@ -545,21 +545,23 @@ def _slew_args(cell_reward: np.ndarray, sg, battery: Battery):
     return (R, gidx, GU * GV, W, PAD, deltas, codes, b.capacity, b.sample_cost, b.recharge, b.min_soc)
 
 
-def solve_slew_dp(cell_reward: np.ndarray, sg, battery: Battery | None = None, keep_t: np.ndarray | None = None):
+def solve_slew_dp(cell_reward: np.ndarray, sg, battery: Battery | None = None, keep_t: np.ndarray | None = None,
+                  actions: bool = True):
     """Exact slew DP: the action table ``(T, S, P) int8`` and the start values.
 
     ``cell_reward`` ``(T, P)``: the reward of a sample at each cell and step (``-1``: only no
     data); ``sg``: :class:`dtlab.envs.variants.slew.SlewGeometry`. With ``keep_t`` ``(T,) bool`` also returns
     ``V[t + 1]`` for those steps as a second value ``(n_keep, P, S)`` (in decreasing ``t``).
+    ``actions=False``: no action table (``action`` is ``None``; about 4 times faster).
     """
     battery = battery or Battery()
     args = _slew_args(cell_reward, sg, battery)
     T = args[0].shape[0]
-    A = np.zeros((T, battery.n_soc, sg.n_cells), dtype=np.int8)
+    A = np.zeros((T, battery.n_soc, sg.n_cells) if actions else (1, 1, 1), dtype=np.int8)
     keep = np.zeros(T, dtype=np.bool_) if keep_t is None else np.ascontiguousarray(keep_t, dtype=np.bool_)
     Vk = np.zeros((int(keep.sum()), sg.n_cells, battery.n_soc), dtype=args[0].dtype)
-    v0 = _slew_dp_kernel(*args, A, True, keep, Vk)
-    sol = SlewDPSolution(A, v0.astype(np.int64), battery, sg)
+    v0 = _slew_dp_kernel(*args, A, actions, keep, Vk)
+    sol = SlewDPSolution(A if actions else None, v0.astype(np.int64), battery, sg)
     return (sol, Vk) if keep_t is not None else sol
 
 

@@ -36,10 +36,11 @@ NEG = -1e18
 
 
 @nb.njit(cache=True, inline="always")
-def _window_action(day, t0, T, H, soc, g, V, W, bat):
-    """The first action of the DP over steps ``t0 .. min(t0 + H, T) - 1`` from ``soc``; ``V``/``W``
+def _window_action(day, t0, T, H, block, soc, g, V, W, bat):
+    """The first action of the DP over steps ``t0 .. end - 1`` from ``soc``, ``end = min(T, t0 -
+    t0 % block + H)`` (``block`` 1: the sliding window ``t0 + H``); ``V``/``W``
     are ``(n_soc,)`` scratch rows. ``day`` = ``(reward, recharge, context)``, each ``(T,)``: the
-    rewards, the timeline's recharge and context per step. Terminal value ``g[context[t0 + H]]``
+    rewards, the timeline's recharge and context per step. Terminal value ``g[context[end]]``
     (``g`` ``(n_context, n_soc)``; 0 at the day's end); ``bat`` = ``(capacity, cost, min_soc)``.
 
     Each backward step splits the SOC range as the oracle does (:mod:`dtlab.algos.dp`): boundary
@@ -47,7 +48,7 @@ def _window_action(day, t0, T, H, soc, g, V, W, bat):
     capacity, cost, min_soc = bat
     reward, recharge, context = day
     S = capacity + 1
-    end = t0 + H
+    end = t0 - t0 % block + H
     if end >= T:
         end = T
         for s in range(S):
@@ -78,7 +79,7 @@ def _window_action(day, t0, T, H, soc, g, V, W, bat):
 
 
 @nb.njit(cache=True)
-def _mpc_play(day, cls, H, start_soc, g, bat):
+def _mpc_play(day, cls, H, block, start_soc, g, bat):
     """Play a day with MPC: ``(total, mix (4,))`` (steps off, on class 0, 1, 2); ``day`` as in
     :func:`_window_action`."""
     capacity, cost, min_soc = bat
@@ -90,7 +91,7 @@ def _mpc_play(day, cls, H, start_soc, g, bat):
     total = 0
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
-        a = _window_action(day, t, T, H, soc, g, V, W, bat)
+        a = _window_action(day, t, T, H, block, soc, g, V, W, bat)
         soc, got, on = base_step(soc, a, reward[t], capacity, cost, recharge[t], min_soc)
         if on:
             total += got
@@ -101,7 +102,7 @@ def _mpc_play(day, cls, H, start_soc, g, bat):
 
 
 @nb.njit(cache=True, parallel=True)
-def _mpc_act(flat, stride, lengths, day, t, soc, H, g, bat, out):
+def _mpc_act(flat, stride, lengths, day, t, soc, H, block, g, bat, out):
     """The MPC action of every row ``(day[i], t[i], soc[i])``; ``flat`` = ``(reward, recharge,
     context)`` of the bound days, flat with ``stride`` rows per day."""
     reward_flat, recharge_flat, context_flat = flat
@@ -112,18 +113,18 @@ def _mpc_act(flat, stride, lengths, day, t, soc, H, g, bat, out):
         base = d * stride
         n = lengths[d]
         rows = (reward_flat[base: base + n], recharge_flat[base: base + n], context_flat[base: base + n])
-        out[i] = _window_action(rows, t[i], n, H, soc[i], g, V, W, bat) if t[i] < n else 0
+        out[i] = _window_action(rows, t[i], n, H, block, soc[i], g, V, W, bat) if t[i] < n else 0
 
 
 def window_action_numpy(reward: np.ndarray, t0: int, H: int, soc: int, g: np.ndarray, battery: Battery,
-                        recharge: np.ndarray | None = None, context: np.ndarray | None = None) -> int:
+                        recharge: np.ndarray | None = None, context: np.ndarray | None = None, block: int = 1) -> int:
     """The MPC decision at ``(t0, soc)`` written plainly in numpy (the kernel's test oracle and the
     benchmark's baseline): the DP of the window over all SOC levels at once. ``g``: ``(n_soc,)``,
-    or ``(n_context, n_soc)`` with the per-step ``context``."""
+    or ``(n_context, n_soc)`` with the per-step ``context``; ``block``: as :func:`_window_action`."""
     b, T = battery, reward.shape[0]
     rc = np.full(T, b.recharge) if recharge is None else np.asarray(recharge)
     s = np.arange(b.n_soc)
-    end = min(t0 + H, T)
+    end = min(t0 - t0 % block + H, T)
     g = np.asarray(g, dtype=np.float64)
     g_end = g if g.ndim == 1 else g[0 if context is None or end == T else int(context[end])]
     V = np.zeros(b.n_soc) if end == T else g_end.copy()
@@ -160,8 +161,10 @@ class MPCPlanner(Planner):
     name = "mpc"
     observations = ("soc_level",)
 
-    def __init__(self, g: np.ndarray, horizon: int, battery: Battery, meta: dict | None = None, variant: str = "base"):
+    def __init__(self, g: np.ndarray, horizon: int, battery: Battery, meta: dict | None = None, variant: str = "base",
+                 block: int = 1):
         self.variant = variant
+        self.block = int(block)
         g = np.asarray(g, dtype=np.float64)
         self.g = np.ascontiguousarray(g[None, :] if g.ndim == 1 else g)
         self.horizon = int(horizon)
@@ -170,6 +173,8 @@ class MPCPlanner(Planner):
         if self.g.ndim != 2 or self.g.shape[1] != battery.n_soc or not len(self.g) or not np.isfinite(self.g).all() \
                 or self.horizon < 1:
             raise ValueError(f"mpc: the terminal value must be rows of {battery.n_soc} finite numbers and the horizon >= 1")
+        if not 1 <= self.block <= self.horizon:
+            raise ValueError(f"mpc: block must be in 1 .. horizon ({self.horizon}), got {self.block}")
 
     def _day(self, day: DayInput) -> tuple:
         """``(reward, recharge, context)`` of ``day`` for the kernels (contexts checked against ``g``)."""
@@ -188,7 +193,7 @@ class MPCPlanner(Planner):
         b = day.battery
         self._check(b)
         total, mix = _mpc_play(self._day(day), day.tables.best_class["disk"].astype(np.int64), self.horizon,
-                               b.start_soc, self.g, b.rule)
+                               self.block, b.start_soc, self.g, b.rule)
         return int(total), mix, 0
 
     def bind(self, days) -> None:
@@ -209,7 +214,7 @@ class MPCPlanner(Planner):
         out = np.zeros(day.shape[0], dtype=np.int64)
         _mpc_act(self._flat, self._stride, self._lengths, day,
                  np.ascontiguousarray(obs["t"], dtype=np.int64), np.ascontiguousarray(obs["soc_level"], dtype=np.int64),
-                 self.horizon, self.g, b.rule, out)
+                 self.horizon, self.block, self.g, b.rule, out)
         return out
 
     def save(self, path: str | Path) -> None:
@@ -217,7 +222,7 @@ class MPCPlanner(Planner):
         buf = io.BytesIO()
         np.savez(buf, method=np.asarray("mpc"), g=self.g, horizon=np.asarray(self.horizon),
                  battery=np.asarray([b.capacity, b.sample_cost, b.recharge, b.min_soc, b.start_soc]),
-                 meta=np.asarray(json.dumps(self.meta)), variant=np.asarray(self.variant))
+                 meta=np.asarray(json.dumps(self.meta)), variant=np.asarray(self.variant), block=np.asarray(self.block))
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
@@ -225,14 +230,14 @@ class MPCPlanner(Planner):
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
         try:
             z = read_npz(path, "MPC model", required=("method", "g", "horizon", "battery", "meta"),
-                         allowed=("method", "g", "horizon", "battery", "meta", "variant"))
+                         allowed=("method", "g", "horizon", "battery", "meta", "variant", "block"))
             if str(z["method"]) != "mpc" or z["battery"].shape != (5,):
                 raise ValueError("not an MPC model (method / battery)")
             variant = str(z["variant"]) if "variant" in z else "base"
             if "base" not in variants.get(variant).lineage():
                 raise ValueError(f"this model plays the {variant!r} variant")
             return cls(z["g"], int(z["horizon"]), Battery(*(int(x) for x in z["battery"])), json.loads(str(z["meta"])),
-                       variant)
+                       variant, int(z["block"]) if "block" in z else 1)
         except FileProblem:
             raise
         except Exception as exc:  # noqa: BLE001 - one clear line
@@ -279,7 +284,17 @@ MPC_PARAMS: dict[str, Field] = {
     "horizon": Field(int, None, nullable=True, min=1, doc="steps planned ahead (null: R_L - R_P = 73, what the lookahead sees)"),
     "scale_grid": Field(list, [0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0], doc="terminal-value scales to try (best on validation)"),
     "every": Field(int, 16, min=1, doc="every k-th step of the training days' value tables enters the mean"),
+    "block": Field(int, 1, min=1, doc="the window's end moves in blocks of this many steps (1: a sliding window of "
+                   "horizon steps; k: between horizon - k + 1 and horizon steps ahead, one backward pass per block)"),
 }
+
+
+def check_scale_grid(grid) -> list:
+    """``grid`` if it is a non-empty list of finite numbers >= 0, else ``ValueError`` (one line)."""
+    if not grid or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x >= 0
+                           for x in grid):
+        raise ValueError(f"mpc.params.scale_grid: expected a non-empty list of finite numbers >= 0, got {grid!r}")
+    return grid
 
 
 class MPCLearner(Learner):
@@ -291,10 +306,7 @@ class MPCLearner(Learner):
 
     def __init__(self, params: dict, ctx: TrainContext):
         self.p, self.ctx, self.battery = dict(params), ctx, ctx.battery
-        grid = self.p["scale_grid"]
-        if not grid or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and x >= 0
-                               for x in grid):
-            raise ValueError(f"mpc.params.scale_grid: expected a non-empty list of finite numbers >= 0, got {grid!r}")
+        grid = check_scale_grid(self.p["scale_grid"])
         # null: what the lookahead view holds whole, R_L - R_P of the days' geometry (73 for the paper's)
         self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
         self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"], ctx.variant, by_context=True)
@@ -315,8 +327,8 @@ class MPCLearner(Learner):
 
     def planner(self) -> MPCPlanner:
         return MPCPlanner(self.base_g * self.scale, self.horizon, self.battery,
-                          {"terminal_scale": self.scale, "horizon": self.horizon, "every": self.p["every"]},
-                          self.ctx.variant.variant)
+                          {"terminal_scale": self.scale, "horizon": self.horizon, "every": self.p["every"],
+                           "block": self.p["block"]}, self.ctx.variant.variant, self.p["block"])
 
     def state_dict(self) -> dict:
         return {"pos": self.pos, "scale": self.scale}

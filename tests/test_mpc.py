@@ -46,7 +46,7 @@ def test_window_decisions_equal_numpy(days, profile):
             want = window_action_numpy(reward, t, H, soc, g, B, recharge, context)
         else:
             want = window_action_numpy(reward, t, H, soc, g[0], B)
-        got = _window_action((reward, recharge, context), t, T, H, soc, g, V, W, B.rule)
+        got = _window_action((reward, recharge, context), t, T, H, 1, soc, g, V, W, B.rule)
         assert got == want, (t, soc, H)
 
 

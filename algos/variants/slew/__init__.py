@@ -137,3 +137,17 @@ def _load_bc(path: Path) -> Planner:
     from dtlab.algos.variants.slew.bc import SlewBCPlanner
 
     return read_model(path, ("bc",), "slew BC", SlewBCPlanner.from_blob)
+
+
+@register_learner("mpc", variant="slew")
+def _mpc(params: dict, ctx):
+    from dtlab.algos.variants.slew.mpc import SlewMPCLearner
+
+    return SlewMPCLearner(params, ctx)
+
+
+@register_learned("mpc", variant="slew")
+def _load_mpc(path: Path) -> Planner:
+    from dtlab.algos.variants.slew.mpc import SlewMPCPlanner
+
+    return SlewMPCPlanner.load(path)
