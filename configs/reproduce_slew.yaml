@@ -4,9 +4,10 @@
 extends: reproduce.yaml
 variant: {name: slew, cell: 9, rate: 1, slew_cost: 1}
 tuned: true                      # also the *_tuned heuristics: thresholds and slew price fitted on training days
-methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, dqn_features, ppo_features, dp]
+methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, mpc, dqn_features, ppo_features, dp]
 learned:
   qlearning: methods/slew/qlearning.yaml
+  mpc: methods/slew/mpc.yaml
   bc: methods/slew/bc.yaml
   dqn_features: methods/slew/dqn_features.yaml
   ppo_features: methods/slew/ppo_features.yaml

@@ -107,6 +107,25 @@ def run_bench(quick: bool = False, out: str | Path | None = None) -> str:
     lines.append(f"| MPC (73-step window DP every step), one decision | {t_mpc / T * 1e6:.1f} µs | numpy window DP: "
                  f"{t_mnp * 1e6:.0f} µs | {t_mnp / (t_mpc / T):.0f}x |")
 
+    from dtlab.algos.variants.slew import mpc as slew_mpc
+
+    sgv = np.cumsum(np.full((sg.n_cells, battery.n_soc), 0.5), axis=1)  # a value of cell and charge of the fitted size
+    n_s = min(T, 3000)
+    sday_n = DayInput(compute_tables(scene.window(0, n_s)), battery, 0, scene.window(0, n_s), "bench", sg.slew)
+    cells = []
+    for block in (1, 16):
+        p = slew_mpc.SlewMPCPlanner(sgv, 73, battery, sg.slew, block=block)
+        p.play(DayInput(compute_tables(scene.window(0, 300)), battery, 0, scene.window(0, 300), "w", sg.slew))
+        cells.append(best_of(lambda: p.play(sday_n), 1) / n_s)
+    Rq, gq = p.fixed_point(R)
+    n_np = 20
+    t_snp1 = best_of(lambda: [slew_mpc.window_action_numpy(Rq, t, 73, 60, sg.center, gq, sg, battery)
+                              for t in range(n_np)], 1) / n_np
+    lines.append(f"| slew MPC (73-step slew DP every step), one decision | {cells[0] * 1e3:.2f} ms | numpy window slew DP: "
+                 f"{t_snp1 * 1e3:.0f} ms | {t_snp1 / cells[0]:.0f}x |")
+    lines.append(f"| slew MPC, window end in blocks of 16 (one pass per 16 decisions), mean decision | "
+                 f"{cells[1] * 1e3:.2f} ms | numpy window slew DP: {t_snp1 * 1e3:.0f} ms | {t_snp1 / cells[1]:.0f}x |")
+
     days = [tables] + [compute_tables(generate_scene("cloud", T=T, seed=s)) for s in range(2, 2 + (2 if quick else 9))]
     rules = list(default_rules().values())
     for r in rules:
