@@ -3,8 +3,8 @@
 The joint DP is exponential in the number of satellites, so the oracle gives bounds
 (:mod:`.bounds`): the upper bound is the variant's "optimum" in every percentage, the lower bound
 is reported beside it. Its own methods are the oracle's best joint plan (``dp``), the coordinated
-heuristics (``greedy_*_coord``: they skip what another satellite took) and IPPO / MAPPO
-(:mod:`.mappo`). Every single-satellite method of the base problem is *lifted*: each satellite
+heuristics (``greedy_*_coord``: they skip what another satellite took), every satellite's MPC
+on what the others left (:mod:`.mpc`) and IPPO / MAPPO (:mod:`.mappo`). Every single-satellite method of the base problem is *lifted*: each satellite
 flies it on its own track (:class:`~dtlab.algos.variants.constellation.planners.IndependentPlanner`),
 trained, where it learns, in the base problem (docs/constellation.md).
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 
 from dtlab.algos.base import Learner, Planner, TrainContext
 from dtlab.algos.heuristics import HEURISTIC_NAMES
-from dtlab.algos.registry import register_builtin
+from dtlab.algos.registry import register_builtin, register_learned, register_learner
 from dtlab.algos.variants import Problem
 from dtlab.envs import variants
 
@@ -163,3 +163,32 @@ def _coordinated(name: str):
 for _n in COORDINATED:
     register_builtin(_n, "constellation", display=f"{_n.removesuffix('_coord').replace('_', ' ').title()} (coordinated)")(
         _coordinated(_n))
+
+
+class TeamMPCLearner(LiftedLearner):
+    """The base problem's MPC fitted on each satellite's single-satellite days (its terminal value
+    and horizon), flown as every satellite's MPC on what the others left
+    (:class:`~dtlab.algos.variants.constellation.mpc.TeamMPCPlanner`)."""
+
+    def planner(self) -> Planner:
+        from dtlab.algos.variants.constellation.mpc import TeamMPCPlanner
+
+        return TeamMPCPlanner(self.base.planner())
+
+    def load_planner(self, path: Path, variant=None) -> Planner | None:
+        return _load_mpc(path)
+
+
+@register_learner("mpc", variant="constellation")
+def _mpc(params: dict, ctx: TrainContext) -> Learner:
+    from dtlab.algos.mpc import MPCLearner
+
+    return TeamMPCLearner(MPCLearner(params, _single(ctx)), "mpc")
+
+
+@register_learned("mpc", variant="constellation")
+def _load_mpc(path: Path) -> Planner:
+    from dtlab.algos.mpc import MPCPlanner
+    from dtlab.algos.variants.constellation.mpc import TeamMPCPlanner
+
+    return TeamMPCPlanner(MPCPlanner.load(path))

@@ -160,7 +160,7 @@ class IndependentPlanner(ConstellationPlanner):
         B = obs["day"].shape[0]
         out = np.zeros((B, len(self._per_agent)), dtype=np.int64)
         for i, p in enumerate(self._per_agent):
-            o = {k: _flat(v[:, i]) for k, v in obs.items() if k not in ("day", "t") and v.ndim >= 2}
+            o = {k: _flat(obs[k][:, i]) for k in self.observations}  # its own per-agent observations
             o["day"] = obs["day"]
             o["t"] = np.clip(obs["local_t"][:, i], 0, self._last_row)  # its own row (nothing is in reach off the scene)
             out[:, i] = p.act(o)
