@@ -297,6 +297,12 @@ def check_scale_grid(grid) -> list:
     return grid
 
 
+def check_block(block: int, horizon: int) -> None:
+    """``ValueError`` (one line) unless the window's block fits its horizon."""
+    if block > horizon:
+        raise ValueError(f"mpc.params.block: must be at most the horizon ({horizon}), got {block}")
+
+
 class MPCLearner(Learner):
     """Fitting MPC under the trainer loop: the value of charge from the training days, then one
     batch per terminal-value scale (the trainer keeps the one best on validation)."""
@@ -309,6 +315,7 @@ class MPCLearner(Learner):
         grid = check_scale_grid(self.p["scale_grid"])
         # null: what the lookahead view holds whole, R_L - R_P of the days' geometry (73 for the paper's)
         self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
+        check_block(self.p["block"], self.horizon)
         self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"], ctx.variant, by_context=True)
         self.total_batches = len(grid)
         self.pos, self.scale = 0, float(grid[0])

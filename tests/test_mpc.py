@@ -42,11 +42,12 @@ def test_window_decisions_equal_numpy(days, profile):
     V, W = np.empty(B.n_soc), np.empty(B.n_soc)
     for _ in range(300):
         t, soc, H = int(rng.integers(0, T)), int(rng.integers(0, 101)), int(rng.integers(1, 120))
+        block = int(rng.integers(1, H + 1)) if rng.random() < 0.5 else 1  # the window's end in blocks
         if profile:
-            want = window_action_numpy(reward, t, H, soc, g, B, recharge, context)
+            want = window_action_numpy(reward, t, H, soc, g, B, recharge, context, block)
         else:
-            want = window_action_numpy(reward, t, H, soc, g[0], B)
-        got = _window_action((reward, recharge, context), t, T, H, 1, soc, g, V, W, B.rule)
+            want = window_action_numpy(reward, t, H, soc, g[0], B, block=block)
+        got = _window_action((reward, recharge, context), t, T, H, block, soc, g, V, W, B.rule)
         assert got == want, (t, soc, H)
 
 

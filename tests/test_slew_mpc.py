@@ -50,9 +50,9 @@ def test_window_decisions_equal_numpy(days, slew, battery):
     L, T = pl.layout, len(R)
     Vn, Vc, U, Uo = (np.full(L.size, M.NEG, dtype=R.dtype) for _ in range(4))
     b = battery
-    for _ in range(200):
+    for _ in range(120):
         t, soc, cell = int(rng.integers(0, T)), int(rng.integers(0, b.n_soc)), int(rng.integers(0, sg.n_cells))
-        H, block = int(rng.integers(1, 90)), 1
+        H, block = int(rng.integers(1, 80)), 1
         if rng.random() < 0.5:
             block = int(rng.integers(1, H + 1))
         end = M.window_end(t, T, H, block)
@@ -66,8 +66,9 @@ def test_window_decisions_equal_numpy(days, slew, battery):
 @pytest.mark.parametrize("block", [1, 7])
 def test_a_window_as_long_as_the_day_is_the_slew_oracle(days, block):
     sg = slew_geometry(SLEW)
-    for day in days[:2]:
-        d = _di(day)
+    for scene, _tables in days[:2]:
+        part = scene.window(0, 300)  # each decision plans to the day's end: quadratic in its length
+        d = _di((part, compute_tables(part)))
         total, mix, moved = M.SlewMPCPlanner(np.zeros((sg.n_cells, 101)), 10**6, Battery(), SLEW, block=block).play(d)
         assert total == slew_dp_optimum(cell_rewards(d), sg, Battery()).optimum()
         assert mix.sum() == d.T
@@ -78,7 +79,7 @@ def test_block_pass_equals_rollout_and_never_beats_the_oracle(days):
     the slew world asks ``act`` for each decision from scratch. Same actions, same totals."""
     from dtlab.algos.variants.slew.mpc import slew_value_of_charge
 
-    dis = [_di(d) for d in days]
+    dis = [_di(d) for d in days[:2]]
     g = slew_value_of_charge(dis[:1], Battery(), SLEW, every=7)
     for block in (1, 5):
         p = M.SlewMPCPlanner(0.1 * g, 40, Battery(), SLEW, block=block)

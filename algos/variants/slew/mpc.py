@@ -28,8 +28,8 @@ from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
 from dtlab.envs.rules import charge, resolve_move, slew_feasible, slew_step
 from dtlab.envs.variants.slew import SlewOptions
 
-NEG = -(2**30)  # the value of no state (below every reachable value; NEG + a reward does not overflow int32)
-QUANT = 1024  # fixed-point units per reward unit: the terminal value is rounded to 1 / QUANT
+NEG = -(2**30)  # the value of no state, below every value of the fixed point (:meth:`SlewMPCPlanner.fixed_point`)
+QUANT = 1024  # fixed-point units per reward unit (at most): the terminal value is rounded to 1 / QUANT
 
 
 class WindowLayout:
@@ -125,7 +125,8 @@ def _window_values(R, t0, end, T, g, base, deltas, capacity, cost, recharge, min
 def _first_action(R, t0, soc, p, V, base, order, target, mdist, capacity, cost, recharge, min_soc, slew_cost):
     """The code ``move * 2 + sample`` of the best first action from ``(t0, soc, cell p)`` given the
     values ``V`` of step ``t0 + 1``, in the oracle's tie order (hold, then shorter moves; off on ties)."""
-    best = np.int64(NEG) * 4
+    best = np.int64(0)
+    found = False
     code = 2 * order[0]
     for k in range(order.shape[0]):
         m = order[k]
@@ -144,8 +145,8 @@ def _first_action(R, t0, soc, p, V, base, order, target, mdist, capacity, cost, 
             on = r + V[b + charge(e, cost, capacity, recharge)]
             if on > off:
                 v, a = on, 1
-        if v > best:
-            best = v
+        if not found or v > best:
+            best, found = v, True
             code = 2 * m + a
     return code
 
@@ -295,14 +296,18 @@ class SlewMPCPlanner(Planner):
                              f"{b} / {day.variant}")
 
     def fixed_point(self, R: np.ndarray):
-        """``(R, g)`` in the kernels' fixed point: cell rewards ``(T, P)`` times :data:`QUANT`
-        (``-1`` stays: only no data) and the terminal value rounded to ``1 / QUANT``; int32 when
-        every window total fits, else int64."""
-        g = np.rint(self.g * QUANT)
-        bound = self.horizon * max(float(np.max(R, initial=0)), 0.0) * QUANT + float(np.abs(g).max(initial=0))
-        dt = np.int32 if bound < 2**29 else np.int64
+        """``(R, g)`` in the kernels' fixed point, ``int32``: cell rewards ``(T, P)`` times ``q``
+        (``-1`` stays: only no data) and the terminal value rounded to ``1 / q``, ``q`` the largest
+        power of two up to :data:`QUANT` for which every window total stays below ``2**29``."""
         R = np.asarray(R)
-        return (np.ascontiguousarray(np.where(R >= 0, R * QUANT, -1), dtype=dt), np.ascontiguousarray(g, dtype=dt))
+        top = self.horizon * max(float(np.max(R, initial=0)), 0.0) + float(np.abs(self.g).max(initial=0))
+        q = QUANT
+        while q > 1 and (top + 1) * q >= 2**29:
+            q //= 2
+        if (top + 1) * q >= 2**29:
+            raise ValueError(f"slew mpc: rewards over a window ({top:.0f}) too large for its int32 values")
+        return (np.ascontiguousarray(np.where(R >= 0, R * q, -1), dtype=np.int32),
+                np.ascontiguousarray(np.rint(self.g * q), dtype=np.int32))
 
     def _geometry(self):
         L, sg = self.layout, self.sg
@@ -392,13 +397,12 @@ class SlewMPCLearner(Learner):
     model_suffix = ".npz"
 
     def __init__(self, params: dict, ctx: TrainContext):
-        from dtlab.algos.mpc import check_scale_grid
+        from dtlab.algos.mpc import check_block, check_scale_grid
 
         self.p, self.ctx, self.battery, self.slew = dict(params), ctx, ctx.battery, ctx.variant
         check_scale_grid(self.p["scale_grid"])
         self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
-        if self.p["block"] > self.horizon:
-            raise ValueError(f"mpc.params.block: must be at most the horizon ({self.horizon}), got {self.p['block']}")
+        check_block(self.p["block"], self.horizon)
         self.base_g = slew_value_of_charge(ctx.train_days, ctx.battery, self.slew, self.p["every"])
         self.total_batches = len(self.p["scale_grid"])
         self.pos, self.scale = 0, float(self.p["scale_grid"][0])
