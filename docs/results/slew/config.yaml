@@ -1,4 +1,5 @@
 seed: 0
+seeds: 3
 scenarios:
 - cloud
 - storm
@@ -170,6 +171,7 @@ methods:
 - greedy_window
 - bc
 - qlearning
+- mpc
 - dqn_features
 - ppo_features
 - dp
@@ -199,6 +201,33 @@ learned:
       params:
         first_n: 3000
         alpha_grid:
+        - 0.1
+  mpc:
+    method: mpc
+    description: At every step the exact slew DP of the window the lookahead sees
+      whole (at most 73 steps ahead) from the current SOC and cell, with the terminal
+      value g(cell, SOC) = scale * mean over training days and steps of V(t, cell,
+      SOC) - V(t, centre, 0); the first move and sample are taken. The window's end
+      moves in blocks of 16 steps (it plans 58 to 73 steps ahead), so one backward
+      pass serves 16 decisions. The scale is chosen on the validation days.
+    params:
+      horizon: null
+      block: 16
+      scale_grid:
+      - 0.0
+      - 0.05
+      - 0.1
+      - 0.25
+      every: 16
+    trainer:
+      eval_every: 1
+      select: best_val
+      max_seconds: 1200
+      tensorboard: false
+    quick:
+      params:
+        scale_grid:
+        - 0.05
         - 0.1
   bc:
     method: bc
@@ -278,7 +307,7 @@ learned:
       trainer:
         max_frames: 8192
         eval_every_frames: 8192
-        max_seconds: 20
+        max_seconds: 60
   ppo_features:
     method: ppo_features
     description: As configs/methods/ppo_features.yaml on the slew world's features
@@ -317,24 +346,26 @@ learned:
       trainer:
         max_frames: 32768
         eval_every_frames: 32768
-        max_seconds: 20
+        max_seconds: 60
 ablations: {}
 variant:
   name: slew
   cell: 9
   rate: 1
-  cost: 1
-agility:
-  rates:
-  - 1
-  - 2
-  - 3
-  - 6
-  costs:
-  - 0
-  - 1
-  - 2
-  - 4
+  slew_cost: 1
+price:
+  title: Price of agility (cell 9 px)
+  grid:
+    slew_cost:
+    - 0
+    - 1
+    - 2
+    - 4
+    rate:
+    - 1
+    - 2
+    - 3
+    - 6
   days: 3
   quick_days: 1
 config_file: /work/main/configs/reproduce_slew.yaml
