@@ -316,9 +316,14 @@ class MPCLearner(Learner):
         # null: what the lookahead view holds whole, R_L - R_P of the days' geometry (73 for the paper's)
         self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
         check_block(self.p["block"], self.horizon)
-        self.base_g = value_of_charge(ctx.train_days, ctx.battery, self.p["every"], ctx.variant, by_context=True)
+        self.base_g = self.terminal_value()
         self.total_batches = len(grid)
         self.pos, self.scale = 0, float(grid[0])
+
+    def terminal_value(self) -> np.ndarray:
+        """The unscaled terminal value from the training days (a variant's form overrides it)."""
+        c = self.ctx
+        return value_of_charge(c.train_days, c.battery, self.p["every"], c.variant, by_context=True)
 
     def batches(self):
         for k in range(self.pos, self.total_batches):

@@ -19,8 +19,9 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
+from dtlab.algos.base import DayInput, Planner
 from dtlab.algos.dp import slew_move_order, solve_slew_dp
+from dtlab.algos.mpc import MPCLearner
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.variants.slew.days import cell_rewards, slew_geometry
 from dtlab.envs.battery import Battery
@@ -389,42 +390,15 @@ def slew_value_of_charge(days, battery: Battery, slew: SlewOptions, every: int =
     return acc / max(n, 1)
 
 
-class SlewMPCLearner(Learner):
-    """Fitting slew MPC under the trainer loop: the value of cell and charge from the training
-    days, then one batch per terminal-value scale (the trainer keeps the one best on validation)."""
+class SlewMPCLearner(MPCLearner):
+    """Fitting slew MPC under the trainer loop (:class:`~dtlab.algos.mpc.MPCLearner`'s: one batch
+    per terminal-value scale, the best on validation kept) with the value of cell and charge."""
 
-    name = "mpc"
-    model_suffix = ".npz"
-
-    def __init__(self, params: dict, ctx: TrainContext):
-        from dtlab.algos.mpc import check_block, check_scale_grid
-
-        self.p, self.ctx, self.battery, self.slew = dict(params), ctx, ctx.battery, ctx.variant
-        check_scale_grid(self.p["scale_grid"])
-        self.horizon = self.p["horizon"] or day_input(ctx.train_days[0], ctx.battery, 0).tables.visible_steps
-        check_block(self.p["block"], self.horizon)
-        self.base_g = slew_value_of_charge(ctx.train_days, ctx.battery, self.slew, self.p["every"])
-        self.total_batches = len(self.p["scale_grid"])
-        self.pos, self.scale = 0, float(self.p["scale_grid"][0])
-
-    def batches(self):
-        yield from range(self.pos, self.total_batches)
-
-    def update(self, batch) -> dict:
-        self.scale = float(self.p["scale_grid"][batch])
-        self.pos = batch + 1
-        return {"terminal_scale": self.scale}
-
-    def frames(self, batch) -> int:
-        return 0
+    def terminal_value(self) -> np.ndarray:
+        c = self.ctx
+        return slew_value_of_charge(c.train_days, c.battery, c.variant, self.p["every"])
 
     def planner(self) -> SlewMPCPlanner:
-        return SlewMPCPlanner(self.base_g * self.scale, self.horizon, self.battery, self.slew,
+        return SlewMPCPlanner(self.base_g * self.scale, self.horizon, self.battery, self.ctx.variant,
                               {"terminal_scale": self.scale, "horizon": self.horizon, "every": self.p["every"],
                                "block": self.p["block"]}, self.p["block"])
-
-    def state_dict(self) -> dict:
-        return {"pos": self.pos, "scale": self.scale}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.pos, self.scale = int(state["pos"]), float(state["scale"])
