@@ -8,7 +8,9 @@ description: >-
   whole, terminal value g(SOC) = scale * the training days' mean value of charge) on the best
   value left in its disk at each of those rows, given the pixels the satellites sampled before
   the step. Without the crosslink it knows nothing of the others: the single-satellite MPC on
-  every satellite. The scale is chosen on the formation's validation days.
+  every satellite. The scale is chosen on the validation days it is trained with: the formation's
+  with `dtlab train --variant constellation`; the base problem's in reproduce_constellation.yaml,
+  which trains every learned single-satellite method once per scenario there.
 params:
   horizon: null            # null: R_L - R_P = 73
   scale_grid: [0.1, 0.2, 0.3]
