@@ -4,9 +4,10 @@ The joint DP is exponential in the number of satellites, so the oracle gives bou
 (:mod:`.bounds`): the upper bound is the variant's "optimum" in every percentage, the lower bound
 is reported beside it. Its own methods are the oracle's best joint plan (``dp``), the coordinated
 heuristics (``greedy_*_coord``: they skip what another satellite took), every satellite's MPC
-on what the others left (:mod:`.mpc`) and IPPO / MAPPO (:mod:`.mappo`). Every single-satellite method of the base problem is *lifted*: each satellite
-flies it on its own track (:class:`~dtlab.algos.variants.constellation.planners.IndependentPlanner`),
-trained, where it learns, in the base problem (docs/constellation.md).
+on what the others left (:mod:`.mpc`) and IPPO / MAPPO (:mod:`.mappo`). Every single-satellite
+method of the base problem is *lifted*: each satellite flies it on its own track
+(:class:`~dtlab.algos.variants.constellation.planners.IndependentPlanner`), trained, where it
+learns, in the base problem (docs/constellation.md).
 """
 
 from __future__ import annotations
