@@ -618,6 +618,24 @@ VARIANT = SlewVariant()
 # ----------------------------------------------------------------------------------------------
 # exact table rollout (evaluation)
 # ----------------------------------------------------------------------------------------------
+@nb.njit(cache=True, inline="always")
+def play_code(soc, p, code, t, ccls, rewards, target, mdist, capacity, cost, recharge, min_soc, slew_cost, mix):
+    """One step of a day played from ``(soc, cell p)`` at step ``t`` with action code ``code``
+    (``move * 2 + sample``) through :func:`dtlab.envs.rules.slew_step`; the step is counted in
+    ``mix`` (off, class 0, 1, 2). Returns ``(soc', cell', earned, cells moved)``."""
+    q, d = resolve_move(p, code >> 1, target, mdist)
+    k = ccls[t, q]
+    soc, got, on, dd = slew_step(soc, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc,
+                                 slew_cost)
+    if dd == d:  # else the move was refused (dd = 0): the boresight holds
+        p = q
+    if on:
+        mix[1 + k] += 1
+        return soc, p, got, dd
+    mix[0] += 1
+    return soc, p, 0, dd
+
+
 @nb.njit(cache=True)
 def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell, capacity, cost, recharge, min_soc,
                     slew_cost):
@@ -632,17 +650,8 @@ def play_slew_table(action, ccls, rewards, target, mdist, start_soc, start_cell,
     moved = 0
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
-        code = action[t, soc, p]
-        q, d = resolve_move(p, code >> 1, target, mdist)
-        k = ccls[t, q]
-        rew = rewards[k] if k >= 0 else -1
-        soc, got, on, dd = slew_step(soc, d, code & 1, rew, capacity, cost, recharge, min_soc, slew_cost)
-        if dd == d:
-            p = q
-            moved += dd
-        if on:
-            total += got
-            mix[1 + k] += 1
-        else:
-            mix[0] += 1
+        soc, p, got, dd = play_code(soc, p, action[t, soc, p], t, ccls, rewards, target, mdist, capacity, cost, recharge,
+                                    min_soc, slew_cost, mix)
+        total += got
+        moved += dd
     return total, mix, moved

@@ -26,8 +26,8 @@ from dtlab.algos.evaluate import day_input
 from dtlab.algos.variants.slew.days import cell_rewards, slew_geometry
 from dtlab.envs.battery import Battery
 from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
-from dtlab.envs.rules import charge, resolve_move, slew_feasible, slew_step
-from dtlab.envs.variants.slew import SlewOptions
+from dtlab.envs.rules import charge, slew_feasible
+from dtlab.envs.variants.slew import SlewOptions, play_code
 
 NEG = -(2**30)  # the value of no state, below every value of the fixed point (:meth:`SlewMPCPlanner.fixed_point`)
 QUANT = 1024  # fixed-point units per reward unit (at most): the terminal value is rounded to 1 / QUANT
@@ -176,18 +176,10 @@ def _mpc_slew_play(R, ccls, rewards, H, block, g, base, deltas, order, target, m
                            t + 1, Vkeep)
         code = _first_action(R, t, s, p, Vkeep[j], base, order, target, mdist, capacity, cost, recharge, min_soc,
                              slew_cost)
-        q, d = resolve_move(p, code >> 1, target, mdist)
-        k = ccls[t, q]
-        s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc,
-                                   slew_cost)
-        if dd == d:
-            p = q
-            moved += dd
-        if on:
-            total += got
-            mix[1 + k] += 1
-        else:
-            mix[0] += 1
+        s, p, got, dd = play_code(s, p, code, t, ccls, rewards, target, mdist, capacity, cost, recharge, min_soc,
+                                  slew_cost, mix)
+        total += got
+        moved += dd
     return total, mix, moved
 
 

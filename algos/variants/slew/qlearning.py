@@ -35,8 +35,8 @@ from dtlab.algos.dp import slew_move_order
 from dtlab.algos.evaluate import day_input
 from dtlab.envs.battery import Battery
 from dtlab.envs.files import FileProblem, atomic_write_bytes, read_npz
-from dtlab.envs.rules import resolve_move, slew_feasible, slew_step
-from dtlab.envs.variants.slew import SlewOptions
+from dtlab.envs.rules import slew_feasible, slew_step
+from dtlab.envs.variants.slew import SlewOptions, play_code
 
 N_BITS = 64
 
@@ -152,18 +152,10 @@ def _play_policy(pol, qbits, ccls, rewards, T, P, target, mdist, start_soc, star
     moved = 0
     mix = np.zeros(4, dtype=np.int64)
     for t in range(T):
-        code = pol[(qbits[t] * S + s) * P + p]
-        q, d = resolve_move(p, code >> 1, target, mdist)
-        k = ccls[t, q]
-        s, got, on, dd = slew_step(s, d, code & 1, rewards[k] if k >= 0 else -1, capacity, cost, recharge, min_soc, slew_cost)
-        if dd == d:
-            p = q
-            moved += dd
-        if on:
-            total += got
-            mix[1 + k] += 1
-        else:
-            mix[0] += 1
+        s, p, got, dd = play_code(s, p, pol[(qbits[t] * S + s) * P + p], t, ccls, rewards, target, mdist, capacity, cost,
+                                  recharge, min_soc, slew_cost, mix)
+        total += got
+        moved += dd
     return total, mix, moved
 
 
