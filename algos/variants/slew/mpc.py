@@ -376,8 +376,7 @@ def slew_value_of_charge(days, battery: Battery, slew: SlewOptions, every: int =
         keep = np.zeros(len(R), dtype=bool)
         keep[::every] = True
         _, Vk = solve_slew_dp(R, sg, battery, keep_t=keep, actions=False)
-        Vk = Vk.astype(np.float64)
-        acc += (Vk - Vk[:, sg.center, :1][:, :, None]).sum(axis=0)
+        acc += (Vk - Vk[:, sg.center, :1][:, :, None]).sum(axis=0, dtype=np.int64)  # exact, no float copy
         n += len(Vk)
     return acc / max(n, 1)
 
