@@ -11,7 +11,7 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Training curves of a run folder (its ``metrics.csv``) as a PNG; returns the PNG path.
 
     Panels: validation percent of the DP optimum vs frames; training loss vs frames; reward per
-    step of the collected data (and ε for DQN), or the minibatch accuracy of a learner without
+    step of the collected data (the team's for multi-agent learners; and ε for DQN), or the minibatch accuracy of a learner without
     collected data (BC). Default output: ``run_dir/curves.png``.
     """
     import csv
@@ -41,8 +41,13 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     axes[1].plot(x, y)
     axes[1].set(title="training loss", xlabel="frames", yscale="log" if y and min(y) > 0 else "linear")
     x, y = series("train", "reward_per_step")
+    label = "reward / step"
+    if not y:  # multi-agent learners log the team's reward
+        x, y = series("train", "team_reward_per_step")
+        label = "team reward / step"
     if y:
-        axes[2].plot(x, y, label="reward / step")
+        axes[2].plot(x, y, label=label)
+        axes[2].set_ylabel(label)
         xe, ye = series("train", "epsilon")
         if ye:
             ax2 = axes[2].twinx()

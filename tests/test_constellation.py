@@ -317,6 +317,36 @@ def test_bad_options_name_the_option(days):
 
 
 @pytest.mark.slow
+def test_ippo_initial_policy_and_charge_shaping(days):
+    """``init_sample_prob`` sets the actor torchrl runs (MultiAgentMLP keeps its weights in
+    ``params``), and ``shaping`` adds gamma g(SOC') - g(SOC) of each agent's own charge."""
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.mpc import value_of_charge
+    from dtlab.algos.registry import make_learner
+    from dtlab.envs import variants
+
+    b = Battery()
+    dis = _dis(days)
+    p = {"num_envs": 4, "steps_per_batch": 16, "horizon": 200, "init_sample_prob": 0.1, "shaping": "value_of_charge",
+         "gamma": 0.99}
+    learner = make_learner("ippo", p, TrainContext(dis[:2], [], b, seed=0, variant=PAIR))
+    x = torch.from_numpy(np.random.default_rng(1).uniform(-1, 1, (256, 2, 16)).astype(np.float32))
+    with torch.no_grad():
+        prob = torch.softmax(learner.actor_net(x), -1)[..., 1]
+    assert prob.min() > 0.09 and prob.max() < 0.11
+    g = value_of_charge(dis[:2], b, variant=variants.options("base"))
+    assert g[-1] > g[0] == 0.0
+    batch = next(iter(learner.batches())).exclude("collector")
+    r0 = batch["next", "agents", "reward"].clone()
+    learner._shape_rewards(batch)
+    soc = np.rint(batch["agents", "observation"][..., 0].numpy() * b.capacity).astype(int)
+    nsoc = np.rint(batch["next", "agents", "observation"][..., 0].numpy() * b.capacity).astype(int)
+    term = batch["next", "agents", "terminated"][..., 0].numpy()
+    want = r0[..., 0].numpy() + 0.99 * np.where(term, 0.0, g[nsoc]) - g[soc]
+    np.testing.assert_allclose(batch["next", "agents", "reward"][..., 0].numpy(), want, rtol=1e-5, atol=1e-4)
+    assert (soc != nsoc).any()  # the check saw the charge move
+
+
 def test_mappo_example_script_runs(tmp_path):
     """examples/train_mappo.py, as a user runs it: trains, evaluates, last line the percent of the upper bound."""
     root = Path(__file__).resolve().parents[1]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +49,20 @@ PARAMS: dict[str, Field] = {
     "init_sample_prob": Field(float, 0.1, nullable=True, min=1e-4, max=1 - 1e-4,
                               doc="initial P(sample) everywhere (small last layer); null: default init"),
     "max_grad_norm": Field(float, 10.0, min=0.0),
+    "normalize_advantage": Field(bool, False, doc="normalise advantages per minibatch"),
+    "shaping": Field(str, "none", choices=("none", "value_of_charge"),
+                     doc="potential-based shaping of each agent's reward with its own value of charge g(SOC_i) of the "
+                         "single-satellite training days' DP (r + gamma g(SOC_i') - g(SOC_i); 0 after the day's end): "
+                         "a sample's cost in charge is seen at once"),
     "threads": Field(int, 1, nullable=True, min=1),
 }
+
+
+def _last_layer(net: nn.Module) -> tuple[torch.Tensor, torch.Tensor]:
+    """The weight and bias a shared-parameter ``MultiAgentMLP`` runs in its last layer."""
+    sd = dict(net.named_parameters())
+    last = max(int(k.split(".")[1]) for k in sd if k.startswith("params.") and k.endswith(".weight"))
+    return sd[f"params.{last}.weight"], sd[f"params.{last}.bias"]
 
 
 def _policy_net(n_obs: int, n_agents: int, hidden: int, depth: int) -> nn.Module:
@@ -135,7 +148,30 @@ class MAPPOLearner(CollectorSource, Learner):
         if len(widths) == 1 and isinstance(next(iter(widths)), int):
             self.arch["scene_width"] = next(iter(widths))  # the observation's offset column divides by its half
         self.pos, self.frames_seen = 0, 0
+        self.g = self._potential()
         self._build()
+
+    def _potential(self) -> torch.Tensor | None:
+        """``(n_soc,)`` value of charge g(SOC) of one satellite's training days (``shaping``)."""
+        if self.p["shaping"] == "none":
+            return None
+        from dtlab.algos.mpc import value_of_charge
+        from dtlab.envs import variants
+
+        single = variants.of(self.c).satellite_options(self.c, 0)
+        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery, variant=single), dtype=torch.float32)
+
+    def _shape_rewards(self, batch) -> None:
+        """Potential-based shaping of each agent's reward with its own charge (``params.shaping``),
+        in reward units: ``r_i + gamma g(SOC_i') - g(SOC_i)``, ``g = 0`` after a terminal step."""
+        cap = self.battery.capacity
+
+        def soc(td):  # the observation's first column is SOC / capacity
+            return torch.round(td[GROUP, "observation"][..., 0] * cap).long().clamp(0, cap)
+
+        nxt = batch["next"]
+        g_next = torch.where(nxt[GROUP, "terminated"][..., 0], torch.zeros(()), self.g[soc(nxt)])
+        nxt[GROUP, "reward"] = nxt[GROUP, "reward"] + (self.p["gamma"] * g_next - self.g[soc(batch)]).unsqueeze(-1)
 
     def _build(self) -> None:
         from tensordict.nn import TensorDictModule
@@ -150,10 +186,11 @@ class MAPPOLearner(CollectorSource, Learner):
                                             centralised=a["centralised_critic"], share_params=True, depth=a["depth"],
                                             num_cells=a["hidden"], activation_class=nn.Tanh)
         if p["init_sample_prob"] is not None:
-            last = [m for m in self.actor_net.modules() if isinstance(m, nn.Linear)][-1]
+            # MultiAgentMLP keeps the weights it runs in ``params`` (its nn.Linear modules are templates)
+            w, b = _last_layer(self.actor_net)
             with torch.no_grad():
-                last.weight.mul_(0.01)
-                last.bias.copy_(torch.tensor([0.0, float(np.log(p["init_sample_prob"] / (1 - p["init_sample_prob"])))]))
+                w.mul_(0.01)
+                b.copy_(torch.tensor([0.0, float(np.log(p["init_sample_prob"] / (1 - p["init_sample_prob"])))]))
         self.actor = ProbabilisticActor(
             TensorDictModule(self.actor_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "logits")]),
             in_keys={"logits": (GROUP, "logits"), "mask": (GROUP, "action_mask")}, out_keys=[(GROUP, "action")],
@@ -161,7 +198,7 @@ class MAPPOLearner(CollectorSource, Learner):
         self.critic = TensorDictModule(self.critic_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "state_value")])
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=p["clip_epsilon"], entropy_bonus=True,
                                 entropy_coeff=p["entropy_coeff"], critic_coeff=p["critic_coeff"],
-                                loss_critic_type="smooth_l1", normalize_advantage=False)
+                                loss_critic_type="smooth_l1", normalize_advantage=p["normalize_advantage"])
         self.loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"), sample_log_prob=(GROUP, "sample_log_prob"),
                            value=(GROUP, "state_value"), done=(GROUP, "done"), terminated=(GROUP, "terminated"))
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=p["gamma"], lmbda=p["lmbda"])
@@ -191,6 +228,8 @@ class MAPPOLearner(CollectorSource, Learner):
         p = self.p
         batch = batch.exclude("collector")
         team = float(batch["next", GROUP, "reward"][..., 0, 0].mean())  # (team reward per row and step)
+        if self.g is not None:
+            self._shape_rewards(batch)
         batch["next", GROUP, "reward"] = batch["next", GROUP, "reward"] * p["reward_scale"]
         with torch.no_grad():
             self.loss.value_estimator(batch, params=self.loss.critic_network_params,
@@ -203,7 +242,9 @@ class MAPPOLearner(CollectorSource, Learner):
         for _ in range(p["epochs"]):
             perm = torch.randperm(n)
             for i in range(0, n - mb + 1, mb):
-                ltd = self.loss(flat[perm[i : i + mb]])
+                with warnings.catch_warnings():  # one shared actor: advantages are normalised over rows and agents
+                    warnings.filterwarnings("ignore", "You requested advantage normalization", UserWarning)
+                    ltd = self.loss(flat[perm[i : i + mb]])
                 loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()

@@ -4,24 +4,28 @@ method: ippo
 description: >-
   torchrl MultiAgentMLP actor (shared parameters) on each satellite's 16-float observation with a
   MaskedCategorical over off / sample, a per-agent MultiAgentMLP critic on its own
-  observation, ClipPPOLoss with ("agents", ...) keys and GAE on the per-agent team reward.
+  observation, ClipPPOLoss with ("agents", ...) keys and GAE on the per-agent team reward, shaped with each
+  agent's value of charge (the base PPO's recipe: gamma 0.99, 128 rows, normalised advantages,
+  entropy 0.01; docs/constellation.md has the ablation).
 params:
   hidden: 64
   depth: 2
-  num_envs: 32
+  num_envs: 128
   steps_per_batch: 64
   horizon: 2000
   start_soc: random
-  gamma: 0.995
+  gamma: 0.99
   lmbda: 0.95
   lr: 0.001
   reward_scale: 0.01
   clip_epsilon: 0.2
-  entropy_coeff: 0.003
+  entropy_coeff: 0.01
   critic_coeff: 0.5
   epochs: 4
   minibatch_size: 1024
+  normalize_advantage: true
   init_sample_prob: 0.1
+  shaping: value_of_charge     # each agent's reward + gamma g(SOC') - g(SOC) of its own charge
   threads: 1
 trainer:
   max_frames: 600000           # agent-steps
