@@ -133,19 +133,20 @@ def _env_days(days, need_scene: bool) -> list:
 
 
 def make_train_env(days, inp: str, num_envs: int, horizon, start_soc, battery: Battery, seed: int, block=(8, 8),
-                   feature_set: str = "default", variant=None):
+                   feature_set: str = "default", variant=None, extra: tuple[str, ...] = ()):
     """The batched training env of ``days`` for input ``inp`` (``features`` | ``image``) in ``variant``.
 
     Observations: the world's ``features`` (base: 13; more in variants, e.g. slew ``15 + 2 M``),
     with 5 more columns for ``feature_set="rich"``, + ``action_mask`` (feature input) or ``soc``
     + ``lookahead_pooled`` + ``action_mask`` (image input), plus the world's ``day`` and ``t``
-    (the transforms of :mod:`dtlab.envs.transforms` read them). ``horizon`` longer than the
-    shortest day is cut to it.
+    (the transforms of :mod:`dtlab.envs.transforms` read them), and the world's observations
+    ``extra`` (what a shaping potential reads). ``horizon`` longer than the shortest day is cut to it.
     """
     from dtlab.envs import make_env
 
     opts = variants.coerce(variant)
     obs = ("features", "action_mask", "day", "t") if inp == "features" else ("soc", "action_mask", "day", "t")
+    obs = (*obs, *(k for k in extra if k not in obs))
     shortest = min(day_input(d, battery, i).tables.T for i, d in enumerate(days))
     h = None if horizon is None else min(int(horizon), shortest)
     need_scene = inp == "image" or variants.of(opts).needs_scene
@@ -379,7 +380,7 @@ COMMON_PARAMS: dict[str, Field] = {
     "shaping": Field(str, "none", choices=("none", "value_of_charge"),
                      doc="potential-based reward shaping with the value of charge g(SOC) of the training days' DP "
                          "(r + gamma g(SOC') - g(SOC); the optimal policy is unchanged): a sample's cost in charge is "
-                         "seen at once instead of hundreds of steps later"),
+                         "seen at once instead of hundreds of steps later (slew: g(cell, SOC), so is a move's)"),
 }
 
 
@@ -492,17 +493,22 @@ class DeepLearner(CollectorSource, Learner):
 
     # -- reward shaping (params.shaping), shared by DQN and PPO --
     def _potential(self) -> torch.Tensor | None:
-        """``(n_soc,) float32`` value of charge g(SOC) of the training days (``shaping: value_of_charge``)."""
+        """The shaping potential (``shaping: value_of_charge``): the variant's value of its state beyond
+        the step's reward, a table indexed by ``self.g_keys`` then the SOC
+        (:meth:`~dtlab.algos.variants.Problem.charge_potential`; the base problem: g(SOC))."""
+        self.g_keys: tuple[str, ...] = ()
         if self.p["shaping"] == "none":
             return None
-        if "timeline" not in variants.of(self.variant).provides:
+        from dtlab.algos.variants import problem_of
+
+        got = problem_of(self.variant).charge_potential(self.ctx.train_days, self.battery, self.variant)
+        if got is None:
             from dtlab.algos.schema import ConfigError
 
-            raise ConfigError(f"{self.name}.params.shaping: value_of_charge needs the DP value of (t, SOC), which the "
-                              f"{self.variant.variant} variant's state does not have")
-        from dtlab.algos.mpc import value_of_charge
-
-        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery, variant=self.variant), dtype=torch.float32)
+            raise ConfigError(f"{self.name}.params.shaping: value_of_charge needs the oracle's value of the agent's state, "
+                              f"which the {variants.of(self.variant).name} variant does not give")
+        table, self.g_keys = got
+        return torch.as_tensor(table, dtype=torch.float32)
 
     def _soc_index(self, td) -> torch.Tensor:
         """Integer SOC of every row of ``td`` (from ``soc`` or the first feature, both SOC / capacity)."""
@@ -513,10 +519,15 @@ class DeepLearner(CollectorSource, Learner):
         """Potential-based shaping (Ng et al. 1999): reward += gamma g(SOC') - g(SOC), with
         g(terminal) = 0 at the end of a day; in reward units, before ``reward_scale``."""
         g = self.g
-        soc, nsoc = self._soc_index(batch), self._soc_index(batch["next"])
-        term = batch["next", "terminated"][..., 0] if "terminated" in batch["next"].keys() else torch.zeros_like(soc, dtype=torch.bool)
-        nxt = torch.where(term, torch.zeros(()), g[nsoc])
-        batch["next", "reward"] = batch["next", "reward"] + (self.p["gamma"] * nxt - g[soc]).unsqueeze(-1)
+
+        def value(td):
+            return g[(*(td[k].long() for k in self.g_keys), self._soc_index(td))]
+
+        nxt_td = batch["next"]
+        now, nxt = value(batch), value(nxt_td)
+        term = nxt_td["terminated"][..., 0] if "terminated" in nxt_td.keys() else torch.zeros_like(now, dtype=torch.bool)
+        nxt = torch.where(term, torch.zeros(()), nxt)
+        batch["next", "reward"] = batch["next", "reward"] + (self.p["gamma"] * nxt - now).unsqueeze(-1)
 
     # -- implemented by DQNLearner / PPOLearner --
     @abstractmethod
@@ -535,7 +546,7 @@ class DeepLearner(CollectorSource, Learner):
     def _train_env(self, seed: int):
         return make_train_env(self.ctx.train_days, self.inp, self.p["num_envs"], self.p["horizon"],
                               "random" if self.p["start_soc"] == "random" else None, self.battery, seed,
-                              self.arch.get("block", (8, 8)), self.p["features"], self.variant)
+                              self.arch.get("block", (8, 8)), self.p["features"], self.variant, self.g_keys)
 
     def _collector_policy(self):
         return self._policy()

@@ -60,7 +60,7 @@ import numpy as np
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, as_day
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.registry import register_learned, register_learner
-from dtlab.algos.schema import Field
+from dtlab.algos.schema import ConfigError, Field
 from dtlab.algos.threads import torch_threads
 from dtlab.envs import variants
 from dtlab.envs.battery import Battery
@@ -382,6 +382,10 @@ SWEEP_PARAMS: dict[str, Field] = {
     "day_order": Field(str, "given", choices=("given", "shuffled"), doc="order of the days within a sweep"),
     "unvisited": Field(str, "nearest", choices=UNVISITED, doc="policy at states never visited"),
     "alpha_grid": Field(list, None, nullable=True, doc="constant step sizes to search (best on validation)"),
+    "state": Field(str, "presence", choices=("presence", "direction"),
+                   doc="the table's state: the paper's (6 presence bits, SOC; the slew variant adds the cell), or "
+                       "'direction' (slew variant only: SOC, the direction and class of the best cell in reach and "
+                       "of the best cell ahead; docs/slew.md)"),
 }
 
 
@@ -397,6 +401,9 @@ class _QBase(Learner):
         self.days = [day_input(d, ctx.battery, i, variant=ctx.variant) for i, d in enumerate(ctx.train_days)]
         if not self.days:
             raise ValueError(f"{self.name}: no training days")
+        if self.p.get("state", "presence") != "presence":
+            raise ConfigError(f"{self.name}.params.state: {self.p['state']!r} is a state of the slew variant's table; "
+                              f"the {variants.of(ctx.variant).name} variant's is 'presence'")
         self.harmonic = self.p["step_size"] == "1/n"
         self.n_ctx = self.days[0].timeline().n_context
         self.Q = np.zeros((self.battery.n_soc * self.n_ctx * N_BITS, 2))

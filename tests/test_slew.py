@@ -366,3 +366,32 @@ def test_scene_without_data_cells():
     out = w.step(np.array([2 * hold + 1]))
     assert out["reward"][0, 0] == 0 and out["soc_level"][0] == 100
     _ = torch
+
+
+@pytest.mark.parametrize("method", ["ppo_features", "dqn_features"])
+def test_value_of_charge_shaping_reads_cell_and_charge(days, method):
+    """``shaping: value_of_charge`` adds gamma g(cell', SOC') - g(cell, SOC) of the slew DP's value of
+    cell and charge (0 after a terminal step); in the base problem g(SOC) alone."""
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.mpc import value_of_charge
+    from dtlab.algos.registry import make_learner
+    from dtlab.algos.variants.slew.mpc import slew_value_of_charge
+
+    b = Battery()
+    dis = [_di(d) for d in days[:2]]
+    p = {"num_envs": 4, "steps_per_batch": 32, "horizon": 300, "shaping": "value_of_charge", "gamma": 0.98}
+    for variant, g in ((SLEW, slew_value_of_charge(dis, b, SLEW)), (None, value_of_charge(dis, b)[None, :])):
+        days_v = dis if variant is not None else [d.tables for d in dis]
+        learner = make_learner(method, p, TrainContext(days_v, [], b, seed=0, variant=variant))
+        batch = next(iter(learner.batches())).exclude("collector")
+        r0 = batch["next", "reward"][..., 0].numpy().copy()
+        learner._shape_rewards(batch)
+        soc = np.rint(batch["features"][..., 0].numpy() * b.capacity).astype(int)
+        nsoc = np.rint(batch["next", "features"][..., 0].numpy() * b.capacity).astype(int)
+        cell = batch["cell"].numpy() if variant is not None else np.zeros_like(soc)
+        ncell = batch["next", "cell"].numpy() if variant is not None else np.zeros_like(soc)
+        term = batch["next", "terminated"][..., 0].numpy()
+        want = r0 + 0.98 * np.where(term, 0.0, g[ncell, nsoc]) - g[cell, soc]
+        np.testing.assert_allclose(batch["next", "reward"][..., 0].numpy(), want, rtol=1e-5, atol=1e-3)
+        assert (soc != nsoc).any() and (variant is None or (cell != ncell).any())
+        learner.close()

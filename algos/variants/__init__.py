@@ -122,6 +122,13 @@ class Problem:
             rules[name] = rules[name].with_thresholds(thr)
         return rules
 
+    def charge_potential(self, days: Sequence, battery, options):
+        """The potential of reward shaping (``shaping: value_of_charge`` of DQN and PPO): ``(table,
+        keys)``, the value of the agent's state beyond its step's reward over ``days``, indexed by
+        the integer observations ``keys`` and then the SOC (``table[obs[k0], ..., SOC]``), or
+        ``None`` where the variant has none (the default)."""
+        return None
+
     def lift(self, method, kind: str):
         """An implementation of ``method`` for this variant made from one of another variant
         (``kind``: ``learner`` | ``loader`` | ``builder``), or ``None`` (the default: none)."""

@@ -28,6 +28,12 @@ class TimelineProblem(Problem):
         b, tl = day.battery, day.timeline()
         return int(dp_optimum(day.tables.best_reward("disk"), b, None if tl.uniform else tl.recharge)[b.start_soc])
 
+    def charge_potential(self, days, battery, options):
+        """The value of charge g(SOC) of ``days``' DP (:func:`dtlab.algos.mpc.value_of_charge`)."""
+        from dtlab.algos.mpc import value_of_charge
+
+        return value_of_charge(days, battery, variant=options), ()
+
     def play_table(self, table, day, capability: str = "disk"):
         from dtlab.envs.variants.base import play_table
 

@@ -46,6 +46,13 @@ class SlewProblem(Problem):
     def report(self, result, options, out: dict) -> dict:
         return {**out, "slew": options.as_dict(), "cells_moved": int(result.moved)}
 
+    def charge_potential(self, days, battery, options):
+        """The value of cell and charge ``(P, n_soc)`` of ``days``' slew DP
+        (:func:`~dtlab.algos.variants.slew.mpc.slew_value_of_charge`), indexed by the ``cell`` observation."""
+        from dtlab.algos.variants.slew.mpc import slew_value_of_charge
+
+        return slew_value_of_charge(days, battery, options), ("cell",)
+
     tuned_note = "thresholds and slew price fitted on the slew training days to maximise reward"
 
     def heuristic_rules(self, heuristics: dict, scenario: str, tuned: bool = False) -> dict:

@@ -213,7 +213,7 @@ class SlewQTablePlanner(Planner):
         atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
-    def load(cls, path: str | Path, expect: tuple[str, ...] = ("qlearning",)) -> "SlewQTablePlanner":
+    def load(cls, path: str | Path, expect: tuple[str, ...] = ("qlearning",)) -> Planner:
         """Read a file written by :meth:`save`; ``ValueError`` (one line) for anything else."""
         path = Path(path)
         try:
@@ -226,6 +226,13 @@ class SlewQTablePlanner(Planner):
                 raise ValueError(f"this model plays the {variant!r} variant, not 'slew'")
             if not np.isfinite(z["Q"]).all() or z["battery"].shape != (5,) or (z["N"] < 0).any():
                 raise ValueError("the Q-table holds non-finite values, or bad battery / counts")
+            state = str(z["state"]) if "state" in z else "presence"
+            if state == "direction":
+                from dtlab.algos.variants.slew.qdirection import SlewDirectionPlanner
+
+                return SlewDirectionPlanner.from_npz(z, name)
+            if state != "presence":
+                raise ValueError(f"unknown table state {state!r}")
             return cls.from_npz(z, name)
         except FileProblem:
             raise
@@ -263,8 +270,18 @@ class SlewSweepQLearner(Learner):
         n = len(self.days)
         self.per_candidate = n * self.p["sweeps"]
         self.total_batches = self.per_candidate * len(self.alphas)
-        self.Q = np.zeros((N_BITS, self.battery.n_soc, self.sg.n_cells, self.sg.n_actions))
-        self.N = np.zeros(N_BITS, dtype=np.int64)
+        self.direction = self.p["state"] == "direction"
+        if self.direction:  # (n_soc * Z, 2 M) and per state-action counts (.qdirection)
+            from dtlab.algos.variants.slew.qdirection import N_CLS, direction_tables
+
+            M = self.sg.n_moves
+            self.Q = np.zeros((self.battery.n_soc * M * N_CLS * M * N_CLS, self.sg.n_actions))
+            self.N = np.zeros(self.Q.shape, dtype=np.int64)
+            self._toward, self._dist = direction_tables(self.sg)
+            self._order = slew_move_order(self.sg)
+        else:
+            self.Q = np.zeros((N_BITS, self.battery.n_soc, self.sg.n_cells, self.sg.n_actions))
+            self.N = np.zeros(N_BITS, dtype=np.int64)
         self.pos, self.alpha = 0, self.alphas[0]
 
     def batches(self):
@@ -282,9 +299,20 @@ class SlewSweepQLearner(Learner):
         d = self.days[batch["day"]]
         T = d.T if self.p["first_n"] is None else min(d.T, self.p["first_n"])
         b, sg = self.battery, self.sg
-        upd, td = sweep_day_slew(self.Q, self.N, d.tables.qbits(), cell_classes(d), np.asarray(d.tables.rewards, np.int64),
-                                 T, sg.move_target, sg.move_dist, b.capacity, b.sample_cost, b.recharge, b.min_soc,
-                                 int(self.slew.slew_cost), self.alpha, self.p["gamma"], self.harmonic)
+        if self.direction:
+            from dtlab.algos.variants.slew.qdirection import sweep_day_direction
+            from dtlab.envs.variants.slew import cell_ahead
+
+            cls = cell_classes(d)
+            upd, td = sweep_day_direction(self.Q, self.N, cls, cell_ahead(cls, sg.geometry.visible_steps),
+                                          np.asarray(d.tables.rewards, np.int64), T, sg.move_target, sg.move_dist,
+                                          self._order, self._toward, self._dist, b.capacity, b.sample_cost, b.recharge,
+                                          b.min_soc, int(self.slew.slew_cost), self.alpha, self.p["gamma"], self.harmonic)
+        else:
+            upd, td = sweep_day_slew(self.Q, self.N, d.tables.qbits(), cell_classes(d),
+                                     np.asarray(d.tables.rewards, np.int64), T, sg.move_target, sg.move_dist, b.capacity,
+                                     b.sample_cost, b.recharge, b.min_soc, int(self.slew.slew_cost), self.alpha,
+                                     self.p["gamma"], self.harmonic)
         batch["frames"] = int(upd)
         self.pos = batch["unit"] + 1
         return {"day": batch["day"], "sweep": batch["sweep"], "alpha": self.alpha, "updates": upd, "mean_abs_td": td,
@@ -293,12 +321,17 @@ class SlewSweepQLearner(Learner):
     def frames(self, batch) -> int:
         return int(batch.get("frames", 0))
 
-    def planner(self) -> SlewQTablePlanner:
-        return SlewQTablePlanner(self.Q, self.N, self.battery, self.slew, self.name,
-                                 meta={**self.p, "alpha": self.alpha, "pos": self.pos})
+    def planner(self) -> Planner:
+        meta = {**self.p, "alpha": self.alpha, "pos": self.pos}
+        if self.direction:
+            from dtlab.algos.variants.slew.qdirection import SlewDirectionPlanner
+
+            return SlewDirectionPlanner(self.Q, self.N, self.battery, self.slew, self.name, meta=meta)
+        return SlewQTablePlanner(self.Q, self.N, self.battery, self.slew, self.name, meta=meta)
 
     def state_dict(self) -> dict:
         return {"Q": self.Q.copy(), "N": self.N.copy(), "pos": self.pos, "alpha": self.alpha}  # N: sweeps per pattern
+        # (direction state: updates per state-action)
 
     def load_state_dict(self, state: dict) -> None:
         self.Q = np.array(state["Q"], dtype=np.float64)
