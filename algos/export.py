@@ -213,6 +213,10 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
         if method in ("qlearning", "qlearning_egreedy"):
             from dtlab.envs.pool import N_QBITS
 
+            if getattr(planner, "state", "presence") != "presence":
+                raise ExportError(f"{path}: a {method} table with the {planner.state} state has no export yet "
+                                  "(only the presence state's; docs/export.md)")
+
             want, got = N_QBITS * P * int(planner.battery.n_soc), int(len(planner.policy))
         elif method == "bc":
             want, got = 15 + 2 * M, int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)

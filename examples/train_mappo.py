@@ -61,9 +61,11 @@ def main() -> None:
         TensorDictModule(actor_net, in_keys=[("agents", "observation")], out_keys=[("agents", "logits")]),
         in_keys={"logits": ("agents", "logits"), "mask": ("agents", "action_mask")}, out_keys=[env.action_key],
         distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key=("agents", "sample_log_prob"))
+    # a centralised MultiAgentMLP with shared parameters gives every agent the same value: right for
+    # the team reward, wrong when each agent earns its own (then each gets its own head)
     critic = TensorDictModule(
         MultiAgentMLP(n_agent_inputs=n_obs, n_agent_outputs=1, n_agents=env.n_agents, centralised=not args.local_critic,
-                      share_params=True,
+                      share_params=args.local_critic or args.shared_reward,
                       depth=2, num_cells=64, activation_class=nn.Tanh),
         in_keys=[("agents", "observation")], out_keys=[("agents", "state_value")])
     loss = ClipPPOLoss(policy, critic, clip_epsilon=0.2, entropy_coeff=0.003, normalize_advantage=False)

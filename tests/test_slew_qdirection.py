@@ -172,5 +172,9 @@ def test_direction_table_learns_paths_agree_and_round_trip(days, tmp_path):
     assert [r.total_reward for r in evaluate_days(again, dis, b, variant=SLEW)] == [r.total_reward for r in res]
     with pytest.raises(ValueError, match="variant"):
         get_planner("qlearning", path)
+    from dtlab.algos.export import ExportError, export_model
+
+    with pytest.raises(ExportError, match="direction state has no export"):
+        export_model(path, tmp_path / "exp", "npz", variant=SLEW)
     with pytest.raises(Exception, match="slew variant"):  # the base problem has no direction state
         fit("qlearning", cfg, [d.tables for d in dis[:1]], [], tmp_path / "base", seed=0)

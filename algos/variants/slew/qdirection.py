@@ -217,6 +217,7 @@ class SlewDirectionPlanner(Planner):
     capability = "disk"
     variant = "slew"
     observations = ("soc_level", "cell", "cell_map")
+    state = "direction"  # the table's state (params.state)
 
     def __init__(self, Q: np.ndarray, N: np.ndarray, battery: Battery, slew: SlewOptions, name: str = "qlearning",
                  meta: dict | None = None):
