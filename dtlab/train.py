@@ -127,7 +127,10 @@ def run(args: argparse.Namespace) -> int:
     line = f"{summ['iterations']} iterations, {summ['frames']} frames, {summ['seconds']:.1f} s (stopped by {summ['stopped_by']})"
     print(line)
     if val:
-        print(f"validation: {mean_percent(evaluate_days(planner, val, rcfg.battery, variant=variant)):.2f} % of the DP optimum "
-              f"(best at iteration {summ['best_iteration']})")
+        # the selected model's validation score is the one the loop measured when it kept it
+        score = summ.get("best_val_percent") if summ.get("select") == "best_val" else None
+        if score is None:
+            score = mean_percent(evaluate_days(planner, val, rcfg.battery, variant=variant))
+        print(f"validation: {score:.2f} % of the DP optimum (best at iteration {summ['best_iteration']})")
     print(f"model: {model_path}")
     return 0

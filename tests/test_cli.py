@@ -103,3 +103,15 @@ def test_scene_roundtrip(tmp_path):
     s = Scene(np.array([[0, 1], [2, 255]], dtype=np.uint8), "storm", {"seed": 3, "source": "x"}, "tiny")
     back = load_scene(save_scene(s, tmp_path / "s.npz"))
     assert np.array_equal(back.classes, s.classes) and back.scenario == "storm" and back.meta["seed"] == 3
+
+
+def test_train_reports_the_selected_models_validation_score(tmp_path, capsys):
+    """`dtlab train`'s last lines give the kept model's validation score (measured by the loop when it
+    kept it): the score `dtlab evaluate` gives that model on the same days."""
+    import re
+
+    assert main(["train", "--config", "qlearning", "--quick", "--no-progress", "--out", str(tmp_path / "t")]) == 0
+    score = float(re.search(r"validation: ([0-9.]+) %", capsys.readouterr().out).group(1))
+    assert main(["evaluate", "--method", "qlearning", "--model", str(tmp_path / "t" / "model.npz"), "--scenario", "cloud",
+                 "--split", "val", "--quick", "--json"]) == 0
+    assert f"{json.loads(capsys.readouterr().out)['summary']['pct_mean']:.2f}" == f"{score:.2f}"
