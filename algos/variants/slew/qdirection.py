@@ -30,9 +30,10 @@ import numpy as np
 from dtlab.algos.base import DayInput, Planner
 from dtlab.algos.dp import slew_move_order
 from dtlab.algos.variants.slew.days import cell_classes, slew_geometry
+from dtlab.algos.variants.slew.qlearning import battery_tables, feasible_max, sweep_target
 from dtlab.envs.battery import Battery
 from dtlab.envs.files import atomic_write_bytes
-from dtlab.envs.rules import slew_feasible, slew_step
+from dtlab.envs.rules import slew_feasible
 from dtlab.envs.variants.slew import SlewOptions, cell_ahead, play_code
 
 N_CLS = 4  # best class -1 .. 2 as 0 .. 3
@@ -85,16 +86,7 @@ def sweep_day_direction(Q, N, ccls, ahead, rewards, T, target, mdist, order, tow
     P, M = target.shape
     S = capacity + 1
     Z = Q.shape[0] // S
-    dmax = 0
-    for m in range(M):
-        dmax = max(dmax, mdist[m])
-    feas = np.zeros((S, dmax + 1, 2), dtype=np.bool_)
-    succ = np.zeros((S, dmax + 1, 2), dtype=np.int64)
-    for s in range(S):
-        for d in range(dmax + 1):
-            for a in range(2):
-                feas[s, d, a] = slew_feasible(s, d, a, slew_cost, cost, min_soc)
-                succ[s, d, a] = slew_step(s, d, a, 0, capacity, cost, recharge, min_soc, slew_cost)[0]
+    feas, succ = battery_tables(mdist, capacity, cost, recharge, min_soc, slew_cost)
     nmax = np.zeros((S, P), dtype=np.float64)
     z_now = np.zeros(P, dtype=np.int64)
     z_next = np.zeros(P, dtype=np.int64)
@@ -109,17 +101,7 @@ def sweep_day_direction(Q, N, ccls, ahead, rewards, T, target, mdist, order, tow
                 z_next[p] = direction_state(ccls[t + 1], ahead[t + 1], p, target, order, toward, dist)
             for s in nb.prange(S):
                 for q in range(P):
-                    row = Q[s * Z + z_next[q]]
-                    best = -1e300
-                    for m in range(M):
-                        if target[q, m] < 0:
-                            continue
-                        d = mdist[m]
-                        if feas[s, d, 0] and row[2 * m] > best:
-                            best = row[2 * m]
-                        if feas[s, d, 1] and row[2 * m + 1] > best:
-                            best = row[2 * m + 1]
-                    nmax[s, q] = best
+                    nmax[s, q] = feasible_max(Q[s * Z + z_next[q]], q, s, target, mdist, feas)
         for s in nb.prange(S):  # a state holds one SOC: the rows of one s are this thread's alone
             for p in range(P):
                 z = s * Z + z_now[p]
@@ -132,10 +114,7 @@ def sweep_day_direction(Q, N, ccls, ahead, rewards, T, target, mdist, order, tow
                     for a in range(2):
                         if not feas[s, d, a]:
                             continue
-                        on = a == 1 and k >= 0
-                        r = rewards[k] if on else 0
-                        s2 = succ[s, d, 1 if on else 0]
-                        tv = float(r) if last else r + gamma * nmax[s2, q]
+                        tv = sweep_target(s, d, a, k, q, rewards, succ, nmax, last, gamma)
                         c = 2 * m + a
                         N[z, c] += 1
                         step = 1.0 / N[z, c] if harmonic else alpha

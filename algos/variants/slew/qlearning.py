@@ -41,6 +41,50 @@ from dtlab.envs.variants.slew import SlewOptions, play_code
 N_BITS = 64
 
 
+@nb.njit(cache=True)
+def battery_tables(mdist, capacity, cost, recharge, min_soc, slew_cost):
+    """The battery side of every ``(SOC, move length, sample)`` once: ``(feasible, successor SOC)``,
+    both ``(n_soc, max move length + 1, 2)`` (the successor when a sample is taken, ``a = 1``, or not)."""
+    S = capacity + 1
+    dmax = 0
+    for m in range(mdist.shape[0]):
+        dmax = max(dmax, mdist[m])
+    feas = np.zeros((S, dmax + 1, 2), dtype=np.bool_)
+    succ = np.zeros((S, dmax + 1, 2), dtype=np.int64)
+    for s in range(S):
+        for d in range(dmax + 1):
+            for a in range(2):
+                feas[s, d, a] = slew_feasible(s, d, a, slew_cost, cost, min_soc)
+                succ[s, d, a] = slew_step(s, d, a, 0, capacity, cost, recharge, min_soc, slew_cost)[0]
+    return feas, succ
+
+
+@nb.njit(cache=True, inline="always")
+def feasible_max(row, p, s, target, mdist, feas):
+    """The largest of ``row`` ``(2 M,)`` over the action codes feasible at cell ``p`` and SOC ``s``
+    (hold and off always are, so it is finite)."""
+    best = -1e300
+    for m in range(target.shape[1]):
+        if target[p, m] < 0:
+            continue
+        d = mdist[m]
+        if feas[s, d, 0] and row[2 * m] > best:
+            best = row[2 * m]
+        if feas[s, d, 1] and row[2 * m + 1] > best:
+            best = row[2 * m + 1]
+    return best
+
+
+@nb.njit(cache=True, inline="always")
+def sweep_target(s, d, a, k, q, rewards, succ, nmax, last, gamma):
+    """Rule (2)'s target of a feasible ``(move of length d to cell q, sample a)`` at SOC ``s`` where
+    the cell's best class is ``k``: the reward, plus ``gamma`` times the next state's max ``nmax``."""
+    on = a == 1 and k >= 0
+    r = rewards[k] if on else 0
+    s2 = succ[s, d, 1 if on else 0]
+    return float(r) if last else r + gamma * nmax[s2, q]
+
+
 @nb.njit(cache=True, parallel=True)
 def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, cost, recharge, min_soc, slew_cost, alpha,
                    gamma, harmonic):  # fmt: skip
@@ -51,17 +95,7 @@ def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, 
     """
     P, M = target.shape
     S = capacity + 1
-    dmax = 0
-    for m in range(M):
-        dmax = max(dmax, mdist[m])
-    # the battery side of every (SOC, move length, sample) once: feasibility and successor SOC
-    feas = np.zeros((S, dmax + 1, 2), dtype=np.bool_)
-    succ = np.zeros((S, dmax + 1, 2), dtype=np.int64)  # successor when a sample is taken (a = 1) / off
-    for s in range(S):
-        for d in range(dmax + 1):
-            for a in range(2):
-                feas[s, d, a] = slew_feasible(s, d, a, slew_cost, cost, min_soc)
-                succ[s, d, a] = slew_step(s, d, a, 0, capacity, cost, recharge, min_soc, slew_cost)[0]
+    feas, succ = battery_tables(mdist, capacity, cost, recharge, min_soc, slew_cost)
     nmax = np.zeros((S, P), dtype=np.float64)
     updates = 0
     td_sum = 0.0
@@ -72,17 +106,7 @@ def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, 
             Qn = Q[qbits[t + 1]]
             for s in nb.prange(S):
                 for p in range(P):
-                    best = -1e300
-                    row = Qn[s, p]
-                    for m in range(M):
-                        if target[p, m] < 0:
-                            continue
-                        d = mdist[m]
-                        if feas[s, d, 0] and row[2 * m] > best:
-                            best = row[2 * m]
-                        if feas[s, d, 1] and row[2 * m + 1] > best:
-                            best = row[2 * m + 1]
-                    nmax[s, p] = best  # (hold & off is always feasible, so best is finite)
+                    nmax[s, p] = feasible_max(Qn[s, p], p, s, target, mdist, feas)
         counts[b] += 1
         step = 1.0 / counts[b] if harmonic else alpha
         Qb = Q[b]
@@ -98,10 +122,7 @@ def sweep_day_slew(Q, counts, qbits, ccls, rewards, T, target, mdist, capacity, 
                     for a in range(2):
                         if not feas[s, d, a]:
                             continue
-                        on = a == 1 and k >= 0
-                        r = rewards[k] if on else 0
-                        s2 = succ[s, d, 1 if on else 0]
-                        tv = float(r) if last else r + gamma * nmax[s2, q]
+                        tv = sweep_target(s, d, a, k, q, rewards, succ, nmax, last, gamma)
                         dlt = tv - row[2 * m + a]
                         row[2 * m + a] += step * dlt
                         td_sum += abs(dlt)
