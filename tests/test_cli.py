@@ -105,6 +105,7 @@ def test_scene_roundtrip(tmp_path):
     assert np.array_equal(back.classes, s.classes) and back.scenario == "storm" and back.meta["seed"] == 3
 
 
+@pytest.mark.slow
 def test_train_reports_the_selected_models_validation_score(tmp_path, capsys):
     """`dtlab train`'s last lines give the kept model's validation score (measured by the loop when it
     kept it): the score `dtlab evaluate` gives that model on the same days."""

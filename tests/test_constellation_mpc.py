@@ -92,7 +92,8 @@ def test_one_satellite_is_the_single_satellite_mpc(scenes, mpc):
         [r.dp_optimum for r in alone]
 
 
-@pytest.mark.parametrize("kw", [dict(lags=(0, 40), crosslink=False), dict(lags=(0, 40, 80), revisit_value=1.0),
+@pytest.mark.parametrize("kw", [pytest.param(dict(lags=(0, 40), crosslink=False), marks=pytest.mark.slow),
+                                dict(lags=(0, 40, 80), revisit_value=1.0),
                                 dict(lags=(0, 7), offsets=(-60, 60))], ids=["no-crosslink", "rho1", "side-by-side"])
 def test_where_the_others_change_nothing_it_is_the_independent_mpc_rollout(scenes, mpc, kw):
     """Without the crosslink a satellite knows nothing of the others; at rho = 1 or with disjoint

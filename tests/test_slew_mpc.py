@@ -36,7 +36,8 @@ def _di(day, slew=SLEW, battery=None):
     return DayInput(tables, battery or Battery(), 0, scene, scene.name, slew)
 
 
-@pytest.mark.parametrize("slew,battery", [(SLEW, Battery()), (SlewOptions(9, 2, 3), Battery(40, 3, 1, 6, 40))],
+@pytest.mark.parametrize("slew,battery", [(SLEW, Battery()), pytest.param(SlewOptions(9, 2, 3), Battery(40, 3, 1, 6, 40),
+                                                                       marks=pytest.mark.slow)],
                          ids=["default", "rate2-min_soc-above-cost"])
 def test_window_decisions_equal_numpy(days, slew, battery):
     """Kernel decisions at random states, horizons and blocks against the plain numpy window DP
@@ -74,6 +75,7 @@ def test_a_window_as_long_as_the_day_is_the_slew_oracle(days, block):
         assert mix.sum() == d.T
 
 
+@pytest.mark.slow
 def test_block_pass_equals_rollout_and_never_beats_the_oracle(days):
     """``play`` keeps the values of a block's decisions from one backward pass; the rollout through
     the slew world asks ``act`` for each decision from scratch. Same actions, same totals."""
@@ -106,6 +108,7 @@ def test_value_of_cell_and_charge_is_the_mean_of_the_value_tables(days):
     assert (np.diff(got, axis=1) >= 0).all()  # more charge is never worth less
 
 
+@pytest.mark.slow
 def test_fit_selects_on_validation_beats_the_window_rule_and_round_trips(days, tmp_path):
     train, val = [_di(d) for d in days[:2]], [_di(days[2])]
     cfg = {"params": {"scale_grid": [0.0, 0.1, 0.5], "block": 8}, "trainer": {"tensorboard": False}}

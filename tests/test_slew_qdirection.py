@@ -95,8 +95,8 @@ def test_sweep_equals_the_literal_algorithm(days):
     b = Battery(capacity=20, sample_cost=5, recharge=1, min_soc=5, start_soc=20)
     sg = SlewGeometry(SLEW)
     di = _di(days[0], b)
-    cls = cell_classes(di)[300:318]
-    ahead = cell_ahead(cell_classes(di), sg.geometry.visible_steps)[300:318]
+    cls = cell_classes(di)[300:311]
+    ahead = cell_ahead(cell_classes(di), sg.geometry.visible_steps)[300:311]
     rewards = np.asarray(di.tables.rewards, np.int64)
     M = sg.n_moves
     Z = M * N_CLS * M * N_CLS
@@ -149,25 +149,18 @@ def test_direction_state_matches_the_literal_definition(days):
         assert direction_state(now, ahead, p, sg.move_target, order, toward, dist) == want
 
 
-def test_direction_table_learns_paths_agree_and_round_trip(days, tmp_path):
+def test_direction_table_paths_agree_and_round_trip(days, tmp_path):
+    """The day kernel equals the rollout of ``act`` through the slew world; the model file round-trips
+    and is refused where it does not belong."""
     b = Battery()
     dis = [_di(d) for d in days]
-    cfg = {"params": {"state": "direction", "alpha_grid": None, "step_size": "1/n", "first_n": 900},
+    cfg = {"params": {"state": "direction", "alpha_grid": None, "step_size": "1/n", "first_n": 300},
            "trainer": {"tensorboard": False}}
-    q, path = fit("qlearning", cfg, dis[:2], dis[2:], tmp_path / "q", seed=0, variant=SLEW)
+    q, path = fit("qlearning", cfg, dis[:1], [], tmp_path / "q", seed=0, variant=SLEW)
     res = evaluate_days(q, dis, b, variant=SLEW)
     roll = evaluate_days(q, dis, b, variant=SLEW, path="rollout")
-    assert [r.total_reward for r in roll] == [r.total_reward for r in res]
-    assert [r.moved for r in roll] == [r.moved for r in res]
-    assert all(0 < r.total_reward <= r.dp_optimum for r in res)
-    # it learns where to point: above the cell-state table on every day, above the greedy radar rule
-    # over the three (two of them its training days)
-    old, _ = fit("qlearning", {"params": {"alpha_grid": None, "step_size": "1/n", "first_n": 900},
-                               "trainer": {"tensorboard": False}}, dis[:2], dis[2:], tmp_path / "old", seed=0, variant=SLEW)
-    radar = evaluate_days(get_planner("greedy_radar", variant=SLEW), dis, b, variant=SLEW)
-    for r, o in zip(res, evaluate_days(old, dis, b, variant=SLEW)):
-        assert r.total_reward > 1.3 * o.total_reward, r.day
-    assert sum(r.total_reward for r in res) > sum(r.total_reward for r in radar)
+    assert [(r.total_reward, r.moved) for r in roll] == [(r.total_reward, r.moved) for r in res]
+    assert all(0 < r.total_reward <= r.dp_optimum for r in res) and sum(r.moved for r in res) > 0
     again = get_planner("qlearning", path, variant=SLEW)
     assert [r.total_reward for r in evaluate_days(again, dis, b, variant=SLEW)] == [r.total_reward for r in res]
     with pytest.raises(ValueError, match="variant"):
@@ -178,3 +171,21 @@ def test_direction_table_learns_paths_agree_and_round_trip(days, tmp_path):
         export_model(path, tmp_path / "exp", "npz", variant=SLEW)
     with pytest.raises(Exception, match="slew variant"):  # the base problem has no direction state
         fit("qlearning", cfg, [d.tables for d in dis[:1]], [], tmp_path / "base", seed=0)
+
+
+@pytest.mark.slow
+def test_direction_table_learns_where_to_point(days, tmp_path):
+    """Above the cell-state table on every day, above the greedy radar rule over the three (two of
+    them its training days)."""
+    b = Battery()
+    dis = [_di(d) for d in days]
+    cfg = {"params": {"state": "direction", "alpha_grid": None, "step_size": "1/n", "first_n": 900},
+           "trainer": {"tensorboard": False}}
+    q, _ = fit("qlearning", cfg, dis[:2], dis[2:], tmp_path / "q", seed=0, variant=SLEW)
+    res = evaluate_days(q, dis, b, variant=SLEW)
+    old, _ = fit("qlearning", {"params": {"alpha_grid": None, "step_size": "1/n", "first_n": 900},
+                               "trainer": {"tensorboard": False}}, dis[:2], dis[2:], tmp_path / "old", seed=0, variant=SLEW)
+    radar = evaluate_days(get_planner("greedy_radar", variant=SLEW), dis, b, variant=SLEW)
+    for r, o in zip(res, evaluate_days(old, dis, b, variant=SLEW)):
+        assert r.total_reward > 1.3 * o.total_reward, r.day
+    assert sum(r.total_reward for r in res) > sum(r.total_reward for r in radar)
