@@ -170,6 +170,7 @@ methods:
 - greedy_radar_coord
 - greedy_window_coord
 - qlearning
+- mpc
 - ippo
 - mappo
 - dp
@@ -202,29 +203,59 @@ learned:
       eval_every: 1
       select: best_val
       max_seconds: 300
+  mpc:
+    method: mpc
+    description: 'Each satellite runs the base problem''s MPC (the exact DP of the
+      73 rows its lookahead sees whole, terminal value g(SOC) = scale * the training
+      days'' mean value of charge) on the best value left in its disk at each of those
+      rows, given the pixels the satellites sampled before the step. Without the crosslink
+      it knows nothing of the others: the single-satellite MPC on every satellite.
+      The scale is chosen on the validation days it is trained with: the formation''s
+      with `dtlab train --variant constellation`; the base problem''s in reproduce_constellation.yaml,
+      which trains every learned single-satellite method once per scenario there.'
+    params:
+      horizon: null
+      scale_grid:
+      - 0.1
+      - 0.2
+      - 0.3
+      every: 16
+    trainer:
+      eval_every: 1
+      select: best_val
+      max_seconds: 1200
+      tensorboard: false
+    quick:
+      params:
+        scale_grid:
+        - 0.2
   ippo:
     method: ippo
-    description: torchrl MultiAgentMLP actor (shared parameters) on each satellite's
+    description: 'torchrl MultiAgentMLP actor (shared parameters) on each satellite''s
       16-float observation with a MaskedCategorical over off / sample, a per-agent
       MultiAgentMLP critic on its own observation, ClipPPOLoss with ("agents", ...)
-      keys and GAE on the per-agent team reward.
+      keys and GAE on the per-agent team reward, shaped with each agent''s value of
+      charge (the base PPO''s recipe: gamma 0.99, 128 rows, normalised advantages,
+      entropy 0.01; docs/constellation.md has the ablation).'
     params:
       hidden: 64
       depth: 2
-      num_envs: 32
+      num_envs: 128
       steps_per_batch: 64
       horizon: 2000
       start_soc: random
-      gamma: 0.995
+      gamma: 0.99
       lmbda: 0.95
       lr: 0.001
       reward_scale: 0.01
       clip_epsilon: 0.2
-      entropy_coeff: 0.003
+      entropy_coeff: 0.01
       critic_coeff: 0.5
       epochs: 4
       minibatch_size: 1024
+      normalize_advantage: true
       init_sample_prob: 0.1
+      shaping: value_of_charge
       threads: 1
     trainer:
       max_frames: 600000
@@ -240,27 +271,31 @@ learned:
         max_seconds: 30
   mappo:
     method: mappo
-    description: torchrl MultiAgentMLP actor (shared parameters) on each satellite's
+    description: 'torchrl MultiAgentMLP actor (shared parameters) on each satellite''s
       16-float observation with a MaskedCategorical over off / sample, a centralised
-      MultiAgentMLP critic on every agent's observation, ClipPPOLoss with ("agents",
-      ...) keys and GAE on the per-agent team reward.
+      MultiAgentMLP critic on every agent''s observation, ClipPPOLoss with ("agents",
+      ...) keys and GAE on the per-agent team reward, shaped with each agent''s value
+      of charge (the base PPO''s recipe: gamma 0.99, 128 rows, normalised advantages,
+      entropy 0.01; docs/constellation.md has the ablation).'
     params:
       hidden: 64
       depth: 2
-      num_envs: 32
+      num_envs: 128
       steps_per_batch: 64
       horizon: 2000
       start_soc: random
-      gamma: 0.995
+      gamma: 0.99
       lmbda: 0.95
       lr: 0.001
       reward_scale: 0.01
       clip_epsilon: 0.2
-      entropy_coeff: 0.003
+      entropy_coeff: 0.01
       critic_coeff: 0.5
       epochs: 4
       minibatch_size: 1024
+      normalize_advantage: true
       init_sample_prob: 0.1
+      shaping: value_of_charge
       threads: 1
     trainer:
       max_frames: 600000
@@ -311,4 +346,4 @@ formations:
 crosslink:
 - true
 - false
-config_file: /work/main/configs/reproduce_constellation.yaml
+config_file: /tmp/repro/configs/reproduce_constellation.yaml
