@@ -11,8 +11,8 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Training curves of a run folder (its ``metrics.csv``) as a PNG; returns the PNG path.
 
     Panels: validation percent of the DP optimum vs frames; training loss vs frames; reward per
-    step of the collected data (the team's for multi-agent learners; and ε for DQN), or the minibatch accuracy of a learner without
-    collected data (BC). Default output: ``run_dir/curves.png``.
+    step of the collected data (the team's for multi-agent learners; and ε for DQN), or the
+    minibatch accuracy of a learner without collected data (BC). Default output: ``run_dir/curves.png``.
     """
     import csv
 

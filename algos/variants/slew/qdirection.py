@@ -54,7 +54,8 @@ def direction_tables(sg) -> tuple[np.ndarray, np.ndarray]:
         for q in range(P):
             m = index[(int(step[q, 0]), int(step[q, 1]))]
             toward[p, q] = m if sg.move_target[p, m] >= 0 else sg.hold
-            dist[p, q] = -(-int(np.abs(d[q]).max()) // rate)
+            far = int(np.abs(d[q]).max())
+            dist[p, q] = far if rate == 0 else -(-far // rate)  # (rate 0: the radar never moves)
     return toward, dist
 
 

@@ -351,8 +351,8 @@ class SlewSweepQLearner(Learner):
         return SlewQTablePlanner(self.Q, self.N, self.battery, self.slew, self.name, meta=meta)
 
     def state_dict(self) -> dict:
-        return {"Q": self.Q.copy(), "N": self.N.copy(), "pos": self.pos, "alpha": self.alpha}  # N: sweeps per pattern
-        # (direction state: updates per state-action)
+        # N: sweeps per bit pattern (the direction state: updates per state-action)
+        return {"Q": self.Q.copy(), "N": self.N.copy(), "pos": self.pos, "alpha": self.alpha}
 
     def load_state_dict(self, state: dict) -> None:
         self.Q = np.array(state["Q"], dtype=np.float64)
