@@ -13,8 +13,9 @@ satellite's single-satellite DP optimum, from ``dtlab.algos.variants.constellati
 
 Each satellite trains on its own reward (``--shared-reward`` for the team's) from an initial policy
 that samples with probability 0.1. Measured on the quick cloud pair (seed 0, test days, 400k
-frames): 91.0 % of the upper bound with ``--local-critic`` (IPPO, the tutorial's ``mappo=False``);
-the centralised critic settles near "sample whenever allowed" (72.6 %; docs/constellation.md).
+frames): 91.0 % of the upper bound with ``--local-critic`` (IPPO, the tutorial's ``mappo=False``)
+and with the centralised critic, which has one head per agent under own rewards (with one head
+shared by the agents it settled near "sample whenever allowed", 72.6 %; docs/constellation.md).
 """
 
 from __future__ import annotations
