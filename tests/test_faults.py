@@ -293,6 +293,20 @@ def _fill(cache: str, q) -> None:
         q.put(repr(exc))
 
 
+def test_numba_keeps_the_workqueue_layer_when_its_config_is_reloaded(monkeypatch):
+    """numba re-reads its config from the environment whenever a NUMBA_* variable changes (a test
+    module or a user script setting one); its OpenMP layer must not come back, or a fork after a
+    parallel kernel kills the child (the concurrent-writers test below)."""
+    import numba
+    from numba.core import config
+
+    import dtlab.envs  # noqa: F401  (sets the layer)
+
+    monkeypatch.setenv("NUMBA_NUM_THREADS", str(config.NUMBA_NUM_THREADS))
+    config.reload_config()
+    assert numba.config.THREADING_LAYER == "workqueue"
+
+
 def test_concurrent_writers_share_a_fresh_cache(tmp_path):
     q = FORK.Queue()
     procs = [FORK.Process(target=_fill, args=(str(tmp_path), q)) for _ in range(4)]

@@ -2,26 +2,22 @@
 
 from __future__ import annotations
 
-import os
+import numpy as np
+import pytest
 
-os.environ.setdefault("NUMBA_NUM_THREADS", "2")
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-
-from dtlab.algos.base import DayInput  # noqa: E402
-from dtlab.algos.dp import slew_move_order  # noqa: E402
-from dtlab.algos.evaluate import evaluate_days  # noqa: E402
-from dtlab.algos.registry import get_planner  # noqa: E402
-from dtlab.algos.trainer import fit  # noqa: E402
-from dtlab.algos.variants.slew.days import cell_classes  # noqa: E402
-from dtlab.algos.variants.slew.qdirection import (  # noqa: E402
+from dtlab.algos.base import DayInput
+from dtlab.algos.dp import slew_move_order
+from dtlab.algos.evaluate import evaluate_days
+from dtlab.algos.registry import get_planner
+from dtlab.algos.trainer import fit
+from dtlab.algos.variants.slew.days import cell_classes
+from dtlab.algos.variants.slew.qdirection import (
     N_CLS, direction_tables, greedy_policy_direction, sweep_day_direction)
-from dtlab.envs.battery import Battery  # noqa: E402
-from dtlab.envs.rules import slew_feasible, slew_step  # noqa: E402
-from dtlab.envs.synthetic import FieldSpec, generate_scene  # noqa: E402
-from dtlab.envs.tables import compute_tables  # noqa: E402
-from dtlab.envs.variants.slew import SlewGeometry, SlewOptions, cell_ahead  # noqa: E402
+from dtlab.envs.battery import Battery
+from dtlab.envs.rules import slew_feasible, slew_step
+from dtlab.envs.synthetic import FieldSpec, generate_scene
+from dtlab.envs.tables import compute_tables
+from dtlab.envs.variants.slew import SlewGeometry, SlewOptions, cell_ahead
 
 SLEW = SlewOptions(9, 1, 1)
 SPEC = FieldSpec(scale_along=40.0, scale_cross=40.0)
