@@ -316,7 +316,8 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     sample earns the world's reward, crosslink on (trio, rho 0.5) and off (pair)."""
     from dtlab.envs import variants
 
-    cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": 0.5},
+    # default initialisation (a random actor that samples somewhere): the replay must see samples
+    cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": None},
            "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}}
     forms = {"ippo": (variants.options("constellation", lags=(0, 1, 30), offsets=(0, 0, 20), revisit_value=0.5), "onnx"),
              "mappo": (variants.options("constellation", lags=(0, 40), crosslink=False), "torchscript"),
@@ -374,7 +375,8 @@ def test_the_formation_onboard_loop_runs_without_dtlab(days, tmp_path):
 
     c = variants.options("constellation", lags=(0, 1, 30), offsets=(0, 0, 20), revisit_value=0.5, crosslink=False)
     cdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, c) for d in days]
-    cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": 0.5},
+    # default initialisation (a random actor that samples somewhere): the replay must see samples
+    cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": None},
            "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}}
     _, path = fit("ippo", cfg, cdays[:2], cdays[2:3], tmp_path / "m", B, seed=0, variant=c)
     export_model(path, tmp_path / "ex", "onnx", variant=c)
