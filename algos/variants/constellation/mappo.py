@@ -155,11 +155,16 @@ class MAPPOLearner(CollectorSource, Learner):
         """``(n_soc,)`` value of charge g(SOC) of one satellite's training days (``shaping``)."""
         if self.p["shaping"] == "none":
             return None
-        from dtlab.algos.mpc import value_of_charge
+        from dtlab.algos.schema import ConfigError
+        from dtlab.algos.variants import problem_of
         from dtlab.envs import variants
 
         single = variants.of(self.c).satellite_options(self.c, 0)
-        return torch.as_tensor(value_of_charge(self.ctx.train_days, self.battery, variant=single), dtype=torch.float32)
+        got = problem_of(single).charge_potential(self.ctx.train_days, self.battery, single)
+        if got is None or got[1]:  # the agents' observation carries the SOC, nothing else a potential reads
+            raise ConfigError(f"{self.name}.params.shaping: value_of_charge needs a potential of the SOC alone, which "
+                              f"the {variants.of(single).name} satellites' problem does not give")
+        return torch.as_tensor(got[0], dtype=torch.float32)
 
     def _shape_rewards(self, batch) -> None:
         """Potential-based shaping of each agent's reward with its own charge (``params.shaping``),

@@ -300,6 +300,7 @@ class SlewSweepQLearner(Learner):
             self.N = np.zeros(self.Q.shape, dtype=np.int64)
             self._toward, self._dist = direction_tables(self.sg)
             self._order = slew_move_order(self.sg)
+            self._ahead: dict[int, np.ndarray] = {}  # per training day: the best class each cell reaches ahead
         else:
             self.Q = np.zeros((N_BITS, self.battery.n_soc, self.sg.n_cells, self.sg.n_actions))
             self.N = np.zeros(N_BITS, dtype=np.int64)
@@ -325,7 +326,9 @@ class SlewSweepQLearner(Learner):
             from dtlab.envs.variants.slew import cell_ahead
 
             cls = cell_classes(d)
-            upd, td = sweep_day_direction(self.Q, self.N, cls, cell_ahead(cls, sg.geometry.visible_steps),
+            if batch["day"] not in self._ahead:  # every step-size candidate sweeps the same days
+                self._ahead[batch["day"]] = cell_ahead(cls, sg.geometry.visible_steps)
+            upd, td = sweep_day_direction(self.Q, self.N, cls, self._ahead[batch["day"]],
                                           np.asarray(d.tables.rewards, np.int64), T, sg.move_target, sg.move_dist,
                                           self._order, self._toward, self._dist, b.capacity, b.sample_cost, b.recharge,
                                           b.min_soc, int(self.slew.slew_cost), self.alpha, self.p["gamma"], self.harmonic)
