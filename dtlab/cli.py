@@ -109,7 +109,13 @@ def cmd_solve(args) -> int:
         "samples": int(res.mix[1:].sum()),
         "mix": {"off": float(shares[0]), **{names[k]: float(shares[1 + k]) for k in range(3)}},
     }
-    out = problem_of(variant).report(res, variant, out)  # the variant's own keys
+    problem = problem_of(variant)
+    out = problem.report(res, variant, out)  # the variant's own keys
+    if args.lagrangian:
+        out.update(problem.lagrangian_bound(day, args.lagrangian))
+        up = min(float(out["upper_bound"]), out["lagrangian_bound"])
+        out.update(upper_bound=up, percent_of_upper=round(100.0 * res.total_reward / up, 4) if up else 100.0,
+                   gap_percent=round(100.0 * (up - out["lower_bound"]) / up, 4) if up else 0.0)
     if args.json:
         print(json.dumps(out))
     else:
@@ -118,6 +124,10 @@ def cmd_solve(args) -> int:
         if "upper_bound" in out:
             print(f"  upper bound       {out['upper_bound']}  ({out['percent_of_upper']:.2f} %)")
             print(f"  lower bound       {out['lower_bound']}  ({out['percent_of_lower']:.2f} %)")
+            print(f"  gap               {out['gap_percent']:.3f} % of the upper bound")
+            if "lagrangian_bound" in out:
+                print(f"  Lagrangian bound  {out['lagrangian_bound']}  ({out['lagrangian_iterations']} iterations, "
+                      f"{out['lagrangian_seconds']:.1f} s)")
         else:
             print(f"  DP optimum        {res.dp_optimum}")
             print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
@@ -307,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--start-soc", type=int, default=None, help="start state of charge, percent (default 100)")
     so.add_argument("--seed", type=nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
     so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
+    so.add_argument("--lagrangian", type=nonneg_int, default=0, metavar="ITERS",
+                    help="constellation: also certify an upper bound by Lagrangian relaxation, ITERS subgradient "
+                         "steps at most (docs/constellation.md; 200 is the default of the Python API)")
     add_variant_arguments(so)
     add_set_argument(so)
     so.set_defaults(func=cmd_solve)

@@ -67,6 +67,12 @@ class Problem:
         """The oracle's lower bound of a day, where the oracle gives bounds (else ``None``)."""
         return None
 
+    def lagrangian_bound(self, day, iterations: int) -> dict:
+        """A certified upper bound by Lagrangian relaxation, where the oracle gives bounds
+        (``dtlab solve --lagrangian``); ``ValueError`` where the oracle is exact."""
+        raise ValueError(f"--lagrangian needs a variant whose oracle gives bounds (constellation); the {self.name} "
+                         "variant's oracle is exact")
+
     def oracle_key(self, day) -> tuple:
         """The key under which a day's oracle values are cached on its tables."""
         return ("oracle", self.name, day.battery, day.variant)

@@ -41,6 +41,20 @@ class ConstellationProblem(Problem):
 
         return day_bounds(day).lower
 
+    def lagrangian_bound(self, day, iterations: int) -> dict:
+        """The Lagrangian upper bound of a day (:mod:`.lagrangian`, docs/constellation.md): ``{"lagrangian_bound",
+        "lagrangian_iterations", "lagrangian_seconds"}``; the upper bound reported is the least of it and the sum of
+        the single optima."""
+        import time
+
+        from dtlab.algos.variants.constellation.lagrangian import lagrangian_bound
+        from dtlab.algos.variants.constellation.planners import formation_of
+
+        t0 = time.perf_counter()
+        res = lagrangian_bound(formation_of(day), day.battery, self.lower_bound(day), iterations=iterations)
+        return {"lagrangian_bound": round(res.bound, 3), "lagrangian_iterations": res.iterations,
+                "lagrangian_seconds": round(time.perf_counter() - t0, 3)}
+
     def optimum_label(self, options) -> str:
         return "upper bound"
 
@@ -52,7 +66,8 @@ class ConstellationProblem(Problem):
         return {**out, "constellation": options.as_dict(), "agent_steps": out["steps"],
                 "steps": out["steps"] // options.n_satellites, "upper_bound": result.dp_optimum, "lower_bound": low,
                 "percent_of_upper": round(result.percent_of_optimum, 4),
-                "percent_of_lower": round(100.0 * result.total_reward / low, 4) if low else 100.0}
+                "percent_of_lower": round(100.0 * result.total_reward / low, 4) if low else 100.0,
+                "gap_percent": round(100.0 * (result.dp_optimum - low) / result.dp_optimum, 4) if result.dp_optimum else 0.0}
 
     def lift(self, method, kind: str):
         """A single-satellite method flown by every satellite on its own track (module docstring),

@@ -1,0 +1,90 @@
+"""The constellation's Lagrangian upper bound against independent truth: an exhaustive joint search of
+two and three satellites on tiny scenes, random multipliers, and the cases where the bounds must meet."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from dtlab.algos.variants.constellation.bounds import DayFormation, constellation_bounds, play_plans, single_optima
+from dtlab.algos.variants.constellation.lagrangian import RankedLists, evaluate_dual, lagrangian_bound
+from dtlab.envs.battery import Battery
+from dtlab.envs.geometry import Geometry
+from dtlab.envs.scene import Scene
+from dtlab.envs.synthetic import FieldSpec, generate_scene
+from dtlab.envs.tables import compute_tables
+from dtlab.envs.variants.constellation import ConstellationOptions
+
+TINY = Geometry(primary_radius=1, lookahead_radius=2)
+BAT = Battery(capacity=10, sample_cost=5, recharge=1, min_soc=5, start_soc=10)
+
+
+def exact_optimum(df: DayFormation, b: Battery) -> float:
+    """Every open-loop joint action sequence replayed through the step rule (the policies of a
+    deterministic day): the joint optimum."""
+    N, Tg = df.constellation.n_satellites, df.Tg
+    return max(play_plans(df, np.repeat(np.array(seq).reshape(N, Tg)[:, :, None], b.n_soc, 2).astype(np.int8), b)[0].sum()
+               for seq in itertools.product((0, 1), repeat=N * Tg))
+
+
+def tiny_cases():
+    rng = np.random.default_rng(0)
+    forms2 = (ConstellationOptions(2, (0, 1), (0, 0), 0.0, True), ConstellationOptions(2, (0, 1), (0, 0), 0.0, False),
+              ConstellationOptions(2, (0, 2), (0, 1), 0.5, True))
+    forms3 = (ConstellationOptions(3, (0, 1, 1), (0, 0, 1), 0.0, True), ConstellationOptions(3, (0, 0, 1), (0, 1, 0), 0.0, False))
+    for trial in range(12):
+        scene = Scene(rng.choice([0, 1, 2], size=(4, 5), p=[0.5, 0.3, 0.2]).astype(np.uint8), "cloud", name="tiny")
+        for c in forms2:
+            yield scene, c
+        if trial < 3:
+            small = Scene(scene.classes[:3], "cloud", name="tiny3")
+            for c in forms3:
+                yield small, c
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    out = []
+    for scene, c in tiny_cases():
+        df = DayFormation.of(scene, compute_tables(scene, TINY), c, TINY)
+        bd = constellation_bounds(df, BAT)
+        out.append((df, bd, exact_optimum(df, BAT)))
+    return out
+
+
+def test_lagrangian_bound_holds_the_exact_optimum_and_tightens(tiny):
+    tighter = 0
+    for df, bd, exact in tiny:
+        res = lagrangian_bound(df, BAT, bd.lower, iterations=300, patience=20)
+        c = df.constellation
+        assert res.history[0] == pytest.approx(sum(bd.singles))  # no multipliers: the sum of the single optima
+        assert exact - 1e-6 <= res.bound <= bd.upper + 1e-9, (c, bd.lower, exact, res.bound, bd.upper)
+        # the reported bound is the dual's value at the multipliers it reports
+        L, _ = evaluate_dual(df, BAT, res.prices, res.claims)
+        assert L == pytest.approx(res.bound, abs=1e-9)
+        tighter += res.bound < bd.upper - 1.0
+    assert tighter >= 3  # it does tighten the sum of the single optima somewhere: the test can fail
+
+
+def test_any_multipliers_give_a_valid_bound(tiny):
+    rng = np.random.default_rng(1)
+    for df, _bd, exact in tiny:
+        ranked = RankedLists.of(df)
+        for scale in (1.0, 30.0, 300.0):
+            pi = rng.exponential(scale, ranked.cid.shape) * (rng.random(ranked.cid.shape) < 0.5)
+            mu = rng.exponential(scale, ranked.cid.shape) * (rng.random(ranked.cid.shape) < 0.5)
+            L, _ = evaluate_dual(df, BAT, pi, mu, ranked)
+            assert L >= exact - 1e-6, (df.constellation, scale, L, exact)
+
+
+@pytest.mark.parametrize("c", [ConstellationOptions(2, (0, 40), (0, 0), 1.0, True),  # rho = 1: nothing is taken away
+                               ConstellationOptions(2, (0, 0), (-60, 60), 0.0, True)])  # disjoint reach
+def test_where_the_bounds_meet_the_dual_stays_at_the_sum_of_optima(c):
+    scene = generate_scene("cloud", 600, 201, 3, FieldSpec(scale_along=40.0, scale_cross=40.0), "c")
+    df = DayFormation.of(scene, compute_tables(scene), c)
+    bd = constellation_bounds(df, Battery())
+    res = lagrangian_bound(df, Battery(), bd.lower, iterations=20)
+    assert bd.lower == pytest.approx(bd.upper)
+    assert res.bound == pytest.approx(sum(single_optima(df, Battery())))
