@@ -88,3 +88,25 @@ def test_where_the_bounds_meet_the_dual_stays_at_the_sum_of_optima(c):
     res = lagrangian_bound(df, Battery(), bd.lower, iterations=20)
     assert bd.lower == pytest.approx(bd.upper)
     assert res.bound == pytest.approx(sum(single_optima(df, Battery())))
+
+
+def test_solve_cli_reports_the_gap_and_the_lagrangian_bound(tmp_path, capsys):
+    import json
+
+    from dtlab.cli import main
+
+    assert main(["scenes", "make", "--scenario", "storm", "--steps", "400", "--out", str(tmp_path)]) == 0
+    path = capsys.readouterr().out.strip().splitlines()[-1]
+    base = ["solve", "--scene", path, "--method", "dp", "--json"]
+    assert main([*base, "--variant", "constellation", "--lags", "0,20"]) == 0
+    plain = json.loads(capsys.readouterr().out)
+    assert plain["gap_percent"] == pytest.approx(100 * (plain["upper_bound"] - plain["lower_bound"]) / plain["upper_bound"],
+                                                 abs=1e-3)
+    assert main([*base, "--variant", "constellation", "--lags", "0,20", "--lagrangian", "15"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["lower_bound"] - 1e-6 <= out["upper_bound"] <= plain["upper_bound"]
+    assert out["upper_bound"] == pytest.approx(min(plain["upper_bound"], out["lagrangian_bound"]))
+    assert 1 <= out["lagrangian_iterations"] <= 15
+    assert main([*base, "--lagrangian", "5"]) == 2  # the base problem's oracle is exact
+    err = capsys.readouterr().err
+    assert "--lagrangian needs a variant whose oracle gives bounds" in err and err.count("\n") == 1
