@@ -6,7 +6,7 @@ variant: {name: slew, cell: 9, rate: 1, slew_cost: 1}
 tuned: true                      # also the *_tuned heuristics: thresholds and slew price fitted on training days
 methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc, qlearning, mpc, dqn_features, ppo_features, dp]
 learned:
-  qlearning: methods/slew/qlearning.yaml
+  qlearning: methods/slew/qlearning_direction.yaml   # the direction state (methods/slew/qlearning.yaml: the cell state)
   mpc: methods/slew/mpc.yaml
   bc: methods/slew/bc.yaml
   dqn_features: methods/slew/dqn_features.yaml

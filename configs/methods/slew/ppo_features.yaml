@@ -2,27 +2,29 @@
 method: ppo_features
 description: >-
   As configs/methods/ppo_features.yaml on the slew world's features (33 at rate 1) with an 18-way
-  masked categorical actor; the initial policy holds and rarely samples (init_sample_prob), so
-  that the value of charge is seen early.
+  masked categorical actor and the base PPO's recipe: value-of-charge shaping (the potential is the
+  training days' slew DP value of cell and charge), gamma 0.99, 128 rows, entropy 0.01; the initial
+  policy holds and rarely samples (init_sample_prob).
 params:
   hidden: [64, 64]
   features: default
-  num_envs: 64
+  num_envs: 128
   steps_per_batch: 64
   horizon: 2000
   start_soc: random
-  gamma: 0.995
+  gamma: 0.99
   lmbda: 0.95
   lr: 0.001
   reward_scale: 0.01
   clip_epsilon: 0.2
-  entropy_coeff: 0.003
+  entropy_coeff: 0.01
   critic_coeff: 0.5
   epochs: 4
   minibatch_size: 1024
   normalize_advantage: true
   init_sample_prob: 0.1
   max_grad_norm: 10.0
+  shaping: value_of_charge
   threads: 1
 trainer:
   max_frames: 1500000
