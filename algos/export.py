@@ -213,11 +213,10 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
         if method in ("qlearning", "qlearning_egreedy"):
             from dtlab.envs.pool import N_QBITS
 
-            if getattr(planner, "state", "presence") != "presence":
-                raise ExportError(f"{path}: a {method} table with the {planner.state} state has no export yet "
-                                  "(only the presence state's; docs/export.md)")
-
-            want, got = N_QBITS * P * int(planner.battery.n_soc), int(len(planner.policy))
+            if getattr(planner, "state", "presence") == "direction":
+                want, got = (16 * M * M * int(planner.battery.n_soc), P), tuple(planner.policy.shape)
+            else:
+                want, got = N_QBITS * P * int(planner.battery.n_soc), int(len(planner.policy))
         elif method == "bc":
             want, got = 15 + 2 * M, int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)
         elif method in NETWORK_METHODS and planner.arch["input"] == "features":
@@ -501,6 +500,17 @@ def _cell_policy_spec(spec: dict, method: str, planner, cells: dict, capacity: i
     """``inputs``, ``outputs`` and ``action`` of a policy in a pointing-cell variant."""
     M = len(cells["moves"])
     mask = "features.py action_mask(soc, cell)"
+    if method == "qlearning" and getattr(planner, "state", None) == "direction":
+        spec["inputs"] = [{"name": "dstate", "dtype": "int64", "shape": [], "range": [0, len(planner.policy) - 1],
+                           "computed": "SOC * Z + ((m_now * 4 + k_now + 1) * M + m_ahead) * 4 + k_ahead + 1, Z = 16 M^2 "
+                                       "(features.py direction_state(soc, cell, order, toward, dist), the last three "
+                                       "from policy.npz)"},
+                          {"name": "cell", "dtype": "int64", "shape": [], "range": [0, len(cells["cells"]) - 1],
+                           "computed": "where the boresight points"}]
+        spec["outputs"] = [{"name": "policy", "dtype": "int8", "shape": list(planner.policy.shape),
+                            "meaning": "action code (move * 2 + sample) per state and cell"}]
+        spec["action"] = {"code": "move * 2 + sample", "rule": "policy_numpy.qtable_cell_action(policy, dstate, cell)"}
+        return
     if method in ("qlearning", "qlearning_egreedy"):
         spec["inputs"] = [{"name": "qstate", "dtype": "int64", "shape": [], "range": [0, len(planner.policy) - 1],
                            "computed": "(the 6 presence bits * (capacity + 1) + SOC) * n_cells + cell (features.py "
@@ -694,8 +704,12 @@ def export_model(model_path: str | Path, out: str | Path, fmt: str, *, force: bo
             g = planner.g[0] if tl.uniform else planner.g  # one row per timeline context
             np.savez(buf, g=np.asarray(g, dtype=np.float64), horizon=np.asarray(int(planner.horizon)))
         else:
+            extra = {}
+            if getattr(planner, "state", None) == "direction":  # what features.py direction_state reads
+                extra = {"order": np.asarray(planner.order, np.int64), "toward": np.asarray(planner.toward, np.int64),
+                         "dist": np.asarray(planner.dist, np.int64)}
             np.savez(buf, policy=np.asarray(planner.policy, dtype=np.int8), Q=planner.Q,
-                     N=planner.N if hasattr(planner, "N") else planner.counts)
+                     N=planner.N if hasattr(planner, "N") else planner.counts, **extra)
         atomic_write_bytes(policy, buf.getvalue())
     else:
         atomic_write_bytes(policy, _network_bytes(method, planner, fmt, cells))
@@ -818,6 +832,9 @@ class ExportedPolicy:
         if self.formation is not None:
             return {"x": link.observation(ex, soc)[None, :], "soc_level": soc}
         if self.cells is not None:
+            if self.spec["inputs"][0]["name"] == "dstate":
+                tb = self.tables
+                return {"dstate": ex.direction_state(soc, cell, tb["order"], tb["toward"], tb["dist"]), "cell": cell}
             if m in ("qlearning", "qlearning_egreedy"):
                 return {"qstate": ex.qstate(soc, cell=cell), "soc": soc}
             return {"x": ex.features(soc, cell=cell)[None, :], "mask": ex.action_mask(soc, cell), "soc_level": soc}
@@ -839,6 +856,8 @@ class ExportedPolicy:
         :meth:`inputs`' ``feed`` (``thresholds``: a stochastic BC policy's per-step draws,
         :func:`bc_thresholds` or, with pointing cells, :func:`bc_uniforms`, indexed by the step ``t``)."""
         m = self.spec["method"]
+        if "dstate" in feed:
+            return self.numpy_policy.qtable_cell_action(self.tables["policy"], feed["dstate"], feed["cell"])
         if m in ("qlearning", "qlearning_egreedy"):
             return self.numpy_policy.qtable_action(self.tables["policy"], feed["qstate"])
         if self.cells is not None:
@@ -1190,9 +1209,10 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
     with_cells = pol.cells is not None
     form = pol.formation
     extra = ("cell",) if with_cells else ("observation",) if form is not None else ()
-    world = make_world(_scenario([di]), 1, days=[(di.scene, di.tables)], mode="eval",
-                       observations=("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc",
-                                     *extra),
+    _, planner = load_source(pol.spec["source_model"]["path"], opts, battery, geometry=_spec_geometry(pol.spec))
+    keys = ("lookahead", "soc_level", "day", "t", "features", "qstate", "action_mask", "soc", *extra,
+            *planner.required_observations())
+    world = make_world(_scenario([di]), 1, days=[(di.scene, di.tables)], mode="eval", observations=tuple(dict.fromkeys(keys)),
                        battery=battery, variant=opts)
     rng = np.random.default_rng(seed)
     frames, socs, raw = [], [], []
@@ -1221,7 +1241,6 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         pol.act(feed, t, thr)
         t2 = time.perf_counter()
         feat[t], total[t] = t1 - t0, t2 - t0
-    _, planner = load_source(pol.spec["source_model"]["path"], opts, battery, geometry=_spec_geometry(pol.spec))
     planner.bind([di])
     base = np.empty(n)
     for t in range(n):

@@ -21,7 +21,8 @@ and the Q-state its context. With pointing cells (:class:`PointingCells`, the sl
 primary's boresight points at a cell of a grid) ``features``, ``qstate`` take the boresight's
 ``cell`` and give the slew world's inputs, and :meth:`FeatureExtractor.action_mask`,
 :meth:`FeatureExtractor.cell_classes` and :meth:`FeatureExtractor.next_cell` give the allowed
-action codes, the best class of every cell now and ahead, and where the boresight points next.
+action codes, the best class of every cell now and ahead, and where the boresight points next;
+:meth:`FeatureExtractor.direction_state` gives the slew Q-table's direction state.
 
 The sensor
 ----------
@@ -478,6 +479,33 @@ class FeatureExtractor:
             np.maximum.reduce(self._ccodes[i + 1: i + 1 + self.cells.ahead], axis=0, out=na[1, :-1])
             self._na_t, self._na_base = self.t, self._base
         return self._na
+
+    def direction_state(self, soc: int, cell: int, order, toward, dist) -> int:
+        """The slew Q-table's *direction* state (dtlab's ``qlearning`` with ``state: direction``)
+        ``SOC * Z + ((m_now * 4 + k_now + 1) * M + m_ahead) * 4 + k_ahead + 1``, ``Z = 16 M**2``:
+        ``k_now`` the best class of the cells one move reaches from ``cell`` and ``m_now`` the first
+        move (in ``order``, the policy file's move order: hold, then shorter moves) reaching it;
+        ``k_ahead`` the best class any cell reaches ahead and ``m_ahead = toward[cell, q]``, the
+        first step towards the nearest (``dist``) such cell ``q`` (the first of equal distance in
+        cell order). ``order``, ``toward``, ``dist`` come with the policy (``policy.npz``)."""
+        p = self._check_cell(cell)
+        if type(soc) is not int or not 0 <= soc <= self.capacity:
+            soc = _int(soc, "soc", 0, self.capacity)
+        now, ahead = self.cell_classes()
+        target = self.cells.move_target
+        M = self.cells.n_moves
+        k_now, m_now = -2, int(order[0])
+        for m in order:
+            q = int(target[p, m])
+            if q >= 0 and int(now[q]) > k_now:
+                k_now, m_now = int(now[q]), int(m)
+        k_ahead, best, bd = -1, p, 1 << 30
+        for q in range(ahead.shape[0]):
+            a, d = int(ahead[q]), int(dist[p, q])
+            if a > k_ahead or (a == k_ahead and d < bd):
+                k_ahead, best, bd = a, q, d
+        z = ((m_now * 4 + (k_now + 1)) * M + int(toward[p, best])) * 4 + (k_ahead + 1)
+        return soc * 16 * M * M + z
 
     def cell_columns(self, cell: int, out: np.ndarray | None = None) -> np.ndarray:
         """``(2 M,) float32``: per move ``m``, ``(class + 1) / 3`` of the cell it leads to from

@@ -1,7 +1,8 @@
 """The table policies of an export, in plain numpy (this file is copied into every export folder as
 ``policy_numpy.py`` and imports nothing but numpy; docs/export.md).
 
-* :func:`qtable_action`: the Q-learning sweep's greedy policy, one table lookup.
+* :func:`qtable_action`: the Q-learning sweep's greedy policy, one table lookup
+  (:func:`qtable_cell_action`: the slew direction state's, per state and cell).
 * :func:`mpc_action`: the receding-horizon DP of ``mpc`` over the rewards the lookahead sensor
   sees, with the exported terminal value of charge.
 * :func:`bc_thresholds`: the per-step thresholds of a stochastic BC policy (it samples iff its
@@ -22,6 +23,13 @@ import numpy as np
 def qtable_action(policy: np.ndarray, qstate: int) -> int:
     """``policy[qstate]``: 1 = sample, 0 = off (``policy`` ``(n_states,) int8`` from ``policy.npz``)."""
     return int(policy[int(qstate)])
+
+
+def qtable_cell_action(policy: np.ndarray, state: int, cell: int) -> int:
+    """``policy[state, cell]``: the action code ``move * 2 + sample`` of a slew Q-table with the
+    direction state (``policy`` ``(n_states, n_cells) int8``: the state aggregates cells, so the
+    best action feasible at the actual cell is kept per cell)."""
+    return int(policy[int(state), int(cell)])
 
 
 def mpc_action(rewards: np.ndarray, soc: int, steps_left: int, g: np.ndarray, capacity: int, sample_cost: int,

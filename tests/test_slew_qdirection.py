@@ -147,7 +147,7 @@ def test_direction_state_matches_the_literal_definition(days):
 
 def test_direction_table_paths_agree_and_round_trip(days, tmp_path):
     """The day kernel equals the rollout of ``act`` through the slew world; the model file round-trips
-    and is refused where it does not belong."""
+    and is refused where it does not belong; its export replays it action for action."""
     b = Battery()
     dis = [_di(d) for d in days]
     cfg = {"params": {"state": "direction", "alpha_grid": None, "step_size": "1/n", "first_n": 300},
@@ -161,10 +161,16 @@ def test_direction_table_paths_agree_and_round_trip(days, tmp_path):
     assert [r.total_reward for r in evaluate_days(again, dis, b, variant=SLEW)] == [r.total_reward for r in res]
     with pytest.raises(ValueError, match="variant"):
         get_planner("qlearning", path)
-    from dtlab.algos.export import ExportError, export_model
+    from dtlab.algos.export import bench_export, check_export, export_model
 
-    with pytest.raises(ExportError, match="direction state has no export"):
-        export_model(path, tmp_path / "exp", "npz", variant=SLEW)
+    # the export (policy per state and cell, the state computed by the folder's features.py from the
+    # lookahead images) replays every action code of the planner on every day
+    spec_path = export_model(path, tmp_path / "exp", "npz", variant=SLEW)
+    rows = check_export(spec_path.parent, None, dis, b)
+    assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), rows
+    assert [r.reward for r in rows] == [r.total_reward for r in res]
+    lat = bench_export(spec_path.parent, dis[0], b, steps=200)
+    assert lat["decision_median_us"] > 0 and lat["method"] == "qlearning"
     with pytest.raises(Exception, match="slew variant"):  # the base problem has no direction state
         fit("qlearning", cfg, [d.tables for d in dis[:1]], [], tmp_path / "base", seed=0)
 
