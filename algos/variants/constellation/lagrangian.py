@@ -80,6 +80,20 @@ def _ranked_kernel(classes, rec, offsets, lags, cols, rewards, order, crosslink,
                         n += 1
 
 
+@nb.njit(cache=True, inline="always")
+def _reach_before(u, i, j, g, row, col, lags, cols, ext, active_T):
+    """``(a, b)``: the global steps at which satellite ``i`` reaches compact pixel ``u`` and that come
+    before satellite ``j``'s step ``g`` (an earlier step, or the same step and ``i < j``); empty
+    when ``a > b``."""
+    dc = abs(col[u] - cols[i])
+    if dc >= ext.shape[0]:
+        return 1, 0
+    e = ext[dc]
+    a = max(row[u] - e, 0) + lags[i]
+    b = min(row[u] + e, active_T - 1) + lags[i]
+    return a, min(b, g if i < j else g - 1)
+
+
 @nb.njit(cache=True)
 def _incomes(occ, ptr, cid, mu, row, col, lags, cols, ext, active_T, W, inc, inc_beyond):
     """What each sample would earn from the others' claims it justifies (module docstring).
@@ -100,7 +114,6 @@ def _incomes(occ, ptr, cid, mu, row, col, lags, cols, ext, active_T, W, inc, inc
             suf[i] += m
             tot += m
     diff = np.zeros((N, Tg + 1), dtype=np.float64)
-    R = ext.shape[0] - 1
     for j in range(N):
         for g in range(Tg):
             for q in range(M):
@@ -113,13 +126,7 @@ def _incomes(occ, ptr, cid, mu, row, col, lags, cols, ext, active_T, W, inc, inc
                 for i in range(N):
                     if i == j:
                         continue
-                    dc = abs(col[u] - cols[i])
-                    if dc > R:
-                        continue
-                    e = ext[dc]
-                    a = max(row[u] - e, 0) + lags[i]
-                    b = min(row[u] + e, active_T - 1) + lags[i]
-                    b = min(b, g if i < j else g - 1)
+                    a, b = _reach_before(u, i, j, g, row, col, lags, cols, ext, active_T)
                     if a <= b:
                         diff[i, a] += m
                         diff[i, b + 1] -= m
@@ -214,7 +221,6 @@ def _dual_kernel(cid, rew, nlist, pi, mu, cap, rho, occ, ptr, row, col, lags, co
     for i in range(N):
         for g in range(Tg):
             bcum[i, g + 1] = bcum[i, g] + (1.0 if pick[i, g] == M else 0.0)
-    R = ext.shape[0] - 1
     g2 = 0.0
     for j in range(N):
         for g in range(Tg):
@@ -230,13 +236,7 @@ def _dual_kernel(cid, rew, nlist, pi, mu, cap, rho, occ, ptr, row, col, lags, co
                 for i in range(N):
                     if i == j:
                         continue
-                    dc = abs(col[u] - cols[i])
-                    if dc > R:
-                        continue
-                    e = ext[dc]
-                    a = max(row[u] - e, 0) + lags[i]
-                    b = min(row[u] + e, active_T - 1) + lags[i]
-                    b = min(b, g if i < j else g - 1)
+                    a, b = _reach_before(u, i, j, g, row, col, lags, cols, ext, active_T)
                     if a <= b:
                         h += bcum[i, b + 1] - bcum[i, a]
                 dm = h - (1.0 if pick[j, g] > q else 0.0)
