@@ -57,7 +57,7 @@ def tiny():
 def test_lagrangian_bound_holds_the_exact_optimum_and_tightens(tiny):
     tighter = 0
     for df, bd, exact in tiny:
-        res = lagrangian_bound(df, BAT, bd.lower, iterations=300, patience=20)
+        res = lagrangian_bound(df, BAT, bd.lower, iterations=300)
         c = df.constellation
         assert res.history[0] == pytest.approx(sum(bd.singles))  # no multipliers: the sum of the single optima
         assert exact - 1e-6 <= res.bound <= bd.upper + 1e-9, (c, bd.lower, exact, res.bound, bd.upper)

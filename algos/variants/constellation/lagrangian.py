@@ -326,14 +326,12 @@ class LagrangianResult:
     """What :func:`lagrangian_bound` found.
 
     ``bound``: the least ``L`` evaluated (a valid upper bound), at the multipliers ``prices``
-    (``pi``) and ``claims`` (``mu``); ``candidates``: subproblem plans ``(N, Tg, S) int8`` to
-    replay for the lower bound; ``iterations`` run; ``history`` ``L`` per iteration.
+    (``pi``) and ``claims`` (``mu``); ``iterations`` run; ``history`` ``L`` per iteration.
     """
 
     bound: float
     prices: np.ndarray
     claims: np.ndarray
-    candidates: list
     iterations: int
     history: np.ndarray
 
@@ -378,23 +376,21 @@ def evaluate_dual(df, battery: Battery, prices: np.ndarray, claims: np.ndarray, 
     return L, d.A.copy()
 
 
-def lagrangian_bound(df, battery: Battery, target: float, iterations: int = 200, candidates_every: int = 10,
-                     ranked: RankedLists | None = None, tol: float = 1e-4, theta: float = 1.0,
-                     patience: int = 10, beta: float = 0.0) -> LagrangianResult:
+def lagrangian_bound(df, battery: Battery, target: float, iterations: int = 200, ranked: RankedLists | None = None,
+                     tol: float = 1e-4, theta: float = 1.0, patience: int = 20) -> LagrangianResult:
     """Minimise ``L(pi, mu)`` (module docstring) by projected subgradient steps.
 
-    Step ``s = theta (L - target) / |G|^2`` (Polyak) towards ``target`` (a lower bound: the
-    best replayed plan so far), ``theta`` halved after ``patience`` steps without a new least
-    ``L``; stops after ``iterations``, when ``G = 0`` (the multipliers are optimal), when the least
-    ``L`` is within ``tol`` (relative) of ``target``, or when ``theta < 1e-3``. Every
-    ``candidates_every`` iterations the subproblem plans are kept as lower-bound candidates.
+    Polyak's step ``s = theta (L - level) / |G|^2`` (``|G|`` over the components the projection
+    lets move) towards ``level = max(target, least L - 5 % of the first gap to target)``, with
+    ``target`` a lower bound (the best replayed plan); ``theta`` is halved after ``patience``
+    steps without a new least ``L``. Stops after ``iterations``, when ``G = 0`` (the multipliers
+    are optimal), when the least ``L`` is within ``tol`` (relative) of ``target``, or when
+    ``theta < 1e-3``.
     """
     d = _Dual(df, battery, ranked)
     pi, mu = d.zeros(), d.zeros()
-    Dpi, Dmu = d.zeros(), d.zeros()
     best, best_pi, best_mu = np.inf, pi.copy(), mu.copy()
-    stale, hist, cands = 0, [], []
-    delta = None
+    stale, hist, delta = 0, [], None
     it = 0
     for it in range(1, iterations + 1):
         L, g2 = d(pi, mu)
@@ -407,15 +403,8 @@ def lagrangian_bound(df, battery: Battery, target: float, iterations: int = 200,
                 theta, stale = theta / 2, 0
         if delta is None:
             delta = 0.05 * max(best - target, 1e-6 * max(best, 1.0))
-        if it % candidates_every == 0:
-            cands.append(d.A.copy())
         if g2 == 0.0 or best - target <= tol * max(best, 1.0) or theta < 1e-3:
             break
-        Dpi *= beta
-        Dpi += d.Gpi
-        Dmu *= beta
-        Dmu += d.Gmu
-        n2 = float((Dpi * Dpi).sum() + (Dmu * Dmu).sum()) if beta > 0 else g2
-        lev = max(target, best - delta)
-        _step_kernel(pi, mu, Dpi, Dmu, d.cap, theta * max(L - lev, 1e-9 * max(L, 1.0)) / max(n2, 1e-12))
-    return LagrangianResult(float(best), best_pi, best_mu, cands, it, np.asarray(hist))
+        level = max(target, best - delta)
+        _step_kernel(pi, mu, d.Gpi, d.Gmu, d.cap, theta * max(L - level, 1e-9 * max(L, 1.0)) / g2)
+    return LagrangianResult(float(best), best_pi, best_mu, it, np.asarray(hist))
