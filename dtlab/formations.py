@@ -116,15 +116,18 @@ def formations_table(summary: dict, cfg) -> str:
                 r = summary[k].get(m)
                 cells.append("–" if r is None else f"{r['pct_mean']:.2f} ± {r['pct_std']:.2f}")
             lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
-        lows = []
+        lows, gaps = [], []
         for k in keys:
             any_r = next(iter(summary[k].values()), None)
             lows.append("–" if any_r is None else f"{any_r['lower_pct_mean']:.2f}")
+            gaps.append("–" if any_r is None else f"{100.0 - any_r['lower_pct_mean']:.2f}")
         lines.append("| *lower bound (oracle)* | " + " | ".join(lows) + " |")
+        lines.append("| *gap (upper − lower)* | " + " | ".join(gaps) + " |")
         out.append("\n".join(lines))
     return ("\n\n".join(out) + "\n\nPercent of the upper bound (the sum of each satellite's single-satellite DP optimum), "
-            "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it. "
-            "Coordinated heuristics need the crosslink (–).\n")
+            "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it, and the gap "
+            "between the bounds (points of the upper bound: the true optimum lies in it). Coordinated heuristics need "
+            "the crosslink (–).\n")
 
 
 def value_figure(summary: dict, cfg, path: Path) -> tuple[str, Path]:

@@ -110,3 +110,17 @@ def test_solve_cli_reports_the_gap_and_the_lagrangian_bound(tmp_path, capsys):
     assert main([*base, "--lagrangian", "5"]) == 2  # the base problem's oracle is exact
     err = capsys.readouterr().err
     assert "--lagrangian needs a variant whose oracle gives bounds" in err and err.count("\n") == 1
+
+
+def test_formations_table_gives_the_gap_between_the_bounds():
+    from types import SimpleNamespace
+
+    from dtlab.formations import formations_table
+
+    summary = {"cloud/pair/crosslink": {"dp": {"pct_mean": 98.2, "pct_std": 0.3, "lower_pct_mean": 98.2, "days": 3}},
+               "cloud/pair/no-crosslink": {"dp": {"pct_mean": 95.0, "pct_std": 1.0, "lower_pct_mean": 94.5, "days": 3}}}
+    table = formations_table(summary, SimpleNamespace(scenarios=["cloud"], methods=["dp"]))
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in table.splitlines()
+            if line.startswith("| *")}
+    assert rows["*lower bound (oracle)*"] == ["98.20", "94.50"]
+    assert rows["*gap (upper − lower)*"] == ["1.80", "5.50"]
