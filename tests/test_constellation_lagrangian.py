@@ -69,14 +69,21 @@ def test_lagrangian_bound_holds_the_exact_optimum_and_tightens(tiny):
 
 
 def test_any_multipliers_give_a_valid_bound(tiny):
+    """Random multipliers, and multipliers that push picks down the ranked lists (prices at
+    fractions of their cap, claims at a few levels: the draws that catch a claim's missing income),
+    on lists of 12, 2 and 1 priced pixels (the short ones send picks beyond the list)."""
     rng = np.random.default_rng(1)
-    for df, _bd, exact in tiny:
-        ranked = RankedLists.of(df)
-        for scale in (1.0, 30.0, 300.0):
-            pi = rng.exponential(scale, ranked.cid.shape) * (rng.random(ranked.cid.shape) < 0.5)
-            mu = rng.exponential(scale, ranked.cid.shape) * (rng.random(ranked.cid.shape) < 0.5)
+    for (df, _bd, exact), M in itertools.product(tiny, (12, 2, 1)):  # short lists: picks beyond them
+        ranked = RankedLists.of(df, M)
+        shape = ranked.cid.shape
+        cap = (1 - df.constellation.revisit_value) * ranked.rew[:, :, :shape[2]]
+        draws = [(rng.exponential(s, shape) * (rng.random(shape) < 0.5), rng.exponential(s, shape) * (rng.random(shape) < 0.5))
+                 for s in (1.0, 30.0, 300.0)]
+        draws += [(cap * rng.choice([0.0, 0.5, 1.0], size=shape), rng.choice([0.0, 5.0, 30.0, 90.0], size=shape))
+                  for _ in range(60)]
+        for pi, mu in draws:
             L, _ = evaluate_dual(df, BAT, pi, mu, ranked)
-            assert L >= exact - 1e-6, (df.constellation, scale, L, exact)
+            assert L >= exact - 1e-6, (df.constellation, L, exact)
 
 
 @pytest.mark.parametrize("c", [ConstellationOptions(2, (0, 40), (0, 0), 1.0, True),  # rho = 1: nothing is taken away
