@@ -78,7 +78,9 @@ class ConstellationEnv(WorldEnv):
             elif k == "reward":
                 if self.shared_reward:  # the team's reward, copied to every agent
                     team = empty("team_reward", (B, 1, 1), np.float32)
-                    np.sum(v, axis=1, keepdims=True, out=team)
+                    np.copyto(team[:, 0], v[:, 0])
+                    for i in range(1, N):  # N adds: a reduction over the short agent axis is 15x slower
+                        np.add(team[:, 0], v[:, i], out=team[:, 0])
                     r = empty("agent_reward", (B, N, 1), np.float32)
                     np.copyto(r, team)
                     v = r

@@ -251,6 +251,19 @@ def test_multiagent_env_specs_and_torchrl_modules(days):
     with torch.no_grad():
         td2 = own.rollout(40, actor, break_when_any_done=False)
     assert td2["next", "agents", "reward"].shape == (4, 40, 3, 1)
+    team, own = (make_env("cloud", batch_size=4, variant="constellation", days=days, n_satellites=3, lags=[0, 40, 80],
+                          offsets=[0, 0, 0], horizon=300, seed=1, shared_reward=shared) for shared in (True, False))
+    a, b = team.reset(), own.reset()
+    assert torch.equal(a["agents", "observation"], b["agents", "observation"])  # the same rows
+    sampled = False
+    for k in range(60):  # the same actions in both: the team reward is the sum of the own ones, in every agent
+        act = torch.tensor([[(k + i + j) % 2 for i in range(3)] for j in range(4)])
+        a["agents", "action"], b["agents", "action"] = act, act.clone()
+        (sa, a), (sb, b) = team.step_and_maybe_reset(a), own.step_and_maybe_reset(b)
+        ra, rb = sa["next", "agents", "reward"], sb["next", "agents", "reward"]
+        assert torch.equal(ra, rb.sum(1, keepdim=True).expand_as(ra)), k
+        sampled |= bool((rb > 0).any())
+    assert sampled
 
 
 # ---------------------------------------------------------------- PettingZoo
