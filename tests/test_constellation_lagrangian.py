@@ -55,16 +55,17 @@ def tiny():
 
 
 def test_lagrangian_bound_holds_the_exact_optimum_and_tightens(tiny):
+    """The per-step prices (with or without crosslink: lagrangian.py)."""
     tighter = 0
     for df, bd, exact in tiny:
         res = lagrangian_bound(df, BAT, bd.lower, iterations=300)
         c = df.constellation
         assert res.history[0] == pytest.approx(sum(bd.singles))  # no multipliers: the sum of the single optima
-        assert exact - 1e-6 <= res.bound <= bd.upper + 1e-9, (c, bd.lower, exact, res.bound, bd.upper)
+        assert exact - 1e-6 <= res.bound <= sum(bd.singles) + 1e-9, (c, bd.lower, exact, res.bound, bd.singles)
         # the reported bound is the dual's value at the multipliers it reports
         L, _ = evaluate_dual(df, BAT, res.prices, res.claims)
         assert L == pytest.approx(res.bound, abs=1e-9)
-        tighter += res.bound < bd.upper - 1.0
+        tighter += res.bound < sum(bd.singles) - 1.0
     assert tighter >= 3  # it does tighten the sum of the single optima somewhere: the test can fail
 
 
@@ -131,3 +132,28 @@ def test_formations_table_gives_the_gap_between_the_bounds():
             if line.startswith("| *")}
     assert rows["*lower bound (oracle)*"] == ["98.20", "94.50"]
     assert rows["*gap (upper − lower)*"] == ["1.80", "5.50"]
+
+
+# ---------------------------------------------------------------- without crosslink: one price per pixel
+def test_pixel_dual_without_crosslink_reaches_the_exact_optimum_on_tiny_scenes(tiny):
+    from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound
+
+    rng = np.random.default_rng(3)
+    cases = [(df, bd, exact) for df, bd, exact in tiny if not df.constellation.crosslink]
+    met = loose = 0
+    for df, bd, exact in cases:
+        d = PixelDual(df, BAT)
+        assert d(np.zeros(d.n_pix)) == pytest.approx(sum(bd.singles))  # no prices: the sum of the single optima
+        for _ in range(20):  # any prices give a valid bound; each subproblem's value is its plan's, less its prices
+            mu = rng.exponential(rng.choice([1.0, 30.0, 300.0]), d.n_pix) * (rng.random(d.n_pix) < 0.7)
+            L = d(mu)
+            assert L >= exact - 1e-6, (df.constellation, L, exact)
+            np.testing.assert_allclose(d.sub, d.value - d.claims @ mu, atol=1e-9)
+        L, mu, _it, _h = pixel_bound(df, BAT, bd.lower, iterations=300)
+        assert exact - 1e-6 <= L <= sum(bd.singles) + 1e-9
+        assert d(mu) == pytest.approx(L)  # the bound is the dual's value at the prices it reports
+        assert exact - 1e-6 <= bd.upper <= sum(bd.singles) + 1e-9  # what constellation_bounds reports
+        met += L <= exact + 0.01 * exact
+        loose += sum(bd.singles) > exact + 1e-6
+    # the sum of the optima is above the exact optimum in 11 of the 15; the dual is within 1 % of it in every one
+    assert (len(cases), loose, met) == (15, 11, 15)

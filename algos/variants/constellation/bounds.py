@@ -3,12 +3,15 @@
 The joint DP is exponential in the number of satellites, so the oracle gives two bounds:
 
 * ``upper_bound`` = the sum of each satellite's single-satellite DP optimum on its own track
-  (remaining values never exceed the base ones, and each battery is the same);
+  (remaining values never exceed the base ones, and each battery is the same); without crosslink,
+  the least of it and the per-pixel Lagrangian bound (:mod:`.pixel_dual`);
 * ``lower_bound`` = the best team total, *replayed through the step rule*
   (:func:`play_plans`), of the joint plans found: each satellite's optimal plan with the others
   idle; the sequential DP (satellite 0 optimal alone, then each next one optimal on the values the
-  earlier ones leave it); and that plan refined by coordinate ascent (each satellite re-planned
-  on what all the others leave it, kept when the replayed team total improves).
+  earlier ones leave it), also with every satellite but the last sparing runs of its base choice
+  for the later ones (:func:`.pixel_dual.spared_run_plans`); and the best of these refined by
+  coordinate ascent (each satellite re-planned on what all the others leave it, kept when the
+  replayed team total improves).
 
 A plan is an action table over ``(global step, SOC)`` per satellite. The values a satellite is
 left (:func:`probe_values`) come from a replay of the others' plans with it idle: at each step,
@@ -162,6 +165,7 @@ class Bounds:
     singles: list = field(default_factory=list)  # each satellite's optimum alone
     sequential: float = 0.0  # team total of the sequential DP (replayed)
     rounds: int = 0  # coordinate-ascent rounds run
+    pixel_dual: float | None = None  # the per-pixel Lagrangian bound (without crosslink; pixel_dual.py)
 
     @property
     def gap(self) -> float:
@@ -175,8 +179,11 @@ def single_optima(df: DayFormation, battery: Battery | None = None) -> list[floa
     return [float(dp_optimum(df.single_rewards(i), b, df.recharge(i))[b.start_soc]) for i in range(df.constellation.n_satellites)]
 
 
-def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2) -> Bounds:
+def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2,
+                         dual_iterations: int = 150) -> Bounds:
     """``upper_bound`` and ``lower_bound`` of one day (module docstring)."""
+    from dtlab.algos.variants.constellation.pixel_dual import pixel_bound, spared_run_plans
+
     b = battery or Battery()
     N = df.constellation.n_satellites
     singles = single_optima(df, b)
@@ -202,8 +209,14 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
     seq = float(play_plans(df, plans, b)[0].sum())
     if seq > best_total:
         best_total, best_plans = seq, plans.copy()
-    # coordinate ascent from the sequential plan
     cur, cur_total = plans, seq
+    # the sequential DP sparing runs: each satellite but the last pays a price per run it samples
+    if N > 1:
+        for cand in spared_run_plans(df, b):
+            tot = float(play_plans(df, cand, b)[0].sum())
+            if tot > cur_total:
+                cur, cur_total = cand, tot
+    # coordinate ascent from the best of them
     done = 0
     for _ in range(rounds):
         improved = False
@@ -218,4 +231,8 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
             break
     if cur_total > best_total:
         best_total, best_plans = cur_total, cur
-    return Bounds(upper, best_total, best_plans, singles, seq, done)
+    dual = None
+    if N > 1 and not df.constellation.crosslink and dual_iterations > 0:
+        dual = pixel_bound(df, b, best_total, iterations=dual_iterations)[0]
+        upper = min(upper, dual)
+    return Bounds(upper, best_total, best_plans, singles, seq, done, dual)
