@@ -178,11 +178,13 @@ methods:
 learned:
   qlearning:
     method: qlearning
-    description: State (6 presence bits, SOC, cell), actions move x sample (18 at
-      rate 1). A step of the sweep is 101 x 45 x 18 updates, so each training day
-      is swept over its first 10,000 steps; the constant step size is searched on
-      the validation days over alpha_grid.
+    description: State (SOC, direction and best class of the cells one move reaches,
+      first step towards and best class of the nearest cell holding the best class
+      ahead), 131 k states x 18 actions. Every SOC, cell and feasible action of each
+      step is swept (the first 10,000 steps of each training day); the constant step
+      size is searched on the validation days over alpha_grid.
     params:
+      state: direction
       alpha: 0.1
       alpha_grid:
       - 0.1
@@ -196,7 +198,7 @@ learned:
     trainer:
       eval_every: 1
       select: best_val
-      max_seconds: 600
+      max_seconds: 1800
     quick:
       params:
         first_n: 3000
@@ -310,30 +312,33 @@ learned:
         max_seconds: 60
   ppo_features:
     method: ppo_features
-    description: As configs/methods/ppo_features.yaml on the slew world's features
-      (33 at rate 1) with an 18-way masked categorical actor; the initial policy holds
-      and rarely samples (init_sample_prob), so that the value of charge is seen early.
+    description: 'As configs/methods/ppo_features.yaml on the slew world''s features
+      (33 at rate 1) with an 18-way masked categorical actor and the base PPO''s recipe:
+      value-of-charge shaping (the potential is the training days'' slew DP value
+      of cell and charge), gamma 0.99, 128 rows, entropy 0.01; the initial policy
+      holds and rarely samples (init_sample_prob).'
     params:
       hidden:
       - 64
       - 64
       features: default
-      num_envs: 64
+      num_envs: 128
       steps_per_batch: 64
       horizon: 2000
       start_soc: random
-      gamma: 0.995
+      gamma: 0.99
       lmbda: 0.95
       lr: 0.001
       reward_scale: 0.01
       clip_epsilon: 0.2
-      entropy_coeff: 0.003
+      entropy_coeff: 0.01
       critic_coeff: 0.5
       epochs: 4
       minibatch_size: 1024
       normalize_advantage: true
       init_sample_prob: 0.1
       max_grad_norm: 10.0
+      shaping: value_of_charge
       threads: 1
     trainer:
       max_frames: 1500000
@@ -368,4 +373,4 @@ price:
     - 6
   days: 3
   quick_days: 1
-config_file: /work/main/configs/reproduce_slew.yaml
+config_file: /tmp/repro/configs/reproduce_slew.yaml
