@@ -3,7 +3,7 @@
 # the tuned slew heuristic; percent of the slew variant's DP optimum. Quick days;
 # docs/results/sweeps/slew.
 description: percent of the slew DP optimum vs slew rate and cost (quick days)
-base: {config: reproduce_slew, scenario: [cloud, storm], quick: true}
+base: {config: reproduce_slew, scenario: [cloud, storm], quick: true, method_config: slew/qlearning}  # the cell state (its results predate the direction state)
 grid:
   variant.rate: [1, 2, 3]
   variant.slew_cost: [0, 1, 2]
