@@ -29,7 +29,7 @@ params:
   threads: 1
 trainer:
   max_frames: 600000           # agent-steps
-  max_seconds: 240
+  max_seconds: 1200        # a safety cap: the frame budget ends the run (240 s cut runs on a loaded machine)
   eval_every: null
   eval_every_frames: 200000
   log_every: 5
