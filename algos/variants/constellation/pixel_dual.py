@@ -13,6 +13,10 @@ reward, less the price when not paid yet; another sample earns ``rho`` of it. A 
 base choice over ``n`` runs costs ``mu[p] / n`` per run claimed (never more than ``mu[p]`` in all,
 so the bound stays valid). Unlike the per-step prices of :mod:`.lagrangian`, a satellite cannot
 spread one pixel's samples over steps to pay a fraction of its price each.
+
+The same DP with one price for every run gives joint plans for the lower bound, with or without
+crosslink (:func:`spared_run_plans`): a satellite that pays per run it samples samples fewer
+pixels more often, and leaves whole runs to the satellites behind it.
 """
 
 from __future__ import annotations
@@ -159,16 +163,6 @@ class PixelDual:
             self.value[i] = _claim_forward(self.A[i], self.rew[i], self.run_start[i], self.pid[i], self.weight[i], self.rho,
                                            self.recharge[i], b.rule, int(b.start_soc), self.claims[i], self.fresh[i])
         return float(np.sum(mu) + self.sub.sum())
-
-    def plans(self) -> np.ndarray:
-        """``(N, Tg, S) int8``: the last subproblems' plans as action tables (:func:`_plan_table`),
-        for :func:`dtlab.algos.variants.constellation.bounds.play_plans`."""
-        b = self.battery
-        out = np.zeros((self.N, self.Tg, b.n_soc), dtype=np.int8)
-        for i in range(self.N):
-            _plan_table(self.A[i], self.run_start[i], self.recharge[i], b.rule, int(b.start_soc), out[i])
-        return out
-
 
     def priced_plan(self, i: int, values: np.ndarray, price: float) -> np.ndarray:
         """``(Tg, S) int8``: satellite ``i``'s best plan on per-step ``values`` (what a sample would
