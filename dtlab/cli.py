@@ -122,8 +122,8 @@ def cmd_solve(args) -> int:
         print(f"{args.method} on {args.scene} ({scene.scenario}, {out['steps']} steps, variant {variant.describe()})")
         print(f"  total reward      {res.total_reward}")
         if "upper_bound" in out:
-            print(f"  upper bound       {out['upper_bound']}  ({out['percent_of_upper']:.2f} %)")
-            print(f"  lower bound       {out['lower_bound']}  ({out['percent_of_lower']:.2f} %)")
+            print(f"  upper bound       {float(out['upper_bound']):.1f}  ({out['percent_of_upper']:.2f} %)")
+            print(f"  lower bound       {float(out['lower_bound']):.1f}  ({out['percent_of_lower']:.2f} %)")
             print(f"  gap               {out['gap_percent']:.3f} % of the upper bound")
             if "lagrangian_bound" in out:
                 print(f"  Lagrangian bound  {out['lagrangian_bound']}  ({out['lagrangian_iterations']} iterations, "
