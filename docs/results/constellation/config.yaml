@@ -259,7 +259,7 @@ learned:
       threads: 1
     trainer:
       max_frames: 600000
-      max_seconds: 240
+      max_seconds: 1200
       eval_every: null
       eval_every_frames: 200000
       log_every: 5
@@ -299,7 +299,7 @@ learned:
       threads: 1
     trainer:
       max_frames: 600000
-      max_seconds: 240
+      max_seconds: 1200
       eval_every: null
       eval_every_frames: 200000
       log_every: 5
@@ -346,4 +346,4 @@ formations:
 crosslink:
 - true
 - false
-config_file: /tmp/repro/configs/reproduce_constellation.yaml
+config_file: /tmp/repro2/configs/reproduce_constellation.yaml
