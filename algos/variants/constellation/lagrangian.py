@@ -376,35 +376,57 @@ def evaluate_dual(df, battery: Battery, prices: np.ndarray, claims: np.ndarray, 
     return L, d.A.copy()
 
 
+class PolyakSchedule:
+    """The step lengths of a projected subgradient descent on a dual (both bounds of this package).
+
+    Polyak's step ``theta (L - level) / |G|^2`` towards ``level = max(target, least L - 5 % of
+    the first gap to target)`` (``target``: a lower bound); ``theta`` halves after ``patience``
+    steps without a new least ``L``. :meth:`seen` records an ``L`` (``True``: the least so far).
+    """
+
+    def __init__(self, target: float, theta: float = 1.0, patience: int = 20, tol: float = 1e-4):
+        self.target, self.theta, self.patience, self.tol = target, theta, patience, tol
+        self.best, self.stale, self.delta, self.history = np.inf, 0, None, []
+
+    def seen(self, L: float) -> bool:
+        self.history.append(L)
+        new = L < self.best - 1e-9
+        if new:
+            self.best, self.stale = L, 0
+        else:
+            self.stale += 1
+            if self.stale >= self.patience:
+                self.theta, self.stale = self.theta / 2, 0
+        if self.delta is None:
+            self.delta = 0.05 * max(self.best - self.target, 1e-6 * max(self.best, 1.0))
+        return new
+
+    def done(self, g2: float) -> bool:
+        """The multipliers are optimal (``G = 0``), the least ``L`` is within ``tol`` of the target,
+        or the steps have become too short to matter."""
+        return g2 == 0.0 or self.best - self.target <= self.tol * max(self.best, 1.0) or self.theta < 1e-3
+
+    def step(self, L: float, g2: float) -> float:
+        level = max(self.target, self.best - self.delta)
+        return self.theta * max(L - level, 1e-9 * max(L, 1.0)) / g2
+
+
 def lagrangian_bound(df, battery: Battery, target: float, iterations: int = 200, ranked: RankedLists | None = None,
                      tol: float = 1e-4, theta: float = 1.0, patience: int = 20) -> LagrangianResult:
-    """Minimise ``L(pi, mu)`` (module docstring) by projected subgradient steps.
-
-    Polyak's step ``s = theta (L - level) / |G|^2`` (``|G|`` over the components the projection
-    lets move) towards ``level = max(target, least L - 5 % of the first gap to target)``, with
-    ``target`` a lower bound (the best replayed plan); ``theta`` is halved after ``patience``
-    steps without a new least ``L``. Stops after ``iterations``, when ``G = 0`` (the multipliers
-    are optimal), when the least ``L`` is within ``tol`` (relative) of ``target``, or when
-    ``theta < 1e-3``.
+    """Minimise ``L(pi, mu)`` (module docstring) by projected subgradient steps
+    (:class:`PolyakSchedule`; ``|G|`` over the components the projection lets move), towards
+    ``target``, a lower bound (the best replayed plan); at most ``iterations`` steps.
     """
     d = _Dual(df, battery, ranked)
     pi, mu = d.zeros(), d.zeros()
-    best, best_pi, best_mu = np.inf, pi.copy(), mu.copy()
-    stale, hist, delta = 0, [], None
+    best_pi, best_mu = pi.copy(), mu.copy()
+    sched = PolyakSchedule(target, theta, patience, tol)
     it = 0
     for it in range(1, iterations + 1):
         L, g2 = d(pi, mu)
-        hist.append(L)
-        if L < best - 1e-9:
-            best, best_pi, best_mu, stale = L, pi.copy(), mu.copy(), 0
-        else:
-            stale += 1
-            if stale >= patience:
-                theta, stale = theta / 2, 0
-        if delta is None:
-            delta = 0.05 * max(best - target, 1e-6 * max(best, 1.0))
-        if g2 == 0.0 or best - target <= tol * max(best, 1.0) or theta < 1e-3:
+        if sched.seen(L):
+            best_pi, best_mu = pi.copy(), mu.copy()
+        if sched.done(g2):
             break
-        level = max(target, best - delta)
-        _step_kernel(pi, mu, d.Gpi, d.Gmu, d.cap, theta * max(L - level, 1e-9 * max(L, 1.0)) / g2)
-    return LagrangianResult(float(best), best_pi, best_mu, it, np.asarray(hist))
+        _step_kernel(pi, mu, d.Gpi, d.Gmu, d.cap, sched.step(L, g2))
+    return LagrangianResult(float(sched.best), best_pi, best_mu, it, np.asarray(sched.history))

@@ -182,35 +182,30 @@ class PixelDual:
 
 def pixel_bound(df, battery: Battery, target: float, iterations: int = 150, tol: float = 1e-4, theta: float = 1.0,
                 patience: int = 20) -> tuple[float, np.ndarray, int, np.ndarray]:
-    """Minimise ``L(mu)`` by projected subgradient steps, as :func:`.lagrangian.lagrangian_bound`
-    does its dual, each pixel's step scaled by what its fresh samples earn without prices (a pixel
-    sampled five times needs five times the price of one sampled once). Returns ``(the least L,
-    the mu it was evaluated at, iterations, L per iteration)``."""
+    """Minimise ``L(mu)`` by projected subgradient steps (:class:`.lagrangian.PolyakSchedule`, as
+    :func:`.lagrangian.lagrangian_bound`), each pixel's step scaled by what its fresh samples earn
+    without prices (a pixel sampled five times needs five times the price of one sampled once).
+    Returns ``(the least L, the mu it was evaluated at, iterations, L per iteration)``."""
+    from dtlab.algos.variants.constellation.lagrangian import PolyakSchedule
+
     d = PixelDual(df, battery)
     mu = np.zeros(d.n_pix)
-    best, best_mu, stale, hist, delta, scale = np.inf, mu.copy(), 0, [], None, None
+    best_mu, scale = mu.copy(), None
+    sched = PolyakSchedule(target, theta, patience, tol)
     it = 0
     for it in range(1, iterations + 1):
         L = d(mu)
         G = 1.0 - d.claims.sum(axis=0)
         if scale is None:
             scale = np.maximum(d.fresh.max(axis=0), 1.0)
-        hist.append(L)
-        if L < best - 1e-9:
-            best, best_mu, stale = L, mu.copy(), 0
-        else:
-            stale += 1
-            if stale >= patience:
-                theta, stale = theta / 2, 0
-        if delta is None:
-            delta = 0.05 * max(best - target, 1e-6 * max(best, 1.0))
+        if sched.seen(L):
+            best_mu = mu.copy()
         moving = ~((mu <= 0.0) & (G > 0.0))  # the components the projection lets move
         g2 = float(np.sum(scale[moving] * G[moving] ** 2))
-        if g2 == 0.0 or best - target <= tol * max(best, 1.0) or theta < 1e-3:
+        if sched.done(g2):
             break
-        level = max(target, best - delta)
-        mu = np.maximum(mu - theta * max(L - level, 1e-9 * max(L, 1.0)) / g2 * scale * G, 0.0)
-    return float(best), best_mu, it, np.asarray(hist)
+        mu = np.maximum(mu - sched.step(L, g2) * scale * G, 0.0)
+    return float(sched.best), best_mu, it, np.asarray(sched.history)
 
 
 def spared_run_plans(df, battery: Battery, prices=(3.0, 10.0, 30.0, 100.0)) -> list[np.ndarray]:
