@@ -112,10 +112,7 @@ def cmd_solve(args) -> int:
     problem = problem_of(variant)
     out = problem.report(res, variant, out)  # the variant's own keys
     if args.lagrangian:
-        out.update(problem.lagrangian_bound(day, args.lagrangian))
-        up = min(float(out["upper_bound"]), out["lagrangian_bound"])
-        out.update(upper_bound=up, percent_of_upper=round(100.0 * res.total_reward / up, 4) if up else 100.0,
-                   gap_percent=round(100.0 * (up - out["lower_bound"]) / up, 4) if up else 0.0)
+        out = problem.lagrangian_bound(day, args.lagrangian, out)
     if args.json:
         print(json.dumps(out))
     else:

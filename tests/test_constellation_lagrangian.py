@@ -63,7 +63,7 @@ def test_lagrangian_bound_holds_the_exact_optimum_and_tightens(tiny):
         assert res.history[0] == pytest.approx(sum(bd.singles))  # no multipliers: the sum of the single optima
         assert exact - 1e-6 <= res.bound <= sum(bd.singles) + 1e-9, (c, bd.lower, exact, res.bound, bd.singles)
         # the reported bound is the dual's value at the multipliers it reports
-        L, _ = evaluate_dual(df, BAT, res.prices, res.claims)
+        L = evaluate_dual(df, BAT, res.prices, res.claims)
         assert L == pytest.approx(res.bound, abs=1e-9)
         tighter += res.bound < sum(bd.singles) - 1.0
     assert tighter >= 3  # it does tighten the sum of the single optima somewhere: the test can fail
@@ -83,7 +83,7 @@ def test_any_multipliers_give_a_valid_bound(tiny):
         draws += [(cap * rng.choice([0.0, 0.5, 1.0], size=shape), rng.choice([0.0, 5.0, 30.0, 90.0], size=shape))
                   for _ in range(60)]
         for pi, mu in draws:
-            L, _ = evaluate_dual(df, BAT, pi, mu, ranked)
+            L = evaluate_dual(df, BAT, pi, mu, ranked)
             assert L >= exact - 1e-6, (df.constellation, L, exact)
 
 

@@ -67,9 +67,9 @@ class Problem:
         """The oracle's lower bound of a day, where the oracle gives bounds (else ``None``)."""
         return None
 
-    def lagrangian_bound(self, day, iterations: int) -> dict:
-        """A certified upper bound by Lagrangian relaxation, where the oracle gives bounds
-        (``dtlab solve --lagrangian``); ``ValueError`` where the oracle is exact."""
+    def lagrangian_bound(self, day, iterations: int, out: dict) -> dict:
+        """``out`` (a :meth:`report`) with a certified upper bound by Lagrangian relaxation, where
+        the oracle gives bounds (``dtlab solve --lagrangian``); ``ValueError`` where it is exact."""
         raise ValueError(f"--lagrangian needs a variant whose oracle gives bounds (constellation); the {self.name} "
                          "variant's oracle is exact")
 

@@ -41,10 +41,10 @@ class ConstellationProblem(Problem):
 
         return day_bounds(day).lower
 
-    def lagrangian_bound(self, day, iterations: int) -> dict:
-        """The Lagrangian upper bound of a day (:mod:`.lagrangian`, docs/constellation.md): ``{"lagrangian_bound",
-        "lagrangian_iterations", "lagrangian_seconds"}``; the upper bound reported is the least of it and the sum of
-        the single optima."""
+    def lagrangian_bound(self, day, iterations: int, out: dict) -> dict:
+        """``out`` (:meth:`report`) with the Lagrangian upper bound of the day (:mod:`.lagrangian`,
+        docs/constellation.md: ``lagrangian_bound``, ``lagrangian_iterations``, ``lagrangian_seconds``),
+        and the upper bound, its percent and the gap from the lesser of it and the oracle's."""
         import time
 
         from dtlab.algos.variants.constellation.lagrangian import lagrangian_bound
@@ -52,8 +52,11 @@ class ConstellationProblem(Problem):
 
         t0 = time.perf_counter()
         res = lagrangian_bound(formation_of(day), day.battery, self.lower_bound(day), iterations=iterations)
-        return {"lagrangian_bound": round(res.bound, 3), "lagrangian_iterations": res.iterations,
-                "lagrangian_seconds": round(time.perf_counter() - t0, 3)}
+        up, low = min(float(out["upper_bound"]), res.bound), float(out["lower_bound"])
+        return {**out, "lagrangian_bound": round(res.bound, 3), "lagrangian_iterations": res.iterations,
+                "lagrangian_seconds": round(time.perf_counter() - t0, 3), "upper_bound": up,
+                "percent_of_upper": round(100.0 * out["total_reward"] / up, 4) if up else 100.0,
+                "gap_percent": _gap(up, low)}
 
     def optimum_label(self, options) -> str:
         return "upper bound"
@@ -67,7 +70,7 @@ class ConstellationProblem(Problem):
                 "steps": out["steps"] // options.n_satellites, "upper_bound": result.dp_optimum, "lower_bound": low,
                 "percent_of_upper": round(result.percent_of_optimum, 4),
                 "percent_of_lower": round(100.0 * result.total_reward / low, 4) if low else 100.0,
-                "gap_percent": round(100.0 * (result.dp_optimum - low) / result.dp_optimum, 4) if result.dp_optimum else 0.0}
+                "gap_percent": _gap(result.dp_optimum, low)}
 
     def lift(self, method, kind: str):
         """A single-satellite method flown by every satellite on its own track (module docstring),
@@ -91,6 +94,11 @@ class ConstellationProblem(Problem):
                                                    method.name)
         return lambda params, ctx: LiftedLearner(_find(method, table, single(ctx.variant), kind)(params, _single(ctx)),
                                                  method.name)
+
+
+def _gap(upper: float, lower: float) -> float:
+    """``(upper - lower) / upper`` in percent (0 for an empty day)."""
+    return round(100.0 * (upper - lower) / upper, 4) if upper else 0.0
 
 
 PROBLEM = ConstellationProblem(variants.get("constellation"))

@@ -182,7 +182,7 @@ def single_optima(df: DayFormation, battery: Battery | None = None) -> list[floa
 def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2,
                          dual_iterations: int = 150) -> Bounds:
     """``upper_bound`` and ``lower_bound`` of one day (module docstring)."""
-    from dtlab.algos.variants.constellation.pixel_dual import pixel_bound, spared_run_plans
+    from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound, spared_run_plans
 
     b = battery or Battery()
     N = df.constellation.n_satellites
@@ -211,8 +211,9 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
         best_total, best_plans = seq, plans.copy()
     cur, cur_total = plans, seq
     # the sequential DP sparing runs: each satellite but the last pays a price per run it samples
+    runs = PixelDual(df, b) if N > 1 else None  # the base choices' runs, for both uses below
     if N > 1:
-        for cand in spared_run_plans(df, b):
+        for cand in spared_run_plans(df, b, dual=runs):
             tot = float(play_plans(df, cand, b)[0].sum())
             if tot > cur_total:
                 cur, cur_total = cand, tot
@@ -233,6 +234,6 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
         best_total, best_plans = cur_total, cur
     dual = None
     if N > 1 and not df.constellation.crosslink and dual_iterations > 0:
-        dual = pixel_bound(df, b, best_total, iterations=dual_iterations)[0]
+        dual = pixel_bound(df, b, best_total, iterations=dual_iterations, dual=runs)[0]
         upper = min(upper, dual)
     return Bounds(upper, best_total, best_plans, singles, seq, done, dual)

@@ -366,14 +366,13 @@ class _Dual:
         return float(L), float(g2)
 
 
-def evaluate_dual(df, battery: Battery, prices: np.ndarray, claims: np.ndarray, ranked: RankedLists | None = None):
-    """``(L, subproblem plans (N, Tg, S) int8)`` at any multipliers ``>= 0`` on the ranked lists
-    (prices capped at ``(1 - rho) r``): every value is a valid upper bound (module docstring)."""
+def evaluate_dual(df, battery: Battery, prices: np.ndarray, claims: np.ndarray, ranked: RankedLists | None = None) -> float:
+    """``L`` at any multipliers ``>= 0`` on the ranked lists (prices capped at ``(1 - rho) r``):
+    every value is a valid upper bound (module docstring)."""
     d = _Dual(df, battery, ranked)
     pi = np.ascontiguousarray(np.clip(prices, 0.0, d.cap))
     mu = np.ascontiguousarray(np.maximum(claims, 0.0), dtype=np.float64)
-    L, _ = d(pi, mu)
-    return L, d.A.copy()
+    return d(pi, mu)[0]
 
 
 class PolyakSchedule:

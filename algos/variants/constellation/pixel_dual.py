@@ -114,13 +114,11 @@ def _plan_table(A, run_start, recharge, bat, start_soc, out):
 
 
 class PixelDual:
-    """``L(mu)`` of one day without crosslink (module docstring): :meth:`__call__`."""
+    """The base choices' runs of one day and ``L(mu)`` (module docstring): :meth:`__call__`, an
+    upper bound only without crosslink (:func:`pixel_bound` checks); :meth:`priced_plan` for any."""
 
     def __init__(self, df, battery: Battery):
         c = df.constellation
-        if c.crosslink:
-            raise ValueError("the per-pixel dual is the bound without crosslink (with it, dtlab.algos.variants."
-                             "constellation.lagrangian prices the pick)")
         self.N, self.Tg, self.battery, self.rho = c.n_satellites, df.Tg, battery, float(c.revisit_value)
         W = df.classes.shape[1]
         g = np.arange(df.Tg)
@@ -145,13 +143,15 @@ class PixelDual:
             n_runs = np.bincount(self.pid[i][starts], minlength=self.n_pix).astype(np.float64)
             on = self.pid[i] >= 0
             self.weight[i, on] = 1.0 / n_runs[self.pid[i, on]]
-        self.A = np.zeros((self.N, self.Tg, battery.n_soc, 2), dtype=np.int8)
+        self.A = None  # the subproblems' actions (N, Tg, S, 2) int8, allocated by the first __call__
 
     def __call__(self, mu: np.ndarray) -> float:
         """``L(mu)``; per satellite its subproblem's value ``self.sub`` ``(N,)``, what its plan earns
         before prices ``self.value`` and the share of each pixel's runs it claims ``self.claims``
         ``(N, n_pix)`` (the subgradient of ``L`` is ``1 - self.claims.sum(0)``)."""
         b = self.battery
+        if self.A is None:
+            self.A = np.zeros((self.N, self.Tg, b.n_soc, 2), dtype=np.int8)
         self.sub, self.value = np.zeros(self.N), np.zeros(self.N)
         self.claims = np.zeros((self.N, self.n_pix))
         self.fresh = np.zeros((self.N, self.n_pix))
@@ -181,14 +181,18 @@ class PixelDual:
 
 
 def pixel_bound(df, battery: Battery, target: float, iterations: int = 150, tol: float = 1e-4, theta: float = 1.0,
-                patience: int = 20) -> tuple[float, np.ndarray, int, np.ndarray]:
+                patience: int = 20, dual: PixelDual | None = None) -> tuple[float, np.ndarray, int, np.ndarray]:
     """Minimise ``L(mu)`` by projected subgradient steps (:class:`.lagrangian.PolyakSchedule`, as
     :func:`.lagrangian.lagrangian_bound`), each pixel's step scaled by what its fresh samples earn
     without prices (a pixel sampled five times needs five times the price of one sampled once).
-    Returns ``(the least L, the mu it was evaluated at, iterations, L per iteration)``."""
+    Returns ``(the least L, the mu it was evaluated at, iterations, L per iteration)``; ``dual``:
+    the day's :class:`PixelDual`, when the caller has built it."""
     from dtlab.algos.variants.constellation.lagrangian import PolyakSchedule
 
-    d = PixelDual(df, battery)
+    if df.constellation.crosslink:
+        raise ValueError("the per-pixel dual bounds a formation without crosslink (with it, dtlab.algos.variants."
+                         "constellation.lagrangian prices the pick)")
+    d = dual or PixelDual(df, battery)
     mu = np.zeros(d.n_pix)
     best_mu, scale = mu.copy(), None
     sched = PolyakSchedule(target, theta, patience, tol)
@@ -208,7 +212,8 @@ def pixel_bound(df, battery: Battery, target: float, iterations: int = 150, tol:
     return float(sched.best), best_mu, it, np.asarray(sched.history)
 
 
-def spared_run_plans(df, battery: Battery, prices=(3.0, 10.0, 30.0, 100.0)) -> list[np.ndarray]:
+def spared_run_plans(df, battery: Battery, prices=(3.0, 10.0, 30.0, 100.0),
+                     dual: PixelDual | None = None) -> list[np.ndarray]:
     """Joint plans ``(N, Tg, S) int8``, one per price: the satellites in index order, each planned
     on what the earlier ones leave it (the later ones idle), every one but the last paying the
     price per run of its base choice it samples fresh (:meth:`PixelDual.priced_plan`). A satellite
@@ -216,9 +221,8 @@ def spared_run_plans(df, battery: Battery, prices=(3.0, 10.0, 30.0, 100.0)) -> l
     revisits earn in full) and leaves whole runs to the satellites after it."""
     from dtlab.algos.variants.constellation.bounds import plan_on, probe_values
 
-    c = df.constellation
-    d = PixelDual(df if not c.crosslink else _without_crosslink(df), battery)
-    N = c.n_satellites
+    d = dual or PixelDual(df, battery)
+    N = df.constellation.n_satellites
     out = []
     for price in prices:
         plans = np.zeros((N, df.Tg, battery.n_soc), dtype=np.int8)
@@ -229,9 +233,3 @@ def spared_run_plans(df, battery: Battery, prices=(3.0, 10.0, 30.0, 100.0)) -> l
         out.append(plans)
     return out
 
-
-def _without_crosslink(df):
-    """The day's formation without crosslink (the base choices and their runs are the same)."""
-    import dataclasses
-
-    return dataclasses.replace(df, constellation=df.constellation.replace(crosslink=False))
