@@ -5,6 +5,9 @@ PY ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 ARGS ?=
+# test workers (pytest-xdist): one per core; JOBS=0 runs the tests in this process
+JOBS ?= auto
+PYTEST := RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q -n $(JOBS) --dist loadscope
 
 $(VENV)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -31,14 +34,14 @@ reproduce: $(VENV)/.installed
 
 # the edit-test loop: every test but the long end-to-end runs marked `slow`
 test: $(VENV)/.installed
-	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q -m "not slow" $(ARGS)
+	$(PYTEST) -m "not slow" $(ARGS)
 
 # the long end-to-end runs alone (example scripts, client recipes, the wheel install, Ray): .ci/run runs them too
 test-slow: $(VENV)/.installed
-	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q -m slow $(ARGS)
+	$(PYTEST) -m slow $(ARGS)
 
 test-all: $(VENV)/.installed
-	RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q $(ARGS)
+	$(PYTEST) $(ARGS)
 
 bench: $(VENV)/.installed
 	$(BIN)/dtlab bench $(ARGS)
