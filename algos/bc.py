@@ -315,7 +315,7 @@ BC_PARAMS: dict[str, Field] = {
     "ties": Field(str, "soft", choices=("off", "sample", "soft", "drop"), doc="expert label where both actions are optimal"),
     "weighting": Field(str, "none", choices=("none", "regret"), doc="loss weight per demonstration: 1, or |D(t,s,1) - D(t,s,0)|"),
     "features": Field(str, "default", choices=tuple(FEATURE_SETS), doc="feature set"),
-    "hidden": Field(list, list(TABLE1_HIDDEN), doc="hidden widths (Table 1: 32, 16, 8, 4)"),
+    "hidden": Field(list, list(TABLE1_HIDDEN), item=int, min=1, doc="hidden widths (Table 1: 32, 16, 8, 4)"),
     "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
     "weight_decay": Field(float, 0.0, min=0.0, doc="Adam weight decay"),
     "init": Field(str, "he", choices=("he", "torch"), doc="weight initialisation (he: ReLU init; torch: PyTorch default)"),
@@ -325,7 +325,7 @@ BC_PARAMS: dict[str, Field] = {
     "eval_seed": Field(int, 0, doc="key of the per-step uniforms of stochastic acting"),
     "threads": Field(int, 1, nullable=True, min=1, doc="torch threads for training and inference (null: torch's default)"),
     "states_per_step": Field(int, 64, min=1, doc="slew variant: demonstration states (SOC, cell) per kept step"),
-    "slew_hidden": Field(list, [64, 64], doc="slew variant: hidden widths of the MLP (2 M logits out)"),
+    "slew_hidden": Field(list, [64, 64], item=int, min=1, doc="slew variant: hidden widths of the MLP (2 M logits out)"),
 }
 
 

@@ -358,16 +358,16 @@ def register_loaders(methods: Sequence[str]) -> None:
 # learner base
 # ----------------------------------------------------------------------------------------------
 COMMON_PARAMS: dict[str, Field] = {
-    "hidden": Field(list, [32, 32], doc="hidden widths of the MLP head"),
+    "hidden": Field(list, [32, 32], item=int, min=1, doc="hidden widths of the MLP head"),
     "features": Field(str, "default", choices=FEATURE_SETS,
                       doc="feature input: 'default' (13 BC features; slew: 15 + 2M) or 'rich' (+5, dtlab.envs.features)"),
-    "channels": Field(list, [16, 32], doc="image input: CNN channels (3x3, stride 2)"),
+    "channels": Field(list, [16, 32], item=int, min=1, doc="image input: CNN channels (3x3, stride 2)"),
     "embed": Field(int, 64, min=1, doc="image input: CNN embedding width"),
     "encoder": Field(str, "conv", choices=("conv", "linear"),
                      doc="image input: 'conv' (channels, stride 2) or 'linear' (flattened fractions -> embed)"),
     "pixels": Field(str, "fraction", choices=("fraction", "presence", "both"),
                     doc="image input per block: class fraction, class presence (count > 0) or both"),
-    "block": Field(list, [8, 8], doc="image input: pooling block (rows, columns) in pixels"),
+    "block": Field(list, [8, 8], item=int, min=1, doc="image input: pooling block (rows, columns) in pixels"),
     "num_envs": Field(int, 32, min=1, doc="env rows B stepped together"),
     "steps_per_batch": Field(int, 64, min=1, doc="env steps per collected batch (B * this frames)"),
     "horizon": Field(int, 2000, nullable=True, min=1, doc="window length of a training episode (null: whole days)"),

@@ -282,7 +282,7 @@ def value_of_charge(days, battery: Battery, every: int = 16, variant=None, by_co
 
 MPC_PARAMS: dict[str, Field] = {
     "horizon": Field(int, None, nullable=True, min=1, doc="steps planned ahead (null: R_L - R_P = 73, what the lookahead sees)"),
-    "scale_grid": Field(list, [0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0], doc="terminal-value scales to try (best on validation)"),
+    "scale_grid": Field(list, [0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0], item=float, min=0.0, doc="terminal-value scales to try (best on validation)"),
     "every": Field(int, 16, min=1, doc="every k-th step of the training days' value tables enters the mean"),
     "block": Field(int, 1, min=1, doc="the window's end moves in blocks of this many steps (1: a sliding window of "
                    "horizon steps; k: between horizon - k + 1 and horizon steps ahead, one backward pass per block)"),

@@ -381,7 +381,7 @@ SWEEP_PARAMS: dict[str, Field] = {
     "mode": Field(str, "pooled", choices=("pooled", "per_day"), doc="one table over all days, or one per day (best on val)"),
     "day_order": Field(str, "given", choices=("given", "shuffled"), doc="order of the days within a sweep"),
     "unvisited": Field(str, "nearest", choices=UNVISITED, doc="policy at states never visited"),
-    "alpha_grid": Field(list, None, nullable=True, doc="constant step sizes to search (best on validation)"),
+    "alpha_grid": Field(list, None, nullable=True, item=float, above=0.0, max=1.0, doc="constant step sizes to search (best on validation)"),
     "state": Field(str, "presence", choices=("presence", "direction"),
                    doc="the table's state: the paper's (6 presence bits, SOC; the slew variant adds the cell), or "
                        "'direction' (slew variant only: SOC, the direction and class of the best cell in reach and "
@@ -453,8 +453,6 @@ class SweepQLearner(_QBase):
         super().__init__(params, ctx)
         grid = self.p["alpha_grid"]
         if grid is not None:
-            if not grid or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and 0 < a <= 1 for a in grid):
-                raise ValueError(f"qlearning.params.alpha_grid: expected a non-empty list of numbers in (0, 1], got {grid!r}")
             if self.harmonic:
                 raise ValueError("qlearning.params.alpha_grid applies to step_size 'constant', not '1/n'")
         self.alphas = [float(a) for a in grid] if grid is not None else [self.p["alpha"]]

@@ -27,7 +27,9 @@ class Field:
     """One config key: its type(s), default, and optional choices / bounds.
 
     ``kind`` is ``int``, ``float``, ``bool``, ``str``, ``list`` or ``dict``; ``float`` accepts ints;
-    ``int`` rejects bools. ``nullable`` admits ``None`` (YAML ``null``).
+    ``int`` rejects bools. ``nullable`` admits ``None`` (YAML ``null``). A ``list`` with ``item``
+    set must be non-empty and each element of that kind; ``min`` / ``max`` then bound the elements,
+    and ``above`` is a strict lower bound (of the value, or of each element).
     """
 
     kind: type
@@ -37,6 +39,8 @@ class Field:
     min: float | None = None
     max: float | None = None
     doc: str = ""
+    item: type | None = None
+    above: float | None = None
 
 
 def _type_ok(value: Any, kind: type) -> bool:
@@ -65,20 +69,36 @@ def check_section(given: dict | None, schema: dict[str, Field], where: str) -> d
             continue
         if not _type_ok(v, f.kind):
             raise ConfigError(f"{where}.{key}: expected {f.kind.__name__}, got {type(v).__name__} ({v!r})")
-        if f.kind is float:
-            v = float(v)
-            if not math.isfinite(v):
-                raise ConfigError(f"{where}.{key}: must be a finite number, got {v}")
-        elif f.kind is int:
-            v = int(v)
-        if f.choices is not None and v not in f.choices:
-            raise ConfigError(f"{where}.{key}: {v!r} is not one of {list(f.choices)}")
-        if f.min is not None and v < f.min:
-            raise ConfigError(f"{where}.{key}: must be >= {f.min}, got {v}")
-        if f.max is not None and v > f.max:
-            raise ConfigError(f"{where}.{key}: must be <= {f.max}, got {v}")
+        if f.kind is list and f.item is not None:
+            if not v:
+                raise ConfigError(f"{where}.{key}: expected a non-empty list of {f.item.__name__}s")
+            v = [_scalar(x, f, f"{where}.{key}[{i}]") for i, x in enumerate(v)]
+        else:
+            v = _scalar(v, f, f"{where}.{key}")
         out[key] = v
     return out
+
+
+def _scalar(v: Any, f: Field, where: str) -> Any:
+    """One value (or list element) checked against ``f``'s kind, choices and bounds."""
+    kind = f.item if f.kind is list and f.item is not None else f.kind
+    if not _type_ok(v, kind):
+        raise ConfigError(f"{where}: expected {kind.__name__}, got {type(v).__name__} ({v!r})")
+    if kind is float:
+        v = float(v)
+        if not math.isfinite(v):
+            raise ConfigError(f"{where}: must be a finite number, got {v}")
+    elif kind is int:
+        v = int(v)
+    if f.choices is not None and v not in f.choices:
+        raise ConfigError(f"{where}: {v!r} is not one of {list(f.choices)}")
+    if f.min is not None and v < f.min:
+        raise ConfigError(f"{where}: must be >= {f.min}, got {v}")
+    if f.above is not None and v <= f.above:
+        raise ConfigError(f"{where}: must be > {f.above}, got {v}")
+    if f.max is not None and v > f.max:
+        raise ConfigError(f"{where}: must be <= {f.max}, got {v}")
+    return v
 
 
 #: schema of the ``trainer:`` section of a method config

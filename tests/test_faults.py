@@ -425,13 +425,23 @@ def test_method_lists_are_validated(tmp_path, capsys, methods, expect):
     assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
 
 
-def test_non_finite_numbers_are_refused(tmp_path, capsys):
+def test_non_finite_numbers_are_refused(tmp_path, capsys, monkeypatch):
+    # the config is refused before any data is built: an empty cache makes a late check print the
+    # days' progress bar before its error
+    monkeypatch.setenv("DTLAB_CACHE", str(tmp_path / "cache"))
     cfg = tmp_path / "q.yaml"
-    for body, key in (("params: {alpha: .nan, alpha_grid: null}", "alpha"), ("params: {gamma: .inf}", "gamma"),
-                      ("params: {alpha_grid: [0.4, .nan]}", "alpha_grid"), ("trainer: {max_seconds: .inf}", "max_seconds")):
-        cfg.write_text(f"method: qlearning\n{body}\n")
+    for method, body, key in (("qlearning", "params: {alpha: .nan, alpha_grid: null}", "alpha"),
+                              ("qlearning", "params: {gamma: .inf}", "gamma"),
+                              ("qlearning", "params: {alpha_grid: [0.4, .nan]}", "alpha_grid[1]"),
+                              ("qlearning", "params: {alpha_grid: [0.0]}", "alpha_grid[0]: must be > 0"),
+                              ("qlearning", "params: {alpha_grid: []}", "alpha_grid: expected a non-empty list"),
+                              ("qlearning", "trainer: {max_seconds: .inf}", "max_seconds"),
+                              ("bc", "params: {hidden: [32, 0]}", "hidden[1]: must be >= 1"),
+                              ("mpc", "params: {scale_grid: [0.5, .inf]}", "scale_grid[1]")):
+        cfg.write_text(f"method: {method}\n{body}\n")
         assert main(["train", "--config", str(cfg), "--quick", "--out", str(tmp_path / "t")]) == 2
         assert key in _one_error_line(capsys)
+    assert not (tmp_path / "cache").exists()
     for arg in ("inf", "nan", "-1", "1e999"):
         with pytest.raises(SystemExit) as exc:
             main(["scenes", "make", "--scenario", "cloud", "--out", str(tmp_path / "s"), "--scale-along", arg])
