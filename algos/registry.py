@@ -91,7 +91,8 @@ ALIASES: dict[str, tuple[str, ...]] = {"dqn": ("dqn_features", "dqn_image"), "pp
 
 #: modules that register learned methods (imported lazily: they import torch)
 _LEARNED_MODULES = ("dtlab.algos.qlearning", "dtlab.algos.bc", "dtlab.algos.bc_image", "dtlab.algos.dqn",
-                    "dtlab.algos.ppo", "dtlab.algos.mpc", "dtlab.algos.variants.constellation.mappo")
+                    "dtlab.algos.ppo", "dtlab.algos.mpc", "dtlab.algos.variants.constellation.mappo",
+                    "dtlab.algos.variants.constellation.bc_joint")
 
 
 def register_method(name: str, kind: str = "learned", **traits) -> Method:

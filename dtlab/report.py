@@ -23,6 +23,7 @@ EXTRA_DISPLAY = {
     "mpc": "MPC (73-step window DP) †",
     "ippo": "IPPO †",
     "mappo": "MAPPO †",
+    "bc_joint": "BC (oracle's joint plan) †",
 }
 
 

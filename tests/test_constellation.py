@@ -213,6 +213,38 @@ def test_ippo_and_mappo_train_through_the_loop(days, tmp_path):
         np.testing.assert_allclose(p.logits(x), want, rtol=1e-5, atol=1e-5)
 
 
+def test_bc_of_the_joint_plan_records_the_oracle_and_imitates_it(days, tmp_path):
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.variants.constellation.bc_joint import _Recorder, joint_demonstrations
+    from dtlab.algos.variants.constellation.planners import day_bounds
+    from dtlab.algos.evaluate import rollout
+
+    dis = _dis(days)
+    b = Battery()
+    # the recorder plays the oracle's plan: the same totals as the plan's exact replay
+    rec = _Recorder(1.0, 0, b.min_soc, b.capacity, np.random.default_rng(0))
+    played = rollout(rec, dis[:2])
+    assert [t for t, _m, _c in played] == pytest.approx([day_bounds(d).lower for d in dis[:2]])
+    # every kept state is one where a sample is allowed (SOC column >= min_soc), labelled by the plan
+    X, y, stats = joint_demonstrations(TrainContext(train_days=dis[:2], val_days=[], battery=b, seed=0, variant=PAIR),
+                                       0.5, 2, seed=0)
+    assert len(y) == stats["demonstrations"] > 0 and stats["share_sample"] == pytest.approx(0.5)  # balanced
+    assert (np.round(X[:, 0] * b.capacity) >= b.min_soc).all()
+    cfg = {"params": {"fraction": 0.5, "batch_size": 512}, "trainer": {"max_iterations": 300, "eval_every": 150,
+                                                                        "tensorboard": False}}
+    p, path = fit("bc_joint", cfg, dis[:2], dis[2:], tmp_path / "bcj", seed=0, variant=PAIR)
+    again = get_planner("bc_joint", path, variant=PAIR)
+    a = evaluate_days(p, dis, b, variant=PAIR, path="rollout")
+    assert [r.total_reward for r in a] == [r.total_reward for r in evaluate_days(again, dis, b, variant=PAIR)]
+    assert all(r.total_reward <= r.dp_optimum + 1e-9 for r in a)
+    # it imitates: on its demonstrations it agrees with the oracle far above the share of either label
+    z = p.logits(X[:, None, :].repeat(2, axis=1))[:, 0]
+    assert ((z[:, 1] > z[:, 0]) == (y == 1)).mean() > 0.75
+    # and it flies closer to the oracle on the training days than the untrained actor's P(sample) = 0.5 does
+    oracle = sum(day_bounds(d).lower for d in dis[:2])
+    assert sum(r.total_reward for r in a[:2]) > 0.8 * oracle
+
+
 # ---------------------------------------------------------------- torchrl
 def test_multiagent_env_specs_and_torchrl_modules(days):
     from tensordict.nn import TensorDictModule

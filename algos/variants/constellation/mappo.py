@@ -28,6 +28,8 @@ from dtlab.algos.schema import Field
 from dtlab.algos.deep_base import CollectorSource, _env_days, _scenario_of
 
 METHODS = ("ippo", "mappo")
+#: every method whose model is this shared actor (BC of the oracle's joint plan too: bc_joint.py)
+ACTOR_METHODS = (*METHODS, "bc_joint")
 GROUP = "agents"
 
 PARAMS: dict[str, Field] = {
@@ -124,7 +126,7 @@ class MAPPOPlanner(Planner):
 
     @classmethod
     def load(cls, path, expect: str) -> "MAPPOPlanner":
-        p = read_model(path, METHODS, "IPPO/MAPPO", lambda b: cls(b["arch"], b["state_dict"], b["method"], b.get("meta")))
+        p = read_model(path, ACTOR_METHODS, "IPPO/MAPPO/BC", lambda b: cls(b["arch"], b["state_dict"], b["method"], b.get("meta")))
         if p.name != expect:
             raise ValueError(f"{path}: model file is for method {p.name!r}, not {expect!r}")
         return p
