@@ -8,10 +8,12 @@ formations:
   pair_parallel: {n_satellites: 2, lags: [0, 0], offsets: [-60, 60]}     # side by side, 120 px apart (disjoint reach)
 crosslink: [true, false]
 tuned: false
-methods: [random, greedy_radar, greedy_window, greedy_radar_coord, greedy_window_coord, qlearning, mpc, ippo, mappo, dp]
+methods: [random, greedy_radar, greedy_window, greedy_radar_coord, greedy_window_coord, qlearning, mpc, ippo, mappo,
+          bc_joint, dp]
 learned:
   qlearning: methods/qlearning.yaml          # trained once per scenario in the base problem, flown by every satellite
   mpc: methods/constellation/mpc.yaml           # fitted in the base problem, flown on what the others left
   ippo: methods/constellation/ippo.yaml
   mappo: methods/constellation/mappo.yaml
+  bc_joint: methods/constellation/bc_joint.yaml
 ablations: {}

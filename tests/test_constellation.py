@@ -245,6 +245,32 @@ def test_bc_of_the_joint_plan_records_the_oracle_and_imitates_it(days, tmp_path)
     assert sum(r.total_reward for r in a[:2]) > 0.8 * oracle
 
 
+def test_ippo_starts_from_the_cloned_joint_plan(days, tmp_path):
+    """``bc_pretrain`` clones the oracle's plan into the actor before PPO; during ``critic_warmup``
+    batches only the critic learns, so the actor is still the clone afterwards."""
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.variants.constellation.bc_joint import joint_demonstrations
+
+    dis = _dis(days)
+    b = Battery()
+    X, y, _ = joint_demonstrations(TrainContext(train_days=dis[:2], val_days=[], battery=b, seed=0, variant=PAIR), 0.5, 2,
+                                   seed=0)
+    agree, logits = {}, {}
+    for warm in (0, 2, 5):
+        cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "bc_pretrain": 300,
+                          "bc_fraction": 0.5, "critic_warmup": warm},
+               "trainer": {"max_frames": 1024, "eval_every": None, "eval_every_frames": 1024, "tensorboard": False,
+                           "select": "last"}}
+        p, _ = fit("ippo", cfg, dis[:2], dis[2:], tmp_path / f"w{warm}", seed=0, variant=PAIR)
+        z = logits[warm] = p.logits(X[:, None, :].repeat(2, axis=1))[:, 0]
+        agree[warm] = ((z[:, 1] > z[:, 0]) == (y == 1)).mean()
+        summ = json.loads((tmp_path / f"w{warm}" / "summary.json").read_text())
+        assert summ["learner_bc_demonstrations"] == len(y)
+    assert agree[2] > 0.75  # the clone, untouched by PPO (its 2 batches were critic-only):
+    np.testing.assert_array_equal(logits[2], logits[5])  # the same actor as with a longer warm-up
+    assert np.abs(logits[0] - logits[2]).max() > 1e-4  # without the warm-up PPO's steps moved it
+
+
 # ---------------------------------------------------------------- torchrl
 def test_multiagent_env_specs_and_torchrl_modules(days):
     from tensordict.nn import TensorDictModule

@@ -63,7 +63,8 @@ def models(days, tmp_path_factory):
 
 
 def test_every_exportable_method_is_covered():
-    assert set(CONFIGS) | {"dqn_image", "bc_image", "ippo", "mappo"} == set(EXPORTABLE)  # the last two: the formation test
+    # the last three: the formation test
+    assert set(CONFIGS) | {"dqn_image", "bc_image", "ippo", "mappo", "bc_joint"} == set(EXPORTABLE)
 
 
 @pytest.mark.parametrize("method", list(CONFIGS))
@@ -310,7 +311,7 @@ def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):
 
 @pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
-    """IPPO and MAPPO actors of a formation export as one satellite's policy with the formation
+    """IPPO, MAPPO and joint-plan BC actors of a formation export as one satellite's policy with the formation
     in spec.json; replayed with one extractor and ``Crosslink`` per satellite (each fed the pixels
     the others' exports took), every satellite's every action equals the planner's and every
     sample earns the world's reward, crosslink on (trio, rho 0.5) and off (pair)."""
@@ -322,11 +323,14 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
     forms = {"ippo": (variants.options("constellation", lags=(0, 1, 30), offsets=(0, 0, 20), revisit_value=0.5), "onnx"),
              "mappo": (variants.options("constellation", lags=(0, 40), crosslink=False), "torchscript"),
              "ippo+eclipse": (variants.options("constellation+eclipse", lags=(0, 40), eclipse_fraction=0.36, orbit_steps=240),
-                              "onnx")}
+                              "onnx"),
+             "bc_joint": (variants.options("constellation", lags=(0, 40)), "onnx")}
+    bc_cfg = {"params": {"fraction": 0.5, "batch_size": 512}, "trainer": {**T0, "max_iterations": 100, "eval_every": 100}}
     for name, (c, fmt) in forms.items():
         m = name.split("+")[0]
         cdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, c) for d in days]
-        _, path = fit(m, cfg, cdays[:2], cdays[2:3], tmp_path / "m" / name, B, seed=0, variant=c)
+        _, path = fit(m, bc_cfg if m == "bc_joint" else cfg, cdays[:2], cdays[2:3], tmp_path / "m" / name, B, seed=0,
+                      variant=c)
         spec_path = export_model(path, tmp_path / name, fmt, variant=c)
         spec = json.loads(spec_path.read_text())
         f = c.parts()[0] if "+" in name else c

@@ -96,6 +96,32 @@ def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: 
     return X[sel], y[sel], stats
 
 
+def clone_loss(net: nn.Module, X: torch.Tensor, y: torch.Tensor, n_agents: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(cross-entropy, logits (M, 2))`` of the shared actor on demonstrations ``X (M, n_obs)``:
+    each one in the first agent's slot of the ``(M, n_agents, n_obs)`` input it reads."""
+    logits = net(X.unsqueeze(1).expand(-1, n_agents, -1))[:, 0]
+    return nn.functional.cross_entropy(logits, y), logits
+
+
+def pretrain_actor(net: nn.Module, ctx: TrainContext, n_agents: int, steps: int, fraction: float, lr: float,
+                   batch_size: int = 2048) -> dict:
+    """Clone the oracle's joint plan into IPPO / MAPPO's actor ``net`` before PPO (``bc_pretrain``):
+    ``steps`` Adam minibatches on :func:`joint_demonstrations` of the training days, seeded by the run."""
+    X, y, stats = joint_demonstrations(ctx, fraction, 2, int(ctx.seed))
+    if len(y) == 0:
+        raise ValueError("bc_pretrain: the demonstration set is empty (bc_fraction too small, or the oracle never samples)")
+    X, y = torch.from_numpy(X), torch.from_numpy(y)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    g = torch.Generator().manual_seed(int(ctx.seed) * 1_000_003 + 7)
+    for _ in range(steps):
+        idx = torch.randint(0, len(y), (min(batch_size, len(y)),), generator=g)
+        loss, _ = clone_loss(net, X[idx], y[idx], n_agents)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return {**stats, "bc_final_loss": float(loss.detach())}
+
+
 class JointBCLearner(DemonstrationMinibatches, Learner):
     """BC of the oracle's joint plan under the trainer loop: minibatches over the demonstrations."""
 
@@ -130,10 +156,7 @@ class JointBCLearner(DemonstrationMinibatches, Learner):
         idx = batch["idx"]
         n = self.arch["n_agents"]
         with torch_threads(self.p["threads"]):
-            # the shared actor reads (rows, agents, n_obs): one demonstration in the first agent's slot
-            x = self.X[idx].unsqueeze(1).expand(-1, n, -1)
-            logits = self.net(x)[:, 0]
-            loss = nn.functional.cross_entropy(logits, self.y[idx])
+            loss, logits = clone_loss(self.net, self.X[idx], self.y[idx], n)
             self.opt.zero_grad(set_to_none=True)
             loss.backward()
             self.opt.step()

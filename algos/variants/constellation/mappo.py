@@ -56,6 +56,11 @@ PARAMS: dict[str, Field] = {
                      doc="potential-based shaping of each agent's reward with its own value of charge g(SOC_i) of the "
                          "single-satellite training days' DP (r + gamma g(SOC_i') - g(SOC_i); 0 after the day's end): "
                          "a sample's cost in charge is seen at once"),
+    "bc_pretrain": Field(int, 0, min=0, doc="Adam minibatches of behavioural cloning of the oracle's joint plan "
+                                            "(bc_joint.py) given to the actor before PPO; 0: none"),
+    "bc_fraction": Field(float, 0.2, above=0.0, max=1.0, doc="bc_pretrain: share of the sample-labelled states kept"),
+    "critic_warmup": Field(int, 0, min=0, doc="collected batches at the start in which only the critic learns (a "
+                                              "cloned actor waits for a critic that values its plan)"),
     "threads": Field(int, 1, nullable=True, min=1),
 }
 
@@ -152,6 +157,13 @@ class MAPPOLearner(CollectorSource, Learner):
         self.pos, self.frames_seen = 0, 0
         self.g = self._potential()
         self._build()
+        self.bc_stats = {}
+        if self.p["bc_pretrain"]:
+            from dtlab.algos.variants.constellation.bc_joint import pretrain_actor
+
+            with torch.random.fork_rng(devices=[]):
+                self.bc_stats = pretrain_actor(self.actor_net, ctx, self.c.n_satellites, self.p["bc_pretrain"],
+                                               self.p["bc_fraction"], lr=2e-3)
 
     def _potential(self) -> torch.Tensor | None:
         """``(n_soc,)`` value of charge g(SOC) of one satellite's training days (``shaping``)."""
@@ -252,7 +264,10 @@ class MAPPOLearner(CollectorSource, Learner):
                 with warnings.catch_warnings():  # one shared actor: advantages are normalised over rows and agents
                     warnings.filterwarnings("ignore", "You requested advantage normalization", UserWarning)
                     ltd = self.loss(flat[perm[i : i + mb]])
-                loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
+                if self.pos < p["critic_warmup"]:  # the actor is kept as it is
+                    loss = ltd["loss_critic"]
+                else:
+                    loss = ltd["loss_objective"] + ltd["loss_critic"] + ltd["loss_entropy"]
                 self.opt.zero_grad(set_to_none=True)
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.loss.parameters(), p["max_grad_norm"])
@@ -278,7 +293,8 @@ class MAPPOLearner(CollectorSource, Learner):
         self.load_source_state(state.get("source"))
 
     def summary(self) -> dict:
-        return {"agent_frames": self.frames_seen, "batches": self.pos, "centralised_critic": self.arch["centralised_critic"]}
+        return {"agent_frames": self.frames_seen, "batches": self.pos, "centralised_critic": self.arch["centralised_critic"],
+                **{f"bc_{k}" if not k.startswith("bc_") else k: v for k, v in self.bc_stats.items()}}
 
 
 for _m in METHODS:

@@ -14,7 +14,8 @@ params:
   soc_copies: 2
   lr: 0.002
   batch_size: 2048
-  epochs: 50               # upper bound; trainer.max_iterations stops the run first
+  epochs: 200              # upper bound; trainer.max_iterations stops the run first (50 stopped storm's 3
+                           # training days at 1,350 minibatches: validation 90.86 vs 91.30 at 200)
   threads: 1
 trainer:
   max_iterations: 3000     # minibatches (a count, so a run is reproducible)
