@@ -216,7 +216,7 @@ def test_ippo_and_mappo_train_through_the_loop(days, tmp_path):
 def test_bc_of_the_joint_plan_records_the_oracle_and_imitates_it(days, tmp_path):
     from dtlab.algos.base import TrainContext
     from dtlab.algos.variants.constellation.bc_joint import _Recorder, joint_demonstrations
-    from dtlab.algos.variants.constellation.planners import day_bounds
+    from dtlab.algos.variants.constellation.planners import day_bounds, day_plans
     from dtlab.algos.evaluate import rollout
 
     dis = _dis(days)
@@ -225,6 +225,11 @@ def test_bc_of_the_joint_plan_records_the_oracle_and_imitates_it(days, tmp_path)
     rec = _Recorder(1.0, 0, b.min_soc, b.capacity, np.random.default_rng(0))
     played = rollout(rec, dis[:2])
     assert [t for t, _m, _c in played] == pytest.approx([day_bounds(d).lower for d in dis[:2]])
+    # without crosslink it skips the per-pixel dual (the upper bound's): the same plan
+    nox = _dis(days, PAIR.replace(crosslink=False))
+    plans = day_plans(nox[0])
+    assert ("bounds", nox[0].variant, b) not in nox[0].tables._cache
+    np.testing.assert_array_equal(plans, day_bounds(nox[0]).plans)
     # every kept state is one where a sample is allowed (SOC column >= min_soc), labelled by the plan
     X, y, stats = joint_demonstrations(TrainContext(train_days=dis[:2], val_days=[], battery=b, seed=0, variant=PAIR),
                                        0.5, 2, seed=0)

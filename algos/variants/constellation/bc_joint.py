@@ -24,7 +24,7 @@ from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
 from dtlab.algos.variants.constellation.mappo import MAPPOPlanner, _policy_net
-from dtlab.algos.variants.constellation.planners import SequentialDPPlanner
+from dtlab.algos.variants.constellation.planners import SequentialDPPlanner, day_plans
 
 NAME = "bc_joint"
 #: off-labelled states are recorded at this share of the sampled ones' rate (then balanced to their count)
@@ -53,6 +53,9 @@ class _Recorder(SequentialDPPlanner):
         self.fraction, self.copies, self.min_soc, self.capacity, self.rng = fraction, copies, min_soc, capacity, rng
         self.X: list[np.ndarray] = []
         self.y: list[np.ndarray] = []
+
+    def plans(self, day):
+        return day_plans(day)  # a training day's upper bound is never read
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         a = super().act(obs)
