@@ -87,7 +87,13 @@ def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: 
     rng = np.random.default_rng([seed, 0xB0C, 2])
     days = [day_input(d, b, i, with_scene=True, variant=ctx.variant) for i, d in enumerate(ctx.train_days)]
     rec = _Recorder(fraction, copies, b.min_soc, b.capacity, rng)
-    oracle = rollout(rec, days)
+    before = [set(d.tables._cache) for d in days]
+    try:
+        oracle = rollout(rec, days)
+    finally:  # the training days' formations and plans are not needed again (GBs over a benchmark's days)
+        for d, keys in zip(days, before):
+            for k in set(d.tables._cache) - keys:
+                del d.tables._cache[k]
     X = np.concatenate(rec.X) if rec.X else np.zeros((0, 16), np.float32)
     y = np.concatenate(rec.y) if rec.y else np.zeros(0, np.int64)
     on, off = np.flatnonzero(y == 1), np.flatnonzero(y == 0)
