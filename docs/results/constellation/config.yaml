@@ -173,6 +173,7 @@ methods:
 - mpc
 - ippo
 - mappo
+- bc_joint
 - dp
 learned:
   qlearning:
@@ -309,6 +310,35 @@ learned:
         max_frames: 16384
         eval_every_frames: 16384
         max_seconds: 30
+  bc_joint:
+    method: bc_joint
+    description: The oracle's best joint plan of each training day (the lower bound's)
+      is replayed through the world; each satellite's 16-dim observation is recorded
+      where it may sample, labelled with the plan's action, and copied twice at a
+      uniformly drawn SOC labelled by the plan's table there. Balanced (as many off
+      as sample labels), 20 % of the sample-labelled states. IPPO's shared actor (MultiAgentMLP
+      16-64-64-2, tanh), cross-entropy, Adam 2e-3, minibatches of 2,048; greedy at
+      evaluation. Checkpoints every 500 minibatches, the best on the validation days
+      kept.
+    params:
+      hidden: 64
+      depth: 2
+      fraction: 0.2
+      soc_copies: 2
+      lr: 0.002
+      batch_size: 2048
+      epochs: 200
+      threads: 1
+    trainer:
+      max_iterations: 3000
+      max_seconds: 1200
+      eval_every: 500
+      log_every: 100
+      select: best_val
+    quick:
+      trainer:
+        max_iterations: 400
+        eval_every: 200
 ablations: {}
 formations:
   pair_lag40:
@@ -346,4 +376,4 @@ formations:
 crosslink:
 - true
 - false
-config_file: /tmp/repro2/configs/reproduce_constellation.yaml
+config_file: /tmp/repro_c/configs/reproduce_constellation.yaml
