@@ -245,7 +245,7 @@ def test_bc_of_the_joint_plan_records_the_oracle_and_imitates_it(days, tmp_path)
     # it imitates: on its demonstrations it agrees with the oracle far above the share of either label
     z = p.logits(X[:, None, :].repeat(2, axis=1))[:, 0]
     assert ((z[:, 1] > z[:, 0]) == (y == 1)).mean() > 0.75
-    # and it flies closer to the oracle on the training days than the untrained actor's P(sample) = 0.5 does
+    # and it flies its training days at more than 80 % of the oracle's plan
     oracle = sum(day_bounds(d).lower for d in dis[:2])
     assert sum(r.total_reward for r in a[:2]) > 0.8 * oracle
 

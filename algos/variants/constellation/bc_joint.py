@@ -39,7 +39,7 @@ PARAMS: dict[str, Field] = {
                                            "plan's table at that SOC"),
     "lr": Field(float, 2e-3, above=0.0),
     "batch_size": Field(int, 2048, min=1),
-    "epochs": Field(int, 50, min=1, doc="upper bound; trainer.max_iterations stops a run first"),
+    "epochs": Field(int, 200, min=1, doc="upper bound; trainer.max_iterations stops a run first"),
     "threads": Field(int, 1, nullable=True, min=1),
 }
 
@@ -82,6 +82,7 @@ def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: 
     """``(X (M, n_obs) float32, y (M,) int64, stats)``: balanced demonstrations of the oracle's joint
     plan on the training days (module docstring)."""
     from dtlab.algos.evaluate import day_input, rollout
+    from dtlab.envs.variants.constellation import N_OBS
 
     b = ctx.battery
     rng = np.random.default_rng([seed, 0xB0C, 2])
@@ -94,7 +95,7 @@ def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: 
         for d, keys in zip(days, before):
             for k in set(d.tables._cache) - keys:
                 del d.tables._cache[k]
-    X = np.concatenate(rec.X) if rec.X else np.zeros((0, 16), np.float32)
+    X = np.concatenate(rec.X) if rec.X else np.zeros((0, N_OBS), np.float32)
     y = np.concatenate(rec.y) if rec.y else np.zeros(0, np.int64)
     on, off = np.flatnonzero(y == 1), np.flatnonzero(y == 0)
     if len(off) > len(on):  # balanced: as many off-labelled states as sampled ones

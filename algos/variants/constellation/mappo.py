@@ -161,9 +161,8 @@ class MAPPOLearner(CollectorSource, Learner):
         if self.p["bc_pretrain"]:
             from dtlab.algos.variants.constellation.bc_joint import pretrain_actor
 
-            with torch.random.fork_rng(devices=[]):
-                self.bc_stats = pretrain_actor(self.actor_net, ctx, self.c.n_satellites, self.p["bc_pretrain"],
-                                               self.p["bc_fraction"], lr=2e-3)
+            self.bc_stats = pretrain_actor(self.actor_net, ctx, self.c.n_satellites, self.p["bc_pretrain"],
+                                           self.p["bc_fraction"], lr=2e-3)
 
     def _potential(self) -> torch.Tensor | None:
         """``(n_soc,)`` value of charge g(SOC) of one satellite's training days (``shaping``)."""
