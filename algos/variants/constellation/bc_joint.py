@@ -23,7 +23,7 @@ from dtlab.algos.minibatches import DemonstrationMinibatches
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
-from dtlab.algos.variants.constellation.mappo import MAPPOPlanner, _policy_net
+from dtlab.algos.variants.constellation.mappo import MAPPOPlanner, _policy_net, actor_arch
 from dtlab.algos.variants.constellation.planners import SequentialDPPlanner, day_plans
 
 NAME = "bc_joint"
@@ -142,14 +142,8 @@ class JointBCLearner(DemonstrationMinibatches, Learner):
         self.p, self.ctx, self.battery = dict(params), ctx, ctx.battery
         if not ctx.train_days:
             raise ValueError(f"{NAME}: no training days")
-        from dtlab.envs.variants.constellation import N_OBS
-
-        n = ctx.variant.n_satellites
-        self.arch = {"n_obs": N_OBS, "n_agents": n, "hidden": self.p["hidden"], "depth": self.p["depth"],
-                     "centralised_critic": False}
-        widths = {getattr(getattr(d, "scene", d), "W", None) for d in ctx.train_days}
-        if len(widths) == 1 and isinstance(next(iter(widths)), int):
-            self.arch["scene_width"] = next(iter(widths))
+        self.arch = actor_arch(ctx, self.p)
+        n = self.arch["n_agents"]
         t0 = time.perf_counter()
         X, y, self.stats = joint_demonstrations(ctx, self.p["fraction"], self.p["soc_copies"], int(ctx.seed))
         self.dataset_s = time.perf_counter() - t0
@@ -158,7 +152,7 @@ class JointBCLearner(DemonstrationMinibatches, Learner):
         self.X, self.y = torch.from_numpy(X), torch.from_numpy(y)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(ctx.seed)
-            self.net = _policy_net(N_OBS, n, self.p["hidden"], self.p["depth"])
+            self.net = _policy_net(self.arch["n_obs"], n, self.p["hidden"], self.p["depth"])
         self.opt = torch.optim.Adam(self.net.parameters(), lr=self.p["lr"])
         self._plan_minibatches(len(y))
 

@@ -79,6 +79,20 @@ def _policy_net(n_obs: int, n_agents: int, hidden: int, depth: int) -> nn.Module
                          depth=depth, num_cells=hidden, activation_class=nn.Tanh)
 
 
+def actor_arch(ctx: TrainContext, p: dict, centralised_critic: bool = False) -> dict:
+    """What a shared-actor model file records of its network and formation (``MAPPOPlanner``'s ``arch``):
+    sizes, and the training scenes' width when they share one (the observation's offset column
+    divides by its half; an export checks it)."""
+    from dtlab.envs.variants.constellation import N_OBS
+
+    arch = {"n_obs": N_OBS, "n_agents": ctx.variant.n_satellites, "hidden": p["hidden"], "depth": p["depth"],
+            "centralised_critic": centralised_critic}
+    widths = {getattr(getattr(d, "scene", d), "W", None) for d in ctx.train_days}
+    if len(widths) == 1 and isinstance(next(iter(widths)), int):
+        arch["scene_width"] = next(iter(widths))
+    return arch
+
+
 class MAPPOPlanner(Planner):
     """The greedy masked policy of a shared multi-agent actor (acts on ``[B, N]`` observations)."""
 
@@ -147,13 +161,7 @@ class MAPPOLearner(CollectorSource, Learner):
         self.c = ctx.variant
         if not ctx.train_days:
             raise ValueError(f"{name}: no training days")
-        from dtlab.envs.variants.constellation import N_OBS
-
-        self.arch = {"n_obs": N_OBS, "n_agents": self.c.n_satellites, "hidden": self.p["hidden"], "depth": self.p["depth"],
-                     "centralised_critic": name == "mappo"}
-        widths = {getattr(getattr(d, "scene", d), "W", None) for d in ctx.train_days}
-        if len(widths) == 1 and isinstance(next(iter(widths)), int):
-            self.arch["scene_width"] = next(iter(widths))  # the observation's offset column divides by its half
+        self.arch = actor_arch(ctx, self.p, centralised_critic=name == "mappo")
         self.pos, self.frames_seen = 0, 0
         self.g = self._potential()
         self._build()
