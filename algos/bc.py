@@ -26,7 +26,10 @@ Features (``features``): ``default`` = ``[SOC / capacity, *SceneTables.scene_fea
 (13: SOC, presence of each class in the primary disk and in the lookahead view, fraction of each
 class in both; docs/model.md); ``presence`` = ``SOC / capacity`` and the 6 presence bits (7). In a
 variant that extends the base problem the extra features of the day's timeline follow
-(docs/variants.md; ``eclipse``: illumination and the steps to the next transition).
+(docs/variants.md; ``eclipse``: illumination and the steps to the next transition). ``rich`` =
+``default``, the timeline's extras, then the 5 look-ahead columns of :mod:`dtlab.envs.features`
+(where the next targets of each class lie within the 73 steps the view holds whole; 18 + extras,
+the input of DQN and PPO on features; docs/eclipse.md).
 
 Network and training
 --------------------
@@ -66,8 +69,9 @@ from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
 from dtlab.envs import variants
 from dtlab.envs.battery import Battery
+from dtlab.envs.features import N_RICH, rich_features
 
-FEATURE_SETS = {"default": 13, "presence": 7}
+FEATURE_SETS = {"default": 13, "presence": 7, "rich": 18}
 TABLE1_HIDDEN = (32, 16, 8, 4)
 
 
@@ -121,14 +125,17 @@ def step_features(day: DayInput, features: str) -> np.ndarray:
     (the feature set, then the extra features of the day's timeline: none in the base problem)."""
     day = as_day(day, Battery())
     tables = day.tables
-    if features == "default":
+    if features == "default" or features == "rich":
         f = tables.scene_features()
     elif features == "presence":
         f = np.concatenate([tables.primary_presence, tables.lookahead_presence], axis=1).astype(np.float32)
     else:
         raise ValueError(f"unknown feature set {features!r}; expected one of {sorted(FEATURE_SETS)}")
     tl = day.timeline()
-    return np.concatenate([f, tl.extras], axis=1) if tl.n_extras else f
+    out = np.concatenate([f, tl.extras], axis=1) if tl.n_extras else f
+    if features == "rich":  # the world's order: scene features, the timeline's extras, the rich columns
+        out = np.concatenate([out, rich_features(tables)], axis=1)
+    return np.ascontiguousarray(out, dtype=np.float32)
 
 
 def demonstrations(day: DayInput, battery: Battery, fraction: float, balance: bool, rng: np.random.Generator,
@@ -203,6 +210,7 @@ class BCPlanner(Planner):
         self.meta = dict(meta or {})
         self.threads = threads
         self._lin = [m for m in net if isinstance(m, nn.Linear)]
+        self._rich = None  # bind: the rich columns of the bound days (features: rich)
 
     @torch.no_grad()
     def logits(self, day, n_soc: int) -> np.ndarray:
@@ -231,11 +239,12 @@ class BCPlanner(Planner):
     @torch.no_grad()
     def logits_of(self, features: np.ndarray) -> np.ndarray:
         """``(N,) float32`` logits of observed feature rows (the world's ``features``: SOC, the 12
-        scene features, the timeline's extras), computed exactly as :meth:`logits` computes each
-        table entry (a per-step part, a per-SOC part, then the rest of the net)."""
+        scene features, the timeline's extras; ``rich``: then the 5 rich columns), computed exactly
+        as :meth:`logits` computes each table entry (a per-step part, a per-SOC part, then the
+        rest of the net)."""
         with torch_threads(self.threads):
             f = torch.from_numpy(np.ascontiguousarray(features, dtype=np.float32))
-            steps = f[:, 1:] if self.features == "default" else torch.cat([f[:, 1:7], f[:, 13:]], dim=1)
+            steps = torch.cat([f[:, 1:7], f[:, 13:]], dim=1) if self.features == "presence" else f[:, 1:]
             lin = [(m.weight.detach().float().T.contiguous(), m.bias.detach().float()) for m in self._lin]
             W1, b1 = lin[0]
             h = (torch.addmm(b1, steps, W1[1:]) + f[:, :1] * W1[0]).clamp_(min=0)
@@ -249,6 +258,12 @@ class BCPlanner(Planner):
             raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {days[0].battery.capacity}")
         T = max(d.T for d in days) + 1
         self._thr = np.full((len(days), T), np.inf, dtype=np.float32)
+        self._rich = None
+        if self.features == "rich":  # the rich columns of every (day, t), gathered by act (past the end: none within H)
+            self._rich = np.zeros((len(days), T, N_RICH), dtype=np.float32)
+            self._rich[:, :, :3] = 1.0
+            for i, d in enumerate(days):
+                self._rich[i, : d.T] = rich_features(d.tables)
         for i, d in enumerate(days):
             if self.stochastic:
                 u = _uniforms(self.eval_seed, d.day_seed, d.T)
@@ -256,7 +271,10 @@ class BCPlanner(Planner):
                     self._thr[i, : d.T] = (np.log(u) - np.log1p(-u)).astype(np.float32)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        z = self.logits_of(obs["features"])
+        f = obs["features"]
+        if self._rich is not None:
+            f = np.concatenate([f, self._rich[obs["day"], obs["t"]]], axis=1)
+        z = self.logits_of(f)
         if not self.stochastic:
             return (z >= 0).astype(np.int64)
         return (z > self._thr[obs["day"], obs["t"]]).astype(np.int64)
@@ -314,7 +332,7 @@ BC_PARAMS: dict[str, Field] = {
     "balance": Field(bool, True, doc="balance demonstrations across the three classes"),
     "ties": Field(str, "soft", choices=("off", "sample", "soft", "drop"), doc="expert label where both actions are optimal"),
     "weighting": Field(str, "none", choices=("none", "regret"), doc="loss weight per demonstration: 1, or |D(t,s,1) - D(t,s,0)|"),
-    "features": Field(str, "default", choices=tuple(FEATURE_SETS), doc="feature set"),
+    "features": Field(str, "default", choices=tuple(FEATURE_SETS), doc="feature set: default (13), presence (7), rich (18)"),
     "hidden": Field(list, list(TABLE1_HIDDEN), item=int, min=1, doc="hidden widths (Table 1: 32, 16, 8, 4)"),
     "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
     "weight_decay": Field(float, 0.0, min=0.0, doc="Adam weight decay"),
@@ -340,6 +358,9 @@ class BCLearner(DemonstrationMinibatches, Learner):
         hidden = p["hidden"]
         if not hidden or not all(isinstance(h, int) and not isinstance(h, bool) and h > 0 for h in hidden):
             raise ValueError(f"bc.params.hidden: expected a non-empty list of positive ints, got {hidden!r}")
+        if p["features"] == "rich" and "timeline" not in variants.of(ctx.variant).provides:
+            raise ValueError(f"bc: the rich look-ahead columns need a variant whose agent state is (t, SOC), not "
+                             f"{ctx.variant.variant} (take features: default)")
         self.battery = ctx.battery
         self.ctx = ctx
         t0 = time.perf_counter()

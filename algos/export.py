@@ -574,9 +574,10 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         _cell_policy_spec(spec, method, planner, cells, b.capacity)
     elif method in NETWORK_METHODS:
         if method == "bc":
-            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 13 + len(xs)], "feature_set": "default",
-                               "columns": _feature_columns("default", b.capacity, xs),
-                               "extractor_call": f"features(soc, 'default'{ext})",
+            fs = "rich" if planner.features == "rich" else "default"  # presence reads columns of the default vector
+            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, (18 if fs == "rich" else 13) + len(xs)],
+                               "feature_set": fs, "columns": _feature_columns(fs, b.capacity, xs),
+                               "extractor_call": f"features(soc, '{fs}'{ext})",
                                "note": f"the network reads the columns of its feature set {planner.features!r}"}]
             spec["outputs"] = [{"name": "logit", "dtype": "float32", "shape": [None], "meaning": "log-odds of sampling"}]
             spec["action"] = {"0": "off", "1": "sample",

@@ -86,6 +86,29 @@ def test_fast_action_table_equals_plain_network(days):
     np.testing.assert_allclose(fast, plain, atol=1e-5)
 
 
+def test_rich_features_table_and_act_agree_with_the_plain_network(days):
+    """``features: rich``: the table is the plain net on [SOC, scene features, rich columns], and
+    acting on the world's observations (which gathers the rich columns by day and t) plays it."""
+    from dtlab.envs.features import rich_features
+
+    torch.manual_seed(2)
+    net = make_mlp(18, init="he")
+    b = Battery()
+    tb = days[1]
+    pl = BCPlanner(net, features="rich", stochastic=False)
+    fast = pl.logits(tb, b.n_soc)
+    soc = np.repeat(np.arange(b.n_soc)[None, :], tb.T, 0) / 100.0
+    steps = np.concatenate([tb.scene_features(), rich_features(tb)], axis=1)
+    X = np.concatenate([soc[..., None], np.repeat(steps[:, None, :], b.n_soc, 1)], axis=-1)
+    with torch.no_grad():
+        plain = net(torch.from_numpy(X.reshape(-1, 18).astype(np.float32))).numpy().reshape(tb.T, b.n_soc)
+    np.testing.assert_allclose(fast, plain, atol=1e-5)
+    exact = evaluate_days(pl, days, b)
+    roll = evaluate_days(pl, days, b, path="rollout")
+    assert [r.total_reward for r in roll] == [r.total_reward for r in exact]
+    assert 0 < pl.action_table(DayInput(tb, b))[:, b.min_soc:].mean() < 1  # not a constant policy
+
+
 def test_stochastic_acting_is_bernoulli_per_step(days):
     torch.manual_seed(1)
     pl = BCPlanner(make_mlp(13), stochastic=True, eval_seed=3)

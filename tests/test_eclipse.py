@@ -133,13 +133,14 @@ def test_every_method_at_or_below_the_oracle_and_paths_agree(days, tmp_path):
     train, val, test = [_day(days[0])], [_day(days[2])], [_day(days[1]), _day(days[2])]
     opt = [day_optimum(d) for d in test]
     planners = [builtin_planner(n, ECL) for n in ("dp", "random", "greedy_radar", "greedy_window")]
-    for name, cfg in (("qlearning", {"params": {"alpha": 0.02}}), ("mpc", {"params": {"scale_grid": [0.3]}}),
+    for k, (name, cfg) in enumerate((("qlearning", {"params": {"alpha": 0.02}}), ("mpc", {"params": {"scale_grid": [0.3]}}),
                       ("bc", {"params": {"fraction": 0.02, "epochs": 2}}),
                       ("dqn_features", {"trainer": {"max_frames": 4096}, "params": {"num_envs": 8, "horizon": 400}}),
                       ("ppo_features", {"trainer": {"max_frames": 4096}, "params": {"num_envs": 8, "horizon": 400,
                                                                                     "features": "rich",
-                                                                                    "shaping": "value_of_charge"}})):
-        planner, _ = fit(name, cfg, train, val, tmp_path / name, b, variant=ECL)
+                                                                                    "shaping": "value_of_charge"}}),
+                      ("bc", {"params": {"fraction": 0.02, "epochs": 2, "features": "rich"}}))):  # its table and act agree
+        planner, _ = fit(name, cfg, train, val, tmp_path / f"{k}-{name}", b, variant=ECL)
         assert planner.variant == "eclipse"
         planners.append(planner)
     for p in planners:

@@ -198,6 +198,7 @@ def test_bad_models_and_folders_are_refused_with_one_line(models, days, tmp_path
 ECL_CONFIGS = {
     "qlearning": CONFIGS["qlearning"], "mpc": CONFIGS["mpc"],
     "bc": {"params": {"fraction": 0.05, "epochs": 2, "features": "presence"}, "trainer": {**T0, "max_iterations": 20}},
+    "bc_rich": {"params": {"fraction": 0.05, "epochs": 2, "features": "rich"}, "trainer": {**T0, "max_iterations": 20}},
     "dqn_features": {"params": {**CONFIGS["dqn_features"]["params"], "features": "rich"},
                      "trainer": CONFIGS["dqn_features"]["trainer"]},
 }
@@ -213,16 +214,17 @@ def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, t
     ecl = variants.options("eclipse", eclipse_fraction=0.36, orbit_steps=240, eclipse_phase=30)
     edays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, ecl) for d in days]
     for method, cfg in ECL_CONFIGS.items():
-        _, path = fit(method, cfg, edays[:2], edays[2:3], tmp_path / "m" / method, B, seed=0, variant=ecl)
+        _, path = fit(method.removesuffix("_rich"), cfg, edays[:2], edays[2:3], tmp_path / "m" / method, B, seed=0, variant=ecl)
         fmt = "npz" if method in ("qlearning", "mpc") else "onnx"
         spec_path = export_model(path, tmp_path / method, fmt, variant=ecl)
         spec = json.loads(spec_path.read_text())
         assert spec["variant"] == "eclipse" and spec["variant_options"]["orbit_steps"] == 240
         assert spec["timeline"]["period"] == 240 and spec["timeline"]["n_context"] == 8
         assert "timeline.npz" in spec["files"]
-        if method in ("bc", "dqn_features"):
+        if method in ("bc", "bc_rich", "dqn_features"):
             names = [c["name"] for c in spec["inputs"][0]["columns"]]
             assert names[13:15] == ["illumination", "to_transition"] and len(names) == spec["inputs"][0]["shape"][1]
+            assert len(names) == (15 if method == "bc" else 20)  # presence BC reads columns of the default vector
         for group in (edays[2:3], edays[3:]):  # cloud, then storm
             rows = check_export(spec_path.parent, None, group, B)
             assert all(r.mismatches == 0 and r.reward == r.planner_reward for r in rows), (method, rows)
