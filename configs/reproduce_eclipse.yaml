@@ -1,8 +1,9 @@
 # dtlab reproduce, eclipse variant: every method as percent of the eclipse DP optimum (the battery does
 # not charge in Earth's shadow, 36 % of each 5,928-step orbit), and the price of eclipse (the eclipse
 # optimum as percent of the base optimum for eclipse fractions 0 .. 0.4). docs/eclipse.md.
-# The days, battery, geometry and heuristic thresholds are those of reproduce.yaml; the methods and their
-# configs are the base problem's (every base method plays the eclipse variant through its timeline).
+# The days, battery, geometry and heuristic thresholds are those of reproduce.yaml; the methods are the
+# base problem's (every base method plays the eclipse variant through its timeline), with the base configs
+# but BC's: methods/eclipse/bc.yaml (the rich features, chosen on validation days).
 extends: reproduce.yaml
 variant: {name: eclipse, eclipse_fraction: 0.36, orbit_steps: 5928, eclipse_phase: 0, eclipse_recharge: 0}
 tuned: true                      # the *_tuned heuristics take the base problem's tuned thresholds
@@ -10,7 +11,7 @@ methods: [random, greedy_nadir, greedy_lateral, greedy_radar, greedy_window, bc,
           ppo_features, dp]
 learned:
   qlearning: methods/qlearning.yaml
-  bc: methods/bc.yaml
+  bc: methods/eclipse/bc.yaml
   mpc: methods/mpc.yaml
   dqn_features: methods/dqn_features.yaml
   ppo_features: methods/ppo_features.yaml
