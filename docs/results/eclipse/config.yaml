@@ -206,17 +206,18 @@ learned:
       max_seconds: 300
   bc:
     method: bc
-    description: 'Demonstrations: each (t, SOC) of the training days kept with probability
-      `fraction`, balanced across the three classes; labels = the DP expert''s action,
-      0.5 where both actions are optimal (ties: soft). MLP 13-32-16-8-4-1 (ReLU, sigmoid),
-      BCE loss, Adam. Acting: deterministic (p >= 0.5), chosen on the validation days
-      over the paper''s stochastic a ~ Bernoulli(p), which is reported beside it in
-      configs/ablations/fig6_bc_fraction.yaml.'
+    description: 'As configs/methods/bc.yaml (balanced, ties labelled 0.5, MLP of
+      Table 1, deterministic acting), on 2 % of the (t, SOC) states and the rich features:
+      the 13 BC features, the eclipse timeline''s illumination and steps to the next
+      transition, and the 5 look-ahead columns of DQN and PPO (steps to the next target
+      of each class within the 73 steps the view holds whole, and their shares): 20
+      inputs. Chosen on the validation days over the 15 default inputs and 1 % (storm,
+      mean of 3 seeds: 93.3 -> 96.0 % of the eclipse optimum; docs/eclipse.md).'
     params:
-      fraction: 0.01
+      fraction: 0.02
       balance: true
       ties: soft
-      features: default
+      features: rich
       hidden:
       - 32
       - 16
@@ -229,14 +230,14 @@ learned:
       stochastic: false
       eval_seed: 0
     trainer:
-      max_iterations: 4000
+      max_iterations: 8000
       max_seconds: 900
-      eval_every: 1000
+      eval_every: 500
       log_every: 100
       select: best_val
     quick:
       params:
-        fraction: 0.02
+        fraction: 0.04
       trainer:
         max_iterations: 1500
         eval_every: 750
@@ -383,4 +384,4 @@ price:
     - 0.4
   days: 3
   quick_days: 1
-config_file: /work/main/configs/reproduce_eclipse.yaml
+config_file: /tmp/repro_ecl/configs/reproduce_eclipse.yaml
