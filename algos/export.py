@@ -288,7 +288,7 @@ def _network_module(method: str, planner, cells: dict | None = None, fused: bool
             layers += [lin] if k == len(planner._layers) - 1 else [lin, nn.Tanh()]
 
         class SatelliteActor(nn.Module):
-            """``x (N, 16) -> logits (N, 2)``: the formation's shared actor for one satellite."""
+            """``x (N, n_obs) -> logits (N, 2)``: the formation's shared actor for one satellite."""
 
             def __init__(self):
                 super().__init__()
@@ -471,14 +471,19 @@ def _formation_spec(data: dict, scene_width: int) -> dict:
             "reader": "features.py Crosslink(spec, satellite=i), beside FeatureExtractor(spec) on satellite i's own images"}
 
 
-def _formation_policy_spec(spec: dict, capacity: int) -> None:
+def _formation_policy_spec(spec: dict, capacity: int, rich: bool = False) -> None:
     cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
              "computed": f"float32(SOC) / float32({capacity}) (SOC in percent, an integer)"}]
     cols += [{"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how + " (its own track)"}
              for name, how in SCENE_FEATURES]
     cols += [{"name": name, "unit": "1", "range": [-1.0, 1.0], "computed": how} for name, how in OBSERVATION_COLUMNS]
-    spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 16], "columns": cols,
-                       "extractor_call": "Crosslink(spec, i).observation(ex, soc)"}]
+    call = "Crosslink(spec, i).observation(ex, soc)"
+    if rich:  # the actor reads the rich look-ahead columns of its own track after the observation
+        cols += [{"name": name, "unit": "1", "range": [0.0, 1.0], "computed": how + " (H = R_L - R_P; its own track)"}
+                 for name, how in RICH_FEATURES]
+        call += ", then ex.rich() appended"
+    spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, len(cols)], "columns": cols,
+                       "feature_set": "rich" if rich else "default", "extractor_call": call}]
     spec["outputs"] = [{"name": "logits", "dtype": "float32", "shape": [None, 2], "meaning": "logits of off, sample"}]
     spec["action"] = {"0": "off", "1": "sample", "rule": "sample iff SOC >= min_soc and logits[1] > logits[0] (ties: off)",
                       "after_a_sample": "send Crosslink.take(ex)'s (row, col) to the other satellites"}
@@ -566,7 +571,7 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         spec["extractor"] = ("features.py: per satellite i, FeatureExtractor(spec) on its own lookahead images and "
                              "Crosslink(spec, i); per step .step(lookahead), .mark(row, col) for each message received, "
                              "then Crosslink.observation(ex, soc); after a sample, send Crosslink.take(ex)")
-        _formation_policy_spec(spec, b.capacity)
+        _formation_policy_spec(spec, b.capacity, rich=planner.arch.get("features") == "rich")
     elif cells is not None:
         spec["extractor"] = ("features.py: FeatureExtractor(spec, PointingCells.load('cells.npz')); per step .step(lookahead), "
                              "then .features(soc, cell=cell) / .qstate(soc, cell=cell) and .action_mask(soc, cell); after "
@@ -831,7 +836,10 @@ class ExportedPolicy:
         :meth:`crosslink` ``link`` (with the messages received so far)."""
         b, m, tl, t = self.spec["battery"], self.method, self.timeline, ex.t
         if self.formation is not None:
-            return {"x": link.observation(ex, soc)[None, :], "soc_level": soc}
+            x = link.observation(ex, soc)
+            if self.spec["inputs"][0].get("feature_set") == "rich":
+                x = np.concatenate([x, ex.rich()])
+            return {"x": x[None, :], "soc_level": soc}
         if self.cells is not None:
             if self.spec["inputs"][0]["name"] == "dstate":
                 tb = self.tables

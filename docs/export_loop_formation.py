@@ -14,6 +14,7 @@ sys.path.insert(0, folder)
 from features import Crosslink, FeatureExtractor  # noqa: E402
 
 f, bat = spec["formation"], spec["battery"]
+rich = spec["inputs"][0].get("feature_set") == "rich"
 policy = ort.InferenceSession(f"{folder}/policy.onnx", providers=["CPUExecutionProvider"])
 N, T = frames.shape[:2]
 sats = [(FeatureExtractor(spec), Crosslink(spec, satellite=i)) for i in range(N)]
@@ -27,7 +28,10 @@ for g in range(T + max(f["lags"])):  # global steps; satellite i is over its row
         if on[i]:
             t = g - f["lags"][i]
             ex.step(frames[i, t])
-            logits = policy.run(None, {"x": link.observation(ex, int(socs[i, t]))[None]})[0][0]
+            x = link.observation(ex, int(socs[i, t]))
+            if rich:  # an actor trained on the rich look-ahead columns reads them after the observation
+                x = np.concatenate([x, ex.rich()])
+            logits = policy.run(None, {"x": x[None]})[0][0]
             act[i] = int(socs[i, t] >= bat["min_soc"] and logits[1] > logits[0])
             actions[i].append(act[i])
     for i, (ex, link) in enumerate(sats):  # then the samples in index order, each one's message sent at once

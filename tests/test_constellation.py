@@ -250,6 +250,35 @@ def test_bc_of_the_joint_plan_records_the_oracle_and_imitates_it(days, tmp_path)
     assert sum(r.total_reward for r in a[:2]) > 0.8 * oracle
 
 
+def test_rich_columns_follow_each_satellites_own_track(days, tmp_path):
+    """``features: rich``: each satellite's observation gains the rich look-ahead columns of its own
+    track at its own row (none within H off its pass), in the recorder and in the planner alike."""
+    from dtlab.algos.variants.constellation.mappo import RichColumns
+    from dtlab.algos.variants.constellation.planners import satellite_day
+    from dtlab.envs.features import rich_features
+
+    c = ConstellationOptions(2, (0, 20), (0, 30))
+    dis = _dis(days, c)
+    rc = RichColumns(dis)
+    obs = np.zeros((len(dis), 2, 16), np.float32)
+    T = dis[0].T
+    for t in (-5, 0, 7, T - 1, T, T + 15):
+        out = rc.append(obs, np.arange(len(dis)), np.full((len(dis), 2), t))
+        assert out.shape == (len(dis), 2, 21)
+        for k, d in enumerate(dis):
+            for i in range(2):
+                want = rich_features(satellite_day(d, i).tables)[t] if 0 <= t < d.T else [1, 1, 1, 0, 0]
+                np.testing.assert_array_equal(out[k, i, 16:], want)
+    assert not np.array_equal(rc.table[0, 0], rc.table[0, 1])  # two tracks (offset 30 px): two sets of columns
+    cfg = {"params": {"fraction": 0.5, "batch_size": 512, "features": "rich"},
+           "trainer": {"max_iterations": 100, "eval_every": 100, "tensorboard": False}}
+    p, path = fit("bc_joint", cfg, dis[:2], dis[2:], tmp_path / "rich", seed=0, variant=c)
+    assert p.arch["n_obs"] == 21 and "local_t" in p.required_observations()
+    again = get_planner("bc_joint", path, variant=c)
+    a = evaluate_days(p, dis, Battery(), variant=c, path="rollout")
+    assert [r.total_reward for r in a] == [r.total_reward for r in evaluate_days(again, dis, Battery(), variant=c)]
+
+
 def test_ippo_starts_from_the_cloned_joint_plan(days, tmp_path):
     """``bc_pretrain`` clones the oracle's plan into the actor before PPO; during ``critic_warmup``
     batches only the critic learns, so the actor is still the clone afterwards."""

@@ -326,20 +326,24 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
              "mappo": (variants.options("constellation", lags=(0, 40), crosslink=False), "torchscript"),
              "ippo+eclipse": (variants.options("constellation+eclipse", lags=(0, 40), eclipse_fraction=0.36, orbit_steps=240),
                               "onnx"),
-             "bc_joint": (variants.options("constellation", lags=(0, 40)), "onnx")}
+             "bc_joint": (variants.options("constellation", lags=(0, 40)), "onnx"),
+             # the rich look-ahead columns of each satellite's own track (two tracks: offsets 0 and 30)
+             "bc_joint_rich": (variants.options("constellation", lags=(0, 20), offsets=(0, 30)), "onnx")}
     bc_cfg = {"params": {"fraction": 0.5, "batch_size": 512}, "trainer": {**T0, "max_iterations": 100, "eval_every": 100}}
+    rich_cfg = {**bc_cfg, "params": {**bc_cfg["params"], "features": "rich"}}
     for name, (c, fmt) in forms.items():
-        m = name.split("+")[0]
+        m = name.split("+")[0].removesuffix("_rich")
         cdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, c) for d in days]
-        _, path = fit(m, bc_cfg if m == "bc_joint" else cfg, cdays[:2], cdays[2:3], tmp_path / "m" / name, B, seed=0,
-                      variant=c)
+        mcfg = rich_cfg if name.endswith("_rich") else bc_cfg if m == "bc_joint" else cfg
+        _, path = fit(m, mcfg, cdays[:2], cdays[2:3], tmp_path / "m" / name, B, seed=0, variant=c)
         spec_path = export_model(path, tmp_path / name, fmt, variant=c)
         spec = json.loads(spec_path.read_text())
         f = c.parts()[0] if "+" in name else c
         assert spec["variant"] == c.variant and spec["formation"]["lags"] == list(f.lags)
         if "+" in name:  # the formation flies through an eclipse: one orbit of satellite 0's timeline, the others offset
             assert spec["timeline"]["period"] == 240 and spec["formation"]["timeline_offsets"] == [0, 40]
-        assert spec["formation"]["scene_width"] == days[0].scene.W and spec["inputs"][0]["shape"] == [None, 16]
+        width = 21 if name.endswith("_rich") else 16
+        assert spec["formation"]["scene_width"] == days[0].scene.W and spec["inputs"][0]["shape"] == [None, width]
         with pytest.raises(ValueError, match="px wide"):  # the model records its scenes' width
             export_model(path, tmp_path / f"{name}-w", fmt, variant=c, scene_width=days[0].scene.W - 20)
         sampled = 0
@@ -370,11 +374,13 @@ def test_formation_exports_replay_every_satellite(days, tmp_path, capsys):
                      variant=variants.options("constellation", lags=(0, 40)))
 
 
-def test_the_formation_onboard_loop_runs_without_dtlab(days, tmp_path):
+@pytest.mark.parametrize("method", ["ippo", "bc_joint"])
+def test_the_formation_onboard_loop_runs_without_dtlab(days, tmp_path, method):
     """The docs' formation loop (every satellite's extractor and Crosslink in one process, numpy and
     onnxruntime only): each satellite's actions over a day equal the planner's for the formation,
     given the images and SOCs the world showed each satellite, and what its samples earned (with
-    the others' messages: without crosslink a pixel another took earns half) equals the world's."""
+    the others' messages: without crosslink a pixel another took earns half) equals the world's.
+    The joint-plan BC actor reads the rich look-ahead columns too (the loop appends them)."""
     from dtlab.envs import variants
     from dtlab.envs.make import make_world
     from dtlab.algos.registry import get_planner
@@ -384,9 +390,12 @@ def test_the_formation_onboard_loop_runs_without_dtlab(days, tmp_path):
     # default initialisation (a random actor that samples somewhere): the replay must see samples
     cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "init_sample_prob": None},
            "trainer": {**T0, "max_frames": 2048, "eval_every_frames": 2048}}
-    _, path = fit("ippo", cfg, cdays[:2], cdays[2:3], tmp_path / "m", B, seed=0, variant=c)
+    if method == "bc_joint":
+        cfg = {"params": {"fraction": 0.5, "batch_size": 512, "features": "rich"},
+               "trainer": {**T0, "max_iterations": 100, "eval_every": 100}}
+    _, path = fit(method, cfg, cdays[:2], cdays[2:3], tmp_path / "m", B, seed=0, variant=c)
     export_model(path, tmp_path / "ex", "onnx", variant=c)
-    planner = get_planner("ippo", model=path, variant=c)
+    planner = get_planner(method, model=path, variant=c)
     d = cdays[2]  # a test day
     planner.bind([d])
     world = make_world("cloud", 1, days=[(d.scene, d.tables)], mode="eval", battery=B, variant=c,

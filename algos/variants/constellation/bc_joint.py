@@ -5,8 +5,10 @@ The demonstrations come from the constellation oracle: its best joint plan of ea
 through the world, and each satellite's ``("agents", "observation")`` is recorded where it may
 sample, labelled with the plan's action. Each recorded step is also copied at other SOC values
 (the observation's first column), labelled by the plan's table at that SOC, as the base problem's
-BC reads the DP table at every SOC. The network is IPPO's shared actor (torchrl
-``MultiAgentMLP``, ``nn.Tanh``), so the planner, the model file and the export are IPPO's.
+BC reads the DP table at every SOC. ``features: rich`` appends the 5 rich look-ahead columns of
+the satellite's own track (:class:`~dtlab.algos.variants.constellation.mappo.RichColumns`) to each
+observation. The network is IPPO's shared actor (torchrl ``MultiAgentMLP``, ``nn.Tanh``), so the
+planner, the model file and the export are IPPO's.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from dtlab.algos.minibatches import DemonstrationMinibatches
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
-from dtlab.algos.variants.constellation.mappo import MAPPOPlanner, _policy_net, actor_arch
+from dtlab.algos.variants.constellation.mappo import MAPPOPlanner, RichColumns, _policy_net, actor_arch
 from dtlab.algos.variants.constellation.planners import SequentialDPPlanner, day_plans
 
 NAME = "bc_joint"
@@ -31,6 +33,8 @@ NAME = "bc_joint"
 OFF_RECORD_RATE = 0.5
 
 PARAMS: dict[str, Field] = {
+    "features": Field(str, "default", choices=("default", "rich"),
+                      doc="actor input: the world's 16-float observation, or it and the 5 rich look-ahead columns"),
     "hidden": Field(int, 64, min=1, doc="width of the hidden layers (IPPO's actor)"),
     "depth": Field(int, 2, min=1, doc="hidden layers"),
     "fraction": Field(float, 0.2, above=0.0, max=1.0,
@@ -49,10 +53,19 @@ class _Recorder(SequentialDPPlanner):
 
     observations = ("soc_level", "observation", "action_mask")
 
-    def __init__(self, fraction: float, copies: int, min_soc: int, capacity: int, rng: np.random.Generator):
+    def __init__(self, fraction: float, copies: int, min_soc: int, capacity: int, rng: np.random.Generator,
+                 rich: bool = False):
         self.fraction, self.copies, self.min_soc, self.capacity, self.rng = fraction, copies, min_soc, capacity, rng
+        self.rich = rich
+        if rich:
+            self.observations = (*self.observations, "local_t")
+        self._rich: RichColumns | None = None
         self.X: list[np.ndarray] = []
         self.y: list[np.ndarray] = []
+
+    def bind(self, days) -> None:
+        super().bind(days)
+        self._rich = RichColumns(days) if self.rich else None
 
     def plans(self, day):
         return day_plans(day)  # a training day's upper bound is never read
@@ -60,6 +73,8 @@ class _Recorder(SequentialDPPlanner):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         a = super().act(obs)
         o, allowed, P = obs["observation"], obs["action_mask"][..., 1], self._bound_plans
+        if self._rich is not None:
+            o = self._rich.append(o, obs["day"], obs["local_t"])
         B, N = a.shape
         self._keep(o, a, allowed)
         for _ in range(self.copies):  # the same step at another SOC, labelled by the plan's table there
@@ -78,16 +93,17 @@ class _Recorder(SequentialDPPlanner):
             self.y.append((label[keep] > 0).astype(np.int64))
 
 
-def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: int):
+def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: int, rich: bool = False):
     """``(X (M, n_obs) float32, y (M,) int64, stats)``: balanced demonstrations of the oracle's joint
-    plan on the training days (module docstring)."""
+    plan on the training days (module docstring; ``rich``: with the rich columns, ``n_obs`` 21)."""
     from dtlab.algos.evaluate import day_input, rollout
+    from dtlab.envs.features import N_RICH
     from dtlab.envs.variants.constellation import N_OBS
 
     b = ctx.battery
     rng = np.random.default_rng([seed, 0xB0C, 2])
     days = [day_input(d, b, i, with_scene=True, variant=ctx.variant) for i, d in enumerate(ctx.train_days)]
-    rec = _Recorder(fraction, copies, b.min_soc, b.capacity, rng)
+    rec = _Recorder(fraction, copies, b.min_soc, b.capacity, rng, rich)
     before = [set(d.tables._cache) for d in days]
     try:
         oracle = rollout(rec, days)
@@ -95,7 +111,7 @@ def joint_demonstrations(ctx: TrainContext, fraction: float, copies: int, seed: 
         for d, keys in zip(days, before):
             for k in set(d.tables._cache) - keys:
                 del d.tables._cache[k]
-    X = np.concatenate(rec.X) if rec.X else np.zeros((0, N_OBS), np.float32)
+    X = np.concatenate(rec.X) if rec.X else np.zeros((0, N_OBS + (N_RICH if rich else 0)), np.float32)
     y = np.concatenate(rec.y) if rec.y else np.zeros(0, np.int64)
     on, off = np.flatnonzero(y == 1), np.flatnonzero(y == 0)
     if len(off) > len(on):  # balanced: as many off-labelled states as sampled ones
@@ -145,7 +161,8 @@ class JointBCLearner(DemonstrationMinibatches, Learner):
         self.arch = actor_arch(ctx, self.p)
         n = self.arch["n_agents"]
         t0 = time.perf_counter()
-        X, y, self.stats = joint_demonstrations(ctx, self.p["fraction"], self.p["soc_copies"], int(ctx.seed))
+        X, y, self.stats = joint_demonstrations(ctx, self.p["fraction"], self.p["soc_copies"], int(ctx.seed),
+                                                rich=self.p["features"] == "rich")
         self.dataset_s = time.perf_counter() - t0
         if len(y) == 0:
             raise ValueError(f"{NAME}: the demonstration set is empty (fraction too small, or the oracle never samples)")

@@ -26,6 +26,7 @@ from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.deep_base import CollectorSource, _env_days, _scenario_of
+from dtlab.envs.features import N_RICH, rich_features
 
 METHODS = ("ippo", "mappo")
 #: every method whose model is this shared actor (BC of the oracle's joint plan too: bc_joint.py)
@@ -81,20 +82,52 @@ def _policy_net(n_obs: int, n_agents: int, hidden: int, depth: int) -> nn.Module
 
 def actor_arch(ctx: TrainContext, p: dict, centralised_critic: bool = False) -> dict:
     """What a shared-actor model file records of its network and formation (``MAPPOPlanner``'s ``arch``):
-    sizes, and the training scenes' width when they share one (the observation's offset column
-    divides by its half; an export checks it)."""
+    sizes, the input (``features``: ``default``, the world's 16-float ``observation``, or ``rich``,
+    with the 5 rich look-ahead columns of the satellite's own track after it: :class:`RichColumns`),
+    and the training scenes' width when they share one (the observation's offset column divides
+    by its half; an export checks it)."""
     from dtlab.envs.variants.constellation import N_OBS
 
     arch = {"n_obs": N_OBS, "n_agents": ctx.variant.n_satellites, "hidden": p["hidden"], "depth": p["depth"],
             "centralised_critic": centralised_critic}
+    if p.get("features", "default") == "rich":  # (a model file without the key reads the observation alone)
+        arch.update(n_obs=N_OBS + N_RICH, features="rich")
     widths = {getattr(getattr(d, "scene", d), "W", None) for d in ctx.train_days}
     if len(widths) == 1 and isinstance(next(iter(widths)), int):
         arch["scene_width"] = next(iter(widths))
     return arch
 
 
+class RichColumns:
+    """The 5 rich look-ahead columns (:func:`dtlab.envs.features.rich_features`: where the next
+    target of each class lies within the 73 steps the view holds whole) of each satellite's own
+    track, gathered by ``(day, satellite, local_t)``; outside a satellite's pass, "none within H"."""
+
+    def __init__(self, days):
+        from dtlab.algos.variants.constellation.planners import satellite_day
+
+        N = days[0].variant.n_satellites
+        T = max(d.T for d in days)
+        self.T = T
+        self.table = np.zeros((len(days), N, T + 1, N_RICH), dtype=np.float32)  # row T: off the pass
+        self.table[..., :3] = 1.0
+        self.lengths = np.array([d.T for d in days], dtype=np.int64)
+        for k, d in enumerate(days):
+            for i in range(N):
+                self.table[k, i, : d.T] = rich_features(satellite_day(d, i).tables)
+
+    def append(self, observation: np.ndarray, day: np.ndarray, local_t: np.ndarray) -> np.ndarray:
+        """``[B, N, n_obs + 5]``: ``observation`` ``[B, N, n_obs]`` with each satellite's rich columns
+        at its own row ``local_t`` ``[B, N]`` of day ``day`` ``[B]``."""
+        B, N = local_t.shape
+        t = np.where((local_t >= 0) & (local_t < self.lengths[day][:, None]), local_t, self.T)
+        r = self.table[day[:, None], np.arange(N)[None, :], t]
+        return np.concatenate([observation, r], axis=-1)
+
+
 class MAPPOPlanner(Planner):
-    """The greedy masked policy of a shared multi-agent actor (acts on ``[B, N]`` observations)."""
+    """The greedy masked policy of a shared multi-agent actor (acts on ``[B, N]`` observations;
+    ``features: rich``: with each satellite's :class:`RichColumns` after them)."""
 
     variant = "constellation"
     plays_extensions = True  # it reads only the world's observations
@@ -103,6 +136,10 @@ class MAPPOPlanner(Planner):
 
     def __init__(self, arch: dict, state_dict: dict, name: str, meta: dict | None = None):
         self.arch, self.name, self.meta = dict(arch), name, dict(meta or {})
+        self.rich = self.arch.get("features", "default") == "rich"
+        if self.rich:
+            self.observations = ("observation", "action_mask", "local_t")
+        self._rich: RichColumns | None = None
         self.net = _policy_net(arch["n_obs"], arch["n_agents"], arch["hidden"], arch["depth"])
         self.net.load_state_dict(state_dict)
         self.net.eval()
@@ -123,6 +160,7 @@ class MAPPOPlanner(Planner):
         n = days[0].variant.n_satellites
         if n != self.arch["n_agents"]:
             raise ValueError(f"this {self.name} model flies {self.arch['n_agents']} satellites, the formation has {n}")
+        self._rich = RichColumns(days) if self.rich else None
 
     def logits(self, observation: np.ndarray) -> np.ndarray:
         """``[..., 2]`` logits of the shared actor (``nn.Tanh`` MLP) for ``[..., n_obs]`` observations."""
@@ -134,7 +172,10 @@ class MAPPOPlanner(Planner):
         return h
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        z = self.logits(obs["observation"])
+        o = obs["observation"]
+        if self._rich is not None:
+            o = self._rich.append(o, obs["day"], obs["local_t"])
+        z = self.logits(o)
         mask = np.asarray(obs["action_mask"], dtype=np.bool_)
         z = np.where(mask, z, -np.inf)
         return (z[..., 1] > z[..., 0]).astype(np.int64)
