@@ -312,15 +312,18 @@ learned:
         max_seconds: 30
   bc_joint:
     method: bc_joint
-    description: The oracle's best joint plan of each training day (the lower bound's)
-      is replayed through the world; each satellite's 16-dim observation is recorded
-      where it may sample, labelled with the plan's action, and copied twice at a
-      uniformly drawn SOC labelled by the plan's table there. Balanced (as many off
-      as sample labels), 20 % of the sample-labelled states. IPPO's shared actor (MultiAgentMLP
-      16-64-64-2, tanh), cross-entropy, Adam 2e-3, minibatches of 2,048; greedy at
-      evaluation. Checkpoints every 500 minibatches, the best on the validation days
-      kept.
+    description: 'The oracle''s best joint plan of each training day (the lower bound''s)
+      is replayed through the world; each satellite''s 16-dim observation, with the
+      5 rich look-ahead columns of its own track after it (where the next target of
+      each class lies in the view; chosen on validation days: docs/constellation.md),
+      is recorded where it may sample, labelled with the plan''s action, and copied
+      twice at a uniformly drawn SOC labelled by the plan''s table there. Balanced
+      (as many off as sample labels), 20 % of the sample-labelled states. IPPO''s
+      shared actor (MultiAgentMLP 21-64-64-2, tanh), cross-entropy, Adam 2e-3, minibatches
+      of 2,048; greedy at evaluation. Checkpoints every 500 minibatches, the best
+      on the validation days kept.'
     params:
+      features: rich
       hidden: 64
       depth: 2
       fraction: 0.2
@@ -376,4 +379,4 @@ formations:
 crosslink:
 - true
 - false
-config_file: /tmp/repro_c/configs/reproduce_constellation.yaml
+config_file: /tmp/repro_con/configs/reproduce_constellation.yaml
