@@ -69,9 +69,9 @@ from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
 from dtlab.envs import variants
 from dtlab.envs.battery import Battery
-from dtlab.envs.features import N_RICH, rich_features
+from dtlab.envs.features import N_RICH, rich_features, stacked_rich
 
-FEATURE_SETS = {"default": 13, "presence": 7, "rich": 18}
+FEATURE_SETS = {"default": 13, "presence": 7, "rich": 13 + N_RICH}
 TABLE1_HIDDEN = (32, 16, 8, 4)
 
 
@@ -258,12 +258,8 @@ class BCPlanner(Planner):
             raise ValueError(f"this BC model was trained for capacity {self.capacity}, the day's battery has {days[0].battery.capacity}")
         T = max(d.T for d in days) + 1
         self._thr = np.full((len(days), T), np.inf, dtype=np.float32)
-        self._rich = None
-        if self.features == "rich":  # the rich columns of every (day, t), gathered by act (past the end: none within H)
-            self._rich = np.zeros((len(days), T, N_RICH), dtype=np.float32)
-            self._rich[:, :, :3] = 1.0
-            for i, d in enumerate(days):
-                self._rich[i, : d.T] = rich_features(d.tables)
+        # the rich columns of every (day, t), gathered by act (past the end: none within H)
+        self._rich = stacked_rich([d.tables for d in days], T) if self.features == "rich" else None
         for i, d in enumerate(days):
             if self.stochastic:
                 u = _uniforms(self.eval_seed, d.day_seed, d.T)

@@ -579,8 +579,10 @@ def _spec(method: str, planner, fmt: str, model_path: Path, battery, geometry, c
         _cell_policy_spec(spec, method, planner, cells, b.capacity)
     elif method in NETWORK_METHODS:
         if method == "bc":
+            from dtlab.envs.features import n_features
+
             fs = "rich" if planner.features == "rich" else "default"  # presence reads columns of the default vector
-            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, (18 if fs == "rich" else 13) + len(xs)],
+            spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, n_features(fs) + len(xs)],
                                "feature_set": fs, "columns": _feature_columns(fs, b.capacity, xs),
                                "extractor_call": f"features(soc, '{fs}'{ext})",
                                "note": f"the network reads the columns of its feature set {planner.features!r}"}]

@@ -107,13 +107,19 @@ def step_features(tables, feature_set: str) -> np.ndarray:
     return np.ascontiguousarray(np.concatenate([base, rich_features(tables)], axis=1), dtype=np.float32)
 
 
+def stacked_rich(tables_seq, length: int) -> np.ndarray:
+    """``(D, length, 5) float32``: the rich columns of each day's tables in rows ``0 .. T - 1``; the
+    rows after a day's end (padding, or a step off the pass) read "nothing within H"."""
+    out = np.zeros((len(tables_seq), int(length), N_RICH), dtype=np.float32)
+    out[:, :, :3] = 1.0  # padding rows: nothing within H
+    for d, tb in enumerate(tables_seq):
+        out[d, : tb.T] = rich_features(tb)
+    return out
+
+
 def pool_rich_table(pool) -> np.ndarray:
     """``(D * S, 5) float32``: rich columns at every flat row ``day * S + t`` of an env's scene pool."""
-    out = np.zeros((pool.n_days, pool.stride, N_RICH), dtype=np.float32)
-    out[:, :, :3] = 1.0  # padding rows: nothing within H
-    for d, tb in enumerate(pool.tables):
-        out[d, : tb.T] = rich_features(tb)
-    return out.reshape(-1, N_RICH)
+    return stacked_rich(pool.tables, pool.stride).reshape(-1, N_RICH)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.deep_base import CollectorSource, _env_days, _scenario_of
-from dtlab.envs.features import N_RICH, rich_features
+from dtlab.envs.features import N_RICH, stacked_rich
 
 METHODS = ("ippo", "mappo")
 #: every method whose model is this shared actor (BC of the oracle's joint plan too: bc_joint.py)
@@ -107,14 +107,9 @@ class RichColumns:
         from dtlab.algos.variants.constellation.planners import satellite_day
 
         N = days[0].variant.n_satellites
-        T = max(d.T for d in days)
-        self.T = T
-        self.table = np.zeros((len(days), N, T + 1, N_RICH), dtype=np.float32)  # row T: off the pass
-        self.table[..., :3] = 1.0
+        self.T = max(d.T for d in days)  # row T (and every row past a day's end): off the pass
         self.lengths = np.array([d.T for d in days], dtype=np.int64)
-        for k, d in enumerate(days):
-            for i in range(N):
-                self.table[k, i, : d.T] = rich_features(satellite_day(d, i).tables)
+        self.table = np.stack([stacked_rich([satellite_day(d, i).tables for i in range(N)], self.T + 1) for d in days])
 
     def append(self, observation: np.ndarray, day: np.ndarray, local_t: np.ndarray) -> np.ndarray:
         """``[B, N, n_obs + 5]``: ``observation`` ``[B, N, n_obs]`` with each satellite's rich columns
