@@ -223,17 +223,22 @@ def run_cell(base: dict, cell: dict, out_dir: str) -> dict:
             _acc.append(float(np.mean([r.percent_of_optimum for r in
                                        evaluate_days(cand, test, cfg.battery, split="test", variant=cfg.variant)])))
 
-    c = Cell(cell_key(cell), scen, method, seed, variant_section(cfg.variant), method_config=mcfg)
+    # bc_acting: train only; the test rows come from the one pass per day that scores both acting modes
+    acting = "bc_acting" in base["measure"] and mcfg is not None
+    c = Cell(cell_key(cell), scen, method, seed, variant_section(cfg.variant), method_config=mcfg,
+             kind="train" if acting else "evaluate")
     res, planner = run_cell_with_planner(cfg, c, out_dir, base["quick"], on_eval=on_eval, model_dir=out_dir)
+    if acting:
+        t0 = time.perf_counter()
+        extra["acting"], res["rows"] = bc_acting(planner, test, cfg.battery, with_rows=True)
+        res["seconds"] = round(res["seconds"] + time.perf_counter() - t0, 3)
     val = res.get("val_percent")
     if mcfg is not None:
         summ = json.loads((Path(out_dir) / "summary.json").read_text())
         extra["trained"] = {k: v for k, v in summ.items() if k.startswith("learner_") or k in ("iterations", "frames")}
         extra["train_steps"] = int(min(getattr(d, "tables", d).T
                                        for d in Benchmark(cfg.benchmark(scen, base["quick"]), progress=False).split("train")))
-        extra["planner_meta"] = res.get("planner_meta", {})
-        if "bc_acting" in base["measure"]:
-            extra["acting"] = bc_acting(planner, test, cfg.battery)
+        extra["planner_meta"] = res.get("planner_meta", {}) or dict(getattr(planner, "meta", None) or {})
     cols = {k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in cell.items()}
     rows = [{**cols, "method": method, "scenario": scen, "seed": seed, "day": r["day"], "reward": int(r["total_reward"]),
              "optimum": int(r["dp_optimum"]), "val_percent": val,
@@ -242,20 +247,27 @@ def run_cell(base: dict, cell: dict, out_dir: str) -> dict:
     return {"rows": rows, "val_percent": val, "seconds": res["seconds"], "stopped_by": res.get("stopped_by", ""), **extra}
 
 
-def bc_acting(planner, days, battery) -> dict:
+def bc_acting(planner, days, battery, with_rows: bool = False):
     """Test % per day of a BC planner with deterministic (p >= 0.5) and with the paper's stochastic
-    acting (a ~ Bernoulli(p)), from one pass of the network per day."""
-    from dtlab.algos.evaluate import day_input, day_optimum, play_action_table
+    acting (a ~ Bernoulli(p)), from one pass of the network per day. ``with_rows``: also the
+    evaluation rows of the planner's own acting mode (what :func:`dtlab.algos.evaluate.evaluate_days`
+    gives), as ``(measure, rows)``."""
+    from dtlab.algos.evaluate import DayResult, day_input, day_optimum, play_action_table
 
-    out = {"deterministic": [], "stochastic": [], "selected": "stochastic" if planner.stochastic else "deterministic"}
+    selected = "stochastic" if planner.stochastic else "deterministic"
+    out = {"deterministic": [], "stochastic": [], "selected": selected}
+    rows = []
     for i, d in enumerate(days):
         di = day_input(d, battery, i)
         z = planner.logits(di, battery.n_soc)
         opt = day_optimum(di)
         for mode in ("deterministic", "stochastic"):
-            total, _, _ = play_action_table(planner.table_from_logits(z, di.day_seed, mode == "stochastic"), di)
+            total, mix, moved = play_action_table(planner.table_from_logits(z, di.day_seed, mode == "stochastic"), di)
             out[mode].append(100.0 * total / opt if opt > 0 else 100.0)
-    return out
+            if mode == selected:
+                rows.append(DayResult(planner.name, di.name, getattr(d, "split", "test"), total, opt, np.asarray(mix),
+                                      int(moved)).as_row())
+    return (out, rows) if with_rows else out
 
 
 def run_cells(sw: dict, run_dir: Path, backend: str = "local", workers: int | None = None, address: str | None = None,
