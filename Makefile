@@ -26,7 +26,7 @@ $(RLLIB_VENV)/.installed: pyproject.toml
 	$(RLLIB_VENV)/bin/pip install -q -e ".[rllib]"
 	touch $@
 
-.PHONY: setup reproduce test test-slow test-all bench test-rllib
+.PHONY: setup reproduce test test-slow test-ci-slow test-all bench test-rllib
 setup: $(VENV)/.installed
 
 reproduce: $(VENV)/.installed
@@ -36,9 +36,14 @@ reproduce: $(VENV)/.installed
 test: $(VENV)/.installed
 	$(PYTEST) -m "not slow" $(ARGS)
 
-# the long end-to-end runs alone (example scripts, client recipes, the wheel install, Ray): .ci/run runs them too
+# the long end-to-end runs alone (example scripts, client recipes, the wheel install, Ray)
 test-slow: $(VENV)/.installed
 	$(PYTEST) -m slow $(ARGS)
+
+# what .ci/run runs after `make test`: the long runs less those marked `heavy`, the longest ones (the
+# Ray cluster address, three seeds of a reproduction, the slew and eclipse export replays, ...)
+test-ci-slow: $(VENV)/.installed
+	$(PYTEST) -m "slow and not heavy" $(ARGS)
 
 test-all: $(VENV)/.installed
 	$(PYTEST) $(ARGS)

@@ -83,6 +83,7 @@ def test_torchrl_parallel_env_of_gym_envs():
         env.close()
 
 
+@pytest.mark.heavy
 @pytest.mark.slow
 def test_observation_norm_recipe_of_the_docs_keeps_observations_bounded():
     """docs/env.md's ObservationNorm recipe: a feature constant over the statistics' window gets
@@ -221,6 +222,7 @@ def test_sb3_cnn_policy_on_pixels_and_multi_input_on_image():
         PPO(policy, venv, n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu").learn(64)
 
 
+@pytest.mark.heavy
 @pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_sb3_subproc_vec_env(tmp_path):
     """SubprocVecEnv starts its workers by forkserver (spawn elsewhere): they import the user's

@@ -452,6 +452,7 @@ def test_ippo_initial_policy_and_charge_shaping(days):
     assert (soc != nsoc).any()  # the check saw the charge move
 
 
+@pytest.mark.heavy
 @pytest.mark.slow  # an example script in a subprocess, as the other example scripts' tests (make test-slow)
 def test_mappo_example_script_runs(tmp_path):
     """examples/train_mappo.py, as a user runs it: trains, evaluates, last line the percent of the upper bound."""

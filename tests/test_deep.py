@@ -297,6 +297,7 @@ def test_n_step_returns():
     np.testing.assert_allclose(out["next", "reward"].squeeze(-1)[1].numpy(), [1.75, 1.75, 1.75, 1.75, 1.5, 1.0])
 
 
+@pytest.mark.heavy
 @pytest.mark.slow
 def test_bc_image_learns_the_patches_and_starts_ppo(patch_days, tmp_path):
     """bc_image on the patch days (DP labels, image input) beats sampling whenever allowed; its

@@ -204,6 +204,7 @@ ECL_CONFIGS = {
 }
 
 
+@pytest.mark.heavy
 @pytest.mark.slow  # make test's budget (CI runs it in make test-slow)
 def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, tmp_path, capsys):
     """Models trained in the eclipse variant export with one orbit of its timeline
@@ -252,6 +253,7 @@ SLEW_CONFIGS = {
 }
 
 
+@pytest.mark.heavy
 @pytest.mark.slow
 def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_path, capsys):
     """Models trained in the slew variant export with its pointing-cell grid (``cells.npz``) and

@@ -53,7 +53,7 @@ def quick_days():
     return cfg, b.split("train")[:1], b.split("val")
 
 
-@pytest.mark.parametrize("method", [pytest.param(m, marks=pytest.mark.slow) if m == "bc_image" else m for m in LEARNED])
+@pytest.mark.parametrize("method", [pytest.param(m, marks=[pytest.mark.slow, pytest.mark.heavy]) if m == "bc_image" else m for m in LEARNED])
 def test_two_trainings_give_bit_identical_models(method, quick_days, tmp_path):
     """The same config and seed train the same model, bit for bit, whatever ran before in the process:
     the global generators are scrambled between the two runs (dtlab.algos.seeding seeds them all)."""
@@ -94,6 +94,7 @@ def test_deterministic_run_restores_the_process_state():
 
 
 @pytest.mark.slow
+@pytest.mark.heavy
 def test_reproduce_trains_every_seed_and_reports_the_spread(tmp_path):
     """--seeds 2: BC (seeded) twice, Q-learning (deterministic) once; per-seed rows in results.csv;
     Table 3's mean is the mean over seeds of the per-seed mean over days and its sd over seeds is

@@ -75,6 +75,7 @@ def test_a_window_as_long_as_the_day_is_the_slew_oracle(days, block):
         assert mix.sum() == d.T
 
 
+@pytest.mark.heavy
 @pytest.mark.slow
 def test_block_pass_equals_rollout_and_never_beats_the_oracle(days):
     """``play`` keeps the values of a block's decisions from one backward pass; the rollout through

@@ -52,6 +52,7 @@ def test_ray_gives_the_serial_numbers(smoke_serial, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.heavy
 def test_ray_cluster_address_gives_the_serial_numbers(smoke_serial, tmp_path):
     """`--backend ray --address` against a real cluster on loopback: a head and one more node started
     with `ray start` (Ray's token authentication with a token of the test's own), stopped after."""
