@@ -103,6 +103,13 @@ class SplitHead(nn.Module):
         h = torch.relu(self.first(torch.cat([soc, emb], dim=-1)))
         return self.rest(h)
 
+    def _rest_no_grad(self, h: torch.Tensor) -> torch.Tensor:
+        """``self.rest(h)`` without autograd, each ReLU in place (the same numbers, fewer buffers)."""
+        lin = [m for m in self.rest if isinstance(m, nn.Linear)]
+        for m in lin[:-1]:
+            h = torch.addmm(m.bias, h, m.weight.T).clamp_(min=0)
+        return torch.addmm(lin[-1].bias, h, lin[-1].weight.T)
+
     @torch.no_grad()
     def pairs(self, emb: torch.Tensor, soc: torch.Tensor) -> torch.Tensor:
         """``(N, n_out)``: outputs at the pairs ``emb (N, E)``, ``soc (N,)``, computed exactly as
@@ -111,7 +118,7 @@ class SplitHead(nn.Module):
         W, b = self.first.weight, self.first.bias
         A = torch.addmm(b, emb, W[:, 1:].T)
         h = (A + soc[:, None] * W[:, 0]).clamp_(min=0)
-        return self.rest(h)
+        return self._rest_no_grad(h)
 
     @torch.no_grad()
     def table(self, emb: torch.Tensor, soc: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
@@ -123,7 +130,7 @@ class SplitHead(nn.Module):
         out = torch.empty(T, soc.shape[0], self.n_out)
         for i in range(0, T, chunk):
             h = (A[i : i + chunk, None, :] + S).clamp_(min=0).view(-1, H1)
-            out[i : i + chunk] = self.rest(h).view(-1, soc.shape[0], self.n_out)
+            out[i : i + chunk] = self._rest_no_grad(h).view(-1, soc.shape[0], self.n_out)
         return out
 
 
