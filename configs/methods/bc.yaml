@@ -5,7 +5,7 @@ description: >-
   across the three classes; labels = the DP expert's action, 0.5 where both actions are optimal
   (ties: soft). MLP 13-32-16-8-4-1 (ReLU, sigmoid), BCE loss, Adam. Acting: deterministic
   (p >= 0.5), chosen on the validation days over the paper's stochastic a ~ Bernoulli(p), which is
-  reported beside it in configs/ablations/fig6_bc_fraction.yaml.
+  reported beside it in configs/sweeps/fig6_bc_fraction.yaml.
 params:
   fraction: 0.01
   balance: true

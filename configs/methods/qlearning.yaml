@@ -5,7 +5,7 @@ description: >-
   Backward sweep over every step and every SOC of the training days, both actions, gamma 0.99.
   The paper chose its constant step size "based on a parameter search"; here the search runs over
   alpha_grid (0.4 = the paper's value) and the trainer keeps the table that is best on the
-  validation days. configs/ablations/qlearning_stepsize.yaml shows the paper's alpha alone and 1/n.
+  validation days. configs/sweeps/qlearning_stepsize.yaml shows the paper's alpha alone and 1/n.
 params:
   alpha: 0.4               # used when alpha_grid is null
   alpha_grid: [0.4, 0.2, 0.1, 0.05, 0.02, 0.01, 0.005]
