@@ -393,7 +393,7 @@ learned:
         eval_every_frames: 32768
         max_seconds: 60
 ablations:
-  fig5: /work/main/configs/sweeps/fig5_qlearning_n.yaml
-  fig6: /work/main/configs/sweeps/fig6_bc_fraction.yaml
-  stepsize: /work/main/configs/sweeps/qlearning_stepsize.yaml
-config_file: /work/main/configs/reproduce.yaml
+  fig5: /tmp/repro/configs/sweeps/fig5_qlearning_n.yaml
+  fig6: /tmp/repro/configs/sweeps/fig6_bc_fraction.yaml
+  stepsize: /tmp/repro/configs/sweeps/qlearning_stepsize.yaml
+config_file: /tmp/repro/configs/reproduce.yaml
