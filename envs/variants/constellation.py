@@ -278,10 +278,11 @@ def _mark(mem, i, r, c, WN):
 
 
 @nb.njit(cache=True, inline="always")
-def _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho):
+def _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho, ceiling):
     """The highest remaining value for satellite ``i`` in its primary disk over row ``trow`` at column
     ``col`` (``-1.0``: nothing in reach): one pass over the disk row by row (``halfw[dt + R]`` the
-    half width of disk row ``dt``), reading each scene row and bitmap slot contiguously."""
+    half width of disk row ``dt``), reading each scene row and bitmap slot contiguously, that stops
+    as soon as it finds ``ceiling``, a value nothing in the disk can exceed."""
     R = (halfw.shape[0] - 1) // 2
     best = -1.0
     for dt in range(-R, R + 1):
@@ -301,6 +302,8 @@ def _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, reward
                     v *= rho
                 if v > best:
                     best = v
+                    if best >= ceiling:
+                        return best
     return best
 
 
@@ -338,8 +341,12 @@ def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, halfw,
                 continue
             if classes_d[r, c] == top and not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
                 return j, float(rewards[top])
-    # every top-class pixel was taken: the best of what remains, over the whole disk
-    best = _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho)
+    # every top-class pixel was taken: the best of what remains, over the whole disk, which is at
+    # most a taken top-class pixel's rho share or the best reward of a lower class
+    ceiling = rho * float(rewards[top])
+    for k in range(top):
+        ceiling = max(ceiling, float(rewards[k]))
+    best = _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho, ceiling)
     if best < 0.0 or not need_index:
         return -1, best
     for j in range(n):
