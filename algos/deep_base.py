@@ -241,6 +241,7 @@ class DeepPlanner(Planner):
         self.capacity, self.min_soc = int(capacity), int(min_soc)
         self.meta = dict(meta or {})
         self.chunk = int(chunk)
+        self._pairs = None  # act's SplitHead.pairs_fn, made on first use (the net is frozen)
         self.variant = str(self.arch.get("variant", "base"))
         #: whether the variant's agent state is (t, SOC), so that the policy has an action table
         self.timeline = bool(self.arch.get("timeline", self.arch["n_out"] == 2))
@@ -249,6 +250,9 @@ class DeepPlanner(Planner):
             self.observations = ("soc", "action_mask")
         else:
             self.observations = ("features", "action_mask")
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_pairs": None}  # a local function does not pickle; made again on use
 
     def _check_battery(self, b: Battery) -> None:
         if b.capacity != self.capacity or b.min_soc != self.min_soc:
@@ -311,7 +315,9 @@ class DeepPlanner(Planner):
             base = obs["day"] * self._img_stride + obs["t"]
             pooled = torch.from_numpy(pool_steps(self._rows, base, self._radius, self.arch["block"]))
             soc, emb = torch.from_numpy(obs["soc"][:, 0]), self.net.embed(pooled)
-        out = self.net.head.pairs(emb, soc)  # the split head, computed as the action table computes it
+        if self._pairs is None:  # the split head, computed as the action table computes it
+            self._pairs = self.net.head.pairs_fn()
+        out = self._pairs(emb, soc)
         out = out.masked_fill(~mask, -math.inf)
         if out.shape[-1] == 2:  # ties go to off, as in the action table
             return (out[:, 1] > out[:, 0]).numpy().astype(np.int64)

@@ -120,6 +120,23 @@ class SplitHead(nn.Module):
         h = (A + soc[:, None] * W[:, 0]).clamp_(min=0)
         return self._rest_no_grad(h)
 
+    def pairs_fn(self):
+        """:meth:`pairs` as a function with the weights' views taken once, for a frozen net that
+        acts step by step (the same operations on the same tensors: the same numbers; call it
+        under ``torch.no_grad()``)."""
+        W, b = self.first.weight, self.first.bias
+        W_emb, w_soc = W[:, 1:].T, W[:, 0]
+        lin = [(m.bias, m.weight.T) for m in self.rest if isinstance(m, nn.Linear)]
+        hidden, (b_out, W_out) = lin[:-1], lin[-1]
+
+        def pairs(emb: torch.Tensor, soc: torch.Tensor) -> torch.Tensor:
+            h = (torch.addmm(b, emb, W_emb) + soc[:, None] * w_soc).clamp_(min=0)
+            for bb, WW in hidden:
+                h = torch.addmm(bb, h, WW).clamp_(min=0)
+            return torch.addmm(b_out, h, W_out)
+
+        return pairs
+
     @torch.no_grad()
     def table(self, emb: torch.Tensor, soc: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
         """``(T, n_soc, n_out)``: outputs at every pair of ``emb (T, E)`` and ``soc (n_soc,)`` (in [0, 1])."""
