@@ -317,6 +317,8 @@ def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, halfw,
     more, and every pixel before it in tie order is of a lower class); only when all of them were
     taken is the disk scanned: its best value row by row (:func:`_disk_best_value`), then, if
     ``need_index``, the first pixel of that value in tie order (otherwise the index is ``-1``).
+    With eight candidates taken more top-class pixels may follow: ``need_index`` looks for the
+    next in tie order; the value alone is the row-by-row scan's, which stops at any of them.
     """
     first = rec_i[8]
     if first < 0:
@@ -333,6 +335,10 @@ def best_remaining(mem, i, WN, col0, classes_d, T, W, trow, col, offsets, halfw,
         if not sampled_by_others(mem, i, r + 2 * WN, c - col0, WN):
             return j, float(rewards[top])
     n = offsets.shape[0]
+    if n_cand == 8 and not need_index:  # the value alone: any untaken top-class pixel gives it, so
+        # the disk is scanned row by row (contiguous) up to the first one, else to its best value
+        return -1, _disk_best_value(mem, i, WN, col0, classes_d, T, W, trow, col, halfw, rewards, rho,
+                                    float(rewards[top]))
     if n_cand == 8:  # more top-class pixels may follow the candidates
         for j in range(rec_i[17] + 1, n):
             r = trow + offsets[j, 0]
