@@ -143,6 +143,23 @@ class SlewBCPlanner(Planner):
         self.capacity, self.min_soc = int(capacity), int(min_soc)
         self.stochastic, self.eval_seed = bool(stochastic), int(eval_seed)
         self.meta, self.threads = dict(meta or {}), threads
+        self._forward = None  # act's forward pass, made on first use (the net is frozen)
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_forward": None}  # a local function does not pickle; made again on use
+
+    def _forward_fn(self):
+        """``self.net`` as ``addmm`` with in-place ReLU on the weights' views, taken once: the same
+        numbers, without the modules' per-call overhead (act runs once per step)."""
+        lin = [(m.bias, m.weight.T) for m in self.net if isinstance(m, nn.Linear)]
+        hidden, (b_out, W_out) = lin[:-1], lin[-1]
+
+        def forward(x: torch.Tensor) -> torch.Tensor:
+            for b, W in hidden:
+                x = torch.addmm(b, x, W).clamp_(min=0)
+            return torch.addmm(b_out, x, W_out)
+
+        return forward
 
     def bind(self, days) -> None:
         b = days[0].battery
@@ -156,8 +173,10 @@ class SlewBCPlanner(Planner):
 
     @torch.no_grad()
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        if self._forward is None:
+            self._forward = self._forward_fn()
         with torch_threads(self.threads):
-            z = self.net(torch.from_numpy(np.ascontiguousarray(obs["features"])))
+            z = self._forward(torch.from_numpy(np.ascontiguousarray(obs["features"])))
             z = z.masked_fill(~torch.from_numpy(np.ascontiguousarray(obs["action_mask"])), -torch.inf)
             if not self.stochastic:
                 return z.argmax(dim=-1).numpy().astype(np.int64)
