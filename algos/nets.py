@@ -83,6 +83,22 @@ def _mlp(dims: Sequence[int]) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def linear_chain(linears):
+    """The MLP of ``linears`` (ReLU between them, none after the last) as a function of ``x (N, in)``:
+    each layer one ``addmm`` on views of its weights taken now, each ReLU in place, no modules
+    called. The same numbers as the ``nn.Sequential`` (``nn.Linear`` is that ``addmm``), at a
+    fraction of its per-call cost; call it under ``torch.no_grad()``."""
+    layers = [(m.bias, m.weight.T) for m in linears]
+    hidden, (b_out, W_out) = layers[:-1], layers[-1]
+
+    def forward(x: torch.Tensor) -> torch.Tensor:
+        for b, W in hidden:
+            x = torch.addmm(b, x, W).clamp_(min=0)
+        return torch.addmm(b_out, x, W_out)
+
+    return forward
+
+
 class SplitHead(nn.Module):
     """MLP on ``[soc, embedding]`` with the first layer split into a SOC part and a step part.
 
@@ -103,22 +119,9 @@ class SplitHead(nn.Module):
         h = torch.relu(self.first(torch.cat([soc, emb], dim=-1)))
         return self.rest(h)
 
-    def _rest_no_grad(self, h: torch.Tensor) -> torch.Tensor:
-        """``self.rest(h)`` without autograd, each ReLU in place (the same numbers, fewer buffers)."""
-        lin = [m for m in self.rest if isinstance(m, nn.Linear)]
-        for m in lin[:-1]:
-            h = torch.addmm(m.bias, h, m.weight.T).clamp_(min=0)
-        return torch.addmm(lin[-1].bias, h, lin[-1].weight.T)
-
-    @torch.no_grad()
-    def pairs(self, emb: torch.Tensor, soc: torch.Tensor) -> torch.Tensor:
-        """``(N, n_out)``: outputs at the pairs ``emb (N, E)``, ``soc (N,)``, computed exactly as
-        :meth:`table` computes each of its entries (so a policy acting on observations and its
-        action table agree to the bit)."""
-        W, b = self.first.weight, self.first.bias
-        A = torch.addmm(b, emb, W[:, 1:].T)
-        h = (A + soc[:, None] * W[:, 0]).clamp_(min=0)
-        return self._rest_no_grad(h)
+    def _rest_fn(self):
+        """``self.rest`` as :func:`linear_chain` (the same numbers; call it under ``torch.no_grad()``)."""
+        return linear_chain([m for m in self.rest if isinstance(m, nn.Linear)])
 
     def pairs_fn(self):
         """:meth:`pairs` as a function with the weights' views taken once, for a frozen net that
@@ -126,16 +129,19 @@ class SplitHead(nn.Module):
         under ``torch.no_grad()``)."""
         W, b = self.first.weight, self.first.bias
         W_emb, w_soc = W[:, 1:].T, W[:, 0]
-        lin = [(m.bias, m.weight.T) for m in self.rest if isinstance(m, nn.Linear)]
-        hidden, (b_out, W_out) = lin[:-1], lin[-1]
+        rest = self._rest_fn()
 
         def pairs(emb: torch.Tensor, soc: torch.Tensor) -> torch.Tensor:
-            h = (torch.addmm(b, emb, W_emb) + soc[:, None] * w_soc).clamp_(min=0)
-            for bb, WW in hidden:
-                h = torch.addmm(bb, h, WW).clamp_(min=0)
-            return torch.addmm(b_out, h, W_out)
+            return rest((torch.addmm(b, emb, W_emb) + soc[:, None] * w_soc).clamp_(min=0))
 
         return pairs
+
+    @torch.no_grad()
+    def pairs(self, emb: torch.Tensor, soc: torch.Tensor) -> torch.Tensor:
+        """``(N, n_out)``: outputs at the pairs ``emb (N, E)``, ``soc (N,)``, computed exactly as
+        :meth:`table` computes each of its entries (so a policy acting on observations and its
+        action table agree to the bit)."""
+        return self.pairs_fn()(emb, soc)
 
     @torch.no_grad()
     def table(self, emb: torch.Tensor, soc: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
@@ -144,10 +150,11 @@ class SplitHead(nn.Module):
         A = torch.addmm(b, emb, W[:, 1:].T)  # (T, H1)
         S = soc[:, None] * W[:, 0]  # (n_soc, H1)
         T, H1 = A.shape
+        rest = self._rest_fn()
         out = torch.empty(T, soc.shape[0], self.n_out)
         for i in range(0, T, chunk):
             h = (A[i : i + chunk, None, :] + S).clamp_(min=0).view(-1, H1)
-            out[i : i + chunk] = self._rest_no_grad(h).view(-1, soc.shape[0], self.n_out)
+            out[i : i + chunk] = rest(h).view(-1, soc.shape[0], self.n_out)
         return out
 
 

@@ -323,3 +323,47 @@ def test_bc_image_learns_the_patches_and_starts_ppo(patch_days, tmp_path):
     learner.close()
     with pytest.raises(ConfigError, match="pixels"):
         make_learner("ppo_image", {**base, "pixels": "fraction", "init_model": str(model)}, ctx)
+
+
+def test_one_replay_draw_holds_the_draws_of_every_update():
+    """DQN draws a batch's minibatches in one ``sample(k * n)``: torchrl's sampler must give the same
+    transitions, in order, as ``k`` calls of ``sample(n)`` from the same generator state."""
+    from tensordict import TensorDict
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.data.replay_buffers import RandomSampler
+
+    def buffer():
+        rb = TensorDictReplayBuffer(storage=LazyTensorStorage(5000), sampler=RandomSampler())
+        rb.extend(TensorDict({"i": torch.arange(3000)}, [3000]))
+        return rb
+
+    torch.manual_seed(7)
+    one = buffer().sample(8 * 256)["i"]
+    torch.manual_seed(7)
+    rb = buffer()
+    each = torch.cat([rb.sample(256)["i"] for _ in range(8)])
+    assert torch.equal(one, each)
+    assert len(set(one.tolist())) > 1000  # a real draw, not a constant
+
+
+def test_linear_chain_is_the_sequential():
+    """The planners' module-free forward pass gives the numbers of the ``nn.Sequential`` it reads."""
+    from dtlab.algos.nets import SplitHead, linear_chain
+
+    torch.manual_seed(0)
+    for widths in ([33, 64, 64, 18], [13, 32, 16, 8, 4, 1], [7, 2]):
+        layers = []
+        for a, b in zip(widths[:-1], widths[1:]):
+            layers += [torch.nn.Linear(a, b), torch.nn.ReLU()]
+        net = torch.nn.Sequential(*layers[:-1])
+        f = linear_chain([m for m in net if isinstance(m, torch.nn.Linear)])
+        for n in (1, 5, 300):
+            x = torch.randn(n, widths[0])
+            with torch.no_grad():
+                assert torch.equal(f(x.clone()), net(x))
+    head = SplitHead(17, [32, 32], 2)
+    emb, soc = torch.randn(40, 17), torch.rand(101)
+    with torch.no_grad():
+        table = head.table(emb, soc, chunk=7)
+        literal = head(soc[None, :, None].expand(40, 101, 1).reshape(-1, 1), emb[:, None].expand(40, 101, 17).reshape(-1, 17))
+    assert torch.allclose(table.reshape(-1, 2), literal, atol=1e-5)  # the split table is the plain forward

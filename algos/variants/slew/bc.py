@@ -31,6 +31,7 @@ from torch import nn
 from dtlab.algos.variants.slew.days import cell_classes, cell_rewards, slew_geometry
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext
 from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.nets import linear_chain
 from dtlab.algos.dp import slew_move_order, solve_slew_dp
 from dtlab.algos.evaluate import day_input, eval_world
 from dtlab.algos.model_file import read_model, write_model
@@ -148,19 +149,6 @@ class SlewBCPlanner(Planner):
     def __getstate__(self) -> dict:
         return {**self.__dict__, "_forward": None}  # a local function does not pickle; made again on use
 
-    def _forward_fn(self):
-        """``self.net`` as ``addmm`` with in-place ReLU on the weights' views, taken once: the same
-        numbers, without the modules' per-call overhead (act runs once per step)."""
-        lin = [(m.bias, m.weight.T) for m in self.net if isinstance(m, nn.Linear)]
-        hidden, (b_out, W_out) = lin[:-1], lin[-1]
-
-        def forward(x: torch.Tensor) -> torch.Tensor:
-            for b, W in hidden:
-                x = torch.addmm(b, x, W).clamp_(min=0)
-            return torch.addmm(b_out, x, W_out)
-
-        return forward
-
     def bind(self, days) -> None:
         b = days[0].battery
         if b.capacity != self.capacity or b.min_soc != self.min_soc or days[0].variant != self.slew:
@@ -174,7 +162,7 @@ class SlewBCPlanner(Planner):
     @torch.no_grad()
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self._forward is None:
-            self._forward = self._forward_fn()
+            self._forward = linear_chain([m for m in self.net if isinstance(m, nn.Linear)])
         with torch_threads(self.threads):
             z = self._forward(torch.from_numpy(np.ascontiguousarray(obs["features"])))
             z = z.masked_fill(~torch.from_numpy(np.ascontiguousarray(obs["action_mask"])), -torch.inf)
