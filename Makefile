@@ -16,7 +16,7 @@ PYTEST = RL_LOGGING_LEVEL=WARNING $(BIN)/python -m pytest -q -n $(JOBS) --dist $
 # instead of a minute and a half; torch first, pinned, from the CPU wheel on this machine's disk
 # (WHEELS; an open range, or a machine without that wheel, pulls a multi-GB CUDA build)
 WHEELS ?= /opt/wheels
-UV = $(1)/bin/uv pip install -q --python $(1)/bin/python $(if $(wildcard $(WHEELS)),--find-links $(WHEELS))
+UV = $(1)/bin/uv pip install -q --compile-bytecode --python $(1)/bin/python $(if $(wildcard $(WHEELS)),--find-links $(WHEELS))
 $(VENV)/.installed: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q uv
