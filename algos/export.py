@@ -824,8 +824,9 @@ class ExportedPolicy:
         """The spec's formation section (one satellite's policy of a formation), else ``None``."""
         return self.spec.get("formation")
 
-    def extractor(self):
-        return self.features.FeatureExtractor(self.spec, self.cells)
+    def extractor(self, compiled: bool = False):
+        """features.py ``FeatureExtractor`` of this export (``compiled``: its numba step)."""
+        return self.features.FeatureExtractor(self.spec, self.cells, compiled=compiled)
 
     def crosslink(self, satellite: int):
         """features.py ``Crosslink`` of satellite ``satellite`` (formation exports)."""
@@ -1206,7 +1207,9 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
     """Per-decision latency of an export on one core at batch 1: the extractor's step and the
     policy, median and p99 over ``steps`` steps of ``day`` (µs), beside the Python planner's
     ``act`` on one row (the baseline, same run; a formation's planner acts for all its
-    satellites in one call). A formation's export is timed as its first satellite, without messages."""
+    satellites in one call). A formation's export is timed as its first satellite, without messages.
+    The extractor is the folder's numpy reference and, where numba is installed, its compiled step
+    beside it (``compiled_*`` keys; the two alternate step by step and must act alike)."""
     import torch
 
     from dtlab.algos.evaluate import day_input
@@ -1237,21 +1240,30 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         socs.append(int(rng.integers(0, battery.capacity + 1)))
         raw.append({k: v.copy() for k, v in o.items() if k not in ("done", "terminated", "truncated", "reward")})
         o = world.step(zero)
-    link = pol.crosslink(0) if form is not None else None
-    ex = pol.extractor()
-    ex.reset(day_steps=n)
+    exs = {"numpy": pol.extractor()}
+    try:
+        exs["compiled"] = pol.extractor(compiled=True)
+    except ValueError:  # no numba: the reference alone
+        pass
+    links = {k: pol.crosslink(0) if form is not None else None for k in exs}
+    for ex in exs.values():
+        ex.reset(day_steps=n)
     draws = pol.numpy_policy.bc_uniforms if with_cells else pol.numpy_policy.bc_thresholds
     thr = draws(0, 0, n) if pol.method == "bc" else None
-    feat, total = np.empty(n), np.empty(n)
-    for t in range(n):
+    feat, total = {k: np.empty(n) for k in exs}, {k: np.empty(n) for k in exs}
+    for t in range(n):  # the extractors alternate step by step (the same machine load for both)
         cell = int(raw[t]["cell"][0]) if with_cells else None
-        t0 = time.perf_counter()
-        ex.step(frames[t])
-        feed = pol.inputs(ex, socs[t], n - t, cell, link)
-        t1 = time.perf_counter()
-        pol.act(feed, t, thr)
-        t2 = time.perf_counter()
-        feat[t], total[t] = t1 - t0, t2 - t0
+        acts = []
+        for k, ex in exs.items():
+            t0 = time.perf_counter()
+            ex.step(frames[t])
+            feed = pol.inputs(ex, socs[t], n - t, cell, links[k])
+            t1 = time.perf_counter()
+            acts.append(pol.act(feed, t, thr))
+            t2 = time.perf_counter()
+            feat[k][t], total[k][t] = t1 - t0, t2 - t0
+        if len(set(acts)) != 1:
+            raise ExportError(f"{folder}: the compiled extractor's action differs from the numpy one's at step {t}")
     planner.bind([di])
     base = np.empty(n)
     for t in range(n):
@@ -1259,7 +1271,12 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         planner.act(raw[t])
         base[t] = time.perf_counter() - t0
     us = lambda a, q: float(np.percentile(a, q) * 1e6)  # noqa: E731
-    return {"method": pol.method, "runtime": pol.spec["runtime"], "steps": n,
-            "decision_median_us": us(total, 50), "decision_p99_us": us(total, 99),
-            "features_median_us": us(feat, 50), "policy_median_us": us(total - feat, 50),
-            "planner_act_median_us": us(base, 50)}
+    r = {"method": pol.method, "runtime": pol.spec["runtime"], "steps": n,
+         "decision_median_us": us(total["numpy"], 50), "decision_p99_us": us(total["numpy"], 99),
+         "features_median_us": us(feat["numpy"], 50), "policy_median_us": us(total["numpy"] - feat["numpy"], 50),
+         "planner_act_median_us": us(base, 50)}
+    if "compiled" in exs:
+        c, f = total["compiled"], feat["compiled"]
+        r.update(compiled_decision_median_us=us(c, 50), compiled_decision_p99_us=us(c, 99),
+                 compiled_features_median_us=us(f, 50), compiled_policy_median_us=us(c - f, 50))
+    return r

@@ -107,6 +107,71 @@ DEFAULTS = {"primary_radius": 27, "lookahead_radius": 100, "capacity": 100, "sam
             "rewards": (1, 10, 100)}
 _THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)  # (class + 1) / 3 of a cell column
 
+_KERNELS: dict = {}
+
+
+def _kernels() -> dict:
+    """The compiled step of ``FeatureExtractor(..., compiled=True)`` (numba, imported and built here,
+    once per process; the numpy code is the reference): the same reads, writes and integer sums as
+    the numpy code of :meth:`FeatureExtractor.step`, in one call instead of six array calls."""
+    if _KERNELS:
+        return _KERNELS
+    try:
+        import numba
+    except ImportError:
+        raise ValueError("compiled=True needs numba (pip install numba); compiled=False is the numpy reference") from None
+    jit = numba.njit(nogil=True, cache=False)
+
+    @jit
+    def step_counts(img, new_px, g, off, write, read, seg_starts, weight, lo, hi):
+        # the step's new pixels into the ground buffer (columns lo .. hi - 1: no data), then the packed
+        # class counts of the six segments: view in / out, disk of t in / out, disk of t + A in / out
+        flat = img.reshape(-1)
+        for j in range(new_px.shape[0]):
+            g[off + write[j]] = NO_DATA if lo <= j < hi else flat[new_px[j]]
+        sums = np.zeros(6, dtype=np.int64)
+        n = read.shape[0]
+        for k in range(6):
+            e = seg_starts[k + 1] if k < 5 else n
+            acc = 0
+            for i in range(seg_starts[k], e):
+                acc += weight[g[off + read[i]]]
+            sums[k] = acc
+        return sums[0] - sums[1], sums[2] - sums[3], sums[4] - sums[5]
+
+    @jit
+    def cell_codes(g, off, fp, fp_starts, code_lut, ccodes, row):
+        # the best code of each cell's footprint (the disk starting at flat offset off)
+        P, n = fp_starts.shape[0], fp.shape[0]
+        for c in range(P):
+            e = fp_starts[c + 1] if c + 1 < P else n
+            m = 0
+            for i in range(fp_starts[c], e):
+                v = code_lut[g[off + fp[i]]]
+                if v > m:
+                    m = v
+            ccodes[row, c] = m
+
+    @jit
+    def now_ahead(ccodes, i, ahead, na):
+        # na[0]: the codes of row i; na[1]: the best of rows i + 1 .. i + ahead (column P stays 0)
+        for c in range(ccodes.shape[1]):
+            na[0, c] = ccodes[i, c]
+            m = 0
+            for r in range(i + 1, i + 1 + ahead):
+                if ccodes[r, c] > m:
+                    m = ccodes[r, c]
+            na[1, c] = m
+
+    @jit
+    def cell_columns(na, tgt2, p, thirds, out):
+        flat = na.reshape(-1)
+        for k in range(tgt2.shape[1]):
+            out[k] = thirds[flat[tgt2[p, k]]]
+
+    _KERNELS.update(step_counts=step_counts, cell_codes=cell_codes, now_ahead=now_ahead, cell_columns=cell_columns)
+    return _KERNELS
+
 
 def _int(value, name: str, lo: int, hi: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
@@ -166,7 +231,8 @@ class FeatureExtractor:
             ``t .. t + R_L - R_P`` have their whole primary disk in the view or behind nadir.
     """
 
-    def __init__(self, spec: dict | None = None, cells: "PointingCells | None" = None):
+    def __init__(self, spec: dict | None = None, cells: "PointingCells | None" = None, compiled: bool = False):
+        self._k = _kernels() if compiled else None
         s = parse_spec(spec)
         self.spec = s
         R_L, R_P = s["lookahead_radius"], s["primary_radius"]
@@ -228,6 +294,12 @@ class FeatureExtractor:
         if cells is not None:
             self._setup_cells(cells)
         self.reset()
+        if self._k is not None:  # compile now, not at the first step: one blank image
+            self.step(np.full(self.image_shape, NO_DATA, dtype=np.uint8))
+            self.step(np.full(self.image_shape, NO_DATA, dtype=np.uint8))
+            if cells is not None:
+                self.cell_columns(0)
+            self.reset()
 
     def _setup_cells(self, c: "PointingCells") -> None:
         """Pointing cells (the slew variant): per step, the best code (1 + class, 0: none) of every
@@ -313,26 +385,42 @@ class FeatureExtractor:
         if t + R_L - base >= self._n:
             self._compact(t)
             base = self._base
-        new = a.ravel()[self._new_px]
-        if L is not None and t + R_L >= L:  # new pixels of rows at or after the day's end: no data
+        lo = hi = 0  # new pixels of rows at or after the day's end (columns lo .. hi - 1): no data
+        if L is not None and t + R_L >= L:
             n = L - t
             if n <= 0:
-                new[:] = NO_DATA
+                lo, hi = 0, self._W
             else:
                 w = math.isqrt(R_L * R_L - n * n)  # hv[j] >= n  <=>  |dj| <= w
-                new[R_L - w: R_L + w + 1] = NO_DATA
-        g = self._gflat[(t - 1 - self.primary_radius - base) * self._W:]
-        g[self._write] = new
-        s0, s1, s2, s3, s4, s5 = _reduceat(self._weight.take(g[self._read]), self._seg_starts).tolist()
-        self._view += s0 - s1
-        self._disk += s2 - s3
-        f = self._front = self._front + s4 - s5
+                lo, hi = R_L - w, R_L + w + 1
+        off = (t - 1 - self.primary_radius - base) * self._W
+        k = self._k
+        if k is not None:
+            if not a.flags.c_contiguous:
+                a = np.ascontiguousarray(a)
+            dv, dd, df = k["step_counts"](a, self._new_px, self._gflat, off, self._write, self._read, self._seg_starts,
+                                          self._weight, lo, hi)
+        else:
+            new = a.ravel()[self._new_px]
+            if hi:
+                new[lo:hi] = NO_DATA
+            g = self._gflat[off:]
+            g[self._write] = new
+            s0, s1, s2, s3, s4, s5 = _reduceat(self._weight.take(g[self._read]), self._seg_starts).tolist()
+            dv, dd, df = s0 - s1, s2 - s3, s4 - s5
+        self._view += dv
+        self._disk += dd
+        f = self._front = self._front + df
         u = t + self._A  # its disk is whole now: its best class is final
         if f and (L is None or u < L):
             self._codes[u - base] = self._codes_b[u - base] = 3 if f >> _F2 else 2 if f >> _FIELD else 1
         if self.cells is not None and (L is None or u < L):
-            g = self._gflat[(u - self.primary_radius - base) * self._W:]
-            self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
+            off = (u - self.primary_radius - base) * self._W
+            if k is not None:
+                k["cell_codes"](self._gflat, off, self._fp, self._fp_starts, self._code_lut, self._ccodes, u - base)
+            else:
+                g = self._gflat[off:]
+                self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
         self.t = t
 
     def _first_step(self, a: np.ndarray) -> None:
@@ -475,8 +563,11 @@ class FeatureExtractor:
             self._check_stepped()
             i = self.t - self._base
             na = self._na
-            na[0, :-1] = self._ccodes[i]
-            np.maximum.reduce(self._ccodes[i + 1: i + 1 + self.cells.ahead], axis=0, out=na[1, :-1])
+            if self._k is not None:
+                self._k["now_ahead"](self._ccodes, i, self.cells.ahead, na)
+            else:
+                na[0, :-1] = self._ccodes[i]
+                np.maximum.reduce(self._ccodes[i + 1: i + 1 + self.cells.ahead], axis=0, out=na[1, :-1])
             self._na_t, self._na_base = self.t, self._base
         return self._na
 
@@ -512,6 +603,11 @@ class FeatureExtractor:
         ``cell`` at this step, then of the best class that cell reaches ahead (0: off the grid, or
         only no data); written into ``out`` when given."""
         p = self._check_cell(cell)
+        if self._k is not None:
+            if out is None:
+                out = np.empty(self._tgt2.shape[1], dtype=np.float32)
+            self._k["cell_columns"](self._cell_now_ahead(), self._tgt2, p, _THIRDS, out)
+            return out
         return _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]), out=out)
 
     def action_mask(self, soc: int, cell: int) -> np.ndarray:

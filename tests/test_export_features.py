@@ -46,6 +46,12 @@ def fe(tmp_path_factory):
     return mod
 
 
+@pytest.fixture(params=[False, True], ids=["numpy", "compiled"])
+def compiled(request):
+    """Each world-truth test runs the numpy reference and the compiled step (numba)."""
+    return request.param
+
+
 def _holes(scene: Scene, seed: int, p: float, gaps=()) -> Scene:
     """``scene`` with no data: scattered pixels (share ``p``), rectangles, and whole-row ``gaps``."""
     rng = np.random.default_rng(seed)
@@ -65,7 +71,7 @@ def _eq(got, want, what: str, d: int, t: int) -> None:
         raise AssertionError(f"{what} differs on day {d} at t = {t}:\n  extractor {got!r}\n  dtlab     {want!r}")
 
 
-def _play(fe, world, policy, rng, unknown_end=()) -> dict:
+def _play(fe, world, policy, rng, unknown_end=(), compiled=False) -> dict:
     """Step the eval ``world`` (all days at once) with ``policy(d, t, rng)`` and check every output
     of one extractor per day at every observation (terminal one included). Days in ``unknown_end``
     also get an extractor without ``day_steps``, checked where it must agree. Returns coverage stats."""
@@ -78,10 +84,10 @@ def _play(fe, world, policy, rng, unknown_end=()) -> dict:
         bc = tb.best_class["disk"]
         ahead[d, : tb.T] = np.where(bc >= 0, tb.best_reward("disk"), -1)
     H = fe.FeatureExtractor().max_ahead
-    exs = [fe.FeatureExtractor() for _ in range(D)]
+    exs = [fe.FeatureExtractor(compiled=compiled) for _ in range(D)]
     for ex, L in zip(exs, pool.lengths):
         ex.reset(day_steps=int(L))
-    blind = {d: fe.FeatureExtractor() for d in unknown_end}
+    blind = {d: fe.FeatureExtractor(compiled=compiled) for d in unknown_end}
     stats = {"steps": 0, "socs": set(), "unreachable": 0, "past_end": 0}
     obs = world.reset()
     for _ in range(world.max_steps + 1):
@@ -138,10 +144,17 @@ def _policy(d: int, t: int, rng) -> int:
 
 # ----------------------------------------------------------------------------------------------
 def test_imports_only_numpy_and_stdlib():
+    """numpy and the standard library at import; numba only inside ``_kernels`` (``compiled=True``)."""
     tree = ast.parse(SOURCE.read_text())
     allowed = set(sys.stdlib_module_names) | {"numpy"}
+    kernels = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "_kernels")
+    lazy = {a.name for n in ast.walk(kernels) if isinstance(n, ast.Import) for a in n.names}
+    assert lazy == {"numba"}, lazy
+    inside = {id(n) for n in ast.walk(kernels)}
     found = set()
     for node in ast.walk(tree):
+        if id(node) in inside:
+            continue
         if isinstance(node, ast.Import):
             found |= {a.name.split(".")[0] for a in node.names}
         elif isinstance(node, ast.ImportFrom):
@@ -169,7 +182,7 @@ def test_runs_alone(tmp_path):
     assert res.returncode == 0, res.stderr
 
 
-def test_cloud_days_bit_identical(fe):
+def test_cloud_days_bit_identical(fe, compiled):
     """Cloud: a full-width day, a short narrow day off the track's centre (off-swath columns, the
     day's both edges in one view, 500+ steps past its end in the eval batch) and a day full of no
     data with a gap wider than the primary disk."""
@@ -178,18 +191,18 @@ def test_cloud_days_bit_identical(fe):
     holes = _holes(generate_scene("cloud", T=420, seed=13), seed=1, p=0.3, gaps=[(150, 240), (300, 305)])
     days = [full, (short, compute_tables(short, track_col=30)), holes]
     world = make_world("cloud", mode="eval", days=days, observations=OBS)
-    st = _play(fe, world, _policy, np.random.default_rng(0), unknown_end=(0, 2))
+    st = _play(fe, world, _policy, np.random.default_rng(0), unknown_end=(0, 2), compiled=compiled)
     assert st["steps"] == 3 * 601
     assert len(st["socs"]) > 50  # SOC varies (from 100 down to the sampling floor)
     assert st["unreachable"] > 30 and st["past_end"] > 500
 
 
-def test_storm_days_bit_identical(fe):
+def test_storm_days_bit_identical(fe, compiled):
     """Storm (rare high class): a plain day and a narrow day with half its pixels missing."""
     plain = generate_scene("storm", T=500, seed=25)
     holes = _holes(generate_scene("storm", T=260, W=150, seed=22), seed=2, p=0.5, gaps=[(0, 40), (200, 260)])
     world = make_world("storm", mode="eval", days=[plain, holes], observations=OBS)
-    st = _play(fe, world, _policy, np.random.default_rng(1), unknown_end=(0,))
+    st = _play(fe, world, _policy, np.random.default_rng(1), unknown_end=(0,), compiled=compiled)
     assert st["steps"] == 2 * 501 and len(st["socs"]) > 30 and st["unreachable"] > 30
     tb = world.pool.tables[0]
     assert (tb.best_class["disk"] == 2).any() and (tb.best_class["disk"] == 1).any()
@@ -252,7 +265,7 @@ def test_pass_from_mid_day(fe):
     assert differed == 27  # the rows behind nadir matter
 
 
-def test_rows_past_the_day_end_are_no_data(fe):
+def test_rows_past_the_day_end_are_no_data(fe, compiled):
     """A sensor that sees on past the day's last row (a day cut from a longer track): with
     ``day_steps`` the extractor still gives what dtlab gives for the day as cut."""
     track = generate_scene("cloud", T=330, seed=61)
@@ -263,7 +276,7 @@ def test_rows_past_the_day_end_are_no_data(fe):
     tb = truth.pool.tables[0]
     best = np.full(400, -1, dtype=np.int64)
     best[: day.T] = np.where(tb.best_class["disk"] >= 0, tb.best_reward("disk"), -1)
-    ex = fe.FeatureExtractor()
+    ex = fe.FeatureExtractor(compiled=compiled)
     ex.reset(day_steps=day.T)
     o_seen, o = seen.reset(), truth.reset()
     for t in range(day.T + 1):
@@ -278,7 +291,7 @@ def test_rows_past_the_day_end_are_no_data(fe):
         o_seen, o = seen.step(a), truth.step(a)
 
 
-def test_other_geometry(fe):
+def test_other_geometry(fe, compiled):
     """Smaller radii (R_P = 10, R_L = 40) and other rewards, through the world over such a pool."""
     g = Geometry(primary_radius=10, lookahead_radius=40)
     scenes = [generate_scene("storm", T=300, W=90, seed=51), _holes(generate_scene("storm", T=200, W=60, seed=52), 5, 0.3)]
@@ -286,7 +299,7 @@ def test_other_geometry(fe):
     pool = build_pool(days, "disk", g)
     world = BaseWorld(pool, None, mode="eval", observations=OBS)
     spec = {"geometry": {"lookahead_radius": 40, "primary_radius": 10, "width": 81}, "rewards": [2, 7, 50]}
-    exs = [fe.FeatureExtractor(spec) for _ in scenes]
+    exs = [fe.FeatureExtractor(spec, compiled=compiled) for _ in scenes]
     assert exs[0].primary_size == g.primary_size and exs[0].lookahead_size == g.lookahead_size
     assert exs[0].max_ahead == 31
     for ex, s in zip(exs, scenes):
@@ -339,7 +352,7 @@ def test_api_errors(fe):
     assert (half.rewards_ahead(74) == -1).all() and not half.features(25)[1:].any()
 
 
-def test_long_pass_then_reset_and_restart(fe):
+def test_long_pass_then_reset_and_restart(fe, compiled):
     """A day far longer than the extractor's buffers (they wrap around twice), with a no-data run
     longer than the view, the pooled image checked late in the pass; then the same extractor reset
     twice: the day replayed from its start, and a pass that starts mid-day from the recorded nadir rows."""
@@ -349,7 +362,7 @@ def test_long_pass_then_reset_and_restart(fe):
     tb = world.pool.tables[0]
     best = np.full(scene.T + 200, -1, dtype=np.int64)
     best[: tb.T] = np.where(tb.best_class["disk"] >= 0, tb.best_reward("disk"), -1)
-    ex = fe.FeatureExtractor()
+    ex = fe.FeatureExtractor(compiled=compiled)
     ex.reset(day_steps=scene.T)
     frames, seen = [], []  # per step: the image; (SOC, features, Q-state)
 
@@ -426,7 +439,7 @@ def test_eclipse_timeline_inputs_bit_identical(fe):
 
 
 @pytest.mark.parametrize("opts", [{"cell": 9, "rate": 1, "slew_cost": 1}, {"cell": 7, "rate": 2, "slew_cost": 3}])
-def test_slew_cell_inputs_bit_identical(fe, opts):
+def test_slew_cell_inputs_bit_identical(fe, opts, compiled):
     """The slew variant: with the pointing cells an export carries (``cells.npz``), the extractor
     gives the slew world's ``features`` (cell, scene, per-move class now and ahead), rich columns,
     ``cell_map``, Q-state and ``action_mask`` at every step, and ``next_cell`` follows the world's
@@ -446,7 +459,7 @@ def test_slew_cell_inputs_bit_identical(fe, opts):
     cells = fe.PointingCells(data["arrays"])
     rich = pool_rich_table(world.pool)
     S = world.pool.stride
-    exs = [fe.FeatureExtractor({"battery": b.__dict__}, cells) for _ in scenes]
+    exs = [fe.FeatureExtractor({"battery": b.__dict__}, cells, compiled=compiled) for _ in scenes]
     for ex, sc in zip(exs, scenes):
         ex.reset(day_steps=sc.T)
     cur = [cells.center] * len(scenes)
