@@ -814,6 +814,7 @@ class ExportedPolicy:
     numpy_policy: Any = None  # its policy_numpy.py module
     timeline: Any = None  # features.py PassTimeline of the pass (the battery's constant recharge without a timeline file)
     cells: Any = None  # features.py PointingCells (variants with pointing cells), else None
+    qpolicy: Any = None  # a Q-table export's (n_states,) int8 actions (the Q-state's lookup), else None
 
     @property
     def method(self) -> str:
@@ -862,6 +863,17 @@ class ExportedPolicy:
             return {"x": ex.features(soc, fs, tl.extras(t) if tl.n_extras else None)[None, :], "soc_level": soc}
         soc_in = np.array([[np.float32(soc) / np.float32(b["capacity"])]], dtype=np.float32)
         return {"soc": soc_in, "pooled": ex.pooled(tuple(inp[1]["block"]))[None], "soc_level": soc}
+
+    def decide(self, ex, soc: int, steps_left: int, t: int = 0, cell: int | None = None, link=None, thresholds=None) -> int:
+        """``act(inputs(...), t, thresholds)`` in one call: the action of one step (what ``--check``
+        replays and the bench times). A Q-table looks its state up directly, without the dicts."""
+        q = self.qpolicy
+        if q is not None:
+            if cell is not None:
+                return int(q[ex.qstate(soc, cell=cell)])
+            tl = self.timeline
+            return int(q[ex.qstate(soc) if tl.n_context == 1 else ex.qstate(soc, tl.context(t), tl.n_context)])
+        return self.act(self.inputs(ex, soc, steps_left, cell, link), t, thresholds)
 
     def act(self, feed: dict, t: int = 0, thresholds=None) -> int:
         """The action (0 off, 1 sample; with pointing cells the code ``move * 2 + sample``) for
@@ -948,6 +960,9 @@ def load_export(folder: str | Path, threads: int = 1) -> ExportedPolicy:
 
         z = read_npz(policy, "exported policy")
         pol.tables = {k: z[k] for k in z.files} if hasattr(z, "files") else dict(z)
+        if pol.method in ("qlearning", "qlearning_egreedy") and spec["inputs"][0]["name"] == "qstate" \
+                and spec.get("formation") is None:
+            pol.qpolicy = pol.tables["policy"]
     elif fmt == "onnx":
         _need("onnxruntime")
         import onnxruntime as ort
@@ -1101,7 +1116,7 @@ def check_export(folder: "str | Path | ExportedPolicy", model_path: str | Path |
             lost = with_cells and cell[i] != int(obs["cell"][i])  # the export's loop points elsewhere than the world
             if lost:
                 cell[i] = int(obs["cell"][i])
-            act[i] = pol.act(pol.inputs(ex, soc, int(lengths[i] - t), cell[i]), t, None if thr is None else thr[i])
+            act[i] = pol.decide(ex, soc, int(lengths[i] - t), t, cell[i], None, None if thr is None else thr[i])
             if with_cells:
                 cell[i] = ex.next_cell(cell[i], int(act[i]), soc)
             diff.add(i, t, int(act[i] != py[i] or lost))
@@ -1156,7 +1171,7 @@ def _check_formation(pol: ExportedPolicy, planner, dis, battery, opts, progress:
                 if on[i]:
                     exs[d][i].step(obs["lookahead"][d, i])
                     soc = int(obs["soc_level"][d, i])
-                    act[d, i] = pol.act(pol.inputs(exs[d][i], soc, int(T[d]) - (g - lags[i]), link=links[d][i]), g)
+                    act[d, i] = pol.decide(exs[d][i], soc, int(T[d]) - (g - lags[i]), g, link=links[d][i])
                 else:
                     act[d, i] = py[d, i]  # off its pass: reaches nothing, spends nothing
             for i in range(N):  # the samples, in index order: each one's message counts for the later ones
@@ -1251,15 +1266,15 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
     draws = pol.numpy_policy.bc_uniforms if with_cells else pol.numpy_policy.bc_thresholds
     thr = draws(0, 0, n) if pol.method == "bc" else None
     feat, total = {k: np.empty(n) for k in exs}, {k: np.empty(n) for k in exs}
+    own = {k: [f.copy() for f in frames] for k in exs}  # each extractor reads its images once, as a sensor's
     for t in range(n):  # the extractors alternate step by step (the same machine load for both)
         cell = int(raw[t]["cell"][0]) if with_cells else None
         acts = []
         for k, ex in exs.items():
             t0 = time.perf_counter()
-            ex.step(frames[t])
-            feed = pol.inputs(ex, socs[t], n - t, cell, links[k])
+            ex.step(own[k][t])
             t1 = time.perf_counter()
-            acts.append(pol.act(feed, t, thr))
+            acts.append(pol.decide(ex, socs[t], n - t, t, cell, links[k], thr))
             t2 = time.perf_counter()
             feat[k][t], total[k][t] = t1 - t0, t2 - t0
         if len(set(acts)) != 1:
@@ -1273,10 +1288,10 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
     us = lambda a, q: float(np.percentile(a, q) * 1e6)  # noqa: E731
     r = {"method": pol.method, "runtime": pol.spec["runtime"], "steps": n,
          "decision_median_us": us(total["numpy"], 50), "decision_p99_us": us(total["numpy"], 99),
-         "features_median_us": us(feat["numpy"], 50), "policy_median_us": us(total["numpy"] - feat["numpy"], 50),
+         "step_median_us": us(feat["numpy"], 50), "policy_median_us": us(total["numpy"] - feat["numpy"], 50),
          "planner_act_median_us": us(base, 50)}
     if "compiled" in exs:
         c, f = total["compiled"], feat["compiled"]
         r.update(compiled_decision_median_us=us(c, 50), compiled_decision_p99_us=us(c, 99),
-                 compiled_features_median_us=us(f, 50), compiled_policy_median_us=us(c - f, 50))
+                 compiled_step_median_us=us(f, 50), compiled_policy_median_us=us(c - f, 50))
     return r

@@ -123,12 +123,12 @@ def _kernels() -> dict:
     jit = numba.njit(nogil=True, cache=False)
 
     @jit
-    def step_counts(img, new_px, g, off, write, read, seg_starts, weight, lo, hi):
-        # the step's new pixels into the ground buffer (columns lo .. hi - 1: no data), then the packed
-        # class counts of the six segments: view in / out, disk of t in / out, disk of t + A in / out
-        flat = img.reshape(-1)
-        for j in range(new_px.shape[0]):
-            g[off + write[j]] = NO_DATA if lo <= j < hi else flat[new_px[j]]
+    def step_counts(img, off, lo, hi, rows, g, write, read, seg_starts, weight):
+        # the step's new pixels (image row rows[j] of column j; columns lo .. hi - 1: no data) into the
+        # ground buffer, then the packed class counts of the six segments: view in / out, disk of t
+        # in / out, disk of t + A in / out
+        for j in range(rows.shape[0]):
+            g[off + write[j]] = NO_DATA if lo <= j < hi else img[rows[j], j]
         sums = np.zeros(6, dtype=np.int64)
         n = read.shape[0]
         for k in range(6):
@@ -140,36 +140,64 @@ def _kernels() -> dict:
         return sums[0] - sums[1], sums[2] - sums[3], sums[4] - sums[5]
 
     @jit
-    def cell_codes(g, off, fp, fp_starts, code_lut, ccodes, row):
-        # the best code of each cell's footprint (the disk starting at flat offset off)
+    def cell_step(g, off, write_u, row_u, row_now, row_in, fp, fp_starts, code_lut, ccodes, wc, na):
+        # the best code of each cell's footprint in the disk of step u (flat offset off; row row_u),
+        # then the window of the next `ahead` steps slides on: step t's row (row_now) leaves it and
+        # row t + ahead (row_in) enters; na: the codes now, and the best in the window
         P, n = fp_starts.shape[0], fp.shape[0]
+        if write_u:
+            for c in range(P):
+                e = fp_starts[c + 1] if c + 1 < P else n
+                m = 0
+                for i in range(fp_starts[c], e):
+                    v = code_lut[g[off + fp[i]]]
+                    if v > m:
+                        m = v
+                ccodes[row_u, c] = m
         for c in range(P):
-            e = fp_starts[c + 1] if c + 1 < P else n
-            m = 0
-            for i in range(fp_starts[c], e):
-                v = code_lut[g[off + fp[i]]]
-                if v > m:
-                    m = v
-            ccodes[row, c] = m
+            now = ccodes[row_now, c]
+            wc[c, now] -= 1
+            wc[c, ccodes[row_in, c]] += 1
+            na[0, c] = now
+            na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
 
     @jit
-    def now_ahead(ccodes, i, ahead, na):
-        # na[0]: the codes of row i; na[1]: the best of rows i + 1 .. i + ahead (column P stays 0)
+    def window_init(ccodes, row_now, ahead, wc, na):
+        # the window of rows row_now + 1 .. row_now + ahead from scratch (a pass's first step)
+        wc[:] = 0
         for c in range(ccodes.shape[1]):
-            na[0, c] = ccodes[i, c]
-            m = 0
-            for r in range(i + 1, i + 1 + ahead):
-                if ccodes[r, c] > m:
-                    m = ccodes[r, c]
-            na[1, c] = m
+            for r in range(row_now + 1, row_now + 1 + ahead):
+                wc[c, ccodes[r, c]] += 1
+            na[0, c] = ccodes[row_now, c]
+            na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
 
     @jit
-    def cell_columns(na, tgt2, p, thirds, out):
+    def cell_features(out, d, v, soc, cap, ps, vs, uv, p, na, tgt2, thirds):
+        # the slew world's 15 + 2 M columns (FeatureExtractor._cell_features: the same float64
+        # quotients, rounded once to float32)
+        out[0] = soc / cap if cap < 16777216 else np.float32(soc) / np.float32(cap)
+        out[1] = uv[p, 0]
+        out[2] = uv[p, 1]
+        m = (1 << 24) - 1
+        d0, d1, d2 = d & m, (d >> 24) & m, d >> 48
+        v0, v1, v2 = v & m, (v >> 24) & m, v >> 48
+        out[3] = 1.0 if d0 else 0.0
+        out[4] = 1.0 if d1 else 0.0
+        out[5] = 1.0 if d2 else 0.0
+        out[6] = 1.0 if v0 else 0.0
+        out[7] = 1.0 if v1 else 0.0
+        out[8] = 1.0 if v2 else 0.0
+        out[9] = d0 / ps
+        out[10] = d1 / ps
+        out[11] = d2 / ps
+        out[12] = v0 / vs
+        out[13] = v1 / vs
+        out[14] = v2 / vs
         flat = na.reshape(-1)
         for k in range(tgt2.shape[1]):
-            out[k] = thirds[flat[tgt2[p, k]]]
+            out[15 + k] = thirds[flat[tgt2[p, k]]]
 
-    _KERNELS.update(step_counts=step_counts, cell_codes=cell_codes, now_ahead=now_ahead, cell_columns=cell_columns)
+    _KERNELS.update(step_counts=step_counts, cell_step=cell_step, window_init=window_init, cell_features=cell_features)
     return _KERNELS
 
 
@@ -253,6 +281,7 @@ class FeatureExtractor:
         self.lookahead_size = int(inside.sum())
         self._outside = np.where(inside, 0, NO_DATA).astype(np.uint8)  # OR-ed in: 255 outside the disk
         self._new_px = (hv * W + cols).astype(np.intp)  # in the image: the pixels seen first at a step
+        self._new_rows = hv.astype(np.intp)  # their image rows (column j: row hv[j])
         # what a step reads in the ground buffer, flat offsets from the start of ground row t - 1 - R_P:
         # its new pixels (ground row t + hv), the row that leaves the view (t - 1), the pixels that
         # enter / leave the primary disk of step t (rows t + hp / t - 1 - hp) and of step t + A
@@ -293,12 +322,19 @@ class FeatureExtractor:
         self.cells = cells
         if cells is not None:
             self._setup_cells(cells)
-        self.reset()
-        if self._k is not None:  # compile now, not at the first step: one blank image
-            self.step(np.full(self.image_shape, NO_DATA, dtype=np.uint8))
-            self.step(np.full(self.image_shape, NO_DATA, dtype=np.uint8))
+        if self._k is not None:
+            if self.lookahead_size >= 1 << 15:
+                raise ValueError("compiled=True: the packed class counts of a view this large overflow int64")
+            self._kargs = (self._new_rows, self._gflat, self._write, self._read, self._seg_starts, self._weight)
             if cells is not None:
-                self.cell_columns(0)
+                self._wc = np.zeros((cells.n_cells, 4), dtype=np.int64)  # per cell: the window's codes, counted
+                self._uv = np.array(self._uv_rows, dtype=np.float32).reshape(-1, 2)
+        self.reset()
+        if self._k is not None:  # compile now, not at the first step: blank images
+            for _ in range(3):
+                self.step(np.full(self.image_shape, NO_DATA, dtype=np.uint8))
+            if cells is not None:
+                self.features(0, cell=0)
             self.reset()
 
     def _setup_cells(self, c: "PointingCells") -> None:
@@ -362,6 +398,8 @@ class FeatureExtractor:
         if self.cells is not None:
             self._ccodes.fill(0)
             self._na_t = self._na_base = None  # a new pass: no cached codes
+            if self._k is not None:
+                self._wc.fill(0)
         self._base = -1 - R_P  # the ground row at buffer row 0
         if p is not None:
             m = min(p.shape[0], R_P)
@@ -396,10 +434,7 @@ class FeatureExtractor:
         off = (t - 1 - self.primary_radius - base) * self._W
         k = self._k
         if k is not None:
-            if not a.flags.c_contiguous:
-                a = np.ascontiguousarray(a)
-            dv, dd, df = k["step_counts"](a, self._new_px, self._gflat, off, self._write, self._read, self._seg_starts,
-                                          self._weight, lo, hi)
+            dv, dd, df = k["step_counts"](a, off, lo, hi, *self._kargs)
         else:
             new = a.ravel()[self._new_px]
             if hi:
@@ -414,11 +449,13 @@ class FeatureExtractor:
         u = t + self._A  # its disk is whole now: its best class is final
         if f and (L is None or u < L):
             self._codes[u - base] = self._codes_b[u - base] = 3 if f >> _F2 else 2 if f >> _FIELD else 1
-        if self.cells is not None and (L is None or u < L):
+        if self.cells is not None:
             off = (u - self.primary_radius - base) * self._W
-            if k is not None:
-                k["cell_codes"](self._gflat, off, self._fp, self._fp_starts, self._code_lut, self._ccodes, u - base)
-            else:
+            if k is not None:  # the footprints' codes of step u and the window of step t, at once
+                k["cell_step"](self._gflat, off, L is None or u < L, u - base, t - base, t + self.cells.ahead - base,
+                               self._fp, self._fp_starts, self._code_lut, self._ccodes, self._wc, self._na)
+                self._na_t, self._na_base = t, base
+            elif L is None or u < L:
                 g = self._gflat[off:]
                 self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
         self.t = t
@@ -452,6 +489,9 @@ class FeatureExtractor:
             if L is not None:
                 cc[L:] = 0
             self._ccodes[r0: r0 + A + 1] = cc
+            if self._k is not None:
+                self._k["window_init"](self._ccodes, r0, self.cells.ahead, self._wc, self._na)
+                self._na_t, self._na_base = 0, self._base
         self.t = 0
 
     def _compact(self, t: int) -> None:
@@ -529,15 +569,20 @@ class FeatureExtractor:
 
     def _cell_features(self, soc: int, feature_set: str, extras, cell) -> np.ndarray:
         p = self._check_cell(cell)
-        x = self._base_list(soc)  # the 13 of the base problem, the cell inserted after the SOC (the slew world's order)
-        x[1:1] = self._uv_rows[p]
         n = 2 * self.cells.n_moves
         tail = [] if extras is None else [float(e) for e in extras]
         if feature_set == "rich":
             tail += self._rich()
         out = np.empty(15 + n + len(tail), dtype=np.float32)
-        out[:15] = x
-        self.cell_columns(p, out=out[15: 15 + n])
+        if self._k is not None:
+            d, v = self._counts()
+            self._k["cell_features"](out, d, v, soc, self.capacity, self._sizes[0], self._sizes[1], self._uv, p,
+                                     self._cell_now_ahead(), self._tgt2, _THIRDS)
+        else:
+            x = self._base_list(soc)  # the 13 of the base problem, the cell inserted after the SOC (the slew world's order)
+            x[1:1] = self._uv_rows[p]
+            out[:15] = x
+            self.cell_columns(p, out=out[15: 15 + n])
         if tail:
             out[15 + n:] = tail
         return out
@@ -563,11 +608,8 @@ class FeatureExtractor:
             self._check_stepped()
             i = self.t - self._base
             na = self._na
-            if self._k is not None:
-                self._k["now_ahead"](self._ccodes, i, self.cells.ahead, na)
-            else:
-                na[0, :-1] = self._ccodes[i]
-                np.maximum.reduce(self._ccodes[i + 1: i + 1 + self.cells.ahead], axis=0, out=na[1, :-1])
+            na[0, :-1] = self._ccodes[i]  # (the compiled step keeps _na current: not here then)
+            np.maximum.reduce(self._ccodes[i + 1: i + 1 + self.cells.ahead], axis=0, out=na[1, :-1])
             self._na_t, self._na_base = self.t, self._base
         return self._na
 
@@ -603,11 +645,6 @@ class FeatureExtractor:
         ``cell`` at this step, then of the best class that cell reaches ahead (0: off the grid, or
         only no data); written into ``out`` when given."""
         p = self._check_cell(cell)
-        if self._k is not None:
-            if out is None:
-                out = np.empty(self._tgt2.shape[1], dtype=np.float32)
-            self._k["cell_columns"](self._cell_now_ahead(), self._tgt2, p, _THIRDS, out)
-            return out
         return _THIRDS.take(self._cell_now_ahead().take(self._tgt2[p]), out=out)
 
     def action_mask(self, soc: int, cell: int) -> np.ndarray:

@@ -81,9 +81,9 @@ def main(argv=None) -> int:
     day = Benchmark(cfg.benchmark("cloud", True), progress=False).split("test")[0]
     print(f"# exported planners, one core, batch 1, {args.steps} decisions of the first quick cloud test day; {_cpu()}, "
           f"{os.cpu_count()} cores\n")
-    print("| export | decision median (µs) | p99 | features | policy | compiled extractor: decision | p99 | features "
-          "| baseline `act` |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| export | decision median (µs) | p99 | step | inputs + policy | compiled extractor: decision | p99 | step "
+          "| inputs + policy | baseline `act` |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, config, fmt, variant in rows:
         key = name.replace(" ", "_").replace("(", "").replace(")", "")
         run, out = work / "models" / key, work / "exports" / f"{key}-{fmt}"
@@ -103,8 +103,9 @@ def main(argv=None) -> int:
             print(f"bench_export: {exc}", file=sys.stderr)
             return 2
         comp = (f"{r['compiled_decision_median_us']:.1f} | {r['compiled_decision_p99_us']:.0f} | "
-                f"{r['compiled_features_median_us']:.1f}" if "compiled_decision_median_us" in r else "- | - | -")
-        print(f"| {name} {fmt} | {r['decision_median_us']:.0f} | {r['decision_p99_us']:.0f} | {r['features_median_us']:.0f} "
+                f"{r['compiled_step_median_us']:.1f} | {r['compiled_policy_median_us']:.1f}"
+                if "compiled_decision_median_us" in r else "- | - | - | -")
+        print(f"| {name} {fmt} | {r['decision_median_us']:.0f} | {r['decision_p99_us']:.0f} | {r['step_median_us']:.0f} "
               f"| {r['policy_median_us']:.1f} | {comp} | {r['planner_act_median_us']:.1f} |", flush=True)
     return 0
 

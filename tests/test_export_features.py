@@ -182,6 +182,25 @@ def test_runs_alone(tmp_path):
     assert res.returncode == 0, res.stderr
 
 
+def test_compiled_needs_numba_and_says_so(tmp_path):
+    """Without numba, compiled=True is a one-line ValueError; the numpy reference still works."""
+    shutil.copy(SOURCE, tmp_path / "features.py")
+    code = ("import sys, numpy as np\n"
+            "sys.modules['numba'] = None\n"  # import numba fails
+            "sys.path.insert(0, '.')\n"
+            "import features\n"
+            "try:\n"
+            "    features.FeatureExtractor(None, compiled=True)\n"
+            "except ValueError as exc:\n"
+            "    assert 'needs numba' in str(exc), exc\n"
+            "else:\n"
+            "    raise AssertionError('compiled=True without numba did not raise')\n"
+            "ex = features.FeatureExtractor(None)\n"
+            "ex.step(np.zeros((101, 201), np.uint8)); assert ex.qstate(100) == 100 * 64 + 9\n")
+    res = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
 def test_cloud_days_bit_identical(fe, compiled):
     """Cloud: a full-width day, a short narrow day off the track's centre (off-swath columns, the
     day's both edges in one view, 500+ steps past its end in the eval batch) and a day full of no
