@@ -1218,13 +1218,13 @@ def _scenario(days) -> str:
     return sc if sc in ("cloud", "storm") else "cloud"
 
 
-def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int = 0) -> dict:
+def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int = 0, rounds: int = 3) -> dict:
     """Per-decision latency of an export on one core at batch 1: the extractor's step and the
     policy, median and p99 over ``steps`` steps of ``day`` (µs), beside the Python planner's
     ``act`` on one row (the baseline, same run; a formation's planner acts for all its
     satellites in one call). A formation's export is timed as its first satellite, without messages.
     The extractor is the folder's numpy reference and, where numba is installed, its compiled step
-    beside it (``compiled_*`` keys; the two alternate step by step and must act alike)."""
+    beside it (``compiled_*`` keys; ``rounds`` whole passes each, in turn, and they must act alike)."""
     import torch
 
     from dtlab.algos.evaluate import day_input
@@ -1260,25 +1260,29 @@ def bench_export(folder: str | Path, day, battery, steps: int = 2000, seed: int 
         exs["compiled"] = pol.extractor(compiled=True)
     except ValueError:  # no numba: the reference alone
         pass
-    links = {k: pol.crosslink(0) if form is not None else None for k in exs}
-    for ex in exs.values():
-        ex.reset(day_steps=n)
     draws = pol.numpy_policy.bc_uniforms if with_cells else pol.numpy_policy.bc_thresholds
     thr = draws(0, 0, n) if pol.method == "bc" else None
-    feat, total = {k: np.empty(n) for k in exs}, {k: np.empty(n) for k in exs}
     own = {k: [f.copy() for f in frames] for k in exs}  # each extractor reads its images once, as a sensor's
-    for t in range(n):  # the extractors alternate step by step (the same machine load for both)
-        cell = int(raw[t]["cell"][0]) if with_cells else None
-        acts = []
+    cells = [int(x["cell"][0]) for x in raw] if with_cells else [None] * n
+    feat = {k: np.empty((rounds, n)) for k in exs}
+    total = {k: np.empty((rounds, n)) for k in exs}
+    acts = {k: np.empty((rounds, n), dtype=np.int64) for k in exs}
+    for r in range(rounds):  # whole passes, the extractors in turn (one extractor's buffers in cache at a time)
         for k, ex in exs.items():
-            t0 = time.perf_counter()
-            ex.step(own[k][t])
-            t1 = time.perf_counter()
-            acts.append(pol.decide(ex, socs[t], n - t, t, cell, links[k], thr))
-            t2 = time.perf_counter()
-            feat[k][t], total[k][t] = t1 - t0, t2 - t0
-        if len(set(acts)) != 1:
-            raise ExportError(f"{folder}: the compiled extractor's action differs from the numpy one's at step {t}")
+            ex.reset(day_steps=n)
+            link = pol.crosslink(0) if form is not None else None
+            images, f, tot, a = own[k], feat[k][r], total[k][r], acts[k][r]
+            for t in range(n):
+                cell = cells[t]
+                t0 = time.perf_counter()
+                ex.step(images[t])
+                t1 = time.perf_counter()
+                a[t] = pol.decide(ex, socs[t], n - t, t, cell, link, thr)
+                t2 = time.perf_counter()
+                f[t], tot[t] = t1 - t0, t2 - t0
+    if len(exs) > 1 and not np.array_equal(acts["numpy"], acts["compiled"]):
+        t = int(np.argmax((acts["numpy"] != acts["compiled"]).any(axis=0)))
+        raise ExportError(f"{folder}: the compiled extractor's action differs from the numpy one's at step {t}")
     planner.bind([di])
     base = np.empty(n)
     for t in range(n):

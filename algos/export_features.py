@@ -61,6 +61,10 @@ size)`` (2,289 pixels for the disk, 15,809 for the view by default: no data lowe
 ``SOC / capacity`` is ``float32(SOC) / float32(capacity)``; the rich distances and shares are
 ``float64(steps) / H`` rounded once to float32 (``H = R_L - R_P = 73``).
 
+Speed: ``FeatureExtractor(spec, cells, compiled=True)`` runs a step's array work in compiled loops
+(numba, imported only then; :func:`_kernels`): the same integers and float32 roundings, so the same
+outputs to the bit. The numpy code is the reference, and needs nothing but numpy.
+
 Usage, once per step::
 
     ex = FeatureExtractor(spec)            # spec: the export's spec.json (or None: dtlab's defaults)
@@ -251,6 +255,9 @@ class FeatureExtractor:
     Args:
         spec: geometry, battery capacity and class rewards (:func:`parse_spec`); ``None``: dtlab's
             defaults (R_P = 27, R_L = 100, capacity 100, rewards 1 / 10 / 100).
+        cells: the pointing cells of the slew variant (:class:`PointingCells`), else ``None``.
+        compiled: run each step's array work in compiled loops (numba; ``ValueError`` without it),
+            the same outputs to the bit; ``False``: the numpy reference.
 
     Attributes:
         t: steps since :meth:`reset` of the current image (0 at the first :meth:`step`; -1 before it).
