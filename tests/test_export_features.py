@@ -166,9 +166,15 @@ def test_imports_only_numpy_and_stdlib():
     assert "numpy" in found and not found & {"importlib", "dtlab", "numba", "torch", "scipy"}
 
 
+def _run_alone(tmp_path, code: str) -> None:
+    """Run ``code`` in a fresh interpreter beside a lone copy of the extractor (``features.py``); it must exit 0."""
+    shutil.copy(SOURCE, tmp_path / "features.py")
+    res = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+
+
 def test_runs_alone(tmp_path):
     """Imported in a fresh interpreter from a lone copy it pulls in nothing but numpy (and works)."""
-    shutil.copy(SOURCE, tmp_path / "features.py")
     code = ("import sys, numpy as np\n"
             "sys.path.insert(0, '.')\n"
             "import features\n"
@@ -178,13 +184,11 @@ def test_runs_alone(tmp_path):
             "assert x[0] == 1.0 and x[1] == 1.0 and x[10] == 1.0 and 0.5 < x[7] < 0.52 and x[13] == np.float32(1 / 73), x\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('dtlab', 'numba', 'torch', 'scipy', 'envs', 'algos'))\n"
             "assert not bad, bad\n")
-    res = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
-    assert res.returncode == 0, res.stderr
+    _run_alone(tmp_path, code)
 
 
 def test_compiled_needs_numba_and_says_so(tmp_path):
     """Without numba, compiled=True is a one-line ValueError; the numpy reference still works."""
-    shutil.copy(SOURCE, tmp_path / "features.py")
     code = ("import sys, numpy as np\n"
             "sys.modules['numba'] = None\n"  # import numba fails
             "sys.path.insert(0, '.')\n"
@@ -197,8 +201,7 @@ def test_compiled_needs_numba_and_says_so(tmp_path):
             "    raise AssertionError('compiled=True without numba did not raise')\n"
             "ex = features.FeatureExtractor(None)\n"
             "ex.step(np.zeros((101, 201), np.uint8)); assert ex.qstate(100) == 100 * 64 + 9\n")
-    res = subprocess.run([sys.executable, "-I", "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=60)
-    assert res.returncode == 0, res.stderr
+    _run_alone(tmp_path, code)
 
 
 def test_cloud_days_bit_identical(fe, compiled):
