@@ -160,7 +160,7 @@ def bench_export_command(folder: str, steps: int, out: str | Path | None = None)
              f"| inputs + policy (features, mask, network or table, action) | {r['policy_median_us']:.1f} | |",
              f"| baseline: the Python planner's act, one row | {r['planner_act_median_us']:.1f} | |"]
     if "compiled_decision_median_us" in r:
-        lines[6:6] = [f"| decision, compiled extractor (numba): features + policy | {r['compiled_decision_median_us']:.1f} "
+        lines[7:7] = [f"| decision, compiled extractor (numba): features + policy | {r['compiled_decision_median_us']:.1f} "
                       f"| {r['compiled_decision_p99_us']:.1f} |",
                       f"| extractor step, compiled | {r['compiled_step_median_us']:.1f} | |",
                       f"| inputs + policy, compiled extractor | {r['compiled_policy_median_us']:.1f} | |"]

@@ -8,7 +8,7 @@ os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 if "PYTEST_XDIST_WORKER" in os.environ:
     # one OpenMP thread per test worker (set before torch loads; the processes tests start inherit it):
     # the workers are the parallelism, and torch's threads beside a second worker oversubscribe the
-    # cores (make test on 2 workers: 176 -> 125 s here)
+    # cores (make test on 2 workers: 176 -> 131 s here)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from pathlib import Path  # noqa: E402
