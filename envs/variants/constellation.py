@@ -420,7 +420,8 @@ def _gather_rows(lo, hi, rec, stride, day, t, out):
 @nb.njit(cache=True, nogil=True)
 def _gather_records(rec, stride, day, t, out):
     """:func:`_gather_rows` of every row."""
-    _gather_rows(0, t.shape[0], rec, stride, day, t, out)
+    # np.int64(0), not 0: the parallel kernels' argument type, so the row kernels compile once, not twice
+    _gather_rows(np.int64(0), t.shape[0], rec, stride, day, t, out)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -477,7 +478,7 @@ def _step_rows(lo, hi, loc, classes, rows, act, mem, form, bat, state_out):
 @nb.njit(cache=True, nogil=True)
 def _constellation_step_kernel(loc, classes, rows, act, mem, form, bat, state_out):
     """:func:`_step_rows` of every row."""
-    _step_rows(0, rows[1].shape[0], loc, classes, rows, act, mem, form, bat, state_out)
+    _step_rows(np.int64(0), rows[1].shape[0], loc, classes, rows, act, mem, form, bat, state_out)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -553,7 +554,7 @@ def _observe_rows(lo, hi, rec, classes, rows, mem, form, bat, scales, obs_out, w
 @nb.njit(cache=True, nogil=True)
 def _constellation_observe_kernel(rec, classes, rows, mem, form, bat, scales, obs_out, want):
     """:func:`_observe_rows` of every row."""
-    _observe_rows(0, rows[1].shape[0], rec, classes, rows, mem, form, bat, scales, obs_out, want)
+    _observe_rows(np.int64(0), rows[1].shape[0], rec, classes, rows, mem, form, bat, scales, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)

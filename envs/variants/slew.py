@@ -278,7 +278,8 @@ def _slew_gather_rows(lo, hi, rec, rows, act, moves, width, out):
 @nb.njit(cache=True, nogil=True)
 def _slew_gather_kernel(rec, rows, act, moves, width, out):
     """:func:`_slew_gather_rows` of every row."""
-    _slew_gather_rows(0, rows[1].shape[0], rec, rows, act, moves, width, out)
+    # np.int64(0), not 0: the parallel kernels' argument type, so the row kernels compile once, not twice
+    _slew_gather_rows(np.int64(0), rows[1].shape[0], rec, rows, act, moves, width, out)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -335,7 +336,7 @@ def _slew_step_rows(lo, hi, rec, state, act, moves, rule, consts, state_out, obs
 @nb.njit(cache=True, nogil=True)
 def _slew_step_kernel(rec, state, act, moves, rule, consts, state_out, obs_out, want):
     """:func:`_slew_step_rows` of every row."""
-    _slew_step_rows(0, state[0].shape[0], rec, state, act, moves, rule, consts, state_out, obs_out, want)
+    _slew_step_rows(np.int64(0), state[0].shape[0], rec, state, act, moves, rule, consts, state_out, obs_out, want)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
