@@ -230,13 +230,13 @@ def test_storm_days_bit_identical(fe, compiled):
     assert (tb.best_class["disk"] == 2).any() and (tb.best_class["disk"] == 1).any()
 
 
-def test_pooled_other_blocks(fe):
+def test_pooled_other_blocks(fe, compiled):
     """Other pooling blocks, against ``pool_lookahead`` of the world's image and ``pool_steps``."""
     scene = _holes(generate_scene("cloud", T=160, seed=31), seed=3, p=0.2)
     world = make_world("cloud", mode="eval", days=[scene], observations=OBS)
     pool = world.pool
     rows = pool.image_rows()
-    ex = fe.FeatureExtractor()
+    ex = fe.FeatureExtractor(compiled=compiled)
     ex.reset(day_steps=scene.T)
     obs = world.reset()
     blocks = [(8, 8), (4, 16), (1, 1), (16, 15), (101, 2), (7, 9)]
@@ -253,7 +253,7 @@ def test_pooled_other_blocks(fe):
         ex.pooled((16, 16))
 
 
-def test_pass_from_mid_day(fe):
+def test_pass_from_mid_day(fe, compiled):
     """A train-mode pass that starts in the middle of a day: seeded with the nadir rows of the steps
     before, the extractor agrees from its first step; without them, only once ``R_P`` steps passed."""
     scene = generate_scene("cloud", T=500, seed=41)
@@ -263,7 +263,7 @@ def test_pass_from_mid_day(fe):
     world.start_row(0, 0, start, end, 37)
     obs = world.observe()
     past = pool.image_rows()[start - 40: start]  # the ground rows of steps start-40 .. start-1 (row 0 of their images)
-    ex, fresh = fe.FeatureExtractor(), fe.FeatureExtractor()
+    ex, fresh = fe.FeatureExtractor(compiled=compiled), fe.FeatureExtractor(compiled=compiled)
     ex.reset(day_steps=scene.T - start, past_rows=past)
     fresh.reset(day_steps=scene.T - start)
     rich = rich_features(pool.tables[0])
@@ -421,7 +421,7 @@ def test_long_pass_then_reset_and_restart(fe, compiled):
         check(s0 + k)
 
 
-def test_eclipse_timeline_inputs_bit_identical(fe):
+def test_eclipse_timeline_inputs_bit_identical(fe, compiled):
     """The eclipse variant: ``PassTimeline`` over one orbit (what an export's ``timeline.npz``
     holds) gives, at every step of passes longer than the orbit, the world's extra features (after
     the 13, before the rich 5), its Q-state context and its recharge (the SOC the world reports
@@ -438,7 +438,7 @@ def test_eclipse_timeline_inputs_bit_identical(fe):
         world = make_world(scene.scenario, mode="eval", days=[scene], observations=OBS, variant=opts)
         tl = fe.PassTimeline(one.recharge, one.context, one.extras, one.n_context, offset=lag)
         rich = pool_rich_table(world.pool)
-        ex = fe.FeatureExtractor()
+        ex = fe.FeatureExtractor(compiled=compiled)
         ex.reset(day_steps=scene.T)
         rng = np.random.default_rng(k)
         obs, dark_steps = world.reset(), 0
@@ -518,7 +518,7 @@ def test_slew_cell_inputs_bit_identical(fe, opts, compiled):
     {"n_satellites": 3, "lags": (0, 1, 2), "offsets": (0, 0, 0), "revisit_value": 0.0, "crosslink": True},
     {"n_satellites": 2, "lags": (25, 0), "offsets": (3, 0), "revisit_value": 0.0, "crosslink": False},
 ])
-def test_formation_observations_bit_identical(fe, form):
+def test_formation_observations_bit_identical(fe, form, compiled):
     """The constellation variant: one extractor and one ``Crosslink`` per satellite, fed its own
     lookahead images and the pixels the others' samples take (each satellite's ``take``, sent in
     index order), give every satellite's ``observation`` of the world at every active step, and
@@ -531,7 +531,7 @@ def test_formation_observations_bit_identical(fe, form):
                        observations=("observation", "lookahead", "soc_level", "local_t", "action_mask"))
     spec = {"formation": {**variants.of(c).export_data(c, world.pool.geometry), "scene_width": scenes[0].W}}
     N, D = c.n_satellites, len(scenes)
-    exs = [[fe.FeatureExtractor() for _ in range(N)] for _ in range(D)]
+    exs = [[fe.FeatureExtractor(compiled=compiled) for _ in range(N)] for _ in range(D)]
     cls = [[fe.Crosslink(spec, i) for i in range(N)] for _ in range(D)]
     for d, sc in enumerate(scenes):
         for ex in exs[d]:
