@@ -116,7 +116,7 @@ _KERNELS: dict = {}
 
 def _kernels() -> dict:
     """The compiled step of ``FeatureExtractor(..., compiled=True)`` (numba, imported and built here,
-    once per process; the numpy code is the reference): the same reads, writes and integer sums as
+    once per import of this file, a few seconds; the numpy code is the reference): the same reads, writes and integer sums as
     the numpy code of :meth:`FeatureExtractor.step`, in one call instead of six array calls."""
     if _KERNELS:
         return _KERNELS
