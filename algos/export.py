@@ -833,11 +833,11 @@ class ExportedPolicy:
         """features.py ``Crosslink`` of satellite ``satellite`` (formation exports)."""
         return self.features.Crosslink(self.spec, satellite)
 
-    def inputs(self, ex, soc: int, steps_left: int, cell: int | None = None, link=None) -> dict:
-        """The policy's inputs at one step of one pass, from extractor ``ex`` (already stepped
-        with the step's lookahead image: its step ``ex.t`` reads the timeline), the SOC (percent)
-        and, with pointing cells, the boresight's ``cell``; in a formation, the satellite's
-        :meth:`crosslink` ``link`` (with the messages received so far)."""
+    def _inputs(self, ex, soc: int, steps_left: int, cell: int | None = None, link=None) -> dict:
+        """:meth:`decide`'s policy inputs at one step of one pass (not a Q-table's), from extractor
+        ``ex`` (already stepped with the step's lookahead image: its step ``ex.t`` reads the
+        timeline), the SOC (percent) and, with pointing cells, the boresight's ``cell``; in a
+        formation, the satellite's :meth:`crosslink` ``link`` (with the messages received so far)."""
         b, m, tl, t = self.spec["battery"], self.method, self.timeline, ex.t
         if self.formation is not None:
             x = link.observation(ex, soc)
@@ -848,11 +848,7 @@ class ExportedPolicy:
             if self.spec["inputs"][0]["name"] == "dstate":
                 tb = self.tables
                 return {"dstate": ex.direction_state(soc, cell, tb["order"], tb["toward"], tb["dist"]), "cell": cell}
-            if m in ("qlearning", "qlearning_egreedy"):
-                return {"qstate": ex.qstate(soc, cell=cell), "soc": soc}
             return {"x": ex.features(soc, cell=cell)[None, :], "mask": ex.action_mask(soc, cell), "soc_level": soc}
-        if m in ("qlearning", "qlearning_egreedy"):
-            return {"qstate": ex.qstate(soc, tl.context(t), tl.n_context), "soc": soc}
         if m == "mpc":
             H = int(self.tables["horizon"])
             return {"rewards": ex.rewards_ahead(H), "soc": soc, "steps_left": steps_left,
@@ -865,25 +861,27 @@ class ExportedPolicy:
         return {"soc": soc_in, "pooled": ex.pooled(tuple(inp[1]["block"]))[None], "soc_level": soc}
 
     def decide(self, ex, soc: int, steps_left: int, t: int = 0, cell: int | None = None, link=None, thresholds=None) -> int:
-        """``act(inputs(...), t, thresholds)`` in one call: the action of one step (what ``--check``
-        replays and the bench times). A Q-table looks its state up directly, without the dicts."""
+        """The action of one step (0 off, 1 sample; with pointing cells the code ``move * 2 +
+        sample``) from extractor ``ex`` (already stepped with the step's lookahead image), the SOC
+        (percent), the steps left in the pass, the boresight's ``cell`` (pointing cells), the
+        satellite's :meth:`crosslink` ``link`` (formations) and a stochastic BC policy's per-step
+        draws ``thresholds`` (:func:`bc_thresholds` or, with pointing cells, :func:`bc_uniforms`),
+        indexed by ``t``. What ``--check`` replays and the bench times. A Q-table looks its state
+        up directly; everything else goes through :meth:`_inputs` and :meth:`_act`."""
         q = self.qpolicy
         if q is not None:
             if cell is not None:
-                return int(q[ex.qstate(soc, cell=cell)])
+                return self.numpy_policy.qtable_action(q, ex.qstate(soc, cell=cell))
             tl = self.timeline
-            return int(q[ex.qstate(soc) if tl.n_context == 1 else ex.qstate(soc, tl.context(t), tl.n_context)])
-        return self.act(self.inputs(ex, soc, steps_left, cell, link), t, thresholds)
+            return self.numpy_policy.qtable_action(q, ex.qstate(soc) if tl.n_context == 1 else
+                                                   ex.qstate(soc, tl.context(t), tl.n_context))
+        return self._act(self._inputs(ex, soc, steps_left, cell, link), t, thresholds)
 
-    def act(self, feed: dict, t: int = 0, thresholds=None) -> int:
-        """The action (0 off, 1 sample; with pointing cells the code ``move * 2 + sample``) for
-        :meth:`inputs`' ``feed`` (``thresholds``: a stochastic BC policy's per-step draws,
-        :func:`bc_thresholds` or, with pointing cells, :func:`bc_uniforms`, indexed by the step ``t``)."""
+    def _act(self, feed: dict, t: int = 0, thresholds=None) -> int:
+        """:meth:`decide`'s action for :meth:`_inputs`' ``feed`` (every method but a Q-table's)."""
         m = self.spec["method"]
         if "dstate" in feed:
             return self.numpy_policy.qtable_cell_action(self.tables["policy"], feed["dstate"], feed["cell"])
-        if m in ("qlearning", "qlearning_egreedy"):
-            return self.numpy_policy.qtable_action(self.tables["policy"], feed["qstate"])
         if self.cells is not None:
             z = self.run(feed)[0]
             if m == "bc" and self.spec["action"]["stochastic"]:

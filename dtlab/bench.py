@@ -157,14 +157,14 @@ def bench_export_command(folder: str, steps: int, out: str | Path | None = None)
              "| part | median (µs) | p99 (µs) |", "|---|---:|---:|",
              f"| decision: features + policy | {r['decision_median_us']:.1f} | {r['decision_p99_us']:.1f} |",
              f"| extractor step (the lookahead image in) | {r['step_median_us']:.1f} | |",
-             f"| inputs + policy (features, mask, network or table, action) | {r['policy_median_us']:.1f} | |",
-             f"| baseline: the Python planner's act, one row | {r['planner_act_median_us']:.1f} | |"]
+             f"| inputs + policy (features, mask, network or table, action) | {r['policy_median_us']:.1f} | |"]
     if "compiled_decision_median_us" in r:
-        lines[7:7] = [f"| decision, compiled extractor (numba): features + policy | {r['compiled_decision_median_us']:.1f} "
-                      f"| {r['compiled_decision_p99_us']:.1f} |",
-                      f"| extractor step, compiled | {r['compiled_step_median_us']:.1f} | |",
-                      f"| inputs + policy, compiled extractor | {r['compiled_policy_median_us']:.1f} | |"]
-    lines += ["", f"decision / baseline = {r['decision_median_us'] / max(r['planner_act_median_us'], 1e-9):.2f}"]
+        lines += [f"| decision, compiled extractor (numba): features + policy | {r['compiled_decision_median_us']:.1f} "
+                  f"| {r['compiled_decision_p99_us']:.1f} |",
+                  f"| extractor step, compiled | {r['compiled_step_median_us']:.1f} | |",
+                  f"| inputs + policy, compiled extractor | {r['compiled_policy_median_us']:.1f} | |"]
+    lines += [f"| baseline: the Python planner's act, one row | {r['planner_act_median_us']:.1f} | |",
+              "", f"decision / baseline = {r['decision_median_us'] / max(r['planner_act_median_us'], 1e-9):.2f}"]
     text = "\n".join(lines)
     print(text)
     if out is not None:

@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("onnxruntime")
 
 from dtlab.algos.base import DayInput  # noqa: E402
-from dtlab.algos.export import EXPORTABLE, check_export, export_model, load_export  # noqa: E402
+from dtlab.algos.export import EXPORTABLE, bench_export, check_export, export_model, load_export  # noqa: E402
 from dtlab.algos.trainer import fit  # noqa: E402
 from dtlab.cli import main  # noqa: E402
 from dtlab.envs.battery import Battery  # noqa: E402
@@ -86,6 +86,17 @@ def test_export_replays_its_planner_action_for_action(method, models, days, tmp_
             assert r.mismatches == 0, (method, fmt, r)
             assert r.reward == r.planner_reward, (method, fmt, r)
         assert sum(r.reward for r in rows) > 0
+
+
+@pytest.mark.parametrize("method,fmt", [("qlearning", "npz"), ("bc", "onnx")])
+def test_bench_times_both_extractors_and_they_act_alike(method, fmt, models, days, tmp_path):
+    """``bench_export`` replays a day through the numpy extractor and the compiled one (it raises if
+    any action differs) and reports both."""
+    spec_path = export_model(models[method], tmp_path / fmt, fmt)
+    r = bench_export(spec_path.parent, days[3], B, steps=200, rounds=1)
+    assert r["method"] == method and r["steps"] == 200
+    for k in ("", "compiled_"):
+        assert 0 < r[f"{k}step_median_us"] < r[f"{k}decision_median_us"] <= r[f"{k}decision_p99_us"], (k, r)
 
 
 def _refused_when_tampered(folder: Path, name: str) -> None:
