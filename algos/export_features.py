@@ -61,9 +61,10 @@ size)`` (2,289 pixels for the disk, 15,809 for the view by default: no data lowe
 ``SOC / capacity`` is ``float32(SOC) / float32(capacity)``; the rich distances and shares are
 ``float64(steps) / H`` rounded once to float32 (``H = R_L - R_P = 73``).
 
-Speed: ``FeatureExtractor(spec, cells, compiled=True)`` runs a step's array work in compiled loops
-(numba, imported only then; :func:`_kernels`): the same integers and float32 roundings, so the same
-outputs to the bit. The numpy code is the reference, and needs nothing but numpy.
+Speed: ``FeatureExtractor(spec, cells, compiled=True)`` runs a step in one compiled call (numba,
+imported only then; :func:`_kernels`; the pointing cells' footprints in a second): the same
+integers and float32 roundings, so the same outputs to the bit. The numpy code is the reference,
+and needs nothing but numpy.
 
 Usage, once per step::
 
@@ -116,8 +117,9 @@ _KERNELS: dict = {}
 
 def _kernels() -> dict:
     """The compiled step of ``FeatureExtractor(..., compiled=True)`` (numba, imported and built here,
-    once per import of this file, a few seconds; the numpy code is the reference): the same reads, writes and integer sums as
-    the numpy code of :meth:`FeatureExtractor.step`, in one call instead of six array calls."""
+    once per import of this file, a few seconds; the numpy code is the reference): the same reads,
+    writes and integer sums as the numpy code of :meth:`FeatureExtractor.step`, the whole step in
+    one call (the pointing cells' footprint codes and window in a second)."""
     if _KERNELS:
         return _KERNELS
     try:
@@ -127,21 +129,66 @@ def _kernels() -> dict:
     jit = numba.njit(nogil=True, cache=False)
 
     @jit
-    def step_counts(img, off, lo, hi, rows, g, write, read, seg_starts, weight):
-        # the step's new pixels (image row rows[j] of column j; columns lo .. hi - 1: no data) into the
-        # ground buffer, then the packed class counts of the six segments: view in / out, disk of t
-        # in / out, disk of t + A in / out
-        for j in range(rows.shape[0]):
-            g[off + write[j]] = NO_DATA if lo <= j < hi else img[rows[j], j]
-        sums = np.zeros(6, dtype=np.int64)
-        n = read.shape[0]
-        for k in range(6):
-            e = seg_starts[k + 1] if k < 5 else n
-            acc = 0
-            for i in range(seg_starts[k], e):
-                acc += weight[g[off + read[i]]]
-            sums[k] = acc
-        return sums[0] - sums[1], sums[2] - sums[3], sums[4] - sums[5]
+    def _segment(g, off, read, weight, b, e):
+        acc = 0
+        for i in range(b, e):
+            acc += weight[g[off + read[i]]]
+        return acc
+
+    @jit
+    def step(img, g, codes, codes_b, st, px, cols, write, read, seg_starts, weight):
+        # FeatureExtractor.step after a pass's first image, whole; returns the step's presence bits
+        # (0 past the day's end). st (int64): t of the last step, the ground buffer's base row, the
+        # pass length (-1: unknown), the packed class counts of the view, of the disk of t and of
+        # the disk of t + A, then the constants R_L, R_P, A, W
+        t = st[0] + 1
+        base, L = st[1], st[2]
+        R_L, R_P, A, W = st[6], st[7], st[8], st[9]
+        lo = hi = 0  # new pixels of rows at or after the day's end (columns lo .. hi - 1): no data
+        if L >= 0 and t + R_L >= L:
+            n = L - t
+            if n <= 0:
+                hi = W
+            else:
+                x = R_L * R_L - n * n  # hv[j] >= n  <=>  |dj| <= isqrt(x)
+                w = int(math.sqrt(x))
+                while w * w > x:
+                    w -= 1
+                while (w + 1) * (w + 1) <= x:
+                    w += 1
+                lo, hi = R_L - w, R_L + w + 1
+        # the step's new pixels (flat index px[i] of the image, column cols[i], in address
+        # order: fewer cache misses) into the ground buffer, then the packed class counts of the six
+        # segments: view in (the new pixels) / out, disk of t in / out, disk of t + A in / out
+        off = (t - 1 - R_P - base) * W
+        flat = img.ravel()  # a view of a C-ordered image (a copy of another)
+        acc = 0
+        for i in range(px.shape[0]):
+            j = cols[i]
+            v = NO_DATA if lo <= j < hi else flat[px[i]]
+            g[off + write[i]] = v
+            acc += weight[v]
+        sums = (acc,
+                _segment(g, off, read, weight, seg_starts[1], seg_starts[2]),
+                _segment(g, off, read, weight, seg_starts[2], seg_starts[3]),
+                _segment(g, off, read, weight, seg_starts[3], seg_starts[4]),
+                _segment(g, off, read, weight, seg_starts[4], seg_starts[5]),
+                _segment(g, off, read, weight, seg_starts[5], read.shape[0]))
+        view = st[3] + sums[0] - sums[1]
+        disk = st[4] + sums[2] - sums[3]
+        front = st[5] + sums[4] - sums[5]
+        u = t + A  # its disk is whole now: its best class is final
+        if front != 0 and (L < 0 or u < L):
+            c = 3 if front >> 48 else 2 if front >> 24 else 1
+            codes[u - base] = c
+            codes_b[u - base] = c
+        m = (1 << 24) - 1
+        bits = 0
+        if L < 0 or t < L:
+            bits = ((1 if disk & m else 0) | (2 if (disk >> 24) & m else 0) | (4 if disk >> 48 else 0)
+                    | (8 if view & m else 0) | (16 if (view >> 24) & m else 0) | (32 if view >> 48 else 0))
+        st[0], st[3], st[4], st[5] = t, view, disk, front
+        return bits
 
     @jit
     def cell_step(g, off, write_u, row_u, row_now, row_in, fp, fp_starts, code_lut, ccodes, wc, na):
@@ -201,7 +248,7 @@ def _kernels() -> dict:
         for k in range(tgt2.shape[1]):
             out[15 + k] = thirds[flat[tgt2[p, k]]]
 
-    _KERNELS.update(step_counts=step_counts, cell_step=cell_step, window_init=window_init, cell_features=cell_features)
+    _KERNELS.update(step=step, cell_step=cell_step, window_init=window_init, cell_features=cell_features)
     return _KERNELS
 
 
@@ -268,6 +315,7 @@ class FeatureExtractor:
 
     def __init__(self, spec: dict | None = None, cells: "PointingCells | None" = None, compiled: bool = False):
         self._k = _kernels() if compiled else None
+        self._st = None  # compiled: the step's state, shared with the kernel (_kernels' step)
         s = parse_spec(spec)
         self.spec = s
         R_L, R_P = s["lookahead_radius"], s["primary_radius"]
@@ -332,7 +380,12 @@ class FeatureExtractor:
         if self._k is not None:
             if self.lookahead_size >= 1 << 15:
                 raise ValueError("compiled=True: the packed class counts of a view this large overflow int64")
-            self._kargs = (self._new_rows, self._gflat, self._write, self._read, self._seg_starts, self._weight)
+            self._kstep = self._k["step"]
+            o = np.argsort(self._new_px, kind="stable")  # the new pixels in address order (fewer cache misses)
+            self._kargs = (self._new_px[o], o.astype(np.intp), self._write[o], self._read, self._seg_starts, self._weight)
+            self._codes_v = np.frombuffer(self._codes_b, dtype=np.uint8)  # the kernel writes _codes_b through it
+            self._st = np.zeros(10, dtype=np.int64)
+            self._st[6:] = R_L, R_P, A, W
             if cells is not None:
                 self._wc = np.zeros((cells.n_cells, 4), dtype=np.int64)  # per cell: the window's codes, counted
                 self._uv = np.array(self._uv_rows, dtype=np.float32).reshape(-1, 2)
@@ -408,6 +461,7 @@ class FeatureExtractor:
             if self._k is not None:
                 self._wc.fill(0)
         self._base = -1 - R_P  # the ground row at buffer row 0
+        self._compact_at = self._n - self.lookahead_radius + self._base - 1  # the step fast path runs while t is below
         if p is not None:
             m = min(p.shape[0], R_P)
             if m:
@@ -415,9 +469,18 @@ class FeatureExtractor:
         self.t = -1
         # class counts (packed) of the view, of the primary disk of step t and of that of step t + A
         self._view = self._disk = self._front = 0
+        if self._st is not None:
+            self._st[:6] = -1, self._base, -1 if day_steps is None else day_steps, 0, 0, 0
+            self._qbits = 0
 
     def step(self, lookahead: np.ndarray) -> None:
         """Take the lookahead image of the next step (call once per step, in order)."""
+        st = self._st
+        if (st is not None and type(lookahead) is np.ndarray and lookahead.dtype is _UINT8 and lookahead.shape ==
+                self.image_shape and 0 <= self.t < self._compact_at and self.cells is None):
+            self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)  # compiled, whole
+            self.t += 1
+            return
         a = np.asarray(lookahead)
         if a.dtype is not _UINT8 or a.shape != self.image_shape:
             a = self._as_image(a, ndim=2, what="lookahead")
@@ -430,6 +493,16 @@ class FeatureExtractor:
         if t + R_L - base >= self._n:
             self._compact(t)
             base = self._base
+        if self._st is not None:  # compiled: the whole step in one call
+            self._qbits = self._kstep(a, self._gflat, self._codes, self._codes_v, self._st, *self._kargs)
+            if self.cells is not None:  # the footprints' codes of step u and the window of step t, at once
+                u = t + self._A
+                self._k["cell_step"](self._gflat, (u - self.primary_radius - base) * self._W, L is None or u < L,
+                                     u - base, t - base, t + self.cells.ahead - base, self._fp, self._fp_starts,
+                                     self._code_lut, self._ccodes, self._wc, self._na)
+                self._na_t, self._na_base = t, base
+            self.t = t
+            return
         lo = hi = 0  # new pixels of rows at or after the day's end (columns lo .. hi - 1): no data
         if L is not None and t + R_L >= L:
             n = L - t
@@ -439,32 +512,21 @@ class FeatureExtractor:
                 w = math.isqrt(R_L * R_L - n * n)  # hv[j] >= n  <=>  |dj| <= w
                 lo, hi = R_L - w, R_L + w + 1
         off = (t - 1 - self.primary_radius - base) * self._W
-        k = self._k
-        if k is not None:
-            dv, dd, df = k["step_counts"](a, off, lo, hi, *self._kargs)
-        else:
-            new = a.ravel()[self._new_px]
-            if hi:
-                new[lo:hi] = NO_DATA
-            g = self._gflat[off:]
-            g[self._write] = new
-            s0, s1, s2, s3, s4, s5 = _reduceat(self._weight.take(g[self._read]), self._seg_starts).tolist()
-            dv, dd, df = s0 - s1, s2 - s3, s4 - s5
-        self._view += dv
-        self._disk += dd
-        f = self._front = self._front + df
+        new = a.ravel()[self._new_px]
+        if hi:
+            new[lo:hi] = NO_DATA
+        g = self._gflat[off:]
+        g[self._write] = new
+        s0, s1, s2, s3, s4, s5 = _reduceat(self._weight.take(g[self._read]), self._seg_starts).tolist()
+        self._view += s0 - s1
+        self._disk += s2 - s3
+        f = self._front = self._front + s4 - s5
         u = t + self._A  # its disk is whole now: its best class is final
         if f and (L is None or u < L):
             self._codes[u - base] = self._codes_b[u - base] = 3 if f >> _F2 else 2 if f >> _FIELD else 1
-        if self.cells is not None:
-            off = (u - self.primary_radius - base) * self._W
-            if k is not None:  # the footprints' codes of step u and the window of step t, at once
-                k["cell_step"](self._gflat, off, L is None or u < L, u - base, t - base, t + self.cells.ahead - base,
-                               self._fp, self._fp_starts, self._code_lut, self._ccodes, self._wc, self._na)
-                self._na_t, self._na_base = t, base
-            elif L is None or u < L:
-                g = self._gflat[off:]
-                self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
+        if self.cells is not None and (L is None or u < L):
+            g = self._gflat[(u - self.primary_radius - base) * self._W:]
+            self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
         self.t = t
 
     def _first_step(self, a: np.ndarray) -> None:
@@ -500,6 +562,10 @@ class FeatureExtractor:
                 self._k["window_init"](self._ccodes, r0, self.cells.ahead, self._wc, self._na)
                 self._na_t, self._na_base = 0, self._base
         self.t = 0
+        if self._st is not None:
+            self._st[0] = 0
+            self._st[3:6] = self._view, self._disk, self._front
+            self._qbits = self._presence_bits(self._disk, self._view) if L is None or L > 0 else 0
 
     def _compact(self, t: int) -> None:
         """Move the buffers' live rows (ground rows t - 1 - R_P .. t - 1 + R_L) to their start."""
@@ -514,6 +580,9 @@ class FeatureExtractor:
             self._ccodes[:k] = self._ccodes[s: s + k]
             self._ccodes[k:] = 0
         self._base += s
+        self._compact_at = self._n - self.lookahead_radius + self._base - 1
+        if self._st is not None:
+            self._st[1] = self._base
 
     @property
     def past_end(self) -> bool:
@@ -528,6 +597,9 @@ class FeatureExtractor:
             self._check_stepped()
         if L is not None and t >= L:
             return 0, 0
+        st = self._st
+        if st is not None:
+            return int(st[4]), int(st[3])
         return self._disk, self._view
 
     def counts(self) -> np.ndarray:
@@ -715,6 +787,10 @@ class FeatureExtractor:
         primary disk, 3-5: in the view; ``context``: the timeline's context of the step, one of
         ``n_context``, :class:`PassTimeline`; the base problem has one: ``SOC * 64 + bits``). With
         pointing cells: ``(bits * (capacity + 1) + SOC) * P + cell`` (the slew world's)."""
+        st = self._st
+        if (st is not None and cell is None and n_context == 1 and self.cells is None and self.t >= 0
+                and type(soc) is int and 0 <= soc <= self.capacity and not context):
+            return soc * N_QBITS + self._qbits  # compiled: the step's presence bits
         if type(soc) is not int or not 0 <= soc <= self.capacity:
             soc = _int(soc, "soc", 0, self.capacity)
         if self.cells is not None or cell is not None:
@@ -730,7 +806,14 @@ class FeatureExtractor:
 
     def _bits(self) -> int:
         """The 6 presence bits of the step (bits 0-2: class in the primary disk, 3-5: in the view)."""
+        if self._st is not None and self.t >= 0:
+            return self._qbits  # the compiled step's
         d, v = self._counts()
+        return self._presence_bits(d, v)
+
+    @staticmethod
+    def _presence_bits(d: int, v: int) -> int:
+        """The presence bits of the packed counts ``d`` (primary disk) and ``v`` (view)."""
         return ((d & _MASK > 0) | (d >> _FIELD & _MASK > 0) << 1 | (d >> _F2 > 0) << 2
                 | (v & _MASK > 0) << 3 | (v >> _FIELD & _MASK > 0) << 4 | (v >> _F2 > 0) << 5)
 

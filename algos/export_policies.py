@@ -22,14 +22,14 @@ import numpy as np
 
 def qtable_action(policy: np.ndarray, qstate: int) -> int:
     """``policy[qstate]``: 1 = sample, 0 = off (``policy`` ``(n_states,) int8`` from ``policy.npz``)."""
-    return int(policy[int(qstate)])
+    return policy.item(int(qstate))
 
 
 def qtable_cell_action(policy: np.ndarray, state: int, cell: int) -> int:
     """``policy[state, cell]``: the action code ``move * 2 + sample`` of a slew Q-table with the
     direction state (``policy`` ``(n_states, n_cells) int8``: the state aggregates cells, so the
     best action feasible at the actual cell is kept per cell)."""
-    return int(policy[int(state), int(cell)])
+    return policy.item(int(state), int(cell))
 
 
 def mpc_action(rewards: np.ndarray, soc: int, steps_left: int, g: np.ndarray, capacity: int, sample_cost: int,

@@ -421,6 +421,29 @@ def test_long_pass_then_reset_and_restart(fe, compiled):
         check(s0 + k)
 
 
+def test_compiled_step_reads_any_memory_layout(fe):
+    """The compiled step's one-call path reads the new pixels by flat index (in address order):
+    images in Fortran order and strided views of a wider array give what the numpy reference
+    gives on the contiguous images, step by step."""
+    scene = _holes(generate_scene("cloud", T=260, seed=5), seed=3, p=0.05)
+    world = make_world("cloud", mode="eval", days=[scene], observations=OBS)
+    ref, ex = fe.FeatureExtractor(), fe.FeatureExtractor(compiled=True)
+    ref.reset(day_steps=scene.T)
+    ex.reset(day_steps=scene.T)
+    obs = world.reset()
+    for t in range(scene.T):
+        img = obs["lookahead"][0].copy()
+        wide = np.full((img.shape[0], 2 * img.shape[1]), 7, dtype=np.uint8)
+        wide[:, ::2] = img
+        ref.step(img)
+        ex.step(np.asfortranarray(img) if t % 2 else wide[:, ::2])
+        soc = t % 101
+        _eq(ex.qstate(soc), ref.qstate(soc), "qstate", 0, t)
+        _eq(ex.features(soc, "rich"), ref.features(soc, "rich"), "rich features", 0, t)
+        _eq(ex.rewards_ahead(74), ref.rewards_ahead(74), "rewards_ahead", 0, t)
+        obs = world.step(np.array([0], dtype=np.int64))
+
+
 def test_eclipse_timeline_inputs_bit_identical(fe, compiled):
     """The eclipse variant: ``PassTimeline`` over one orbit (what an export's ``timeline.npz``
     holds) gives, at every step of passes longer than the orbit, the world's extra features (after
