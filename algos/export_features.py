@@ -213,6 +213,31 @@ def _kernels() -> dict:
             na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
 
     @jit
+    def cell_slide(g, st, ahead, enter, leave, pair_starts, weight, cnt, ccodes, wc, na):
+        # cell_step with each footprint's packed class counts kept (cnt): the footprint of step u is
+        # that of step u - 1 moved on one ground row, so per footprint column one pixel enters
+        # (flat offset enter[i] from the disk of step u) and one leaves (leave[i]); st: the step's
+        # state (step's), after this step's pixels are in
+        t, base, L, R_P, A, W = st[0], st[1], st[2], st[7], st[8], st[9]
+        u = t + A
+        off = (u - R_P - base) * W
+        write_u = L < 0 or u < L
+        for c in range(cnt.shape[0]):
+            acc = cnt[c]
+            for i in range(pair_starts[c], pair_starts[c + 1]):
+                acc += weight[g[off + enter[i]]] - weight[g[off + leave[i]]]
+            cnt[c] = acc
+            if write_u:
+                ccodes[u - base, c] = 3 if acc >> 48 else 2 if acc >> 24 else 1 if acc else 0
+        row_now, row_in = t - base, t + ahead - base
+        for c in range(cnt.shape[0]):
+            now = ccodes[row_now, c]
+            wc[c, now] -= 1
+            wc[c, ccodes[row_in, c]] += 1
+            na[0, c] = now
+            na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
+
+    @jit
     def window_init(ccodes, row_now, ahead, wc, na):
         # the window of rows row_now + 1 .. row_now + ahead from scratch (a pass's first step)
         wc[:] = 0
@@ -248,7 +273,7 @@ def _kernels() -> dict:
         for k in range(tgt2.shape[1]):
             out[15 + k] = thirds[flat[tgt2[p, k]]]
 
-    _KERNELS.update(step=step, cell_step=cell_step, window_init=window_init, cell_features=cell_features)
+    _KERNELS.update(step=step, cell_step=cell_step, cell_slide=cell_slide, window_init=window_init, cell_features=cell_features)
     return _KERNELS
 
 
@@ -388,6 +413,10 @@ class FeatureExtractor:
             self._st[6:] = R_L, R_P, A, W
             if cells is not None:
                 self._wc = np.zeros((cells.n_cells, 4), dtype=np.int64)  # per cell: the window's codes, counted
+                self._cargs = self._slide_pairs(cells)
+                self._kslide = self._k["cell_slide"] if self._cargs is not None else None
+                if self._cargs is not None:
+                    self._cargs = (self._gflat, self._st, cells.ahead) + self._cargs
                 self._uv = np.array(self._uv_rows, dtype=np.float32).reshape(-1, 2)
         self.reset()
         if self._k is not None:  # compile now, not at the first step: blank images
@@ -430,6 +459,26 @@ class FeatureExtractor:
         self._na = np.zeros((2, P + 1), dtype=np.uint8)  # codes now / ahead of step _na_t, then 0 (off the grid)
         self._na_t = self._na_base = None
         self._tgt2 = np.concatenate([self._tgt, self._tgt + P + 1], axis=1)  # (P, 2 M) into _na.ravel()
+
+    def _slide_pairs(self, c: "PointingCells"):
+        """The compiled step's footprint update (``_kernels`` ``cell_slide``): per cell and footprint
+        column, the flat offsets (from the disk's first row) of the pixel that enters and of the one
+        that leaves when the disk moves on one row, and per cell its packed class counts; ``None``
+        where a footprint column is not one run of rows (then each step reads whole footprints)."""
+        R_P, R_L, W = self.primary_radius, self.lookahead_radius, self._W
+        enter, leave, starts = [], [], [0]
+        for p in range(c.n_cells):
+            off = c.offsets[c.start[p]: c.start[p + 1]]
+            for dj in np.unique(off[:, 1]):
+                dt = np.sort(off[off[:, 1] == dj, 0])
+                if dt[-1] - dt[0] + 1 != dt.size:  # not one run (or a pixel twice)
+                    return None
+                enter.append((dt[-1] + R_P) * W + R_L + dj)
+                leave.append((dt[0] - 1 + R_P) * W + R_L + dj)
+            starts.append(len(enter))
+        self._cnt = np.zeros(c.n_cells, dtype=np.int64)
+        return (np.array(enter, dtype=np.intp), np.array(leave, dtype=np.intp), np.array(starts, dtype=np.intp),
+                self._weight, self._cnt, self._ccodes, self._wc, self._na)
 
     def _cell_codes(self, first_rows: np.ndarray) -> np.ndarray:
         """``(n, P) uint8``: the cell codes of the steps whose disks start at the flat buffer offsets
@@ -477,9 +526,15 @@ class FeatureExtractor:
         """Take the lookahead image of the next step (call once per step, in order)."""
         st = self._st
         if (st is not None and type(lookahead) is np.ndarray and lookahead.dtype is _UINT8 and lookahead.shape ==
-                self.image_shape and 0 <= self.t < self._compact_at and self.cells is None):
+                self.image_shape and 0 <= self.t < self._compact_at):
             self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)  # compiled, whole
             self.t += 1
+            if self.cells is not None:
+                if self._kslide is not None:
+                    self._kslide(*self._cargs)
+                    self._na_t, self._na_base = self.t, self._base
+                else:
+                    self._cells_step()
             return
         a = np.asarray(lookahead)
         if a.dtype is not _UINT8 or a.shape != self.image_shape:
@@ -495,13 +550,9 @@ class FeatureExtractor:
             base = self._base
         if self._st is not None:  # compiled: the whole step in one call
             self._qbits = self._kstep(a, self._gflat, self._codes, self._codes_v, self._st, *self._kargs)
-            if self.cells is not None:  # the footprints' codes of step u and the window of step t, at once
-                u = t + self._A
-                self._k["cell_step"](self._gflat, (u - self.primary_radius - base) * self._W, L is None or u < L,
-                                     u - base, t - base, t + self.cells.ahead - base, self._fp, self._fp_starts,
-                                     self._code_lut, self._ccodes, self._wc, self._na)
-                self._na_t, self._na_base = t, base
             self.t = t
+            if self.cells is not None:
+                self._cells_step()
             return
         lo = hi = 0  # new pixels of rows at or after the day's end (columns lo .. hi - 1): no data
         if L is not None and t + R_L >= L:
@@ -528,6 +579,18 @@ class FeatureExtractor:
             g = self._gflat[(u - self.primary_radius - base) * self._W:]
             self._ccodes[u - base] = np.maximum.reduceat(self._code_lut.take(g.take(self._fp)), self._fp_starts)
         self.t = t
+
+    def _cells_step(self) -> None:
+        """The compiled step's footprint codes of step ``t + A`` and the window of step ``t`` (after the step's pixels)."""
+        t, base = self.t, self._base
+        if self._cargs is not None:
+            self._kslide(*self._cargs)
+        else:
+            u, L = t + self._A, self.day_steps
+            self._k["cell_step"](self._gflat, (u - self.primary_radius - base) * self._W, L is None or u < L,
+                                 u - base, t - base, t + self.cells.ahead - base, self._fp, self._fp_starts,
+                                 self._code_lut, self._ccodes, self._wc, self._na)
+        self._na_t, self._na_base = t, base
 
     def _first_step(self, a: np.ndarray) -> None:
         """The first image of a pass: all of its view disk is new."""
@@ -561,6 +624,8 @@ class FeatureExtractor:
             if self._k is not None:
                 self._k["window_init"](self._ccodes, r0, self.cells.ahead, self._wc, self._na)
                 self._na_t, self._na_base = 0, self._base
+                if self._cargs is not None:  # the footprints' class counts of step A
+                    np.add.reduceat(w[self._gflat[(r0 + A - R_P) * W:][self._fp]], self._fp_starts, out=self._cnt)
         self.t = 0
         if self._st is not None:
             self._st[0] = 0

@@ -483,6 +483,37 @@ def test_eclipse_timeline_inputs_bit_identical(fe, compiled):
     np.testing.assert_array_equal(fe.PassTimeline.constant(1).recharge_ahead(5, 3), [1, 1, 1])
 
 
+def test_compiled_footprints_of_any_shape(fe):
+    """The compiled step keeps each footprint's class counts, one row in and one out per column;
+    a footprint whose column is not one run of rows (here a pixel taken out of a cell's middle)
+    reads whole footprints instead: both give the numpy reference's cell classes and features."""
+    from dtlab.envs import variants
+
+    slew = variants.options("slew", cell=9, rate=1, slew_cost=1)
+    scene = _holes(generate_scene("storm", T=700, seed=9), 9, 0.05)
+    world = make_world("storm", mode="eval", days=[scene], observations=OBS, variant=slew)
+    arrays = dict(variants.of(slew).export_data(slew, world.pool.geometry)["arrays"])
+    st, off = arrays["start"], np.asarray(arrays["offsets"])
+    p = int(np.argmax(np.diff(st)))  # the largest footprint: drop a pixel from its middle
+    mid = int(st[p]) + int(np.diff(st)[p]) // 2
+    holed = dict(arrays, offsets=np.delete(off, mid, axis=0), start=np.where(np.arange(st.size) > p, st - 1, st))
+    for arr, runs in ((arrays, True), (holed, False)):
+        cells = fe.PointingCells(arr)
+        ref, ex = fe.FeatureExtractor(None, cells), fe.FeatureExtractor(None, cells, compiled=True)
+        assert (ex._cargs is not None) == runs
+        for e in (ref, ex):
+            e.reset(day_steps=scene.T)
+        obs = world.reset()
+        for t in range(scene.T):
+            img = obs["lookahead"][0].copy()
+            ref.step(img)
+            ex.step(img)
+            _eq(np.stack(ex.cell_classes()), np.stack(ref.cell_classes()), "cell classes", 0, t)
+            c = t % cells.n_cells
+            _eq(ex.features(t % 101, cell=c), ref.features(t % 101, cell=c), "slew features", 0, t)
+            obs = world.step(np.array([0], dtype=np.int64))
+
+
 @pytest.mark.parametrize("opts", [{"cell": 9, "rate": 1, "slew_cost": 1}, {"cell": 7, "rate": 2, "slew_cost": 3}])
 def test_slew_cell_inputs_bit_identical(fe, opts, compiled):
     """The slew variant: with the pointing cells an export carries (``cells.npz``), the extractor
