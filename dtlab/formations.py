@@ -5,7 +5,7 @@ scenario, every method plays the test days (a multi-agent method is trained on t
 days and selected on the validation days of that setting; a single-satellite model is trained
 once per scenario in the base problem and flown by every satellite). Writes into the run folder ``results.csv`` (one row per setting,
 method and day), ``table.md`` (percent of the upper bound, mean ± sd over days, the lower bound
-beside it), ``value.png`` and ``value.md`` (the value of coordination: coordinated minus
+beside it; then percent of the lower bound), ``value.png`` and ``value.md`` (the value of coordination: coordinated minus
 independent; and of crosslink: on minus off), ``summary.json`` and ``report.md``. See
 docs/constellation.md.
 """
@@ -72,31 +72,63 @@ def run_formations(cfg, run_dir: Path, quick: bool = False, progress: bool = Tru
     cells = formation_cells(cfg)
     results = run_cells(cfg, cells, run_dir, quick, "local", workers, progress=progress, desc="constellation")
     raise_failed(results, run_dir)
-    rows, summary, seconds = [], {}, {}
+    rows, seconds = [], {}
     for c in cells:
         if c.kind != "evaluate":
             continue
         res = results[c.key]
-        key, m = c.key.rsplit(":", 1)
-        pct = np.array([r["percent_of_optimum"] for r in res["rows"]])
-        low = np.array([100.0 * r["lower_bound"] / r["dp_optimum"] if r["dp_optimum"] > 0 else 100.0 for r in res["rows"]])
-        summary.setdefault(key, {})[m] = {"pct_mean": float(pct.mean()),
-                                          "pct_std": float(pct.std(ddof=1)) if len(pct) > 1 else 0.0,
-                                          "lower_pct_mean": float(low.mean()), "days": len(pct)}
         rows += res["rows"]
         seconds[c.key] = res["seconds"]
     write_csv(rows, run_dir / "results.csv")
+    prov = write_provenance(run_dir, started)
+    return write_formation_tables(cfg, run_dir, rows, seconds, provenance_line(prov), quick, echo)
+
+
+def _setting_of(row: dict) -> str:
+    xl = row["crosslink"]
+    return setting_key(row["scenario"], row["formation"], xl if isinstance(xl, bool) else str(xl) == "True")
+
+
+def formation_summary(rows: list[dict]) -> dict:
+    """Per setting and method: percent of the upper bound (``pct_mean``, ``pct_std``: sd over days),
+    of the lower bound (``low_mean``, ``low_std``), the lower bound as percent of the upper
+    (``lower_pct_mean``) and the days, from ``results.csv``'s rows (in their order)."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(_setting_of(r), {}).setdefault(r["method"], []).append(r)
+    sd = lambda a: float(a.std(ddof=1)) if len(a) > 1 else 0.0  # noqa: E731
+    summary: dict = {}
+    for key, by_method in groups.items():
+        for m, rs in by_method.items():
+            pct = np.array([float(r["percent_of_optimum"]) for r in rs])
+            low_pct = np.array([float(r["percent_of_lower"]) for r in rs])
+            up, lo = (np.array([float(r[k]) for r in rs]) for k in ("dp_optimum", "lower_bound"))
+            low = np.where(up > 0, 100.0 * lo / np.where(up > 0, up, 1.0), 100.0)
+            summary.setdefault(key, {})[m] = {"pct_mean": float(pct.mean()), "pct_std": sd(pct),
+                                              "low_mean": float(low_pct.mean()), "low_std": sd(low_pct),
+                                              "lower_pct_mean": float(low.mean()), "days": len(pct)}
+    return summary
+
+
+def write_formation_tables(cfg, run_dir: Path, rows: list[dict], seconds: dict, provenance: str, quick: bool = False,
+                           echo=print) -> Path:
+    """``table.md``, ``value.md`` / ``value.png``, ``summary.json`` and ``report.md`` of a formations run
+    from its rows (``results.csv``), ``seconds`` per cell and the provenance line."""
+    summary = formation_summary(rows)
     table = formations_table(summary, cfg)
-    atomic_write_text(run_dir / "table.md", "# Constellation: percent of the upper bound (test days)\n\n" + table)
+    lower = lower_bound_table(summary, cfg)
+    atomic_write_text(run_dir / "table.md", "# Constellation: percent of the upper bound (test days)\n\n" + table
+                      + "\n## Percent of the lower bound\n\n" + lower)
     value_md, fig = value_figure(summary, cfg, run_dir / "value.png")
     atomic_write_text(run_dir / "value.md", value_md)
     atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": seconds, "formations": {
         k: v.as_dict() for k, v in cfg.formations.items()}}, indent=2, default=list))
-    prov = write_provenance(run_dir, started)
     atomic_write_text(run_dir / "report.md", f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n"
-                                             f"{STATUS_LINE}\n\n{provenance_line(prov)}\n\n{table}\n"
+                                             f"{STATUS_LINE}\n\n{provenance}\n\n{table}\n"
+                                             f"## Percent of the lower bound\n\n{lower}\n"
                                              f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")
     echo(table)
+    echo(lower)
     echo(value_md)
     echo(f"figure: {fig}")
     echo(f"run folder: {run_dir}")
@@ -128,6 +160,25 @@ def formations_table(summary: dict, cfg) -> str:
             "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it, and the gap "
             "between the bounds (points of the upper bound: the true optimum lies in it). Coordinated heuristics need "
             "the crosslink (–).\n")
+
+
+def lower_bound_table(summary: dict, cfg) -> str:
+    """One table per scenario: methods x settings, % of the lower bound (the best replayed joint
+    plan, which the oracle row plays) ± sd over days."""
+    out = []
+    for scen in cfg.scenarios:
+        keys = [k for k in summary if k.startswith(scen + "/")]
+        lines = [f"**{scen}**", "", "| Method | " + " | ".join(k.split("/", 1)[1] for k in keys) + " |",
+                 "|---|" + "---:|" * len(keys)]
+        for m in cfg.methods:
+            cells = ["–" if summary[k].get(m) is None else f"{summary[k][m]['low_mean']:.2f} ± {summary[k][m]['low_std']:.2f}"
+                     for k in keys]
+            lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+        out.append("\n".join(lines))
+    return ("\n\n".join(out) + "\n\nPercent of the lower bound (the oracle's best replayed joint plan, what the "
+            "Oracle row plays), mean ± sd over test days: a planner above 100 beat every joint plan the oracle found. "
+            "The true optimum lies between the two bounds, so a planner's share of it is at least its percent of the "
+            "upper bound and at most its percent of the lower.\n")
 
 
 def value_figure(summary: dict, cfg, path: Path) -> tuple[str, Path]:

@@ -134,6 +134,40 @@ def test_formations_table_gives_the_gap_between_the_bounds():
     assert rows["*gap (upper − lower)*"] == ["1.80", "5.50"]
 
 
+def test_formation_tables_from_results_rows(tmp_path):
+    """The summary and both tables come from results.csv's rows alone (as read back: strings), so a
+    finished run's tables can be written again: percent of the upper bound, of the lower bound
+    (mean and sample sd over days, per setting and method) and the lower bound beside them."""
+    import csv
+    from types import SimpleNamespace
+
+    from dtlab.formations import formation_summary, lower_bound_table
+    from dtlab.report import write_csv
+
+    def row(xl, m, day, total, up, low):
+        return {"scenario": "cloud", "formation": "pair", "crosslink": xl, "method": m, "day": day, "total_reward": total,
+                "dp_optimum": up, "percent_of_optimum": round(100.0 * total / up, 4), "lower_bound": low,
+                "percent_of_lower": round(100.0 * total / low, 4)}
+
+    rows = [row(True, "dp", "d0", 90, 100, 90), row(True, "dp", "d1", 180, 200, 180),
+            row(True, "greedy_radar", "d0", 45, 100, 90), row(True, "greedy_radar", "d1", 144, 200, 180),
+            row(False, "dp", "d0", 80, 100, 80)]
+    write_csv(rows, tmp_path / "results.csv")
+    back = list(csv.DictReader(open(tmp_path / "results.csv")))
+    for got in (formation_summary(rows), formation_summary(back)):
+        assert list(got) == ["cloud/pair/crosslink", "cloud/pair/no-crosslink"]
+        g = got["cloud/pair/crosslink"]["greedy_radar"]
+        assert g["pct_mean"] == pytest.approx(58.5) and g["pct_std"] == pytest.approx(np.std([45.0, 72.0], ddof=1))
+        assert g["low_mean"] == pytest.approx(65.0) and g["low_std"] == pytest.approx(np.std([50.0, 80.0], ddof=1))
+        assert g["lower_pct_mean"] == pytest.approx(90.0) and g["days"] == 2
+        assert got["cloud/pair/no-crosslink"]["dp"]["lower_pct_mean"] == pytest.approx(80.0)
+    table = lower_bound_table(formation_summary(back), SimpleNamespace(scenarios=["cloud"], methods=["greedy_radar", "dp"]))
+    cells = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in table.splitlines()
+             if line.startswith("| ") and "---" not in line}
+    assert cells["Greedy Radar"] == ["65.00 ± 21.21", "–"]
+    assert cells["Oracle (DP)"] == ["100.00 ± 0.00", "100.00 ± 0.00"]
+
+
 # ---------------------------------------------------------------- without crosslink: one price per pixel
 def test_pixel_dual_without_crosslink_reaches_the_exact_optimum_on_tiny_scenes(tiny):
     from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound
