@@ -54,10 +54,14 @@ def plot_curves(run_dir: str | Path, out: str | Path | None = None) -> Path:
             ax2.plot(xe, ye, "r--", label="ε")
             ax2.set_ylabel("ε")
         axes[2].set(title="collected data", xlabel="frames")
-    else:  # a learner on a fixed dataset (BC): its minibatch accuracy
+    else:  # a learner on a fixed dataset (BC): its minibatch accuracy (slew BC: the share of optimal argmaxes)
         x, y = series("train", "accuracy")
+        title = "training accuracy"
+        if not y:
+            x, y = series("train", "optimal_share")
+            title = "training: argmax optimal (share)"
         axes[2].plot(x, y)
-        axes[2].set(title="training accuracy", xlabel="frames")
+        axes[2].set(title=title, xlabel="frames")
     fig.suptitle(run_dir.name)
     fig.tight_layout()
     out = Path(out) if out is not None else run_dir / "curves.png"
