@@ -213,19 +213,22 @@ def _kernels() -> dict:
             na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
 
     @jit
-    def cell_slide(g, st, ahead, enter, leave, pair_starts, weight, cnt, ccodes, wc, na):
+    def cell_slide(g, st, ahead, px, enter, leave, pair_starts, weight, wv, cnt, ccodes, wc, na):
         # cell_step with each footprint's packed class counts kept (cnt): the footprint of step u is
         # that of step u - 1 moved on one ground row, so per footprint column one pixel enters
-        # (flat offset enter[i] from the disk of step u) and one leaves (leave[i]); st: the step's
-        # state (step's), after this step's pixels are in
+        # (wv[enter[i]]) and one leaves (wv[leave[i]]); wv: the weights of the pixels px (flat
+        # offsets from the disk of step u), each read once (the pixel that leaves a cell enters the
+        # one behind it); st: the step's state, after this step's pixels are in
         t, base, L, R_P, A, W = st[0], st[1], st[2], st[7], st[8], st[9]
         u = t + A
         off = (u - R_P - base) * W
+        for j in range(px.shape[0]):
+            wv[j] = weight[g[off + px[j]]]
         write_u = L < 0 or u < L
         for c in range(cnt.shape[0]):
             acc = cnt[c]
             for i in range(pair_starts[c], pair_starts[c + 1]):
-                acc += weight[g[off + enter[i]]] - weight[g[off + leave[i]]]
+                acc += wv[enter[i]] - wv[leave[i]]
             cnt[c] = acc
             if write_u:
                 ccodes[u - base, c] = 3 if acc >> 48 else 2 if acc >> 24 else 1 if acc else 0
@@ -236,6 +239,14 @@ def _kernels() -> dict:
             wc[c, ccodes[row_in, c]] += 1
             na[0, c] = now
             na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
+
+    @jit
+    def step_slide(img, g, codes, codes_b, st, px, cols, write, read, seg_starts, weight,
+                   ahead, cpx, enter, leave, pair_starts, wv, cnt, ccodes, wc, na):
+        # step and cell_slide in one call (the slew variant's compiled step); the presence bits
+        bits = step(img, g, codes, codes_b, st, px, cols, write, read, seg_starts, weight)
+        cell_slide(g, st, ahead, cpx, enter, leave, pair_starts, weight, wv, cnt, ccodes, wc, na)
+        return bits
 
     @jit
     def window_init(ccodes, row_now, ahead, wc, na):
@@ -273,7 +284,7 @@ def _kernels() -> dict:
         for k in range(tgt2.shape[1]):
             out[15 + k] = thirds[flat[tgt2[p, k]]]
 
-    _KERNELS.update(step=step, cell_step=cell_step, cell_slide=cell_slide, window_init=window_init, cell_features=cell_features)
+    _KERNELS.update(step=step, cell_step=cell_step, cell_slide=cell_slide, step_slide=step_slide, window_init=window_init, cell_features=cell_features)
     return _KERNELS
 
 
@@ -414,9 +425,11 @@ class FeatureExtractor:
             if cells is not None:
                 self._wc = np.zeros((cells.n_cells, 4), dtype=np.int64)  # per cell: the window's codes, counted
                 self._cargs = self._slide_pairs(cells)
-                self._kslide = self._k["cell_slide"] if self._cargs is not None else None
-                if self._cargs is not None:
-                    self._cargs = (self._gflat, self._st, cells.ahead) + self._cargs
+                self._kslide = self._k["step_slide"] if self._cargs is not None else None
+                if self._cargs is not None:  # (what cell_slide takes; step_slide: the step's, then these but g, st, weight)
+                    ca = self._cargs
+                    self._cargs = (self._gflat, self._st, cells.ahead) + ca
+                    self._sargs = self._kargs + (cells.ahead,) + ca[:4] + ca[5:]
                 self._uv = np.array(self._uv_rows, dtype=np.float32).reshape(-1, 2)
         self.reset()
         if self._k is not None:  # compile now, not at the first step: blank images
@@ -477,8 +490,10 @@ class FeatureExtractor:
                 leave.append((dt[0] - 1 + R_P) * W + R_L + dj)
             starts.append(len(enter))
         self._cnt = np.zeros(c.n_cells, dtype=np.int64)
-        return (np.array(enter, dtype=np.intp), np.array(leave, dtype=np.intp), np.array(starts, dtype=np.intp),
-                self._weight, self._cnt, self._ccodes, self._wc, self._na)
+        px, idx = np.unique(np.array(enter + leave, dtype=np.intp), return_inverse=True)
+        n = len(enter)
+        return (px.astype(np.intp), idx[:n].astype(np.intp), idx[n:].astype(np.intp), np.array(starts, dtype=np.intp),
+                self._weight, np.zeros(px.size, dtype=np.int64), self._cnt, self._ccodes, self._wc, self._na)
 
     def _cell_codes(self, first_rows: np.ndarray) -> np.ndarray:
         """``(n, P) uint8``: the cell codes of the steps whose disks start at the flat buffer offsets
@@ -527,14 +542,17 @@ class FeatureExtractor:
         st = self._st
         if (st is not None and type(lookahead) is np.ndarray and lookahead.dtype is _UINT8 and lookahead.shape ==
                 self.image_shape and 0 <= self.t < self._compact_at):
-            self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)  # compiled, whole
-            self.t += 1
-            if self.cells is not None:
-                if self._kslide is not None:
-                    self._kslide(*self._cargs)
-                    self._na_t, self._na_base = self.t, self._base
-                else:
-                    self._cells_step()
+            if self.cells is None:
+                self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)  # compiled, whole
+                self.t += 1
+            elif self._kslide is not None:  # the step and the footprints in one call
+                self._qbits = self._kslide(lookahead, self._gflat, self._codes, self._codes_v, st, *self._sargs)
+                self.t += 1
+                self._na_t, self._na_base = self.t, self._base
+            else:
+                self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)
+                self.t += 1
+                self._cells_step()
             return
         a = np.asarray(lookahead)
         if a.dtype is not _UINT8 or a.shape != self.image_shape:
@@ -584,7 +602,7 @@ class FeatureExtractor:
         """The compiled step's footprint codes of step ``t + A`` and the window of step ``t`` (after the step's pixels)."""
         t, base = self.t, self._base
         if self._cargs is not None:
-            self._kslide(*self._cargs)
+            self._k["cell_slide"](*self._cargs)
         else:
             u, L = t + self._A, self.day_steps
             self._k["cell_step"](self._gflat, (u - self.primary_radius - base) * self._W, L is None or u < L,
@@ -856,6 +874,9 @@ class FeatureExtractor:
         if (st is not None and cell is None and n_context == 1 and self.cells is None and self.t >= 0
                 and type(soc) is int and 0 <= soc <= self.capacity and not context):
             return soc * N_QBITS + self._qbits  # compiled: the step's presence bits
+        if (st is not None and self.cells is not None and type(cell) is int and 0 <= cell < self.cells.n_cells
+                and self.t >= 0 and type(soc) is int and 0 <= soc <= self.capacity and n_context == 1 and not context):
+            return (self._qbits * (self.capacity + 1) + soc) * self.cells.n_cells + cell
         if type(soc) is not int or not 0 <= soc <= self.capacity:
             soc = _int(soc, "soc", 0, self.capacity)
         if self.cells is not None or cell is not None:
