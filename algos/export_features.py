@@ -213,7 +213,7 @@ def _kernels() -> dict:
             na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
 
     @jit
-    def cell_slide(g, st, ahead, px, enter, leave, pair_starts, weight, wv, cnt, ccodes, wc, na):
+    def cell_slide(g, st, weight, ahead, px, enter, leave, pair_starts, wv, cnt, ccodes, wc, na):
         # cell_step with each footprint's packed class counts kept (cnt): the footprint of step u is
         # that of step u - 1 moved on one ground row, so per footprint column one pixel enters
         # (wv[enter[i]]) and one leaves (wv[leave[i]]); wv: the weights of the pixels px (flat
@@ -245,7 +245,7 @@ def _kernels() -> dict:
                    ahead, cpx, enter, leave, pair_starts, wv, cnt, ccodes, wc, na):
         # step and cell_slide in one call (the slew variant's compiled step); the presence bits
         bits = step(img, g, codes, codes_b, st, px, cols, write, read, seg_starts, weight)
-        cell_slide(g, st, ahead, cpx, enter, leave, pair_starts, weight, wv, cnt, ccodes, wc, na)
+        cell_slide(g, st, weight, ahead, cpx, enter, leave, pair_starts, wv, cnt, ccodes, wc, na)
         return bits
 
     @jit
@@ -424,12 +424,15 @@ class FeatureExtractor:
             self._st[6:] = R_L, R_P, A, W
             if cells is not None:
                 self._wc = np.zeros((cells.n_cells, 4), dtype=np.int64)  # per cell: the window's codes, counted
-                self._cargs = self._slide_pairs(cells)
-                self._kslide = self._k["step_slide"] if self._cargs is not None else None
-                if self._cargs is not None:  # (what cell_slide takes; step_slide: the step's, then these but g, st, weight)
-                    ca = self._cargs
-                    self._cargs = (self._gflat, self._st, cells.ahead) + ca
-                    self._sargs = self._kargs + (cells.ahead,) + ca[:4] + ca[5:]
+                slide = self._slide_pairs(cells)
+                self._kslide = self._cargs = None
+                if slide is not None:  # cell_slide's arguments after (g, st, weight), step_slide's after the step's
+                    self._cnt = np.zeros(cells.n_cells, dtype=np.int64)  # per footprint: its packed class counts
+                    cell = (cells.ahead, *slide, np.zeros(slide[0].size, dtype=np.int64), self._cnt, self._ccodes,
+                            self._wc, self._na)
+                    self._kslide = self._k["step_slide"]
+                    self._cargs = (self._gflat, self._st, self._weight) + cell
+                    self._sargs = self._kargs + cell
                 self._uv = np.array(self._uv_rows, dtype=np.float32).reshape(-1, 2)
         self.reset()
         if self._k is not None:  # compile now, not at the first step: blank images
@@ -474,10 +477,11 @@ class FeatureExtractor:
         self._tgt2 = np.concatenate([self._tgt, self._tgt + P + 1], axis=1)  # (P, 2 M) into _na.ravel()
 
     def _slide_pairs(self, c: "PointingCells"):
-        """The compiled step's footprint update (``_kernels`` ``cell_slide``): per cell and footprint
-        column, the flat offsets (from the disk's first row) of the pixel that enters and of the one
-        that leaves when the disk moves on one row, and per cell its packed class counts; ``None``
-        where a footprint column is not one run of rows (then each step reads whole footprints)."""
+        """The compiled step's footprint update (``_kernels`` ``cell_slide``): ``(px, enter, leave,
+        starts)``: the pixels read (flat offsets from the disk's first row, each once) and, per cell
+        (``starts``) and footprint column, the index into ``px`` of the pixel that enters and of the
+        one that leaves when the disk moves on one row; ``None`` where a footprint column is not one
+        run of rows (then each step reads whole footprints)."""
         R_P, R_L, W = self.primary_radius, self.lookahead_radius, self._W
         enter, leave, starts = [], [], [0]
         for p in range(c.n_cells):
@@ -489,11 +493,9 @@ class FeatureExtractor:
                 enter.append((dt[-1] + R_P) * W + R_L + dj)
                 leave.append((dt[0] - 1 + R_P) * W + R_L + dj)
             starts.append(len(enter))
-        self._cnt = np.zeros(c.n_cells, dtype=np.int64)
         px, idx = np.unique(np.array(enter + leave, dtype=np.intp), return_inverse=True)
         n = len(enter)
-        return (px.astype(np.intp), idx[:n].astype(np.intp), idx[n:].astype(np.intp), np.array(starts, dtype=np.intp),
-                self._weight, np.zeros(px.size, dtype=np.int64), self._cnt, self._ccodes, self._wc, self._na)
+        return px.astype(np.intp), idx[:n].astype(np.intp), idx[n:].astype(np.intp), np.array(starts, dtype=np.intp)
 
     def _cell_codes(self, first_rows: np.ndarray) -> np.ndarray:
         """``(n, P) uint8``: the cell codes of the steps whose disks start at the flat buffer offsets
