@@ -101,8 +101,9 @@ def formation_summary(rows: list[dict]) -> dict:
     for key, by_method in groups.items():
         for m, rs in by_method.items():
             pct = np.array([float(r["percent_of_optimum"]) for r in rs])
-            low_pct = np.array([float(r["percent_of_lower"]) for r in rs])
             up, lo = (np.array([float(r[k]) for r in rs]) for k in ("dp_optimum", "lower_bound"))
+            low_pct = np.array([float(r["percent_of_lower"]) if r.get("percent_of_lower") not in (None, "") else
+                                100.0 * float(r["total_reward"]) / b if b > 0 else 100.0 for r, b in zip(rs, lo)])
             low = np.where(up > 0, 100.0 * lo / np.where(up > 0, up, 1.0), 100.0)
             summary.setdefault(key, {})[m] = {"pct_mean": float(pct.mean()), "pct_std": sd(pct),
                                               "low_mean": float(low_pct.mean()), "low_std": sd(low_pct),

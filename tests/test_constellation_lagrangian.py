@@ -154,7 +154,8 @@ def test_formation_tables_from_results_rows(tmp_path):
             row(False, "dp", "d0", 80, 100, 80)]
     write_csv(rows, tmp_path / "results.csv")
     back = list(csv.DictReader(open(tmp_path / "results.csv")))
-    for got in (formation_summary(rows), formation_summary(back)):
+    blank = [dict(r, percent_of_lower="") for r in back]  # a results file without the column: from the totals
+    for got in (formation_summary(rows), formation_summary(back), formation_summary(blank)):
         assert list(got) == ["cloud/pair/crosslink", "cloud/pair/no-crosslink"]
         g = got["cloud/pair/crosslink"]["greedy_radar"]
         assert g["pct_mean"] == pytest.approx(58.5) and g["pct_std"] == pytest.approx(np.std([45.0, 72.0], ddof=1))
