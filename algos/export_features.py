@@ -62,8 +62,8 @@ size)`` (2,289 pixels for the disk, 15,809 for the view by default: no data lowe
 ``float64(steps) / H`` rounded once to float32 (``H = R_L - R_P = 73``).
 
 Speed: ``FeatureExtractor(spec, cells, compiled=True)`` runs a step in one compiled call (numba,
-imported only then; :func:`_kernels`; the pointing cells' footprints in a second): the same
-integers and float32 roundings, so the same outputs to the bit. The numpy code is the reference,
+imported only then; :func:`_kernels`; the pointing cells' footprint codes in the same call): the
+same integers and float32 roundings, so the same outputs to the bit. The numpy code is the reference,
 and needs nothing but numpy.
 
 Usage, once per step::
@@ -119,7 +119,7 @@ def _kernels() -> dict:
     """The compiled step of ``FeatureExtractor(..., compiled=True)`` (numba, imported and built here,
     once per import of this file, a few seconds; the numpy code is the reference): the same reads,
     writes and integer sums as the numpy code of :meth:`FeatureExtractor.step`, the whole step in
-    one call (the pointing cells' footprint codes and window in a second)."""
+    one call (with pointing cells, their footprint codes and window too: ``step_slide``)."""
     if _KERNELS:
         return _KERNELS
     try:
