@@ -191,6 +191,17 @@ def _kernels() -> dict:
         return bits
 
     @jit
+    def _window_slide(ccodes, row_now, row_in, wc, na):
+        # the cells' look-ahead window moves on: step t's row (row_now) leaves it, row t + ahead
+        # (row_in) enters; na: the codes now, and the best in the window
+        for c in range(wc.shape[0]):
+            now = ccodes[row_now, c]
+            wc[c, now] -= 1
+            wc[c, ccodes[row_in, c]] += 1
+            na[0, c] = now
+            na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
+
+    @jit
     def cell_step(g, off, write_u, row_u, row_now, row_in, fp, fp_starts, code_lut, ccodes, wc, na):
         # the best code of each cell's footprint in the disk of step u (flat offset off; row row_u),
         # then the window of the next `ahead` steps slides on: step t's row (row_now) leaves it and
@@ -205,12 +216,7 @@ def _kernels() -> dict:
                     if v > m:
                         m = v
                 ccodes[row_u, c] = m
-        for c in range(P):
-            now = ccodes[row_now, c]
-            wc[c, now] -= 1
-            wc[c, ccodes[row_in, c]] += 1
-            na[0, c] = now
-            na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
+        _window_slide(ccodes, row_now, row_in, wc, na)
 
     @jit
     def cell_slide(g, st, weight, ahead, px, enter, leave, pair_starts, wv, cnt, ccodes, wc, na):
@@ -232,13 +238,7 @@ def _kernels() -> dict:
             cnt[c] = acc
             if write_u:
                 ccodes[u - base, c] = 3 if acc >> 48 else 2 if acc >> 24 else 1 if acc else 0
-        row_now, row_in = t - base, t + ahead - base
-        for c in range(cnt.shape[0]):
-            now = ccodes[row_now, c]
-            wc[c, now] -= 1
-            wc[c, ccodes[row_in, c]] += 1
-            na[0, c] = now
-            na[1, c] = 3 if wc[c, 3] else 2 if wc[c, 2] else 1 if wc[c, 1] else 0
+        _window_slide(ccodes, t - base, t + ahead - base, wc, na)
 
     @jit
     def step_slide(img, g, codes, codes_b, st, px, cols, write, read, seg_starts, weight,
