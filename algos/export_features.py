@@ -284,7 +284,8 @@ def _kernels() -> dict:
         for k in range(tgt2.shape[1]):
             out[15 + k] = thirds[flat[tgt2[p, k]]]
 
-    _KERNELS.update(step=step, cell_step=cell_step, cell_slide=cell_slide, step_slide=step_slide, window_init=window_init, cell_features=cell_features)
+    _KERNELS.update(step=step, cell_step=cell_step, cell_slide=cell_slide, step_slide=step_slide,
+                    window_init=window_init, cell_features=cell_features)
     return _KERNELS
 
 
@@ -339,7 +340,7 @@ class FeatureExtractor:
         spec: geometry, battery capacity and class rewards (:func:`parse_spec`); ``None``: dtlab's
             defaults (R_P = 27, R_L = 100, capacity 100, rewards 1 / 10 / 100).
         cells: the pointing cells of the slew variant (:class:`PointingCells`), else ``None``.
-        compiled: run each step's array work in compiled loops (numba; ``ValueError`` without it),
+        compiled: run each step in one compiled call (numba; ``ValueError`` without it),
             the same outputs to the bit; ``False``: the numpy reference.
 
     Attributes:
@@ -372,7 +373,6 @@ class FeatureExtractor:
         self.lookahead_size = int(inside.sum())
         self._outside = np.where(inside, 0, NO_DATA).astype(np.uint8)  # OR-ed in: 255 outside the disk
         self._new_px = (hv * W + cols).astype(np.intp)  # in the image: the pixels seen first at a step
-        self._new_rows = hv.astype(np.intp)  # their image rows (column j: row hv[j])
         # what a step reads in the ground buffer, flat offsets from the start of ground row t - 1 - R_P:
         # its new pixels (ground row t + hv), the row that leaves the view (t - 1), the pixels that
         # enter / leave the primary disk of step t (rows t + hp / t - 1 - hp) and of step t + A
@@ -534,6 +534,7 @@ class FeatureExtractor:
                 self._g[1 + R_P - m: 1 + R_P] = p[p.shape[0] - m:]
         self.t = -1
         # class counts (packed) of the view, of the primary disk of step t and of that of step t + A
+        # (compiled: set by the first step, then kept in _st by the kernel; _counts reads them there)
         self._view = self._disk = self._front = 0
         if self._st is not None:
             self._st[:6] = -1, self._base, -1 if day_steps is None else day_steps, 0, 0, 0
@@ -545,7 +546,7 @@ class FeatureExtractor:
         if (st is not None and type(lookahead) is np.ndarray and lookahead.dtype is _UINT8 and lookahead.shape ==
                 self.image_shape and 0 <= self.t < self._compact_at):
             if self.cells is None:
-                self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)  # compiled, whole
+                self._qbits = self._kstep(lookahead, self._gflat, self._codes, self._codes_v, st, *self._kargs)
                 self.t += 1
             elif self._kslide is not None:  # the step and the footprints in one call
                 self._qbits = self._kslide(lookahead, self._gflat, self._codes, self._codes_v, st, *self._sargs)
