@@ -183,8 +183,10 @@ def test_world_step_matches_literal_rule(days):
     sg = SlewGeometry(SLEW)
     cc = cell_classes(scene.classes, tables.track_col, sg)
     w = make_world("cloud", 8, variant="slew", days=[days[0]], horizon=200, start_soc=(0, 20), seed=1,
-                   observations=("soc_level", "cell", "t", "action_mask", "features", "qstate", "cell_map"))
+                   observations=("soc_level", "cell", "t", "action_mask", "features", "qstate", "cell_map", "cell_window"))
     obs = w.reset()
+    H = w.pool.geometry.visible_steps
+    assert obs["cell_window"].shape == (8, -(-(H + 1) // 4), sg.n_cells)
     rng = np.random.default_rng(0)
     b = Battery()
     qb = tables.qbits()
@@ -197,6 +199,10 @@ def test_world_step_matches_literal_rule(days):
             s, p, t = int(s0[i]), int(p0[i]), int(t0[i])
             assert obs["qstate"][i] == (int(qb[t]) * 101 + s) * sg.n_cells + p
             assert np.array_equal(obs["cell_map"][i, 0], cc[t])
+            for blk in range(obs["cell_window"].shape[1]):  # the best class over steps t + 4 blk .. (within t + H)
+                steps = [u for u in range(t + 4 * blk, t + 4 * blk + 4) if u <= t + H and u < cc.shape[0]]
+                want = cc[steps].max(axis=0) if steps else np.full(sg.n_cells, -1)
+                assert np.array_equal(obs["cell_window"][i, blk], want), (i, t, blk)
             f = obs["features"][i]
             assert f[0] == np.float32(s) / np.float32(100)
             assert np.allclose(f[3:15], tables.scene_features()[t])
@@ -222,9 +228,28 @@ def test_world_step_matches_literal_rule(days):
     assert cases == {"sample", "moved", "held"}
 
 
+def test_cell_window_at_day_ends(days):
+    """``cell_window_at`` near the end of every day (the last day's rows end the flat tables) equals the
+    block maxima of the day's cell classes, and reads nothing of the next day."""
+    sg = SlewGeometry(SLEW)
+    w = make_world("cloud", 2, variant="slew", days=days, seed=0, observations=("cell", "cell_window"))
+    H = w.pool.geometry.visible_steps
+    for d, (scene, tables) in enumerate(days):
+        cc = cell_classes(scene.classes, tables.track_col, sg)
+        T = cc.shape[0]
+        ts = np.array([0, T - H - 3, T - 9, T - 1, T])
+        got = w.cell_window_at(np.full(ts.shape, d), ts)
+        for i, t in enumerate(ts):
+            for blk in range(got.shape[1]):
+                steps = [u for u in range(t + 4 * blk, t + 4 * blk + 4) if u <= t + H and u < T]
+                want = cc[steps].max(axis=0) if steps else np.full(sg.n_cells, -1)
+                assert np.array_equal(got[i, blk], want), (d, t, blk)
+
+
 def test_env_specs_gym_and_rollout(days):
     env = make_env("cloud", batch_size=4, variant="slew", days=days, horizon=50, seed=0,
-                   observations=("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t"))
+                   observations=("soc", "soc_level", "cell", "features", "cell_map", "cell_window", "qstate", "action_mask",
+                                 "day", "t"))
     check_env_specs(env)
     td = env.rollout(60, break_when_any_done=False)
     assert td["features"].shape == (4, 60, 33) and td["action_mask"].shape == (4, 60, 18)

@@ -30,7 +30,8 @@ from dtlab.envs.variants import Variant, VariantOptions, option
 from dtlab.envs.variants.base import base_records
 from dtlab.envs.world import Spec, World
 
-SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "qstate", "action_mask", "day", "t")
+SLEW_OBSERVATIONS = ("soc", "soc_level", "cell", "features", "cell_map", "cell_window", "qstate", "action_mask", "day",
+                     "t")
 """Every observation the slew world offers its learners (docs/env.md)."""
 SLEW_WORLD_OBSERVATIONS = (*SLEW_OBSERVATIONS, "lookahead")
 """What a slew world can produce: its observations and the raw lookahead image (what the sensor
@@ -38,6 +39,8 @@ sees; an export's replay feeds it to the exported extractor, docs/export.md). Th
 not tell the agent where it points, so no learner is offered it in this variant."""
 SLEW_DEFAULT_OBSERVATIONS = ("soc", "cell", "features", "qstate", "action_mask", "day", "t")
 _THIRDS = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0], dtype=np.float32)
+#: steps per block of the ``cell_window`` observation (the best class of each cell over the block)
+WINDOW_BLOCK = 4
 #: batch size from which a step runs its rows in parallel over the CPU's cores (numba threads)
 PARALLEL_ROWS = 8192
 #: chunks of rows a parallel step splits its batch into (a few per core)
@@ -403,6 +406,30 @@ def _slew_observe_kernel(rec, rows, moves, rule, consts, obs_out, want):
         _slew_obs_row(i, base[i] + t[i], soc[i], cell[i], rec, moves, rule, consts, obs_out, want)
 
 
+@nb.njit(cache=True, nogil=True)
+def _slew_window_kernel(R, rows, horizon, block, stride, out):
+    """``out[i, b, q]``: the best class of cell ``q`` over the steps ``t + b * block .. t + (b + 1) *
+    block - 1`` that lie within ``t .. t + horizon`` (``-1``: none), of rows ``rows`` = ``(base, t)``
+    (flat record row ``base + t``; rows of the next day, ``t >= stride``, are never read)."""
+    base, t = rows
+    nb_, P = out.shape[1], out.shape[2]
+    for i in range(t.shape[0]):
+        row0 = base[i] + t[i]
+        last = min(horizon, stride - 1 - t[i])  # the last step offset in this day's rows
+        for b in range(nb_):
+            for q in range(P):
+                out[i, b, q] = 0
+            k0 = b * block
+            for k in range(k0, min(k0 + block - 1, last) + 1):
+                r = row0 + k
+                for q in range(P):
+                    c = np.int8(R[r, 16 + q] & 15)
+                    if c > out[i, b, q]:
+                        out[i, b, q] = c
+            for q in range(P):
+                out[i, b, q] -= 1
+
+
 class SlewWorld(World):
     """The slew-cost variant (module docstring): one satellite per row with a pointing cell.
 
@@ -412,6 +439,9 @@ class SlewWorld(World):
     of the cell it leads to, then per move the best class that cell will reach within the next
     ``R_L - R_P`` steps, each as ``(class + 1) / 3`` (0 = only no data or off the grid)];
     ``cell_map`` ``(2, P) int8`` the best class of every cell now and ahead (``-1``: none);
+    ``cell_window`` ``(n_window, P) int8`` the best class of every cell over each block of
+    ``WINDOW_BLOCK`` steps of ``t .. t + R_L - R_P`` (the steps whose footprints the lookahead holds
+    whole; :attr:`n_window` blocks, the last one shorter; ``-1``: none);
     ``qstate`` ``()`` ``(qbits * n_soc + SOC) * P + cell``; ``action_mask`` ``(2 M,) bool`` (move
     allowed, sample allowed, per move); ``day``; ``t``; ``lookahead`` the raw lookahead image (as the
     base world's; not offered to learners).
@@ -462,6 +492,20 @@ class SlewWorld(World):
         """Width of the ``features`` observation: ``15 + 2 M``."""
         return 15 + 2 * self.sg.n_moves
 
+    @property
+    def n_window(self) -> int:
+        """Blocks of the ``cell_window`` observation: ``ceil((R_L - R_P + 1) / WINDOW_BLOCK)``."""
+        return -(-(self.pool.geometry.visible_steps + 1) // WINDOW_BLOCK)
+
+    def cell_window_at(self, day: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """``(N, n_window, P) int8``: the ``cell_window`` observation of day rows ``day`` at steps
+        ``t`` (arrays of length ``N``), as a row there observes it (the same kernel)."""
+        day, t = (np.ascontiguousarray(x, dtype=np.int64) for x in (day, t))
+        out = np.empty((t.shape[0], self.n_window, self.sg.n_cells), dtype=np.int8)
+        _slew_window_kernel(self._R, (day * self.pool.stride, t), self.pool.geometry.visible_steps, WINDOW_BLOCK,
+                            self.pool.stride, out)
+        return out
+
     def pointing(self) -> np.ndarray:
         """``(B, 2) int64``: the cell ``(u, v)`` each row points at."""
         return self.sg.cells[self.cell]
@@ -486,6 +530,7 @@ class SlewWorld(World):
             "cell": Spec("categorical", (), "int64", n=P),
             "features": Spec("box", (self.n_features,), "float32", -1.0, 1.0),
             "cell_map": Spec("box", (2, P), "int8", -1, 2),
+            "cell_window": Spec("box", (self.n_window, P), "int8", -1, 2),
             "qstate": Spec("categorical", (), "int64", n=(C + 1) * P * N_QBITS),
             "action_mask": Spec("binary", (self.sg.n_actions,), "bool"),
             "day": Spec("categorical", (), "int64", n=pool.n_days),
@@ -528,6 +573,11 @@ class SlewWorld(World):
             out["features"] = o["feats"]
         if w["cell_map"]:
             out["cell_map"] = o["ccls"]
+        if w["cell_window"]:
+            win = self._empty("cell_window", (self.B, self.n_window, self.sg.n_cells), np.int8)
+            _slew_window_kernel(self._R, (self.day * self.pool.stride, t), self.pool.geometry.visible_steps, WINDOW_BLOCK,
+                                self.pool.stride, win)
+            out["cell_window"] = win
         if w["qstate"]:
             out["qstate"] = o["qstate"]
         if w["action_mask"]:

@@ -11,7 +11,9 @@ the optimal actions) or the oracle's own choice (``ties: hard``: hold, then shor
 
 Input: the slew world's ``features`` of the state (:class:`dtlab.envs.variants.slew.SlewWorld`: SOC, the cell, the
 12 base scene features, the class now and ahead of the cell each move leads to), computed by the
-world's own observation kernel (:meth:`dtlab.envs.variants.slew.SlewWorld.observe_at`). Network: an MLP of widths
+world's own observation kernel (:meth:`dtlab.envs.variants.slew.SlewWorld.observe_at`); with ``slew_window``
+also a one-hot of the cell and the world's ``cell_window`` (the best class of every cell over blocks of
+the steps the lookahead holds whole) as :func:`window_inputs`. Network: an MLP of widths
 ``hidden`` with ``2 M`` logits; loss: cross-entropy of the soft target against the softmax over the
 feasible actions (the world's ``action_mask``). Acting (:meth:`SlewBCPlanner.act`): the best
 feasible logit (``stochastic: false``, the default) or a draw from the masked softmax.
@@ -120,6 +122,18 @@ def slew_demonstrations(day: DayInput, fraction: float, states_per_step: int, ba
     return t, soc, cell, tgt
 
 
+def window_inputs(win: np.ndarray) -> np.ndarray:
+    """``(N, n_window, P) int8`` ``cell_window`` observations -> ``(N, 2 * n_window * P) float32``:
+    per block, a 1 for every cell whose best class there is 1, then for every cell whose best is 2."""
+    w = np.asarray(win)
+    return np.concatenate([w == 1, w == 2], axis=-1).reshape(w.shape[0], -1).astype(np.float32)
+
+
+def _window_inputs_torch(win: torch.Tensor) -> torch.Tensor:
+    """:func:`window_inputs` of an int8 tensor (the learner's minibatches)."""
+    return torch.cat([win == 1, win == 2], dim=-1).reshape(win.shape[0], -1).float()
+
+
 def _mlp(n_in: int, hidden, n_out: int) -> nn.Sequential:
     layers: list[nn.Module] = []
     d = n_in
@@ -131,14 +145,18 @@ def _mlp(n_in: int, hidden, n_out: int) -> nn.Sequential:
 
 
 class SlewBCPlanner(Planner):
-    """The cloned slew policy: masked logits of the world's ``features`` (module docstring)."""
+    """The cloned slew policy: masked logits of the world's ``features`` (module docstring); with
+    ``window``, of ``[features, one-hot cell, window_inputs(cell_window)]``."""
 
     name = "bc"
     variant = "slew"
     observations = ("features", "action_mask")
 
     def __init__(self, net: nn.Sequential, slew: SlewOptions, capacity: int, min_soc: int, stochastic: bool = False,
-                 eval_seed: int = 0, meta: dict | None = None, threads: int | None = 1):
+                 eval_seed: int = 0, meta: dict | None = None, threads: int | None = 1, window: bool = False):
+        self.window = bool(window)
+        if self.window:
+            self.observations = ("features", "action_mask", "cell", "cell_window")
         self.net = net.eval()
         self.slew = slew
         self.capacity, self.min_soc = int(capacity), int(min_soc)
@@ -163,8 +181,11 @@ class SlewBCPlanner(Planner):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self._forward is None:
             self._forward = linear_chain([m for m in self.net if isinstance(m, nn.Linear)])
+        x = np.ascontiguousarray(obs["features"])
+        if self.window:
+            x = self.inputs(x, obs["cell"], obs["cell_window"])
         with torch_threads(self.threads):
-            z = self._forward(torch.from_numpy(np.ascontiguousarray(obs["features"])))
+            z = self._forward(torch.from_numpy(x))
             z = z.masked_fill(~torch.from_numpy(np.ascontiguousarray(obs["action_mask"])), -torch.inf)
             if not self.stochastic:
                 return z.argmax(dim=-1).numpy().astype(np.int64)
@@ -172,12 +193,21 @@ class SlewBCPlanner(Planner):
             u = torch.from_numpy(self._u[obs["day"], obs["t"]])[:, None]
             return torch.clamp((cdf < u).sum(dim=-1), max=z.shape[-1] - 1).numpy().astype(np.int64)
 
+    def inputs(self, features: np.ndarray, cell: np.ndarray, cell_window: np.ndarray) -> np.ndarray:
+        """``(N, 15 + 2 M + P + 2 n_window P) float32``: the network input of a window model."""
+        win = np.asarray(cell_window)
+        P = win.shape[-1]
+        onehot = np.zeros((win.shape[0], P), dtype=np.float32)
+        onehot[np.arange(win.shape[0]), np.asarray(cell, dtype=np.int64).reshape(-1)] = 1.0
+        return np.concatenate([np.asarray(features, dtype=np.float32), onehot, window_inputs(win)], axis=1)
+
     def save(self, path: str | Path) -> None:
         lin = [m for m in self.net if isinstance(m, nn.Linear)]
         blob = {"method": "bc", "variant": "slew", "slew": [self.slew.cell, self.slew.rate, self.slew.slew_cost],
                 "state_dict": self.net.state_dict(), "n_in": lin[0].in_features,
                 "hidden": [m.out_features for m in lin[:-1]], "n_out": lin[-1].out_features, "capacity": self.capacity,
-                "min_soc": self.min_soc, "stochastic": self.stochastic, "eval_seed": self.eval_seed, "meta": self.meta}
+                "min_soc": self.min_soc, "stochastic": self.stochastic, "eval_seed": self.eval_seed, "meta": self.meta,
+                "window": self.window}
         write_model(blob, path)
 
     @classmethod
@@ -187,7 +217,7 @@ class SlewBCPlanner(Planner):
         net = _mlp(int(blob["n_in"]), blob["hidden"], int(blob["n_out"]))
         net.load_state_dict(blob["state_dict"])
         return cls(net, SlewOptions(*(int(x) for x in blob["slew"])), blob["capacity"], blob["min_soc"], blob["stochastic"],
-                   blob["eval_seed"], blob.get("meta"))
+                   blob["eval_seed"], blob.get("meta"), window=bool(blob.get("window", False)))
 
 
 class SlewBCLearner(DemonstrationMinibatches, Learner):
@@ -205,12 +235,14 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
             raise ValueError(f"bc.params.slew_hidden: expected a non-empty list of positive ints, got {hidden!r}")
         if p["ties"] not in ("soft", "off"):
             raise ValueError("bc in the slew variant takes ties 'soft' (uniform over optimal actions) or 'off' (the oracle's choice)")
+        self.window = bool(p.get("slew_window", False))
         t0 = time.perf_counter()
         self.X, self.Y, self.M, self.stats = self._dataset()
         self.dataset_s = time.perf_counter() - t0
+        n_in = self.X.shape[1] + (self.sg.n_cells + 2 * self.W.shape[1] * self.W.shape[2] if self.window else 0)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(ctx.seed)
-            self.net = _mlp(self.X.shape[1], hidden, self.sg.n_actions)
+            self.net = _mlp(n_in, hidden, self.sg.n_actions)
         self.opt = torch.optim.Adam(self.net.parameters(), lr=p["lr"], weight_decay=p["weight_decay"])
         self._plan_minibatches(self.X.shape[0])
 
@@ -219,7 +251,8 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
         rng = np.random.default_rng([self.ctx.seed, 0x5B0C])
         days = [day_input(d, b, i, variant=self.slew) for i, d in enumerate(self.ctx.train_days)]
         world = eval_world(days, ("features", "action_mask"))
-        Xs, Ys, Ms = [], [], []
+        Xs, Ys, Ms, Cs, Ss, Ws = [], [], [], [], [], []
+        n_steps = 0
         for i, d in enumerate(days):
             t, soc, cell, tgt = slew_demonstrations(d, p["fraction"], p["states_per_step"], p["balance"], rng,
                                                     soft=p["ties"] == "soft")
@@ -227,7 +260,17 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
             Xs.append(obs["features"])
             Ys.append(tgt)
             Ms.append(obs["action_mask"])
+            if self.window:  # one window per kept step, shared by its demonstrations (index S)
+                steps, inv = np.unique(t, return_inverse=True)
+                Ws.append(world.cell_window_at(np.full_like(steps, i), steps))
+                Ss.append(inv.reshape(-1) + n_steps)
+                Cs.append(cell)
+                n_steps += len(steps)
         X, Y, Mk = (torch.from_numpy(np.concatenate(a)) for a in (Xs, Ys, Ms))
+        if self.window:
+            self.W = torch.from_numpy(np.concatenate(Ws))
+            self.S = torch.from_numpy(np.concatenate(Ss).astype(np.int64))
+            self.C = torch.from_numpy(np.concatenate(Cs).astype(np.int64))
         if X.shape[0] == 0:
             raise ValueError("bc: the demonstration set is empty (fraction too small)")
         stats = {"demonstrations": int(X.shape[0]), "share_hold": float(Y[:, 2 * self.sg.hold : 2 * self.sg.hold + 2].sum() / len(Y)),
@@ -239,7 +282,7 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
         idx = batch["idx"]
         self.net.train()
         with torch_threads(self.p["threads"]):
-            z = self.net(self.X[idx]).masked_fill(~self.M[idx], NEG)
+            z = self.net(self._inputs(idx)).masked_fill(~self.M[idx], NEG)
             loss = -(self.Y[idx] * torch.log_softmax(z, dim=-1)).sum(dim=-1).mean()
             self.opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -249,10 +292,17 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
             acc = (self.Y[idx].gather(1, z.argmax(dim=-1, keepdim=True)) > 0).float().mean()
         return {"epoch": batch["epoch"], "loss": float(loss.detach()), "optimal_share": float(acc)}
 
+    def _inputs(self, idx: torch.Tensor) -> torch.Tensor:
+        """The network input of demonstrations ``idx`` (:meth:`SlewBCPlanner.inputs`, built per minibatch)."""
+        if not self.window:
+            return self.X[idx]
+        onehot = torch.nn.functional.one_hot(self.C[idx], self.sg.n_cells).float()
+        return torch.cat([self.X[idx], onehot, _window_inputs_torch(self.W[self.S[idx]])], dim=1)
+
     def planner(self) -> SlewBCPlanner:
         return SlewBCPlanner(copy.deepcopy(self.net).eval(), self.slew, self.battery.capacity, self.battery.min_soc,
                              self.p["stochastic"], self.p["eval_seed"], meta={**self.p, "pos": self.pos, **self.stats},
-                             threads=self.p["threads"])
+                             threads=self.p["threads"], window=self.window)
 
     def summary(self) -> dict:
         return {**self.stats, "dataset_s": round(self.dataset_s, 3), "minibatches_per_epoch": self.per_epoch}
