@@ -218,7 +218,8 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
             else:
                 want, got = N_QBITS * P * int(planner.battery.n_soc), int(len(planner.policy))
         elif method == "bc":
-            want, got = 15 + 2 * M, int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)
+            want = 15 + 2 * M + (P + 2 * _n_window(cells) * P if getattr(planner, "window", False) else 0)
+            got = int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)
         elif method in NETWORK_METHODS and planner.arch["input"] == "features":
             want, got = 15 + 2 * M, int(planner.arch["n_features"])
         else:
@@ -436,6 +437,25 @@ def _timeline_spec(opts, tl) -> dict | None:
             "reader": "features.py PassTimeline.load('timeline.npz')"}
 
 
+def _n_window(cells: dict) -> int:
+    """Blocks of the cells' class window (features.py ``FeatureExtractor.n_window``)."""
+    return -(-(int(cells["ahead"]) + 1) // int(cells.get("window_block", 4)))
+
+
+def _window_columns(cells: dict) -> list[dict]:
+    """The columns a window model (the slew BC with ``slew_window``) reads after the features."""
+    P, nW, k = len(cells["cells"]), _n_window(cells), int(cells.get("window_block", 4))
+    cols = [{"name": f"cell{q}", "unit": "1", "range": [0.0, 1.0], "computed": f"1 if the boresight points at cell {q}"}
+            for q in range(P)]
+    for b in range(nW):
+        steps = f"t+{b * k} .. t+{min((b + 1) * k - 1, int(cells['ahead']))}"
+        for c in (1, 2):
+            cols += [{"name": f"window{b}_class{c}_cell{q}", "unit": "1", "range": [0.0, 1.0],
+                      "computed": f"1 if the best class in cell {q}'s footprint over steps {steps} is {c} "
+                                  "(features.py cell_window)"} for q in range(P)]
+    return cols
+
+
 def _cell_columns(capacity: int, M: int) -> list[dict]:
     """The columns of a pointing-cell variant's ``features`` (the slew world's)."""
     cols = [{"name": "soc", "unit": "fraction of capacity", "range": [0.0, 1.0],
@@ -493,6 +513,7 @@ def _cells_spec(cells: dict) -> dict:
     P, M = len(cells["cells"]), len(cells["moves"])
     return {"file": CELLS_FILE, "n_cells": P, "n_moves": M, "n_actions": 2 * M, "center": int(cells["center"]),
             "hold": int(cells["hold"]), "slew_cost": int(cells["slew_cost"]), "ahead": int(cells["ahead"]),
+            "window_block": int(cells.get("window_block", 4)),
             "state": "the boresight's cell index p (0 .. n_cells - 1); a pass starts at center",
             "action": "code = move * 2 + sample: move m = moves[m] (du, dv) leads from cell p to move_target[p, m] (-1: off "
                       "the grid, holds) and costs slew_cost * move_dist[m] SOC; sample = 1 samples at the new cell",
@@ -524,8 +545,13 @@ def _cell_policy_spec(spec: dict, method: str, planner, cells: dict, capacity: i
                             "meaning": "action code per state (move * 2 + sample)"}]
         spec["action"] = {"code": "move * 2 + sample", "rule": "policy_numpy.qtable_action(policy, qstate)"}
         return
-    spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 15 + 2 * M], "feature_set": "default",
-                       "columns": _cell_columns(capacity, M), "extractor_call": "features(soc, cell=cell)"}]
+    if getattr(planner, "window", False):
+        cols = _cell_columns(capacity, M) + _window_columns(cells)
+        spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, len(cols)], "feature_set": "window",
+                           "columns": cols, "extractor_call": "features(soc, 'window', cell=cell)"}]
+    else:
+        spec["inputs"] = [{"name": "x", "dtype": "float32", "shape": [None, 15 + 2 * M], "feature_set": "default",
+                           "columns": _cell_columns(capacity, M), "extractor_call": "features(soc, cell=cell)"}]
     if method == "bc":
         spec["outputs"] = [{"name": "logits", "dtype": "float32", "shape": [None, 2 * M], "meaning": "logit of each action code"}]
         rule = (f"stochastic: policy_numpy.sample_masked(logits[0], {mask}, policy_numpy.bc_uniforms(eval_seed, pass_seed, "
@@ -848,7 +874,8 @@ class ExportedPolicy:
             if self.spec["inputs"][0]["name"] == "dstate":
                 tb = self.tables
                 return {"dstate": ex.direction_state(soc, cell, tb["order"], tb["toward"], tb["dist"]), "cell": cell}
-            return {"x": ex.features(soc, cell=cell)[None, :], "mask": ex.action_mask(soc, cell), "soc_level": soc}
+            fs = self.spec["inputs"][0].get("feature_set") or "default"
+            return {"x": ex.features(soc, fs, cell=cell)[None, :], "mask": ex.action_mask(soc, cell), "soc_level": soc}
         if m == "mpc":
             H = int(self.tables["horizon"])
             return {"rewards": ex.rewards_ahead(H), "soc": soc, "steps_left": steps_left,

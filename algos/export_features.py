@@ -87,7 +87,7 @@ N_CLASSES = 3
 N_QBITS = 64
 N_BASE_FEATURES = 13
 N_RICH = 5
-FEATURE_SETS = ("default", "rich")
+FEATURE_SETS = ("default", "rich", "window")  # window: pointing cells only
 FEATURE_NAMES = (
     "soc",
     "primary_has0", "primary_has1", "primary_has2",
@@ -702,14 +702,17 @@ class FeatureExtractor:
         dtlab's world orders them. With pointing cells (the slew variant) the boresight's ``cell``
         is required and the input is the slew world's: ``[SOC, u / max|u|, v / max|v|, the 12
         scene features, per move the (class + 1) / 3 of the cell it leads to now, then the same
-        ahead]`` (:meth:`cell_columns`), ``15 + 2 M`` columns, then the rich 5. A new array."""
-        if feature_set != "default" and feature_set != "rich":
+        ahead]`` (:meth:`cell_columns`), ``15 + 2 M`` columns, then the rich 5, or with ``"window"``
+        a one-hot of the cell (``P``) and :meth:`window_columns` (``2 n_window P``). A new array."""
+        if feature_set != "default" and feature_set != "rich" and feature_set != "window":
             raise ValueError(f"unknown feature set {feature_set!r}; expected one of {FEATURE_SETS}")
         cap = self.capacity
         if type(soc) is not int or not 0 <= soc <= cap:
             soc = _int(soc, "soc", 0, cap)
         if self.cells is not None or cell is not None:
             return self._cell_features(soc, feature_set, extras, cell)
+        if feature_set == "window":
+            raise ValueError("feature set 'window' needs pointing cells (the slew variant)")
         x = self._base_list(soc)
         if extras is not None:
             x += [float(e) for e in extras]  # float32 values: exact through float64
@@ -738,6 +741,10 @@ class FeatureExtractor:
         tail = [] if extras is None else [float(e) for e in extras]
         if feature_set == "rich":
             tail += self._rich()
+        if feature_set == "window":  # the cell one-hot, then the window columns
+            onehot = np.zeros(self.cells.n_cells, dtype=np.float32)
+            onehot[p] = 1.0
+            tail = np.concatenate([np.array(tail, dtype=np.float32), onehot, self.window_columns()])
         out = np.empty(15 + n + len(tail), dtype=np.float32)
         if self._k is not None:
             d, v = self._counts()
@@ -748,7 +755,7 @@ class FeatureExtractor:
             x[1:1] = self._uv_rows[p]
             out[:15] = x
             self.cell_columns(p, out=out[15: 15 + n])
-        if tail:
+        if len(tail):
             out[15 + n:] = tail
         return out
 
@@ -766,6 +773,29 @@ class FeatureExtractor:
             self._check_cell(0)
         na = self._cell_now_ahead()[:, :-1].astype(np.int8) - 1
         return na[0], na[1]
+
+    @property
+    def n_window(self) -> int:
+        """Blocks of :meth:`cell_window`: ``ceil((cells.ahead + 1) / cells.window_block)``."""
+        c = self.cells
+        return -(-(c.ahead + 1) // c.window_block)
+
+    def cell_window(self) -> np.ndarray:
+        """``(n_window, P) int8``: the best class in every cell's footprint over each block of
+        ``cells.window_block`` steps of ``t .. t + cells.ahead`` (the last block shorter; ``-1``: none),
+        the slew world's ``cell_window``."""
+        if self.cells is None:
+            self._check_cell(0)
+        self._check_stepped()
+        c, i = self.cells, self.t - self._base
+        codes = self._ccodes[i: i + c.ahead + 1]
+        return np.maximum.reduceat(codes, np.arange(0, c.ahead + 1, c.window_block), axis=0).astype(np.int8) - 1
+
+    def window_columns(self) -> np.ndarray:
+        """``(2 n_window P,) float32``: per block of :meth:`cell_window`, a 1 for every cell whose best
+        class there is 1, then for every cell whose best is 2 (the slew BC's window input)."""
+        w = self.cell_window()
+        return np.concatenate([w == 1, w == 2], axis=1).ravel().astype(np.float32)
 
     def _cell_now_ahead(self):
         """``(2, P + 1) uint8`` the codes now and ahead of every cell at this step (column ``P``: 0), computed once a step."""
@@ -1109,6 +1139,8 @@ class PointingCells:
         self.hold = _int(int(a["hold"]), "hold", 0, M - 1)
         self.slew_cost = _int(int(a["slew_cost"]), "slew_cost", 0)
         self.ahead = _int(int(a["ahead"]), "ahead", 1)
+        # steps per block of the cells' class window (exports before it: dtlab's 4)
+        self.window_block = _int(int(np.asarray(arrays.get("window_block", 4))), "window_block", 1)
 
     @classmethod
     def load(cls, path) -> "PointingCells":

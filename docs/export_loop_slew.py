@@ -16,7 +16,7 @@ ex, soc, cell, codes = FeatureExtractor(spec, cells), bat["start_soc"], cells.ce
 ex.reset(day_steps=len(frames))
 for image in frames:  # every step: image -> features and mask -> scores -> move and sample
     ex.step(image)
-    scores = policy.run(None, {"x": ex.features(soc, cell=cell)[None]})[0][0]
+    scores = policy.run(None, {"x": ex.features(soc, spec["inputs"][0]["feature_set"], cell=cell)[None]})[0][0]
     code = masked_argmax(scores, ex.action_mask(soc, cell))  # an allowed code: its move is on the grid and paid
     cell = ex.next_cell(cell, code, soc)  # where the boresight points now
     took = code & 1 and ex.cell_classes()[0][cell] >= 0  # the radar samples only where there is data

@@ -259,6 +259,8 @@ def test_eclipse_exports_carry_the_timeline_and_replay_action_for_action(days, t
 SLEW_CONFIGS = {
     "qlearning": CONFIGS["qlearning"],
     "bc": {"params": {"fraction": 0.05, "epochs": 2, "stochastic": True}, "trainer": {**T0, "max_iterations": 20}},
+    "bc_window": {"params": {"fraction": 0.05, "epochs": 2, "slew_window": True, "stochastic": False},
+                  "trainer": {**T0, "max_iterations": 20}},
     "dqn_features": CONFIGS["dqn_features"],
     "ppo_features": CONFIGS["ppo_features"],
 }
@@ -275,14 +277,18 @@ def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_pat
     slew = variants.options("slew", rate=2, slew_cost=1)
     sdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, slew) for d in days]
     for method, cfg in SLEW_CONFIGS.items():
-        _, path = fit(method, cfg, sdays[:2], sdays[2:3], tmp_path / "m" / method, B, seed=0, variant=slew)
+        _, path = fit(method.removesuffix("_window"), cfg, sdays[:2], sdays[2:3], tmp_path / "m" / method, B, seed=0,
+                      variant=slew)
         fmts = {"qlearning": ("npz",), "dqn_features": ("onnx", "torchscript")}.get(method, ("onnx",))
         for fmt in fmts:
             spec_path = export_model(path, tmp_path / method, fmt, variant=slew, force=True)
             spec = json.loads(spec_path.read_text())
             assert spec["variant"] == "slew" and spec["variant_options"]["rate"] == 2 and spec["timeline"] is None
             assert spec["cells"]["n_moves"] == 25 and spec["cells"]["n_actions"] == 50 and "cells.npz" in spec["files"]
-            if method != "qlearning":
+            if method == "bc_window":  # + the cell one-hot and 19 blocks of classes 1, 2 per cell
+                assert spec["inputs"][0]["feature_set"] == "window"
+                assert spec["inputs"][0]["shape"] == [None, 65 + 45 + 2 * 19 * 45] == [None, len(spec["inputs"][0]["columns"])]
+            elif method != "qlearning":
                 assert spec["inputs"][0]["shape"] == [None, 15 + 50] and len(spec["inputs"][0]["columns"]) == 65
             for group in (sdays[2:3], sdays[3:]):  # cloud, then storm
                 rows = check_export(spec_path.parent, None, group, B)
@@ -296,20 +302,23 @@ def test_slew_exports_carry_the_cells_and_replay_action_for_action(days, tmp_pat
             _refused_when_tampered(tmp_path / method, "cells.npz")
 
 
-def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path):
+@pytest.mark.parametrize("method", ["dqn_features", "bc_window"])
+def test_the_slew_onboard_loop_runs_without_dtlab(days, tmp_path, method):
     """The docs' slew loop (numpy, onnxruntime, the folder's features.py, cells.npz and
-    policy_numpy.py): its action codes on a day equal the Python planner's acting in the slew world."""
+    policy_numpy.py): its action codes on a day equal the Python planner's acting in the slew world
+    (a DQN on the features; the slew BC on the features, the cell and the cells' class window)."""
     from dtlab.envs import variants
     from dtlab.envs.make import make_world
 
     slew = variants.options("slew", rate=2, slew_cost=1)
     sdays = [DayInput(d.tables, B, d.day_seed, d.scene, d.name, slew) for d in days]
-    _, path = fit("dqn_features", CONFIGS["dqn_features"], sdays[:2], sdays[2:3], tmp_path / "m", B, seed=0, variant=slew)
+    name = method.removesuffix("_window")
+    _, path = fit(name, SLEW_CONFIGS[method], sdays[:2], sdays[2:3], tmp_path / "m", B, seed=0, variant=slew)
     folder = tmp_path / "sdqn"
     export_model(path, folder, "onnx", variant=slew)
     from dtlab.algos.registry import get_planner
 
-    planner = get_planner("dqn_features", model=path, variant=slew)
+    planner = get_planner(name, model=path, variant=slew)
     d = sdays[2]
     planner.bind([d])
     world = make_world("cloud", 1, days=[(d.scene, d.tables)], mode="eval", battery=B, variant=slew,

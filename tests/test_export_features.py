@@ -526,7 +526,7 @@ def test_slew_cell_inputs_bit_identical(fe, opts, compiled):
 
     slew = variants.options("slew", **opts)
     b = Battery()
-    obs_keys = ("lookahead", "features", "qstate", "action_mask", "cell_map", "cell", "soc_level", "t")
+    obs_keys = ("lookahead", "features", "qstate", "action_mask", "cell_map", "cell_window", "cell", "soc_level", "t")
     scenes = [_holes(generate_scene("cloud", T=1100, seed=51), 51, 0.02, gaps=[(100, 130)]),  # long: the buffer compacts
               _holes(generate_scene("cloud", T=90, seed=52), 52, 0.3)]
     world = make_world("cloud", len(scenes), mode="eval", days=scenes, observations=obs_keys, variant=slew, battery=b)
@@ -554,6 +554,12 @@ def test_slew_cell_inputs_bit_identical(fe, opts, compiled):
             _eq(ex.features(soc, "rich", cell=p), np.concatenate([obs["features"][d], rich[d * S + t]]), "slew rich", d, t)
             now, ahead = ex.cell_classes()
             _eq(np.stack([now, ahead]), obs["cell_map"][d], "cell_map", d, t)
+            _eq(ex.cell_window(), obs["cell_window"][d], "cell_window", d, t)
+            onehot = np.eye(cells.n_cells, dtype=np.float32)[p]
+            win = obs["cell_window"][d]
+            _eq(ex.features(soc, "window", cell=p),
+                np.concatenate([obs["features"][d], onehot, np.concatenate([win == 1, win == 2], axis=1).ravel()]).astype(np.float32),
+                "slew window features", d, t)
             _eq(ex.qstate(soc, cell=p), obs["qstate"][d], "slew qstate", d, t)
             mask = ex.action_mask(soc, p)
             _eq(mask, obs["action_mask"][d], "slew action mask", d, t)

@@ -660,7 +660,7 @@ class SlewVariant(Variant):
             "cells": sg.cells, "moves": sg.moves, "move_target": sg.move_target, "move_dist": sg.move_dist,
             "offsets": offsets, "start": start, "cell_scale": sg.cell_scale, "center": np.asarray(sg.center),
             "hold": np.asarray(sg.hold), "slew_cost": np.asarray(int(options.slew_cost)),
-            "ahead": np.asarray(int(geometry.visible_steps))}}
+            "ahead": np.asarray(int(geometry.visible_steps)), "window_block": np.asarray(WINDOW_BLOCK)}}
 
 
 VARIANT = SlewVariant()
