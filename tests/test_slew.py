@@ -293,6 +293,9 @@ def trained(tmp_path_factory, days):
                                                                                                   "tensorboard": False}},
                 train, val, tmp / "bc", seed=0, variant=SLEW)
     out["bc"] = bc
+    out["bc_window"], _ = fit("bc", {"params": {"fraction": 0.05, "epochs": 3, "stochastic": False, "slew_window": True},
+                                     "trainer": {"eval_every": 1000, "tensorboard": False}},
+                              train, val, tmp / "bcw", seed=0, variant=SLEW)
     for m in ("dqn_features", "ppo_features"):
         cfg = {"params": {"num_envs": 8, "steps_per_batch": 64, "horizon": 500, "learning_starts": 512} if m.startswith("dqn")
                else {"num_envs": 8, "steps_per_batch": 64, "horizon": 500},
@@ -326,12 +329,41 @@ def test_slew_models_round_trip_and_refuse_the_base_problem(tmp_path, days, trai
     for name, p in trained.items():
         path = tmp_path / f"{name}{'.npz' if name == 'qlearning' else '.pt'}"
         p.save(path)
-        again = get_planner(name, path, variant=SLEW)
+        again = get_planner(name.removesuffix("_window"), path, variant=SLEW)
         a = evaluate_days(p, dis, Battery(), variant=SLEW)
         b = evaluate_days(again, dis, Battery(), variant=SLEW)
         assert [r.total_reward for r in a] == [r.total_reward for r in b], name
         with pytest.raises(ValueError, match="variant"):
-            get_planner(name, path)  # a slew model in the base problem
+            get_planner(name.removesuffix("_window"), path)  # a slew model in the base problem
+    assert trained["bc_window"].window and not trained["bc"].window
+
+
+def test_slew_bc_window_inputs_are_the_worlds(days):
+    """The window BC's training inputs (features, cell one-hot, window columns, assembled per
+    minibatch from one window per kept step) equal its planner's inputs from the world's own
+    observations of the same states, and its labels are optimal actions there."""
+    import torch
+
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.registry import make_learner
+    from dtlab.algos.schema import check_section
+    from dtlab.algos.bc import BC_PARAMS
+
+    train = [_di(d) for d in days[:2]]
+    p = check_section({"fraction": 0.02, "states_per_step": 8, "slew_window": True, "slew_hidden": [8]}, BC_PARAMS, "bc.params")
+    learner = make_learner("bc", p, TrainContext(train, [], Battery(), seed=3, variant=SLEW))
+    st = learner.states
+    assert learner.X.shape[0] == len(st) > 100 and len(np.unique(st[:, 0])) == 2
+    world = make_world("cloud", None, variant="slew", days=days[:2], mode="eval",
+                       observations=("features", "action_mask", "cell", "cell_window"))
+    feats = world.observe_at(st[:, 0], st[:, 1], st[:, 2], st[:, 3])
+    planner = learner.planner()
+    want = planner.inputs(feats["features"], st[:, 3], world.cell_window_at(st[:, 0], st[:, 1]))
+    got = learner._inputs(torch.arange(len(st))).numpy()
+    assert got.shape == want.shape == (len(st), 33 + 45 + 2 * 19 * 45)
+    assert np.array_equal(got, want)
+    assert np.array_equal(learner.M.numpy(), feats["action_mask"])
+    assert (learner.Y.numpy()[~feats["action_mask"]] == 0).all()  # labels only on feasible actions
 
 
 def test_cli_solve_and_train_slew(tmp_path, capsys, days):

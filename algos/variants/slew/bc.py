@@ -251,7 +251,7 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
         rng = np.random.default_rng([self.ctx.seed, 0x5B0C])
         days = [day_input(d, b, i, variant=self.slew) for i, d in enumerate(self.ctx.train_days)]
         world = eval_world(days, ("features", "action_mask"))
-        Xs, Ys, Ms, Cs, Ss, Ws = [], [], [], [], [], []
+        Xs, Ys, Ms, Cs, Ss, Ws, states = [], [], [], [], [], [], []
         n_steps = 0
         for i, d in enumerate(days):
             t, soc, cell, tgt = slew_demonstrations(d, p["fraction"], p["states_per_step"], p["balance"], rng,
@@ -260,6 +260,7 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
             Xs.append(obs["features"])
             Ys.append(tgt)
             Ms.append(obs["action_mask"])
+            states.append(np.stack([np.full_like(t, i), t, soc, cell], axis=1))
             if self.window:  # one window per kept step, shared by its demonstrations (index S)
                 steps, inv = np.unique(t, return_inverse=True)
                 Ws.append(world.cell_window_at(np.full_like(steps, i), steps))
@@ -267,6 +268,8 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
                 Cs.append(cell)
                 n_steps += len(steps)
         X, Y, Mk = (torch.from_numpy(np.concatenate(a)) for a in (Xs, Ys, Ms))
+        #: ``(N, 4) int64`` the demonstrations' states ``(day, t, soc, cell)`` (day: index into the training days)
+        self.states = np.concatenate(states) if states else np.zeros((0, 4), np.int64)
         if self.window:
             self.W = torch.from_numpy(np.concatenate(Ws))
             self.S = torch.from_numpy(np.concatenate(Ss).astype(np.int64))
