@@ -138,13 +138,13 @@ def first_difference(old: Any, new: Any, where: str = "") -> tuple[str, Any, Any
     return None if old == new else (where.rstrip(".") or "<root>", old, new)
 
 
-def check_resume(record: Any, current: Any, path: Path) -> None:
+def check_resume(record: Any, current: Any, path: Path, flag: str = "--resume") -> None:
     """Refuse to resume a run whose recorded settings (``path``) differ from the current ones."""
     norm = json.loads(json.dumps(current, default=str))
     d = first_difference(record, norm)
     if d is not None:
         key, a, b = d
-        raise ConfigError(f"--resume: {path} was started with {key} = {a!r}, not {b!r}; resume with the same "
+        raise ConfigError(f"{flag}: {path} was started with {key} = {a!r}, not {b!r}; {flag[2:]} with the same "
                           "settings or start a new run")
 
 

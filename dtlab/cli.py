@@ -172,7 +172,7 @@ def cmd_reproduce(args) -> int:
         cfg.ablations = {}
     reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress, resume=args.resume,
               scenes=_scene_files(args.scenes, "--scenes"), train_scenes=_scene_files(args.train_scenes, "--train-scenes"),
-              seeds=args.seeds, workers=args.workers)
+              seeds=args.seeds, workers=args.workers, rerun=method_list(args.rerun, "--rerun") if args.rerun is not None else None)
     return 0
 
 
@@ -189,16 +189,16 @@ def _scene_files(arg: str | None, flag: str) -> list[str] | None:
     return files
 
 
-def method_list(text: str) -> list[str]:
+def method_list(text: str, flag: str = "--methods") -> list[str]:
     """``--methods a,b,c`` as a list: no empty entry, no duplicate (``ConfigError`` naming it)."""
     from dtlab.algos.schema import ConfigError
 
     names = [m.strip() for m in text.split(",")]
     if not text.strip() or any(not m for m in names):
-        raise ConfigError(f"--methods {text!r}: expected comma-separated method names with no empty entry")
+        raise ConfigError(f"{flag} {text!r}: expected comma-separated method names with no empty entry")
     dup = [m for i, m in enumerate(names) if m in names[:i]]
     if dup:
-        raise ConfigError(f"--methods {text!r}: method {dup[0]!r} is named twice")
+        raise ConfigError(f"{flag} {text!r}: method {dup[0]!r} is named twice")
     return names
 
 
@@ -350,6 +350,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--quick", action="store_true", help="a few short days (about a minute)")
     rp.add_argument("--out", default=None, help="run folder (default runs/reproduce-<time>); must be new or empty unless --resume")
     rp.add_argument("--resume", action="store_true", help="finish the interrupted reproduction in --out (same config and options)")
+    rp.add_argument("--rerun", default=None, metavar="METHODS",
+                    help="comma-separated methods whose rows the finished reproduction in --out recomputes under the "
+                         "current config, keeping the other rows (every other setting must be the recorded one; "
+                         "provenance.json and the report say which rows came from which run)")
     rp.add_argument("--scenes", default=None, metavar="DIR",
                     help="test on these scene files (a folder of .npz, e.g. from 'dtlab scenes import') instead of the benchmark's test days")
     rp.add_argument("--train-scenes", default=None, metavar="DIR",

@@ -99,8 +99,14 @@ def provenance_line(p: dict) -> str:
         wall += (f" (the last of {p['sessions']} sessions of a resumed run, "
                  f"{'at least ' if p.get('wall_seconds_total_partial') else ''}"
                  f"{float(p.get('wall_seconds_total', 0)) / 60:.1f} min in all)")
-    return (f"Commit `{commit}`, command `{p.get('command')}`, {m.get('cpu')} ({m.get('cores')} cores), "
+    line = (f"Commit `{commit}`, command `{p.get('command')}`, {m.get('cpu')} ({m.get('cores')} cores), "
             f"torch {v.get('torch')}, numba {v.get('numba')}, {wall}.")
+    rerun = p.get("rerun")
+    if isinstance(rerun, dict) and rerun.get("methods"):
+        kept = rerun.get("earlier") if isinstance(rerun.get("earlier"), dict) else {}
+        line += (f" It reran the rows of {', '.join(f'`{x}`' for x in rerun['methods'])}; the other rows are "
+                 + (f"those of the earlier run: {provenance_line(kept)}" if kept else "those of an earlier, unfinished run."))
+    return line
 
 
 def write_provenance(run_dir: Path, started: dict | None) -> dict:
@@ -112,5 +118,9 @@ def write_provenance(run_dir: Path, started: dict | None) -> dict:
     from dtlab.runs import read_status
 
     prov = provenance(started or provenance_start(), read_status(run_dir))
+    try:  # rows kept by `dtlab reproduce --rerun` (dtlab/reproduce.py): the earlier run's record
+        prov["rerun"] = json.loads((Path(run_dir) / "rerun.json").read_text())
+    except (OSError, ValueError):
+        pass
     atomic_write_text(run_dir / "provenance.json", json.dumps(prov, indent=2) + "\n")
     return prov

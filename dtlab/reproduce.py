@@ -16,7 +16,7 @@ from pathlib import Path
 
 from dtlab.algos.heuristics import HEURISTIC_NAMES
 from dtlab.algos.registry import get_method, method_names
-from dtlab.cells import Cell, ReproduceError, raise_failed, run_cells, scene_days, variant_section  # noqa: F401 (re-exported)
+from dtlab.cells import Cell, ReproduceError, raise_failed, run_cells, safe_name, scene_days, variant_section  # noqa: F401 (re-exported)
 from dtlab.config import ConfigError, ReproduceConfig
 from dtlab.price import price_cells
 from dtlab.report import (
@@ -101,9 +101,68 @@ def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: 
     return run_dir
 
 
+RERUN_FILE = "rerun.json"
+"""What ``--rerun`` recomputed in a run folder, and the provenance of the rows it kept."""
+
+
+def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, methods: list[str], extra: dict) -> None:
+    """``dtlab reproduce --rerun``: make the finished (or interrupted) reproduction in ``out`` recompute
+    the rows of ``methods`` under ``cfg`` when resumed, keeping every other row.
+
+    Every recorded setting but those methods' own ``learned`` configs must equal ``cfg``'s (else
+    :class:`ConfigError` naming the first difference): the kept rows are then what ``cfg`` gives.
+    Their parts and model folders are removed, ``config.yaml`` is rewritten, and ``rerun.json``
+    records the methods and the run's earlier ``provenance.json`` (the report cites both)."""
+    import shutil
+
+    import yaml
+
+    from dtlab.algos.schema import check_resume
+    from dtlab.runs import read_status
+
+    if out is None or not Path(out).is_dir():
+        raise ConfigError(f"--rerun: {out} is not a run folder (--out names the reproduction to rerun rows of)")
+    run_dir = Path(out)
+    if cfg.report == "formations":
+        raise ConfigError("--rerun: not for the formations reproduction (its cells share trained models); run it anew")
+    st = read_status(run_dir)
+    if st is None or st.get("kind") != "reproduce":
+        raise ConfigError(f"--rerun: {run_dir} is not a reproduction's run folder (no status.json of kind reproduce)")
+    if st["state"] == "running":
+        raise ConfigError(f"--rerun: {run_dir} is being written by process {st.get('pid')} (status running)")
+    unknown = [m for m in methods if m not in cfg.methods]
+    if unknown:
+        raise ConfigError(f"--rerun: {', '.join(unknown)} not among the config's methods ({', '.join(cfg.methods)})")
+    path = run_dir / "config.yaml"
+    try:
+        old = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError):
+        raise ConfigError(f"--rerun: {run_dir} has no readable config.yaml") from None
+    record = json.loads(json.dumps({**cfg.resolved(), "quick": quick, **extra}, default=str))
+
+    def others(r):
+        return {**r, "learned": {k: v for k, v in (r.get("learned") or {}).items() if k not in methods}} if isinstance(r, dict) else r
+
+    check_resume(others(old), others(record), path, "--rerun")
+    try:
+        earlier = json.loads((run_dir / "provenance.json").read_text())
+    except (OSError, ValueError):
+        earlier = None  # an interrupted run has none yet
+    parts = Parts(run_dir)
+    for c in table_cells(cfg, methods):
+        if c.method in methods:
+            parts._path(c.key).unlink(missing_ok=True)
+            shutil.rmtree(run_dir / "models" / safe_name(c.key), ignore_errors=True)
+    atomic_write_text(run_dir / RERUN_FILE, json.dumps({"methods": list(methods), "earlier": earlier}, indent=2) + "\n")
+    atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))
+    from dtlab.runs import _write_status
+
+    _write_status(run_dir, {**st, "state": "interrupted", "rerun": list(methods)})
+
+
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,
               resume: bool = False, scenes: list | None = None, train_scenes: list | None = None,
-              seeds: int | None = None, workers: int | None = None) -> Path:
+              seeds: int | None = None, workers: int | None = None, rerun: list[str] | None = None) -> Path:
     """Run the reproduction described by ``cfg``; returns the run folder.
 
     Every finished (scenario, method, seed) result and ablation is kept under ``<run>/parts``, and
@@ -113,7 +172,8 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     scenarios they hold; learned methods train on the benchmark's training days, or on
     ``train_scenes``, and are selected on its validation days. ``seeds``: training runs per learned
     method (default: the config's ``seeds``), ``workers``: training runs at once (default: the
-    cores; :mod:`dtlab.parallel`).
+    cores; :mod:`dtlab.parallel`). ``rerun``: methods whose rows a finished reproduction in ``out``
+    recomputes under ``cfg``, keeping the others (:func:`prepare_rerun`).
     """
     from dtlab.provenance import provenance_start
 
@@ -135,6 +195,11 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
                  "train_scenes": [str(Path(p).resolve()) for p in train_scenes or []]}
     elif train_scenes:
         raise ConfigError("--train-scenes needs --scenes")
+    if rerun:
+        if scenes:
+            raise ConfigError("--rerun reruns rows of a benchmark reproduction; it does not take --scenes")
+        prepare_rerun(cfg, out, quick, list(rerun), extra)
+        resume = True
     run_dir = open_run(cfg, out, quick, resume, extra)
     with run_status(run_dir, "reproduce", resume=resume):
         if cfg.report == "formations":  # the constellation experiment

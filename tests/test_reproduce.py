@@ -73,3 +73,34 @@ def test_variant_table_shows_cells_moved_only_where_a_method_moves():
     moving = {"cloud": {"dp": {**row, "cells_moved_mean": 412.4}}}
     md = variant_table_markdown(moving, ["dp"], "slew DP optimum")
     assert "cloud: cells moved / day" in md and "| Oracle (DP) | 90.00 ± 1.00 | 412 |" in md and "(tuned)" not in md
+
+
+def test_rerun_recomputes_one_methods_rows_and_keeps_the_rest(tmp_path, capsys):
+    """``--rerun METHOD`` on a finished reproduction retrains and replays that method's rows under the
+    current config (here another ``first_n``) and keeps every other row byte for byte; a change of any
+    other setting, or a method the run does not have, is refused (exit 2) and leaves the run as it was;
+    provenance and the report say which rows came from which run."""
+    out = tmp_path / "r"
+    base = ["reproduce", "--quick", "--out", str(out), "--no-progress", "--no-ablations", "--no-tuned",
+            "--methods", "greedy_radar,qlearning,dp", "--workers", "1"]
+    assert main(base) == 0
+    parts = lambda: {p.name: json.loads(p.read_text()) for p in (out / "parts").glob("*.json")}  # noqa: E731
+    before, prov0 = parts(), json.loads((out / "provenance.json").read_text())
+    assert main([*base, "--rerun", "qlearning", "--set", "seed=1"]) == 2
+    assert "--rerun:" in capsys.readouterr().err
+    assert main([*base, "--rerun", "mpc"]) == 2
+    assert "mpc not among" in capsys.readouterr().err
+    assert parts() == before and json.loads((out / "status.json").read_text())["state"] == "complete"
+    assert main([*base, "--rerun", "qlearning", "--set", "learned.qlearning.params.first_n=300"]) == 0
+    after = parts()
+    assert after.keys() == before.keys()
+    for k in before:
+        if "qlearning" in k:
+            assert after[k]["value"]["planner_meta"] != before[k]["value"]["planner_meta"], k
+        else:
+            assert after[k] == before[k], k
+    assert "first_n: 300" in (out / "config.yaml").read_text()
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["rerun"]["methods"] == ["qlearning"] and prov["rerun"]["earlier"]["started"] == prov0["started"]
+    assert "It reran the rows of `qlearning`" in (out / "report.md").read_text()
+    assert json.loads((out / "status.json").read_text())["state"] == "complete"
