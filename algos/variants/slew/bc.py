@@ -2,7 +2,7 @@
 
 Demonstrations (docs/slew.md). On every training day the exact slew DP
 (:func:`dtlab.algos.dp.solve_slew_dp`) is solved once, keeping the values ``V[t + 1]`` of a random set of
-steps (``fraction`` of the steps, balanced across the best class in the primary disk as in
+steps (``fraction`` of the steps, or with ``slew_steps`` that many steps over all the days, balanced across the best class in the primary disk as in
 :mod:`dtlab.algos.bc`); at each kept step ``states_per_step`` random states ``(SOC, cell)`` with
 ``SOC >= min_soc`` are demonstrations. For each, ``D(t, s, p, action)`` of every feasible action
 (``move * 2 + sample``) follows from the step rule (:func:`dtlab.envs.rules.slew_step`) and ``V[t + 1]``;
@@ -253,8 +253,11 @@ class SlewBCLearner(DemonstrationMinibatches, Learner):
         world = eval_world(days, ("features", "action_mask"))
         Xs, Ys, Ms, Cs, Ss, Ws, states = [], [], [], [], [], [], []
         n_steps = 0
+        fraction = p["fraction"]
+        if p.get("slew_steps") is not None:  # a budget of kept steps over all the training days, not a share of each
+            fraction = min(1.0, p["slew_steps"] / max(1, sum(d.T for d in days)))
         for i, d in enumerate(days):
-            t, soc, cell, tgt = slew_demonstrations(d, p["fraction"], p["states_per_step"], p["balance"], rng,
+            t, soc, cell, tgt = slew_demonstrations(d, fraction, p["states_per_step"], p["balance"], rng,
                                                     soft=p["ties"] == "soft")
             obs = world.observe_at(np.full_like(t, i), t, soc, cell)
             Xs.append(obs["features"])

@@ -1,16 +1,18 @@
 # Behavioural cloning of the slew DP expert (algos/variants/slew/bc.py, docs/slew.md).
 method: bc
 description: >-
-  Demonstrations: 2 % of the steps of each training day (balanced across the best class in the
-  primary disk), 64 random (SOC, cell) states at each, labelled with every optimal action of the
-  exact slew DP (soft target, uniform over ties). Input: the slew world's features (SOC, cell, the
-  12 base scene features, each move's cell class now and ahead), a one-hot of the cell and the
-  cells' class window (cell_window: classes 1 and 2 of every cell over 19 blocks of 4 steps the
-  lookahead holds whole); MLP 1788-256-256-18 on the masked logits, soft cross-entropy, Adam lr
-  0.001, 20 epochs (chosen on the validation days: docs/slew.md, "BC: capacity, and what its input
-  lacks"). Acting: the best feasible logit.
+  Demonstrations: 25,920 steps over the training days (2 % of each of cloud's 15 days, 10 % of
+  each of storm's 3; balanced across the best class in the primary disk), 64 random (SOC, cell)
+  states at each, labelled with every optimal action of the exact slew DP (soft target, uniform
+  over ties). Input: the slew world's features (SOC, cell, the 12 base scene features, each move's
+  cell class now and ahead), a one-hot of the cell and the cells' class window (cell_window:
+  classes 1 and 2 of every cell over 19 blocks of 4 steps the lookahead holds whole); MLP
+  1788-256-256-18 on the masked logits, soft cross-entropy, Adam lr 0.001, 20 epochs (chosen on
+  the validation days: docs/slew.md, "BC: capacity, and what its input lacks"). Acting: the best
+  feasible logit.
 params:
-  fraction: 0.02
+  fraction: 0.02              # (slew_steps replaces it)
+  slew_steps: 25920
   states_per_step: 64
   balance: true
   ties: soft
@@ -23,11 +25,11 @@ params:
   stochastic: false
   eval_seed: 0
 trainer:
-  max_iterations: 40000       # minibatches; the 20 epochs stop it first (cloud: 16,200; storm: 3,240)
+  max_iterations: 40000       # minibatches; the 20 epochs stop it first (cloud: 16,200; storm: 15,840)
   max_seconds: 3600           # safety cap only
   eval_every: 4000
   log_every: 100
   select: best_val
 quick:
-  params: {fraction: 0.05, epochs: 10}
+  params: {slew_steps: null, fraction: 0.05, epochs: 10}
   trainer: {max_iterations: 600, eval_every: 300}
