@@ -501,7 +501,10 @@ class SlewWorld(World):
         """``(N, n_window, P) int8``: the ``cell_window`` observation of day rows ``day`` at steps
         ``t`` (arrays of length ``N``), as a row there observes it (the same kernel)."""
         day, t = (np.ascontiguousarray(x, dtype=np.int64) for x in (day, t))
-        out = np.empty((t.shape[0], self.n_window, self.sg.n_cells), dtype=np.int8)
+        return self._window_into(day, t, np.empty((t.shape[0], self.n_window, self.sg.n_cells), dtype=np.int8))
+
+    def _window_into(self, day: np.ndarray, t: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``cell_window`` of day rows ``day`` at steps ``t`` into ``out`` ``(N, n_window, P) int8``."""
         _slew_window_kernel(self._R, (day * self.pool.stride, t), self.pool.geometry.visible_steps, WINDOW_BLOCK,
                             self.pool.stride, out)
         return out
@@ -574,10 +577,8 @@ class SlewWorld(World):
         if w["cell_map"]:
             out["cell_map"] = o["ccls"]
         if w["cell_window"]:
-            win = self._empty("cell_window", (self.B, self.n_window, self.sg.n_cells), np.int8)
-            _slew_window_kernel(self._R, (self.day * self.pool.stride, t), self.pool.geometry.visible_steps, WINDOW_BLOCK,
-                                self.pool.stride, win)
-            out["cell_window"] = win
+            out["cell_window"] = self._window_into(self.day, t, self._empty("cell_window", (self.B, self.n_window,
+                                                                                      self.sg.n_cells), np.int8))
         if w["qstate"]:
             out["qstate"] = o["qstate"]
         if w["action_mask"]:
