@@ -456,6 +456,8 @@ class FeatureExtractor:
         self._fp_starts = c.start[:-1].astype(np.intp)
         P = c.n_cells
         self._ccodes = np.zeros((self._n, P), dtype=np.uint8)
+        # the cells' class window: ahead + 1 rows of codes, padded with zeros to whole blocks
+        self._wbuf = np.zeros((-(-(c.ahead + 1) // c.window_block) * c.window_block, P), dtype=np.uint8)
         self._tgt = np.where(c.move_target < 0, P, c.move_target).astype(np.intp)  # P: off the grid (code 0)
         self._valid = c.move_target >= 0
         uv = c.cells.astype(np.float32) / c.cell_scale.astype(np.float32)  # float32 division, as dtlab
@@ -741,11 +743,14 @@ class FeatureExtractor:
         tail = [] if extras is None else [float(e) for e in extras]
         if feature_set == "rich":
             tail += self._rich()
-        if feature_set == "window":  # the cell one-hot, then the window columns
-            onehot = np.zeros(self.cells.n_cells, dtype=np.float32)
-            onehot[p] = 1.0
-            tail = np.concatenate([np.array(tail, dtype=np.float32), onehot, self.window_columns()])
-        out = np.empty(15 + n + len(tail), dtype=np.float32)
+        P = self.cells.n_cells
+        n_win = P + 2 * self.n_window * P if feature_set == "window" else 0  # the cell one-hot, the window columns
+        out = np.empty(15 + n + len(tail) + n_win, dtype=np.float32)
+        if n_win:
+            w0 = 15 + n + len(tail)
+            out[w0: w0 + P] = 0.0
+            out[w0 + p] = 1.0
+            self.window_columns(out=out[w0 + P:])
         if self._k is not None:
             d, v = self._counts()
             self._k["cell_features"](out, d, v, soc, self.capacity, self._sizes[0], self._sizes[1], self._uv, p,
@@ -755,8 +760,8 @@ class FeatureExtractor:
             x[1:1] = self._uv_rows[p]
             out[:15] = x
             self.cell_columns(p, out=out[15: 15 + n])
-        if len(tail):
-            out[15 + n:] = tail
+        if tail:
+            out[15 + n: 15 + n + len(tail)] = tail
         return out
 
     def _check_cell(self, cell) -> int:
@@ -786,16 +791,29 @@ class FeatureExtractor:
         the slew world's ``cell_window``."""
         if self.cells is None:
             self._check_cell(0)
+        return self._window_codes().astype(np.int8) - 1
+
+    def _window_codes(self) -> np.ndarray:
+        """``(n_window, P) uint8``: the best code (1 + class, 0: none) of every cell per block."""
         self._check_stepped()
         c, i = self.cells, self.t - self._base
-        codes = self._ccodes[i: i + c.ahead + 1]
-        return np.maximum.reduceat(codes, np.arange(0, c.ahead + 1, c.window_block), axis=0).astype(np.int8) - 1
+        buf = self._wbuf  # rows past the window stay 0
+        buf[: c.ahead + 1] = self._ccodes[i: i + c.ahead + 1]
+        return buf.reshape(self.n_window, c.window_block, -1).max(axis=1)
 
-    def window_columns(self) -> np.ndarray:
+    def window_columns(self, out: np.ndarray | None = None) -> np.ndarray:
         """``(2 n_window P,) float32``: per block of :meth:`cell_window`, a 1 for every cell whose best
-        class there is 1, then for every cell whose best is 2 (the slew BC's window input)."""
-        w = self.cell_window()
-        return np.concatenate([w == 1, w == 2], axis=1).ravel().astype(np.float32)
+        class there is 1, then for every cell whose best is 2 (the slew BC's window input); into
+        ``out`` when given, else a new array."""
+        if self.cells is None:
+            self._check_cell(0)
+        m = self._window_codes()
+        nw, P = m.shape
+        o = np.empty(2 * nw * P, dtype=np.float32) if out is None else out
+        v = o.reshape(nw, 2, P)
+        np.equal(m, 2, out=v[:, 0])  # code 2: class 1
+        np.equal(m, 3, out=v[:, 1])  # code 3: class 2
+        return o
 
     def _cell_now_ahead(self):
         """``(2, P + 1) uint8`` the codes now and ahead of every cell at this step (column ``P``: 0), computed once a step."""
