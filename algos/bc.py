@@ -340,8 +340,9 @@ BC_PARAMS: dict[str, Field] = {
     "threads": Field(int, 1, nullable=True, min=1, doc="torch threads for training and inference (null: torch's default)"),
     "states_per_step": Field(int, 64, min=1, doc="slew variant: demonstration states (SOC, cell) per kept step"),
     "slew_hidden": Field(list, [64, 64], item=int, min=1, doc="slew variant: hidden widths of the MLP (2 M logits out)"),
-    "slew_steps": Field(int, None, nullable=True, min=1, doc="slew variant: kept steps over all the training days "
-                                                             "(each day's share the same; replaces fraction; null: fraction)"),
+    "slew_steps": Field(int, None, nullable=True, min=1,
+                        doc="slew variant: kept steps over all the training days (each day's share the same; "
+                            "replaces fraction; null: fraction)"),
     "slew_window": Field(bool, False, doc="slew variant: also read a one-hot of the cell and the cells' class window "
                                           "(the world's cell_window observation)"),
 }

@@ -172,7 +172,8 @@ def cmd_reproduce(args) -> int:
         cfg.ablations = {}
     reproduce(cfg, args.out, quick=args.quick, progress=not args.no_progress, resume=args.resume,
               scenes=_scene_files(args.scenes, "--scenes"), train_scenes=_scene_files(args.train_scenes, "--train-scenes"),
-              seeds=args.seeds, workers=args.workers, rerun=method_list(args.rerun, "--rerun") if args.rerun is not None else None)
+              seeds=args.seeds, workers=args.workers,
+              rerun=method_list(args.rerun, "--rerun") if args.rerun is not None else None)
     return 0
 
 

@@ -104,8 +104,8 @@ def provenance_line(p: dict) -> str:
     rerun = p.get("rerun")
     if isinstance(rerun, dict) and rerun.get("methods"):
         kept = rerun.get("earlier") if isinstance(rerun.get("earlier"), dict) else {}
-        line += (f" It reran the rows of {', '.join(f'`{x}`' for x in rerun['methods'])}; the other rows are "
-                 + (f"those of the earlier run: {provenance_line(kept)}" if kept else "those of an earlier, unfinished run."))
+        earlier = f"those of the earlier run: {provenance_line(kept)}" if kept else "those of an earlier, unfinished run."
+        line += f" It reran the rows of {', '.join(f'`{x}`' for x in rerun['methods'])}; the other rows are {earlier}"
     return line
 
 

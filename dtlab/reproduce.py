@@ -140,8 +140,10 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
         raise ConfigError(f"--rerun: {run_dir} has no readable config.yaml") from None
     record = json.loads(json.dumps({**cfg.resolved(), "quick": quick, **extra}, default=str))
 
-    def others(r):
-        return {**r, "learned": {k: v for k, v in (r.get("learned") or {}).items() if k not in methods}} if isinstance(r, dict) else r
+    def others(r):  # the record without the rerun methods' own configs
+        if not isinstance(r, dict):
+            return r
+        return {**r, "learned": {k: v for k, v in (r.get("learned") or {}).items() if k not in methods}}
 
     check_resume(others(old), others(record), path, "--rerun")
     try:

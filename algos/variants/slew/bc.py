@@ -3,9 +3,10 @@
 Demonstrations (docs/slew.md). On every training day the exact slew DP
 (:func:`dtlab.algos.dp.solve_slew_dp`) is solved once, keeping the values ``V[t + 1]`` of a random set of
 steps (``fraction`` of the steps, or with ``slew_steps`` that many steps over all the days, balanced
-across the best class in the primary disk as in :mod:`dtlab.algos.bc`); at each kept step ``states_per_step`` random states ``(SOC, cell)`` with
-``SOC >= min_soc`` are demonstrations. For each, ``D(t, s, p, action)`` of every feasible action
-(``move * 2 + sample``) follows from the step rule (:func:`dtlab.envs.rules.slew_step`) and ``V[t + 1]``;
+across the best class in the primary disk as in :mod:`dtlab.algos.bc`); at each kept step
+``states_per_step`` random states ``(SOC, cell)`` with ``SOC >= min_soc`` are demonstrations. For each,
+``D(t, s, p, action)`` of every feasible action (``move * 2 + sample``) follows from the step rule
+(:func:`dtlab.envs.rules.slew_step`) and ``V[t + 1]``;
 the label is the set of optimal actions, as a soft target (``ties: soft``, the default: uniform over
 the optimal actions) or the oracle's own choice (``ties: hard``: hold, then shorter moves, then off).
 
