@@ -364,6 +364,11 @@ def test_slew_bc_window_inputs_are_the_worlds(days):
     assert np.array_equal(got, want)
     assert np.array_equal(learner.M.numpy(), feats["action_mask"])
     assert (learner.Y.numpy()[~feats["action_mask"]] == 0).all()  # labels only on feasible actions
+    # slew_steps: a budget over all the days; 300 steps of 2 x 1,500 is 10 % of each day
+    by_budget = make_learner("bc", {**p, "slew_steps": 300}, TrainContext(train, [], Battery(), seed=3, variant=SLEW))
+    by_share = make_learner("bc", {**p, "fraction": 0.1}, TrainContext(train, [], Battery(), seed=3, variant=SLEW))
+    assert np.array_equal(by_budget.states, by_share.states)
+    assert 250 <= len(np.unique(by_budget.states[:, :2], axis=0)) <= 300
 
 
 def test_cli_solve_and_train_slew(tmp_path, capsys, days):
