@@ -218,7 +218,7 @@ def _check_inputs(method: str, planner, tl, path: Path, cells: dict | None = Non
             else:
                 want, got = N_QBITS * P * int(planner.battery.n_soc), int(len(planner.policy))
         elif method == "bc":
-            want = 15 + 2 * M + (P + 2 * _n_window(cells) * P if getattr(planner, "window", False) else 0)
+            want = 15 + 2 * M + (P + 2 * _n_window(cells) * P if planner.window else 0)
             got = int(next(m for m in planner.net if hasattr(m, "in_features")).in_features)
         elif method in NETWORK_METHODS and planner.arch["input"] == "features":
             want, got = 15 + 2 * M, int(planner.arch["n_features"])
@@ -439,12 +439,12 @@ def _timeline_spec(opts, tl) -> dict | None:
 
 def _n_window(cells: dict) -> int:
     """Blocks of the cells' class window (features.py ``FeatureExtractor.n_window``)."""
-    return -(-(int(cells["ahead"]) + 1) // int(cells.get("window_block", 4)))
+    return -(-(int(cells["ahead"]) + 1) // int(cells["window_block"]))
 
 
 def _window_columns(cells: dict) -> list[dict]:
     """The columns a window model (the slew BC with ``slew_window``) reads after the features."""
-    P, nW, k = len(cells["cells"]), _n_window(cells), int(cells.get("window_block", 4))
+    P, nW, k = len(cells["cells"]), _n_window(cells), int(cells["window_block"])
     cols = [{"name": f"cell{q}", "unit": "1", "range": [0.0, 1.0], "computed": f"1 if the boresight points at cell {q}"}
             for q in range(P)]
     for b in range(nW):
@@ -513,7 +513,7 @@ def _cells_spec(cells: dict) -> dict:
     P, M = len(cells["cells"]), len(cells["moves"])
     return {"file": CELLS_FILE, "n_cells": P, "n_moves": M, "n_actions": 2 * M, "center": int(cells["center"]),
             "hold": int(cells["hold"]), "slew_cost": int(cells["slew_cost"]), "ahead": int(cells["ahead"]),
-            "window_block": int(cells.get("window_block", 4)),
+            "window_block": int(cells["window_block"]),
             "state": "the boresight's cell index p (0 .. n_cells - 1); a pass starts at center",
             "action": "code = move * 2 + sample: move m = moves[m] (du, dv) leads from cell p to move_target[p, m] (-1: off "
                       "the grid, holds) and costs slew_cost * move_dist[m] SOC; sample = 1 samples at the new cell",

@@ -153,7 +153,7 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
     parts = Parts(run_dir)
     for c in table_cells(cfg, methods):
         if c.method in methods:
-            parts._path(c.key).unlink(missing_ok=True)
+            parts.discard(c.key)
             shutil.rmtree(run_dir / "models" / safe_name(c.key), ignore_errors=True)
     atomic_write_text(run_dir / RERUN_FILE, json.dumps({"methods": list(methods), "earlier": earlier}, indent=2) + "\n")
     atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))

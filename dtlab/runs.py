@@ -190,6 +190,10 @@ class Parts:
         done = self.get(key)
         return done if done is not None else self.put(key, compute())
 
+    def discard(self, key: str) -> None:
+        """Forget the stored result of ``key`` (if any): a resume computes it again."""
+        self._path(key).unlink(missing_ok=True)
+
     def put(self, key: str, value: Any) -> Any:
         """Store ``value`` (JSON-able) under ``key``; returns it as a JSON round trip gives it back."""
         text = json.dumps({"key": key, "value": value}, default=_jsonable)
