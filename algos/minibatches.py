@@ -4,6 +4,7 @@ over a demonstration set, and their resumable state, under the trainer loop (doc
 from __future__ import annotations
 
 import copy
+import math
 
 import torch
 
@@ -12,8 +13,12 @@ class DemonstrationMinibatches:
     """What the cloning learners (``bc``, slew ``bc``, ``bc_image``) share under the trainer loop:
     seeded, reshuffled-every-epoch minibatches over the demonstrations as the data source, and the
     resumable state (network, optimiser, position). Needs ``self.p`` (``batch_size``,
-    ``epochs``), ``self.ctx``, ``self.net`` and ``self.opt``; call :meth:`_plan_minibatches` once
-    the demonstration count is known."""
+    ``epochs``, optionally ``lr_schedule``), ``self.ctx``, ``self.net`` and ``self.opt``; call
+    :meth:`_plan_minibatches` once the demonstration count is known.
+
+    ``lr_schedule``: ``constant`` (Adam at ``lr`` throughout) or ``cosine`` (``lr`` decayed to 0 along a
+    half cosine over the planned ``epochs × minibatches per epoch``). The rate is a function of the
+    minibatch position alone, so a resumed run sets the same rate as an uninterrupted one."""
 
     def _plan_minibatches(self, n_demos: int) -> None:
         self._n_demos = int(n_demos)
@@ -29,8 +34,22 @@ class DemonstrationMinibatches:
             g = torch.Generator().manual_seed(int(self.ctx.seed) * 1_000_003 + epoch)
             perm = torch.randperm(M, generator=g)
             for jj in range(j, self.per_epoch):
+                self._set_lr(k)
                 yield {"unit": k, "epoch": epoch, "idx": perm[jj * bs : (jj + 1) * bs]}
                 k += 1
+
+    def lr_at(self, k: int) -> float:
+        """The learning rate of minibatch ``k`` (0-based) under ``lr_schedule``."""
+        lr = float(self.p["lr"])
+        if self.p.get("lr_schedule", "constant") == "cosine":
+            return lr * 0.5 * (1.0 + math.cos(math.pi * min(k, self.total_batches) / max(1, self.total_batches)))
+        return lr
+
+    def _set_lr(self, k: int) -> None:
+        if self.p.get("lr_schedule", "constant") != "constant":
+            lr = self.lr_at(k)
+            for group in self.opt.param_groups:
+                group["lr"] = lr
 
     def frames(self, batch) -> int:
         return int(batch["idx"].numel())

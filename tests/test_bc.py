@@ -171,3 +171,32 @@ def test_a_net_born_dead_is_drawn_again_and_a_live_one_is_kept(days):
             for a, b in zip(first.state_dict().values(), learner.net.state_dict().values()):
                 assert torch.equal(a, b)
     assert redrawn >= 1  # the narrow net is born dead for some of these seeds
+
+
+@pytest.mark.parametrize("schedule", ["constant", "cosine"])
+def test_every_update_runs_at_its_scheduled_learning_rate(days, schedule):
+    """Under ``lr_schedule: cosine`` the k-th of K planned minibatches runs Adam at
+    ``lr · (1 + cos(π k / K)) / 2`` (from ``lr`` down to near 0), a function of the position alone, so a
+    resumed learner sets the rate an uninterrupted one would; ``constant`` keeps ``lr``."""
+    import math
+
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.bc import BC_PARAMS, BCLearner
+
+    p = {k: f.default for k, f in BC_PARAMS.items()} | {"fraction": 0.05, "epochs": 3, "batch_size": 256,
+                                                         "lr": 0.004, "lr_schedule": schedule}
+    learner = BCLearner(p, TrainContext(days[:1], days[1:], Battery(), 0))
+    K = learner.total_batches
+    assert K >= 6
+    seen = []
+    for batch in learner.batches():
+        seen.append(learner.opt.param_groups[0]["lr"])
+        learner.update(batch)
+    want = [0.004 * (0.5 * (1 + math.cos(math.pi * k / K)) if schedule == "cosine" else 1.0) for k in range(K)]
+    assert seen == pytest.approx(want, rel=1e-12)
+    if schedule == "cosine":
+        assert seen[0] == 0.004 and 0 < seen[-1] < seen[K // 2] < seen[0]
+        resumed = BCLearner(p, TrainContext(days[:1], days[1:], Battery(), 0))
+        resumed.load_state_dict({**learner.state_dict(), "pos": K // 2})
+        next(iter(resumed.batches()))
+        assert resumed.opt.param_groups[0]["lr"] == pytest.approx(want[K // 2], rel=1e-12)
