@@ -62,7 +62,7 @@ from torch import nn
 from dtlab.algos.base import DayInput, Learner, Planner, TrainContext, as_day
 from dtlab.algos.dp import solve_dp
 from dtlab.algos.evaluate import day_input
-from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.minibatches import LR_SCHEDULE, DemonstrationMinibatches
 from dtlab.algos.model_file import read_model, write_model
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
@@ -331,8 +331,7 @@ BC_PARAMS: dict[str, Field] = {
     "features": Field(str, "default", choices=tuple(FEATURE_SETS), doc="feature set: default (13), presence (7), rich (18)"),
     "hidden": Field(list, list(TABLE1_HIDDEN), item=int, min=1, doc="hidden widths (Table 1: 32, 16, 8, 4)"),
     "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
-    "lr_schedule": Field(str, "constant", choices=("constant", "cosine"),
-                         doc="learning rate over the planned minibatches: constant, or cosine decay to 0"),
+    "lr_schedule": LR_SCHEDULE,
     "weight_decay": Field(float, 0.0, min=0.0, doc="Adam weight decay"),
     "init": Field(str, "he", choices=("he", "torch"), doc="weight initialisation (he: ReLU init; torch: PyTorch default)"),
     "batch_size": Field(int, 512, min=1, doc="minibatch size"),

@@ -21,7 +21,7 @@ from torch import nn
 
 from dtlab.algos.base import Learner, TrainContext
 from dtlab.algos.bc import demonstrations
-from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.minibatches import LR_SCHEDULE, DemonstrationMinibatches
 from dtlab.algos.deep_base import IMAGE_SHAPE, DeepPlanner, day_pooled_images, int_list, register_loaders
 from dtlab.algos.evaluate import day_input
 from dtlab.algos.nets import build_net, pooled_shape
@@ -40,6 +40,7 @@ BC_IMAGE_PARAMS: dict[str, Field] = {
     "pixels": Field(str, "both", choices=("fraction", "presence", "both"), doc="per block: fraction, presence or both"),
     "block": Field(list, [8, 8], item=int, min=1, doc="pooling block (rows, columns) in pixels"),
     "lr": Field(float, 1e-3, min=0.0, doc="Adam learning rate"),
+    "lr_schedule": LR_SCHEDULE,
     "batch_size": Field(int, 1024, min=1, doc="minibatch size"),
     "epochs": Field(int, 10, min=1, doc="passes over the demonstrations"),
     "threads": Field(int, 1, nullable=True, min=1, doc="torch threads (null: torch's default)"),

@@ -8,6 +8,12 @@ import math
 
 import torch
 
+from dtlab.algos.schema import Field
+
+#: the ``lr_schedule`` param of the cloning learners (:meth:`DemonstrationMinibatches.lr_at`)
+LR_SCHEDULE = Field(str, "constant", choices=("constant", "cosine"),
+                    doc="learning rate over the planned minibatches: constant, or cosine decay to 0")
+
 
 class DemonstrationMinibatches:
     """What the cloning learners (``bc``, slew ``bc``, ``bc_image``) share under the trainer loop:

@@ -116,7 +116,7 @@ TRAINER_FIELDS: dict[str, Field] = {
 }
 
 #: top-level keys of a method config file
-METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description", "quick")
+METHOD_CONFIG_KEYS = ("method", "params", "trainer", "description", "quick", "scenarios")
 
 
 def first_difference(old: Any, new: Any, where: str = "") -> tuple[str, Any, Any] | None:

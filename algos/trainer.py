@@ -84,7 +84,7 @@ from dtlab.algos.schema import METHOD_CONFIG_KEYS, TRAINER_FIELDS, ConfigError, 
 from dtlab.envs.battery import Battery
 from dtlab.envs.files import atomic_write_text
 
-__all__ = ["fit", "Trainer", "apply_quick", "split_config", "infer_scenario", "day_input", "evaluate_days",
+__all__ = ["fit", "Trainer", "apply_quick", "apply_sections", "split_config", "infer_scenario", "day_input", "evaluate_days",
            "mean_percent", "ConfigError"]
 
 
@@ -103,24 +103,49 @@ def infer_scenario(days: Sequence[Any]) -> str | None:
     return None
 
 
-def apply_quick(method: str, config: dict | None) -> dict:
-    """The config with its ``quick: {params?, trainer?}`` overrides merged in (and removed)."""
-    config = dict(config or {})
-    q = config.pop("quick", None) or {}
-    if not isinstance(q, dict) or set(q) - {"params", "trainer"}:
-        raise ConfigError(f"config for {method!r}: quick must be a mapping with keys params and/or trainer, got {q!r}")
+def _merge_section(method: str, config: dict, section, where: str) -> dict:
+    """``config`` with the ``{params?, trainer?}`` overrides of ``section`` (named ``where``) merged in."""
+    if section is None:
+        return config
+    if not isinstance(section, dict) or set(section) - {"params", "trainer"}:
+        raise ConfigError(f"config for {method!r}: {where} must be a mapping with keys params and/or trainer, got {section!r}")
     for sec in ("params", "trainer"):
-        if q.get(sec):
-            if not isinstance(q[sec], dict):
-                raise ConfigError(f"config for {method!r}: quick.{sec} must be a mapping")
-            config[sec] = {**(config.get(sec) or {}), **q[sec]}
+        if section.get(sec):
+            if not isinstance(section[sec], dict):
+                raise ConfigError(f"config for {method!r}: {where}.{sec} must be a mapping")
+            config[sec] = {**(config.get(sec) or {}), **section[sec]}
     return config
 
 
-def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
-    """Validate a method config ``{method?, params?, trainer?, description?, quick?}``: ``(params, trainer)``.
+def apply_quick(method: str, config: dict | None) -> dict:
+    """The config with its ``quick: {params?, trainer?}`` overrides merged in (and removed)."""
+    config = dict(config or {})
+    return _merge_section(method, config, config.pop("quick", None), "quick")
 
-    The ``quick`` section is validated too (by merging it into a copy) so a typo there fails early.
+
+def apply_sections(method: str, config: dict | None, scenario: str | None = None, quick: bool = False) -> dict:
+    """The config a run of ``scenario`` uses: the entry of its ``scenarios: {cloud|storm: {params?,
+    trainer?}}`` section merged in (the section removed; ``scenario=None``, as for scene files: no
+    entry), then, with ``quick``, its ``quick`` overrides (docs/learners.md, "Method configs")."""
+    from dtlab.envs.scenarios import SCENARIOS
+
+    config = dict(config or {})
+    per = config.pop("scenarios", None)
+    if per is not None:
+        if not isinstance(per, dict) or set(per) - set(SCENARIOS):
+            raise ConfigError(f"config for {method!r}: scenarios must map scenario names ({', '.join(sorted(SCENARIOS))}) "
+                              f"to {{params?, trainer?}}, got {per!r}")
+        if scenario is not None:
+            config = _merge_section(method, config, per.get(scenario), f"scenarios.{scenario}")
+    return apply_quick(method, config) if quick else config
+
+
+def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
+    """Validate a method config ``{method?, params?, trainer?, description?, quick?, scenarios?}``:
+    ``(params, trainer)`` of the base sections.
+
+    The ``quick`` section and every ``scenarios`` entry are validated too (by merging each into a copy)
+    so a typo there fails early.
     """
     config = {} if config is None else config
     if not isinstance(config, dict):
@@ -130,6 +155,11 @@ def split_config(method: str, config: dict | None) -> tuple[dict, dict]:
         raise ConfigError(f"config for {method!r}: unknown key {unknown[0]!r}; expected one of {list(METHOD_CONFIG_KEYS)}")
     if "method" in config and config["method"] != method:
         raise ConfigError(f"config is for method {config['method']!r}, not {method!r}")
+    if config.get("scenarios") is not None:
+        apply_sections(method, {"scenarios": config["scenarios"]})  # the section's own shape
+        for scen in config["scenarios"]:
+            split_config(method, apply_sections(method, config, scen))
+        config = {k: v for k, v in config.items() if k != "scenarios"}
     if config.get("quick") is not None:
         split_config(method, apply_quick(method, config))
         config = {k: v for k, v in config.items() if k != "quick"}
@@ -456,7 +486,7 @@ def check_resume_settings(run_dir: str | Path, method_name: str, config: dict | 
             raise ValueError
     except (OSError, ValueError):
         raise ConfigError(f"--resume: {cfg_path} is unreadable; start a new run") from None
-    params, tcfg = split_config(method_name, apply_quick(method_name, config) if quick else config)
+    params, tcfg = split_config(method_name, apply_sections(method_name, config, scenario, quick))
     current = _settings(method_name, params, tcfg, seed, quick, scenario, variants.coerce(variant), battery)
     if scenario is None:  # scene files: fit infers it from the days
         del current["scenario"]
@@ -505,7 +535,7 @@ def fit(method_name: str, config: dict | None, train_days: Sequence[Any], val_da
         model file, so it is exactly what ``dtlab solve --model model_path`` uses) and its file.
     """
     battery = battery or Battery()
-    params, tcfg = split_config(method_name, apply_quick(method_name, config) if quick else config)
+    params, tcfg = split_config(method_name, apply_sections(method_name, config, scenario, quick))
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     scenario = scenario or infer_scenario(list(train_days) + list(val_days))

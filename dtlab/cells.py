@@ -180,7 +180,8 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
         if train_scenes:
             trains = scene_days(train_scenes, cfg.geometry).get(cell.scenario)
         planner, path = fit(cell.method, mcfg, bench.split("train") if trains is None else trains, bench.split("val"),
-                            model_dir, cfg.battery, seed=cell.seed, quick=quick, variant=opts, on_eval=on_eval,
+                            model_dir, cfg.battery, seed=cell.seed, quick=quick, scenario=cell.scenario, variant=opts,
+                            on_eval=on_eval,
                             resume=(model_dir / "checkpoint.pt").exists())  # an interrupted run continues its training
         try:
             trained = json.loads((model_dir / "summary.json").read_text())

@@ -151,7 +151,7 @@ def _yaml_value(v: Any) -> str:
 
 def cell_setup(base: dict, cell: dict):
     """``(reproduce config, method, scenario, seed, method config or None)`` of one cell (``ConfigError``)."""
-    from dtlab.algos.trainer import apply_quick
+    from dtlab.algos.trainer import apply_sections
     from dtlab.runner import is_fixed
 
     method = cell.get("method", base.get("method"))
@@ -191,8 +191,7 @@ def cell_setup(base: dict, cell: dict):
         mcfg = load_yaml(resolve_config(ref, "method"))
     else:
         mcfg = cfg.learned.get(method) or load_yaml(resolve_config(method, "method", None))
-    if base["quick"]:
-        mcfg = apply_quick(method, mcfg)
+    mcfg = apply_sections(method, mcfg, scen, base["quick"])
     mcfg = apply_overrides(mcfg, mc, f"{method} config")
     split_config(method, mcfg)
     return cfg, method, scen, seed, mcfg

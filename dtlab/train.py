@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from dtlab.algos.evaluate import evaluate_days, mean_percent
     from dtlab.algos.registry import learner_names
     from dtlab.algos.schema import METHOD_CONFIG_KEYS, ConfigError, apply_overrides, split_overrides
-    from dtlab.algos.trainer import apply_quick, fit, split_config
+    from dtlab.algos.trainer import apply_sections, fit, split_config
     from dtlab.options import variant_from_args
     from dtlab.config import load_reproduce, load_yaml, resolve_config
     from dtlab.envs.benchmark import Benchmark
@@ -73,9 +73,11 @@ def run(args: argparse.Namespace) -> int:
     if method not in learner_names():
         raise ConfigError(f"{args.config}: unknown method {method!r}; trainable methods: {learner_names()}")
     own, others = split_overrides(args.overrides, METHOD_CONFIG_KEYS)
-    if own:  # --set params.* / trainer.*: on top of the quick overrides, so they hold with --quick too
-        if args.quick:
-            mcfg = apply_quick(method, mcfg)
+    try:  # the scenario's entry and the quick overrides first: --set and --budget-seconds hold on top of them
+        mcfg = apply_sections(method, mcfg, None if args.train_scenes else args.scenario, args.quick)
+    except ConfigError as exc:
+        raise ConfigError(f"{args.config}: {exc}") from None
+    if own:
         mcfg = apply_overrides(mcfg, own, str(args.config))
     try:
         split_config(method, mcfg)
@@ -85,8 +87,6 @@ def run(args: argparse.Namespace) -> int:
         if not args.budget_seconds > 0:
             raise ConfigError(f"--budget-seconds must be > 0, got {args.budget_seconds}")
         mcfg = {**mcfg, "trainer": {**(mcfg.get("trainer") or {}), "max_seconds": float(args.budget_seconds)}}
-        if mcfg.get("quick") and (mcfg["quick"].get("trainer") or {}).get("max_seconds") is not None:
-            mcfg["quick"] = {**mcfg["quick"], "trainer": {**mcfg["quick"]["trainer"], "max_seconds": float(args.budget_seconds)}}
     rcfg = load_reproduce(args.reproduce_config, others)
     variant = variant_from_args(args, rcfg)
     if args.seed is not None and args.seed < 0:

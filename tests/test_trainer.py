@@ -214,6 +214,31 @@ def test_config_validation():
     assert params["alpha"] == 1.0 and params["gamma"] == 0.99 and trainer["select"] == "best_val"
 
 
+
+def test_scenario_entries_apply_to_their_scenario_under_quick_and_are_validated(days, tmp_path):
+    """``scenarios: {storm: {params: ...}}`` changes what a storm run trains with (recorded in its
+    config.json), leaves a cloud run (and a run with no scenario named) on the base sections, sits
+    under the ``quick`` overrides, and a typo in any entry fails before training."""
+    from dtlab.algos.trainer import apply_sections
+
+    cfg = {"params": {"fraction": 0.01, "epochs": 1, "lr": 0.001}, "trainer": {"eval_every": None},
+           "scenarios": {"storm": {"params": {"lr": 0.005, "epochs": 2}}}, "quick": {"params": {"epochs": 3}}}
+    recorded = {}
+    for scen in ("cloud", "storm", None):
+        fit("bc", cfg, days[:1], [], tmp_path / str(scen), Battery(), seed=0, scenario=scen)
+        recorded[scen] = json.loads((tmp_path / str(scen) / "config.json").read_text())["params"]
+    assert (recorded["cloud"]["lr"], recorded["cloud"]["epochs"]) == (0.001, 1)
+    assert (recorded["storm"]["lr"], recorded["storm"]["epochs"]) == (0.005, 2)
+    assert (recorded[None]["lr"], recorded[None]["epochs"]) == (0.001, 1)
+    quick_storm = apply_sections("bc", cfg, "storm", quick=True)
+    assert quick_storm["params"] == {"fraction": 0.01, "epochs": 3, "lr": 0.005} and "scenarios" not in quick_storm
+    with pytest.raises(ConfigError, match="unknown key 'lrr'"):
+        split_config("bc", {"scenarios": {"storm": {"params": {"lrr": 1}}}})
+    with pytest.raises(ConfigError, match="scenarios must map scenario names"):
+        split_config("bc", {"scenarios": {"storms": {"params": {"lr": 1}}}})
+    with pytest.raises(ConfigError, match=r"scenarios.cloud must be a mapping with keys params"):
+        split_config("bc", {"scenarios": {"cloud": {"epochs": 2}}})
+
 def test_shipped_configs_are_valid():
     """Every method config shipped under configs/ (all variants), and every reproduce config."""
     import yaml

@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 from dtlab.algos.base import Learner, TrainContext
-from dtlab.algos.minibatches import DemonstrationMinibatches
+from dtlab.algos.minibatches import LR_SCHEDULE, DemonstrationMinibatches
 from dtlab.algos.registry import register_learned, register_learner
 from dtlab.algos.schema import Field
 from dtlab.algos.threads import torch_threads
@@ -42,6 +42,7 @@ PARAMS: dict[str, Field] = {
     "soc_copies": Field(int, 2, min=0, doc="copies of each recorded step at a uniformly drawn SOC, labelled by the "
                                            "plan's table at that SOC"),
     "lr": Field(float, 2e-3, above=0.0),
+    "lr_schedule": LR_SCHEDULE,
     "batch_size": Field(int, 2048, min=1),
     "epochs": Field(int, 200, min=1, doc="upper bound; trainer.max_iterations stops a run first"),
     "threads": Field(int, 1, nullable=True, min=1),
