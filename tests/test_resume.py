@@ -122,7 +122,8 @@ CASES = {
                                      "trainer": {**TRAINER, "eval_every": 1, "checkpoint_every": 1}}, SLEW),
     "slew/bc": ("bc", {"params": {"fraction": 0.05, "epochs": 2, "stochastic": False},
                        "trainer": {**TRAINER, "eval_every": 4, "checkpoint_every": 3, "max_iterations": 10}}, SLEW),
-    "slew/bc_window": ("bc", {"params": {"fraction": 0.05, "epochs": 2, "stochastic": False, "slew_window": True},
+    "slew/bc_window": ("bc", {"params": {"fraction": 0.05, "epochs": 2, "stochastic": False, "slew_window": True,
+                                         "lr_schedule": "cosine"},
                               "trainer": {**TRAINER, "eval_every": 4, "checkpoint_every": 3, "max_iterations": 10}}, SLEW),
 }
 
