@@ -197,7 +197,8 @@ def test_pixel_dual_without_crosslink_reaches_the_exact_optimum_on_tiny_scenes(t
 def test_without_crosslink_spared_runs_and_pixel_prices_close_most_of_the_gap():
     """A same-track pair without crosslink on 1,200-row days: the sequential DP leaves the follower
     the leader's spoiled runs (the sum of the optima is 9-27 % above it); sparing runs lifts the
-    lower bound and the per-pixel prices lower the upper one, to a gap under 5 %."""
+    lower bound and the per-pixel prices (and the pair bound, whichever is less) lower the upper one,
+    to a gap under 5 %."""
     spec = FieldSpec(scale_along=40.0, scale_cross=40.0)
     for k in (1, 2):
         scene = generate_scene("cloud", 1200, 201, k, spec, f"c{k}")
@@ -205,6 +206,7 @@ def test_without_crosslink_spared_runs_and_pixel_prices_close_most_of_the_gap():
         bd = constellation_bounds(df, Battery())
         total = sum(bd.singles)
         assert (total - bd.sequential) / total > 0.02 and bd.lower > bd.sequential * 1.03
-        assert bd.pixel_dual is not None and bd.upper == pytest.approx(bd.pixel_dual) and bd.upper < total * 0.99
+        assert bd.pixel_dual is not None and bd.pixel_dual < total * 0.99
+        assert bd.upper == pytest.approx(min(bd.pixel_dual, bd.paired))
         assert bd.lower == pytest.approx(float(play_plans(df, bd.plans, Battery())[0].sum()))  # the plan it reports
         assert 0.0 < bd.gap < 5.0

@@ -2,9 +2,10 @@
 
 The joint DP is exponential in the number of satellites, so the oracle gives two bounds:
 
-* ``upper_bound`` = the sum of each satellite's single-satellite DP optimum on its own track
-  (remaining values never exceed the base ones, and each battery is the same); without crosslink,
-  the least of it and the per-pixel Lagrangian bound (:mod:`.pixel_dual`);
+* ``upper_bound`` = the least of the sum of each satellite's single-satellite DP optimum on its
+  own track (remaining values never exceed the base ones, and each battery is the same), the pair
+  bound over satellites on shared tracks (:mod:`.pair_bound`) and, without crosslink, the
+  per-pixel Lagrangian bound (:mod:`.pixel_dual`);
 * ``lower_bound`` = the best team total, *replayed through the step rule*
   (:func:`play_plans`), of the joint plans found: each satellite's optimal plan with the others
   idle; the sequential DP (satellite 0 optimal alone, then each next one optimal on the values the
@@ -166,6 +167,8 @@ class Bounds:
     sequential: float = 0.0  # team total of the sequential DP (replayed)
     rounds: int = 0  # coordinate-ascent rounds run
     pixel_dual: float | None = None  # the per-pixel Lagrangian bound (without crosslink; pixel_dual.py)
+    paired: float | None = None  # the pair bound over satellites on shared tracks (pair_bound.py)
+    pairs: list = field(default_factory=list)  # the satellites it pairs
 
     @property
     def gap(self) -> float:
@@ -180,8 +183,10 @@ def single_optima(df: DayFormation, battery: Battery | None = None) -> list[floa
 
 
 def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2,
-                         dual_iterations: int = 150) -> Bounds:
-    """``upper_bound`` and ``lower_bound`` of one day (module docstring)."""
+                         dual_iterations: int = 150, paired: bool = True) -> Bounds:
+    """``upper_bound`` and ``lower_bound`` of one day (module docstring); ``dual_iterations=0`` and
+    ``paired=False`` skip the per-pixel dual and the pair bound (they change the upper bound only)."""
+    from dtlab.algos.variants.constellation.pair_bound import paired_bound
     from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound, spared_run_plans
 
     b = battery or Battery()
@@ -236,4 +241,7 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
     if N > 1 and not df.constellation.crosslink and dual_iterations > 0:
         dual = pixel_bound(df, b, best_total, iterations=dual_iterations, dual=runs)[0]
         upper = min(upper, dual)
-    return Bounds(upper, best_total, best_plans, singles, seq, done, dual)
+    pair_upper, pairs = paired_bound(df, b, singles) if N > 1 and paired else (None, [])
+    if pair_upper is not None:
+        upper = min(upper, pair_upper)
+    return Bounds(upper, best_total, best_plans, singles, seq, done, dual, pair_upper, pairs)

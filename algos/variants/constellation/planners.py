@@ -44,15 +44,15 @@ def day_bounds(day: DayInput) -> Bounds:
 
 def day_plans(day: DayInput) -> np.ndarray:
     """The oracle's joint plan of a day (the lower bound's, ``(N, Tg, n_soc) int8``): the cached
-    bounds' when there are some, else the bounds without the per-pixel dual (which changes the
-    upper bound only; cached apart, so :func:`day_bounds` still computes the full ones)."""
+    bounds' when there are some, else the bounds without the per-pixel dual and the pair bound (they
+    change the upper bound only; cached apart, so :func:`day_bounds` still computes the full ones)."""
     cache = day.tables._cache
     key = ("bounds", day.variant, day.battery)
     if key in cache:
         return cache[key].plans
     key = ("plans", day.variant, day.battery)
     if key not in cache:
-        cache[key] = constellation_bounds(formation_of(day), day.battery, dual_iterations=0).plans
+        cache[key] = constellation_bounds(formation_of(day), day.battery, dual_iterations=0, paired=False).plans
     return cache[key]
 
 
