@@ -7,9 +7,9 @@ description: >-
   over ties). Input: the slew world's features (SOC, cell, the 12 base scene features, each move's
   cell class now and ahead), a one-hot of the cell and the cells' class window (cell_window:
   classes 1 and 2 of every cell over 19 blocks of 4 steps the lookahead holds whole); MLP
-  1788-256-256-18 on the masked logits, soft cross-entropy, Adam lr 0.001, 20 epochs; on storm the
-  rate decays along a cosine to 0 (chosen on the validation days: docs/slew.md, "BC: capacity, the
-  cells' class window, and data"). Acting: the best feasible logit.
+  1788-256-256-18 on the masked logits, soft cross-entropy, Adam lr 0.001, 20 epochs (chosen on
+  the validation days: docs/slew.md, "BC: capacity, the cells' class window, and data"). Acting:
+  the best feasible logit.
 params:
   fraction: 0.02              # (slew_steps replaces it)
   slew_steps: 25920
@@ -31,8 +31,6 @@ trainer:
   eval_every: 4000
   log_every: 100
   select: best_val
-scenarios:
-  storm: {params: {lr_schedule: cosine}}   # validation 94.39 (constant: 93.93); cloud 96.42 (constant: 96.53)
 quick:
   params: {slew_steps: null, fraction: 0.05, epochs: 10}
   trainer: {max_iterations: 600, eval_every: 300}
