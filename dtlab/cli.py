@@ -125,6 +125,7 @@ def cmd_solve(args) -> int:
             if "lagrangian_bound" in out:
                 print(f"  Lagrangian bound  {out['lagrangian_bound']}  ({out['lagrangian_iterations']} iterations, "
                       f"{out['lagrangian_seconds']:.1f} s)")
+                print(f"  owner bound       {out['owner_bound']}  ({out['owner_seconds']:.1f} s)")
         else:
             print(f"  DP optimum        {res.dp_optimum}")
             print(f"  percent of optimum {res.percent_of_optimum:.2f} %")
@@ -316,8 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--seed", type=nonneg_int, default=0, help="seed of stochastic methods (random, stochastic BC)")
     so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
     so.add_argument("--lagrangian", type=nonneg_int, default=0, metavar="ITERS",
-                    help="constellation: also certify an upper bound by Lagrangian relaxation, ITERS subgradient "
-                         "steps at most (docs/constellation.md; 200 is the default of the Python API)")
+                    help="constellation: also certify upper bounds by Lagrangian relaxation (per-step prices, and "
+                         "run ownership on tracks of 3+ satellites), ITERS subgradient steps each at most "
+                         "(docs/constellation.md)")
     add_variant_arguments(so)
     add_set_argument(so)
     so.set_defaults(func=cmd_solve)

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from dtlab.algos.variants.constellation.bounds import DayFormation, constellation_bounds, single_optima
-from dtlab.algos.variants.constellation.pair_bound import pair_bound, pair_rows, paired_bound
+from dtlab.algos.variants.constellation.pair_bound import (
+    evaluate_owner,
+    owner_bound,
+    owner_team_bound,
+    pair_bound,
+    pair_rows,
+    paired_bound,
+)
 from dtlab.envs.rules import base_step
 from dtlab.envs.scene import Scene
 from dtlab.envs.tables import compute_tables
@@ -103,3 +110,25 @@ def test_team_bound_pairs_satellites_on_shared_tracks():
         assert bound == pytest.approx(min(sum(singles), pair_bound(df, BAT, 0, 1) + singles[2]))
     with pytest.raises(ValueError, match="different tracks"):
         pair_bound(df, BAT, 0, 2)
+
+
+def test_owner_bound_on_one_track_trios_holds_the_exact_optimum_at_any_prices():
+    """The priced run ownership of three satellites on one track: at the prices it reports (the bound
+    is the dual's value there) and at random prices, never below the exhaustive joint optimum; the
+    team bound is the least of it and the pair matching."""
+    rng = np.random.default_rng(3)
+    tighter = 0
+    for scene in scenes(4, rows=3, seed=2):
+        for c in (ConstellationOptions(3, (0, 1, 1), (0, 0, 0), 0.0, True), ConstellationOptions(3, (0, 0, 1), (0, 0, 0), 0.5, False)):
+            df = day(scene, c)
+            exact, singles = exact_optimum(df, BAT), single_optima(df, BAT)
+            lower = constellation_bounds(df, BAT).lower
+            bound, lam = owner_bound(df, BAT, [0, 1, 2], lower, iterations=100)
+            assert exact - 1e-6 <= bound <= sum(singles) + 1e-9, (c, exact, bound)
+            assert evaluate_owner(df, BAT, [0, 1, 2], lam) == pytest.approx(bound, abs=1e-9)
+            for _ in range(5):
+                assert evaluate_owner(df, BAT, [0, 1, 2], rng.uniform(0, 120, lam.shape)) >= exact - 1e-6
+            team, owners = owner_team_bound(df, BAT, singles, lower, iterations=100)
+            assert team == pytest.approx(min(bound, paired_bound(df, BAT, singles)[0])) and list(owners) == [int(df.cols[0])]
+            tighter += bound < paired_bound(df, BAT, singles)[0] - 1e-6
+    assert tighter >= 1  # somewhere the priced ownership of all three beats one pair plus a single optimum

@@ -42,19 +42,28 @@ class ConstellationProblem(Problem):
         return day_bounds(day).lower
 
     def lagrangian_bound(self, day, iterations: int, out: dict) -> dict:
-        """``out`` (:meth:`report`) with the Lagrangian upper bound of the day (:mod:`.lagrangian`,
-        docs/constellation.md: ``lagrangian_bound``, ``lagrangian_iterations``, ``lagrangian_seconds``),
-        and the upper bound, its percent and the gap from the lesser of it and the oracle's."""
+        """``out`` (:meth:`report`) with the Lagrangian upper bounds of the day (docs/constellation.md):
+        the per-step prices (:mod:`.lagrangian`: ``lagrangian_bound``, ``lagrangian_iterations``,
+        ``lagrangian_seconds``) and the priced run ownership on tracks of three or more satellites
+        (:func:`.pair_bound.owner_team_bound`: ``owner_bound``, ``owner_seconds``); the upper bound,
+        its percent and the gap from the least of them and the oracle's."""
         import time
 
         from dtlab.algos.variants.constellation.lagrangian import lagrangian_bound
         from dtlab.algos.variants.constellation.planners import formation_of
 
+        from dtlab.algos.variants.constellation.bounds import single_optima
+        from dtlab.algos.variants.constellation.pair_bound import owner_team_bound
+
         t0 = time.perf_counter()
-        res = lagrangian_bound(formation_of(day), day.battery, self.lower_bound(day), iterations=iterations)
-        up, low = min(float(out["upper_bound"]), res.bound), float(out["lower_bound"])
+        df = formation_of(day)
+        res = lagrangian_bound(df, day.battery, self.lower_bound(day), iterations=iterations)
+        t1 = time.perf_counter()
+        owner, _ = owner_team_bound(df, day.battery, single_optima(df, day.battery), self.lower_bound(day), iterations)
+        up, low = min(float(out["upper_bound"]), res.bound, owner), float(out["lower_bound"])
         return {**out, "lagrangian_bound": round(res.bound, 3), "lagrangian_iterations": res.iterations,
-                "lagrangian_seconds": round(time.perf_counter() - t0, 3), "upper_bound": up,
+                "lagrangian_seconds": round(t1 - t0, 3), "owner_bound": round(owner, 3),
+                "owner_seconds": round(time.perf_counter() - t1, 3), "upper_bound": up,
                 "percent_of_upper": round(100.0 * out["total_reward"] / up, 4) if up else 100.0,
                 "gap_percent": _gap(up, low)}
 

@@ -113,18 +113,19 @@ def pair_bound(df, battery: Battery, a: int, b: int, ranked=None) -> float:
                               int(min_soc), int(battery.start_soc)))
 
 
-def paired_bound(df, battery: Battery, singles: list[float], ranked=None) -> tuple[float, list[tuple[int, int]]]:
+def paired_bound(df, battery: Battery, singles: list[float], ranked=None,
+                 sats: list[int] | None = None) -> tuple[float, list[tuple[int, int]]]:
     """The least team bound over matchings of satellites on shared tracks: each matched pair counts
     its :func:`pair_bound`, each unmatched satellite its single optimum (a maximum-weight matching
-    of the pairs' savings). ``(bound, pairs)``.
+    of the pairs' savings). ``(bound, pairs)``; ``sats``: of these satellites only (default all).
 
     Pairs that see the same rows with the same recharge per row (one track, the same battery
     profile: every pair of a same-track formation without eclipse) are solved once."""
     from dtlab.algos.variants.constellation.lagrangian import RankedLists
 
-    N = len(singles)
+    sats = list(range(len(singles))) if sats is None else list(sats)
     gain, solved = {}, {}
-    for a, b in itertools.combinations(range(N), 2):
+    for a, b in itertools.combinations(sats, 2):
         if int(df.cols[a]) == int(df.cols[b]):
             if ranked is None:
                 ranked = RankedLists.of(df)
@@ -136,4 +137,153 @@ def paired_bound(df, battery: Battery, singles: list[float], ranked=None) -> tup
     graph = nx.Graph()
     graph.add_weighted_edges_from((a, b, g) for (a, b), g in gain.items() if g > 0)
     pairs = sorted(tuple(sorted(e)) for e in nx.max_weight_matching(graph))
-    return float(sum(singles)) - float(sum(gain[p] for p in pairs)), pairs
+    return float(sum(singles[i] for i in sats)) - float(sum(gain[p] for p in pairs)), pairs
+
+
+@nb.njit(cache=True)
+def _owner_dp(top, red, run_start, run_id, lam, rec, capacity, cost, min_soc, start_soc, A_own, A_not, own_at):
+    """One satellite's DP with a per-run choice: own the run's pixel (earn ``top``, pay ``lam[run]``)
+    or not (earn ``red``). Writes the row actions of both passes and, per run and SOC, whether owning
+    is better; returns the optimum from ``start_soc``."""
+    T = top.shape[0]
+    S = capacity + 1
+    V = np.zeros(S)
+    VA, VB, W = np.empty(S), np.empty(S), np.empty(S)
+    t1 = T - 1
+    while t1 >= 0:
+        t0 = run_start[t1]
+        VA[:] = V
+        VB[:] = V
+        for t in range(t1, t0 - 1, -1):
+            for ab in range(2):
+                old = VA if ab == 0 else VB
+                r = top[t] if ab == 0 else red[t]
+                for s in range(S):
+                    v = old[charge(s, 0, capacity, rec[t])]
+                    a = 0
+                    if s >= min_soc and s - cost + rec[t] >= 0:
+                        x = r + old[charge(s, cost, capacity, rec[t])]
+                        if x > v:
+                            v, a = x, 1
+                    W[s] = v
+                    if ab == 0:
+                        A_own[t, s] = a
+                    else:
+                        A_not[t, s] = a
+                old[:] = W
+        k = run_id[t0]
+        for s in range(S):
+            a = VA[s] - lam[k]
+            own_at[k, s] = a > VB[s]
+            V[s] = a if a > VB[s] else VB[s]
+        t1 = t0 - 1
+    return V[start_soc]
+
+
+@nb.njit(cache=True)
+def _owned_runs(run_start, run_id, rec, capacity, cost, min_soc, start_soc, A_own, A_not, own_at, owned):
+    """Follow the plan of :func:`_owner_dp` from ``start_soc``: ``owned[run]`` 1 where it owns."""
+    T = run_start.shape[0]
+    s = start_soc
+    own = False
+    for t in range(T):
+        if run_start[t] == t:
+            own = own_at[run_id[t], s]
+            owned[run_id[t]] = 1.0 if own else 0.0
+        a = A_own[t, s] if own else A_not[t, s]
+        s = charge(s, cost if a else 0, capacity, rec[t])
+
+
+class _OwnerDual:
+    """``L(lam)`` of :func:`owner_bound` and its subgradient, for satellites ``sats`` on one track;
+    satellites with the same recharge per row share one DP (they have the same plan for any ``lam``)."""
+
+    def __init__(self, df, battery: Battery, sats: list[int], ranked=None):
+        if len(sats) < 2:
+            raise ValueError("owner bound: needs at least two satellites")
+        for j in sats[1:]:
+            if int(df.cols[j]) != int(df.cols[sats[0]]):
+                raise ValueError(f"owner bound: satellite {j} is on another track than satellite {sats[0]}")
+        self.top, self.red, self.run_start = pair_rows(df, sats[0], sats[1], ranked)
+        T = self.top.shape[0]
+        starts = np.flatnonzero(self.run_start == np.arange(T))
+        run_id = np.zeros(T, dtype=np.int64)
+        run_id[starts] = np.arange(starts.size)
+        self.run_id, self.n_runs = np.maximum.accumulate(run_id), int(starts.size)
+        self.rule = tuple(int(x) for x in battery.rule)
+        self.start = int(battery.start_soc)
+        groups: dict[bytes, list] = {}
+        for i in sats:
+            rec = _row_recharge(df, i)
+            groups.setdefault(rec.tobytes(), [rec, 0])[1] += 1
+        self.groups = list(groups.values())
+        S = self.rule[0] + 1
+        self.A_own, self.A_not = np.zeros((T, S), np.int8), np.zeros((T, S), np.int8)
+        self.own_at = np.zeros((self.n_runs, S), np.bool_)
+        self.owned = np.zeros(self.n_runs)
+
+    def __call__(self, lam: np.ndarray) -> tuple[float, np.ndarray]:
+        capacity, cost, min_soc = self.rule
+        L, G = float(lam.sum()), np.ones(self.n_runs)
+        for rec, m in self.groups:
+            L += m * _owner_dp(self.top, self.red, self.run_start, self.run_id, lam, rec, capacity, cost, min_soc,
+                               self.start, self.A_own, self.A_not, self.own_at)
+            self.owned[:] = 0.0
+            _owned_runs(self.run_start, self.run_id, rec, capacity, cost, min_soc, self.start, self.A_own, self.A_not,
+                        self.own_at, self.owned)
+            G -= m * self.owned
+        return L, G
+
+
+def evaluate_owner(df, battery: Battery, sats: list[int], lam: np.ndarray, ranked=None) -> float:
+    """``L(lam)`` of :func:`owner_bound` at any ``lam >= 0`` (one per run): a valid upper bound."""
+    return _OwnerDual(df, battery, sats, ranked)(np.maximum(np.asarray(lam, dtype=np.float64), 0.0))[0]
+
+
+def owner_bound(df, battery: Battery, sats: list[int], target: float, iterations: int = 150, ranked=None):
+    """Per-run ownership priced instead of solved jointly, for satellites ``sats`` on one track: at
+    most one of them owns a run's pixel, so ``L(lam) = sum_runs lam + sum_i DP_i(lam)`` (each
+    satellite's DP choosing per run to own, earning ``top`` and paying ``lam``, or not, earning
+    ``red``) bounds their total for every ``lam >= 0`` (docs/constellation.md, "The pair bound").
+    Minimised by projected subgradient steps towards ``target`` (a lower bound; the
+    :class:`~dtlab.algos.variants.constellation.lagrangian.PolyakSchedule`). Returns ``(least L,
+    the lam it was evaluated at)``."""
+    from dtlab.algos.variants.constellation.lagrangian import PolyakSchedule
+
+    dual = _OwnerDual(df, battery, sats, ranked)
+    lam = np.zeros(dual.n_runs)
+    best_lam = lam.copy()
+    sched = PolyakSchedule(target)
+    for _ in range(iterations):
+        L, G = dual(lam)
+        if sched.seen(L):
+            best_lam = lam.copy()
+        moving = ~((lam <= 0.0) & (G > 0.0))
+        g2 = float((G[moving] ** 2).sum())
+        if sched.done(g2):
+            break
+        lam = np.maximum(lam - sched.step(L, g2) * G, 0.0)
+    return float(sched.best), best_lam
+
+
+def owner_team_bound(df, battery: Battery, singles: list[float], target: float, iterations: int = 150,
+                     ranked=None) -> tuple[float, dict]:
+    """The team bound with :func:`owner_bound` on every track of three or more satellites: per track
+    the least of its satellites' pair matching (:func:`paired_bound`) and its owner bound, summed
+    over tracks. ``target``: a lower bound of the team (a track's share of it: the team's less the
+    other tracks' single optima). ``(bound, {track column: owner bound})``."""
+    from dtlab.algos.variants.constellation.lagrangian import RankedLists
+
+    tracks: dict[int, list[int]] = {}
+    for i in range(len(singles)):
+        tracks.setdefault(int(df.cols[i]), []).append(i)
+    ranked = ranked or (RankedLists.of(df) if any(len(v) >= 2 for v in tracks.values()) else None)
+    total, owners = 0.0, {}
+    for col, sats in tracks.items():
+        best = paired_bound(df, battery, singles, ranked, sats)[0]
+        if len(sats) >= 3:
+            share = target - (sum(singles) - sum(singles[i] for i in sats))
+            owners[col] = owner_bound(df, battery, sats, share, iterations, ranked)[0]
+            best = min(best, owners[col])
+        total += best
+    return total, owners
