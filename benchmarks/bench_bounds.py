@@ -7,6 +7,8 @@ optima alone would leave, and the seconds per day on one core. Prints a Markdown
 
     python benchmarks/bench_bounds.py                         # every setting, full test days
     python benchmarks/bench_bounds.py --days 2 --rho 0        # a quick look
+    python benchmarks/bench_bounds.py --satellites 3 --rho 0 --crosslink on --owner 150
+                                                              # + the owner bound (dtlab solve --lagrangian)
 """
 
 from __future__ import annotations
@@ -28,9 +30,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rho", default="0,0.5", help="revisit values (default 0,0.5)")
     ap.add_argument("--crosslink", default="off,on", help="crosslink settings (default off,on)")
     ap.add_argument("--days", type=int, default=None, help="the first DAYS test days of each scenario (default all)")
+    ap.add_argument("--owner", type=int, default=0, metavar="ITERS",
+                    help="also the owner bound on tracks of 3+ satellites, ITERS subgradient steps: its gap and seconds")
     args = ap.parse_args(argv)
     from dtlab.algos.evaluate import day_input
     from dtlab.algos.variants.constellation.bounds import constellation_bounds
+    from dtlab.algos.variants.constellation.pair_bound import owner_team_bound
     from dtlab.algos.variants.constellation.planners import formation_of
     from dtlab.envs.battery import Battery
     from dtlab.envs.benchmark import load_benchmark
@@ -40,22 +45,25 @@ def main(argv=None) -> int:
         sizes = [int(x) for x in args.satellites.split(",")]
         rhos = [float(x) for x in args.rho.split(",")]
         links = [{"on": True, "off": False}[x] for x in args.crosslink.split(",")]
-        if min(sizes) < 2 or not all(0.0 <= r <= 1.0 for r in rhos) or (args.days is not None and args.days < 1):
+        if (min(sizes) < 2 or not all(0.0 <= r <= 1.0 for r in rhos) or (args.days is not None and args.days < 1)
+                or args.owner < 0):
             raise ValueError
     except (ValueError, KeyError):
-        print("bench_bounds: --satellites are integers >= 2, --rho in [0, 1], --crosslink on/off, --days >= 1",
+        print("bench_bounds: --satellites are integers >= 2, --rho in [0, 1], --crosslink on/off, --days >= 1, "
+              "--owner >= 0",
               file=sys.stderr)
         return 2
     b = Battery()
-    print("| scenario | satellites | rho | crosslink | gap % (mean) | min–max | sum of optima − lower, % | s / day |")
-    print("|---|---:|---:|---|---:|---:|---:|---:|")
+    extra = " gap with the owner bound % | owner s / day |" if args.owner else ""
+    print("| scenario | satellites | rho | crosslink | gap % (mean) | min–max | sum of optima − lower, % | s / day |" + extra)
+    print("|---|---:|---:|---|---:|---:|---:|---:|" + ("---:|---:|" if args.owner else ""))
     for xl in links:
         for scen in args.scenarios.split(","):
             days = load_benchmark(scen).split("test")[: args.days]
             for n in sizes:
                 for rho in rhos:
                     c = ConstellationOptions(n, tuple(40 * i for i in range(n)), (0,) * n, rho, xl)
-                    gaps, loose, secs = [], [], []
+                    gaps, loose, secs, ogaps, osecs = [], [], [], [], []
                     for d in days:
                         df = formation_of(day_input(d, b, 0, variant=c))
                         t0 = time.perf_counter()
@@ -63,8 +71,15 @@ def main(argv=None) -> int:
                         secs.append(time.perf_counter() - t0)
                         gaps.append(bd.gap)
                         loose.append(100.0 * (sum(bd.singles) - bd.lower) / sum(bd.singles))
+                        if args.owner:
+                            t0 = time.perf_counter()
+                            up = min(bd.upper, owner_team_bound(df, b, bd.singles, bd.lower, args.owner)[0])
+                            osecs.append(time.perf_counter() - t0)
+                            ogaps.append(100.0 * (up - bd.lower) / up)
+                    tail = f" {np.mean(ogaps):.2f} | {np.mean(osecs):.1f} |" if args.owner else ""
                     print(f"| {scen} | {n} | {rho:g} | {'on' if xl else 'off'} | {np.mean(gaps):.2f} | "
-                          f"{np.min(gaps):.2f}–{np.max(gaps):.2f} | {np.mean(loose):.2f} | {np.mean(secs):.1f} |", flush=True)
+                          f"{np.min(gaps):.2f}–{np.max(gaps):.2f} | {np.mean(loose):.2f} | {np.mean(secs):.1f} |" + tail,
+                          flush=True)
     return 0
 
 
