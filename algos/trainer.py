@@ -126,7 +126,7 @@ def apply_quick(method: str, config: dict | None) -> dict:
 def apply_sections(method: str, config: dict | None, scenario: str | None = None, quick: bool = False) -> dict:
     """The config a run of ``scenario`` uses: the entry of its ``scenarios: {cloud|storm: {params?,
     trainer?}}`` section merged in (the section removed; ``scenario=None``, as for scene files: no
-    entry), then, with ``quick``, its ``quick`` overrides (docs/learners.md, "Method configs")."""
+    entry), then, with ``quick``, its ``quick`` overrides (docs/learners.md, "Configs")."""
     from dtlab.envs.scenarios import SCENARIOS
 
     config = dict(config or {})

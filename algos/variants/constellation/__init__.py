@@ -49,11 +49,10 @@ class ConstellationProblem(Problem):
         its percent and the gap from the least of them and the oracle's."""
         import time
 
-        from dtlab.algos.variants.constellation.lagrangian import lagrangian_bound
-        from dtlab.algos.variants.constellation.planners import formation_of
-
         from dtlab.algos.variants.constellation.bounds import single_optima
+        from dtlab.algos.variants.constellation.lagrangian import lagrangian_bound
         from dtlab.algos.variants.constellation.pair_bound import owner_team_bound
+        from dtlab.algos.variants.constellation.planners import formation_of
 
         t0 = time.perf_counter()
         df = formation_of(day)
