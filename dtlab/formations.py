@@ -157,7 +157,8 @@ def formations_table(summary: dict, cfg) -> str:
         lines.append("| *lower bound (oracle)* | " + " | ".join(lows) + " |")
         lines.append("| *gap (upper − lower)* | " + " | ".join(gaps) + " |")
         out.append("\n".join(lines))
-    return ("\n\n".join(out) + "\n\nPercent of the upper bound (the sum of each satellite's single-satellite DP optimum), "
+    return ("\n\n".join(out) + "\n\nPercent of the upper bound (the least of the sum of each satellite's single-satellite DP "
+            "optimum, the pair bound over satellites on one track and, without crosslink, the per-pixel dual), "
             "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it, and the gap "
             "between the bounds (points of the upper bound: the true optimum lies in it). Coordinated heuristics need "
             "the crosslink (–).\n")

@@ -140,10 +140,10 @@ class Curve:
 
 
 def constellation_percent(act, formation: dict, scenario: str, quick: bool, split: str) -> list[tuple[str, float]]:
-    """``(day, percent of the oracle's upper bound)`` of a shared greedy policy on every day of
-    ``split``: all days at once through the batched constellation world, one call of
-    ``act(observations (B N, 16) float32) -> actions (B N,) ints`` per step; the upper bound is
-    the sum of each satellite's single-satellite DP optimum (docs/constellation.md)."""
+    """``(day, percent of an upper bound)`` of a shared greedy policy on every day of ``split``: all
+    days at once through the batched constellation world, one call of ``act(observations (B N, 16)
+    float32) -> actions (B N,) ints`` per step; the bound is the sum of each satellite's
+    single-satellite DP optimum (the oracle's own upper bound is tighter: docs/constellation.md)."""
     from dtlab.algos.variants.constellation.bounds import DayFormation, single_optima
     from dtlab.envs.benchmark import load_benchmark
     from dtlab.envs.make import make_world

@@ -5,8 +5,8 @@ PettingZoo's SB3 tutorial: ``constellation_v0.parallel_env(observation="box")`` 
 base_class="stable_baselines3")`` → ``PPO("MlpPolicy", ...)``: one policy shared by every
 satellite (parameter sharing; each satellite's observation carries its lag and offset). Nothing
 from dtlab's ``algos`` is used for training. Then the deterministic policy flies every evaluation
-day, whole, all days at once through the batched constellation world, against the oracle's upper
-bound (the sum of each satellite's single-satellite DP optimum). The last line printed is
+day, whole, all days at once through the batched constellation world, against an upper bound (the
+sum of each satellite's single-satellite DP optimum). The last line printed is
 ``percent_of_upper_bound: XX.XX``.
 
     python examples/supersuit_sb3_constellation.py                    # the recipe: quick cloud pair
