@@ -5,8 +5,8 @@
 (``policy_mapping_fn=lambda aid, *a, **k: "p0"``, RLlib's parameter-sharing example) on RLlib's
 default encoder for a flat ``Box``. Nothing from dtlab's ``algos`` is used for training. Then the
 greedy policy of the trained ``RLModule`` flies every evaluation day, whole, all days at once
-through the batched constellation world, against an upper bound (the sum of the single optima). The last line printed
-is ``percent_of_upper_bound: XX.XX``.
+through the batched constellation world, against an upper bound (the sum of the single optima).
+The last line printed is ``percent_of_upper_bound: XX.XX``.
 
 Needs ``ray[rllib]``, which pins its own Gymnasium: install it in a separate environment
 (``make test-rllib`` builds ``.venv-rllib``; docs/constellation.md).
