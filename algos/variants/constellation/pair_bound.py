@@ -96,7 +96,7 @@ def pair_rows(df, a: int, b: int, ranked=None):
         red = np.maximum(red, second)
     starts = np.r_[True, pix[1:] != pix[:-1]]
     run_start = np.maximum.accumulate(np.where(starts, np.arange(T), 0)).astype(np.int64)
-    return top, np.minimum(red, top), run_start
+    return top, red, run_start  # red <= top: the list is ranked and rho <= 1
 
 
 def _row_recharge(df, i: int) -> np.ndarray:
