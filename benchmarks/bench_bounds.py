@@ -2,13 +2,14 @@
 
 For each scenario, formation (same track, lags 0, 40, ...), revisit value and crosslink setting,
 ``constellation_bounds`` of every test day (docs/constellation.md): the mean gap between the upper
-and the lower bound (percent of the upper), its range over days, the gap the sum of the single
-optima alone would leave, and the seconds per day on one core. Prints a Markdown table.
+and the lower bound (percent of the upper), its range over days, the gap without the owner bound
+(tracks of 3+) and the one the sum of the single optima alone would leave, and the seconds per day
+on one core. Prints a Markdown table.
 
     python benchmarks/bench_bounds.py                         # every setting, full test days
     python benchmarks/bench_bounds.py --days 2 --rho 0        # a quick look
-    python benchmarks/bench_bounds.py --satellites 3 --rho 0 --crosslink on --owner 150
-                                                              # + the owner bound (dtlab solve --lagrangian)
+    python benchmarks/bench_bounds.py --satellites 3 --rho 0 --crosslink on --owner 300
+                                                              # more owner-bound steps than the oracle's 150
 """
 
 from __future__ import annotations
@@ -30,12 +31,12 @@ def main(argv=None) -> int:
     ap.add_argument("--rho", default="0,0.5", help="revisit values (default 0,0.5)")
     ap.add_argument("--crosslink", default="off,on", help="crosslink settings (default off,on)")
     ap.add_argument("--days", type=int, default=None, help="the first DAYS test days of each scenario (default all)")
-    ap.add_argument("--owner", type=int, default=0, metavar="ITERS",
-                    help="also the owner bound on tracks of 3+ satellites, ITERS subgradient steps: its gap and seconds")
+    ap.add_argument("--owner", type=int, default=150, metavar="ITERS",
+                    help="subgradient steps of the owner bound on tracks of 3+ satellites (default 150, the oracle's; "
+                         "0: the pair bound alone)")
     args = ap.parse_args(argv)
     from dtlab.algos.evaluate import day_input
     from dtlab.algos.variants.constellation.bounds import constellation_bounds
-    from dtlab.algos.variants.constellation.pair_bound import owner_team_bound
     from dtlab.algos.variants.constellation.planners import formation_of
     from dtlab.envs.battery import Battery
     from dtlab.envs.benchmark import load_benchmark
@@ -54,32 +55,28 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     b = Battery()
-    extra = " gap with the owner bound % | owner s / day |" if args.owner else ""
-    print("| scenario | satellites | rho | crosslink | gap % (mean) | min–max | sum of optima − lower, % | s / day |" + extra)
-    print("|---|---:|---:|---|---:|---:|---:|---:|" + ("---:|---:|" if args.owner else ""))
+    print("| scenario | satellites | rho | crosslink | gap % (mean) | min–max | without the owner bound | "
+          "sum of optima − lower, % | s / day |")
+    print("|---|---:|---:|---|---:|---:|---:|---:|---:|")
     for xl in links:
         for scen in args.scenarios.split(","):
             days = load_benchmark(scen).split("test")[: args.days]
             for n in sizes:
                 for rho in rhos:
                     c = ConstellationOptions(n, tuple(40 * i for i in range(n)), (0,) * n, rho, xl)
-                    gaps, loose, secs, ogaps, osecs = [], [], [], [], []
+                    gaps, loose, secs, pgaps = [], [], [], []
                     for d in days:
                         df = formation_of(day_input(d, b, 0, variant=c))
                         t0 = time.perf_counter()
-                        bd = constellation_bounds(df, b)
+                        bd = constellation_bounds(df, b, owner_iterations=args.owner)
                         secs.append(time.perf_counter() - t0)
                         gaps.append(bd.gap)
                         loose.append(100.0 * (sum(bd.singles) - bd.lower) / sum(bd.singles))
-                        if args.owner:
-                            t0 = time.perf_counter()
-                            up = min(bd.upper, owner_team_bound(df, b, bd.singles, bd.lower, args.owner)[0])
-                            osecs.append(time.perf_counter() - t0)
-                            ogaps.append(100.0 * (up - bd.lower) / up)
-                    tail = f" {np.mean(ogaps):.2f} | {np.mean(osecs):.1f} |" if args.owner else ""
+                        up = min(x for x in (sum(bd.singles), bd.paired, bd.pixel_dual) if x is not None)
+                        pgaps.append(100.0 * (up - bd.lower) / up)
                     print(f"| {scen} | {n} | {rho:g} | {'on' if xl else 'off'} | {np.mean(gaps):.2f} | "
-                          f"{np.min(gaps):.2f}–{np.max(gaps):.2f} | {np.mean(loose):.2f} | {np.mean(secs):.1f} |" + tail,
-                          flush=True)
+                          f"{np.min(gaps):.2f}–{np.max(gaps):.2f} | {np.mean(pgaps):.2f} | {np.mean(loose):.2f} | "
+                          f"{np.mean(secs):.1f} |", flush=True)
     return 0
 
 

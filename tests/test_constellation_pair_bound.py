@@ -128,7 +128,10 @@ def test_owner_bound_on_one_track_trios_holds_the_exact_optimum_at_any_prices():
             assert evaluate_owner(df, BAT, [0, 1, 2], lam) == pytest.approx(bound, abs=1e-9)
             for _ in range(5):
                 assert evaluate_owner(df, BAT, [0, 1, 2], rng.uniform(0, 120, lam.shape)) >= exact - 1e-6
-            team, owners = owner_team_bound(df, BAT, singles, lower, iterations=100)
-            assert team == pytest.approx(min(bound, paired_bound(df, BAT, singles)[0])) and list(owners) == [int(df.cols[0])]
+            team, owners, paired, pairs = owner_team_bound(df, BAT, singles, lower, iterations=100)
+            assert (paired, pairs) == paired_bound(df, BAT, singles)
+            assert team == pytest.approx(min(bound, paired)) and list(owners) == [int(df.cols[0])]
+            full = constellation_bounds(df, BAT, owner_iterations=100)
+            assert full.owner == pytest.approx(team) and full.upper <= team + 1e-9 and full.paired == paired
             tighter += bound < paired_bound(df, BAT, singles)[0] - 1e-6
     assert tighter >= 1  # somewhere the priced ownership of all three beats one pair plus a single optimum

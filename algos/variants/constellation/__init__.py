@@ -58,7 +58,7 @@ class ConstellationProblem(Problem):
         df = formation_of(day)
         res = lagrangian_bound(df, day.battery, self.lower_bound(day), iterations=iterations)
         t1 = time.perf_counter()
-        owner, _ = owner_team_bound(df, day.battery, single_optima(df, day.battery), self.lower_bound(day), iterations)
+        owner = owner_team_bound(df, day.battery, single_optima(df, day.battery), self.lower_bound(day), iterations)[0]
         up, low = min(float(out["upper_bound"]), res.bound, owner), float(out["lower_bound"])
         return {**out, "lagrangian_bound": round(res.bound, 3), "lagrangian_iterations": res.iterations,
                 "lagrangian_seconds": round(t1 - t0, 3), "owner_bound": round(owner, 3),

@@ -4,8 +4,9 @@ The joint DP is exponential in the number of satellites, so the oracle gives two
 
 * ``upper_bound`` = the least of the sum of each satellite's single-satellite DP optimum on its
   own track (remaining values never exceed the base ones, and each battery is the same), the pair
-  bound over satellites on shared tracks (:mod:`.pair_bound`) and, without crosslink, the
-  per-pixel Lagrangian bound (:mod:`.pixel_dual`);
+  bound over satellites on shared tracks with, on tracks of three or more, the priced run
+  ownership (:mod:`.pair_bound`) and, without crosslink, the per-pixel Lagrangian bound
+  (:mod:`.pixel_dual`);
 * ``lower_bound`` = the best team total, *replayed through the step rule*
   (:func:`play_plans`), of the joint plans found: each satellite's optimal plan with the others
   idle; the sequential DP (satellite 0 optimal alone, then each next one optimal on the values the
@@ -169,6 +170,7 @@ class Bounds:
     pixel_dual: float | None = None  # the per-pixel Lagrangian bound (without crosslink; pixel_dual.py)
     paired: float | None = None  # the pair bound over satellites on shared tracks (pair_bound.py)
     pairs: list = field(default_factory=list)  # the satellites it pairs
+    owner: float | None = None  # the team bound with the owner bound on tracks of 3+ (pair_bound.py)
 
     @property
     def gap(self) -> float:
@@ -183,10 +185,11 @@ def single_optima(df: DayFormation, battery: Battery | None = None) -> list[floa
 
 
 def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2,
-                         dual_iterations: int = 150, paired: bool = True) -> Bounds:
-    """``upper_bound`` and ``lower_bound`` of one day (module docstring); ``dual_iterations=0`` and
-    ``paired=False`` skip the per-pixel dual and the pair bound (they change the upper bound only)."""
-    from dtlab.algos.variants.constellation.pair_bound import paired_bound
+                         dual_iterations: int = 150, paired: bool = True, owner_iterations: int = 150) -> Bounds:
+    """``upper_bound`` and ``lower_bound`` of one day (module docstring); ``dual_iterations=0``,
+    ``paired=False`` and ``owner_iterations=0`` skip the per-pixel dual, the pair bound and the owner
+    bound on tracks of three or more satellites (they change the upper bound only)."""
+    from dtlab.algos.variants.constellation.pair_bound import owner_team_bound
     from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound, spared_run_plans
 
     b = battery or Battery()
@@ -241,7 +244,9 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
     if N > 1 and not df.constellation.crosslink and dual_iterations > 0:
         dual = pixel_bound(df, b, best_total, iterations=dual_iterations, dual=runs)[0]
         upper = min(upper, dual)
-    pair_upper, pairs = paired_bound(df, b, singles) if N > 1 and paired else (None, [])
-    if pair_upper is not None:
-        upper = min(upper, pair_upper)
-    return Bounds(upper, best_total, best_plans, singles, seq, done, dual, pair_upper, pairs)
+    pair_upper, pairs, owner_upper = None, [], None
+    if N > 1 and paired:
+        team, owners, pair_upper, pairs = owner_team_bound(df, b, singles, best_total, owner_iterations)
+        owner_upper = team if owners else None
+        upper = min(upper, team)
+    return Bounds(upper, best_total, best_plans, singles, seq, done, dual, pair_upper, pairs, owner_upper)

@@ -267,23 +267,25 @@ def owner_bound(df, battery: Battery, sats: list[int], target: float, iterations
 
 
 def owner_team_bound(df, battery: Battery, singles: list[float], target: float, iterations: int = 150,
-                     ranked=None) -> tuple[float, dict]:
+                     ranked=None) -> tuple[float, dict, float, list[tuple[int, int]]]:
     """The team bound with :func:`owner_bound` on every track of three or more satellites: per track
     the least of its satellites' pair matching (:func:`paired_bound`) and its owner bound, summed
     over tracks. ``target``: a lower bound of the team (a track's share of it: the team's less the
-    other tracks' single optima). ``(bound, {track column: owner bound})``."""
+    other tracks' single optima); ``iterations=0`` skips the owner bound.
+    ``(bound, {track column: owner bound}, the pair matching's bound, its pairs)``."""
     from dtlab.algos.variants.constellation.lagrangian import RankedLists
 
     tracks: dict[int, list[int]] = {}
     for i in range(len(singles)):
         tracks.setdefault(int(df.cols[i]), []).append(i)
     ranked = ranked or (RankedLists.of(df) if any(len(v) >= 2 for v in tracks.values()) else None)
-    total, owners = 0.0, {}
+    total, paired, owners, pairs = 0.0, 0.0, {}, []
     for col, sats in tracks.items():
-        best = paired_bound(df, battery, singles, ranked, sats)[0]
-        if len(sats) >= 3:
+        best, matched = paired_bound(df, battery, singles, ranked, sats)
+        paired, pairs = paired + best, pairs + matched
+        if len(sats) >= 3 and iterations > 0:
             share = target - (sum(singles) - sum(singles[i] for i in sats))
             owners[col] = owner_bound(df, battery, sats, share, iterations, ranked)[0]
             best = min(best, owners[col])
         total += best
-    return total, owners
+    return total, owners, paired, sorted(pairs)
