@@ -14,7 +14,9 @@ See docs/sweeps.md.
 
 from __future__ import annotations
 
+import gc
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -111,6 +113,54 @@ def model_file(model_dir: Path) -> Path:
 
 
 _BENCHMARKS: dict = {}
+#: what a worker's days may cache before a cell starts (bytes of the process's resident memory):
+#: ``DTLAB_WORKER_CACHE_GB``, else the machine's memory over its cores plus one
+CACHE_ENV = "DTLAB_WORKER_CACHE_GB"
+
+
+def _resident_bytes() -> int | None:
+    """This process's resident memory (Linux ``/proc``; ``None`` elsewhere)."""
+    try:
+        return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None
+
+
+def cache_budget() -> int | None:
+    """The bytes of :data:`CACHE_ENV` (a positive number of GiB), else the machine's memory over
+    its cores plus one (a pool holds one worker per core); ``None`` where neither is known."""
+    raw = os.environ.get(CACHE_ENV)
+    if raw:
+        try:
+            gb = float(raw)
+        except ValueError:
+            gb = -1.0
+        if not gb > 0:
+            raise ValueError(f"{CACHE_ENV}={raw!r}: expected a positive number of GiB")
+        return int(gb * 2**30)
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // ((os.cpu_count() or 1) + 1)
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def trim_caches(budget: int | None = None) -> bool:
+    """Drop what the worker's benchmarks cache on their days' tables (formations, their bounds and
+    plans, per-track tables; recomputed when a cell needs them again) when this process holds more
+    than ``budget`` bytes (default :func:`cache_budget`). A worker running the cells of six
+    formations over a benchmark's days would otherwise keep each one's records (tens of MB a day)
+    until the machine runs out of memory. Returns whether it dropped them."""
+    budget = cache_budget() if budget is None else budget
+    held = _resident_bytes()
+    if budget is None or held is None or held <= budget:
+        return False
+    for bench in _BENCHMARKS.values():
+        for d in bench.days:
+            tables = d.__dict__.get("tables")  # loaded ones only (a cached property)
+            if tables is not None:
+                tables._cache.clear()
+    gc.collect()
+    return True
 
 
 def benchmark(spec):
@@ -150,6 +200,7 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
 
     t0 = time.perf_counter()
     opts = cell.options
+    trim_caches()
     bench = benchmark(cfg.benchmark(cell.scenario, quick))
     if test_scenes:
         tests = scene_days(test_scenes, cfg.geometry)[cell.scenario]

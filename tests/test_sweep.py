@@ -236,3 +236,23 @@ def test_pool_workers_end_when_the_run_is_killed(tmp_path):
         time.sleep(0.2)
     alive = [k for k in kids if os.path.exists(f"/proc/{k}") and ppid(k) not in (None, 0)]
     assert not alive, f"processes {alive} outlived their killed run"
+
+
+def test_dropped_worker_caches_give_the_same_numbers(smoke_serial, tmp_path, monkeypatch):
+    """Over its memory budget a worker drops what its days cache before a cell (dtlab.cells.trim_caches):
+    the cells recompute it, to the same numbers."""
+    from dtlab import cells
+
+    monkeypatch.setenv(cells.CACHE_ENV, "1e-9")  # below any process: every cell starts with empty caches
+    trimmed = []
+    real = cells.trim_caches
+    monkeypatch.setattr(cells, "trim_caches", lambda: trimmed.append(real()) or trimmed[-1])
+    out = tmp_path / "trimmed"
+    assert main(["sweep", "smoke", "--backend", "serial", "--out", str(out), "--no-progress"]) == 0
+    assert trimmed and all(trimmed[1:])  # the first cell finds no benchmark loaded yet; each later one drops caches
+    assert _rows(out) == _rows(smoke_serial)
+    monkeypatch.setenv(cells.CACHE_ENV, "lots")
+    with pytest.raises(ValueError, match="DTLAB_WORKER_CACHE_GB='lots': expected a positive number of GiB"):
+        cells.cache_budget()
+    monkeypatch.setenv(cells.CACHE_ENV, "1000000")
+    assert cells.trim_caches() is False
