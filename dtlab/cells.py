@@ -114,7 +114,7 @@ def model_file(model_dir: Path) -> Path:
 
 _BENCHMARKS: dict = {}
 #: what a worker's days may cache before a cell starts (bytes of the process's resident memory):
-#: ``DTLAB_WORKER_CACHE_GB``, else the machine's memory over its cores plus one
+#: ``DTLAB_WORKER_CACHE_GB``, else half the machine's memory over its cores
 CACHE_ENV = "DTLAB_WORKER_CACHE_GB"
 
 
@@ -127,8 +127,9 @@ def _resident_bytes() -> int | None:
 
 
 def cache_budget() -> int | None:
-    """The bytes of :data:`CACHE_ENV` (a positive number of GiB), else the machine's memory over
-    its cores plus one (a pool holds one worker per core); ``None`` where neither is known."""
+    """The bytes of :data:`CACHE_ENV` (a positive number of GiB), else half the machine's memory
+    over its cores (a pool holds one worker per core, and a cell adds its own working memory on
+    top: a few GB for a formation's bounds over the test days); ``None`` where neither is known."""
     raw = os.environ.get(CACHE_ENV)
     if raw:
         try:
@@ -139,7 +140,7 @@ def cache_budget() -> int | None:
             raise ValueError(f"{CACHE_ENV}={raw!r}: expected a positive number of GiB")
         return int(gb * 2**30)
     try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // ((os.cpu_count() or 1) + 1)
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // (2 * (os.cpu_count() or 1))
     except (OSError, ValueError, AttributeError):
         return None
 
