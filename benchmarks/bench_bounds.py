@@ -8,8 +8,8 @@ on one core. Prints a Markdown table.
 
     python benchmarks/bench_bounds.py                         # every setting, full test days
     python benchmarks/bench_bounds.py --days 2 --rho 0        # a quick look
-    python benchmarks/bench_bounds.py --satellites 3 --rho 0 --crosslink on --owner 300
-                                                              # more owner-bound steps than the oracle's 150
+    python benchmarks/bench_bounds.py --satellites 3 --rho 0 --crosslink on --owner 1200
+                                                              # more owner-bound steps than the oracle's 600
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rho", default="0,0.5", help="revisit values (default 0,0.5)")
     ap.add_argument("--crosslink", default="off,on", help="crosslink settings (default off,on)")
     ap.add_argument("--days", type=int, default=None, help="the first DAYS test days of each scenario (default all)")
-    ap.add_argument("--owner", type=int, default=150, metavar="ITERS",
-                    help="subgradient steps of the owner bound on tracks of 3+ satellites (default 150, the oracle's; "
+    ap.add_argument("--owner", type=int, default=None, metavar="ITERS",
+                    help="subgradient steps of the owner bound on tracks of 3+ satellites (default the oracle's, 600; "
                          "0: the pair bound alone)")
     args = ap.parse_args(argv)
     from dtlab.algos.evaluate import day_input
@@ -47,7 +47,7 @@ def main(argv=None) -> int:
         rhos = [float(x) for x in args.rho.split(",")]
         links = [{"on": True, "off": False}[x] for x in args.crosslink.split(",")]
         if (min(sizes) < 2 or not all(0.0 <= r <= 1.0 for r in rhos) or (args.days is not None and args.days < 1)
-                or args.owner < 0):
+                or (args.owner is not None and args.owner < 0)):
             raise ValueError
     except (ValueError, KeyError):
         print("bench_bounds: --satellites are integers >= 2, --rho in [0, 1], --crosslink on/off, --days >= 1, "

@@ -318,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--config", default=str(DEFAULT_REPRODUCE), help="config giving battery, geometry and heuristic thresholds")
     so.add_argument("--lagrangian", type=nonneg_int, default=0, metavar="ITERS",
                     help="constellation: also certify upper bounds by Lagrangian relaxation (per-step prices, and "
-                         "run ownership on tracks of 3+ satellites, which the oracle prices with 150 steps), ITERS "
+                         "run ownership on tracks of 3+ satellites, which the oracle prices with 600 steps), ITERS "
                          "subgradient steps each at most (docs/constellation.md)")
     add_variant_arguments(so)
     add_set_argument(so)

@@ -113,13 +113,15 @@ def test_team_bound_pairs_satellites_on_shared_tracks():
 
 
 def test_owner_bound_on_one_track_trios_holds_the_exact_optimum_at_any_prices():
-    """The priced run ownership of three satellites on one track: at the prices it reports (the bound
-    is the dual's value there) and at random prices, never below the exhaustive joint optimum; the
-    team bound is the least of it and the pair matching."""
+    """The priced run ownership (and, with the crosslink, the runner-up role per sub-run) of three
+    satellites on one track: at the prices it reports (the bound is the dual's value there) and at
+    random prices, never below the exhaustive joint optimum; the team bound is the least of it and
+    the pair matching."""
     rng = np.random.default_rng(3)
     tighter = 0
     for scene in scenes(4, rows=3, seed=2):
-        for c in (ConstellationOptions(3, (0, 1, 1), (0, 0, 0), 0.0, True), ConstellationOptions(3, (0, 0, 1), (0, 0, 0), 0.5, False)):
+        for c in (ConstellationOptions(3, (0, 1, 1), (0, 0, 0), 0.0, True), ConstellationOptions(3, (0, 1, 2), (0, 0, 0), 0.0, True),
+                  ConstellationOptions(3, (0, 0, 1), (0, 0, 0), 0.5, False)):
             df = day(scene, c)
             exact, singles = exact_optimum(df, BAT), single_optima(df, BAT)
             lower = constellation_bounds(df, BAT).lower

@@ -185,11 +185,12 @@ def single_optima(df: DayFormation, battery: Battery | None = None) -> list[floa
 
 
 def constellation_bounds(df: DayFormation, battery: Battery | None = None, rounds: int = 2,
-                         dual_iterations: int = 150, paired: bool = True, owner_iterations: int = 150) -> Bounds:
+                         dual_iterations: int = 150, paired: bool = True, owner_iterations: int | None = None) -> Bounds:
     """``upper_bound`` and ``lower_bound`` of one day (module docstring); ``dual_iterations=0``,
     ``paired=False`` and ``owner_iterations=0`` skip the per-pixel dual, the pair bound and the owner
-    bound on tracks of three or more satellites (they change the upper bound only)."""
-    from dtlab.algos.variants.constellation.pair_bound import owner_team_bound
+    bound on tracks of three or more satellites (they change the upper bound only; ``None``: the
+    owner bound's :data:`~.pair_bound.OWNER_ITERATIONS`)."""
+    from dtlab.algos.variants.constellation.pair_bound import OWNER_ITERATIONS, owner_team_bound
     from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound, spared_run_plans
 
     b = battery or Battery()
@@ -246,7 +247,8 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
         upper = min(upper, dual)
     pair_upper, pairs, owner_upper = None, [], None
     if N > 1 and paired:
-        team, owners, pair_upper, pairs = owner_team_bound(df, b, singles, best_total, owner_iterations)
+        its = OWNER_ITERATIONS if owner_iterations is None else owner_iterations
+        team, owners, pair_upper, pairs = owner_team_bound(df, b, singles, best_total, its)
         owner_upper = team if owners else None
         upper = min(upper, team)
     return Bounds(upper, best_total, best_plans, singles, seq, done, dual, pair_upper, pairs, owner_upper)

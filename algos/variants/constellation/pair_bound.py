@@ -140,76 +140,125 @@ def paired_bound(df, battery: Battery, singles: list[float], ranked=None,
     return float(sum(singles[i] for i in sats)) - float(sum(gain[p] for p in pairs)), pairs
 
 
+@nb.njit(cache=True, inline="always")
+def _pass(old, W, A, t, r, rec, capacity, cost, min_soc):
+    """One row of a single satellite's DP earning ``r`` per sample: ``old`` becomes the row's values
+    (``W`` scratch), ``A[t]`` its actions."""
+    S = capacity + 1
+    for s in range(S):
+        v = old[charge(s, 0, capacity, rec[t])]
+        a = 0
+        if s >= min_soc and s - cost + rec[t] >= 0:
+            x = r + old[charge(s, cost, capacity, rec[t])]
+            if x > v:
+                v, a = x, 1
+        W[s] = v
+        A[t, s] = a
+    old[:] = W
+
+
 @nb.njit(cache=True)
-def _owner_dp(top, red, run_start, run_id, lam, rec, capacity, cost, min_soc, start_soc, A_own, A_not, own_at):
-    """One satellite's DP with a per-run choice: own the run's pixel (earn ``top``, pay ``lam[run]``)
-    or not (earn ``red``). Writes the row actions of both passes and, per run and SOC, whether owning
-    is better; returns the optimum from ``start_soc``."""
+def _owner_dp(top, red, red2, run_start, run_id, sub_start, sub_id, lam, mu, rec, capacity, cost, min_soc, start_soc,
+              A_own, A_sec, A_oth, own_at, sec_at):
+    """One satellite's DP with a role per run and sub-run: own the run's pixel (earn ``top``, pay
+    ``lam[run]``), else per sub-run be the runner-up of its second pixel (earn ``red``, pay
+    ``mu[sub]``) or neither (earn ``red2``). Writes the rows' actions of the three passes and, per
+    run / sub-run and SOC, whether owning / the runner-up role is better; returns the optimum from
+    ``start_soc``."""
     T = top.shape[0]
     S = capacity + 1
     V = np.zeros(S)
-    VA, VB, W = np.empty(S), np.empty(S), np.empty(S)
+    VA, VN, VS, VO, W = np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S)
     t1 = T - 1
     while t1 >= 0:
         t0 = run_start[t1]
         VA[:] = V
-        VB[:] = V
         for t in range(t1, t0 - 1, -1):
-            for ab in range(2):
-                old = VA if ab == 0 else VB
-                r = top[t] if ab == 0 else red[t]
-                for s in range(S):
-                    v = old[charge(s, 0, capacity, rec[t])]
-                    a = 0
-                    if s >= min_soc and s - cost + rec[t] >= 0:
-                        x = r + old[charge(s, cost, capacity, rec[t])]
-                        if x > v:
-                            v, a = x, 1
-                    W[s] = v
-                    if ab == 0:
-                        A_own[t, s] = a
-                    else:
-                        A_not[t, s] = a
-                old[:] = W
+            _pass(VA, W, A_own, t, top[t], rec, capacity, cost, min_soc)
+        VN[:] = V
+        u1 = t1
+        while u1 >= t0:
+            u0 = max(sub_start[u1], t0)
+            VS[:] = VN
+            VO[:] = VN
+            for t in range(u1, u0 - 1, -1):
+                _pass(VS, W, A_sec, t, red[t], rec, capacity, cost, min_soc)
+                _pass(VO, W, A_oth, t, red2[t], rec, capacity, cost, min_soc)
+            k = sub_id[u0]
+            for s in range(S):
+                x = VS[s] - (mu[k] if k < mu.shape[0] else 0.0)
+                sec_at[k, s] = x > VO[s]
+                VN[s] = x if x > VO[s] else VO[s]
+            u1 = u0 - 1
         k = run_id[t0]
         for s in range(S):
-            a = VA[s] - lam[k]
-            own_at[k, s] = a > VB[s]
-            V[s] = a if a > VB[s] else VB[s]
+            x = VA[s] - lam[k]
+            own_at[k, s] = x > VN[s]
+            V[s] = x if x > VN[s] else VN[s]
         t1 = t0 - 1
     return V[start_soc]
 
 
 @nb.njit(cache=True)
-def _owned_runs(run_start, run_id, rec, capacity, cost, min_soc, start_soc, A_own, A_not, own_at, owned):
-    """Follow the plan of :func:`_owner_dp` from ``start_soc``: ``owned[run]`` 1 where it owns."""
+def _roles(run_start, run_id, sub_start, sub_id, rec, capacity, cost, min_soc, start_soc, A_own, A_sec, A_oth, own_at,
+           sec_at, owned, second):
+    """Follow the plan of :func:`_owner_dp` from ``start_soc``: ``owned[run]``, ``second[sub]`` 1 where
+    it takes that role."""
     T = run_start.shape[0]
     s = start_soc
-    own = False
+    own, sec = False, False
     for t in range(T):
         if run_start[t] == t:
             own = own_at[run_id[t], s]
             owned[run_id[t]] = 1.0 if own else 0.0
-        a = A_own[t, s] if own else A_not[t, s]
+        if sub_start[t] == t:  # every run's first row starts a sub-run
+            sec = (not own) and sec_at[sub_id[t], s]
+            second[sub_id[t]] = 1.0 if sec else 0.0
+        a = A_own[t, s] if own else (A_sec[t, s] if sec else A_oth[t, s])
         s = charge(s, cost if a else 0, capacity, rec[t])
 
 
+def _stretches(first: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(start row of each row's stretch, stretch id of each row, stretches)`` for a boolean
+    ``first`` (``first[t]``: row ``t`` starts a stretch; ``first[0]`` true)."""
+    T = first.shape[0]
+    start = np.maximum.accumulate(np.where(first, np.arange(T), 0)).astype(np.int64)
+    ids = (np.cumsum(first) - 1).astype(np.int64)
+    return start, ids, int(first.sum())
+
+
 class _OwnerDual:
-    """``L(lam)`` of :func:`owner_bound` and its subgradient, for satellites ``sats`` on one track;
-    satellites with the same recharge per row share one DP (they have the same plan for any ``lam``)."""
+    """``L(lam, mu)`` of :func:`owner_bound` and its subgradient, for satellites ``sats`` on one
+    track (prices: one per run, then one per sub-run); satellites with the same recharge per row
+    share one DP (they have the same plan for any prices)."""
 
     def __init__(self, df, battery: Battery, sats: list[int], ranked=None):
+        from dtlab.algos.variants.constellation.lagrangian import RankedLists
+
         if len(sats) < 2:
             raise ValueError("owner bound: needs at least two satellites")
         for j in sats[1:]:
             if int(df.cols[j]) != int(df.cols[sats[0]]):
                 raise ValueError(f"owner bound: satellite {j} is on another track than satellite {sats[0]}")
-        self.top, self.red, self.run_start = pair_rows(df, sats[0], sats[1], ranked)
+        r = ranked or RankedLists.of(df)
+        self.top, self.red, self.run_start = pair_rows(df, sats[0], sats[1], r)
         T = self.top.shape[0]
-        starts = np.flatnonzero(self.run_start == np.arange(T))
-        run_id = np.zeros(T, dtype=np.int64)
-        run_id[starts] = np.arange(starts.size)
-        self.run_id, self.n_runs = np.maximum.accumulate(run_id), int(starts.size)
+        run_first = self.run_start == np.arange(T)
+        self.red2 = self.red
+        sub_first = run_first.copy()
+        if r.cid.shape[2] > 1 and len(sats) >= 3:  # crosslink: the runner-up of the row's second pixel, the others its third
+            a = sats[0]
+            ga = np.arange(T) + int(df.lags[a])
+            rho = float(df.constellation.revisit_value)
+            second = np.where(r.nlist[a, ga] >= 2, r.rew[a, ga, 1], 0.0)
+            third = np.where(r.nlist[a, ga] >= 3, r.rew[a, ga, 2], 0.0)
+            self.red2 = np.maximum(np.maximum(rho * self.top, rho * second), third)
+            q = np.where(r.nlist[a, ga] >= 2, r.cid[a, ga, 1], -1)
+            sub_first[1:] |= q[1:] != q[:-1]
+        self.run_start, self.run_id, self.n_runs = _stretches(run_first)
+        self.sub_start, self.sub_id, self.n_subs = _stretches(sub_first)
+        if self.red2 is self.red:  # no runner-up role (without crosslink, or two satellites): no sub-run prices
+            self.n_subs = 0
         self.rule = tuple(int(x) for x in battery.rule)
         self.start = int(battery.start_soc)
         groups: dict[bytes, list] = {}
@@ -218,40 +267,55 @@ class _OwnerDual:
             groups.setdefault(rec.tobytes(), [rec, 0])[1] += 1
         self.groups = list(groups.values())
         S = self.rule[0] + 1
-        self.A_own, self.A_not = np.zeros((T, S), np.int8), np.zeros((T, S), np.int8)
-        self.own_at = np.zeros((self.n_runs, S), np.bool_)
-        self.owned = np.zeros(self.n_runs)
+        self.A = [np.zeros((T, S), np.int8) for _ in range(3)]
+        n_sub_rows = int(self.sub_id[-1]) + 1 if T else 0  # the DP's sub-runs, priced or not
+        self.own_at, self.sec_at = np.zeros((self.n_runs, S), np.bool_), np.zeros((n_sub_rows, S), np.bool_)
+        self.owned, self.second = np.zeros(self.n_runs), np.zeros(n_sub_rows)
 
-    def __call__(self, lam: np.ndarray) -> tuple[float, np.ndarray]:
+    @property
+    def n_prices(self) -> int:
+        return self.n_runs + self.n_subs
+
+    def __call__(self, prices: np.ndarray) -> tuple[float, np.ndarray]:
         capacity, cost, min_soc = self.rule
-        L, G = float(lam.sum()), np.ones(self.n_runs)
+        lam, mu = prices[: self.n_runs], prices[self.n_runs:]
+        L, G = float(prices.sum()), np.ones(self.n_prices)
         for rec, m in self.groups:
-            L += m * _owner_dp(self.top, self.red, self.run_start, self.run_id, lam, rec, capacity, cost, min_soc,
-                               self.start, self.A_own, self.A_not, self.own_at)
+            L += m * _owner_dp(self.top, self.red, self.red2, self.run_start, self.run_id, self.sub_start, self.sub_id,
+                               lam, mu, rec, capacity, cost, min_soc, self.start, *self.A, self.own_at, self.sec_at)
             self.owned[:] = 0.0
-            _owned_runs(self.run_start, self.run_id, rec, capacity, cost, min_soc, self.start, self.A_own, self.A_not,
-                        self.own_at, self.owned)
-            G -= m * self.owned
+            self.second[:] = 0.0
+            _roles(self.run_start, self.run_id, self.sub_start, self.sub_id, rec, capacity, cost, min_soc, self.start,
+                   *self.A, self.own_at, self.sec_at, self.owned, self.second)
+            G[: self.n_runs] -= m * self.owned
+            G[self.n_runs:] -= m * self.second[: self.n_subs]
         return L, G
 
 
 def evaluate_owner(df, battery: Battery, sats: list[int], lam: np.ndarray, ranked=None) -> float:
-    """``L(lam)`` of :func:`owner_bound` at any ``lam >= 0`` (one per run): a valid upper bound."""
+    """``L`` of :func:`owner_bound` at any prices ``lam >= 0`` (one per run, then one per sub-run):
+    a valid upper bound."""
     return _OwnerDual(df, battery, sats, ranked)(np.maximum(np.asarray(lam, dtype=np.float64), 0.0))[0]
 
 
-def owner_bound(df, battery: Battery, sats: list[int], target: float, iterations: int = 150, ranked=None):
+#: subgradient steps of the owner bound in the oracle (docs/constellation.md, "The pair bound")
+OWNER_ITERATIONS = 600
+
+
+def owner_bound(df, battery: Battery, sats: list[int], target: float, iterations: int = OWNER_ITERATIONS, ranked=None):
     """Per-run ownership priced instead of solved jointly, for satellites ``sats`` on one track: at
-    most one of them owns a run's pixel, so ``L(lam) = sum_runs lam + sum_i DP_i(lam)`` (each
-    satellite's DP choosing per run to own, earning ``top`` and paying ``lam``, or not, earning
-    ``red``) bounds their total for every ``lam >= 0`` (docs/constellation.md, "The pair bound").
-    Minimised by projected subgradient steps towards ``target`` (a lower bound; the
+    most one of them owns a run's pixel and, with the crosslink, at most one other is the runner-up
+    of each sub-run's second pixel, so ``L(lam, mu) = sum_runs lam + sum_subs mu + sum_i
+    DP_i(lam, mu)`` (each satellite's DP choosing per run to own, earning ``top`` and paying
+    ``lam``, else per sub-run to be the runner-up, earning ``red`` and paying ``mu``, or neither,
+    earning ``red2``) bounds their total for all prices ``>= 0`` (docs/constellation.md, "The pair
+    bound"). Minimised by projected subgradient steps towards ``target`` (a lower bound; the
     :class:`~dtlab.algos.variants.constellation.lagrangian.PolyakSchedule`). Returns ``(least L,
-    the lam it was evaluated at)``."""
+    the prices it was evaluated at: runs, then sub-runs)``."""
     from dtlab.algos.variants.constellation.lagrangian import PolyakSchedule
 
     dual = _OwnerDual(df, battery, sats, ranked)
-    lam = np.zeros(dual.n_runs)
+    lam = np.zeros(dual.n_prices)
     best_lam = lam.copy()
     sched = PolyakSchedule(target)
     for _ in range(iterations):
@@ -266,7 +330,7 @@ def owner_bound(df, battery: Battery, sats: list[int], target: float, iterations
     return float(sched.best), best_lam
 
 
-def owner_team_bound(df, battery: Battery, singles: list[float], target: float, iterations: int = 150,
+def owner_team_bound(df, battery: Battery, singles: list[float], target: float, iterations: int = OWNER_ITERATIONS,
                      ranked=None) -> tuple[float, dict, float, list[tuple[int, int]]]:
     """The team bound with :func:`owner_bound` on every track of three or more satellites: per track
     the least of its satellites' pair matching (:func:`paired_bound`) and its owner bound, summed
