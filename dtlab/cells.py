@@ -286,6 +286,7 @@ def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backen
         got = parts.get(c.key)
         if got is not None and got.get("ok", True):
             done[c.key] = got
+    oracles = {c.oracle for c in cells if c.oracle is not None}
     bar = tqdm(total=len(cells), initial=len(done), desc=desc, disable=not progress, dynamic_ncols=True, leave=False)
     while len(done) < len(cells):
         ready = [c for c in cells if c.key not in done and all(k in done for k in c.after)]
@@ -297,7 +298,10 @@ def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backen
             done[c.key] = {"ok": False, "error": f"a cell it needs ({', '.join(c.after)}) failed", "traceback": ""}
             bar.update(1)
         ready = [c for c in ready if c not in blocked]
-        ready.sort(key=lambda c: -c.cost)  # the slowest first, so that the workers finish together
+        # the cells whose values others read first (a learned cell trains without waiting for its
+        # oracle cell, and computes the oracle itself if that is not done when it evaluates), then
+        # the slowest first, so that the workers finish together
+        ready.sort(key=lambda c: (c.key not in oracles, -c.cost))
         jobs = [(cfg, c, str(run_dir), quick, test_scenes, train_scenes) for c in ready]
         for i, outcome in run_jobs(run_cell, jobs, backend, workers, address):
             c = ready[i]
