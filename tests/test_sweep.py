@@ -256,3 +256,18 @@ def test_dropped_worker_caches_give_the_same_numbers(smoke_serial, tmp_path, mon
         cells.cache_budget()
     monkeypatch.setenv(cells.CACHE_ENV, "1000000")
     assert cells.trim_caches() is False
+
+
+def test_cells_whose_oracle_others_read_run_first(tmp_path, monkeypatch):
+    """A learned cell trains without waiting for its oracle cell; the runner starts the oracle cells
+    first, so the learned one finds their values instead of computing the oracle again."""
+    from dtlab import cells
+
+    order = []
+    monkeypatch.setattr(cells, "run_cell", lambda cfg, c, *a: order.append(c.key) or {"rows": []})
+    todo = [cells.Cell("learned", "cloud", "ppo_features", oracle="oracle"),
+            cells.Cell("rule", "cloud", "greedy_radar"),
+            cells.Cell("oracle", "cloud", "dp")]  # the dp row, the oracle of a formation setting
+    assert todo[0].cost > todo[2].cost and todo[0].after == ()  # by cost alone the learned cell would go first
+    cells.run_cells(None, todo, tmp_path, backend="serial", progress=False)
+    assert order == ["oracle", "learned", "rule"]
