@@ -189,7 +189,8 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
     """``upper_bound`` and ``lower_bound`` of one day (module docstring); ``dual_iterations=0``,
     ``paired=False`` and ``owner_iterations=0`` skip the per-pixel dual, the pair bound and the owner
     bound on tracks of three or more satellites (they change the upper bound only; ``None``: the
-    owner bound's :data:`~.pair_bound.OWNER_ITERATIONS`)."""
+    owner bound's :data:`~.pair_bound.OWNER_ITERATIONS` where there is no per-pixel dual, that is
+    with the crosslink, else none)."""
     from dtlab.algos.variants.constellation.pair_bound import OWNER_ITERATIONS, owner_team_bound
     from dtlab.algos.variants.constellation.pixel_dual import PixelDual, pixel_bound, spared_run_plans
 
@@ -247,7 +248,9 @@ def constellation_bounds(df: DayFormation, battery: Battery | None = None, round
         upper = min(upper, dual)
     pair_upper, pairs, owner_upper = None, [], None
     if N > 1 and paired:
-        its = OWNER_ITERATIONS if owner_iterations is None else owner_iterations
+        # without crosslink the per-pixel dual prices each pixel over the whole pass, and on every
+        # test day of the benchmark's trios the owner bound came out above it (docs/constellation.md)
+        its = (OWNER_ITERATIONS if dual is None else 0) if owner_iterations is None else owner_iterations
         team, owners, pair_upper, pairs = owner_team_bound(df, b, singles, best_total, its)
         owner_upper = team if owners else None
         upper = min(upper, team)
