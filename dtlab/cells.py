@@ -287,6 +287,7 @@ def run_cells(cfg, cells: list[Cell], run_dir: Path, quick: bool = False, backen
         if got is not None and got.get("ok", True):
             done[c.key] = got
     oracles = {c.oracle for c in cells if c.oracle is not None}
+    cache_budget()  # a bad DTLAB_WORKER_CACHE_GB fails here, in one line, before any cell runs
     bar = tqdm(total=len(cells), initial=len(done), desc=desc, disable=not progress, dynamic_ncols=True, leave=False)
     while len(done) < len(cells):
         ready = [c for c in cells if c.key not in done and all(k in done for k in c.after)]

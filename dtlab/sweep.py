@@ -273,8 +273,10 @@ def run_cells(sw: dict, run_dir: Path, backend: str = "local", workers: int | No
               progress: bool = True, echo=print) -> tuple[list[str], list[dict]]:
     """Run the cells of a loaded sweep not yet finished in ``run_dir/parts``: ``(keys, results)``
     in cell order (a result is ``{"ok": False, "error", "traceback", "cell"}`` for a failed cell)."""
+    from dtlab.cells import cache_budget
     from dtlab.parallel import run_jobs
 
+    cache_budget()  # a bad DTLAB_WORKER_CACHE_GB fails here, in one line, before any cell runs
     parts = Parts(run_dir)
     keys = [cell_key(c) for c in sw["cells"]]
     done = {k: parts.get(k) for k in keys}

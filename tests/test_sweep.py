@@ -254,6 +254,7 @@ def test_dropped_worker_caches_give_the_same_numbers(smoke_serial, tmp_path, mon
     monkeypatch.setenv(cells.CACHE_ENV, "lots")
     with pytest.raises(ValueError, match="DTLAB_WORKER_CACHE_GB='lots': expected a positive number of GiB"):
         cells.cache_budget()
+    assert main(["sweep", "smoke", "--backend", "serial", "--out", str(tmp_path / "bad"), "--no-progress"]) == 2
     monkeypatch.setenv(cells.CACHE_ENV, "1000000")
     assert cells.trim_caches() is False
 
