@@ -94,8 +94,7 @@ def pair_rows(df, a: int, b: int, ranked=None):
     if r.cid.shape[2] > 1:  # crosslink: the row's second pixel, if the reach holds one
         second = np.where(r.nlist[a, ga] >= 2, r.rew[a, ga, 1], 0.0)
         red = np.maximum(red, second)
-    starts = np.r_[True, pix[1:] != pix[:-1]]
-    run_start = np.maximum.accumulate(np.where(starts, np.arange(T), 0)).astype(np.int64)
+    run_start = _stretches(np.r_[True, pix[1:] != pix[:-1]])[0]
     return top, red, run_start  # red <= top: the list is ranked and rho <= 1
 
 
@@ -246,7 +245,8 @@ class _OwnerDual:
         run_first = self.run_start == np.arange(T)
         self.red2 = self.red
         sub_first = run_first.copy()
-        if r.cid.shape[2] > 1 and len(sats) >= 3:  # crosslink: the runner-up of the row's second pixel, the others its third
+        runner_up = r.cid.shape[2] > 1 and len(sats) >= 3
+        if runner_up:  # crosslink: the runner-up of the row's second pixel, the others its third
             a = sats[0]
             ga = np.arange(T) + int(df.lags[a])
             rho = float(df.constellation.revisit_value)
@@ -257,7 +257,7 @@ class _OwnerDual:
             sub_first[1:] |= q[1:] != q[:-1]
         self.run_start, self.run_id, self.n_runs = _stretches(run_first)
         self.sub_start, self.sub_id, self.n_subs = _stretches(sub_first)
-        if self.red2 is self.red:  # no runner-up role (without crosslink, or two satellites): no sub-run prices
+        if not runner_up:  # without crosslink, or two satellites: no sub-run prices
             self.n_subs = 0
         self.rule = tuple(int(x) for x in battery.rule)
         self.start = int(battery.start_soc)
