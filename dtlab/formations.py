@@ -37,12 +37,23 @@ def setting_key(scen: str, formation: str, crosslink: bool) -> str:
 def formation_cells(cfg) -> list[Cell]:
     """The experiment's cells: per scenario, each single-satellite learned method trained once in the
     base problem (a ``train`` cell every satellite's planner comes from), then every method in every
-    formation and crosslink setting (a multi-agent method trained in that formation)."""
+    formation and crosslink setting (a multi-agent method trained in that formation).
+
+    A learned method whose training depends on its seed gets one cell per seed (``cfg.seeds`` of
+    them, from ``cfg.seed``); the first seed's keys carry no suffix, the others ``-seed<k>``."""
+    from dtlab.reproduce import method_seeds
+
+    def seeds_of(m: str) -> list[int]:
+        return method_seeds(cfg, m, cfg.seeds) if m in cfg.learned else [cfg.seed]
+
+    def tag(k: int) -> str:
+        return "" if k == cfg.seed else f"-seed{k}"
+
     cells = []
     for scen in cfg.scenarios:
         for m in cfg.methods:
             if m in cfg.learned and not get_method(m).multi_agent:
-                cells.append(Cell(f"{scen}-{m}", scen, m, cfg.seed, kind="train"))
+                cells += [Cell(f"{scen}-{m}{tag(k)}", scen, m, k, kind="train") for k in seeds_of(m)]
         for f in cfg.formations:
             for xl in cfg.crosslinks:
                 c = cfg.formations[f].replace(crosslink=xl)
@@ -55,9 +66,10 @@ def formation_cells(cfg) -> list[Cell]:
                     if _needs_crosslink(m) and not xl:
                         continue
                     single = m in cfg.learned and not get_method(m).multi_agent
-                    cells.append(Cell(f"{key}:{m}", scen, m, cfg.seed, variant_section(c), model_of=f"{scen}-{m}" if single
-                                      else None, oracle=oracle if m != "dp" else None,
-                                      tags={"formation": f, "crosslink": xl}))
+                    for k in seeds_of(m):
+                        cells.append(Cell(f"{key}:{m}{tag(k)}", scen, m, k, variant_section(c),
+                                          model_of=f"{scen}-{m}{tag(k)}" if single else None,
+                                          oracle=oracle if m != "dp" else None, tags={"formation": f, "crosslink": xl}))
     return cells
 
 
@@ -92,23 +104,41 @@ def _setting_of(row: dict) -> str:
 def formation_summary(rows: list[dict]) -> dict:
     """Per setting and method: percent of the upper bound (``pct_mean``, ``pct_std``: sd over days),
     of the lower bound (``low_mean``, ``low_std``), the lower bound as percent of the upper
-    (``lower_pct_mean``) and the days, from ``results.csv``'s rows (in their order)."""
+    (``lower_pct_mean``) and the days, from ``results.csv``'s rows (in their order).
+
+    A method trained with several seeds: the means are over seeds of the means over days, the sds
+    over days are averaged over seeds, and ``seeds``, ``per_seed`` / ``per_seed_low`` (each seed's
+    mean percent of the upper / lower bound) and ``seed_std`` / ``seed_std_low`` (their sd) are added."""
     groups: dict = {}
     for r in rows:
-        groups.setdefault(_setting_of(r), {}).setdefault(r["method"], []).append(r)
-    sd = lambda a: float(a.std(ddof=1)) if len(a) > 1 else 0.0  # noqa: E731
+        seed = int(float(r["seed"])) if r.get("seed") not in (None, "") else 0
+        groups.setdefault(_setting_of(r), {}).setdefault(r["method"], {}).setdefault(seed, []).append(r)
+    sd = lambda a: float(np.std(a, ddof=1)) if len(a) > 1 else 0.0  # noqa: E731
     summary: dict = {}
     for key, by_method in groups.items():
-        for m, rs in by_method.items():
-            pct = np.array([float(r["percent_of_optimum"]) for r in rs])
-            up, lo = (np.array([float(r[k]) for r in rs]) for k in ("dp_optimum", "lower_bound"))
-            low_pct = np.array([float(r["percent_of_lower"]) if r.get("percent_of_lower") not in (None, "") else
-                                100.0 * float(r["total_reward"]) / b if b > 0 else 100.0 for r, b in zip(rs, lo)])
-            low = np.where(up > 0, 100.0 * lo / np.where(up > 0, up, 1.0), 100.0)
-            summary.setdefault(key, {})[m] = {"pct_mean": float(pct.mean()), "pct_std": sd(pct),
-                                              "low_mean": float(low_pct.mean()), "low_std": sd(low_pct),
-                                              "lower_pct_mean": float(low.mean()), "days": len(pct)}
+        for m, by_seed in by_method.items():
+            per = [_day_stats(rs) for rs in by_seed.values()]
+            out = {k: float(np.mean([p[k] for p in per])) for k in ("pct_mean", "pct_std", "low_mean", "low_std",
+                                                                       "lower_pct_mean")}
+            out["days"] = per[0]["days"]
+            if len(per) > 1:
+                out.update(seeds=len(per), seed_list=sorted(by_seed),
+                           per_seed=[p["pct_mean"] for p in per], per_seed_low=[p["low_mean"] for p in per],
+                           seed_std=sd([p["pct_mean"] for p in per]), seed_std_low=sd([p["low_mean"] for p in per]))
+            summary.setdefault(key, {})[m] = out
     return summary
+
+
+def _day_stats(rs: list[dict]) -> dict:
+    """One run's rows (one setting, method and seed): its means and sds over the days."""
+    sd = lambda a: float(a.std(ddof=1)) if len(a) > 1 else 0.0  # noqa: E731
+    pct = np.array([float(r["percent_of_optimum"]) for r in rs])
+    up, lo = (np.array([float(r[k]) for r in rs]) for k in ("dp_optimum", "lower_bound"))
+    low_pct = np.array([float(r["percent_of_lower"]) if r.get("percent_of_lower") not in (None, "") else
+                        100.0 * float(r["total_reward"]) / b if b > 0 else 100.0 for r, b in zip(rs, lo)])
+    low = np.where(up > 0, 100.0 * lo / np.where(up > 0, up, 1.0), 100.0)
+    return {"pct_mean": float(pct.mean()), "pct_std": sd(pct), "low_mean": float(low_pct.mean()),
+            "low_std": sd(low_pct), "lower_pct_mean": float(low.mean()), "days": len(pct)}
 
 
 def write_formation_tables(cfg, run_dir: Path, rows: list[dict], seconds: dict, provenance: str, quick: bool = False,
@@ -118,8 +148,10 @@ def write_formation_tables(cfg, run_dir: Path, rows: list[dict], seconds: dict, 
     summary = formation_summary(rows)
     table = formations_table(summary, cfg)
     lower = lower_bound_table(summary, cfg)
+    per_seed = seeds_table(summary, cfg)
+    seeds_md = f"## Per seed\n\n{per_seed}\n" if per_seed else ""  # (only when a method ran with several seeds)
     atomic_write_text(run_dir / "table.md", "# Constellation: percent of the upper bound (test days)\n\n" + table
-                      + "\n## Percent of the lower bound\n\n" + lower)
+                      + "\n## Percent of the lower bound\n\n" + lower + (f"\n{seeds_md}" if seeds_md else ""))
     value_md, fig = value_figure(summary, cfg, run_dir / "value.png")
     atomic_write_text(run_dir / "value.md", value_md)
     atomic_write_text(run_dir / "summary.json", json.dumps({"summary": summary, "seconds": seconds, "formations": {
@@ -127,6 +159,7 @@ def write_formation_tables(cfg, run_dir: Path, rows: list[dict], seconds: dict, 
     atomic_write_text(run_dir / "report.md", f"# dtlab reproduce, constellation{' (quick)' if quick else ''}\n\n"
                                              f"{STATUS_LINE}\n\n{provenance}\n\n{table}\n"
                                              f"## Percent of the lower bound\n\n{lower}\n"
+                                             f"{seeds_md}"
                                              f"## The value of coordination and of crosslink\n\n{value_md}\n![value](value.png)\n")
     echo(table)
     echo(lower)
@@ -157,11 +190,14 @@ def formations_table(summary: dict, cfg) -> str:
         lines.append("| *lower bound (oracle)* | " + " | ".join(lows) + " |")
         lines.append("| *gap (upper − lower)* | " + " | ".join(gaps) + " |")
         out.append("\n".join(lines))
+    seeded = any(r.get("seeds", 1) > 1 for by_method in summary.values() for r in by_method.values())
+    over_seeds = (" A method trained with several seeds: the mean over its seeds, the sd over days averaged over "
+                  "them (each seed below, \"Per seed\")." if seeded else "")
     return ("\n\n".join(out) + "\n\nPercent of the upper bound (the least of the sum of each satellite's single-satellite DP "
             "optimum, the pair bound over satellites on one track and, without crosslink, the per-pixel dual), "
             "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it, and the gap "
             "between the bounds (points of the upper bound: the true optimum lies in it). Coordinated heuristics need "
-            "the crosslink (–).\n")
+            "the crosslink (–)." + over_seeds + "\n")
 
 
 def lower_bound_table(summary: dict, cfg) -> str:
@@ -181,6 +217,31 @@ def lower_bound_table(summary: dict, cfg) -> str:
             "Oracle row plays), mean ± sd over test days: a planner above 100 beat every joint plan the oracle found. "
             "The true optimum lies between the two bounds, so a planner's share of it is at least its percent of the "
             "upper bound and at most its percent of the lower.\n")
+
+
+def seeds_table(summary: dict, cfg) -> str:
+    """Per scenario, each method trained with several seeds: each seed's mean percent of the lower
+    bound over the test days and their sd, per setting (``""`` when every method ran once)."""
+    out = []
+    for scen in cfg.scenarios:
+        keys = [k for k in summary if k.startswith(scen + "/")]
+        methods = [m for m in cfg.methods if any(summary[k].get(m, {}).get("seeds", 1) > 1 for k in keys)]
+        if not methods:
+            continue
+        lines = [f"**{scen}**", "", "| Method | " + " | ".join(k.split("/", 1)[1] for k in keys) + " |",
+                 "|---|" + "---:|" * len(keys)]
+        for m in methods:
+            cells = []
+            for k in keys:
+                r = summary[k].get(m)
+                cells.append("–" if r is None else " / ".join(f"{v:.2f}" for v in r.get("per_seed_low", [r["low_mean"]]))
+                             + (f" (sd {r['seed_std_low']:.2f})" if r.get("seeds", 1) > 1 else ""))
+            lines.append(f"| {display(m)} | " + " | ".join(cells) + " |")
+        out.append("\n".join(lines))
+    if not out:
+        return ""
+    return ("\n\n".join(out) + "\n\nPercent of the lower bound per training seed (mean over test days; seeds "
+            f"{cfg.seed}, {cfg.seed + 1}, ...) and the sd over seeds. The tables above average over the seeds.\n")
 
 
 def value_figure(summary: dict, cfg, path: Path) -> tuple[str, Path]:

@@ -210,3 +210,52 @@ def test_without_crosslink_spared_runs_and_pixel_prices_close_most_of_the_gap():
         assert bd.upper == pytest.approx(min(bd.pixel_dual, bd.paired))
         assert bd.lower == pytest.approx(float(play_plans(df, bd.plans, Battery())[0].sum()))  # the plan it reports
         assert 0.0 < bd.gap < 5.0
+
+
+def test_formations_run_every_seed_of_a_seeded_learner():
+    """``seeds: 3``: a learner whose training depends on its seed gets a cell per seed (the first seed's
+    keys unchanged, so a run of one seed is a part of a run of three), in the base problem too; a
+    heuristic, the oracle and a seed-free learner run once. The summary averages over the seeds."""
+    from types import SimpleNamespace
+
+    from dtlab.config import load_reproduce
+    from dtlab.formations import formation_cells, formation_summary, seeds_table
+
+    cfg = load_reproduce("configs/reproduce_constellation.yaml")
+    assert cfg.seeds == 3 and cfg.seed == 0
+    keys = [c.key for c in formation_cells(cfg)]
+    assert len(keys) == len(set(keys))
+    one = load_reproduce("configs/reproduce_constellation.yaml", ["seeds=1"])
+    assert set(c.key for c in formation_cells(one)) <= set(keys)
+    for m in ("ippo", "mappo", "bc_joint"):
+        got = sorted(k for k in keys if k.startswith("cloud/pair_lag40/crosslink:" + m))
+        assert got == [f"cloud/pair_lag40/crosslink:{m}", f"cloud/pair_lag40/crosslink:{m}-seed1",
+                       f"cloud/pair_lag40/crosslink:{m}-seed2"], got
+    for m in ("dp", "greedy_window", "random"):
+        assert [k for k in keys if k.startswith("storm/trio_lag40/crosslink:" + m + "-seed")] == []
+    by_key = {c.key: c for c in formation_cells(cfg)}
+    assert by_key["cloud/pair_lag40/crosslink:ippo-seed2"].seed == 2
+
+    def row(m, seed, day, total, up=100.0, low=90.0):
+        return {"scenario": "cloud", "formation": "pair", "crosslink": True, "method": m, "seed": seed, "day": day,
+                "total_reward": total, "dp_optimum": up, "percent_of_optimum": 100.0 * total / up, "lower_bound": low,
+                "percent_of_lower": 100.0 * total / low}
+
+    rows = [row("dp", 0, d, 90) for d in ("d0", "d1")]
+    runs = {0: (81, 72), 1: (90, 90), 2: (63, 72)}  # two days of each seed
+    rows += [row("ippo", s, d, t) for s, ts in runs.items() for d, t in zip(("d0", "d1"), ts)]
+    g = formation_summary(rows)["cloud/pair/crosslink"]["ippo"]
+    low = {s: [100.0 * t / 90 for t in ts] for s, ts in runs.items()}
+    assert g["seeds"] == 3 and g["days"] == 2 and g["seed_list"] == [0, 1, 2]
+    assert g["per_seed_low"] == pytest.approx([np.mean(low[s]) for s in (0, 1, 2)])
+    assert g["low_mean"] == pytest.approx(np.mean([np.mean(v) for v in low.values()]))
+    assert g["low_std"] == pytest.approx(np.mean([np.std(v, ddof=1) for v in low.values()]))
+    assert g["pct_mean"] == pytest.approx(np.mean([np.mean(ts) for ts in runs.values()]))
+    assert g["seed_std_low"] == pytest.approx(np.std([np.mean(v) for v in low.values()], ddof=1))
+    dp = formation_summary(rows)["cloud/pair/crosslink"]["dp"]
+    assert "seeds" not in dp and dp["low_mean"] == pytest.approx(100.0)
+    table = seeds_table(formation_summary(rows), SimpleNamespace(scenarios=["cloud"], methods=["ippo", "dp"], seed=0))
+    line = next(x for x in table.splitlines() if x.startswith("| IPPO"))
+    assert line == "| IPPO † | 85.00 / 100.00 / 75.00 (sd 12.58) |"
+    assert "Oracle" not in table
+    assert seeds_table(formation_summary(rows[:2]), SimpleNamespace(scenarios=["cloud"], methods=["dp"], seed=0)) == ""
