@@ -194,7 +194,8 @@ def formations_table(summary: dict, cfg) -> str:
     over_seeds = (" A method trained with several seeds: the mean over its seeds, the sd over days averaged over "
                   "them (each seed below, \"Per seed\")." if seeded else "")
     return ("\n\n".join(out) + "\n\nPercent of the upper bound (the least of the sum of each satellite's single-satellite DP "
-            "optimum, the pair bound over satellites on one track and, without crosslink, the per-pixel dual), "
+            "optimum, the pair bound over satellites on one track, with the crosslink the owner bound over three or "
+            "more on one track and, without it, the per-pixel dual), "
             "mean ± sd over test days; the oracle's lower bound (its best replayed joint plan) beside it, and the gap "
             "between the bounds (points of the upper bound: the true optimum lies in it). Coordinated heuristics need "
             "the crosslink (–)." + over_seeds + "\n")
