@@ -352,7 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="reproduce the paper's tables on the synthetic benchmark", description="Run every method on the benchmark of both scenarios; write tables, per-day CSV and plots into one run folder.")
     rp.add_argument("--quick", action="store_true", help="a few short days (about a minute)")
     rp.add_argument("--out", default=None, help="run folder (default runs/reproduce-<time>); must be new or empty unless --resume")
-    rp.add_argument("--resume", action="store_true", help="finish the interrupted reproduction in --out (same config and options)")
+    rp.add_argument("--resume", action="store_true",
+                    help="finish the interrupted reproduction in --out (same config and options, but --seeds may be "
+                         "larger: a complete run then trains only the new seeds and writes its tables again)")
     rp.add_argument("--rerun", default=None, metavar="METHODS",
                     help="comma-separated methods whose rows the finished reproduction in --out recomputes under the "
                          "current config, keeping the other rows (every other setting must be the recorded one; "

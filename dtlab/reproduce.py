@@ -95,10 +95,38 @@ def combine_seeds(parts: list[dict], seeds: list[int]) -> dict:
 
 def open_run(cfg: ReproduceConfig, out: str | Path | None, quick: bool, resume: bool, extra: dict | None = None) -> Path:
     """The run folder of a reproduction: a new one (its ``config.yaml`` written), or with ``resume``
-    the folder of an interrupted one whose ``config.yaml`` matches ``cfg`` (else ``ConfigError``)."""
+    the folder of an interrupted one whose ``config.yaml`` matches ``cfg`` (else ``ConfigError``),
+    or of a complete one that lacks some of ``cfg``'s cells (more ``seeds`` than it ran: the
+    setting that may grow on resume)."""
+    from dtlab.runs import read_status
+
     record = {**cfg.resolved(), "quick": quick, **(extra or {})}
-    run_dir = open_recorded_run(out, "reproduce-quick" if quick else "reproduce", record, "config.yaml", resume)
-    return run_dir
+    complete_ok = False
+    if resume and out is not None and Path(out).is_dir() and (read_status(Path(out)) or {}).get("state") == "complete":
+        parts = Parts(Path(out))
+        if all(parts.get(c.key) is not None for c in reproduce_cells(cfg, quick)):
+            raise ConfigError(f"--resume: {out} is complete; nothing to resume")
+        complete_ok = True  # e.g. --seeds above the run's: the new seeds' cells run, the others are kept
+    return open_recorded_run(out, "reproduce-quick" if quick else "reproduce", record, "config.yaml", resume,
+                             complete_ok=complete_ok, can_grow=("seeds",))
+
+
+def reproduce_cells(cfg: ReproduceConfig, quick: bool) -> list[Cell]:
+    """Every cell of the reproduction ``cfg`` describes: the formations' (constellation) or the
+    method table's (every method, the tuned heuristics, the price of the variant)."""
+    if cfg.report == "formations":
+        from dtlab.formations import formation_cells
+
+        return formation_cells(cfg)
+    return table_cells(cfg, table_methods(cfg)) + (price_cells(cfg, quick) if cfg.price else [])
+
+
+def table_methods(cfg: ReproduceConfig) -> list[str]:
+    """The rows of the method table: the config's methods, then the tuned heuristics it asks for."""
+    methods = list(cfg.methods)
+    if cfg.tuned:
+        methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]
+    return methods
 
 
 RERUN_FILE = "rerun.json"
@@ -231,10 +259,8 @@ def table_cells(cfg: ReproduceConfig, methods: list[str]) -> list[Cell]:
 
 def _reproduce(cfg: ReproduceConfig, run_dir: Path, quick: bool, progress: bool, echo, tests=None, scenes=None,
                train_scenes=None, workers: int | None = None, started: dict | None = None) -> Path:
-    methods = list(cfg.methods)
-    if cfg.tuned:
-        methods += [f"{n}_tuned" for n in HEURISTIC_NAMES if n != "random" and f"{n}_tuned" not in methods]
-    cells = table_cells(cfg, methods) + (price_cells(cfg, quick) if cfg.price else [])
+    methods = table_methods(cfg)
+    cells = reproduce_cells(cfg, quick)
     for scen in cfg.scenarios:  # generate missing days once, before the workers read them
         Benchmark(cfg.benchmark(scen, quick), progress=progress)
     results = run_cells(cfg, cells, run_dir, quick, "local", workers, progress=progress, desc="reproduce",

@@ -64,13 +64,14 @@ def _write_status(run_dir: Path, record: dict) -> None:
     atomic_write_text(run_dir / STATUS_FILE, json.dumps(record, indent=2) + "\n")
 
 
-def claim_run_dir(out: str | Path | None, tag: str, resume: bool = False) -> Path:
+def claim_run_dir(out: str | Path | None, tag: str, resume: bool = False, complete_ok: bool = False) -> Path:
     """The run folder of a new run (or of the run to resume), created.
 
     ``out=None`` names a fresh ``runs/<tag>-<time>`` folder, adding ``-2``, ``-3`` ... when another
     run took that name in the same second (the folder is claimed by ``mkdir``, so two runs never
     share one). A given ``out`` must be a new or empty folder, or with ``resume`` a run folder
-    whose process is not running.
+    whose process is not running and that is not complete (unless ``complete_ok``: the caller
+    found pieces it lacks).
     """
     if out is None:
         if resume:
@@ -94,7 +95,7 @@ def claim_run_dir(out: str | Path | None, tag: str, resume: bool = False) -> Pat
         st = read_status(out)
         if st is not None and st["state"] == "running":
             raise ConfigError(f"--resume: {out} is being written by process {st.get('pid')} (status running)")
-        if st is not None and st["state"] == "complete":
+        if st is not None and st["state"] == "complete" and not complete_ok:
             raise ConfigError(f"--resume: {out} is complete; nothing to resume")
         return out
     if out.exists() and any(out.iterdir()):
@@ -147,13 +148,15 @@ def run_status(run_dir: str | Path, kind: str, resume: bool = False) -> Iterator
     _write_status(run_dir, ended("complete", finished=_now()))
 
 
-def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool) -> Path:
+def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool, complete_ok: bool = False,
+                      can_grow: tuple[str, ...] = ()) -> Path:
     """Claim a run folder (:func:`claim_run_dir`) and write ``record`` (JSON-able settings) as YAML
     into ``file_name`` there; with ``resume``, the folder's recorded settings must equal ``record``
-    (``ConfigError`` naming the first difference)."""
+    (``ConfigError`` naming the first difference), but for the integer settings named in
+    ``can_grow``, which may be larger now (the record is then rewritten with them)."""
     import yaml
 
-    run_dir = claim_run_dir(out, kind, resume=resume)
+    run_dir = claim_run_dir(out, kind, resume=resume, complete_ok=complete_ok)
     record = json.loads(json.dumps(record, default=str))
     path = run_dir / file_name
     if resume:
@@ -161,7 +164,11 @@ def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool
             old = yaml.safe_load(path.read_text())
         except (OSError, yaml.YAMLError):
             raise ConfigError(f"--resume: {run_dir} has no readable {file_name} (not a {kind.split('-')[0]} run folder)") from None
-        check_resume(old, record, path)
+        grown = {k for k in can_grow if isinstance(old, dict) and isinstance(old.get(k), int)
+                 and isinstance(record.get(k), int) and record[k] > old[k]}
+        check_resume({**old, **{k: record[k] for k in grown}} if grown else old, record, path)
+        if grown:
+            atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))
     else:
         atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))
     return run_dir

@@ -104,3 +104,37 @@ def test_rerun_recomputes_one_methods_rows_and_keeps_the_rest(tmp_path, capsys):
     assert prov["rerun"]["methods"] == ["qlearning"] and prov["rerun"]["earlier"]["started"] == prov0["started"]
     assert "It reran the rows of `qlearning`" in (out / "report.md").read_text()
     assert json.loads((out / "status.json").read_text())["state"] == "complete"
+
+
+def test_resume_with_more_seeds_trains_only_the_new_seeds(tmp_path, capsys):
+    """``--resume --seeds N`` on a complete reproduction of fewer seeds: the new seeds' cells run,
+    every earlier part is kept byte for byte, the tables average over all seeds and the record says
+    the new count; resuming it again, or with fewer seeds, is refused (nothing to resume), and so are
+    more seeds with any other setting changed."""
+    out = tmp_path / "r"
+    base = ["reproduce", "--quick", "--out", str(out), "--no-progress", "--no-ablations", "--no-tuned",
+            "--methods", "greedy_radar,bc,dp", "--workers", "1"]
+    assert main([*base, "--seeds", "1"]) == 0
+    parts = lambda: {p.name: p.read_bytes() for p in (out / "parts").glob("*.json")}  # noqa: E731
+    before = parts()
+    assert sorted(k for k in before if "-bc-" in k) == ["cloud-bc-seed0.json", "storm-bc-seed0.json"]
+    assert main([*base, "--seeds", "2", "--resume"]) == 0
+    after = parts()
+    assert sorted(set(after) - set(before)) == ["cloud-bc-seed1.json", "storm-bc-seed1.json"]
+    assert all(after[k] == before[k] for k in before)
+    summary = json.loads((out / "summary.json").read_text())["summary"]
+    per_seed = [json.loads(after[f"cloud-bc-seed{k}.json"])["value"]["summary"]["pct_mean"] for k in (0, 1)]
+    assert summary["cloud"]["bc"]["seeds"] == 2
+    assert summary["cloud"]["bc"]["pct_mean"] == pytest.approx(np.mean(per_seed))
+    assert "seeds: 2" in (out / "config.yaml").read_text()
+    status = json.loads((out / "status.json").read_text())
+    assert status["state"] == "complete" and status["sessions"] == 2
+    capsys.readouterr()
+    assert main([*base, "--seeds", "2", "--resume"]) == 2
+    assert "is complete; nothing to resume" in capsys.readouterr().err
+    assert main([*base, "--seeds", "1", "--resume"]) == 2
+    assert "is complete; nothing to resume" in capsys.readouterr().err
+    assert main([*base, "--seeds", "3", "--resume", "--set", "seed=1"]) == 2  # new seeds, but another setting too
+    assert "was started with seed = 0, not 1" in capsys.readouterr().err
+    assert "seeds: 2" in (out / "config.yaml").read_text()
+    assert parts() == after and json.loads((out / "status.json").read_text())["state"] == "complete"
