@@ -181,7 +181,7 @@ learned:
     description: Backward sweep over every step and every SOC of the training days,
       both actions, gamma 0.99. The paper chose its constant step size "based on a
       parameter search"; here the search runs over alpha_grid (0.4 = the paper's value)
-      and the trainer keeps the table that is best on the validation days. configs/ablations/qlearning_stepsize.yaml
+      and the trainer keeps the table that is best on the validation days. configs/sweeps/qlearning_stepsize.yaml
       shows the paper's alpha alone and 1/n.
     params:
       alpha: 0.4
@@ -379,4 +379,4 @@ formations:
 crosslink:
 - true
 - false
-config_file: /tmp/repro_con/configs/reproduce_constellation.yaml
+config_file: /tmp/rs/repslew/configs/reproduce_constellation.yaml
