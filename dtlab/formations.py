@@ -117,7 +117,7 @@ def formation_summary(rows: list[dict]) -> dict:
     summary: dict = {}
     for key, by_method in groups.items():
         for m, by_seed in by_method.items():
-            per = [_day_stats(rs) for rs in by_seed.values()]
+            per = [_day_stats(by_seed[k]) for k in sorted(by_seed)]
             out = {k: float(np.mean([p[k] for p in per])) for k in ("pct_mean", "pct_std", "low_mean", "low_std",
                                                                        "lower_pct_mean")}
             out["days"] = per[0]["days"]
