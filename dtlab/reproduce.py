@@ -151,8 +151,11 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
     if out is None or not Path(out).is_dir():
         raise ConfigError(f"--rerun: {out} is not a run folder (--out names the reproduction to rerun rows of)")
     run_dir = Path(out)
-    if cfg.report == "formations":
-        raise ConfigError("--rerun: not for the formations reproduction (its cells share trained models); run it anew")
+    if cfg.report == "formations":  # a single-satellite learner's model is shared by every formation's cells
+        shared = [m for m in methods if m in cfg.learned and not get_method(m).multi_agent]
+        if shared:
+            raise ConfigError(f"--rerun: {', '.join(shared)}: in the formations reproduction a single-satellite "
+                              "model is flown in every formation; rerun its multi-agent methods, or run it anew")
     st = read_status(run_dir)
     if st is None or st.get("kind") != "reproduce":
         raise ConfigError(f"--rerun: {run_dir} is not a reproduction's run folder (no status.json of kind reproduce)")
@@ -179,7 +182,8 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
     except (OSError, ValueError):
         earlier = None  # an interrupted run has none yet
     parts = Parts(run_dir)
-    for c in table_cells(cfg, methods):
+    cells = reproduce_cells(cfg, quick) if cfg.report == "formations" else table_cells(cfg, methods)
+    for c in cells:
         if c.method in methods:
             parts.discard(c.key)
             shutil.rmtree(run_dir / "models" / safe_name(c.key), ignore_errors=True)

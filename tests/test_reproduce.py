@@ -138,3 +138,31 @@ def test_resume_with_more_seeds_trains_only_the_new_seeds(tmp_path, capsys):
     assert "was started with seed = 0, not 1" in capsys.readouterr().err
     assert "seeds: 2" in (out / "config.yaml").read_text()
     assert parts() == after and json.loads((out / "status.json").read_text())["state"] == "complete"
+
+
+@pytest.mark.slow
+def test_rerun_of_the_formations_multi_agent_rows(tmp_path, capsys):
+    """``--rerun`` in the constellation's formations reproduction: a multi-agent method's rows are
+    retrained in every formation under its new config and every other part is kept byte for byte;
+    a single-satellite learner (its model is flown in every formation) is refused, the run as it was."""
+    out = tmp_path / "f"
+    base = ["reproduce", "--config", "reproduce_constellation", "--quick", "--out", str(out), "--no-progress",
+            "--methods", "random,qlearning,mappo,dp", "--seeds", "1", "--workers", "2"]
+    assert main(base) == 0
+    parts = lambda: {p.name: p.read_bytes() for p in (out / "parts").glob("*.json")}  # noqa: E731
+    before = parts()
+    models = lambda: {m.parent.name: m.read_bytes() for m in (out / "models").glob("*mappo*/model.pt")}  # noqa: E731
+    trained = models()
+    capsys.readouterr()
+    assert main([*base, "--rerun", "qlearning"]) == 2
+    assert "single-satellite model is flown in every formation" in capsys.readouterr().err
+    assert parts() == before and json.loads((out / "status.json").read_text())["state"] == "complete"
+    assert main([*base, "--rerun", "mappo", "--set", "learned.mappo.params.lr=0.002"]) == 0
+    after = parts()
+    assert after.keys() == before.keys()
+    mappo = [k for k in before if k.endswith("_mappo.json")]
+    assert len(mappo) == 12  # 3 formations x 2 crosslink settings x 2 scenarios
+    assert len(trained) == 12 and models().keys() == trained.keys()
+    assert all(models()[k] != trained[k] for k in trained)  # retrained under the new learning rate
+    assert all(after[k] == before[k] for k in before if k not in mappo)
+    assert "It reran the rows of `mappo`" in (out / "report.md").read_text()
