@@ -276,12 +276,14 @@ learned:
       16-float observation with a MaskedCategorical over off / sample, a centralised
       MultiAgentMLP critic on every agent''s observation, ClipPPOLoss with ("agents",
       ...) keys and GAE on the per-agent team reward, shaped with each agent''s value
-      of charge (the base PPO''s recipe: gamma 0.99, 128 rows, normalised advantages,
-      entropy 0.01; docs/constellation.md has the ablation).'
+      of charge (the base PPO''s recipe: gamma 0.99, normalised advantages, entropy
+      0.01) with twice its batch: 256 rows and 1.2 M agent-steps (chosen on validation
+      days over 3 seeds: storm 89.89 against 83.07 with 128 rows and 0.6 M, cloud
+      93.13 against 92.81; docs/constellation.md has the ablation).'
     params:
       hidden: 64
       depth: 2
-      num_envs: 128
+      num_envs: 256
       steps_per_batch: 64
       horizon: 2000
       start_soc: random
@@ -299,10 +301,10 @@ learned:
       shaping: value_of_charge
       threads: 1
     trainer:
-      max_frames: 600000
+      max_frames: 1200000
       max_seconds: 1200
       eval_every: null
-      eval_every_frames: 200000
+      eval_every_frames: 400000
       log_every: 5
       select: best_val
     quick:
