@@ -113,7 +113,6 @@ def formation_summary(rows: list[dict]) -> dict:
     for r in rows:
         seed = int(float(r["seed"])) if r.get("seed") not in (None, "") else 0
         groups.setdefault(_setting_of(r), {}).setdefault(r["method"], {}).setdefault(seed, []).append(r)
-    sd = lambda a: float(np.std(a, ddof=1)) if len(a) > 1 else 0.0  # noqa: E731
     summary: dict = {}
     for key, by_method in groups.items():
         for m, by_seed in by_method.items():
@@ -124,21 +123,25 @@ def formation_summary(rows: list[dict]) -> dict:
             if len(per) > 1:
                 out.update(seeds=len(per), seed_list=sorted(by_seed),
                            per_seed=[p["pct_mean"] for p in per], per_seed_low=[p["low_mean"] for p in per],
-                           seed_std=sd([p["pct_mean"] for p in per]), seed_std_low=sd([p["low_mean"] for p in per]))
+                           seed_std=_sd([p["pct_mean"] for p in per]), seed_std_low=_sd([p["low_mean"] for p in per]))
             summary.setdefault(key, {})[m] = out
     return summary
 
 
+def _sd(a) -> float:
+    """The sample standard deviation (0 for a single value)."""
+    return float(np.std(a, ddof=1)) if len(a) > 1 else 0.0
+
+
 def _day_stats(rs: list[dict]) -> dict:
     """One run's rows (one setting, method and seed): its means and sds over the days."""
-    sd = lambda a: float(a.std(ddof=1)) if len(a) > 1 else 0.0  # noqa: E731
     pct = np.array([float(r["percent_of_optimum"]) for r in rs])
     up, lo = (np.array([float(r[k]) for r in rs]) for k in ("dp_optimum", "lower_bound"))
     low_pct = np.array([float(r["percent_of_lower"]) if r.get("percent_of_lower") not in (None, "") else
                         100.0 * float(r["total_reward"]) / b if b > 0 else 100.0 for r, b in zip(rs, lo)])
     low = np.where(up > 0, 100.0 * lo / np.where(up > 0, up, 1.0), 100.0)
-    return {"pct_mean": float(pct.mean()), "pct_std": sd(pct), "low_mean": float(low_pct.mean()),
-            "low_std": sd(low_pct), "lower_pct_mean": float(low.mean()), "days": len(pct)}
+    return {"pct_mean": float(pct.mean()), "pct_std": _sd(pct), "low_mean": float(low_pct.mean()),
+            "low_std": _sd(low_pct), "lower_pct_mean": float(low.mean()), "days": len(pct)}
 
 
 def write_formation_tables(cfg, run_dir: Path, rows: list[dict], seconds: dict, provenance: str, quick: bool = False,
