@@ -8,8 +8,9 @@ description: >-
   cell class now and ahead), a one-hot of the cell and the cells' class window (cell_window:
   classes 1 and 2 of every cell over 19 blocks of 4 steps the lookahead holds whole); MLP
   1788-256-256-18 on the masked logits, soft cross-entropy, Adam lr 0.001, 20 epochs (chosen on
-  the validation days: docs/slew.md, "BC: capacity, the cells' class window, and data"). Acting:
-  the best feasible logit.
+  the validation days: docs/slew.md, "BC: capacity, the cells' class window, and data"); on storm
+  the rate decays along a cosine (validation 94.39 against 93.93 at a constant rate). Acting: the
+  best feasible logit.
 params:
   fraction: 0.02              # (slew_steps replaces it)
   slew_steps: 25920
@@ -31,6 +32,8 @@ trainer:
   eval_every: 4000
   log_every: 100
   select: best_val
+scenarios:
+  storm: {params: {lr_schedule: cosine}}   # validation picks the cosine on storm, the constant rate on cloud
 quick:
   params: {slew_steps: null, fraction: 0.05, epochs: 10}
   trainer: {max_iterations: 600, eval_every: 300}
