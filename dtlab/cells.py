@@ -178,6 +178,14 @@ def benchmark(spec):
     return _BENCHMARKS[key]
 
 
+def _relative(path: str | Path, run_dir: Path) -> str:
+    """``path`` relative to the run folder when it lies inside it (a part stays true when the folder moves)."""
+    try:
+        return Path(path).resolve().relative_to(Path(run_dir).resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def run_cell(cfg, cell: Cell, run_dir: str, quick: bool = False, test_scenes: list | None = None,
              train_scenes: list | None = None, on_eval=None, model_dir: str | None = None) -> dict:
     """Do what ``cell`` asks (module docstring) with the reproduce config ``cfg``; runs in a worker.
@@ -240,7 +248,7 @@ def run_cell_with_planner(cfg, cell: Cell, run_dir: str, quick: bool = False, te
         except (OSError, ValueError):
             trained = {}
         out.update(stopped_by=trained.get("stopped_by", ""), frames=trained.get("frames"),
-                   val_percent=trained.get("best_val_percent"), model=str(path))
+                   val_percent=trained.get("best_val_percent"), model=_relative(path, run_dir))
         if method.curves:  # training curves of the collector-driven methods
             from dtlab.plots import plot_curves
 

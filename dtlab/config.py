@@ -44,6 +44,16 @@ def shipped_configs(kind: str = "reproduce") -> list[str]:
     return names
 
 
+def shipped_name(path: str | Path) -> str:
+    """``configs/<name>.yaml`` for a config that ships with dtlab, else the absolute path (what a
+    run folder records as its ``config_file``: informational, its content is recorded inline)."""
+    p = Path(path).resolve()
+    try:
+        return f"configs/{p.relative_to(CONFIG_DIR.resolve()).as_posix()}"
+    except ValueError:
+        return str(p)
+
+
 def resolve_config(arg: str | Path, kind: str = "reproduce", variant: str | None = None) -> Path:
     """``arg`` if it names a file (or ends in ``.yaml``), else the shipped config of that name:
     ``qlearning`` -> ``configs/methods/qlearning.yaml`` (``configs/methods/<variant>/`` first for
@@ -219,7 +229,7 @@ class ReproduceConfig:
         out["tuned"] = bool(self.tuned)
         out["learned"] = self.learned
         out["ablations"] = self.ablations
-        out["config_file"] = str(self.path)
+        out["config_file"] = shipped_name(self.path)
         out["seeds"] = int(self.seeds)
         if self.formations:
             out["formations"] = {k: v.as_dict() for k, v in self.formations.items()}

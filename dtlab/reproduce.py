@@ -30,7 +30,7 @@ from dtlab.report import (
 )
 from dtlab.provenance import provenance_line, write_provenance
 from dtlab.runner import is_fixed
-from dtlab.runs import STATUS_LINE, Parts, open_recorded_run, run_status
+from dtlab.runs import STATUS_LINE, Parts, open_recorded_run, run_status, without_informational
 from dtlab.envs.benchmark import Benchmark
 from dtlab.envs.files import atomic_write_text
 
@@ -133,14 +133,16 @@ RERUN_FILE = "rerun.json"
 """What ``--rerun`` recomputed in a run folder, and the provenance of the rows it kept."""
 
 
-def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, methods: list[str], extra: dict) -> None:
+def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, methods: list[str], extra: dict) -> int:
     """``dtlab reproduce --rerun``: make the finished (or interrupted) reproduction in ``out`` recompute
     the rows of ``methods`` under ``cfg`` when resumed, keeping every other row.
 
     Every recorded setting but those methods' own ``learned`` configs must equal ``cfg``'s (else
     :class:`ConfigError` naming the first difference): the kept rows are then what ``cfg`` gives.
     Their parts and model folders are removed, ``config.yaml`` is rewritten, and ``rerun.json``
-    records the methods and the run's earlier ``provenance.json`` (the report cites both)."""
+    records the methods and the run's earlier ``provenance.json`` (the report cites both). Returns
+    how many kept cells have no part (a folder whose ``parts/`` was not kept): the resume computes
+    them again."""
     import shutil
 
     import yaml
@@ -171,10 +173,11 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
         raise ConfigError(f"--rerun: {run_dir} has no readable config.yaml") from None
     record = json.loads(json.dumps({**cfg.resolved(), "quick": quick, **extra}, default=str))
 
-    def others(r):  # the record without the rerun methods' own configs
+    def others(r):  # the record without the rerun methods' own configs (nor where the config was read from)
         if not isinstance(r, dict):
             return r
-        return {**r, "learned": {k: v for k, v in (r.get("learned") or {}).items() if k not in methods}}
+        return {**without_informational(r), "learned": {k: v for k, v in (r.get("learned") or {}).items()
+                                                        if k not in methods}}
 
     check_resume(others(old), others(record), path, "--rerun")
     try:
@@ -192,6 +195,7 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
     from dtlab.runs import _write_status
 
     _write_status(run_dir, {**st, "state": "interrupted", "rerun": list(methods)})
+    return sum(1 for c in reproduce_cells(cfg, quick) if c.method not in methods and parts.get(c.key) is None)
 
 
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,
@@ -232,7 +236,10 @@ def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool =
     if rerun:
         if scenes:
             raise ConfigError("--rerun reruns rows of a benchmark reproduction; it does not take --scenes")
-        prepare_rerun(cfg, out, quick, list(rerun), extra)
+        missing = prepare_rerun(cfg, out, quick, list(rerun), extra)
+        if missing:
+            echo(f"note: {missing} kept cell(s) of {out} have no part (parts/ was not kept): they are computed "
+                 "again too")
         resume = True
     run_dir = open_run(cfg, out, quick, resume, extra)
     with run_status(run_dir, "reproduce", resume=resume):

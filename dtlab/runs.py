@@ -148,12 +148,23 @@ def run_status(run_dir: str | Path, kind: str, resume: bool = False) -> Iterator
     _write_status(run_dir, ended("complete", finished=_now()))
 
 
+INFORMATIONAL = ("config_file",)
+"""Recorded settings a resume does not compare: where the config was read from (its content is
+recorded inline), so a run folder moved to another clone or machine can still be resumed."""
+
+
+def without_informational(record):
+    """``record`` without the :data:`INFORMATIONAL` keys (a non-dict is returned as it is)."""
+    return {k: v for k, v in record.items() if k not in INFORMATIONAL} if isinstance(record, dict) else record
+
+
 def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool, complete_ok: bool = False,
                       can_grow: tuple[str, ...] = ()) -> Path:
     """Claim a run folder (:func:`claim_run_dir`) and write ``record`` (JSON-able settings) as YAML
     into ``file_name`` there; with ``resume``, the folder's recorded settings must equal ``record``
-    (``ConfigError`` naming the first difference), but for the integer settings named in
-    ``can_grow``, which may be larger now (the record is then rewritten with them)."""
+    (``ConfigError`` naming the first difference; :data:`INFORMATIONAL` keys are not compared), but
+    for the integer settings named in ``can_grow``, which may be larger now (the record is then
+    rewritten with them)."""
     import yaml
 
     run_dir = claim_run_dir(out, kind, resume=resume, complete_ok=complete_ok)
@@ -166,7 +177,8 @@ def open_recorded_run(out, kind: str, record: dict, file_name: str, resume: bool
             raise ConfigError(f"--resume: {run_dir} has no readable {file_name} (not a {kind.split('-')[0]} run folder)") from None
         grown = {k for k in can_grow if isinstance(old, dict) and isinstance(old.get(k), int)
                  and isinstance(record.get(k), int) and record[k] > old[k]}
-        check_resume({**old, **{k: record[k] for k in grown}} if grown else old, record, path)
+        check_resume(without_informational({**old, **{k: record[k] for k in grown}} if grown else old),
+                     without_informational(record), path)
         if grown:
             atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))
     else:

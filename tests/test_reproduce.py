@@ -106,6 +106,41 @@ def test_rerun_recomputes_one_methods_rows_and_keeps_the_rest(tmp_path, capsys):
     assert json.loads((out / "status.json").read_text())["state"] == "complete"
 
 
+def test_a_moved_run_folder_reruns_and_says_which_kept_cells_it_lacks(tmp_path, capsys):
+    """A reproduction copied elsewhere (as ``docs/results`` holds one, read from another clone's
+    config) reruns a method and keeps the other parts byte for byte; where ``parts/`` of a kept
+    cell is gone, the rerun says so and computes that cell again, to the same rows."""
+    import shutil
+
+    import yaml
+
+    out, moved = tmp_path / "r", tmp_path / "elsewhere" / "r"
+    base = ["reproduce", "--quick", "--no-progress", "--no-ablations", "--no-tuned",
+            "--methods", "greedy_radar,greedy_nadir,dp", "--workers", "1"]
+    assert main([*base, "--out", str(out)]) == 0
+    rec = yaml.safe_load((out / "config.yaml").read_text())
+    assert rec["config_file"] == "configs/reproduce.yaml"  # the shipped config, not this clone's path
+    shutil.copytree(out, moved)
+    rec["config_file"] = "/another/clone/configs/reproduce.yaml"
+    (moved / "config.yaml").write_text(yaml.safe_dump(rec, sort_keys=False))
+    parts = lambda d: {p.name: p.read_bytes() for p in (d / "parts").glob("*.json")}  # noqa: E731
+    before = parts(out)
+    capsys.readouterr()
+    assert main([*base, "--out", str(moved), "--rerun", "greedy_radar"]) == 0
+    assert "have no part" not in capsys.readouterr().out
+    after = parts(moved)
+    assert after.keys() == before.keys()
+    assert all(after[k] == before[k] for k in before if "greedy_radar" not in k)
+    rows = lambda d, k: json.loads(parts(d)[k])["value"]["rows"]  # noqa: E731
+    assert rows(moved, "cloud-greedy_radar.json") == rows(out, "cloud-greedy_radar.json")
+    for k in [k for k in before if "greedy_nadir" in k]:
+        (moved / "parts" / k).unlink()
+    assert main([*base, "--out", str(moved), "--rerun", "greedy_radar"]) == 0
+    assert "2 kept cell(s)" in capsys.readouterr().out
+    assert rows(moved, "storm-greedy_nadir.json") == rows(out, "storm-greedy_nadir.json")
+    assert (moved / "results.csv").read_text() == (out / "results.csv").read_text()
+
+
 def test_resume_with_more_seeds_trains_only_the_new_seeds(tmp_path, capsys):
     """``--resume --seeds N`` on a complete reproduction of fewer seeds: the new seeds' cells run,
     every earlier part is kept byte for byte, the tables average over all seeds and the record says
