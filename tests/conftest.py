@@ -28,6 +28,14 @@ def random_scene(rng: np.random.Generator, T: int, W: int, scenario: str = "clou
     return Scene(classes, scenario, name=f"rand{T}x{W}")
 
 
+@pytest.fixture(autouse=True)
+def _sb3_log_folder(tmp_path_factory, monkeypatch):
+    """SB3's default logger makes a folder ``SB3-<time>`` in the system's temp dir per ``learn``
+    ($SB3_LOGDIR overrides it): keep them in pytest's temp folders (the client scripts the tests
+    start inherit the variable)."""
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path_factory.getbasetemp() / "sb3-logs"))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
