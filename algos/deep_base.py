@@ -560,6 +560,16 @@ class DeepLearner(CollectorSource, Learner):
     def frames(self, batch) -> int:
         return int(batch.numel())
 
+    def _prepared(self, batch):
+        """``(stats, batch)``: the collected batch's statistics (:meth:`_batch_stats`), then the batch
+        without the collector's keys, its rewards shaped (``shaping``) and scaled (``reward_scale``)."""
+        stats = self._batch_stats(batch)
+        batch = batch.exclude("collector")
+        if self.g is not None:
+            self._shape_rewards(batch)
+        batch["next", "reward"] = batch["next", "reward"] * self.p["reward_scale"]
+        return stats, batch
+
     def _batch_stats(self, batch) -> dict:
         a = batch["action"].reshape(-1)
         mask = batch["action_mask"].reshape(-1, self.n_out)

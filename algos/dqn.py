@@ -128,11 +128,7 @@ class DQNLearner(DeepLearner):
     def update(self, batch) -> dict:
         t0 = time.perf_counter()
         p = self.p
-        stats = self._batch_stats(batch)
-        batch = batch.exclude("collector")
-        if self.g is not None:
-            self._shape_rewards(batch)
-        batch["next", "reward"] = batch["next", "reward"] * p["reward_scale"]
+        stats, batch = self._prepared(batch)
         batch = n_step_returns(batch, p["gamma"], p["n_steps"]).reshape(-1)
         self.rb.extend(batch)
         n = batch.numel()

@@ -112,11 +112,7 @@ class PPOLearner(DeepLearner):
     def update(self, batch) -> dict:
         t0 = time.perf_counter()
         p = self.p
-        stats = self._batch_stats(batch)
-        batch = batch.exclude("collector")
-        if self.g is not None:
-            self._shape_rewards(batch)
-        batch["next", "reward"] = batch["next", "reward"] * p["reward_scale"]
+        stats, batch = self._prepared(batch)
         with torch.no_grad():
             self.gae(batch)
         flat = batch.reshape(-1)
