@@ -279,6 +279,46 @@ def test_rich_columns_follow_each_satellites_own_track(days, tmp_path):
     assert [r.total_reward for r in a] == [r.total_reward for r in evaluate_days(again, dis, Battery(), variant=c)]
 
 
+def test_ippo_and_mappo_read_the_rich_columns_of_the_day_the_env_plays(days, tmp_path):
+    """``features: rich`` in IPPO / MAPPO: in the training batches both networks read each
+    satellite's observation with the rich columns of its own track at its own row of the day the
+    env plays (checked against ``rich_features`` of that day's track, none within H off the pass);
+    the trained model's planner appends the same columns, and a saved model plays as the trained one."""
+    from dtlab.algos.base import TrainContext
+    from dtlab.algos.schema import check_section
+    from dtlab.algos.variants.constellation.mappo import GROUP, PARAMS, MAPPOLearner
+    from dtlab.algos.variants.constellation.planners import satellite_day
+    from dtlab.envs.features import rich_features
+
+    c = ConstellationOptions(2, (0, 20), (0, 30))
+    dis = _dis(days, c)
+    params = check_section({"num_envs": 4, "horizon": 300, "features": "rich"}, PARAMS, "params")
+    lr = MAPPOLearner("mappo", params, TrainContext(train_days=dis, val_days=[], battery=Battery(), seed=0, variant=c))
+    env = lr._train_env(0)
+    td = env.rollout(60, lr.actor)
+    x = td[GROUP, "observation_rich"].numpy()
+    assert x.shape[-1] == 21 and np.array_equal(x[..., :16], td[GROUP, "observation"].numpy())
+    day, local_t = td["day"].numpy().reshape(x.shape[:2]), td[GROUP, "local_t"].numpy()
+    tables = {(k, i): rich_features(satellite_day(d, i).tables) for k, d in enumerate(dis) for i in range(2)}
+    seen_off = 0
+    for b, s, i in itertools.product(range(x.shape[0]), range(x.shape[1]), range(2)):
+        k, t = int(day[b, s]), int(local_t[b, s, i])
+        on = 0 <= t < dis[k].T
+        seen_off += not on
+        np.testing.assert_array_equal(x[b, s, i, 16:], tables[k, i][t] if on else [1, 1, 1, 0, 0])
+    assert len(set(day.ravel())) > 1  # rows of several days
+    assert seen_off > 0  # the lagging satellite's rows before its pass
+    assert lr.critic(td.clone())[GROUP, "state_value"].shape == (*x.shape[:3], 1)  # the critic reads them too
+    for m in ("ippo", "mappo"):
+        cfg = {"params": {"num_envs": 8, "steps_per_batch": 32, "horizon": 400, "minibatch_size": 256, "features": "rich"},
+               "trainer": {"max_frames": 2048, "eval_every": None, "eval_every_frames": 2048, "tensorboard": False}}
+        p, path = fit(m, cfg, dis[:2], dis[2:], tmp_path / m, seed=0, variant=c)
+        assert p.arch["n_obs"] == 21 and "local_t" in p.required_observations()
+        again = get_planner(m, path, variant=c)
+        a = evaluate_days(p, dis, Battery(), variant=c, path="rollout")
+        assert [r.total_reward for r in a] == [r.total_reward for r in evaluate_days(again, dis, Battery(), variant=c)]
+
+
 def test_ippo_starts_from_the_cloned_joint_plan(days, tmp_path):
     """``bc_pretrain`` clones the oracle's plan into the actor before PPO; during ``critic_warmup``
     batches only the critic learns, so the actor is still the clone afterwards."""

@@ -131,10 +131,10 @@ def clone_loss(net: nn.Module, X: torch.Tensor, y: torch.Tensor, n_agents: int) 
 
 
 def pretrain_actor(net: nn.Module, ctx: TrainContext, n_agents: int, steps: int, fraction: float, lr: float,
-                   batch_size: int = 2048) -> dict:
+                   batch_size: int = 2048, rich: bool = False) -> dict:
     """Clone the oracle's joint plan into IPPO / MAPPO's actor ``net`` before PPO (``bc_pretrain``):
     ``steps`` Adam minibatches on :func:`joint_demonstrations` of the training days, seeded by the run."""
-    X, y, stats = joint_demonstrations(ctx, fraction, 2, int(ctx.seed))
+    X, y, stats = joint_demonstrations(ctx, fraction, 2, int(ctx.seed), rich=rich)
     if len(y) == 0:
         raise ValueError("bc_pretrain: the demonstration set is empty (bc_fraction too small, or the oracle never samples)")
     X, y = torch.from_numpy(X), torch.from_numpy(y)

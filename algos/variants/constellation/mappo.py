@@ -62,6 +62,9 @@ PARAMS: dict[str, Field] = {
     "bc_fraction": Field(float, 0.2, above=0.0, max=1.0, doc="bc_pretrain: share of the sample-labelled states kept"),
     "critic_warmup": Field(int, 0, min=0, doc="collected batches at the start in which only the critic learns (a "
                                               "cloned actor waits for a critic that values its plan)"),
+    "features": Field(str, "default", choices=("default", "rich"),
+                      doc="input of actor and critic: 'default', the 16-float observation, or 'rich', with the 5 rich "
+                          "look-ahead columns of each satellite's own track after it (RichColumns)"),
     "threads": Field(int, 1, nullable=True, min=1),
 }
 
@@ -118,6 +121,26 @@ class RichColumns:
         t = np.where((local_t >= 0) & (local_t < self.lengths[day][:, None]), local_t, self.T)
         r = self.table[day[:, None], np.arange(N)[None, :], t]
         return np.concatenate([observation, r], axis=-1)
+
+
+class RichInput(nn.Module):
+    """:meth:`RichColumns.append` in torch, for the training batches: ``(observation [..., N, n_obs],
+    day [...] or [..., 1], local_t [..., N]) -> [..., N, n_obs + 5]`` (the table is a plain
+    attribute, not a buffer: it is the training days', not part of the model)."""
+
+    def __init__(self, rich: RichColumns):
+        super().__init__()
+        self.table = torch.from_numpy(rich.table)  # (D, N, T + 1, 5)
+        self.lengths = torch.from_numpy(rich.lengths)
+        self.T = rich.T
+
+    def forward(self, observation: torch.Tensor, day: torch.Tensor, local_t: torch.Tensor) -> torch.Tensor:
+        day = day.reshape(local_t.shape[:-1]).long()
+        n = local_t.shape[-1]
+        lt = local_t.long()
+        t = torch.where((lt >= 0) & (lt < self.lengths[day].unsqueeze(-1)), lt, torch.full_like(lt, self.T))
+        r = self.table[day.unsqueeze(-1).expand_as(lt), torch.arange(n).expand_as(lt), t]
+        return torch.cat([observation, r.to(observation.dtype)], dim=-1)
 
 
 class MAPPOPlanner(Planner):
@@ -206,7 +229,7 @@ class MAPPOLearner(CollectorSource, Learner):
             from dtlab.algos.variants.constellation.bc_joint import pretrain_actor
 
             self.bc_stats = pretrain_actor(self.actor_net, ctx, self.c.n_satellites, self.p["bc_pretrain"],
-                                           self.p["bc_fraction"], lr=2e-3)
+                                           self.p["bc_fraction"], lr=2e-3, rich=self.p["features"] == "rich")
 
     def _potential(self) -> torch.Tensor | None:
         """``(n_soc,)`` value of charge g(SOC) of one satellite's training days (``shaping``)."""
@@ -253,11 +276,23 @@ class MAPPOLearner(CollectorSource, Learner):
             with torch.no_grad():
                 w.mul_(0.01)
                 b.copy_(torch.tensor([0.0, float(np.log(p["init_sample_prob"] / (1 - p["init_sample_prob"])))]))
+        inp = (GROUP, "observation")
+        actor_module = TensorDictModule(self.actor_net, in_keys=[inp], out_keys=[(GROUP, "logits")])
+        critic_module = TensorDictModule(self.critic_net, in_keys=[inp], out_keys=[(GROUP, "state_value")])
+        if a.get("features") == "rich":  # both read the observation with the rich columns after it
+            from tensordict.nn import TensorDictSequential
+
+            inp = (GROUP, "observation_rich")
+            rich = TensorDictModule(RichInput(self._rich_columns()), in_keys=[(GROUP, "observation"), "day", (GROUP, "local_t")],
+                                    out_keys=[inp])
+            actor_module = TensorDictSequential(rich, TensorDictModule(self.actor_net, in_keys=[inp], out_keys=[(GROUP, "logits")]))
+            critic_module = TensorDictSequential(rich, TensorDictModule(self.critic_net, in_keys=[inp],
+                                                                        out_keys=[(GROUP, "state_value")]))
         self.actor = ProbabilisticActor(
-            TensorDictModule(self.actor_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "logits")]),
+            actor_module,
             in_keys={"logits": (GROUP, "logits"), "mask": (GROUP, "action_mask")}, out_keys=[(GROUP, "action")],
             distribution_class=MaskedCategorical, return_log_prob=True, log_prob_key=(GROUP, "sample_log_prob"))
-        self.critic = TensorDictModule(self.critic_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "state_value")])
+        self.critic = critic_module
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=p["clip_epsilon"], entropy_bonus=True,
                                 entropy_coeff=p["entropy_coeff"], critic_coeff=p["critic_coeff"],
                                 loss_critic_type="smooth_l1", normalize_advantage=p["normalize_advantage"])
@@ -265,6 +300,13 @@ class MAPPOLearner(CollectorSource, Learner):
                            value=(GROUP, "state_value"), done=(GROUP, "done"), terminated=(GROUP, "terminated"))
         self.loss.make_value_estimator(ValueEstimators.GAE, gamma=p["gamma"], lmbda=p["lmbda"])
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=p["lr"])
+
+    def _rich_columns(self) -> RichColumns:
+        """The rich columns of the training days, indexed as the training env numbers its days."""
+        from dtlab.algos.evaluate import day_input
+
+        return RichColumns([day_input(d, self.battery, i, with_scene=True, variant=self.c)
+                            for i, d in enumerate(self.ctx.train_days)])
 
     def _train_env(self, seed: int):
         from dtlab.algos.evaluate import day_input
@@ -276,7 +318,9 @@ class MAPPOLearner(CollectorSource, Learner):
         return make_env(_scenario_of(self.ctx.train_days), batch_size=self.p["num_envs"],
                         days=_env_days(self.ctx.train_days, True), mode="train", horizon=h,
                         start_soc="random" if self.p["start_soc"] == "random" else None,
-                        observations=("observation", "action_mask", "day", "t"), battery=self.battery, seed=seed,
+                        observations=("observation", "action_mask", "day", "t",
+                                      *(("local_t",) if self.arch.get("features") == "rich" else ())),
+                        battery=self.battery, seed=seed,
                         check_actions=False, variant=c)
 
     def _collector_policy(self):
