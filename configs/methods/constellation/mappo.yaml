@@ -2,7 +2,9 @@
 # (algos/mappo.py, docs/constellation.md).
 method: mappo
 description: >-
-  torchrl MultiAgentMLP actor (shared parameters) on each satellite's 16-float observation with a
+  torchrl MultiAgentMLP actor (shared parameters) on each satellite's 16-float observation and the 5
+  rich look-ahead columns of its own track (features: rich; validation over 3 seeds, IPPO cloud /
+  storm 95.73 / 89.84 against 94.64 / 88.67 without, MAPPO 93.60 / 91.44 against 93.13 / 89.89) with a
   MaskedCategorical over off / sample, a centralised MultiAgentMLP critic on every agent's
   observation, ClipPPOLoss with ("agents", ...) keys and GAE on the per-agent team reward, shaped with each
   agent's value of charge (the base PPO's recipe: gamma 0.99, normalised advantages, entropy 0.01)
@@ -26,6 +28,7 @@ params:
   epochs: 4
   minibatch_size: 1024
   normalize_advantage: true
+  features: rich               # the observation and the rich look-ahead columns of the satellite's own track
   init_sample_prob: 0.1
   shaping: value_of_charge     # each agent's reward + gamma g(SOC') - g(SOC) of its own charge
   threads: 1
