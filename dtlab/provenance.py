@@ -49,6 +49,35 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def cpu_id() -> str | None:
+    """``family F model M stepping S`` of ``/proc/cpuinfo`` (a virtual machine's model name is often
+    just the vendor's line; these say which generation ran), ``None`` elsewhere."""
+    keys = {"cpu family": "family", "model": "model", "stepping": "stepping"}
+    got: dict[str, str] = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            k, _, v = line.partition(":")
+            k = k.strip().lower()
+            if k in keys and keys[k] not in got:
+                got[keys[k]] = v.strip()
+            if not line.strip() and got:
+                break
+    except OSError:
+        return None
+    return " ".join(f"{keys[k]} {got[keys[k]]}" for k in keys if keys[k] in got) or None
+
+
+def torch_cpu_capability() -> str | None:
+    """The instruction set torch's CPU kernels dispatch to (``AVX512``, ``AVX2``, ...): float results
+    of the same seeded training can differ between two of them."""
+    try:
+        import torch
+
+        return str(torch.backends.cpu.get_cpu_capability())
+    except Exception:  # noqa: BLE001 - informational only
+        return None
+
+
 def provenance_start(command: list[str] | None = None) -> dict:
     """What a run records when it starts: the checkout's commit and whether the code it imports
     (:data:`CODE_PATHS`) had uncommitted changes then, the command, the machine and the versions."""
@@ -68,7 +97,8 @@ def provenance_start(command: list[str] | None = None) -> dict:
         "commit": commit,
         "dirty": bool(dirty) if dirty is not None else None,
         "command": "dtlab " + " ".join(command if command is not None else invocation()),
-        "machine": {"cpu": cpu_model(), "cores": cores, "system": platform.platform()},
+        "machine": {"cpu": cpu_model(), "cpu_id": cpu_id(), "torch_cpu_capability": torch_cpu_capability(),
+                    "cores": cores, "system": platform.platform()},
         "python": platform.python_version(),
         "versions": versions,
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -99,7 +129,9 @@ def provenance_line(p: dict) -> str:
         wall += (f" (the last of {p['sessions']} sessions of a resumed run, "
                  f"{'at least ' if p.get('wall_seconds_total_partial') else ''}"
                  f"{float(p.get('wall_seconds_total', 0)) / 60:.1f} min in all)")
-    line = (f"Commit `{commit}`, command `{p.get('command')}`, {m.get('cpu')} ({m.get('cores')} cores), "
+    cpu = ", ".join(x for x in (m.get("cpu_id"), m.get("torch_cpu_capability")) if x)
+    cpu = f"{m.get('cpu')} ({cpu + ', ' if cpu else ''}{m.get('cores')} cores)"
+    line = (f"Commit `{commit}`, command `{p.get('command')}`, {cpu}, "
             f"torch {v.get('torch')}, numba {v.get('numba')}, {wall}.")
     rerun = p.get("rerun")
     if isinstance(rerun, dict) and rerun.get("methods"):

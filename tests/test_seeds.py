@@ -176,3 +176,25 @@ def test_full_budget_trainings_are_bit_identical(method, quick_days, tmp_path):
     models = [_model_arrays(fit(method, mcfg, train, val, tmp_path / f"run{k}", cfg.battery, seed=3)[1]) for k in range(2)]
     assert models[0].keys() == models[1].keys() and models[0]
     assert all(np.array_equal(models[0][k], models[1][k]) for k in models[0]), method
+
+
+def test_provenance_names_the_cpu_generation_and_torch_kernels():
+    """A virtual machine's model name is often the vendor's line alone: provenance also records the
+    CPU's family / model / stepping and the instruction set torch's kernels dispatch to (seeded float
+    results can differ between two of them), and the one-line summary shows them when recorded
+    (an older record without them reads as before)."""
+    from pathlib import Path
+
+    import torch
+
+    from dtlab.provenance import provenance_line, provenance_start
+
+    m = provenance_start(["reproduce"])["machine"]
+    assert m["torch_cpu_capability"] == str(torch.backends.cpu.get_cpu_capability())
+    if Path("/proc/cpuinfo").is_file() and "cpu family" in Path("/proc/cpuinfo").read_text():
+        assert m["cpu_id"].startswith("family ") and " model " in m["cpu_id"]
+    old = {"commit": "a" * 40, "command": "dtlab x", "machine": {"cpu": "AMD EPYC", "cores": 2},
+           "versions": {"torch": "2", "numba": "0"}, "wall_seconds": 60}
+    assert "AMD EPYC (2 cores), torch 2" in provenance_line(old)
+    new = {**old, "machine": {**old["machine"], "cpu_id": "family 26 model 2 stepping 1", "torch_cpu_capability": "AVX512"}}
+    assert "AMD EPYC (family 26 model 2 stepping 1, AVX512, 2 cores), torch 2" in provenance_line(new)
