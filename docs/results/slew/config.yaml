@@ -242,7 +242,9 @@ learned:
       (cell_window: classes 1 and 2 of every cell over 19 blocks of 4 steps the lookahead
       holds whole); MLP 1788-256-256-18 on the masked logits, soft cross-entropy,
       Adam lr 0.001, 20 epochs (chosen on the validation days: docs/slew.md, "BC:
-      capacity, and what its input lacks"). Acting: the best feasible logit.'
+      capacity, the cells'' class window, and data"); on storm the rate decays along
+      a cosine (validation 94.39 against 93.93 at a constant rate). Acting: the best
+      feasible logit.'
     params:
       fraction: 0.02
       slew_steps: 25920
@@ -254,6 +256,7 @@ learned:
       - 256
       slew_window: true
       lr: 0.001
+      lr_schedule: constant
       weight_decay: 0.0
       batch_size: 2048
       epochs: 20
@@ -265,6 +268,10 @@ learned:
       eval_every: 4000
       log_every: 100
       select: best_val
+    scenarios:
+      storm:
+        params:
+          lr_schedule: cosine
     quick:
       params:
         slew_steps: null
@@ -381,4 +388,4 @@ price:
     - 6
   days: 3
   quick_days: 1
-config_file: /tmp/rs/repslew/configs/reproduce_slew.yaml
+config_file: /tmp/rs/slewcos/configs/reproduce_slew.yaml
