@@ -233,11 +233,14 @@ learned:
   ippo:
     method: ippo
     description: 'torchrl MultiAgentMLP actor (shared parameters) on each satellite''s
-      16-float observation with a MaskedCategorical over off / sample, a per-agent
-      MultiAgentMLP critic on its own observation, ClipPPOLoss with ("agents", ...)
-      keys and GAE on the per-agent team reward, shaped with each agent''s value of
-      charge (the base PPO''s recipe: gamma 0.99, 128 rows, normalised advantages,
-      entropy 0.01; docs/constellation.md has the ablation).'
+      16-float observation and the 5 rich look-ahead columns of its own track (features:
+      rich; validation over 3 seeds, IPPO cloud / storm 95.73 / 89.84 against 94.64
+      / 88.67 without, MAPPO 93.60 / 91.44 against 93.13 / 89.89) with a MaskedCategorical
+      over off / sample, a per-agent MultiAgentMLP critic on its own observation,
+      ClipPPOLoss with ("agents", ...) keys and GAE on the per-agent team reward,
+      shaped with each agent''s value of charge (the base PPO''s recipe: gamma 0.99,
+      128 rows, normalised advantages, entropy 0.01; docs/constellation.md has the
+      ablation).'
     params:
       hidden: 64
       depth: 2
@@ -255,6 +258,7 @@ learned:
       epochs: 4
       minibatch_size: 1024
       normalize_advantage: true
+      features: rich
       init_sample_prob: 0.1
       shaping: value_of_charge
       threads: 1
@@ -273,13 +277,16 @@ learned:
   mappo:
     method: mappo
     description: 'torchrl MultiAgentMLP actor (shared parameters) on each satellite''s
-      16-float observation with a MaskedCategorical over off / sample, a centralised
-      MultiAgentMLP critic on every agent''s observation, ClipPPOLoss with ("agents",
-      ...) keys and GAE on the per-agent team reward, shaped with each agent''s value
-      of charge (the base PPO''s recipe: gamma 0.99, normalised advantages, entropy
-      0.01) with twice its batch: 256 rows and 1.2 M agent-steps (chosen on validation
-      days over 3 seeds: storm 89.89 against 83.07 with 128 rows and 0.6 M, cloud
-      93.13 against 92.81; docs/constellation.md has the ablation).'
+      16-float observation and the 5 rich look-ahead columns of its own track (features:
+      rich; validation over 3 seeds, IPPO cloud / storm 95.73 / 89.84 against 94.64
+      / 88.67 without, MAPPO 93.60 / 91.44 against 93.13 / 89.89) with a MaskedCategorical
+      over off / sample, a centralised MultiAgentMLP critic on every agent''s observation,
+      ClipPPOLoss with ("agents", ...) keys and GAE on the per-agent team reward,
+      shaped with each agent''s value of charge (the base PPO''s recipe: gamma 0.99,
+      normalised advantages, entropy 0.01) with twice its batch: 256 rows and 1.2
+      M agent-steps (chosen on validation days over 3 seeds: storm 89.89 against 83.07
+      with 128 rows and 0.6 M, cloud 93.13 against 92.81; docs/constellation.md has
+      the ablation).'
     params:
       hidden: 64
       depth: 2
@@ -297,6 +304,7 @@ learned:
       epochs: 4
       minibatch_size: 1024
       normalize_advantage: true
+      features: rich
       init_sample_prob: 0.1
       shaping: value_of_charge
       threads: 1
@@ -381,4 +389,4 @@ formations:
 crosslink:
 - true
 - false
-config_file: /tmp/rs/repslew/configs/reproduce_constellation.yaml
+config_file: configs/reproduce_constellation.yaml
