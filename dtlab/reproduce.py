@@ -185,7 +185,8 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
     except (OSError, ValueError):
         earlier = None  # an interrupted run has none yet
     parts = Parts(run_dir)
-    cells = reproduce_cells(cfg, quick) if cfg.report == "formations" else table_cells(cfg, methods)
+    every = reproduce_cells(cfg, quick)
+    cells = every if cfg.report == "formations" else table_cells(cfg, methods)
     for c in cells:
         if c.method in methods:
             parts.discard(c.key)
@@ -195,7 +196,7 @@ def prepare_rerun(cfg: ReproduceConfig, out: str | Path | None, quick: bool, met
     from dtlab.runs import _write_status
 
     _write_status(run_dir, {**st, "state": "interrupted", "rerun": list(methods)})
-    return sum(1 for c in reproduce_cells(cfg, quick) if c.method not in methods and parts.get(c.key) is None)
+    return sum(1 for c in every if c.method not in methods and parts.get(c.key) is None)
 
 
 def reproduce(cfg: ReproduceConfig, out: str | Path | None = None, quick: bool = False, progress: bool = True, echo=print,

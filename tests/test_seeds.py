@@ -183,6 +183,7 @@ def test_provenance_names_the_cpu_generation_and_torch_kernels():
     CPU's family / model / stepping and the instruction set torch's kernels dispatch to (seeded float
     results can differ between two of them), and the one-line summary shows them when recorded
     (an older record without them reads as before)."""
+    import re
     from pathlib import Path
 
     import torch
@@ -191,8 +192,10 @@ def test_provenance_names_the_cpu_generation_and_torch_kernels():
 
     m = provenance_start(["reproduce"])["machine"]
     assert m["torch_cpu_capability"] == str(torch.backends.cpu.get_cpu_capability())
-    if Path("/proc/cpuinfo").is_file() and "cpu family" in Path("/proc/cpuinfo").read_text():
-        assert m["cpu_id"].startswith("family ") and " model " in m["cpu_id"]
+    info = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
+    got = {k: re.search(rf"^{k}\s*:\s*(\S+)", info, re.M) for k in ("cpu family", "model", "stepping")}
+    if all(got.values()):  # the first processor's lines, read here with a regex
+        assert m["cpu_id"] == "family {} model {} stepping {}".format(*(g.group(1) for g in got.values()))
     old = {"commit": "a" * 40, "command": "dtlab x", "machine": {"cpu": "AMD EPYC", "cores": 2},
            "versions": {"torch": "2", "numba": "0"}, "wall_seconds": 60}
     assert "AMD EPYC (2 cores), torch 2" in provenance_line(old)
